@@ -1,0 +1,8 @@
+"""aerospline: trajectory management for coordinated fixed-wing UAV surveillance teams.
+
+Implements Keller et al., "A Computationally Efficient Approach to Trajectory Management for
+Coordinated Aerial Surveillance": airframe model (Eqs. 1-5), route planning, clamped uniform
+quartic B-spline trajectories (Sec. 6, App. A-D), coordination and mission management.
+"""
+
+__version__ = "0.1.0"

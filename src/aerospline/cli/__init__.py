@@ -1,0 +1,54 @@
+"""The ``aerospline`` command line: ``main(argv) -> int``.
+
+Each subcommand lives in its own module of this package with ``register(subparsers)``, which
+adds its parser and sets ``func(args) -> int``. Exit codes: 0 success, 1 a negative verdict
+(e.g. infeasible), 2 bad input (one line on stderr, never a traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from aerospline import __version__
+from aerospline.errors import AerosplineError, InfeasibleError
+
+#: Subcommand modules, in the order ``--help`` lists them.
+COMMANDS = ("fit", "check")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="aerospline",
+        description="Trajectory management for coordinated fixed-wing UAV teams.",
+    )
+    parser.add_argument("--version", action="version", version=f"aerospline {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMANDS:
+        importlib.import_module(f"aerospline.cli.{name}").register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the command line; returns the exit code."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse: 2 on bad usage, 0 on --help
+        return int(exc.code or 0)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args))
+    except InfeasibleError as exc:
+        print(f"aerospline {args.command}: infeasible: {exc}", file=sys.stderr)
+        return 1
+    except (AerosplineError, OSError, ValueError) as exc:
+        print(f"aerospline {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,127 @@
+"""Airframe parameters of the paper's planar model (Sec. 3, Table 1)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from aerospline.errors import InputError
+from aerospline.units import G_MPS2
+
+
+@dataclass(frozen=True)
+class Airframe:
+    """A fixed-wing airframe flown at constant speed and altitude (Sec. 3).
+
+    Parameters
+    ----------
+    name : str
+        Label (preset name or user's).
+    speed_mps : float
+        Planning airspeed V, m/s (> 0).
+    min_speed_mps, max_speed_mps : float
+        Speed band [v_min, v_max] that coordination may use, m/s; must contain ``speed_mps``.
+    max_bank_rad : float
+        Bank limit phi_max, rad, in (0, 80 deg).
+    max_roll_rate_radps : float
+        Roll-rate limit p_max, rad/s (> 0).
+    roll_time_constant_s : float
+        Roll time constant, s (> 0); roll damping L_p = -1 / roll_time_constant_s (Eq. 1).
+    roll_control_derivative : float or None
+        L_delta_a, (rad/s^2)/(rad/s). With the aileron scaled as a roll-rate command (Table 1),
+        the default is -L_p, so a steady aileron delta_a gives roll rate p = delta_a.
+    """
+
+    name: str
+    speed_mps: float
+    min_speed_mps: float
+    max_speed_mps: float
+    max_bank_rad: float
+    max_roll_rate_radps: float
+    roll_time_constant_s: float
+    roll_control_derivative: float | None = field(default=None)
+
+    def __post_init__(self) -> None:
+        def check(ok: bool, fld: str, must: str, got: object) -> None:
+            if not ok:
+                raise InputError(f"airframe.{fld}: {must}, got {got!r}")
+
+        for fld in ("speed_mps", "min_speed_mps", "max_speed_mps", "max_roll_rate_radps",
+                    "roll_time_constant_s"):
+            v = getattr(self, fld)
+            check(isinstance(v, (int, float)) and math.isfinite(v) and v > 0, fld,
+                  "must be a finite number > 0", v)
+        check(self.min_speed_mps <= self.max_speed_mps, "min_speed_mps",
+              f"must be <= max_speed_mps ({self.max_speed_mps})", self.min_speed_mps)
+        check(self.min_speed_mps <= self.speed_mps <= self.max_speed_mps, "speed_mps",
+              f"must lie in [{self.min_speed_mps}, {self.max_speed_mps}]", self.speed_mps)
+        b = self.max_bank_rad
+        check(isinstance(b, (int, float)) and 0 < b < math.radians(80), "max_bank_rad",
+              "must be in (0, 80 deg)", b)
+        if self.roll_control_derivative is not None:
+            c = self.roll_control_derivative
+            check(isinstance(c, (int, float)) and math.isfinite(c) and c > 0,
+                  "roll_control_derivative", "must be a finite number > 0", c)
+
+    @property
+    def roll_damping_per_s(self) -> float:
+        """L_p of Eq. 1, 1/s (negative: damping)."""
+        return -1.0 / self.roll_time_constant_s
+
+    @property
+    def roll_control_per_s(self) -> float:
+        """L_delta_a of Eq. 1; defaults to -L_p (aileron scaled as a roll-rate command)."""
+        if self.roll_control_derivative is not None:
+            return float(self.roll_control_derivative)
+        return -self.roll_damping_per_s
+
+    @property
+    def min_turn_radius_m(self) -> float:
+        """r_min = V^2 / (g tan phi_max) at the planning speed (Sec. 3)."""
+        return self.turn_radius_at(self.speed_mps)
+
+    def turn_radius_at(self, speed_mps: float) -> float:
+        """Minimum turn radius at ``speed_mps``, m."""
+        return speed_mps**2 / (G_MPS2 * math.tan(self.max_bank_rad))
+
+    @property
+    def max_curvature_per_m(self) -> float:
+        """kappa_max = g tan phi_max / V^2, 1/m (Eq. 11)."""
+        return 1.0 / self.min_turn_radius_m
+
+    @property
+    def max_aileron_radps(self) -> float:
+        """Aileron authority |delta_a| that holds p_max against damping: -L_p p_max / L_delta_a."""
+        return -self.roll_damping_per_s * self.max_roll_rate_radps / self.roll_control_per_s
+
+    def with_speed(self, speed_mps: float) -> Airframe:
+        """The same airframe planned at another speed (band unchanged)."""
+        from dataclasses import replace
+
+        return replace(self, speed_mps=float(speed_mps))
+
+
+def _rascal() -> Airframe:
+    return Airframe(
+        name="rascal",
+        speed_mps=22.0,
+        min_speed_mps=17.0,
+        max_speed_mps=28.0,
+        max_bank_rad=math.radians(30.0),
+        max_roll_rate_radps=math.radians(45.0),
+        roll_time_constant_s=1.0,
+    )
+
+
+#: Preset airframes by name. ``rascal``: a Rascal-class 110-inch fixed wing (Sec. 7).
+PRESETS: dict[str, Airframe] = {"rascal": _rascal()}
+
+
+def airframe_preset(name: str) -> Airframe:
+    """The preset airframe called ``name``; InputError listing the presets otherwise."""
+    try:
+        return PRESETS[name]
+    except KeyError:
+        raise InputError(
+            f"airframe: must be one of {sorted(PRESETS)}, got {name!r}"
+        ) from None
