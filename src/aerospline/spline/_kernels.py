@@ -1,0 +1,182 @@
+"""Compiled kernels of the spline core (numba, cached to disk).
+
+Pure functions on the per-span power-basis tables of :mod:`aerospline.spline.basis`:
+coeffs (n_spans, d+1, 2) are the u^k coefficients of a curve on span s, u = tau - breaks[s].
+Preconditions are stated, not checked: callers hold validated data.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+# Gauss-Legendre nodes on [0, 1] and weights (sum 1), 3 and 5 points (App. B, Eq. B.1).
+GL3_X = np.array([0.5 - 0.5 * np.sqrt(3 / 5), 0.5, 0.5 + 0.5 * np.sqrt(3 / 5)])
+GL3_W = np.array([5 / 18, 8 / 18, 5 / 18])
+_x5, _w5 = np.polynomial.legendre.leggauss(5)
+GL5_X = 0.5 * (_x5 + 1.0)
+GL5_W = 0.5 * _w5
+
+
+@njit(cache=True, inline="always")
+def find_span(breaks, tau):
+    """Span s with breaks[s] <= tau < breaks[s+1], clamped to the first and last span."""
+    n = breaks.size - 1
+    if tau <= breaks[0]:
+        return 0
+    if tau >= breaks[n]:
+        return n - 1
+    lo, hi = 0, n
+    while hi - lo > 1:
+        mid = (lo + hi) >> 1
+        if breaks[mid] <= tau:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+@njit(cache=True)
+def eval_pp(coeffs, breaks, tau, nu_max, out):
+    """out[l, k, :] = k-th derivative of the curve at tau[l], k = 0..nu_max (Horner)."""
+    deg = coeffs.shape[1] - 1
+    for l in range(tau.size):
+        s = find_span(breaks, tau[l])
+        u = tau[l] - breaks[s]
+        for k in range(nu_max + 1):
+            x = 0.0
+            y = 0.0
+            for p in range(deg, k - 1, -1):
+                f = 1.0
+                for q in range(p - k + 1, p + 1):
+                    f *= q
+                x = x * u + f * coeffs[s, p, 0]
+                y = y * u + f * coeffs[s, p, 1]
+            out[l, k, 0] = x
+            out[l, k, 1] = y
+
+
+@njit(cache=True)
+def eval_pos(coeffs, breaks, tau, out):
+    """out[l, :] = position at tau[l] (Horner)."""
+    deg = coeffs.shape[1] - 1
+    for l in range(tau.size):
+        s = find_span(breaks, tau[l])
+        u = tau[l] - breaks[s]
+        x = coeffs[s, deg, 0]
+        y = coeffs[s, deg, 1]
+        for p in range(deg - 1, -1, -1):
+            x = x * u + coeffs[s, p, 0]
+            y = y * u + coeffs[s, p, 1]
+        out[l, 0] = x
+        out[l, 1] = y
+
+
+@njit(cache=True)
+def design_matrix(basis_coeffs, first, breaks, tau, nu, out):
+    """out[l, first[s] + j] = d^nu N_j/dtau^nu on span s at tau[l] (out zeroed by caller)."""
+    deg = basis_coeffs.shape[1] - 1
+    for l in range(tau.size):
+        s = find_span(breaks, tau[l])
+        u = tau[l] - breaks[s]
+        for j in range(deg + 1):
+            v = 0.0
+            for p in range(deg, nu - 1, -1):
+                f = 1.0
+                for q in range(p - nu + 1, p + 1):
+                    f *= q
+                v = v * u + f * basis_coeffs[s, j, p]
+            out[l, first[s] + j] = v
+
+
+@njit(cache=True, inline="always")
+def speed_at(coeffs, s, u):
+    """|r'(tau)| on span s at local parameter u (parametric speed, Eq. B.3)."""
+    deg = coeffs.shape[1] - 1
+    x = deg * coeffs[s, deg, 0]
+    y = deg * coeffs[s, deg, 1]
+    for p in range(deg - 1, 0, -1):
+        x = x * u + p * coeffs[s, p, 0]
+        y = y * u + p * coeffs[s, p, 1]
+    return np.sqrt(x * x + y * y)
+
+
+@njit(cache=True, inline="always")
+def gauss_integral(coeffs, s, u0, u1, gx, gw):
+    """Integral of |r'| over local [u0, u1] of span s by Gauss-Legendre (Eq. B.1)."""
+    h = u1 - u0
+    acc = 0.0
+    for j in range(gx.size):
+        acc += gw[j] * speed_at(coeffs, s, u0 + h * gx[j])
+    return acc * h
+
+
+@njit(cache=True)
+def length_table(coeffs, breaks, n_sub, gx, gw, sub_tau, sub_len):
+    """Cumulative arc length at n_sub equal sub-intervals of every span (App. B).
+
+    sub_tau and sub_len have n_spans * n_sub + 1 entries; sub_len[0] = 0.
+    """
+    n_spans = breaks.size - 1
+    sub_tau[0] = breaks[0]
+    sub_len[0] = 0.0
+    k = 0
+    for s in range(n_spans):
+        h = (breaks[s + 1] - breaks[s]) / n_sub
+        for m in range(n_sub):
+            u0 = m * h
+            k += 1
+            sub_tau[k] = breaks[s] + u0 + h if m < n_sub - 1 else breaks[s + 1]
+            sub_len[k] = sub_len[k - 1] + gauss_integral(coeffs, s, u0, u0 + h, gx, gw)
+
+
+@njit(cache=True, inline="always")
+def _length_at(coeffs, breaks, sub_tau, sub_len, k, tau, gx, gw):
+    """Arc length at tau inside sub-interval k: table value plus the partial quadrature."""
+    s = find_span(breaks, 0.5 * (sub_tau[k] + sub_tau[k + 1]))
+    return sub_len[k] + gauss_integral(coeffs, s, sub_tau[k] - breaks[s], tau - breaks[s], gx, gw)
+
+
+@njit(cache=True)
+def lengths_at(coeffs, breaks, sub_tau, sub_len, tau, gx, gw, out):
+    """Arc length s(tau) for many tau (table + partial Gauss quadrature)."""
+    n = sub_tau.size - 1
+    for l in range(tau.size):
+        t = min(max(tau[l], sub_tau[0]), sub_tau[n])
+        k = find_span(sub_tau, t)
+        out[l] = _length_at(coeffs, breaks, sub_tau, sub_len, k, t, gx, gw)
+
+
+@njit(cache=True)
+def params_at_lengths(coeffs, breaks, sub_tau, sub_len, lengths, gx, gw, tol_m, out):
+    """Parameter tau with s(tau) = length, by Newton bounded in its sub-interval (Eq. B.3).
+
+    Falls back to bisection when a Newton step would leave the bracket. lengths are clamped to
+    [0, total]. Converges to |s(tau) - length| <= tol_m.
+    """
+    n = sub_tau.size - 1
+    total = sub_len[n]
+    for l in range(lengths.size):
+        target = min(max(lengths[l], 0.0), total)
+        k = find_span(sub_len, target)
+        lo = sub_tau[k]
+        hi = sub_tau[k + 1]
+        s = find_span(breaks, 0.5 * (lo + hi))
+        u_base = lo - breaks[s]
+        ds = sub_len[k + 1] - sub_len[k]
+        t = lo + (hi - lo) * ((target - sub_len[k]) / ds if ds > 0 else 0.0)
+        for _ in range(50):
+            f = sub_len[k] + gauss_integral(coeffs, s, u_base, t - breaks[s], gx, gw) \
+                - target
+            if abs(f) <= tol_m:
+                break
+            if f > 0:
+                hi = t
+            else:
+                lo = t
+            sp = speed_at(coeffs, s, t - breaks[s])
+            tn = t - f / sp if sp > 0 else 0.5 * (lo + hi)
+            if not (lo < tn < hi):
+                tn = 0.5 * (lo + hi)
+            t = tn
+        out[l] = t
