@@ -165,10 +165,11 @@ def params_at_lengths(coeffs, breaks, sub_tau, sub_len, lengths, gx, gw, tol_m, 
         u_base = lo - breaks[s]
         ds = sub_len[k + 1] - sub_len[k]
         t = lo + (hi - lo) * ((target - sub_len[k]) / ds if ds > 0 else 0.0)
-        for _ in range(50):
+        f_prev = np.inf
+        for _ in range(100):
             f = sub_len[k] + gauss_integral(coeffs, s, u_base, t - breaks[s], gx, gw) \
                 - target
-            if abs(f) <= tol_m:
+            if abs(f) <= tol_m or hi - lo <= 1e-15:
                 break
             if f > 0:
                 hi = t
@@ -176,7 +177,9 @@ def params_at_lengths(coeffs, breaks, sub_tau, sub_len, lengths, gx, gw, tol_m, 
                 lo = t
             sp = speed_at(coeffs, s, t - breaks[s])
             tn = t - f / sp if sp > 0 else 0.5 * (lo + hi)
-            if not (lo < tn < hi):
+            # Newton slows near a vanishing parametric speed: bisect when it stops halving |f|
+            if not (lo < tn < hi) or abs(f) > 0.5 * f_prev:
                 tn = 0.5 * (lo + hi)
+            f_prev = abs(f)
             t = tn
         out[l] = t
