@@ -1,0 +1,90 @@
+"""``aerospline top INSTANCE.txt``: solve a Chao-Golden-Wasil team orienteering instance.
+
+Benchmark mode of the team planner (issue 3): Euclidean distances between the file's points,
+every vehicle from the first point to the last within ``tmax``. Prints the score and routes;
+``--json`` prints ``{"instance", "score", "routes", "seconds"}`` where each route lists point
+indices in visiting order, start and end included. A vehicle whose end is out of reach (tmax
+shorter than the start-end distance) gets an empty route.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+
+from aerospline.errors import InputError
+from aerospline.io.top_instance import load_top_instance
+from aerospline.planning.orienteering import Method, solve_team_orienteering
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "top",
+        help="solve a Chao-Golden-Wasil team orienteering instance (benchmark mode)",
+        description=__doc__.splitlines()[0],
+    )
+    p.add_argument("instance", help="instance file (n N / m P / tmax T / x y score lines)")
+    p.add_argument("--time-limit", type=float, default=5.0, metavar="S",
+                   help="wall-clock limit of the search, s (default 5)")
+    p.add_argument("--seed", type=int, default=0, metavar="N", help="random seed (default 0)")
+    p.add_argument("--iterations", type=int, default=None, metavar="N",
+                   help="ILS iteration budget (default: chosen from the instance size)")
+    p.add_argument("--greedy", action="store_true", help="run only the paper's greedy baseline")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=run)
+
+
+def euclidean_route_length(points, route) -> float:
+    """Route length: ``math.hypot`` of each leg, summed left to right in visiting order."""
+    total = 0.0
+    for a, b in zip(route[:-1], route[1:], strict=True):
+        total += math.hypot(points[b][0] - points[a][0], points[b][1] - points[a][1])
+    return total
+
+
+def run(args) -> int:
+    if not (args.time_limit > 0.0 and math.isfinite(args.time_limit)):
+        raise InputError(f"--time-limit: must be finite and > 0, got {args.time_limit}")
+    if args.iterations is not None and args.iterations < 0:
+        raise InputError(f"--iterations: must be >= 0, got {args.iterations}")
+    t0 = time.perf_counter()
+    inst = load_top_instance(args.instance)
+    m = inst.n_vehicles
+    sol = solve_team_orienteering(
+        inst.distance_matrix(),
+        inst.scores,
+        [inst.start] * m,
+        [inst.end] * m,
+        [inst.tmax] * m,
+        method=Method.GREEDY if args.greedy else Method.ILS,
+        time_limit_s=args.time_limit,
+        max_iterations=args.iterations,
+        seed=args.seed,
+        skip_unreachable=True,
+    )
+    pts = inst.points.tolist()
+    routes = [list(r) for r in sol.routes]
+    # The solver checks np.hypot legs; re-check with math.hypot so a reader's own sum agrees,
+    # dropping the cheapest-to-lose visits of a route if the two ever disagree at the last ulp.
+    for r in routes:
+        while r and len(r) > 2 and not euclidean_route_length(pts, r) <= inst.tmax:
+            worst = min(range(1, len(r) - 1), key=lambda i: inst.scores[r[i]])
+            del r[worst]
+        if r and not euclidean_route_length(pts, r) <= inst.tmax:
+            r.clear()
+    score = float(sum(inst.scores[v] for r in routes for v in r[1:-1]))
+    seconds = time.perf_counter() - t0
+    if args.json:
+        out = {"instance": inst.name, "score": score, "routes": routes, "seconds": seconds}
+        print(json.dumps(out))
+    else:
+        print(f"{inst.name}: score {score:g} with {m} vehicles, tmax {inst.tmax:g} "
+              f"({sol.method.value}, {sol.iterations} iterations, {seconds:.2f} s)")
+        for k, r in enumerate(routes):
+            if r:
+                length = euclidean_route_length(pts, r)
+                print(f"  vehicle {k}: length {length:.4f}: " + " ".join(str(v) for v in r))
+            else:
+                print(f"  vehicle {k}: idle (end out of reach)")
+    return 0

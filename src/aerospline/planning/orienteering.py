@@ -1,0 +1,1007 @@
+"""Team orienteering (algorithms.md §4): the paper's greedy multi-agent search and an ILS.
+
+The solver is independent of geometry. It takes a travel-cost matrix over nodes (seconds or
+metres, possibly asymmetric), a score per node, and per vehicle a start node, an end node and
+a budget (vehicles may differ in all three: start S_i, goal G_i, T_MAX_i of Sec. 4). It returns
+one route per vehicle, from its start to its end, whose cost never exceeds its budget (checked
+in floating point by summing the arcs in visiting order, with no slack), visiting each waypoint
+at most once, so as to maximise the total score.
+
+Nodes that are a start or an end of some vehicle are depots: they are never visited as
+waypoints and their scores are ignored. Every other node is a waypoint.
+
+Two methods:
+
+* :attr:`Method.GREEDY` -- the paper's baseline ("a greedy search which runs a series of graph
+  searches for each agent", Sec. 4): agent after agent, extend the agent's path with the
+  unvisited waypoint of best score / added cost that still lets it reach its goal in budget.
+* :attr:`Method.ILS` -- iterated local search (algorithms.md §4.3): best-ratio insertion,
+  cost-reducing local search (2-opt, or-opt, relocate and swap between vehicles), replace,
+  and a shake/ruin-and-recreate perturbation with annealing-style acceptance and restarts from
+  the best. Its hot loops are numba kernels. It is deterministic for a given seed as long as
+  the iteration budget, not the wall-clock limit, ends the search.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from aerospline.errors import InfeasibleError, InputError
+
+__all__ = [
+    "Method",
+    "TeamOrienteeringSolution",
+    "greedy_team_orienteering",
+    "route_cost",
+    "solve_team_orienteering",
+]
+
+#: Smallest cost decrease a local-search move must achieve to count as an improvement.
+_IMPROVE_EPS = 1e-9
+
+
+class Method(enum.Enum):
+    """Which team orienteering method produced a solution."""
+
+    GREEDY = "greedy"
+    ILS = "ils"
+
+
+@dataclass(frozen=True)
+class TeamOrienteeringSolution:
+    """Routes of a team orienteering solution.
+
+    Attributes
+    ----------
+    routes
+        One list of node indices per vehicle, in visiting order, start and end included.
+        An empty list marks a vehicle whose start cannot reach its end within its budget
+        (only with ``skip_unreachable=True``).
+    score
+        Sum of the scores of the visited waypoints.
+    route_costs
+        Cost of each route, summed over its arcs in visiting order (0.0 for an empty route).
+    method
+        The method that produced the routes.
+    iterations
+        ILS iterations run (0 for the greedy).
+    seconds
+        Wall-clock time of the solve, s.
+    """
+
+    routes: list[list[int]]
+    score: float
+    route_costs: list[float]
+    method: Method
+    iterations: int = 0
+    seconds: float = 0.0
+
+
+def route_cost(cost: np.ndarray, route: list[int] | np.ndarray) -> float:
+    """Cost of a route: its arcs' costs summed left to right in visiting order.
+
+    >>> route_cost(np.array([[0.0, 1.0], [2.0, 0.0]]), [0, 1, 0])
+    3.0
+    >>> route_cost(np.zeros((2, 2)), [])
+    0.0
+    """
+    total = 0.0
+    for a, b in zip(route[:-1], route[1:], strict=True):
+        total += float(cost[a, b])
+    return total
+
+
+# --------------------------------------------------------------------------------------------
+# Input checking (once, at the public entry points)
+# --------------------------------------------------------------------------------------------
+
+
+def _check_problem(cost, scores, starts, ends, budgets):
+    cost = np.asarray(cost, dtype=np.float64)
+    if cost.ndim != 2 or cost.shape[0] != cost.shape[1] or cost.shape[0] < 1:
+        raise InputError(f"cost: must be a square (n, n) matrix, got shape {cost.shape}")
+    n = cost.shape[0]
+    if not np.all(np.isfinite(cost)) or np.any(cost < 0.0):
+        bad = np.argwhere(~(np.isfinite(cost) & (cost >= 0.0)))[0]
+        raise InputError(
+            f"cost[{bad[0]}, {bad[1]}]: must be finite and >= 0, got {cost[bad[0], bad[1]]}"
+        )
+    scores = np.asarray(scores, dtype=np.float64)
+    if scores.shape != (n,):
+        raise InputError(f"scores: must have shape ({n},), got {scores.shape}")
+    for i, s in enumerate(scores):
+        if not (math.isfinite(s) and s >= 0.0):
+            raise InputError(f"scores[{i}]: must be finite and >= 0, got {s}")
+    starts_a = np.asarray(starts)
+    ends_a = np.asarray(ends)
+    budgets = np.asarray(budgets, dtype=np.float64)
+    if starts_a.ndim != 1 or starts_a.size < 1:
+        raise InputError(f"starts: must be a non-empty 1-D sequence, got shape {starts_a.shape}")
+    m = starts_a.size
+    if ends_a.shape != (m,):
+        raise InputError(f"ends: must have one entry per vehicle ({m}), got shape {ends_a.shape}")
+    if budgets.shape != (m,):
+        raise InputError(
+            f"budgets: must have one entry per vehicle ({m}), got shape {budgets.shape}"
+        )
+    for name, arr in (("starts", starts_a), ("ends", ends_a)):
+        for k, v in enumerate(arr):
+            if not (float(v) == int(v) and 0 <= int(v) < n):
+                raise InputError(f"{name}[{k}]: must be a node index in [0, {n - 1}], got {v}")
+    for k, b in enumerate(budgets):
+        if not (math.isfinite(b) and b >= 0.0):
+            raise InputError(f"budgets[{k}]: must be finite and >= 0, got {b}")
+    return (
+        cost,
+        scores,
+        starts_a.astype(np.int64),
+        ends_a.astype(np.int64),
+        budgets,
+    )
+
+
+def _reachable(cost, starts, ends, budgets, skip_unreachable):
+    """Vehicles whose start reaches their end in budget; raise for the others unless skipped."""
+    ok = np.array([cost[s, e] <= b for s, e, b in zip(starts, ends, budgets, strict=True)])
+    if not skip_unreachable:
+        for k in np.flatnonzero(~ok):
+            raise InfeasibleError(
+                f"budgets[{k}]: {budgets[k]} cannot reach end node {ends[k]} from start node "
+                f"{starts[k]}, which needs at least {cost[starts[k], ends[k]]}"
+            )
+    return ok
+
+
+def _waypoints(n, starts, ends, scores):
+    is_depot = np.zeros(n, dtype=np.bool_)
+    is_depot[starts] = True
+    is_depot[ends] = True
+    # Zero-score waypoints never raise the score, so they are never worth the budget.
+    return np.flatnonzero(~is_depot & (scores > 0.0)).astype(np.int64)
+
+
+def _solution(cost, scores, routes, method, iterations, seconds):
+    routes = [[int(v) for v in r] for r in routes]
+    visited = [v for r in routes for v in r[1:-1]]
+    return TeamOrienteeringSolution(
+        routes=routes,
+        score=float(sum(scores[v] for v in visited)),
+        route_costs=[route_cost(cost, r) for r in routes],
+        method=method,
+        iterations=iterations,
+        seconds=seconds,
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# The greedy baseline (Sec. 4 of the paper)
+# --------------------------------------------------------------------------------------------
+
+
+def greedy_team_orienteering(
+    cost,
+    scores,
+    starts,
+    ends,
+    budgets,
+    *,
+    skip_unreachable: bool = False,
+) -> TeamOrienteeringSolution:
+    """The paper's greedy multi-agent search: one greedy path search per agent, in turn.
+
+    Agent k starts at ``starts[k]`` and repeatedly moves to the unvisited waypoint ``u`` of
+    largest ``scores[u] / cost[here, u]`` among those from which it can still reach
+    ``ends[k]`` within ``budgets[k]``; it then flies to its end. The next agent plans over
+    the waypoints left.
+
+    Parameters
+    ----------
+    cost
+        (n, n) travel costs, finite and >= 0 (s or m); ``cost[i, j]`` is the cost of i -> j.
+    scores
+        (n,) score of each node, >= 0.
+    starts, ends
+        (m,) start and end node of each vehicle.
+    budgets
+        (m,) largest route cost of each vehicle, same unit as ``cost``.
+    skip_unreachable
+        If True, a vehicle whose end is out of reach gets an empty route instead of an error.
+
+    Returns
+    -------
+    TeamOrienteeringSolution
+
+    Raises
+    ------
+    InputError
+        Malformed arrays.
+    InfeasibleError
+        A vehicle cannot reach its end within its budget (unless ``skip_unreachable``).
+    """
+    t0 = time.perf_counter()
+    cost, scores, starts, ends, budgets = _check_problem(cost, scores, starts, ends, budgets)
+    ok = _reachable(cost, starts, ends, budgets, skip_unreachable)
+    wps = _waypoints(cost.shape[0], starts, ends, scores)
+    visited = np.zeros(cost.shape[0], dtype=np.bool_)
+    routes = []
+    for k in range(starts.size):
+        if not ok[k]:
+            routes.append([])
+            continue
+        route = _greedy_path(cost, scores, wps, visited, starts[k], ends[k], budgets[k])
+        routes.append(list(route))
+    return _solution(cost, scores, routes, Method.GREEDY, 0, time.perf_counter() - t0)
+
+
+@njit(cache=True)
+def _greedy_path(cost, scores, wps, visited, start, end, budget):
+    """One agent's greedy path search; marks the waypoints it takes in ``visited``."""
+    path = [start]
+    here = start
+    used = 0.0
+    while True:
+        best_u = -1
+        best_r = -1.0
+        for u in wps:
+            if visited[u]:
+                continue
+            step = cost[here, u]
+            # Feasible if the agent can still reach its end from u, summed in route order.
+            if used + step + cost[u, end] <= budget:
+                r = scores[u] / (step + 1e-12)
+                if r > best_r:
+                    best_r = r
+                    best_u = u
+        if best_u < 0:
+            break
+        visited[best_u] = True
+        used += cost[here, best_u]
+        path.append(best_u)
+        here = best_u
+    path.append(end)
+    return np.array(path, dtype=np.int64)
+
+
+# --------------------------------------------------------------------------------------------
+# ILS kernels. State: R (m, cap) node indices per route (start ... end), L (m,) route lengths in
+# nodes (0 for an idle vehicle), rc (m,) exact route costs, wh (n,) route holding each node or -1.
+# --------------------------------------------------------------------------------------------
+
+
+@njit(cache=True)
+def _rand(rng):
+    """xorshift64* in [0, 1); ``rng`` is a one-element uint64 array holding the state."""
+    x = rng[0]
+    x ^= x >> np.uint64(12)
+    x ^= x << np.uint64(25)
+    x ^= x >> np.uint64(27)
+    rng[0] = x
+    y = (x * np.uint64(2685821657736338717)) >> np.uint64(11)
+    return float(y) / 9007199254740992.0
+
+
+@njit(cache=True)
+def _randint(rng, n):
+    """Uniform integer in [0, n)."""
+    i = int(_rand(rng) * n)
+    return i if i < n else n - 1
+
+
+@njit(cache=True)
+def _exact_cost(cost, R, L, k):
+    s = 0.0
+    for i in range(L[k] - 1):
+        s += cost[R[k, i], R[k, i + 1]]
+    return s
+
+
+@njit(cache=True)
+def _insert_at(R, L, k, pos, u):
+    for i in range(L[k], pos, -1):
+        R[k, i] = R[k, i - 1]
+    R[k, pos] = u
+    L[k] += 1
+
+
+@njit(cache=True)
+def _remove_at(R, L, k, pos):
+    for i in range(pos, L[k] - 1):
+        R[k, i] = R[k, i + 1]
+    L[k] -= 1
+
+
+@njit(cache=True)
+def _score(scores, R, L):
+    s = 0.0
+    for k in range(R.shape[0]):
+        for i in range(1, L[k] - 1):
+            s += scores[R[k, i]]
+    return s
+
+
+@njit(cache=True)
+def _total(rc, L):
+    s = 0.0
+    for k in range(rc.shape[0]):
+        if L[k] > 0:
+            s += rc[k]
+    return s
+
+
+@njit(cache=True)
+def _commit(cost, budgets, R, L, rc, k, saved, saved_len):
+    """Recompute route k exactly; undo the change (restore ``saved``) if it breaks the budget."""
+    c = _exact_cost(cost, R, L, k)
+    if c <= budgets[k]:
+        rc[k] = c
+        return True
+    for i in range(saved_len):
+        R[k, i] = saved[i]
+    L[k] = saved_len
+    return False
+
+
+@njit(cache=True)
+def _insert_greedy(cost, scores, budgets, wps, allowed, R, L, rc, wh, noise, power, rng):
+    """Best-ratio insertion until nothing fits (algorithms.md §4.3, move 1).
+
+    Ratio ``scores[u]**power / delta``, multiplied by ``1 + noise * U(0, 1)`` per candidate.
+    Only waypoints with ``allowed`` set are considered. Returns the number inserted.
+    """
+    m = R.shape[0]
+    count = 0
+    saved = np.empty(R.shape[1], dtype=np.int64)
+    blocked = np.zeros(cost.shape[0], dtype=np.bool_)
+    while True:
+        best_r = -1.0
+        bu = -1
+        bk = -1
+        bp = -1
+        for u in wps:
+            if wh[u] >= 0 or not allowed[u] or blocked[u]:
+                continue
+            su = scores[u] ** power
+            for k in range(m):
+                if L[k] == 0:
+                    continue
+                slack = budgets[k] - rc[k]
+                for p in range(1, L[k]):
+                    a = R[k, p - 1]
+                    b = R[k, p]
+                    d = cost[a, u] + cost[u, b] - cost[a, b]
+                    if d <= slack:
+                        r = su / (d + 1e-9)
+                        if noise > 0.0:
+                            r *= 1.0 + noise * _rand(rng)
+                        if r > best_r:
+                            best_r = r
+                            bu = u
+                            bk = k
+                            bp = p
+        if bu < 0:
+            return count
+        n_saved = L[bk]
+        saved[:n_saved] = R[bk, :n_saved]
+        _insert_at(R, L, bk, bp, bu)
+        if _commit(cost, budgets, R, L, rc, bk, saved, n_saved):
+            wh[bu] = bk
+            count += 1
+        else:
+            blocked[bu] = True
+
+
+@njit(cache=True)
+def _two_opt(cost, budgets, R, L, rc, k, fw, bw, saved):
+    """Intra-route 2-opt with segment reversal costed in both directions (asymmetric-safe)."""
+    improved = False
+    again = True
+    while again:
+        again = False
+        n = L[k]
+        if n < 4:
+            return improved
+        fw[0] = 0.0
+        bw[0] = 0.0
+        for i in range(n - 1):
+            fw[i + 1] = fw[i] + cost[R[k, i], R[k, i + 1]]
+            bw[i + 1] = bw[i] + cost[R[k, i + 1], R[k, i]]
+        for i in range(1, n - 2):
+            a = R[k, i - 1]
+            ri = R[k, i]
+            for j in range(i + 1, n - 1):
+                rj = R[k, j]
+                b = R[k, j + 1]
+                old = cost[a, ri] + (fw[j] - fw[i]) + cost[rj, b]
+                new = cost[a, rj] + (bw[j] - bw[i]) + cost[ri, b]
+                if new < old - _IMPROVE_EPS:
+                    saved[:n] = R[k, :n]
+                    lo = i
+                    hi = j
+                    while lo < hi:
+                        t = R[k, lo]
+                        R[k, lo] = R[k, hi]
+                        R[k, hi] = t
+                        lo += 1
+                        hi -= 1
+                    if _commit(cost, budgets, R, L, rc, k, saved, n):
+                        improved = True
+                        again = True
+                        break
+            if again:
+                break
+    return improved
+
+
+@njit(cache=True)
+def _or_opt(cost, budgets, R, L, rc, k, saved):
+    """Intra-route relocation of chains of 1-3 consecutive waypoints (or-opt)."""
+    improved = False
+    again = True
+    while again:
+        again = False
+        n = L[k]
+        for s in range(1, 4):
+            if again:
+                break
+            for i in range(1, n - s):
+                # chain R[i .. i+s-1], between prev = R[i-1] and nxt = R[i+s]
+                first = R[k, i]
+                last = R[k, i + s - 1]
+                prev = R[k, i - 1]
+                nxt = R[k, i + s]
+                gain = cost[prev, first] + cost[last, nxt] - cost[prev, nxt]
+                for p in range(1, n):
+                    # insert between R[p-1] and R[p], outside the chain and its boundary edges
+                    if p >= i and p <= i + s:
+                        continue
+                    a = R[k, p - 1]
+                    b = R[k, p]
+                    add = cost[a, first] + cost[last, b] - cost[a, b]
+                    if add < gain - _IMPROVE_EPS:
+                        saved[:n] = R[k, :n]
+                        w = 0
+                        for q in range(n):
+                            if q == p:
+                                for c in range(s):
+                                    R[k, w] = saved[i + c]
+                                    w += 1
+                            if q >= i and q < i + s:
+                                continue
+                            R[k, w] = saved[q]
+                            w += 1
+                        if _commit(cost, budgets, R, L, rc, k, saved, n):
+                            improved = True
+                            again = True
+                            break
+                if again:
+                    break
+    return improved
+
+
+@njit(cache=True)
+def _inter_route(cost, budgets, R, L, rc, wh, saved1, saved2):
+    """Relocate and swap waypoints between vehicles when the total cost drops."""
+    m = R.shape[0]
+    improved = False
+    for k1 in range(m):
+        if L[k1] < 3:
+            continue
+        for k2 in range(m):
+            if k2 == k1 or L[k2] == 0:
+                continue
+            i = 1
+            while i < L[k1] - 1:
+                u = R[k1, i]
+                p1 = R[k1, i - 1]
+                n1 = R[k1, i + 1]
+                gain = cost[p1, u] + cost[u, n1] - cost[p1, n1]
+                done = False
+                # relocate u from k1 to k2
+                slack2 = budgets[k2] - rc[k2]
+                for p in range(1, L[k2]):
+                    a = R[k2, p - 1]
+                    b = R[k2, p]
+                    add = cost[a, u] + cost[u, b] - cost[a, b]
+                    if add <= slack2 and add < gain - _IMPROVE_EPS:
+                        l1 = L[k1]
+                        l2 = L[k2]
+                        saved1[:l1] = R[k1, :l1]
+                        saved2[:l2] = R[k2, :l2]
+                        _remove_at(R, L, k1, i)
+                        _insert_at(R, L, k2, p, u)
+                        if _commit(cost, budgets, R, L, rc, k2, saved2, l2):
+                            _commit(cost, budgets, R, L, rc, k1, saved1, l1)
+                            wh[u] = k2
+                            done = True
+                        else:
+                            R[k1, :l1] = saved1[:l1]
+                            L[k1] = l1
+                        break
+                if done:
+                    improved = True
+                    continue  # position i now holds the next waypoint
+                # swap u (k1, i) with v (k2, j), in place
+                for j in range(1, L[k2] - 1):
+                    v = R[k2, j]
+                    p2 = R[k2, j - 1]
+                    n2 = R[k2, j + 1]
+                    d1 = cost[p1, v] + cost[v, n1] - cost[p1, u] - cost[u, n1]
+                    d2 = cost[p2, u] + cost[u, n2] - cost[p2, v] - cost[v, n2]
+                    if (
+                        d1 + d2 < -_IMPROVE_EPS
+                        and rc[k1] + d1 <= budgets[k1]
+                        and rc[k2] + d2 <= budgets[k2]
+                    ):
+                        l1 = L[k1]
+                        l2 = L[k2]
+                        saved1[:l1] = R[k1, :l1]
+                        saved2[:l2] = R[k2, :l2]
+                        R[k1, i] = v
+                        R[k2, j] = u
+                        if _commit(cost, budgets, R, L, rc, k1, saved1, l1):
+                            if _commit(cost, budgets, R, L, rc, k2, saved2, l2):
+                                wh[u] = k2
+                                wh[v] = k1
+                                done = True
+                            else:
+                                R[k1, :l1] = saved1[:l1]
+                                rc[k1] = _exact_cost(cost, R, L, k1)
+                        break
+                if done:
+                    improved = True
+                i += 1
+    return improved
+
+
+@njit(cache=True)
+def _replace(cost, scores, budgets, wps, R, L, rc, wh, saved):
+    """Swap one visited waypoint for an unvisited one of higher score (§4.3 move 3).
+
+    The newcomer goes to its cheapest position in the route left after the removal. The move
+    with the largest score gain is applied; returns True if one was.
+    """
+    m = R.shape[0]
+    best_gain = 0.0
+    best_cost = np.inf
+    bu = -1
+    bk = -1
+    bj = -1
+    bp = -1
+    for u in wps:
+        if wh[u] >= 0:
+            continue
+        su = scores[u]
+        for k in range(m):
+            n = L[k]
+            if n < 3:
+                continue
+            # the three cheapest insertion edges of u in route k: edge e = (R[e-1], R[e])
+            c1 = np.inf
+            c2 = np.inf
+            c3 = np.inf
+            e1 = -1
+            e2 = -1
+            e3 = -1
+            for e in range(1, n):
+                a = R[k, e - 1]
+                b = R[k, e]
+                d = cost[a, u] + cost[u, b] - cost[a, b]
+                if d < c1:
+                    c3, e3 = c2, e2
+                    c2, e2 = c1, e1
+                    c1, e1 = d, e
+                elif d < c2:
+                    c3, e3 = c2, e2
+                    c2, e2 = d, e
+                elif d < c3:
+                    c3, e3 = d, e
+            for j in range(1, n - 1):
+                v = R[k, j]
+                gain = su - scores[v]
+                if gain < best_gain:
+                    continue
+                p = R[k, j - 1]
+                nx = R[k, j + 1]
+                base = rc[k] - (cost[p, v] + cost[v, nx] - cost[p, nx])
+                # u into the gap left by v
+                add = cost[p, u] + cost[u, nx] - cost[p, nx]
+                pos = j  # insert after removal at index j
+                # or into an edge not touching v (edges j and j+1 touch v)
+                for c, e in ((c1, e1), (c2, e2), (c3, e3)):
+                    if e < 0 or e == j or e == j + 1:
+                        continue
+                    if c < add:
+                        add = c
+                        pos = e if e < j else e - 1
+                    break
+                newc = base + add
+                if newc <= budgets[k] and (
+                    gain > best_gain or (gain == best_gain and gain > 0.0 and newc < best_cost)
+                ):
+                    if gain > 0.0:
+                        best_gain = gain
+                        best_cost = newc
+                        bu = u
+                        bk = k
+                        bj = j
+                        bp = pos
+    if bu < 0:
+        return False
+    n = L[bk]
+    saved[:n] = R[bk, :n]
+    v = R[bk, bj]
+    _remove_at(R, L, bk, bj)
+    _insert_at(R, L, bk, bp, bu)
+    if _commit(cost, budgets, R, L, rc, bk, saved, n):
+        wh[v] = -1
+        wh[bu] = bk
+        return True
+    return False
+
+
+@njit(cache=True)
+def _local_opt(cost, scores, budgets, wps, allowed_all, R, L, rc, wh, fw, bw, s1, s2):
+    """Cost-reducing local search, insertion and replace until none of them applies."""
+    m = R.shape[0]
+    dummy = np.zeros(1, dtype=np.uint64)
+    while True:
+        again = True
+        while again:
+            again = False
+            for k in range(m):
+                if L[k] == 0:
+                    continue
+                a = _two_opt(cost, budgets, R, L, rc, k, fw, bw, s1)
+                b = _or_opt(cost, budgets, R, L, rc, k, s1)
+                if a or b:
+                    again = True
+            if _inter_route(cost, budgets, R, L, rc, wh, s1, s2):
+                again = True
+        if _insert_greedy(cost, scores, budgets, wps, allowed_all, R, L, rc, wh, 0.0, 1.0, dummy):
+            continue
+        if not _replace(cost, scores, budgets, wps, R, L, rc, wh, s1):
+            return
+
+
+@njit(cache=True)
+def _remove_node(cost, R, L, rc, wh, u):
+    k = wh[u]
+    for i in range(1, L[k] - 1):
+        if R[k, i] == u:
+            _remove_at(R, L, k, i)
+            break
+    wh[u] = -1
+
+
+@njit(cache=True)
+def _perturb(cost, scores, wps, R, L, rc, wh, removed, rng, shake_pos, shake_len):
+    """Ruin part of the solution (algorithms.md §4.3 move 4, with random and related variants).
+
+    Returns the number of waypoints removed; marks them in ``removed``.
+    """
+    m = R.shape[0]
+    nvis = 0
+    for k in range(m):
+        if L[k] > 2:
+            nvis += L[k] - 2
+    if nvis == 0:
+        return 0
+    removed[:] = False
+    op = _randint(rng, 4)
+    count = 0
+    qmax = max(2, int(0.25 * nvis))
+    q = 1 + _randint(rng, qmax)
+    if op == 0:
+        # shake: in every route remove shake_len consecutive visits from shake_pos
+        for k in range(m):
+            n = L[k] - 2
+            if n <= 0:
+                continue
+            start = 1 + (shake_pos % n)
+            s = min(shake_len, n - start + 1)
+            for _ in range(s):
+                u = R[k, start]
+                removed[u] = True
+                wh[u] = -1
+                _remove_at(R, L, k, start)
+                count += 1
+    elif op == 1:
+        # random removal of q visits
+        for _ in range(q):
+            tot = 0
+            for k in range(m):
+                if L[k] > 2:
+                    tot += L[k] - 2
+            if tot == 0:
+                break
+            t = _randint(rng, tot)
+            for k in range(m):
+                n = L[k] - 2 if L[k] > 2 else 0
+                if t < n:
+                    u = R[k, 1 + t]
+                    removed[u] = True
+                    wh[u] = -1
+                    _remove_at(R, L, k, 1 + t)
+                    count += 1
+                    break
+                t -= n
+    elif op == 2:
+        # related removal: a random visit and its q-1 nearest visited neighbours
+        t = _randint(rng, nvis)
+        seed = -1
+        for k in range(m):
+            n = L[k] - 2 if L[k] > 2 else 0
+            if t < n:
+                seed = R[k, 1 + t]
+                break
+            t -= n
+        vis = np.empty(nvis, dtype=np.int64)
+        dist = np.empty(nvis, dtype=np.float64)
+        w = 0
+        for k in range(m):
+            for i in range(1, L[k] - 1):
+                vis[w] = R[k, i]
+                dist[w] = cost[seed, R[k, i]] + cost[R[k, i], seed]
+                w += 1
+        order = np.argsort(dist)
+        for i in range(min(q, nvis)):
+            u = vis[order[i]]
+            removed[u] = True
+            _remove_node(cost, R, L, rc, wh, u)
+            count += 1
+    else:
+        # worst removal: visits of lowest score per saved cost, with noise
+        vis = np.empty(nvis, dtype=np.int64)
+        val = np.empty(nvis, dtype=np.float64)
+        w = 0
+        for k in range(m):
+            for i in range(1, L[k] - 1):
+                u = R[k, i]
+                sv = cost[R[k, i - 1], u] + cost[u, R[k, i + 1]] - cost[R[k, i - 1], R[k, i + 1]]
+                vis[w] = u
+                val[w] = scores[u] / (sv + 1e-9) * (0.5 + _rand(rng))
+                w += 1
+        order = np.argsort(val)
+        for i in range(min(q, nvis)):
+            u = vis[order[i]]
+            removed[u] = True
+            _remove_node(cost, R, L, rc, wh, u)
+            count += 1
+    return count
+
+
+@njit(cache=True)
+def _refresh_costs(cost, R, L, rc):
+    for k in range(R.shape[0]):
+        if L[k] > 0:
+            rc[k] = _exact_cost(cost, R, L, k)
+
+
+@njit(cache=True)
+def _ils_run(
+    cost,
+    scores,
+    budgets,
+    wps,
+    R,
+    L,
+    rc,
+    wh,
+    Rb,
+    Lb,
+    rcb,
+    whb,
+    ctl,
+    rng,
+    n_iter,
+    total_iter,
+):
+    """Run ``n_iter`` ILS iterations on the current state (R, ...) and best (Rb, ...).
+
+    ``ctl`` holds the loop state across calls: [iteration, no-improvement count, shake
+    position, shake length, current score, best score, temperature scale].
+    """
+    n = cost.shape[0]
+    cap = R.shape[1]
+    fw = np.empty(cap + 1)
+    bw = np.empty(cap + 1)
+    s1 = np.empty(cap, dtype=np.int64)
+    s2 = np.empty(cap, dtype=np.int64)
+    allowed_all = np.ones(n, dtype=np.bool_)
+    removed = np.zeros(n, dtype=np.bool_)
+    notremoved = np.ones(n, dtype=np.bool_)
+    Rc = R.copy()
+    Lc = L.copy()
+    rcc = rc.copy()
+    whc = wh.copy()
+    n_wps = wps.shape[0]
+    restart_after = max(200, 10 * n_wps)
+    for _ in range(n_iter):
+        it = int(ctl[0])
+        Rc[:, :] = R
+        Lc[:] = L
+        rcc[:] = rc
+        whc[:] = wh
+        _perturb(cost, scores, wps, Rc, Lc, rcc, whc, removed, rng, int(ctl[2]), int(ctl[3]))
+        _refresh_costs(cost, Rc, Lc, rcc)
+        for i in range(n):
+            notremoved[i] = not removed[i]
+        noise = 0.5 * _rand(rng)
+        power = 1.0 if _rand(rng) < 0.5 else 2.0
+        _insert_greedy(cost, scores, budgets, wps, notremoved, Rc, Lc, rcc, whc, noise, power, rng)
+        _local_opt(cost, scores, budgets, wps, allowed_all, Rc, Lc, rcc, whc, fw, bw, s1, s2)
+        sc = _score(scores, Rc, Lc)
+        cur = ctl[4]
+        frac = it / max(1.0, total_iter)
+        temp = ctl[6] * max(0.0, 1.0 - frac)
+        accept = sc >= cur
+        if not accept and temp > 0.0:
+            accept = _rand(rng) < np.exp((sc - cur) / temp)
+        if accept:
+            R[:, :] = Rc
+            L[:] = Lc
+            rc[:] = rcc
+            wh[:] = whc
+            ctl[4] = sc
+        # shake schedule (§4.3): R <- R + S, S <- S + 1, reset S when large
+        ctl[2] += ctl[3]
+        ctl[3] += 1
+        if ctl[3] > max(2.0, n_wps / (3.0 * R.shape[0])):
+            ctl[3] = 1
+        better = sc > ctl[5] or (sc == ctl[5] and _total(rcc, Lc) < _total(rcb, Lb) - 1e-9)
+        if better:
+            if sc > ctl[5]:
+                ctl[1] = 0
+            Rb[:, :] = Rc
+            Lb[:] = Lc
+            rcb[:] = rcc
+            whb[:] = whc
+            ctl[5] = sc
+        else:
+            ctl[1] += 1
+        if ctl[1] >= restart_after:
+            R[:, :] = Rb
+            L[:] = Lb
+            rc[:] = rcb
+            wh[:] = whb
+            ctl[4] = ctl[5]
+            ctl[1] = 0
+        ctl[0] += 1
+
+
+@njit(cache=True)
+def _ils_init(cost, scores, budgets, wps, R, L, rc, wh):
+    n = cost.shape[0]
+    cap = R.shape[1]
+    fw = np.empty(cap + 1)
+    bw = np.empty(cap + 1)
+    s1 = np.empty(cap, dtype=np.int64)
+    s2 = np.empty(cap, dtype=np.int64)
+    allowed = np.ones(n, dtype=np.bool_)
+    rng = np.zeros(1, dtype=np.uint64)
+    _insert_greedy(cost, scores, budgets, wps, allowed, R, L, rc, wh, 0.0, 2.0, rng)
+    _local_opt(cost, scores, budgets, wps, allowed, R, L, rc, wh, fw, bw, s1, s2)
+
+
+def _default_iterations(n_waypoints: int, n_vehicles: int) -> int:
+    return 4000
+
+
+def solve_team_orienteering(
+    cost,
+    scores,
+    starts,
+    ends,
+    budgets,
+    *,
+    method: Method = Method.ILS,
+    time_limit_s: float = 5.0,
+    max_iterations: int | None = None,
+    seed: int = 0,
+    skip_unreachable: bool = False,
+) -> TeamOrienteeringSolution:
+    """Solve a team orienteering problem (algorithms.md §4) with the greedy or the ILS.
+
+    Parameters
+    ----------
+    cost
+        (n, n) travel costs, finite and >= 0 (s or m), ``cost[i, j]`` for i -> j; may be
+        asymmetric (segments are re-costed in both directions, never assumed reversible).
+    scores
+        (n,) node scores, >= 0; those of start and end nodes are ignored.
+    starts, ends
+        (m,) start and end node of each vehicle (may coincide: return to base).
+    budgets
+        (m,) largest route cost per vehicle, same unit as ``cost``.
+    method
+        :attr:`Method.ILS` (default) or :attr:`Method.GREEDY`.
+    time_limit_s
+        Wall-clock safety limit of the ILS, s (> 0); checked every few iterations.
+    max_iterations
+        ILS iterations (perturbation + repair + local search); None picks a default. The
+        result is deterministic for a seed when this budget, not the time limit, ends it.
+    seed
+        Seed of the ILS's random generator (any int).
+    skip_unreachable
+        If True, a vehicle whose end is out of reach gets an empty route instead of an error.
+
+    Returns
+    -------
+    TeamOrienteeringSolution
+        Routes whose cost, summed in visiting order, is <= the vehicle's budget.
+
+    Raises
+    ------
+    InputError
+        Malformed arrays or parameters.
+    InfeasibleError
+        A vehicle cannot reach its end within its budget (unless ``skip_unreachable``).
+    """
+    if method is Method.GREEDY:
+        return greedy_team_orienteering(
+            cost, scores, starts, ends, budgets, skip_unreachable=skip_unreachable
+        )
+    if not isinstance(method, Method):
+        raise InputError(f"method: must be a Method, got {method!r}")
+    if not (time_limit_s > 0.0 and math.isfinite(time_limit_s)):
+        raise InputError(f"time_limit_s: must be finite and > 0, got {time_limit_s}")
+    if max_iterations is not None and not (int(max_iterations) == max_iterations >= 0):
+        raise InputError(f"max_iterations: must be an integer >= 0, got {max_iterations}")
+    t0 = time.perf_counter()
+    cost, scores, starts, ends, budgets = _check_problem(cost, scores, starts, ends, budgets)
+    ok = _reachable(cost, starts, ends, budgets, skip_unreachable)
+    n = cost.shape[0]
+    m = starts.size
+    wps = _waypoints(n, starts, ends, scores)
+    cap = wps.size + 2
+    R = np.zeros((m, cap), dtype=np.int64)
+    L = np.zeros(m, dtype=np.int64)
+    rc = np.zeros(m)
+    wh = np.full(n, -1, dtype=np.int64)
+    for k in range(m):
+        if ok[k]:
+            R[k, 0] = starts[k]
+            R[k, 1] = ends[k]
+            L[k] = 2
+            rc[k] = route_cost(cost, [starts[k], ends[k]])
+    _ils_init(cost, scores, budgets, wps, R, L, rc, wh)
+    total_iter = _default_iterations(wps.size, m) if max_iterations is None else max_iterations
+    Rb, Lb, rcb, whb = R.copy(), L.copy(), rc.copy(), wh.copy()
+    sc0 = float(_score(scores, R, L))
+    mean_score = float(scores[wps].mean()) if wps.size else 0.0
+    ctl = np.array([0.0, 0.0, 0.0, 1.0, sc0, sc0, 0.3 * mean_score])
+    rng = np.array([np.uint64(seed & 0xFFFFFFFFFFFFFFFF) ^ np.uint64(0x9E3779B97F4A7C15)])
+    if rng[0] == 0:
+        rng[0] = np.uint64(1)
+    done = 0
+    chunk = 10
+    deadline = t0 + time_limit_s
+    while done < total_iter and wps.size > 0:
+        step = min(chunk, total_iter - done)
+        _ils_run(cost, scores, budgets, wps, R, L, rc, wh, Rb, Lb, rcb, whb, ctl, rng, step,
+                 total_iter)
+        done += step
+        if time.perf_counter() >= deadline:
+            break
+    routes = [list(Rb[k, : Lb[k]]) for k in range(m)]
+    sol = _solution(cost, scores, routes, Method.ILS, done, time.perf_counter() - t0)
+    _assert_feasible(sol, budgets)
+    return sol
+
+
+def _assert_feasible(sol: TeamOrienteeringSolution, budgets) -> None:
+    """Guard: every route within budget and no waypoint twice (a bug if it ever fires)."""
+    seen: set[int] = set()
+    for k, (r, c) in enumerate(zip(sol.routes, sol.route_costs, strict=True)):
+        if r and not c <= budgets[k]:
+            raise AssertionError(f"route {k} costs {c} > budget {budgets[k]}")
+        for v in r[1:-1]:
+            if v in seen:
+                raise AssertionError(f"node {v} visited twice")
+            seen.add(v)
