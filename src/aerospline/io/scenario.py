@@ -1,0 +1,138 @@
+"""Loader of the obstacle-route scenario format (benchmarks/planning/nfz-10km.json).
+
+The file gives start and goal poses (``x`` north m, ``y`` east m, ``heading_deg`` clockwise from
+north), the rectangular ``area``, ``obstacles`` (``name``, ``vertices`` [[north, east], ...]),
+``buffer_m`` and ``turning_radius_m``; optionally ``aircraft`` (``V_ms``, ``bank_limit_deg``).
+Degrees stop here: the returned :class:`RouteScenario` holds radians. Every error names its field.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from aerospline.errors import InputError
+from aerospline.planning.airspace import Airspace, NoFlyZone
+from aerospline.units import G_MPS2, deg_to_rad
+
+#: Planning speed used when the file has no ``aircraft.V_ms`` (Rascal cruise), m/s.
+DEFAULT_SPEED_MPS = 22.0
+
+
+@dataclass(frozen=True)
+class RouteScenario:
+    """A single-vehicle route request among no-fly zones (SI units, radians)."""
+
+    name: str
+    airspace: Airspace
+    start: tuple[float, float, float]  # (north_m, east_m, psi_rad)
+    goal: tuple[float, float, float]
+    turning_radius_m: float
+    speed_mps: float
+
+    @property
+    def max_bank_rad(self) -> float:
+        """Bank limit giving ``turning_radius_m`` at ``speed_mps``: atan(V^2 / (g r))."""
+        return math.atan(self.speed_mps**2 / (G_MPS2 * self.turning_radius_m))
+
+
+def _num(obj: dict, key: str, field: str, *, positive: bool = False) -> float:
+    if key not in obj:
+        raise InputError(f"{field}: is required, got nothing")
+    v = obj[key]
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise InputError(f"{field}: must be a finite number, got {v!r}")
+    if positive and not v > 0:
+        raise InputError(f"{field}: must be > 0, got {v!r}")
+    return float(v)
+
+
+def _obj(parent: dict, key: str, field: str) -> dict:
+    if key not in parent:
+        raise InputError(f"{field}: is required, got nothing")
+    v = parent[key]
+    if not isinstance(v, dict):
+        raise InputError(f"{field}: must be an object, got {type(v).__name__}")
+    return v
+
+
+def _pose(doc: dict, key: str) -> tuple[float, float, float]:
+    p = _obj(doc, key, key)
+    x = _num(p, "x", f"{key}.x")
+    y = _num(p, "y", f"{key}.y")
+    h_deg = _num(p, "heading_deg", f"{key}.heading_deg")
+    psi = float(deg_to_rad(h_deg))
+    if "yaw_rad" in p:
+        yaw = _num(p, "yaw_rad", f"{key}.yaw_rad")
+        if abs((yaw - psi + math.pi) % (2 * math.pi) - math.pi) > 1e-6:
+            raise InputError(f"{key}.yaw_rad: must agree with heading_deg ({h_deg} deg = "
+                             f"{psi:.6f} rad modulo 2 pi), got {yaw!r}")
+    return (x, y, psi)
+
+
+def scenario_from_dict(doc: dict) -> RouteScenario:
+    """Build a :class:`RouteScenario` from the parsed JSON document."""
+    if not isinstance(doc, dict):
+        raise InputError(f"scenario: must be a JSON object, got {type(doc).__name__}")
+    area = _obj(doc, "area", "area")
+    bounds = tuple(_num(area, k, f"area.{k}") for k in ("x_min", "x_max", "y_min", "y_max"))
+    if not (bounds[0] < bounds[1]):
+        raise InputError(f"area.x_max: must be > x_min ({bounds[0]}), got {bounds[1]}")
+    if not (bounds[2] < bounds[3]):
+        raise InputError(f"area.y_max: must be > y_min ({bounds[2]}), got {bounds[3]}")
+    obstacles = doc.get("obstacles", [])
+    if not isinstance(obstacles, list):
+        raise InputError(f"obstacles: must be a list, got {type(obstacles).__name__}")
+    zones = []
+    for i, ob in enumerate(obstacles):
+        if not isinstance(ob, dict):
+            raise InputError(f"obstacles[{i}]: must be an object, got {type(ob).__name__}")
+        name = ob.get("name", f"obstacle {i}")
+        if not isinstance(name, str):
+            raise InputError(f"obstacles[{i}].name: must be a string, got {name!r}")
+        verts = ob.get("vertices")
+        try:
+            v = np.asarray(verts, dtype=float)
+        except (TypeError, ValueError):
+            v = None
+        if v is None or v.ndim != 2 or v.shape[1] != 2 or v.shape[0] < 3 or not np.isfinite(
+                v).all():
+            raise InputError(f"obstacles[{i}].vertices: must be >= 3 finite [north, east] pairs, "
+                             f"got {verts!r}")
+        zones.append(NoFlyZone(name, v))
+    buffer_m = _num(doc, "buffer_m", "buffer_m") if "buffer_m" in doc else 0.0
+    if buffer_m < 0:
+        raise InputError(f"buffer_m: must be >= 0, got {buffer_m!r}")
+    radius = _num(doc, "turning_radius_m", "turning_radius_m", positive=True)
+    speed = DEFAULT_SPEED_MPS
+    if "aircraft" in doc:
+        ac = _obj(doc, "aircraft", "aircraft")
+        if "V_ms" in ac:
+            speed = _num(ac, "V_ms", "aircraft.V_ms", positive=True)
+    try:
+        airspace = Airspace(bounds, zones, buffer_m)
+    except InputError as exc:
+        raise InputError(f"obstacles: {exc}") from None
+    name = doc.get("name", "scenario")
+    return RouteScenario(str(name), airspace, _pose(doc, "start"), _pose(doc, "goal"), radius,
+                         speed)
+
+
+def load_scenario(path: str | Path) -> RouteScenario:
+    """Read a scenario JSON file; InputError naming the file or the field on bad input."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise InputError(f"scenario: must be a readable file, got {str(p)!r} ({exc.strerror})"
+                         ) from None
+    try:
+        doc = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InputError(f"scenario: must be valid JSON, got an error at line {exc.lineno} "
+                         f"column {exc.colno} of {str(p)!r}: {exc.msg}") from None
+    return scenario_from_dict(doc)
