@@ -17,6 +17,22 @@ _x5, _w5 = np.polynomial.legendre.leggauss(5)
 GL5_X = 0.5 * (_x5 + 1.0)
 GL5_W = 0.5 * _w5
 
+# Gauss-Kronrod 7-15 on [0, 1]: K15 weights, and the G7 weights on the same nodes (0 on the
+# Kronrod-only nodes). The G7 value is kept; |K15 - G7| bounds its error.
+_xk = np.array([0.991455371120812639, 0.949107912342758525, 0.864864423359769073,
+                0.741531185599394440, 0.586087235467691130, 0.405845151377397167,
+                0.207784955007898468, 0.0])
+_wk = np.array([0.022935322010529225, 0.063092092629978553, 0.104790010322250184,
+                0.140653259715525919, 0.169004726639267903, 0.190350578064785410,
+                0.204432940075298892, 0.209482141084727828])
+_wg = np.array([0.0, 0.129484966168869693, 0.0, 0.279705391489276668, 0.0,
+                0.381830050505118945, 0.0, 0.417959183673469388])
+GK15_X = 0.5 * (np.concatenate([-_xk[:-1], [0.0], _xk[:-1][::-1]]) + 1.0)
+GK15_WK = 0.5 * np.concatenate([_wk[:-1], [_wk[-1]], _wk[:-1][::-1]])
+GK15_WG = 0.5 * np.concatenate([_wg[:-1], [_wg[-1]], _wg[:-1][::-1]])
+G7_X = GK15_X[1::2].copy()
+G7_W = GK15_WG[1::2].copy()
+
 
 @njit(cache=True, inline="always")
 def find_span(breaks, tau):
@@ -183,3 +199,55 @@ def params_at_lengths(coeffs, breaks, sub_tau, sub_len, lengths, gx, gw, tol_m, 
             f_prev = abs(f)
             t = tn
         out[l] = t
+
+
+@njit(cache=True)
+def length_table_adaptive(coeffs, breaks, rtol, max_depth, sub_tau, sub_len):
+    """Cumulative arc length on adaptively bisected sub-intervals of every span (App. B).
+
+    Each sub-interval's length is the 7-point Gauss value, accepted when it agrees with the
+    15-point Kronrod value within ``rtol`` (relative) or at ``max_depth`` bisections.
+    sub_tau/sub_len need n_spans * 2**max_depth + 1 entries; returns the count used.
+    """
+    n_spans = breaks.size - 1
+    sub_tau[0] = breaks[0]
+    sub_len[0] = 0.0
+    k = 0
+    stack_u0 = np.empty(max_depth + 2)
+    stack_u1 = np.empty(max_depth + 2)
+    stack_d = np.empty(max_depth + 2, dtype=np.int64)
+    for s in range(n_spans):
+        top = 0
+        stack_u0[0] = 0.0
+        stack_u1[0] = breaks[s + 1] - breaks[s]
+        stack_d[0] = 0
+        while top >= 0:
+            u0 = stack_u0[top]
+            u1 = stack_u1[top]
+            d = stack_d[top]
+            top -= 1
+            h = u1 - u0
+            kr = 0.0
+            ga = 0.0
+            for j in range(GK15_X.size):
+                v = speed_at(coeffs, s, u0 + h * GK15_X[j])
+                kr += GK15_WK[j] * v
+                ga += GK15_WG[j] * v
+            kr *= h
+            ga *= h
+            if d >= max_depth or abs(kr - ga) <= rtol * max(kr, 1e-300):
+                k += 1
+                sub_tau[k] = breaks[s] + u1
+                sub_len[k] = sub_len[k - 1] + ga
+            else:  # right half below left half so that the left is taken first
+                mid = 0.5 * (u0 + u1)
+                top += 1
+                stack_u0[top] = mid
+                stack_u1[top] = u1
+                stack_d[top] = d + 1
+                top += 1
+                stack_u0[top] = u0
+                stack_u1[top] = mid
+                stack_d[top] = d + 1
+        sub_tau[k] = breaks[s + 1]
+    return k + 1

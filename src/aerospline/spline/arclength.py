@@ -3,8 +3,9 @@
 Two quadrature modes:
 
 * ``ArcLengthMode.PAPER`` — 3-point Gauss-Legendre per knot span, as App. B does.
-* ``ArcLengthMode.ACCURATE`` (default) — 5-point Gauss-Legendre on 4 equal sub-intervals of each
-  span: error below 1e-6 relative to ``scipy.integrate.quad`` on planner-like curves.
+* ``ArcLengthMode.ACCURATE`` (default) — adaptive Gauss-Kronrod: each span is bisected until the
+  7-point Gauss value of every sub-interval agrees with the 15-point Kronrod value within
+  ``ACCURATE_RTOL``; error below 1e-6 relative to ``scipy.integrate.quad``.
 
 The inverse, the parameter at a given arc length, is Newton's method bounded inside the
 sub-interval that holds the length (Eq. B.3), with bisection as a fallback.
@@ -13,7 +14,7 @@ sub-interval that holds the length (Eq. B.3), with bisection as a fallback.
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -27,17 +28,22 @@ class ArcLengthMode(enum.Enum):
     ACCURATE = "accurate"  # 5-point Gauss on 4 sub-intervals per span
 
 
+# Rule used for partial integrals from a table boundary to tau (the same rule as the table's).
 _RULES = {
-    ArcLengthMode.PAPER: (1, _kernels.GL3_X, _kernels.GL3_W),
-    ArcLengthMode.ACCURATE: (4, _kernels.GL5_X, _kernels.GL5_W),
+    ArcLengthMode.PAPER: (_kernels.GL3_X, _kernels.GL3_W),
+    ArcLengthMode.ACCURATE: (_kernels.G7_X, _kernels.G7_W),
 }
+
+#: Relative tolerance of each adaptive sub-interval (|K15 - G7| / G7).
+ACCURATE_RTOL = 1e-8
+#: At most 2**ACCURATE_MAX_DEPTH sub-intervals per span.
+ACCURATE_MAX_DEPTH = 5
 
 #: Newton stops when |s(tau) - s| is below this, m.
 INVERSE_TOL_M = 1e-9
 
 
-@dataclass(frozen=True)
-class LengthTable:
+class LengthTable(NamedTuple):
     """Cumulative arc length at sub-interval boundaries of a piece.
 
     ``sub_tau`` (n+1,) parameters and ``sub_len`` (n+1,) arc lengths in m; with PAPER mode the
@@ -56,17 +62,21 @@ class LengthTable:
 def length_table(coeffs_pp: np.ndarray, breaks: np.ndarray,
                  mode: ArcLengthMode = ArcLengthMode.ACCURATE) -> LengthTable:
     """Arc length at every knot (and sub-knot) of a piece from its span coefficients (Eq. B.1)."""
-    n_sub, gx, gw = _RULES[mode]
-    n = (breaks.size - 1) * n_sub + 1
-    sub_tau = np.empty(n)
-    sub_len = np.empty(n)
-    _kernels.length_table(coeffs_pp, breaks, n_sub, gx, gw, sub_tau, sub_len)
-    return LengthTable(sub_tau, sub_len, mode)
+    n_spans = breaks.size - 1
+    if mode is ArcLengthMode.PAPER:
+        work = np.empty((2, n_spans + 1))
+        _kernels.length_table(coeffs_pp, breaks, 1, _kernels.GL3_X, _kernels.GL3_W,
+                              work[0], work[1])
+        return LengthTable(work[0], work[1], mode)
+    work = np.empty((2, n_spans * 2**ACCURATE_MAX_DEPTH + 1))
+    used = _kernels.length_table_adaptive(coeffs_pp, breaks, ACCURATE_RTOL, ACCURATE_MAX_DEPTH,
+                                          work[0], work[1])
+    return LengthTable(work[0, :used], work[1, :used], mode)
 
 
 def lengths_at(coeffs_pp, breaks, table: LengthTable, tau) -> np.ndarray:
     """Arc length s(tau), m, for parameters ``tau`` (clamped to the piece's range)."""
-    _, gx, gw = _RULES[table.mode]
+    gx, gw = _RULES[table.mode]
     tau = np.ascontiguousarray(tau, dtype=float).ravel()
     out = np.empty(tau.size)
     _kernels.lengths_at(coeffs_pp, breaks, table.sub_tau, table.sub_len, tau, gx, gw, out)
@@ -75,7 +85,7 @@ def lengths_at(coeffs_pp, breaks, table: LengthTable, tau) -> np.ndarray:
 
 def params_at_lengths(coeffs_pp, breaks, table: LengthTable, lengths_m) -> np.ndarray:
     """Parameter tau(s) for arc lengths ``lengths_m`` (clamped to [0, total]) by Eq. B.3."""
-    _, gx, gw = _RULES[table.mode]
+    gx, gw = _RULES[table.mode]
     s = np.ascontiguousarray(lengths_m, dtype=float).ravel()
     out = np.empty(s.size)
     _kernels.params_at_lengths(coeffs_pp, breaks, table.sub_tau, table.sub_len, s, gx, gw,
