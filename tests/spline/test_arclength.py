@@ -7,8 +7,13 @@ import scipy.interpolate as si
 from hypothesis import given
 from hypothesis import strategies as st
 
-from aerospline.spline import ArcLengthMode, SplinePiece, Trajectory, clamped_uniform_knots
-from aerospline.spline import arclength
+from aerospline.spline import (
+    ArcLengthMode,
+    SplinePiece,
+    Trajectory,
+    arclength,
+    clamped_uniform_knots,
+)
 
 from ..conftest import planner_like_path
 
@@ -19,7 +24,7 @@ def quad_length(ctrl, t=T, degree=4):
     d = si.BSpline(t, ctrl, degree).derivative()
     spans = np.unique(t)
     return sum(sq.quad(lambda x: float(np.hypot(*d(x))), a, b, epsabs=0, epsrel=1e-13,
-                       limit=400)[0] for a, b in zip(spans[:-1], spans[1:]))
+                       limit=400)[0] for a, b in zip(spans[:-1], spans[1:], strict=True))
 
 
 def lsq_piece(points):

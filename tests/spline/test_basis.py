@@ -7,13 +7,13 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from aerospline.errors import InputError
-from aerospline.spline import SplinePiece, clamped_uniform_knots
-from aerospline.spline import basis
+from aerospline.spline import SplinePiece, basis, clamped_uniform_knots
 
 
 def test_paper_knot_vector():
     """Sec. 6.2.1: 12 control points, quartic."""
-    assert clamped_uniform_knots(4, 12).tolist() == [0, 0, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 8, 8, 8, 8]
+    expected = [0, 0, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 8, 8, 8, 8]
+    assert clamped_uniform_knots(4, 12).tolist() == expected
 
 
 def test_paper_six_point_example():

@@ -54,11 +54,11 @@ def find_span(breaks, tau):
 
 @njit(cache=True)
 def eval_pp(coeffs, breaks, tau, nu_max, out):
-    """out[l, k, :] = k-th derivative of the curve at tau[l], k = 0..nu_max (Horner)."""
+    """out[iq, k, :] = k-th derivative of the curve at tau[iq], k = 0..nu_max (Horner)."""
     deg = coeffs.shape[1] - 1
-    for l in range(tau.size):
-        s = find_span(breaks, tau[l])
-        u = tau[l] - breaks[s]
+    for iq in range(tau.size):
+        s = find_span(breaks, tau[iq])
+        u = tau[iq] - breaks[s]
         for k in range(nu_max + 1):
             x = 0.0
             y = 0.0
@@ -68,33 +68,33 @@ def eval_pp(coeffs, breaks, tau, nu_max, out):
                     f *= q
                 x = x * u + f * coeffs[s, p, 0]
                 y = y * u + f * coeffs[s, p, 1]
-            out[l, k, 0] = x
-            out[l, k, 1] = y
+            out[iq, k, 0] = x
+            out[iq, k, 1] = y
 
 
 @njit(cache=True)
 def eval_pos(coeffs, breaks, tau, out):
-    """out[l, :] = position at tau[l] (Horner)."""
+    """out[iq, :] = position at tau[iq] (Horner)."""
     deg = coeffs.shape[1] - 1
-    for l in range(tau.size):
-        s = find_span(breaks, tau[l])
-        u = tau[l] - breaks[s]
+    for iq in range(tau.size):
+        s = find_span(breaks, tau[iq])
+        u = tau[iq] - breaks[s]
         x = coeffs[s, deg, 0]
         y = coeffs[s, deg, 1]
         for p in range(deg - 1, -1, -1):
             x = x * u + coeffs[s, p, 0]
             y = y * u + coeffs[s, p, 1]
-        out[l, 0] = x
-        out[l, 1] = y
+        out[iq, 0] = x
+        out[iq, 1] = y
 
 
 @njit(cache=True)
 def design_matrix(basis_coeffs, first, breaks, tau, nu, out):
-    """out[l, first[s] + j] = d^nu N_j/dtau^nu on span s at tau[l] (out zeroed by caller)."""
+    """out[iq, first[s] + j] = d^nu N_j/dtau^nu on span s at tau[iq] (out zeroed by caller)."""
     deg = basis_coeffs.shape[1] - 1
-    for l in range(tau.size):
-        s = find_span(breaks, tau[l])
-        u = tau[l] - breaks[s]
+    for iq in range(tau.size):
+        s = find_span(breaks, tau[iq])
+        u = tau[iq] - breaks[s]
         for j in range(deg + 1):
             v = 0.0
             for p in range(deg, nu - 1, -1):
@@ -102,7 +102,7 @@ def design_matrix(basis_coeffs, first, breaks, tau, nu, out):
                 for q in range(p - nu + 1, p + 1):
                     f *= q
                 v = v * u + f * basis_coeffs[s, j, p]
-            out[l, first[s] + j] = v
+            out[iq, first[s] + j] = v
 
 
 @njit(cache=True, inline="always")
@@ -157,10 +157,10 @@ def _length_at(coeffs, breaks, sub_tau, sub_len, k, tau, gx, gw):
 def lengths_at(coeffs, breaks, sub_tau, sub_len, tau, gx, gw, out):
     """Arc length s(tau) for many tau (table + partial Gauss quadrature)."""
     n = sub_tau.size - 1
-    for l in range(tau.size):
-        t = min(max(tau[l], sub_tau[0]), sub_tau[n])
+    for iq in range(tau.size):
+        t = min(max(tau[iq], sub_tau[0]), sub_tau[n])
         k = find_span(sub_tau, t)
-        out[l] = _length_at(coeffs, breaks, sub_tau, sub_len, k, t, gx, gw)
+        out[iq] = _length_at(coeffs, breaks, sub_tau, sub_len, k, t, gx, gw)
 
 
 @njit(cache=True)
@@ -172,8 +172,8 @@ def params_at_lengths(coeffs, breaks, sub_tau, sub_len, lengths, gx, gw, tol_m, 
     """
     n = sub_tau.size - 1
     total = sub_len[n]
-    for l in range(lengths.size):
-        target = min(max(lengths[l], 0.0), total)
+    for iq in range(lengths.size):
+        target = min(max(lengths[iq], 0.0), total)
         k = find_span(sub_len, target)
         lo = sub_tau[k]
         hi = sub_tau[k + 1]
@@ -198,7 +198,7 @@ def params_at_lengths(coeffs, breaks, sub_tau, sub_len, lengths, gx, gw, tol_m, 
                 tn = 0.5 * (lo + hi)
             f_prev = abs(f)
             t = tn
-        out[l] = t
+        out[iq] = t
 
 
 @njit(cache=True)

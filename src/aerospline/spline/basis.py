@@ -30,8 +30,9 @@ def span_of(tau: float, knots: np.ndarray, degree: int) -> int:
     return max(degree, min(i, n_ctrl - 1))
 
 
-def basis_matrix_form(tau: float, knots, degree: int, nu: int = 0) -> tuple[int, np.ndarray]:
-    """The d+1 nonzero basis functions (or their nu-th derivative) at ``tau`` (Eqs. A.3-A.6, B.4-B.5).
+def basis_matrix_form(tau: float, knots, degree: int,
+                      nu: int = 0) -> tuple[int, np.ndarray]:
+    """Nonzero basis functions (or nu-th derivatives) at tau, matrix form (Eqs. A.3-A.6, B.4-B.5).
 
     Returns ``(i, values)`` where values[j] is the nu-th derivative of N_{i-d+j, d} at tau.
     Implements D^nu N_d = d!/(d-nu)! R_1 ... R_{d-nu} DR_{d-nu+1} ... DR_d.
