@@ -524,7 +524,7 @@ class _Builder:
         poly = Polygon(pts)
         if not poly.is_valid or not poly.area > 0:
             reason = explain_validity(poly) if not poly.is_valid else "zero area"
-            m = re.match(r"([A-Za-z ]+?)\s*\[\s*([-+0-9.eE]+)\s+([-+0-9.eE]+)\s*\]", reason)
+            m = re.match(r"([A-Za-z -]+?)\s*\[\s*([-+0-9.eE]+)\s+([-+0-9.eE]+)\s*\]", reason)
             if m:
                 reason = (f"{m.group(1).lower()} at north_m={float(m.group(2)):.1f}, "
                           f"east_m={float(m.group(3)):.1f}")
@@ -551,7 +551,7 @@ class _Builder:
             dist = poly.distance(geom)
             if geom.relate_pattern(poly, "T********") or dist < buffer_m:
                 where = "inside it" if dist == 0 else f"{dist:.1f} m from it"
-                what = "a path" if is_path else _ne_text(pts)
+                what = "a path" if is_path else f"{_ne_text(pts)},"
                 _fail(path, f"must be outside no-fly zone {name!r} ({zpath}) and its "
                       f"{_fmt(buffer_m)} m buffer", f"{what} {where}")
 
