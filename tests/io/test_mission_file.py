@@ -86,7 +86,7 @@ BAD_FILES = {
     "position_mixed": "targets[1].locations[0]: must be either {lat_deg, lon_deg} or",
     "position_half": "vehicles[0].start.lon_deg: is required with lat_deg",
     "fault_unknown_vehicle": "faults[0].vehicle: must be one of the vehicle ids",
-    "yaml_syntax": "yaml_syntax.yaml: must be valid YAML",
+    "yaml_syntax": "mission_yaml_syntax.yaml: must be valid YAML",
     "duplicate_key": "duplicate key 'name' at line 4",
 }
 
@@ -95,28 +95,28 @@ BAD_FILES = {
 def test_bad_file_names_its_key_path(name):
     """Each deliberately broken file fails with an InputError naming its key path."""
     with pytest.raises(InputError) as info:
-        load_mission(BAD / f"{name}.yaml")
+        load_mission(BAD / f"mission_{name}.yaml")
     assert BAD_FILES[name] in str(info.value)
     assert "\n" not in str(info.value)
 
 
 def test_every_bad_mission_file_is_in_the_table():
-    """No broken mission fixture goes untested (scenario_* files belong to the route loader)."""
-    files = {p.stem for p in BAD.glob("*.yaml")}
+    """No broken mission fixture (tests/data/bad/mission_*.yaml) goes untested."""
+    files = {p.stem.removeprefix("mission_") for p in BAD.glob("mission_*.yaml")}
     assert files == set(BAD_FILES)
 
 
 def test_contract_example_message_exactly():
     """The message of the contract's own example is reproduced character for character."""
     with pytest.raises(MissionFileError) as info:
-        load_mission(BAD / "latitude_out_of_range.yaml")
+        load_mission(BAD / "mission_latitude_out_of_range.yaml")
     assert info.value.errors == ("vehicles[1].start.lat_deg: must be in [-90, 90], got 123.0",)
 
 
 def test_unknown_preset_lists_the_presets():
     """An unknown airframe preset's message lists every preset."""
     with pytest.raises(InputError) as info:
-        load_mission(BAD / "unknown_preset.yaml")
+        load_mission(BAD / "mission_unknown_preset.yaml")
     assert all(name in str(info.value) for name in PRESETS)
 
 
