@@ -38,11 +38,9 @@ def test_origin_degrees_round_trip():
 
 @pytest.mark.parametrize("lat0", [0.0, 35.76, -60.0])
 def test_small_offsets_match_radii_of_curvature(lat0):
-    """100 m offsets agree with M dphi, N cos(phi) dlambda to 0.1 mm (closed-form reference).
-
-    Along a parallel the point also drifts poleward by tan(phi) e^2 / (2 N) (the parallel's
-    curvature in the tangent plane), 1.4 mm at 60 deg for e = 100 m.
-    """
+    """100 m offsets agree with M dphi, N cos(phi) dlambda to 0.1 mm (closed-form reference)."""
+    # along a parallel the point also drifts poleward by tan(phi) e^2 / (2 N): the parallel's
+    # curvature seen in the tangent plane, 1.4 mm at 60 deg for e = 100 m
     origin = origin_from_deg(lat0, 10.0)
     m, n = radii_m(lat0)
     dlat = math.degrees(100.0 / m)
