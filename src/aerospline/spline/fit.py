@@ -1,0 +1,502 @@
+"""Least-squares B-spline fit of a planner's point path (Sec. 6.2.2, Eqs. 15-16, App. C).
+
+* :func:`chord_parameters` — chord-length parameters scaled to [0, M+1-d] (Eqs. 15-16).
+* :func:`fit_piece` — the paper's fit: first and last control points equal the first and last
+  path points, the interior ones by least squares (Eqs. C.1-C.5).
+* :func:`deviation` — fidelity: distance between the input polyline and the curve, m.
+* :func:`fit_path` — precision on demand: the fewest consecutive pieces that each meet a
+  tolerance, joined with position, heading and curvature continuous (C2 junctions).
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from aerospline.errors import FidelityWarning, InputError
+from aerospline.spline import _fit_kernels as _fk
+from aerospline.spline import basis as _basis
+from aerospline.spline.knots import DEFAULT_CONTROL_POINTS, DEFAULT_DEGREE, clamped_uniform_knots
+from aerospline.spline.trajectory import SplinePiece, Trajectory
+
+#: Interior data points every knot span must hold before the normal equations are solved. The
+#: paper asks for one; with both ends pinned, one per span leaves fewer equations than unknowns
+#: (8 spans, 10 interior control points), so two are required, and sparser paths are densified.
+MIN_POINTS_PER_SPAN = 2
+#: Points per span a sparse path is densified to (along its own segments, vertices kept).
+_DENSIFY_PER_SPAN = 8
+#: Default curve sample spacing of :func:`deviation`, m.
+DEVIATION_SPACING_M = 2.0
+
+
+# -- validation and parameters --------------------------------------------------------------
+def _as_path(points_ne_m, field: str = "points_ne_m") -> np.ndarray:
+    """Validated (n, 2) float array of finite points, consecutive duplicates dropped."""
+    try:
+        q = np.asarray(points_ne_m, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"{field}: must be an (n, 2) array of numbers, got "
+                         f"{type(points_ne_m).__name__}") from None
+    if q.ndim != 2 or q.shape[1] != 2:
+        raise InputError(f"{field}: must be an (n, 2) array (north_m, east_m), "
+                         f"got shape {q.shape}")
+    bad = ~np.isfinite(q)
+    if bad.any():
+        row, col = np.argwhere(bad)[0]
+        raise InputError(f"{field}[{row}, {col}]: must be finite, got {q[row, col]}")
+    if q.shape[0] >= 2:
+        keep = np.concatenate([[True], np.any(np.diff(q, axis=0) != 0.0, axis=1)])
+        if not keep.all():
+            q = q[keep]
+    if q.shape[0] < 2:
+        raise InputError(f"{field}: must hold at least two distinct points, "
+                         f"got {q.shape[0]}")
+    return np.ascontiguousarray(q)
+
+
+def chord_parameters(points_ne_m, tau_max: float) -> np.ndarray:
+    """Chord-length parameters of a point path, scaled to [0, tau_max] (Eqs. 15-16).
+
+    tau_0 = 0, tau_l = tau_{l-1} + |q_l - q_{l-1}| (Eq. 15), then scaled by
+    tau_max / tau_L (Eq. 16, with tau_max = M+1-d; the paper's "total chord length" is tau_L).
+
+    Parameters
+    ----------
+    points_ne_m : (L+1, 2)
+        Path points, m, with at least two distinct points.
+    tau_max : float
+        Upper end of the parameter range, > 0.
+
+    Returns
+    -------
+    (L+1,) non-decreasing parameters, tau[0] = 0 and tau[-1] = tau_max exactly.
+
+    >>> chord_parameters([[0, 0], [3, 4], [3, 10]], 8.0).tolist()
+    [0.0, 3.6363636363636362, 8.0]
+    """
+    q = np.asarray(points_ne_m, dtype=float)
+    if q.ndim != 2 or q.shape[1] != 2 or q.shape[0] < 2:
+        raise InputError(f"points_ne_m: must be an (n >= 2, 2) array, got shape {q.shape}")
+    if not tau_max > 0:
+        raise InputError(f"tau_max: must be > 0, got {tau_max!r}")
+    tau = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(q, axis=0).T))])
+    total = tau[-1]
+    if not (np.isfinite(total) and total > 0):
+        raise InputError(f"points_ne_m: must hold two distinct finite points, got total "
+                         f"chord length {total}")
+    tau *= tau_max / total
+    tau[-1] = tau_max
+    return tau
+
+
+@lru_cache(maxsize=32)
+def _tables(degree: int, n_control: int):
+    """Knots, span tables and the start-derivative matrix for (degree, n_control)."""
+    knots = clamped_uniform_knots(degree, n_control)
+    coeffs, first, breaks = _basis.span_polynomials(knots, degree)
+    coeffs = np.ascontiguousarray(coeffs)
+    n_head = min(3, degree, n_control - 1)  # C2 needs p_0..p_2 (degree >= 3 for curvature)
+    # start[nu, m] = d^nu N_m / dtau^nu at tau = 0, m < n_head (lower triangular)
+    start = np.stack([_basis.design_matrix([0.0], knots, degree, nu)[0, :n_head]
+                      for nu in range(n_head)])
+    knots.setflags(write=False)
+    return knots, coeffs, first, breaks, start
+
+
+def _densify(q: np.ndarray, max_spacing_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """The same polyline with points inserted so no segment exceeds ``max_spacing_m``.
+
+    Returns the dense points and the row of each original vertex in them.
+    """
+    seg = np.hypot(*np.diff(q, axis=0).T)
+    parts = np.maximum(1, np.ceil(seg / max_spacing_m).astype(np.int64))
+    rows = np.concatenate([[0], np.cumsum(parts)])
+    # segment k contributes q[k] + h (q[k+1] - q[k]) for h = 1/parts .. 1
+    seg_of = np.repeat(np.arange(seg.size), parts)
+    h = (np.arange(rows[-1]) - rows[seg_of] + 1) / parts[seg_of]
+    dense = q[seg_of] + h[:, None] * (q[seg_of + 1] - q[seg_of])
+    dense[rows[1:] - 1] = q[1:]  # vertices exactly
+    return np.ascontiguousarray(np.concatenate([q[:1], dense])), rows
+
+
+# -- the fit ---------------------------------------------------------------------------------
+def _solve(q: np.ndarray, degree: int, n_control: int, head: np.ndarray | None):
+    """One kernel call; returns (status, info, control points)."""
+    _, coeffs, first, breaks, _ = _tables(degree, n_control)
+    ctrl = np.empty((n_control, 2))
+    n_head = 1
+    if head is not None:
+        n_head = head.shape[0]
+        ctrl[:n_head] = head
+    tau = np.empty(q.shape[0])
+    info = np.zeros(2, dtype=np.int64)
+    status = _fk.fit_lsq(q, coeffs, first, breaks, n_head, MIN_POINTS_PER_SPAN, ctrl, tau, info)
+    return status, info, ctrl
+
+
+def _fit_piece_trusted(q: np.ndarray, degree: int = DEFAULT_DEGREE,
+                       n_control: int = DEFAULT_CONTROL_POINTS,
+                       head: np.ndarray | None = None) -> SplinePiece:
+    """:func:`fit_piece` without input checks.
+
+    ``q`` is a C-contiguous (n >= 1, 2) float64 array (NaN/inf and too few distinct points
+    still raise InputError: the kernel checks them at no cost);
+    ``head`` (k, 2), if given, fixes control points 0..k-1 (head[0] must equal q[0]).
+    A path too sparse for the knot spans is densified along its own segments and refitted.
+    """
+    status, info, ctrl = _solve(q, degree, n_control, head)
+    if status == _fk.SPARSE_SPAN or status == _fk.SINGULAR:
+        length = float(np.hypot(*np.diff(q, axis=0).T).sum())
+        n_spans = n_control - degree
+        dense, _ = _densify(q, length / (_DENSIFY_PER_SPAN * n_spans * max(1, degree - 2)))
+        status, info, ctrl = _solve(dense, degree, n_control, head)
+    if status != _fk.OK:
+        _raise_status(status, info, degree)
+    knots = _tables(degree, n_control)[0]
+    return SplinePiece._trusted(degree, knots, ctrl)
+
+
+def _raise_status(status: int, info: np.ndarray, degree: int) -> None:
+    if status == _fk.NOT_FINITE:
+        raise InputError(f"points_ne_m[{info[0]}]: must be finite, got NaN or inf")
+    if status == _fk.TOO_FEW_POINTS:
+        raise InputError(f"points_ne_m: must hold at least two distinct points, got {info[1]}")
+    if status == _fk.SPARSE_SPAN:
+        s = int(info[0])
+        raise InputError(f"points_ne_m: knot span {s} (tau in [{s}, {s + 1}]) must hold at "
+                         f"least {MIN_POINTS_PER_SPAN} data points, got fewer")
+    m = int(info[0])  # N_m is supported on spans m-d .. m: name the first of them
+    lo = max(0, m - degree)
+    raise InputError(f"points_ne_m: the normal equations are singular at control point {m}; "
+                     f"knot spans [{lo}, {m + 1}) must hold data points, got too few")
+
+
+def fit_piece(points_ne_m, *, degree: int = DEFAULT_DEGREE,
+              n_control: int = DEFAULT_CONTROL_POINTS) -> SplinePiece:
+    """Least-squares B-spline fit of a point path with pinned ends (Sec. 6.2.2, App. C).
+
+    Chord-length parameters (Eqs. 15-16) on the clamped uniform knots of ``degree`` and
+    ``n_control`` points; p_0 = q_0 and p_M = q_L exactly (App. C); the interior control points
+    solve the normal equations N^T N P = N^T Q (Eqs. C.1-C.5) by banded Cholesky.
+
+    Parameters
+    ----------
+    points_ne_m : (L+1, 2)
+        Path points (north, east), m; consecutive duplicates are dropped.
+    degree, n_control : int
+        Degree d (>= 1) and number of control points M+1 (>= d + 1).
+
+    Returns
+    -------
+    SplinePiece with ``n_control`` control points, m.
+
+    Raises
+    ------
+    InputError
+        Not (n, 2), NaN or inf, fewer than two distinct points. A path with fewer than
+        ``MIN_POINTS_PER_SPAN`` points in some knot span is densified along its own segments
+        (the polyline is unchanged) rather than refused.
+
+    >>> p = fit_piece([[0.0, 0.0], [50.0, 0.0], [100.0, 0.0]])
+    >>> p.control_points_ne_m[[0, -1]].tolist()
+    [[0.0, 0.0], [100.0, 0.0]]
+    >>> fit_piece([[1.0, 2.0], [1.0, 2.0]])
+    Traceback (most recent call last):
+    ...
+    aerospline.errors.InputError: points_ne_m: must hold at least two distinct points, got 1
+    """
+    degree, n_control = _check_shape(degree, n_control)
+    # shape only: the kernel reports NaN/inf and too few points, and drops duplicates itself
+    try:
+        q = np.ascontiguousarray(points_ne_m, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"points_ne_m: must be an (n, 2) array of numbers, got "
+                         f"{type(points_ne_m).__name__}") from None
+    if q.ndim != 2 or q.shape[1] != 2 or q.shape[0] == 0:
+        raise InputError(f"points_ne_m: must be an (n, 2) array (north_m, east_m), "
+                         f"got shape {q.shape}")
+    return _fit_piece_trusted(q, degree, n_control)
+
+
+def _check_shape(degree, n_control) -> tuple[int, int]:
+    if not (isinstance(degree, (int, np.integer)) and degree >= 1):
+        raise InputError(f"degree: must be an integer >= 1, got {degree!r}")
+    if not (isinstance(n_control, (int, np.integer)) and n_control >= degree + 1):
+        raise InputError(f"n_control: must be an integer >= degree + 1 = {degree + 1}, "
+                         f"got {n_control!r}")
+    return int(degree), int(n_control)
+
+
+# -- fidelity --------------------------------------------------------------------------------
+def _samples(piece: SplinePiece, spacing_m: float) -> tuple[np.ndarray, np.ndarray]:
+    n = int(min(20000, max(16 * (piece.knots.size), np.ceil(piece.length_m / spacing_m) + 1)))
+    tau = np.linspace(piece.tau_min, piece.tau_max, n)
+    return tau, piece.position(tau)
+
+
+def _distances(pieces, q: np.ndarray, spacing_m: float
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Polyline points -> curve distances, curve samples -> polyline distances (m), and the
+    rows of the vertices among the polyline points."""
+    dense_q, rows = _densify(q, spacing_m)
+    d_q = np.full(dense_q.shape[0], np.inf)
+    tmp = np.empty(dense_q.shape[0])
+    samples = []
+    for p in pieces:
+        tau, pos = _samples(p, spacing_m)
+        c, b = p._pp
+        _fk.project_points(c, b, tau, pos, dense_q, tmp)
+        np.minimum(d_q, tmp, out=d_q)
+        samples.append(pos)
+    curve = np.concatenate(samples)
+    d_c = np.empty(curve.shape[0])
+    _fk.distance_to_polyline(curve, q, d_c)
+    return d_q, d_c, rows
+
+
+def deviation(piece_or_traj, points_ne_m, *, spacing_m: float = DEVIATION_SPACING_M
+              ) -> tuple[float, float]:
+    """Fidelity of a fitted curve to its input polyline: (max_m, rms_m).
+
+    * ``max_m`` is the two-way (Hausdorff) distance between the polyline and the curve: the
+      largest of (a) the distance from any polyline point — vertices and points along every
+      segment at most ``spacing_m`` apart — to the closest point of the curve (found by dense
+      sampling refined by Newton's method, so exact for those points), and (b) the distance
+      from curve samples about ``spacing_m`` apart in arc length to the polyline. Part (b) is
+      measured at samples, so it can miss a narrow excursion by at most spacing_m / 2.
+    * ``rms_m`` is the root mean square of the input points' (vertices') distances to the curve.
+
+    Parameters
+    ----------
+    piece_or_traj : SplinePiece or Trajectory
+    points_ne_m : (n, 2)
+        The input polyline, m.
+    spacing_m : float
+        Sample spacing, m (> 0).
+
+    >>> p = fit_piece([[0.0, 0.0], [50.0, 0.0], [100.0, 0.0]])
+    >>> [round(v, 9) for v in deviation(p, [[0.0, 0.0], [100.0, 0.0]])]
+    [0.0, 0.0]
+    """
+    if not spacing_m > 0:
+        raise InputError(f"spacing_m: must be > 0, got {spacing_m!r}")
+    q = _as_path(points_ne_m)
+    pieces = _pieces_of(piece_or_traj)
+    return _summary(*_distances(pieces, q, spacing_m))
+
+
+def _summary(d_q, d_c, vertex_rows) -> tuple[float, float]:
+    d_vertices = d_q[vertex_rows]
+    return float(max(d_q.max(), d_c.max())), float(np.sqrt(np.mean(d_vertices ** 2)))
+
+
+def _pieces_of(obj) -> tuple[SplinePiece, ...]:
+    if isinstance(obj, SplinePiece):
+        return (obj,)
+    if isinstance(obj, Trajectory):
+        return obj.pieces
+    raise InputError(f"piece_or_traj: must be a SplinePiece or a Trajectory, "
+                     f"got {type(obj).__name__}")
+
+
+# -- precision on demand ---------------------------------------------------------------------
+@dataclass(frozen=True)
+class FitResult:
+    """A fitted trajectory and its fidelity to the input path.
+
+    Attributes
+    ----------
+    trajectory : Trajectory
+        Consecutive pieces; junctions C2 (position, heading, curvature continuous).
+    max_deviation_m, rms_deviation_m : float
+        :func:`deviation` of the whole trajectory from the whole input polyline, m.
+    piece_max_deviation_m : tuple of float
+        Max deviation of each piece from its own part of the polyline, m.
+    break_indices : tuple of int
+        Index (into the de-duplicated input points) where each piece starts, then the last index.
+    tolerance_m : float
+        The tolerance asked for, m.
+    tolerance_met : bool
+        Whether every piece meets ``tolerance_m``.
+    seconds : float
+        Wall time of the fit, s.
+    """
+
+    trajectory: Trajectory
+    max_deviation_m: float
+    rms_deviation_m: float
+    piece_max_deviation_m: tuple[float, ...]
+    break_indices: tuple[int, ...]
+    tolerance_m: float
+    tolerance_met: bool
+    seconds: float
+
+    @property
+    def n_pieces(self) -> int:
+        return len(self.trajectory.pieces)
+
+
+def _c2_head(prev: SplinePiece, sub: np.ndarray, degree: int, n_control: int) -> np.ndarray:
+    """First control points of a piece continuing ``prev`` with C2 (position, r', r'').
+
+    The new piece's parameter runs at its own chord speed v = L / tau_max, so the previous
+    end derivatives are rescaled: r'_new = a r'_prev, r''_new = a^2 r''_prev with
+    a = v / |r'_prev| — same point, heading and curvature (curvature is invariant under a
+    linear change of parameter).
+    """
+    start = _tables(degree, n_control)[4]
+    n_head = start.shape[0]
+    d = prev.derivatives([prev.tau_max], n_head - 1)[0]  # (n_head, 2)
+    length = float(np.hypot(*np.diff(sub, axis=0).T).sum())
+    speed = float(np.hypot(*d[1])) if n_head > 1 else 1.0
+    a = (length / (n_control - degree)) / speed if speed > 0 else 1.0
+    target = d * (a ** np.arange(n_head))[:, None]
+    target[0] = sub[0]
+    head = np.linalg.solve(start, target)
+    head[0] = sub[0]  # exact, not through the solve
+    return head
+
+
+def _fit_part(q: np.ndarray, i: int, j: int, prev, degree: int, n_control: int,
+              spacing_m: float):
+    """Fit points i..j (C2 after ``prev``); returns (piece, max deviation from that part)."""
+    sub = np.ascontiguousarray(q[i:j + 1])
+    head = None if prev is None else _c2_head(prev, sub, degree, n_control)
+    piece = _fit_piece_trusted(sub, degree, n_control, head)
+    d_q, d_c, _ = _distances((piece,), sub, spacing_m)
+    return piece, float(max(d_q.max(), d_c.max()))
+
+
+def fit_path(points_ne_m, tolerance_m: float = 2.0, *, pieces: int | None = None,
+             degree: int = DEFAULT_DEGREE, n_control: int = DEFAULT_CONTROL_POINTS,
+             speed_mps: float = 22.0) -> FitResult:
+    """Fit a long point path with consecutive C2-joined pieces meeting a tolerance.
+
+    The first piece is the paper's fit (:func:`fit_piece`); each later piece starts at the
+    previous one's end with its first three control points fixed by the previous end's first and
+    second derivatives (rescaled to the new parameter speed), so position, heading and curvature
+    are continuous; its last control point is the last point of its part of the path, the rest
+    are least squares. Pieces break at input points.
+
+    With ``pieces=None`` the break points are chosen greedily: each piece reaches as far along
+    the path as it can while its deviation (:func:`deviation`, two-way) stays within
+    ``tolerance_m`` (galloping then binary search over the end index). Greedy farthest reach
+    gives the fewest pieces when feasibility is monotone in the end index, which holds in
+    practice but is not guaranteed. With ``pieces=N`` the path is cut into N parts of about equal
+    length and the tolerance is only reported.
+
+    Parameters
+    ----------
+    points_ne_m : (n, 2)
+        Path points (north, east), m; consecutive duplicates are dropped.
+    tolerance_m : float
+        Largest deviation allowed per piece, m (> 0).
+    pieces : int, optional
+        Force this many pieces (1 = the single paper-style fit).
+    degree, n_control : int
+        Degree and control points of every piece.
+    speed_mps : float
+        Speed of the trajectory, m/s.
+
+    Returns
+    -------
+    FitResult
+
+    Warns
+    -----
+    FidelityWarning
+        When the tolerance cannot be met (greedy mode): some single segment of the path cannot
+        be followed within it; that piece is kept and the result says ``tolerance_met=False``.
+    """
+    t0 = time.perf_counter()
+    degree, n_control = _check_shape(degree, n_control)
+    if not (isinstance(tolerance_m, (int, float, np.floating)) and np.isfinite(tolerance_m)
+            and tolerance_m > 0):
+        raise InputError(f"tolerance_m: must be a finite number > 0 (a spline cannot follow a "
+                         f"polyline's corners exactly), got {tolerance_m!r}")
+    if not (isinstance(speed_mps, (int, float, np.floating)) and np.isfinite(speed_mps)
+            and speed_mps > 0):
+        raise InputError(f"speed_mps: must be a finite number > 0, got {speed_mps!r}")
+    q = _as_path(points_ne_m)
+    n = q.shape[0]
+    if pieces is not None:
+        if not (isinstance(pieces, (int, np.integer)) and 1 <= pieces <= n - 1):
+            raise InputError(f"pieces: must be an integer in [1, {n - 1}] (one per segment at "
+                             f"most), got {pieces!r}")
+    spacing_m = DEVIATION_SPACING_M
+    tol = float(tolerance_m)
+
+    def fit(i, j, prev):
+        return _fit_part(q, i, j, prev, degree, n_control, spacing_m)
+
+    out: list[SplinePiece] = []
+    devs: list[float] = []
+    starts = [0]
+    if pieces is not None:
+        cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(q, axis=0).T))])
+        cuts = np.searchsorted(cum, np.linspace(0.0, cum[-1], int(pieces) + 1)[1:-1])
+        idx = [0]
+        for c in cuts:  # strictly increasing, leaving room for the remaining pieces
+            idx.append(int(min(max(c, idx[-1] + 1), n - 1 - (int(pieces) - len(idx)))))
+        idx.append(n - 1)
+        for i, j in zip(idx[:-1], idx[1:], strict=True):
+            piece, dev = fit(i, j, out[-1] if out else None)
+            out.append(piece)
+            devs.append(dev)
+        starts = idx
+    else:
+        i = 0
+        while i < n - 1:
+            prev = out[-1] if out else None
+            piece, dev = fit(i, n - 1, prev)
+            if dev <= tol:
+                best_j, best = n - 1, (piece, dev)
+            else:
+                best_j, best = _farthest(fit, i, n - 1, prev, tol)
+            out.append(best[0])
+            devs.append(best[1])
+            i = best_j
+            starts.append(i)
+    traj = Trajectory(tuple(out), float(speed_mps))
+    max_m, rms_m = _summary(*_distances(traj.pieces, q, spacing_m))
+    met = bool(max(devs) <= tol)
+    if pieces is None and not met:
+        worst = int(np.argmax(devs))
+        warnings.warn(FidelityWarning(
+            f"tolerance_m: {tol} m cannot be met; piece {worst} (from point "
+            f"{starts[worst]}) deviates {devs[worst]:.3f} m even on a single segment"),
+            stacklevel=2)
+    return FitResult(traj, max_m, rms_m, tuple(devs), tuple(int(s) for s in starts), tol, met,
+                     time.perf_counter() - t0)
+
+
+def _farthest(fit, i: int, j_fail: int, prev, tol: float):
+    """Largest end index j in (i, j_fail) whose piece meets ``tol`` (gallop + bisection).
+
+    Returns (j, (piece, deviation)); when even j = i + 1 fails, that piece is returned anyway
+    (the caller warns).
+    """
+    good = i + 1
+    res = fit(i, good, prev)
+    if res[1] > tol:
+        return good, res
+    step = 2
+    while i + step < j_fail:
+        r = fit(i, i + step, prev)
+        if r[1] > tol:
+            j_fail = i + step
+            break
+        good, res = i + step, r
+        step *= 2
+    while j_fail - good > 1:
+        mid = (good + j_fail) // 2
+        r = fit(i, mid, prev)
+        if r[1] <= tol:
+            good, res = mid, r
+        else:
+            j_fail = mid
+    return good, res
