@@ -42,6 +42,9 @@ __all__ = [
     "solve_team_orienteering",
 ]
 
+#: Search tunables (module level so the benchmark can study them; not part of the API).
+_TUNING = {"temperature": 4.0, "restart_factor": 10.0, "removal_frac": 0.2}
+
 #: Smallest cost decrease a local-search move must achieve to count as an improvement.
 _IMPROVE_EPS = 1e-9
 
@@ -680,7 +683,7 @@ def _remove_node(cost, R, L, rc, wh, u):
 
 
 @njit(cache=True)
-def _perturb(cost, scores, wps, R, L, rc, wh, removed, rng, shake_pos, shake_len):
+def _perturb(cost, scores, wps, R, L, rc, wh, removed, rng, shake_pos, shake_len, frac):
     """Ruin part of the solution (algorithms.md §4.3 move 4, with random and related variants).
 
     Returns the number of waypoints removed; marks them in ``removed``.
@@ -695,7 +698,7 @@ def _perturb(cost, scores, wps, R, L, rc, wh, removed, rng, shake_pos, shake_len
     removed[:] = False
     op = _randint(rng, 4)
     count = 0
-    qmax = max(2, int(0.25 * nvis))
+    qmax = max(2, int(frac * nvis))
     q = 1 + _randint(rng, qmax)
     if op == 0:
         # shake: in every route remove shake_len consecutive visits from shake_pos
@@ -821,14 +824,16 @@ def _ils_run(
     rcc = rc.copy()
     whc = wh.copy()
     n_wps = wps.shape[0]
-    restart_after = max(200, 10 * n_wps)
+    restart_after = max(200, int(ctl[7] * n_wps))
     for _ in range(n_iter):
         it = int(ctl[0])
         Rc[:, :] = R
         Lc[:] = L
         rcc[:] = rc
         whc[:] = wh
-        _perturb(cost, scores, wps, Rc, Lc, rcc, whc, removed, rng, int(ctl[2]), int(ctl[3]))
+        _perturb(
+            cost, scores, wps, Rc, Lc, rcc, whc, removed, rng, int(ctl[2]), int(ctl[3]), ctl[8]
+        )
         _refresh_costs(cost, Rc, Lc, rcc)
         for i in range(n):
             notremoved[i] = not removed[i]
@@ -889,8 +894,8 @@ def _ils_init(cost, scores, budgets, wps, R, L, rc, wh):
     _local_opt(cost, scores, budgets, wps, allowed, R, L, rc, wh, fw, bw, s1, s2)
 
 
-def _default_iterations(n_waypoints: int, n_vehicles: int) -> int:
-    return 4000
+#: Default ILS iteration budget; about 3 s on the largest Chao instances on a 2-core machine.
+DEFAULT_ITERATIONS = 5000
 
 
 def solve_team_orienteering(
@@ -971,11 +976,12 @@ def solve_team_orienteering(
             L[k] = 2
             rc[k] = route_cost(cost, [starts[k], ends[k]])
     _ils_init(cost, scores, budgets, wps, R, L, rc, wh)
-    total_iter = _default_iterations(wps.size, m) if max_iterations is None else max_iterations
+    total_iter = DEFAULT_ITERATIONS if max_iterations is None else int(max_iterations)
     Rb, Lb, rcb, whb = R.copy(), L.copy(), rc.copy(), wh.copy()
     sc0 = float(_score(scores, R, L))
     mean_score = float(scores[wps].mean()) if wps.size else 0.0
-    ctl = np.array([0.0, 0.0, 0.0, 1.0, sc0, sc0, 0.3 * mean_score])
+    ctl = np.array([0.0, 0.0, 0.0, 1.0, sc0, sc0, _TUNING["temperature"] * mean_score,
+                    _TUNING["restart_factor"], _TUNING["removal_frac"]])
     rng = np.array([np.uint64(seed & 0xFFFFFFFFFFFFFFFF) ^ np.uint64(0x9E3779B97F4A7C15)])
     if rng[0] == 0:
         rng[0] = np.uint64(1)
