@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -51,18 +52,18 @@ class CoordinationMaps:
     def n_vehicles(self) -> int:
         return self.segment_lengths_m.shape[0]
 
-    @property
+    @cached_property
     def segment_start_s(self) -> np.ndarray:
         """Mission time at the start of each segment plus the end, shape (K+1,), s."""
         return np.concatenate([[0.0], np.cumsum(self.segment_durations_s)])
 
-    @property
+    @cached_property
     def cumulative_length_m(self) -> np.ndarray:
         """Arc length at the start of each segment plus the end, shape (n, K+1), m."""
         z = np.zeros((self.n_vehicles, 1))
         return np.concatenate([z, np.cumsum(self.segment_lengths_m, axis=1)], axis=1)
 
-    @property
+    @cached_property
     def desired_speed_mps(self) -> np.ndarray:
         """v_d,i,k = L_i,k / T_k, shape (n, K), m/s; NaN after a vehicle's last segment."""
         v = self.segment_lengths_m / self.segment_durations_s[None, :]
@@ -79,7 +80,7 @@ class CoordinationMaps:
         """Nominal mission time at which each vehicle finishes, shape (n,), s."""
         return self.segment_start_s[self.n_segments]
 
-    @property
+    @cached_property
     def _speed_filled(self) -> np.ndarray:
         # Past its last segment a vehicle keeps its last desired speed (see module notes).
         v = self.desired_speed_mps

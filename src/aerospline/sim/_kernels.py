@@ -1,0 +1,246 @@
+"""Compiled inner loop of the simulator: guidance, roll loop and Eqs. 1-5 between ticks.
+
+This is the scalar twin of the numpy kernels in :mod:`aerospline.sim.follower`,
+:mod:`aerospline.sim.path` and :func:`aerospline.model.dynamics.rk4_step` (which numba cannot
+compile as written). ``tests/sim/test_simulate.py`` checks that the compiled engine and the numpy
+reference engine (which calls ``rk4_step``) produce the same trajectories.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from aerospline.units import G_MPS2
+
+G = G_MPS2
+
+
+@njit(cache=True)
+def _wrap(a):
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@njit(cache=True)
+def path_eval(i, ell, spacing, length, offset, count, tpos, tpsi, tkap):
+    """P, psi_T, kappa of path i at arc length ell (see PathTable.evaluate)."""
+    e = min(max(ell, 0.0), length[i])
+    j = min(int(e / spacing), count[i] - 1)
+    s0 = j * spacing
+    dl = min((j + 1) * spacing, length[i]) - s0
+    t = (e - s0) / dl
+    i0 = offset[i] + j
+    i1 = i0 + 1
+    psi0, psi1 = tpsi[i0], tpsi[i1]
+    psi = psi0 + t * (psi1 - psi0)
+    kap = tkap[i0] + t * (tkap[i1] - tkap[i0])
+    t2 = t * t
+    t3 = t2 * t
+    h00 = 2 * t3 - 3 * t2 + 1
+    h10 = t3 - 2 * t2 + t
+    h01 = -2 * t3 + 3 * t2
+    h11 = t3 - t2
+    pn = (h00 * tpos[i0, 0] + h10 * math.cos(psi0) * dl + h01 * tpos[i1, 0]
+          + h11 * math.cos(psi1) * dl)
+    pe = (h00 * tpos[i0, 1] + h10 * math.sin(psi0) * dl + h01 * tpos[i1, 1]
+          + h11 * math.sin(psi1) * dl)
+    return pn, pe, psi, kap
+
+
+@njit(cache=True)
+def guide(i, state, speed, ell, wn, we, follower, vt, l1p, roll, air, spacing, length,
+          offset, count, tpos, tpsi, tkap):
+    """Guidance of vehicle i: returns x_F, y_F, psi_e, course, l_dot, ell, phi_c, aileron.
+
+    vt = (K_l, theta_a, k_delta, k_psi, gamma, approach 0 tanh / 1 look-ahead, d);
+    l1p = (period, damping); roll = (omega, zeta); air = (L_p, L_da, aileron limit, phi_max).
+    """
+    p, phi, psi, xn, xe = state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4]
+    vn = speed[i] * math.cos(psi) + wn
+    ve = speed[i] * math.sin(psi) + we
+    vg = math.hypot(vn, ve)
+    chi = math.atan2(ve, vn)
+    e_ell = ell
+    if follower == 1:
+        rn, re_, pt, kap = path_eval(i, e_ell, spacing, length, offset, count, tpos, tpsi, tkap)
+        xf = math.cos(pt) * (xn - rn) + math.sin(pt) * (xe - re_)
+        e_ell = min(max(e_ell + xf, 0.0), length[i])
+    rn, re_, pt, kap = path_eval(i, e_ell, spacing, length, offset, count, tpos, tpsi, tkap)
+    c, s = math.cos(pt), math.sin(pt)
+    xf = c * (xn - rn) + s * (xe - re_)
+    yf = -s * (xn - rn) + c * (xe - re_)
+    pe = _wrap(chi - pt)
+    if follower == 0:
+        kl, tha, kd, kpsi, gam, appr, dla = vt[0], vt[1], vt[2], vt[3], vt[4], vt[5], vt[6]
+        l_dot = vg * math.cos(pe) + kl * xf
+        if appr == 0.0:
+            th = math.tanh(kd * yf)
+            delta = -tha * th
+            slope = -tha * kd * (1 - th * th)
+        else:
+            delta = -math.atan(yf / dla)
+            slope = -dla / (yf * yf + dla * dla)
+        y_dot = vg * math.sin(pe) - kap * l_dot * xf
+        e = pe - delta
+        if abs(e) < 1e-6:
+            ratio = math.cos(pe)
+        else:
+            ratio = (math.sin(pe) - math.sin(delta)) / e
+        r_c = kap * l_dot + slope * y_dot - kpsi * e - gam * vg * yf * ratio
+    else:
+        l_dot = 0.0
+        zeta = l1p[1]
+        l1 = zeta * l1p[0] * max(vg, 1.0) / math.pi
+        if abs(yf) > l1 * math.sqrt(0.5):
+            eta = _wrap(-math.copysign(math.pi / 4, yf) - pe)
+        else:
+            s_ref = e_ell + math.sqrt(max(l1 * l1 - yf * yf, 0.0))
+            for _ in range(2):
+                qn, qe, qp, _k = path_eval(i, s_ref, spacing, length, offset, count, tpos,
+                                           tpsi, tkap)
+                dn, de = qn - xn, qe - xe
+                f = dn * dn + de * de - l1 * l1
+                fp = 2 * (dn * math.cos(qp) + de * math.sin(qp))
+                if abs(fp) < 1e-3:
+                    fp = 1e-3
+                s_ref = min(max(s_ref - f / fp, e_ell), length[i])
+            qn, qe, qp, _k = path_eval(i, s_ref, spacing, length, offset, count, tpos, tpsi,
+                                       tkap)
+            eta = _wrap(math.atan2(qe - xe, qn - xn) - chi)
+        eta = min(max(eta, -math.pi / 2), math.pi / 2)
+        acc = 4 * zeta * zeta * vg * vg / l1 * math.sin(eta)
+        r_c = acc / max(vg, 1.0)
+    crab = max(math.cos(chi - psi), 0.2)
+    phi_c = math.atan(vg * r_c / (G * crab))
+    phi_max = air[3]
+    phi_c = min(max(phi_c, -phi_max), phi_max)
+    w, z = roll[0], roll[1]
+    da = (w * w * (phi_c - phi) - (2 * z * w + air[0]) * p) / air[1]
+    da = min(max(da, -air[2]), air[2])
+    return xf, yf, pe, chi, l_dot, e_ell, phi_c, da
+
+
+@njit(cache=True)
+def _deriv(p, phi, psi, da, v, lp, lda, wn, we):
+    # Eqs. 1-5, the scalar twin of model.dynamics.dynamics.
+    return (lp * p + lda * da, p, G * math.tan(phi) / v,
+            v * math.cos(psi) + wn, v * math.sin(psi) + we)
+
+
+@njit(cache=True)
+def rk4(state, i, da, v, lp, lda, wn, we, dt):
+    """Classical RK4 of Eqs. 1-5 for vehicle i in place, aileron held (as model.rk4_step)."""
+    x0 = state[i, 0]
+    x1 = state[i, 1]
+    x2 = state[i, 2]
+    x3 = state[i, 3]
+    x4 = state[i, 4]
+    a = _deriv(x0, x1, x2, da, v, lp, lda, wn, we)
+    b = _deriv(x0 + 0.5 * dt * a[0], x1 + 0.5 * dt * a[1], x2 + 0.5 * dt * a[2], da, v, lp,
+               lda, wn, we)
+    c = _deriv(x0 + 0.5 * dt * b[0], x1 + 0.5 * dt * b[1], x2 + 0.5 * dt * b[2], da, v, lp,
+               lda, wn, we)
+    d = _deriv(x0 + dt * c[0], x1 + dt * c[1], x2 + dt * c[2], da, v, lp, lda, wn, we)
+    state[i, 0] = x0 + dt / 6.0 * (a[0] + 2 * b[0] + 2 * c[0] + d[0])
+    state[i, 1] = x1 + dt / 6.0 * (a[1] + 2 * b[1] + 2 * c[1] + d[1])
+    state[i, 2] = x2 + dt / 6.0 * (a[2] + 2 * b[2] + 2 * c[2] + d[2])
+    state[i, 3] = x3 + dt / 6.0 * (a[3] + 2 * b[3] + 2 * c[3] + d[3])
+    state[i, 4] = x4 + dt / 6.0 * (a[4] + 2 * b[4] + 2 * c[4] + d[4])
+
+
+@njit(cache=True)
+def fly_chunk(k0, k1, dt, state, speed, v_cmd, ell, active, gust, noise, decay, kick,
+              wind_mean, follower, vt, l1p, roll, air, speed_loop,
+              spacing, length, offset, count, tpos, tpsi, tkap,
+              cum, n_seg, next_b, arrival, finish_t, finish_p, sat_time,
+              log_f, log_pos, log_act, meas):
+    """Fly steps k0..k1-1 (log rows k0..k1-1), then measure the state at k1 into ``meas``.
+
+    log_f[k, i, :] = heading, bank, roll rate, speed, speed command, y_F, x_F, l.
+    meas[i, :] = x_F, y_F, psi_e, course. Returns the step at which no vehicle is active
+    (logged as its last row), or -1.
+    """
+    n = state.shape[0]
+    lp, lda = air[0], air[1]
+    tau_v, amax = speed_loop[0], speed_loop[1]
+    for k in range(k0, k1):
+        t = k * dt
+        n_active = 0
+        for i in range(n):
+            wn = wind_mean[0] + gust[i, 0]
+            we = wind_mean[1] + gust[i, 1]
+            xf, yf, pe, chi, l_dot, e_ell, phi_c, da = guide(
+                i, state, speed, ell[i], wn, we, follower, vt, l1p, roll, air, spacing,
+                length, offset, count, tpos, tpsi, tkap)
+            ell_prev = ell[i]
+            if active[i]:
+                ell[i] = e_ell
+            log_f[k, i, 0] = state[i, 2]
+            log_f[k, i, 1] = state[i, 1]
+            log_f[k, i, 2] = state[i, 0]
+            log_f[k, i, 3] = speed[i]
+            log_f[k, i, 4] = v_cmd[i]
+            log_f[k, i, 5] = yf
+            log_f[k, i, 6] = xf
+            log_f[k, i, 7] = ell[i]
+            log_pos[k, i, 0] = state[i, 3]
+            log_pos[k, i, 1] = state[i, 4]
+            log_act[k, i] = active[i]
+            if not active[i]:
+                continue
+            n_active += 1
+            if follower == 1 and k > 0:
+                _crossings(i, cum, n_seg, next_b, arrival, ell_prev, ell[i], t - dt, dt)
+            if abs(phi_c) >= air[3] * (1 - 1e-9) or abs(da) >= air[2]:
+                sat_time[i] += dt
+            dv = min(max((v_cmd[i] - speed[i]) / tau_v, -amax), amax)
+            rk4(state, i, da, speed[i], lp, lda, wn, we, dt)
+            speed[i] += dv * dt
+            if follower == 0:
+                new = min(max(ell[i] + l_dot * dt, 0.0), length[i])
+                _crossings(i, cum, n_seg, next_b, arrival, ell[i], new, t, dt)
+                ell[i] = new
+            gust[i, 0] = decay * gust[i, 0] + kick * noise[k - k0, i, 0]
+            gust[i, 1] = decay * gust[i, 1] + kick * noise[k - k0, i, 1]
+            if ell[i] >= length[i] - 1e-6:
+                active[i] = False
+                finish_t[i] = t + dt
+                finish_p[i, 0] = state[i, 3]
+                finish_p[i, 1] = state[i, 4]
+        if n_active == 0:
+            return k
+    for i in range(n):
+        wn = wind_mean[0] + gust[i, 0]
+        we = wind_mean[1] + gust[i, 1]
+        xf, yf, pe, chi, l_dot, e_ell, phi_c, da = guide(
+            i, state, speed, ell[i], wn, we, follower, vt, l1p, roll, air, spacing, length,
+            offset, count, tpos, tpsi, tkap)
+        meas[i, 0] = xf
+        meas[i, 1] = yf
+        meas[i, 2] = pe
+        meas[i, 3] = chi
+    return -1
+
+
+@njit(cache=True)
+def _crossings(i, cum, n_seg, next_b, arrival, ell0, ell1, t0, dt):
+    # The end of segment j of vehicle i lies at cum[i, j + 1].
+    while next_b[i] < n_seg[i]:
+        b = cum[i, next_b[i] + 1]
+        if ell1 < b - 1e-6:
+            return
+        span = ell1 - ell0 if ell1 > ell0 else 1.0
+        frac = min(max((b - ell0) / span, 0.0), 1.0)
+        arrival[i, next_b[i]] = t0 + frac * dt
+        next_b[i] += 1
+
+
+def as_table_args(table):
+    """The PathTable fields in the order the kernels take them."""
+    return (float(table.spacing_m), np.ascontiguousarray(table.length_m, dtype=np.float64),
+            np.ascontiguousarray(table.offset, dtype=np.int64),
+            np.ascontiguousarray(table.count, dtype=np.int64),
+            np.ascontiguousarray(table.pos_ne_m), np.ascontiguousarray(table.psi_rad),
+            np.ascontiguousarray(table.kappa_per_m))
