@@ -362,11 +362,22 @@ def _c2_head(prev: SplinePiece, sub: np.ndarray, degree: int, n_control: int) ->
 
 
 def _fit_part(q: np.ndarray, i: int, j: int, prev, degree: int, n_control: int,
-              spacing_m: float):
-    """Fit points i..j (C2 after ``prev``); returns (piece, max deviation from that part)."""
+              spacing_m: float, tol: float = np.inf):
+    """Fit points i..j (C2 after ``prev``); returns (piece, max deviation from that part).
+
+    When the vertices alone already deviate more than ``tol`` the returned deviation is that
+    lower bound (enough to reject the piece, and much cheaper than the full measure).
+    """
     sub = np.ascontiguousarray(q[i:j + 1])
     head = None if prev is None else _c2_head(prev, sub, degree, n_control)
     piece = _fit_piece_trusted(sub, degree, n_control, head)
+    if np.isfinite(tol):
+        tau, pos = _samples(piece, spacing_m)
+        c, b = piece._pp
+        d_v = np.empty(sub.shape[0])
+        _fk.project_points(c, b, tau, pos, sub, d_v)
+        if d_v.max() > tol:
+            return piece, float(d_v.max())
     d_q, d_c, _ = _distances((piece,), sub, spacing_m)
     return piece, float(max(d_q.max(), d_c.max()))
 
@@ -430,8 +441,13 @@ def fit_path(points_ne_m, tolerance_m: float = 2.0, *, pieces: int | None = None
     spacing_m = DEVIATION_SPACING_M
     tol = float(tolerance_m)
 
+    memo: dict = {}  # the look-ahead revisits fits; prev pieces stay alive in memo's values
+
     def fit(i, j, prev):
-        return _fit_part(q, i, j, prev, degree, n_control, spacing_m)
+        key = (i, j, id(prev))
+        if key not in memo:
+            memo[key] = (_fit_part(q, i, j, prev, degree, n_control, spacing_m, tol), prev)
+        return memo[key][0]
 
     out: list[SplinePiece] = []
     devs: list[float] = []
@@ -451,20 +467,19 @@ def fit_path(points_ne_m, tolerance_m: float = 2.0, *, pieces: int | None = None
     else:
         i = 0
         while i < n - 1:
-            prev = out[-1] if out else None
-            piece, dev = fit(i, n - 1, prev)
-            if dev <= tol:
-                best_j, best = n - 1, (piece, dev)
-            else:
-                best_j, best = _farthest(fit, i, n - 1, prev, tol)
-            out.append(best[0])
-            devs.append(best[1])
-            i = best_j
+            j, res = _next_piece(fit, i, n - 1, out[-1] if out else None, tol)
+            out.append(res[0])
+            devs.append(res[1])
+            i = j
             starts.append(i)
     traj = Trajectory(tuple(out), float(speed_mps))
     max_m, rms_m = _summary(*_distances(traj.pieces, q, spacing_m))
     met = bool(max(devs) <= tol)
     if pieces is None and not met:
+        devs = [d if d <= tol else _fit_part(q, starts[k], starts[k + 1],
+                                             out[k - 1] if k else None, degree, n_control,
+                                             spacing_m)[1]
+                for k, d in enumerate(devs)]  # exact values where a bound was kept
         worst = int(np.argmax(devs))
         warnings.warn(FidelityWarning(
             f"tolerance_m: {tol} m cannot be met; piece {worst} (from point "
@@ -472,6 +487,52 @@ def fit_path(points_ne_m, tolerance_m: float = 2.0, *, pieces: int | None = None
             stacklevel=2)
     return FitResult(traj, max_m, rms_m, tuple(devs), tuple(int(s) for s in starts), tol, met,
                      time.perf_counter() - t0)
+
+
+#: Backed-off end candidates the look-ahead tries, as fractions of the farthest reach.
+_LOOKAHEAD_FRACTIONS = (0.9, 0.8, 0.7, 0.6, 0.5)
+
+
+def _next_piece(fit, i: int, last: int, prev, tol: float):
+    """End index and (piece, deviation) of the piece starting at point i, with look-ahead.
+
+    A piece that reaches as far as it can ends at the edge of its tolerance, where its end
+    derivatives — which the next piece inherits — are at their worst. So the farthest end and a
+    few earlier ones are tried, and the end that lets the *next* piece reach farthest wins.
+    Ties go to the later end — except when the next piece can reach the path's end, where the
+    earliest such end wins, so the last piece is not left a short stub.
+    """
+    res = fit(i, last, prev)
+    if res[1] <= tol:
+        return last, res
+    j_far, res_far = _farthest(fit, i, last, prev, tol)
+    if res_far[1] > tol or j_far - i < 4:
+        return j_far, res_far
+    def rank(reach, j):
+        return (reach, j if reach < last else -j)
+
+    best = (_reach(fit, j_far, last, res_far[0], tol), j_far, res_far)
+    tried = {j_far}
+    for frac in _LOOKAHEAD_FRACTIONS:
+        j = i + max(1, int(round(frac * (j_far - i))))
+        if j in tried:
+            continue
+        tried.add(j)
+        res = fit(i, j, prev)
+        if res[1] > tol:
+            continue
+        reach = _reach(fit, j, last, res[0], tol)
+        if rank(reach, j) > rank(best[0], best[1]):
+            best = (reach, j, res)
+    return best[1], best[2]
+
+
+def _reach(fit, i: int, last: int, prev, tol: float) -> int:
+    """How far a piece starting at point i (after ``prev``) can reach within ``tol``."""
+    if fit(i, last, prev)[1] <= tol:
+        return last
+    j, res = _farthest(fit, i, last, prev, tol)
+    return j if res[1] <= tol else i
 
 
 def _farthest(fit, i: int, j_fail: int, prev, tol: float):
