@@ -113,8 +113,36 @@ def _rascal() -> Airframe:
     )
 
 
+def _j3cub() -> Airframe:
+    """JSBSim's J3Cub (the model shipped in the jsbsim wheel), for missions flown in JSBSim.
+
+    Identified from JSBSim 1.3.3 runs by ``tools/identify_j3cub.py`` (issue 6), flying the
+    model with aerospline's own loops (sim/autopilot.py) at 30 m/s, 300 m:
+
+    - speed band: the slowest and fastest true airspeeds at which the altitude and airspeed loops
+      hold level flight (throttle and pitch unsaturated, altitude within 2 m over 30 s);
+    - roll time constant: full-aileron steps from wings level; the roll rate is fitted to
+      p(t) = p_ss (1 - exp(-t / T)) (Eq. 1 with a constant aileron);
+    - roll-rate limit: p_max = 70% of the steady full-aileron rate p_ss, the authority left to the
+      bank loop after turn coordination;
+    - bank limit: the largest bank the loops hold in a level coordinated turn at the planning
+      speed with altitude within 5 m and throttle below 95%, less a 10 deg margin for the
+      guidance to correct errors and gusts.
+    """
+    return Airframe(
+        name="j3cub",
+        speed_mps=30.0,
+        min_speed_mps=25.0,
+        max_speed_mps=40.0,
+        max_bank_rad=math.radians(30.0),
+        max_roll_rate_radps=math.radians(30.0),
+        roll_time_constant_s=0.5,
+    )
+
+
 #: Preset airframes by name. ``rascal``: a Rascal-class 110-inch fixed wing (Sec. 7).
-PRESETS: dict[str, Airframe] = {"rascal": _rascal()}
+#: ``j3cub``: JSBSim's J3Cub, for missions flown in JSBSim (``aerospline fly``, issue 6).
+PRESETS: dict[str, Airframe] = {"rascal": _rascal(), "j3cub": _j3cub()}
 
 
 def airframe_preset(name: str) -> Airframe:

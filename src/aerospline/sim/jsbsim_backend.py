@@ -1,0 +1,465 @@
+"""Independent flight check: fly aerospline trajectories in JSBSim's 6-DOF model (issue 6).
+
+Only this module imports :mod:`jsbsim` (inside functions), so the rest of the package imports
+without it. The loops and guidance are aerospline's own (:mod:`aerospline.sim.autopilot`);
+JSBSim supplies the aircraft: nonlinear aerodynamics, engine and propeller, inertia, wind and
+turbulence.
+
+How a flight is set up (the pitfalls measured on JSBSim 1.3.3):
+
+- the C++ banner goes to file descriptor 1: it is redirected to /dev/null while the executive is
+  built and the model loaded; output directives are pointed at a temporary folder and disabled;
+- the initial state is given as attitude plus the *ground* velocity (air velocity + wind) through
+  ``ic/vn-fps``/``ic/ve-fps``, because ``ic/vw-*`` is read-only and ``run_ic()`` zeroes
+  ``atmosphere/wind-*``; the wind is written after ``run_ic()``;
+- there is no JSBSim trim: the loops start from trim guesses and settle in the capture window;
+- JSBSim is in feet, knots and pounds; positions come from geodetic latitude/longitude around an
+  origin on the equator (where the local-radius flat-earth map is accurate to millimetres over
+  tens of km) converted to (north, east) metres.
+
+Properties an aircraft needs (``--jsbsim-root DIR --aircraft NAME``, model file
+``DIR/aircraft/NAME/NAME.xml``):
+inputs ``fcs/throttle-cmd-norm``, ``fcs/mixture-cmd-norm``, ``fcs/elevator-cmd-norm``,
+``fcs/aileron-cmd-norm``, ``fcs/rudder-cmd-norm``, ``propulsion/set-running`` (piston or
+electric engine, one or more); outputs JSBSim always defines (``velocities/vt-fps``,
+``velocities/v-north-fps``, ``velocities/v-east-fps``, ``velocities/v-down-fps``,
+``velocities/p-rad_sec``, ``q-rad_sec``, ``r-rad_sec``, ``attitude/phi-rad``, ``theta-rad``,
+``psi-rad``, ``aero/beta-rad``, ``position/h-sl-ft``, ``position/lat-geod-rad``,
+``position/long-gc-rad``). Controls must follow JSBSim's sign convention (positive aileron rolls
+right, positive elevator pitches down, positive rudder yaws left). :class:`AircraftConfig` holds
+the trim guesses and limits; the J3Cub's come from ``tools/identify_j3cub.py``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import shutil
+import tempfile
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from aerospline.errors import InfeasibleError, InputError
+from aerospline.model.airframe import Airframe, airframe_preset
+from aerospline.sim.autopilot import (
+    AircraftState,
+    Autopilot,
+    AutopilotGains,
+    Controls,
+    Guidance,
+    make_guidance,
+)
+from aerospline.sim.follower import FollowerKind
+from aerospline.sim.path import PathTable, path_frame
+from aerospline.spline.trajectory import Trajectory
+
+FT_M = 0.3048
+#: WGS-84 equatorial radius and first eccentricity squared (local radii at the equator origin).
+_A_M = 6378137.0
+_E2 = 6.69437999014e-3
+#: Meridional and normal radii at latitude 0.
+_R_NORTH_M = _A_M * (1 - _E2)
+_R_EAST_M = _A_M
+
+#: Capture window excluded from the cross-track statistics, s (issue 6).
+CAPTURE_S = 20.0
+
+
+@dataclass(frozen=True)
+class AircraftConfig:
+    """A JSBSim aircraft and how aerospline flies it.
+
+    Parameters
+    ----------
+    name : str
+        JSBSim model name (``aircraft/<name>/<name>.xml`` under ``root_dir``).
+    root_dir : str or None
+        JSBSim root holding ``aircraft/``; None: the models shipped in the jsbsim wheel.
+    airframe : Airframe
+        Eqs. 1-5 parameters used to plan for this aircraft (bank limit feeds the guidance).
+    gains : AutopilotGains
+        Loop gains and trim guesses.
+    """
+
+    name: str
+    root_dir: str | None
+    airframe: Airframe
+    gains: AutopilotGains = field(default_factory=AutopilotGains)
+
+
+def aircraft_config(name: str = "j3cub", *, root_dir: str | None = None,
+                    airframe: Airframe | None = None) -> AircraftConfig:
+    """The configuration for ``name``: ``j3cub`` (shipped model) or a user's JSBSim model.
+
+    A user's aircraft (``root_dir`` given, or any name other than ``j3cub``) is flown with the
+    J3Cub's loops and the ``airframe`` given (default: the ``j3cub`` preset's limits).
+    """
+    if not isinstance(name, str) or not name:
+        raise InputError(f"aircraft: must be a JSBSim model name, got {name!r}")
+    if root_dir is not None:
+        model = Path(root_dir) / "aircraft" / name / f"{name}.xml"
+        if not model.is_file():
+            raise InputError(f"aircraft: must name {model} under --jsbsim-root, got no such file")
+    af = airframe or airframe_preset("j3cub")
+    jsb_name = "J3Cub" if (name.lower() == "j3cub" and root_dir is None) else name
+    return AircraftConfig(jsb_name, None if root_dir is None else str(root_dir), af)
+
+
+@contextlib.contextmanager
+def _quiet_fd1():
+    """Silence C/C++ writes to stdout (the JSBSim banner) for the duration."""
+    try:
+        fd = os.dup(1)
+    except OSError:  # no stdout at all
+        yield
+        return
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 1)
+            yield
+    finally:
+        os.dup2(fd, 1)
+        os.close(fd)
+
+
+class JSBSimAircraft:
+    """One JSBSim executive flying one aircraft; SI in, SI out.
+
+    Parameters
+    ----------
+    config : AircraftConfig
+        Which model to load.
+    dt_s : float
+        JSBSim integration step, s (default 1/120).
+    """
+
+    def __init__(self, config: AircraftConfig, *, dt_s: float = 1.0 / 120.0) -> None:
+        try:
+            import jsbsim
+        except ImportError:  # pragma: no cover - installed with the package
+            raise InputError("jsbsim: must be installed (pip install 'jsbsim>=1.3,<1.4'), "
+                             "got ImportError") from None
+        if not (dt_s > 0 and dt_s <= 0.05):
+            raise InputError(f"dt_s: must be in (0, 0.05], got {dt_s!r}")
+        self.config = config
+        self.dt_s = float(dt_s)
+        self._tmp = tempfile.mkdtemp(prefix="aerospline-jsbsim-")
+        root = config.root_dir or jsbsim.get_default_root_dir()
+        with _quiet_fd1():
+            fdm = jsbsim.FGFDMExec(str(root))
+            fdm.set_debug_level(0)
+            fdm.set_output_path(self._tmp)
+            ok = fdm.load_model(config.name)
+        if not ok:
+            self.close()
+            raise InputError(f"aircraft: must be a loadable JSBSim model, got {config.name!r} "
+                             f"(root {root})")
+        fdm.disable_output()
+        fdm.set_dt(self.dt_s)
+        self.fdm = fdm
+        self._origin_ok = False
+
+    def close(self) -> None:
+        shutil.rmtree(self._tmp, ignore_errors=True)
+
+    def __del__(self):  # best effort: the temp folder holds nothing useful
+        with contextlib.suppress(Exception):
+            self.close()
+
+    # -- set-up ---------------------------------------------------------------------------------
+    def reset(self, *, pos_ne_m, altitude_m: float, heading_rad: float, airspeed_mps: float,
+              pitch_rad: float, wind_ne_mps=(0.0, 0.0)) -> None:
+        """Initial state: level wings, air velocity along ``heading_rad``, ground velocity =
+        air velocity + wind; the wind is then written after ``run_ic()``."""
+        f = self.fdm
+        n0, e0 = float(pos_ne_m[0]), float(pos_ne_m[1])
+        f["ic/lat-geod-rad"] = n0 / _R_NORTH_M
+        f["ic/long-gc-rad"] = e0 / _R_EAST_M
+        f["ic/h-sl-ft"] = altitude_m / FT_M
+        f["ic/phi-rad"] = 0.0
+        f["ic/theta-rad"] = pitch_rad
+        f["ic/psi-true-rad"] = heading_rad
+        w = np.asarray(wind_ne_mps, dtype=float)
+        vg = airspeed_mps * np.array([math.cos(heading_rad), math.sin(heading_rad)]) + w
+        f["ic/vn-fps"] = vg[0] / FT_M
+        f["ic/ve-fps"] = vg[1] / FT_M
+        f["ic/vd-fps"] = 0.0
+        f["ic/p-rad_sec"] = 0.0
+        f["ic/q-rad_sec"] = 0.0
+        f["ic/r-rad_sec"] = 0.0
+        with _quiet_fd1():
+            ok = f.run_ic()
+        if not ok:
+            raise InfeasibleError(f"aircraft {self.config.name}: JSBSim rejected the initial "
+                                  f"state (run_ic failed)")
+        f["propulsion/set-running"] = -1
+        f["fcs/mixture-cmd-norm"] = 1.0
+        self.set_wind(w)
+
+    def set_wind(self, wind_ne_mps) -> None:
+        """Constant wind (north, east) m/s, the direction it blows TO (units.wind_vector)."""
+        self.fdm["atmosphere/wind-north-fps"] = float(wind_ne_mps[0]) / FT_M
+        self.fdm["atmosphere/wind-east-fps"] = float(wind_ne_mps[1]) / FT_M
+        self.fdm["atmosphere/wind-down-fps"] = 0.0
+
+    def set_turbulence(self, severity: int, wind_at_20ft_mps: float) -> None:
+        """MIL-F-8785C / MIL-HDBK-1797 turbulence (JSBSim turb-type 3): severity 0 (none) to 7.
+
+        ``wind_at_20ft_mps`` sets the low-altitude intensity; above 2000 ft the severity table
+        applies.
+        """
+        if not (isinstance(severity, (int, np.integer)) and 0 <= severity <= 7):
+            raise InputError(f"gusts: must be an integer severity in [0, 7], got {severity!r}")
+        f = self.fdm
+        f["atmosphere/turb-type"] = 3 if severity > 0 else 0
+        f["atmosphere/turbulence/milspec/severity"] = int(severity)
+        f["atmosphere/turbulence/milspec/windspeed_at_20ft_AGL-fps"] = wind_at_20ft_mps / FT_M
+
+    # -- stepping -------------------------------------------------------------------------------
+    def command(self, c: Controls) -> None:
+        f = self.fdm
+        f["fcs/throttle-cmd-norm"] = c.throttle
+        f["fcs/elevator-cmd-norm"] = c.elevator
+        f["fcs/aileron-cmd-norm"] = c.aileron
+        f["fcs/rudder-cmd-norm"] = c.rudder
+
+    def run(self, n_steps: int = 1) -> None:
+        f = self.fdm
+        for _ in range(n_steps):
+            if not f.run():
+                raise InfeasibleError(f"aircraft {self.config.name}: JSBSim stopped "
+                                      f"at t = {f.get_sim_time():.2f} s")
+
+    def state(self) -> AircraftState:
+        f = self.fdm
+        return AircraftState(
+            time_s=f.get_sim_time(),
+            pos_ne_m=np.array([f["position/lat-geod-rad"] * _R_NORTH_M,
+                               f["position/long-gc-rad"] * _R_EAST_M]),
+            vel_ne_mps=np.array([f["velocities/v-north-fps"], f["velocities/v-east-fps"]]) * FT_M,
+            altitude_m=f["position/h-sl-ft"] * FT_M,
+            climb_rate_mps=-f["velocities/v-down-fps"] * FT_M,
+            airspeed_mps=f["velocities/vt-fps"] * FT_M,
+            phi_rad=f["attitude/phi-rad"],
+            theta_rad=f["attitude/theta-rad"],
+            psi_rad=f["attitude/psi-rad"],
+            p_radps=f["velocities/p-rad_sec"],
+            q_radps=f["velocities/q-rad_sec"],
+            r_radps=f["velocities/r-rad_sec"],
+            beta_rad=f["aero/beta-rad"],
+        )
+
+
+# -- flights --------------------------------------------------------------------------------------
+
+#: Columns of :attr:`FlightRecord.samples`.
+SAMPLE_COLUMNS = ("time_s", "north_m", "east_m", "altitude_m", "airspeed_mps", "bank_rad",
+                  "bank_cmd_rad", "heading_rad", "sideslip_rad", "path_length_m",
+                  "cross_track_m")
+
+
+@dataclass(frozen=True)
+class FlightRecord:
+    """One flown trajectory: samples (n, len(SAMPLE_COLUMNS)) and its figures.
+
+    ``cross_track_m`` is the signed distance (> 0 right of the path) to the closest point of the
+    curve; statistics use samples after the capture window only, and cross-track statistics
+    exclude the last 1 s (where the closest point is the curve's end).
+    """
+
+    name: str
+    follower: FollowerKind
+    samples: np.ndarray
+    capture_s: float
+    cross_track_rms_m: float
+    cross_track_max_m: float
+    max_bank_rad: float
+    altitude_error_max_m: float
+    speed_error_max_mps: float
+    flown_s: float
+    wall_s: float
+
+    def column(self, name: str) -> np.ndarray:
+        return self.samples[:, SAMPLE_COLUMNS.index(name)]
+
+    @property
+    def realtime_factor(self) -> float:
+        return self.flown_s / self.wall_s if self.wall_s > 0 else math.inf
+
+    def summary(self) -> dict:
+        """JSON-ready figures (degrees at this edge)."""
+        return {
+            "follower": self.follower.value,
+            "cross_track_rms_m": self.cross_track_rms_m,
+            "cross_track_max_m": self.cross_track_max_m,
+            "max_bank_deg": math.degrees(self.max_bank_rad),
+            "altitude_error_max_m": self.altitude_error_max_m,
+            "speed_error_max_mps": self.speed_error_max_mps,
+            "flown_s": self.flown_s,
+            "realtime_factor": self.realtime_factor,
+        }
+
+
+def closest_on_curve(trajectory: Trajectory, pos_ne_m, s_guess_m) -> tuple[np.ndarray,
+                                                                           np.ndarray]:
+    """Arc length of the closest curve point and signed cross-track (m, > 0 right), each (n,).
+
+    Newton iterations on the exact curve (path_frame) from ``s_guess_m``, vectorized.
+    """
+    pos = np.asarray(pos_ne_m, dtype=float)
+    s = np.clip(np.asarray(s_guess_m, dtype=float), 0.0, trajectory.length_m)
+    for _ in range(4):
+        q, psi, kappa = path_frame(trajectory, s)
+        d = pos - q
+        along = d[:, 0] * np.cos(psi) + d[:, 1] * np.sin(psi)
+        cross = -d[:, 0] * np.sin(psi) + d[:, 1] * np.cos(psi)
+        denom = np.maximum(1.0 - kappa * cross, 0.2)  # Newton on the distance, curvature-aware
+        s = np.clip(s + along / denom, 0.0, trajectory.length_m)
+    q, psi, _ = path_frame(trajectory, s)
+    d = pos - q
+    return s, -d[:, 0] * np.sin(psi) + d[:, 1] * np.cos(psi)
+
+
+def fly_trajectory(trajectory: Trajectory, *, config: AircraftConfig | None = None,
+                   follower: FollowerKind = FollowerKind.L1, wind_ne_mps=(0.0, 0.0),
+                   gust_severity: int = 0, altitude_m: float = 300.0,
+                   duration_s: float | None = None, control_rate_hz: float = 40.0,
+                   sample_rate_hz: float = 10.0, capture_s: float = CAPTURE_S,
+                   name: str = "uav", aircraft: JSBSimAircraft | None = None) -> FlightRecord:
+    """Fly ``trajectory`` in JSBSim with aerospline's guidance and autopilot.
+
+    Parameters
+    ----------
+    trajectory : Trajectory
+        The planned curve, flown at ``trajectory.speed_mps`` airspeed from its start point and
+        tangent, at constant ``altitude_m`` (m above sea level; the terrain is at 0).
+    config : AircraftConfig
+        Aircraft (default: ``aircraft_config("j3cub")``).
+    follower : FollowerKind
+        Guidance law feeding the bank command.
+    wind_ne_mps : (2,)
+        Constant wind (north, east), m/s (blowing TO; see units.wind_vector).
+    gust_severity : int
+        JSBSim MIL-spec turbulence severity 0-7 (0: none).
+    duration_s : float or None
+        Stop after this simulated time, s (None: when the path's end is reached).
+    control_rate_hz, sample_rate_hz : float
+        Loop rate (a divisor of the JSBSim rate is used) and recording rate, Hz.
+
+    Returns
+    -------
+    FlightRecord
+    """
+    cfg = config or aircraft_config("j3cub")
+    w = np.asarray(wind_ne_mps, dtype=float).reshape(-1)
+    if w.shape != (2,) or not np.all(np.isfinite(w)):
+        raise InputError(f"wind_ne_mps: must be two finite numbers (north, east) m/s, "
+                         f"got {wind_ne_mps!r}")
+    v_air = trajectory.speed_mps
+    if np.hypot(*w) >= 0.8 * v_air:
+        raise InfeasibleError(f"wind: {np.hypot(*w):.1f} m/s must stay below 80% of the "
+                              f"airspeed {v_air:.1f} m/s")
+    if not (altitude_m >= 50.0 and math.isfinite(altitude_m)):
+        raise InputError(f"altitude_m: must be >= 50 m above the terrain, got {altitude_m!r}")
+    if duration_s is not None and not duration_s > 0:
+        raise InputError(f"duration_s: must be > 0, got {duration_s!r}")
+
+    t0 = time.perf_counter()
+    ac = aircraft or JSBSimAircraft(cfg)
+    table = PathTable.from_trajectories([trajectory], spacing_m=1.0)
+    start, psi0, _k = path_frame(trajectory, np.array([0.0]))
+    # the aircraft starts on the path with its air velocity along the tangent corrected for
+    # crab, so that its ground track starts along the tangent
+    w_cross = -w[0] * math.sin(psi0[0]) + w[1] * math.cos(psi0[0])
+    heading = float(psi0[0] - math.asin(max(-0.9, min(0.9, w_cross / v_air))))
+    ac.reset(pos_ne_m=start[0], altitude_m=altitude_m, heading_rad=heading, airspeed_mps=v_air,
+             pitch_rad=cfg.gains.pitch_trim_rad, wind_ne_mps=w)
+    if gust_severity:
+        ac.set_turbulence(gust_severity, float(np.hypot(*w)))
+
+    sub = max(1, round(1.0 / (control_rate_hz * ac.dt_s)))
+    dt_c = sub * ac.dt_s
+    rec_every = max(1, round(1.0 / (sample_rate_hz * dt_c)))
+    guidance: Guidance = make_guidance(follower, table, cfg.airframe.max_bank_rad)
+    ap = Autopilot(cfg.gains)
+    t_end = duration_s if duration_s is not None else trajectory.duration_s * 3 + 60.0
+    rows = []
+    k = 0
+    st = ac.state()
+    while True:
+        phi_c = guidance.bank(st, dt_c)
+        ctl = ap.step(st, airspeed_mps=v_air, altitude_m=altitude_m, bank_rad=phi_c, dt_s=dt_c)
+        if k % rec_every == 0:
+            rows.append((st.time_s, st.pos_ne_m[0], st.pos_ne_m[1], st.altitude_m,
+                         st.airspeed_mps, st.phi_rad, phi_c, st.psi_rad, st.beta_rad,
+                         guidance.s_m))
+        ac.command(ctl)
+        ac.run(sub)
+        st = ac.state()
+        k += 1
+        if st.altitude_m < 10.0:
+            raise InfeasibleError(f"{name}: the aircraft descended to the ground at "
+                                  f"t = {st.time_s:.1f} s")
+        if guidance.finished or st.time_s >= t_end:
+            break
+    wall = time.perf_counter() - t0
+    if aircraft is None:
+        ac.close()
+
+    samples = np.array(rows, dtype=float)
+    s_close, cross = closest_on_curve(trajectory, samples[:, 1:3], samples[:, 9])
+    samples = np.column_stack([samples[:, :9], s_close, cross])
+    t = samples[:, 0]
+    after = t >= capture_s
+    inner = after & (s_close < trajectory.length_m - 1e-3) & (t <= t[-1] - 1.0)
+    if not np.any(after):
+        after = inner = np.ones(t.size, bool)
+    ct = cross[inner] if np.any(inner) else cross[after]
+    return FlightRecord(
+        name=name, follower=follower, samples=samples, capture_s=float(capture_s),
+        cross_track_rms_m=float(np.sqrt(np.mean(ct**2))),
+        cross_track_max_m=float(np.max(np.abs(ct))),
+        max_bank_rad=float(np.max(np.abs(samples[after, 5]))),
+        altitude_error_max_m=float(np.max(np.abs(samples[after, 3] - altitude_m))),
+        speed_error_max_mps=float(np.max(np.abs(samples[after, 4] - v_air))),
+        flown_s=float(t[-1]), wall_s=wall)
+
+
+@dataclass(frozen=True)
+class FlightReport:
+    """Figures of a set of flights (one per vehicle); worst case over vehicles."""
+
+    records: dict[str, FlightRecord]
+
+    def summary(self) -> dict:
+        r = list(self.records.values())
+        flown = sum(x.flown_s for x in r)
+        wall = sum(x.wall_s for x in r)
+        return {
+            "cross_track_rms_m": float(np.sqrt(np.average(
+                [x.cross_track_rms_m**2 for x in r], weights=[x.flown_s for x in r]))),
+            "cross_track_max_m": max(x.cross_track_max_m for x in r),
+            "max_bank_deg": math.degrees(max(x.max_bank_rad for x in r)),
+            "altitude_error_max_m": max(x.altitude_error_max_m for x in r),
+            "speed_error_max_mps": max(x.speed_error_max_mps for x in r),
+            "realtime_factor": flown / wall if wall > 0 else math.inf,
+            "vehicles": {k: v.summary() for k, v in self.records.items()},
+        }
+
+
+def fly_trajectories(trajectories: dict[str, Trajectory] | Sequence[Trajectory], **kw
+                     ) -> FlightReport:
+    """Fly each vehicle's trajectory in its own JSBSim run (keywords as fly_trajectory)."""
+    items = (trajectories.items() if isinstance(trajectories, dict)
+             else ((f"uav{i}", t) for i, t in enumerate(trajectories)))
+    recs = {}
+    for name, tr in items:
+        recs[name] = fly_trajectory(tr, name=name, **kw)
+    if not recs:
+        raise InputError("trajectories: must hold at least one trajectory, got none")
+    return FlightReport(recs)
