@@ -119,24 +119,28 @@ def _j3cub() -> Airframe:
     Identified from JSBSim 1.3.3 runs by ``tools/identify_j3cub.py`` (issue 6), flying the
     model with aerospline's own loops (sim/autopilot.py) at 30 m/s, 300 m:
 
-    - speed band: the slowest and fastest true airspeeds at which the altitude and airspeed loops
-      hold level flight (throttle and pitch unsaturated, altitude within 2 m over 30 s);
+    - speed band: the slowest and fastest true airspeeds (of 20, 22.5, 25, 30, ..., 50 m/s) at
+      which the altitude and airspeed loops hold level flight after a 25 s settle (altitude
+      within 2 m, airspeed within 1 m/s, throttle below 95%, angle of attack below 12 deg);
     - roll time constant: full-aileron steps from wings level; the roll rate is fitted to
       p(t) = p_ss (1 - exp(-t / T)) (Eq. 1 with a constant aileron);
     - roll-rate limit: p_max = 70% of the steady full-aileron rate p_ss, the authority left to the
       bank loop after turn coordination;
     - bank limit: the largest bank the loops hold in a level coordinated turn at the planning
       speed with altitude within 5 m and throttle below 95%, less a 10 deg margin for the
-      guidance to correct errors and gusts.
+      guidance to correct errors and gusts (steps of 5 deg; 45 deg failed on throttle and speed).
+
+    The J3Cub rolls quickly and is heavily damped: the roll time constant is far below the
+    Rascal's, so in Eq. 1 it behaves almost as a first-order bank-rate command.
     """
     return Airframe(
         name="j3cub",
         speed_mps=30.0,
-        min_speed_mps=25.0,
-        max_speed_mps=40.0,
-        max_bank_rad=math.radians(30.0),
-        max_roll_rate_radps=math.radians(30.0),
-        roll_time_constant_s=0.5,
+        min_speed_mps=22.5,  # measured band 22.5-45 m/s (20 m/s: throttle saturates)
+        max_speed_mps=45.0,
+        max_bank_rad=math.radians(30.0),  # 40 deg held at 30 m/s, less the 10 deg margin
+        max_roll_rate_radps=math.radians(45.0),  # 70% of the full-aileron 64 deg/s
+        roll_time_constant_s=0.09,  # fitted on +-1 aileron steps at 30 m/s (0.09 s both ways)
     )
 
 

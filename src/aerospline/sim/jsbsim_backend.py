@@ -84,12 +84,23 @@ class AircraftConfig:
         Eqs. 1-5 parameters used to plan for this aircraft (bank limit feeds the guidance).
     gains : AutopilotGains
         Loop gains and trim guesses.
+    guidance_max_bank_rad : float or None
+        Bank the guidance may command, rad; None: the planning limit plus 10 deg (the margin
+        the ``j3cub`` preset keeps below the 40 deg its loops hold).
     """
 
     name: str
     root_dir: str | None
     airframe: Airframe
     gains: AutopilotGains = field(default_factory=AutopilotGains)
+    guidance_max_bank_rad: float | None = None
+
+    @property
+    def bank_limit_rad(self) -> float:
+        """Bank limit of the guidance: the held bank (planning limit + 10 deg by default)."""
+        if self.guidance_max_bank_rad is not None:
+            return float(self.guidance_max_bank_rad)
+        return min(self.airframe.max_bank_rad + math.radians(10.0), math.radians(60.0))
 
 
 def aircraft_config(name: str = "j3cub", *, root_dir: str | None = None,
@@ -197,6 +208,7 @@ class JSBSimAircraft:
         if not ok:
             raise InfeasibleError(f"aircraft {self.config.name}: JSBSim rejected the initial "
                                   f"state (run_ic failed)")
+        f.set_sim_time(0.0)  # run_ic() keeps the clock of an earlier flight
         f["propulsion/set-running"] = -1
         f["fcs/mixture-cmd-norm"] = 1.0
         self.set_wind(w)
@@ -385,7 +397,7 @@ def fly_trajectory(trajectory: Trajectory, *, config: AircraftConfig | None = No
     sub = max(1, round(1.0 / (control_rate_hz * ac.dt_s)))
     dt_c = sub * ac.dt_s
     rec_every = max(1, round(1.0 / (sample_rate_hz * dt_c)))
-    guidance: Guidance = make_guidance(follower, table, cfg.airframe.max_bank_rad)
+    guidance: Guidance = make_guidance(follower, table, cfg.bank_limit_rad)
     ap = Autopilot(cfg.gains)
     t_end = duration_s if duration_s is not None else trajectory.duration_s * 3 + 60.0
     rows = []
