@@ -56,6 +56,7 @@ from aerospline.sim.autopilot import (
 )
 from aerospline.sim.follower import FollowerKind
 from aerospline.sim.path import PathTable, path_frame
+from aerospline.sim.simulate import WindModel
 from aerospline.spline.trajectory import Trajectory
 
 FT_M = 0.3048
@@ -338,8 +339,9 @@ def closest_on_curve(trajectory: Trajectory, pos_ne_m, s_guess_m) -> tuple[np.nd
 
 
 def fly_trajectory(trajectory: Trajectory, *, config: AircraftConfig | None = None,
-                   follower: FollowerKind = FollowerKind.L1, wind_ne_mps=(0.0, 0.0),
-                   gust_severity: int = 0, altitude_m: float = 300.0,
+                   follower: FollowerKind = FollowerKind.L1,
+                   wind: WindModel | Sequence[float] = (0.0, 0.0), turbulence_severity: int = 0,
+                   seed: int = 0, altitude_m: float = 300.0,
                    duration_s: float | None = None, control_rate_hz: float = 40.0,
                    sample_rate_hz: float = 10.0, capture_s: float = CAPTURE_S,
                    name: str = "uav", aircraft: JSBSimAircraft | None = None) -> FlightRecord:
@@ -354,10 +356,14 @@ def fly_trajectory(trajectory: Trajectory, *, config: AircraftConfig | None = No
         Aircraft (default: ``aircraft_config("j3cub")``).
     follower : FollowerKind
         Guidance law feeding the bank command.
-    wind_ne_mps : (2,)
-        Constant wind (north, east), m/s (blowing TO; see units.wind_vector).
-    gust_severity : int
-        JSBSim MIL-spec turbulence severity 0-7 (0: none).
+    wind : WindModel or (2,)
+        Mean wind (north, east), m/s (blowing TO; see units.wind_vector), with the Gauss-Markov
+        gusts of the planar simulator (sim.simulate.WindModel) written into JSBSim's wind at
+        every control step; a plain (2,) is a constant wind.
+    turbulence_severity : int
+        JSBSim's own MIL-F-8785C turbulence severity 0-7 on top (0: none).
+    seed : int
+        Seed of the gusts.
     duration_s : float or None
         Stop after this simulated time, s (None: when the path's end is reached).
     control_rate_hz, sample_rate_hz : float
@@ -368,10 +374,14 @@ def fly_trajectory(trajectory: Trajectory, *, config: AircraftConfig | None = No
     FlightRecord
     """
     cfg = config or aircraft_config("j3cub")
-    w = np.asarray(wind_ne_mps, dtype=float).reshape(-1)
+    if not isinstance(wind, WindModel):
+        w = np.asarray(wind, dtype=float).reshape(-1)
+        if w.shape != (2,) or not np.all(np.isfinite(w)):
+            raise InputError(f"wind: must be two finite numbers (north, east) m/s, got {wind!r}")
+        wind = WindModel(mean_ne_mps=(float(w[0]), float(w[1])))
+    w = np.asarray(wind.mean_ne_mps, dtype=float)
     if w.shape != (2,) or not np.all(np.isfinite(w)):
-        raise InputError(f"wind_ne_mps: must be two finite numbers (north, east) m/s, "
-                         f"got {wind_ne_mps!r}")
+        raise InputError(f"wind.mean_ne_mps: must be two finite numbers, got {wind.mean_ne_mps!r}")
     v_air = trajectory.speed_mps
     if np.hypot(*w) >= 0.8 * v_air:
         raise InfeasibleError(f"wind: {np.hypot(*w):.1f} m/s must stay below 80% of the "
@@ -391,12 +401,17 @@ def fly_trajectory(trajectory: Trajectory, *, config: AircraftConfig | None = No
     heading = float(psi0[0] - math.asin(max(-0.9, min(0.9, w_cross / v_air))))
     ac.reset(pos_ne_m=start[0], altitude_m=altitude_m, heading_rad=heading, airspeed_mps=v_air,
              pitch_rad=cfg.gains.pitch_trim_rad, wind_ne_mps=w)
-    if gust_severity:
-        ac.set_turbulence(gust_severity, float(np.hypot(*w)))
+    if turbulence_severity:
+        ac.set_turbulence(turbulence_severity, float(np.hypot(*w)))
 
     sub = max(1, round(1.0 / (control_rate_hz * ac.dt_s)))
     dt_c = sub * ac.dt_s
     rec_every = max(1, round(1.0 / (sample_rate_hz * dt_c)))
+    rng = np.random.default_rng(seed)
+    decay = math.exp(-dt_c / wind.gust_time_constant_s)
+    kick = wind.gust_std_mps * math.sqrt(1.0 - decay * decay)
+    gust = (rng.standard_normal(2) * wind.gust_std_mps if wind.gust_std_mps > 0
+            else np.zeros(2))
     guidance: Guidance = make_guidance(follower, table, cfg.bank_limit_rad)
     ap = Autopilot(cfg.gains)
     t_end = duration_s if duration_s is not None else trajectory.duration_s * 3 + 60.0
@@ -411,6 +426,9 @@ def fly_trajectory(trajectory: Trajectory, *, config: AircraftConfig | None = No
                          st.airspeed_mps, st.phi_rad, phi_c, st.psi_rad, st.beta_rad,
                          guidance.s_m))
         ac.command(ctl)
+        if kick > 0:
+            gust = decay * gust + kick * rng.standard_normal(2)
+            ac.set_wind(w + gust)
         ac.run(sub)
         st = ac.state()
         k += 1
