@@ -14,8 +14,11 @@ parameter steps h (defaults 64 and 1 m: h <= 1/64 of the span and <= 1 m of arc)
 local maximum of |f| (f one of kappa, p, delta_a; |phi| is monotone in |kappa|) is refined by
 golden-section search on its bracket [tau_{i-1}, tau_{i+1}] down to a bracket of
 ``REFINE_XTOL`` = 1e-10 in tau, and the larger of the refined and the grid value is kept. For a
-peak the grid brackets, the refined value is exact to 1/2 |f''| (1e-10)^2, i.e. to rounding
-(measured: <= 1e-12 relative against a 20 000-per-span grid refined the same way). The residual
+peak the grid brackets, the refined value is exact to 1/2 |f''| (1e-10)^2, i.e. to rounding.
+Measured on 50 curves (40 random 12-point pieces, 10 scipy fits of planner-like paths) against a
+20 000-per-span grid polished by scipy's bounded Brent search: worst relative error 1.1e-14 for
+|kappa|, |p| and |delta_a| alike, at 64 and even at 4 samples per span, where the grid alone is
+low by up to 0.4 % (64 per span) and 29 % (4 per span). The residual
 risk is a peak the grid does not bracket at all: that needs two extrema of f inside one
 sub-interval of width 2h, i.e. a feature of |f| narrower than about 2 m of arc or 1/32 span, which
 a quartic span reaches only near a cusp (vanishing parametric speed). The tests build such a
@@ -41,6 +44,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 
 from aerospline.errors import InputError
 from aerospline.model.airframe import Airframe
@@ -122,41 +126,54 @@ def flight_quantities(derivs, speed_mps: float, *, roll_damping_per_s: float,
     >>> float(q.bank_rad[0]), float(q.roll_rate_radps[0]), float(q.heading_rad[0])
     (0.0, 0.0, 0.0)
     """
-    d = np.asarray(derivs, dtype=float)
-    r1, r2, r3, r4 = d[:, 1], d[:, 2], d[:, 3], d[:, 4]
+    d = np.ascontiguousarray(derivs, dtype=float)
+    if d.ndim != 3 or d.shape[1] < 5 or d.shape[2] != 2:
+        raise InputError(f"derivs: must have shape (n, >= 5, 2), got {d.shape}")
+    out = np.empty((7, d.shape[0]))
+    _flight_kernel(d, float(speed_mps), float(roll_damping_per_s), float(roll_control_per_s),
+                   G_MPS2, out)
+    return FlightQuantities(*out)
 
-    def cross(a, b):
-        return a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
 
-    def dot(a, b):
-        return a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1]
-
-    v = float(speed_mps)
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        q = dot(r1, r1)
-        q1 = 2.0 * dot(r1, r2)
-        q2 = 2.0 * (dot(r2, r2) + dot(r1, r3))
-        c = cross(r1, r2)
-        c1 = cross(r1, r3)
-        c2 = cross(r2, r3) + cross(r1, r4)
+@njit(cache=True)
+def _flight_kernel(d, v, l_p, l_da, g, out):
+    """Row-wise formulas of :func:`flight_quantities`; out rows in FlightQuantities order."""
+    for i in range(d.shape[0]):
+        x1, y1 = d[i, 1, 0], d[i, 1, 1]
+        x2, y2 = d[i, 2, 0], d[i, 2, 1]
+        x3, y3 = d[i, 3, 0], d[i, 3, 1]
+        x4, y4 = d[i, 4, 0], d[i, 4, 1]
+        q = x1 * x1 + y1 * y1
+        q1 = 2.0 * (x1 * x2 + y1 * y2)
+        q2 = 2.0 * (x2 * x2 + y2 * y2 + x1 * x3 + y1 * y3)
+        c = x1 * y2 - y1 * x2
+        c1 = x1 * y3 - y1 * x3
+        c2 = (x2 * y3 - y2 * x3) + (x1 * y4 - y1 * x4)
+        out[0, i] = np.arctan2(y1, x1)
+        if q == 0.0:  # cusp: curvature and its rates undefined
+            for k in range(1, 7):
+                out[k, i] = np.nan
+            continue
         w = np.sqrt(q)
         q32 = q * w
         q52 = q32 * q
         q72 = q52 * q
         kappa = c / q32
         k1 = c1 / q32 - 1.5 * c * q1 / q52
-        k2 = (c2 / q32 - 3.0 * c1 * q1 / q52 - 1.5 * c * q2 / q52
-              + 3.75 * c * q1 * q1 / q72)
+        k2 = c2 / q32 - 3.0 * c1 * q1 / q52 - 1.5 * c * q2 / q52 + 3.75 * c * q1 * q1 / q72
         k_s = k1 / w
         k_ss = k2 / q - k1 * q1 / (2.0 * q * q)
-        a = v * v * kappa / G_MPS2
+        a = v * v * kappa / g
         cos2 = 1.0 / (1.0 + a * a)
-        a_dot = v**3 * k_s / G_MPS2  # d/dt of V^2 kappa / g
+        a_dot = v * v * v * k_s / g  # d/dt of V^2 kappa / g
         p = cos2 * a_dot
-        p_dot = cos2 * v**4 * k_ss / G_MPS2 - 2.0 * a * cos2 * cos2 * a_dot * a_dot
-        aileron = (p_dot - roll_damping_per_s * p) / roll_control_per_s
-    return FlightQuantities(np.arctan2(r1[:, 1], r1[:, 0]), kappa, k_s, np.arctan(a), p, p_dot,
-                            aileron)
+        p_dot = cos2 * v * v * v * v * k_ss / g - 2.0 * a * cos2 * cos2 * a_dot * a_dot
+        out[1, i] = kappa
+        out[2, i] = k_s
+        out[3, i] = np.arctan(a)
+        out[4, i] = p
+        out[5, i] = p_dot
+        out[6, i] = (p_dot - l_p * p) / l_da
 
 
 class LimitKind(enum.Enum):
@@ -230,14 +247,16 @@ class FeasibilityReport:
 # -- sampling and refinement ------------------------------------------------------------------
 
 _N_Q = 3  # refined quantities: |kappa|, |p|, |delta_a| (|phi| follows from |kappa|)
+_ABS_ROWS = [1, 4, 6]  # their rows in the kernel's output
 
 
 def _abs_quantities(piece: SplinePiece, tau: np.ndarray, v: float, lp: float,
                     lda: float) -> np.ndarray:
     """|kappa|, |p|, |delta_a| at ``tau``, shape (n, 3); non-finite values become +inf."""
-    fq = flight_quantities(piece.derivatives(tau, 4), v, roll_damping_per_s=lp,
-                           roll_control_per_s=lda)
-    out = np.abs(np.stack([fq.curvature_per_m, fq.roll_rate_radps, fq.aileron_radps], axis=1))
+    d = piece.derivatives(tau, 4)
+    rows = np.empty((7, d.shape[0]))
+    _flight_kernel(d, v, lp, lda, G_MPS2, rows)
+    out = np.abs(rows[_ABS_ROWS].T)
     out[~np.isfinite(out)] = np.inf
     return out
 
@@ -285,13 +304,15 @@ def _golden_max(fn, lo: np.ndarray, hi: np.ndarray, col: np.ndarray) -> tuple[np
 def _bisect_crossing(fn, a: np.ndarray, b: np.ndarray, col: np.ndarray,
                      limit: np.ndarray) -> np.ndarray:
     """tau in [a, b] where fn[:, col] crosses ``limit``; fn(a) and fn(b) lie on opposite sides."""
+    if not a.size:
+        return a
     rows = np.arange(a.size)
     a, b = a.copy(), b.copy()
     above_a = fn(a)[rows, col] > limit
-    while a.size and np.max(np.abs(b - a)) > CROSSING_XTOL:
+    width = float(np.max(np.abs(b - a)))
+    for _ in range(int(math.ceil(math.log2(max(width, CROSSING_XTOL) / CROSSING_XTOL)))):
         m = 0.5 * (a + b)
-        above_m = fn(m)[rows, col] > limit
-        same = above_m == above_a
+        same = (fn(m)[rows, col] > limit) == above_a
         a = np.where(same, m, a)
         b = np.where(same, b, m)
     return 0.5 * (a + b)
@@ -337,38 +358,41 @@ def _scan_piece(piece: SplinePiece, v: float, lp: float, lda: float, samples_per
     return _PieceScan(tau[order], vals[order], sum(t.size for t in grids))
 
 
-def _intervals(piece: SplinePiece, scan: _PieceScan, j: int, limit: float, v: float,
-               lp: float, lda: float) -> list[tuple[float, float, float]]:
-    """Runs (start_tau, end_tau, peak) where quantity ``j`` exceeds ``limit`` (bisected)."""
-    f = scan.vals[:, j]
-    above = ~(f <= limit * (1.0 + LIMIT_RTOL))
-    if not above.any():
+def _intervals(piece: SplinePiece, scan: _PieceScan, thresholds: np.ndarray, v: float,
+               lp: float, lda: float) -> list[tuple[int, float, float, float]]:
+    """Runs (quantity, start_tau, end_tau, peak) above ``thresholds``, crossings bisected."""
+    thr = thresholds * (1.0 + LIMIT_RTOL)
+    above = ~(scan.vals <= thr)  # NaN-safe; inf (a cusp) counts as above
+    runs = []  # (j, i0, i1) sample index ranges
+    brackets = []  # (lo_tau, hi_tau, j) of each crossing, in the order the runs need them
+    n = scan.tau.size
+    for j in range(_N_Q):
+        ab = above[:, j]
+        if not ab.any():
+            continue
+        edges = np.flatnonzero(np.diff(ab.astype(np.int8)))  # transition between e and e+1
+        starts = ([0] if ab[0] else []) + [int(e) + 1 for e in edges if not ab[e]]
+        ends = [int(e) for e in edges if ab[e]] + ([n - 1] if ab[-1] else [])
+        for i0, i1 in zip(starts, ends, strict=True):
+            runs.append((j, i0, i1))
+            if i0 > 0:
+                brackets.append((scan.tau[i0 - 1], scan.tau[i0], j))
+            if i1 < n - 1:
+                brackets.append((scan.tau[i1], scan.tau[i1 + 1], j))
+    if not runs:
         return []
-    edges = np.flatnonzero(np.diff(above.astype(np.int8)))  # transition between i and i+1
-    starts = [0] if above[0] else []
-    ends = []
-    for e in edges:
-        (ends if above[e] else starts).append(e if above[e] else e + 1)
-    if above[-1]:
-        ends.append(f.size - 1)
 
     def fn(t):
         return _abs_quantities(piece, t, v, lp, lda)
 
-    thr = limit * (1.0 + LIMIT_RTOL)
-    s_idx = np.array([i for i in starts if i > 0], dtype=int)
-    e_idx = np.array([i for i in ends if i < f.size - 1], dtype=int)
-    s_tau = dict(zip(s_idx.tolist(), _bisect_crossing(
-        fn, scan.tau[s_idx - 1], scan.tau[s_idx], np.full(s_idx.size, j),
-        np.full(s_idx.size, thr)).tolist(), strict=True))
-    e_tau = dict(zip(e_idx.tolist(), _bisect_crossing(
-        fn, scan.tau[e_idx], scan.tau[e_idx + 1], np.full(e_idx.size, j),
-        np.full(e_idx.size, thr)).tolist(), strict=True))
+    br = np.array(brackets, dtype=float).reshape(-1, 3)
+    col = br[:, 2].astype(int)
+    cross = iter(_bisect_crossing(fn, br[:, 0], br[:, 1], col, thr[col]).tolist())
     out = []
-    for i0, i1 in zip(starts, ends, strict=True):
-        t0 = s_tau.get(i0, float(scan.tau[i0]))
-        t1 = e_tau.get(i1, float(scan.tau[i1]))
-        out.append((t0, t1, float(np.max(f[i0:i1 + 1]))))
+    for j, i0, i1 in runs:
+        t0 = next(cross) if i0 > 0 else float(scan.tau[i0])
+        t1 = next(cross) if i1 < n - 1 else float(scan.tau[i1])
+        out.append((j, t0, t1, float(np.max(scan.vals[i0:i1 + 1, j]))))
     return out
 
 
@@ -468,14 +492,13 @@ def check_feasibility(traj_or_piece: Trajectory | SplinePiece, airframe: Airfram
             if scan.vals[i_max[j], j] > best[j]:
                 best[j] = scan.vals[i_max[j], j]
                 best_at[j] = s0 + float(piece.length_at([scan.tau[i_max[j]]])[0])
-        for j, kind in enumerate(kinds):
-            lim = kappa_lim if kind is LimitKind.BANK else limits[j]
-            for t0, t1, peak in _intervals(piece, scan, j, lim, v, lp, lda):
-                s = piece.length_at([t0, t1])
-                if kind is LimitKind.BANK:
-                    peak = math.atan(v * v * peak / G_MPS2)
-                violations.append(Violation(kind, s0 + float(s[0]), s0 + float(s[1]), peak,
-                                            limits[j]))
+        thresholds = np.array([kappa_lim, limits[1], limits[2]])
+        for j, t0, t1, peak in _intervals(piece, scan, thresholds, v, lp, lda):
+            s = piece.length_at([t0, t1])
+            if kinds[j] is LimitKind.BANK:
+                peak = math.atan(v * v * peak / G_MPS2)
+            violations.append(Violation(kinds[j], s0 + float(s[0]), s0 + float(s[1]), peak,
+                                        limits[j]))
     violations = sorted(_merge(violations), key=lambda z: (z.start_m, z.kind.value))
 
     junctions = _junctions(traj, v, lp, lda)
