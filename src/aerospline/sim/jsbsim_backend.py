@@ -296,6 +296,7 @@ class FlightRecord:
     speed_error_max_mps: float
     flown_s: float
     wall_s: float
+    cpu_s: float = math.nan
 
     def column(self, name: str) -> np.ndarray:
         return self.samples[:, SAMPLE_COLUMNS.index(name)]
@@ -315,6 +316,7 @@ class FlightRecord:
             "speed_error_max_mps": self.speed_error_max_mps,
             "flown_s": self.flown_s,
             "realtime_factor": self.realtime_factor,
+            "realtime_factor_cpu": self.flown_s / self.cpu_s if self.cpu_s > 0 else None,
         }
 
 
@@ -392,6 +394,7 @@ def fly_trajectory(trajectory: Trajectory, *, config: AircraftConfig | None = No
         raise InputError(f"duration_s: must be > 0, got {duration_s!r}")
 
     t0 = time.perf_counter()
+    c0 = time.process_time()
     ac = aircraft or JSBSimAircraft(cfg)
     table = PathTable.from_trajectories([trajectory], spacing_m=1.0)
     start, psi0, _k = path_frame(trajectory, np.array([0.0]))
@@ -438,6 +441,7 @@ def fly_trajectory(trajectory: Trajectory, *, config: AircraftConfig | None = No
         if guidance.finished or st.time_s >= t_end:
             break
     wall = time.perf_counter() - t0
+    cpu = time.process_time() - c0
     if aircraft is None:
         ac.close()
 
@@ -457,7 +461,7 @@ def fly_trajectory(trajectory: Trajectory, *, config: AircraftConfig | None = No
         max_bank_rad=float(np.max(np.abs(samples[after, 5]))),
         altitude_error_max_m=float(np.max(np.abs(samples[after, 3] - altitude_m))),
         speed_error_max_mps=float(np.max(np.abs(samples[after, 4] - v_air))),
-        flown_s=float(t[-1]), wall_s=wall)
+        flown_s=float(t[-1]), wall_s=wall, cpu_s=cpu)
 
 
 @dataclass(frozen=True)
@@ -470,6 +474,7 @@ class FlightReport:
         r = list(self.records.values())
         flown = sum(x.flown_s for x in r)
         wall = sum(x.wall_s for x in r)
+        cpu = sum(x.cpu_s for x in r)
         return {
             "cross_track_rms_m": float(np.sqrt(np.average(
                 [x.cross_track_rms_m**2 for x in r], weights=[x.flown_s for x in r]))),
@@ -478,6 +483,7 @@ class FlightReport:
             "altitude_error_max_m": max(x.altitude_error_max_m for x in r),
             "speed_error_max_mps": max(x.speed_error_max_mps for x in r),
             "realtime_factor": flown / wall if wall > 0 else math.inf,
+            "realtime_factor_cpu": flown / cpu if cpu > 0 else None,
             "vehicles": {k: v.summary() for k, v in self.records.items()},
         }
 

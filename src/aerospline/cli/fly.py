@@ -1,0 +1,229 @@
+"""``aerospline fly [PLAN_DIR | TRAJ.json ...]``: fly planned trajectories in JSBSim (issue 6).
+
+What it accepts (each positional argument is a folder or a file; default ``plan``):
+
+- a plan folder holding ``<vehicle>/trajectory.json`` (one sub-folder per vehicle) and/or
+  ``<vehicle>.trajectory.json`` files at its top level; vehicle names come from the sub-folder
+  name or the file name without ``.trajectory.json``. A ``mission.yaml``/``mission.yml``/
+  ``mission.json`` in the folder supplies the wind unless ``--wind`` or ``--mission`` is given;
+- trajectory JSON files (``aerospline.trajectory/1``) directly; the vehicle is the file name
+  without ``.json`` (and without ``.trajectory``).
+
+Each vehicle flies alone in its own JSBSim run (no coordination) at its trajectory's speed and
+``--altitude``. Writes ``tracks.csv`` (all vehicles, degrees at this edge), ``fly.json`` and
+``fly.png`` (planned against flown) to ``-o DIR``. Exit 0 when every vehicle holds the issue-6
+targets after the capture window (cross-track RMS <= --max-rms, max <= --max-cross-track),
+1 when one misses them, 2 on bad input.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import re
+import sys
+from pathlib import Path
+
+from aerospline.errors import InputError
+from aerospline.io.trajectory_json import read_trajectory
+from aerospline.model.airframe import PRESETS, airframe_preset
+from aerospline.sim.follower import FollowerKind
+from aerospline.sim.simulate import WindModel
+from aerospline.spline.trajectory import Trajectory
+from aerospline.units import wind_vector
+
+_MISSION_NAMES = ("mission.yaml", "mission.yml", "mission.json")
+_SUFFIX = ".trajectory.json"
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "fly", help="fly planned trajectories in JSBSim (6-DOF) and report how closely",
+        description="Fly every vehicle's trajectory of a plan in JSBSim with aerospline's "
+                    "guidance and autopilot. PLAN_DIR holds <vehicle>/trajectory.json or "
+                    "<vehicle>.trajectory.json files; trajectory JSON files may be given "
+                    "directly. Exit 0 within targets, 1 outside, 2 bad input.")
+    p.add_argument("inputs", nargs="*", metavar="PLAN_DIR", default=None,
+                   help="plan folder(s) or trajectory JSON file(s) (default: plan)")
+    p.add_argument("--aircraft", default="j3cub", metavar="NAME",
+                   help="JSBSim aircraft (default j3cub, the model shipped with jsbsim)")
+    p.add_argument("--jsbsim-root", default=None, metavar="DIR",
+                   help="JSBSim root with aircraft/NAME/NAME.xml for your own model")
+    p.add_argument("--airframe", default=None, choices=sorted(PRESETS),
+                   help="airframe preset whose bank limit the guidance uses (default j3cub)")
+    p.add_argument("--follower", default="l1", choices=[k.value for k in FollowerKind],
+                   help="guidance law (default l1)")
+    p.add_argument("--wind", default=None, metavar="SPEED@FROM_DEG",
+                   help="constant wind, m/s from a direction in degrees (e.g. 5@270)")
+    p.add_argument("--gust", type=float, default=None, metavar="MPS",
+                   help="gust standard deviation per component, m/s (default: the mission's)")
+    p.add_argument("--turbulence", type=int, default=0, metavar="0-7",
+                   help="JSBSim MIL-spec turbulence severity on top (default 0)")
+    p.add_argument("--mission", default=None, metavar="FILE",
+                   help="mission file whose wind is used (when --wind is not given)")
+    p.add_argument("--altitude", type=float, default=300.0, metavar="M",
+                   help="flight altitude above the (flat) terrain, m (default 300)")
+    p.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="stop each flight after this simulated time, s (default: path end)")
+    p.add_argument("--capture", type=float, default=20.0, metavar="S",
+                   help="capture window left out of the figures, s (default 20)")
+    p.add_argument("--max-rms", type=float, default=1.0, metavar="M",
+                   help="cross-track RMS target, m (default 1)")
+    p.add_argument("--max-cross-track", type=float, default=3.0, metavar="M",
+                   help="cross-track maximum target, m (default 3)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the gusts")
+    p.add_argument("-o", "--output", default="flight", metavar="DIR",
+                   help="output folder for tracks.csv, fly.json and fly.png (default flight)")
+    p.add_argument("--no-plot", action="store_true", help="do not write the figure")
+    p.add_argument("--json", action="store_true", help="print the figures as JSON")
+    p.set_defaults(func=run)
+
+
+_WIND_RE = re.compile(r"^\s*([-+0-9.eE]+)\s*@\s*([-+0-9.eE]+)\s*$")
+
+
+def parse_wind(text: str) -> tuple[float, float]:
+    """``"SPEED@FROM_DEG"`` -> (speed m/s, from rad); InputError naming the field otherwise."""
+    m = _WIND_RE.match(text or "")
+    try:
+        speed, from_deg = (float(m.group(1)), float(m.group(2))) if m else (math.nan, math.nan)
+    except ValueError:
+        speed = from_deg = math.nan
+    if not (math.isfinite(speed) and speed >= 0 and math.isfinite(from_deg)):
+        raise InputError(f"--wind: must be SPEED@FROM_DEG with SPEED >= 0 m/s (e.g. 5@270), "
+                         f"got {text!r}")
+    return speed, math.radians(from_deg)
+
+
+def _vehicle_name(path: Path) -> str:
+    name = path.name
+    if name.endswith(_SUFFIX):
+        return name[: -len(_SUFFIX)]
+    return path.stem
+
+
+def collect_trajectories(inputs: list[str]) -> tuple[dict[str, Trajectory], Path | None]:
+    """Vehicle -> trajectory from plan folders and files; also a mission file found in a folder.
+
+    Raises InputError for a missing path, a folder with no trajectory, or a duplicate vehicle.
+    """
+    found: dict[str, Path] = {}
+    mission = None
+
+    def add(name: str, path: Path) -> None:
+        if name in found:
+            raise InputError(f"{path}: vehicle {name!r} must appear once, got it also in "
+                             f"{found[name]}")
+        found[name] = path
+
+    for raw in inputs:
+        p = Path(raw)
+        if p.is_dir():
+            files = sorted(p.glob("*/trajectory.json"))
+            tops = sorted(p.glob(f"*{_SUFFIX}"))
+            if not files and not tops:
+                raise InputError(f"{raw}: must hold <vehicle>/trajectory.json or "
+                                 f"<vehicle>{_SUFFIX} files, got none")
+            for f in files:
+                add(f.parent.name, f)
+            for f in tops:
+                add(_vehicle_name(f), f)
+            for m in _MISSION_NAMES:
+                if mission is None and (p / m).is_file():
+                    mission = p / m
+        elif p.is_file():
+            add(_vehicle_name(p), p)
+        else:
+            raise InputError(f"{raw}: must be a plan folder or a trajectory JSON file, got no "
+                             f"such file or folder")
+    trajs = {}
+    for name, f in found.items():
+        try:
+            trajs[name] = read_trajectory(f)
+        except InputError as exc:
+            raise InputError(f"{f}: {exc}") from None
+    return trajs, mission
+
+
+def _wind_from_args(args, mission_path: Path | None) -> WindModel:
+    gust = args.gust
+    if gust is not None and not (math.isfinite(gust) and gust >= 0):
+        raise InputError(f"--gust: must be a number >= 0 m/s, got {gust!r}")
+    if args.wind is not None:
+        speed, from_rad = parse_wind(args.wind)
+        return WindModel(tuple(float(x) for x in wind_vector(speed, from_rad)), gust or 0.0)
+    src = args.mission or mission_path
+    if src is None:
+        return WindModel((0.0, 0.0), gust or 0.0)
+    from aerospline.io.mission_file import load_mission
+
+    w = load_mission(src).wind
+    return WindModel(tuple(float(x) for x in w.vector_ne_mps),
+                     w.gust_mps if gust is None else gust)
+
+
+def write_tracks_csv(records, path: Path) -> None:
+    """All vehicles' samples in one CSV: vehicle, time_s, north_m, east_m, ... (degrees here)."""
+    from aerospline.sim.jsbsim_backend import SAMPLE_COLUMNS
+
+    header = ["vehicle"] + [c.replace("_rad", "_deg") for c in SAMPLE_COLUMNS]
+    deg = [c.endswith("_rad") for c in SAMPLE_COLUMNS]
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(header)
+        for name, rec in records.items():
+            for row in rec.samples:
+                w.writerow([name] + [f"{math.degrees(v) if d else v:.4f}"
+                                     for v, d in zip(row, deg, strict=True)])
+
+
+def run(args) -> int:
+    from aerospline.sim.jsbsim_backend import aircraft_config, fly_trajectories
+
+    inputs = args.inputs or ["plan"]
+    trajs, mission_path = collect_trajectories(inputs)
+    wind = _wind_from_args(args, mission_path)
+    airframe = airframe_preset(args.airframe) if args.airframe else None
+    cfg = aircraft_config(args.aircraft, root_dir=args.jsbsim_root, airframe=airframe)
+    for name in ("capture", "max_rms", "max_cross_track", "altitude"):
+        v = getattr(args, name)
+        if not (math.isfinite(v) and v >= 0):
+            raise InputError(f"--{name.replace('_', '-')}: must be a number >= 0, got {v!r}")
+    report = fly_trajectories(trajs, config=cfg, follower=FollowerKind(args.follower),
+                              wind=wind, turbulence_severity=args.turbulence, seed=args.seed,
+                              altitude_m=args.altitude, duration_s=args.duration,
+                              capture_s=args.capture)
+    summary = report.summary()
+    ok = (summary["cross_track_rms_m"] <= args.max_rms
+          and summary["cross_track_max_m"] <= args.max_cross_track)
+    speed = math.hypot(*wind.mean_ne_mps)
+    frm = math.degrees(math.atan2(-wind.mean_ne_mps[1], -wind.mean_ne_mps[0])) % 360.0
+    summary.update({"aircraft": cfg.name, "follower": args.follower,
+                    "wind": {"speed_mps": speed, "from_deg": frm if speed else 0.0,
+                             "gust_mps": wind.gust_std_mps},
+                    "capture_s": args.capture, "within_targets": ok})
+    out = Path(args.output)
+    out.mkdir(parents=True, exist_ok=True)
+    write_tracks_csv(report.records, out / "tracks.csv")
+    (out / "fly.json").write_text(json.dumps(summary, indent=1) + "\n")
+    if not args.no_plot:
+        from aerospline.viz.fly import plot_flight
+
+        plot_flight(trajs, report.records, out / "fly.png",
+                    title=f"{cfg.name}, {args.follower}, wind {speed:.1f} m/s")
+    if args.json:
+        print(json.dumps(summary, indent=1))
+    else:
+        print(f"aircraft {cfg.name}, follower {args.follower}, wind {speed:.1f} m/s from "
+              f"{frm if speed else 0.0:.0f} deg; scored after {args.capture:g} s")
+        for name, v in summary["vehicles"].items():
+            print(f"  {name:12s} cross-track rms {v['cross_track_rms_m']:6.2f} m  max "
+                  f"{v['cross_track_max_m']:6.2f} m  bank max {v['max_bank_deg']:5.1f} deg  "
+                  f"alt err {v['altitude_error_max_m']:5.2f} m  speed err "
+                  f"{v['speed_error_max_mps']:5.2f} m/s  {v['flown_s']:.0f} s flown")
+        print(f"  {'all':12s} cross-track rms {summary['cross_track_rms_m']:6.2f} m  max "
+              f"{summary['cross_track_max_m']:6.2f} m  realtime x{summary['realtime_factor']:.0f}"
+              f"  -> {'within' if ok else 'OUTSIDE'} targets (rms <= {args.max_rms:g} m, max <= "
+              f"{args.max_cross_track:g} m); wrote {out}", file=sys.stdout)
+    return 0 if ok else 1
