@@ -347,3 +347,18 @@ def test_bad_arguments_raise_input_error(rascal):
         check_feasibility(piece, rascal, samples_per_span=1)
     with pytest.raises(InputError, match="speed_mps"):
         check_feasibility(piece, rascal, speed_mps=-1.0)
+
+
+def test_roll_rate_step_at_a_c2_junction_is_reported_and_strict_mode_rejects_it(rascal):
+    """Line then clothoid (kappa = c s): C2 junction whose roll rate steps by V^3 c / g."""
+    c = 1.0 / 45_000.0
+    line = SplinePiece(4, KNOTS, np.c_[np.linspace(-300.0, 0.0, 12), np.zeros(12)])
+    traj = Trajectory((line, clothoid_piece(200.0, c)), V)
+    rep = check_feasibility(traj, rascal)
+    jump = rep.junctions[0]
+    assert abs(jump.bank_jump_rad) < BANK_JUMP_TOL_RAD and abs(jump.heading_jump_rad) < 1e-3
+    assert jump.roll_rate_jump_radps == pytest.approx(V**3 * c / G_MPS2, rel=2e-2)
+    assert rep.feasible
+    strict = check_feasibility(traj, rascal, strict_junctions=True)
+    assert [v.kind for v in strict.violations] == [LimitKind.ROLL_RATE_JUMP]
+    assert not strict.feasible
