@@ -124,8 +124,9 @@ class PathTable:
     def project(self, positions_ne_m, *, path_index=None) -> np.ndarray:
         """Arc length of the closest sample of path i to ``positions_ne_m[i]``, refined, (n,) m.
 
-        A global search over the samples (used once, to initialise l(0)); ``path_index`` selects
-        which path each position is projected on (default: position i on path i).
+        A global search over the samples (used once, to initialise l(0)); of near-equal minima
+        the earliest wins. ``path_index`` selects which path each position is projected on
+        (default: position i on path i).
         """
         pts = np.atleast_2d(np.asarray(positions_ne_m, dtype=float))
         idx = np.arange(pts.shape[0]) if path_index is None else np.asarray(path_index)
@@ -133,7 +134,9 @@ class PathTable:
         for r, (p, i) in enumerate(zip(pts, idx, strict=True)):
             a, b = self.offset[i], self.offset[i] + self.count[i] + 1
             d2 = np.sum((self.pos_ne_m[a:b] - p) ** 2, axis=1)
-            out[r] = min(np.argmin(d2) * self.spacing_m, self.length_m[i])
+            # On closed or self-touching paths prefer the earliest of near-equal minima.
+            j = int(np.argmax(d2 <= d2.min() + 1e-6 * (1.0 + d2.min())))
+            out[r] = min(j * self.spacing_m, self.length_m[i])
         # Two Newton-like steps along the local tangent.
         sub = _Subset(self, idx)
         for _ in range(2):

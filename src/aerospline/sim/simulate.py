@@ -535,10 +535,10 @@ def _metrics(times, xtrack, xi, active, arrival, n_seg, capture_m, sat_time, wal
     if cnt == 0:
         mx = math.nan
     all_cap = np.nanmax(cap) if np.all(np.isfinite(cap)) else math.inf
-    xi_act = np.where(active, xi, np.nan)
     both = np.sum(active, axis=1) >= 2
-    with np.errstate(invalid="ignore"):
-        spread_t = np.where(both, np.nanmax(xi_act, axis=1) - np.nanmin(xi_act, axis=1), np.nan)
+    hi = np.max(np.where(active, xi, -np.inf), axis=1, initial=-np.inf)
+    lo = np.min(np.where(active, xi, np.inf), axis=1, initial=np.inf)
+    spread_t = np.where(both, hi - lo, np.nan)
     after = (times >= all_cap) & both
     coord_max = float(np.max(spread_t[after])) if np.any(after) else math.nan
     coord_final = float(spread_t[both][-1]) if np.any(both) else math.nan
