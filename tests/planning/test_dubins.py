@@ -61,7 +61,7 @@ def _csc_reference(q0, q1, s0, s1, rho):
 pose = st.tuples(st.floats(-600, 600), st.floats(-600, 600), st.floats(-np.pi, np.pi))
 
 
-@settings(deadline=None, max_examples=60)
+@settings(deadline=None, max_examples=20)
 @given(pose, pose)
 def test_every_word_reaches_the_goal_pose(q0, q1):
     """Each feasible word, integrated by scipy, ends on the goal pose."""

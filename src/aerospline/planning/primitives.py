@@ -33,7 +33,7 @@ from aerospline.model import Airframe, rk4_step
 from aerospline.units import G_MPS2
 
 #: Bump when the generator changes, so stale caches are not reused.
-GENERATOR_VERSION = 1
+GENERATOR_VERSION = 3
 
 #: Integer grid directions (north, east) of the 16 lattice headings, psi increasing from north.
 DIRECTIONS_16 = np.array(
@@ -60,12 +60,18 @@ class LatticeSpec:
         Heading changes of the turn primitives, in heading bins (each used left and right).
     sample_dt_s : float
         Integration and sampling step of the dynamics, s.
+    limit_fraction : float
+        Fraction in (0, 1] of the bank limit and of the aileron authority (hence of p_max) the
+        turns use. Below 1 it leaves the margin that a spline fitted to a chain of primitives
+        needs to stay feasible (algorithms.md Sec. 1.4 suggests planning at ~0.7-0.8 of the
+        limits).
     """
 
     resolution_m: float = 50.0
     straight_steps: tuple[int, ...] = (1, 3)
     turn_bins: tuple[int, ...] = (1, 2, 4)
     sample_dt_s: float = 0.02
+    limit_fraction: float = 0.8
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.resolution_m) and self.resolution_m > 0):
@@ -78,6 +84,8 @@ class LatticeSpec:
             raise InputError(f"turn_bins: must be integers in [1, 7], got {self.turn_bins!r}")
         if not (0 < self.sample_dt_s <= 0.5):
             raise InputError(f"sample_dt_s: must be in (0, 0.5] s, got {self.sample_dt_s!r}")
+        if not (0 < self.limit_fraction <= 1):
+            raise InputError(f"limit_fraction: must be in (0, 1], got {self.limit_fraction!r}")
 
     @property
     def n_headings(self) -> int:
@@ -180,34 +188,38 @@ def _fly(airframe: Airframe, phases: list[tuple[float, float]], dt_s: float) -> 
     return np.array(rows)
 
 
-def _turn_core(airframe: Airframe, dpsi: float, dt_s: float) -> np.ndarray:
-    """Roll-in, steady bank, roll-out for a right turn of ``dpsi`` > 0 rad, from heading 0."""
+def _turn_core(airframe: Airframe, dpsi: float, dt_s: float, fraction: float) -> np.ndarray:
+    """Roll-in, steady bank, roll-out for a right turn of ``dpsi`` > 0 rad, from heading 0.
+
+    Uses ``fraction`` of the bank limit and of the aileron that holds p_max.
+    """
     v = airframe.speed_mps
     tau = airframe.roll_time_constant_s
-    p_ss = airframe.max_roll_rate_radps
-    aileron = airframe.max_aileron_radps
+    p_ss = airframe.max_roll_rate_radps * fraction
+    aileron = airframe.max_aileron_radps * fraction
 
-    def roll_heading(phi_h: float) -> tuple[float, float, float]:
+    def manoeuvre(phi_h: float, t_hold: float) -> np.ndarray:
         t1, t2 = _roll_in_time(phi_h, p_ss, tau)
-        rows = _fly(airframe, [(t1, aileron), (t2, -aileron)], dt_s)
-        return t1, t2, float(rows[-1, 3])
+        # roll-out is not the time reverse of roll-in (t1 != t2), so it is flown, not mirrored
+        return _fly(airframe, [(t1, aileron), (t2, -aileron), (t_hold, 0.0), (t1, -aileron),
+                               (t2, aileron)], dt_s)
 
-    phi_h = airframe.max_bank_rad * (1.0 - 1e-9)  # stay strictly inside the limit
-    t1, t2, dpsi_in = roll_heading(phi_h)
-    if 2.0 * dpsi_in > dpsi:  # the heading change is too small for a full roll: bank less
+    phi_h = airframe.max_bank_rad * min(fraction, 1.0 - 1e-9)  # strictly inside the limit
+    dpsi_rolls = float(manoeuvre(phi_h, 0.0)[-1, 3])
+    if dpsi_rolls > dpsi:  # the heading change is too small for a full roll: bank less
         lo, hi = 0.0, phi_h
-        for _ in range(60):
+        for _ in range(50):
             mid = 0.5 * (lo + hi)
-            if 2.0 * roll_heading(mid)[2] > dpsi:
+            if float(manoeuvre(mid, 0.0)[-1, 3]) > dpsi:
                 hi = mid
             else:
                 lo = mid
         phi_h = lo
-        t1, t2, dpsi_in = roll_heading(phi_h)
+        dpsi_rolls = float(manoeuvre(phi_h, 0.0)[-1, 3])
     rate = G_MPS2 * math.tan(phi_h) / v
-    t_hold = max(0.0, (dpsi - 2.0 * dpsi_in) / rate)
-    rows = _fly(airframe, [(t1, aileron), (t2, -aileron), (t_hold, 0.0), (t1, -aileron),
-                           (t2, aileron)], dt_s)
+    rows = manoeuvre(phi_h, max(0.0, (dpsi - dpsi_rolls) / rate))
+    if abs(rows[-1, 3] - dpsi) > 1e-6:  # cannot happen unless the bisection failed
+        raise RuntimeError(f"turn core misses its heading change by {rows[-1, 3] - dpsi:.2e} rad")
     return rows
 
 
@@ -276,7 +288,7 @@ def generate_primitives(airframe: Airframe, spec: LatticeSpec | None = None) -> 
                 dpsi = float(np.mod(sign * (HEADINGS_16[h1] - psi0), 2 * np.pi))
                 key = round(dpsi, 12)
                 if key not in cores:
-                    cores[key] = _turn_core(airframe, dpsi, dt)
+                    cores[key] = _turn_core(airframe, dpsi, dt, spec.limit_fraction)
                 core = _rotate(cores[key], psi0, mirror=sign < 0)
                 psi1 = psi0 + sign * dpsi
                 u0 = np.array([math.cos(psi0), math.sin(psi0)])
