@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from aerospline.spline._kernels import eval_pp, find_span, gauss_integral, speed_at
+from aerospline.spline._kernels import find_span, gauss_integral, speed_at
 
 
 @njit(cache=True, inline="always")
@@ -65,6 +65,30 @@ def _position(coeffs, breaks, tau):
     return x, y
 
 
+@njit(cache=True, inline="always")
+def _derivs2(coeffs, breaks, tau):
+    """Position, first and second derivative (x, y each) at one parameter (Horner)."""
+    deg = coeffs.shape[1] - 1
+    s = find_span(breaks, tau)
+    u = tau - breaks[s]
+    x0 = coeffs[s, deg, 0]
+    y0 = coeffs[s, deg, 1]
+    x1 = deg * coeffs[s, deg, 0]
+    y1 = deg * coeffs[s, deg, 1]
+    x2 = deg * (deg - 1) * coeffs[s, deg, 0]
+    y2 = deg * (deg - 1) * coeffs[s, deg, 1]
+    for p in range(deg - 1, -1, -1):
+        x0 = x0 * u + coeffs[s, p, 0]
+        y0 = y0 * u + coeffs[s, p, 1]
+        if p >= 1:
+            x1 = x1 * u + p * coeffs[s, p, 0]
+            y1 = y1 * u + p * coeffs[s, p, 1]
+        if p >= 2:
+            x2 = x2 * u + p * (p - 1) * coeffs[s, p, 0]
+            y2 = y2 * u + p * (p - 1) * coeffs[s, p, 1]
+    return x0, y0, x1, y1, x2, y2
+
+
 @njit(cache=True)
 def subdivide_kernel(coeffs, breaks, sub_tau, sub_len, gx, gw, tol_m, cut_len_m, frac, op,
                      n_deriv, by_length, u_range, out):
@@ -88,10 +112,8 @@ def subdivide_kernel(coeffs, breaks, sub_tau, sub_len, gx, gw, tol_m, cut_len_m,
     total = sub_len[n]
     tau_cut = _param_at_length(coeffs, breaks, sub_tau, sub_len, gx, gw, tol_m, cut_len_m, -1.0)
     k_s = frac.size
-    n_ctrl = op.shape[0]
-    data = np.empty((k_s + 2 * n_deriv, 2))
-    der = np.empty((1, 3, 2))
-    tau1 = np.empty(1)
+    n_col = op.shape[1]
+    data = np.empty((2, n_col))  # one part's samples and end data, x row and y row
     for part in range(2):
         if part == 0:
             ta, tb, sa, sb = sub_tau[0], tau_cut, 0.0, cut_len_m
@@ -105,18 +127,10 @@ def subdivide_kernel(coeffs, breaks, sub_tau, sub_len, gx, gw, tol_m, cut_len_m,
                 guess = t
             else:
                 t = ta + (tb - ta) * frac[j]
-            x, y = _position(coeffs, breaks, t)
-            data[j, 0] = x
-            data[j, 1] = y
+            data[0, j], data[1, j] = _position(coeffs, breaks, t)
         if n_deriv > 0:
             for e in range(2):
-                tau1[0] = ta if e == 0 else tb
-                eval_pp(coeffs, breaks, tau1, 2, der)
-                row = k_s + 3 * e
-                data[row, 0] = der[0, 0, 0]
-                data[row, 1] = der[0, 0, 1]
-                d1x, d1y = der[0, 1, 0], der[0, 1, 1]
-                d2x, d2y = der[0, 2, 0], der[0, 2, 1]
+                x0, y0, d1x, d1y, d2x, d2y = _derivs2(coeffs, breaks, ta if e == 0 else tb)
                 if by_length:
                     # by arc length: r_s = r'/|r'|, r_ss = (r'' - r_s (r_s.r''))/|r'|^2
                     h = (sb - sa) / u_range
@@ -128,16 +142,16 @@ def subdivide_kernel(coeffs, breaks, sub_tau, sub_len, gx, gw, tol_m, cut_len_m,
                     d1x, d1y = tx, ty
                 else:
                     h = (tb - ta) / u_range
-                data[row + 1, 0] = d1x * h
-                data[row + 1, 1] = d1y * h
-                data[row + 2, 0] = d2x * h * h
-                data[row + 2, 1] = d2y * h * h
-        for i in range(n_ctrl):
+                col = k_s + 3 * e
+                data[0, col], data[1, col] = x0, y0
+                data[0, col + 1], data[1, col + 1] = d1x * h, d1y * h
+                data[0, col + 2], data[1, col + 2] = d2x * h * h, d2y * h * h
+        for i in range(op.shape[0]):
             x = 0.0
             y = 0.0
-            for j in range(data.shape[0]):
-                x += op[i, j] * data[j, 0]
-                y += op[i, j] * data[j, 1]
+            for j in range(n_col):
+                x += op[i, j] * data[0, j]
+                y += op[i, j] * data[1, j]
             out[part, i, 0] = x
             out[part, i, 1] = y
     return tau_cut
@@ -248,3 +262,55 @@ def max_distance(coeffs_a, breaks_a, ta, coeffs_b, breaks_b, tb):
             best = fd
             best_t = d
     return best, best_t
+
+
+#: Header length of a packed subdivision buffer (see :func:`pack`).
+HEADER = 16
+
+
+def pack(coeffs, breaks, sub_tau, sub_len, gx, gw, tol_m, frac, op, n_deriv, by_length,
+         u_range):
+    """All arguments of :func:`subdivide_kernel` but the cut in one float64 buffer.
+
+    One array argument instead of fourteen: the dispatcher's per-argument type check is most
+    of the cost of a microsecond kernel call.
+    """
+    head = np.zeros(HEADER)
+    head[:10] = (breaks.size - 1, coeffs.shape[1] - 1, sub_tau.size, gx.size, op.shape[0],
+                 frac.size, n_deriv, float(by_length), u_range, tol_m)
+    return np.concatenate([head, coeffs.ravel(), breaks, sub_tau, sub_len, gx, gw, frac,
+                           op.ravel()])
+
+
+@njit(cache=True)
+def subdivide_packed(buf, cut_len_m, out):
+    """:func:`subdivide_kernel` on a buffer made by :func:`pack`; fills out (2, n_ctrl, 2).
+
+    ``out`` comes from the caller: boxing an array allocated here costs more than the cut.
+    """
+    n_spans = int(buf[0])
+    deg = int(buf[1])
+    n_tab = int(buf[2])
+    n_g = int(buf[3])
+    n_ctrl = int(buf[4])
+    k_s = int(buf[5])
+    n_deriv = int(buf[6])
+    o = HEADER
+    coeffs = buf[o:o + n_spans * (deg + 1) * 2].reshape((n_spans, deg + 1, 2))
+    o += n_spans * (deg + 1) * 2
+    breaks = buf[o:o + n_spans + 1]
+    o += n_spans + 1
+    sub_tau = buf[o:o + n_tab]
+    o += n_tab
+    sub_len = buf[o:o + n_tab]
+    o += n_tab
+    gx = buf[o:o + n_g]
+    o += n_g
+    gw = buf[o:o + n_g]
+    o += n_g
+    frac = buf[o:o + k_s]
+    o += k_s
+    n_col = k_s + 2 * n_deriv
+    op = buf[o:o + n_ctrl * n_col].reshape((n_ctrl, n_col))
+    return subdivide_kernel(coeffs, breaks, sub_tau, sub_len, gx, gw, buf[9], cut_len_m, frac,
+                            op, n_deriv, buf[7] != 0.0, buf[8], out)

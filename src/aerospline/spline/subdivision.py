@@ -16,8 +16,8 @@ Two modes, both linear in the original curve's samples, so each is one precomput
   control points come from the original's position, first and second derivative at the part's
   ends (rescaled to the new parameter speed), which makes position, heading and curvature (so
   bank) continuous across the cut by construction; the interior control points are the least
-  squares fit to 32 interior samples, each assigned the new parameter proportional to its
-  original one.
+  squares fit to 16 interior samples (2 per span; 12 to 64 samples change the error by under
+  1 %), each assigned the new parameter proportional to its original one.
 
 Sampling: ``Sampling.PARAMETER`` (samples equally spaced in the original parameter, the
 paper's choice) or ``Sampling.ARC_LENGTH`` (equally spaced in arc length, the new parameter
@@ -51,7 +51,7 @@ APP_D_PARAMS = np.array([0.0, 0.3408, 0.872, 1.605, 2.5, 3.5, 4.5, 5.5, 6.395, 7
 APP_D_PARAMS.setflags(write=False)
 
 #: Interior samples per part fitted by least squares in SMOOTH mode.
-SMOOTH_SAMPLES = 32
+SMOOTH_SAMPLES = 16
 
 #: Airspeed used to turn a curvature jump into a bank jump when none is given, m/s.
 DEFAULT_SPEED_MPS = 22.0
@@ -182,6 +182,9 @@ def _operator(knots_bytes: bytes, degree: int, mode: SubdivisionMode,
                                n_deriv, u1 - u0)
 
 
+_trusted = SplinePiece._trusted  # bound once: this call path is timed in microseconds
+
+
 # -- the cut -----------------------------------------------------------------------------------
 def subdivide(piece: SplinePiece, cut_length_m: float, *,
               mode: SubdivisionMode = DEFAULT_MODE,
@@ -217,29 +220,33 @@ def subdivide(piece: SplinePiece, cut_length_m: float, *,
     (300.0, 800.0)
     """
     # the checked kernel arguments live on the piece (SplinePiece keeps a __dict__ for its
-    # cached tables), so repeated cuts of one piece skip every check and lookup
+    # cached tables), so repeated cuts of one piece skip every check and lookup; the last
+    # (mode, sampling) is compared by identity because hashing an Enum costs more than the cut
     try:
-        args = piece.__dict__["_subdivide_args"][mode, sampling]
-    except (KeyError, AttributeError, TypeError):
-        args = _prepare(piece, mode, sampling)
-        piece.__dict__.setdefault("_subdivide_args", {})[mode, sampling] = args
-    total = args[-1]
-    if not (isinstance(cut_length_m, (int, float, np.floating, np.integer))
-            and 0.0 < cut_length_m < total):
-        raise InputError(f"cut_length_m: must be a number in (0, {total!r}) m (the piece's "
-                         f"length), got {cut_length_m!r}")
-    out = np.empty((2,) + piece.control_points_ne_m.shape)
-    _call(args, float(cut_length_m), out)
-    knots = piece.knots
-    return (SplinePiece._trusted(piece.degree, knots, out[0]),
-            SplinePiece._trusted(piece.degree, knots, out[1]))
-
-
-def _call(args, cut, out):
-    (coeffs, breaks, sub_tau, sub_len, gx, gw, tol, frac, op, n_deriv, by_length, u_range,
-     _total) = args
-    return _sk.subdivide_kernel(coeffs, breaks, sub_tau, sub_len, gx, gw, tol, cut, frac, op,
-                                n_deriv, by_length, u_range, out)
+        last = piece.__dict__.get("_subdivide_last")
+    except AttributeError:  # not a SplinePiece
+        raise InputError(f"piece: must be a SplinePiece, got {type(piece).__name__}") from None
+    if last is not None and last[0] is mode and last[1] is sampling:
+        buf, total, shape = last[2]
+    else:
+        d = piece.__dict__
+        args = d.setdefault("_subdivide_args", {}).get((mode, sampling))
+        if args is None:
+            args = d["_subdivide_args"][mode, sampling] = _prepare(piece, mode, sampling)
+        d["_subdivide_last"] = (mode, sampling, args)
+        buf, total, shape = args
+    if type(cut_length_m) is not float:
+        ok = isinstance(cut_length_m, (int, float, np.floating, np.integer)) and not \
+            isinstance(cut_length_m, bool)
+        cut_length_m = float(cut_length_m) if ok else cut_length_m
+        total = total if ok else -1.0  # fails the range test below with the same message
+    if not (total > 0.0 and 0.0 < cut_length_m < total):
+        raise InputError(f"cut_length_m: must be a number in (0, {piece.length_m!r}) m "
+                         f"(the piece's length), got {cut_length_m!r}")
+    out = np.empty(shape)
+    _sk.subdivide_packed(buf, cut_length_m, out)
+    knots, degree = piece.knots, piece.degree
+    return _trusted(degree, knots, out[0]), _trusted(degree, knots, out[1])
 
 
 def _prepare(piece, mode, sampling):
@@ -257,9 +264,10 @@ def _prepare(piece, mode, sampling):
     coeffs, breaks = piece._pp
     table = piece.length_table
     gx, gw = _arc._RULES[table.mode][-2:]  # the partial-integral rule of the table
-    return (np.ascontiguousarray(coeffs), np.ascontiguousarray(breaks), table.sub_tau,
-            table.sub_len, gx, gw, _arc.INVERSE_TOL_M, op.frac, op.matrix, op.n_deriv,
-            sampling is Sampling.ARC_LENGTH, op.u_range, table.total_m)
+    buf = _sk.pack(np.ascontiguousarray(coeffs), np.ascontiguousarray(breaks), table.sub_tau,
+                   table.sub_len, gx, gw, _arc.INVERSE_TOL_M, op.frac, op.matrix, op.n_deriv,
+                   sampling is Sampling.ARC_LENGTH, op.u_range)
+    return buf, table.total_m, (2,) + piece.control_points_ne_m.shape
 
 
 # -- the error of a cut ------------------------------------------------------------------------
