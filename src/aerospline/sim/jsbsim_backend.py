@@ -14,8 +14,8 @@ How a flight is set up (the pitfalls measured on JSBSim 1.3.3):
   ``atmosphere/wind-*``; the wind is written after ``run_ic()``;
 - there is no JSBSim trim: the loops start from trim guesses and settle in the capture window;
 - JSBSim is in feet, knots and pounds; positions come from geodetic latitude/longitude around an
-  origin on the equator (where the local-radius flat-earth map is accurate to millimetres over
-  tens of km) converted to (north, east) metres.
+  origin on the equator, mapped to (north, east) metres with the local radii at the flight
+  altitude (agrees with pymap3d's NED to centimetres over kilometres; tests).
 
 Properties an aircraft needs (``--jsbsim-root DIR --aircraft NAME``, model file
 ``DIR/aircraft/NAME/NAME.xml``):
@@ -36,6 +36,7 @@ import contextlib
 import math
 import os
 import shutil
+import sys
 import tempfile
 import time
 from collections.abc import Sequence
@@ -122,21 +123,69 @@ def aircraft_config(name: str = "j3cub", *, root_dir: str | None = None,
     return AircraftConfig(jsb_name, None if root_dir is None else str(root_dir), af)
 
 
+def _flush_c_stdio() -> None:
+    """fflush(NULL): push C/C++ buffered output out before file descriptor 1 is restored."""
+    with contextlib.suppress(Exception):
+        import ctypes
+
+        ctypes.CDLL(None).fflush(None)
+
+
 @contextlib.contextmanager
 def _quiet_fd1():
     """Silence C/C++ writes to stdout (the JSBSim banner) for the duration."""
     try:
+        sys.stdout.flush()
         fd = os.dup(1)
-    except OSError:  # no stdout at all
+    except (OSError, ValueError, AttributeError):  # no usable stdout
         yield
         return
     try:
         with open(os.devnull, "w") as null:
             os.dup2(null.fileno(), 1)
             yield
+            _flush_c_stdio()
     finally:
         os.dup2(fd, 1)
         os.close(fd)
+
+
+def _install_quiet_logger(jsbsim) -> list[str] | None:
+    """Route JSBSim's log (1.3.3+: a Python-side logger printing to sys.stdout) to a sink that
+    keeps only errors; returns the list the errors go to (None where the API is absent)."""
+    if not (hasattr(jsbsim, "set_logger") and hasattr(jsbsim, "FGLogger")):
+        return None
+    errors: list[str] = []
+
+    class _Quiet(jsbsim.FGLogger):
+        def __init__(self) -> None:
+            super().__init__()
+            self._level = 0
+            self._buf: list[str] = []
+
+        def set_level(self, level) -> None:
+            self._level = int(level)
+            self._buf = []
+
+        def file_location(self, filename, line) -> None:
+            pass
+
+        def message(self, message) -> None:
+            if self._level >= int(jsbsim.LogLevel.ERROR):
+                self._buf.append(str(message))
+
+        def format(self, format) -> None:
+            pass
+
+        def flush(self) -> None:
+            if self._buf:
+                errors.append("".join(self._buf).strip())
+                self._buf = []
+
+    logger = _Quiet()
+    jsbsim.set_logger(logger)
+    _install_quiet_logger.keep = logger  # the C++ side holds a borrowed reference
+    return errors
 
 
 class JSBSimAircraft:
@@ -162,6 +211,7 @@ class JSBSimAircraft:
         self.dt_s = float(dt_s)
         self._tmp = tempfile.mkdtemp(prefix="aerospline-jsbsim-")
         root = config.root_dir or jsbsim.get_default_root_dir()
+        self._log_errors = _install_quiet_logger(jsbsim)
         with _quiet_fd1():
             fdm = jsbsim.FGFDMExec(str(root))
             fdm.set_debug_level(0)
@@ -169,12 +219,13 @@ class JSBSimAircraft:
             ok = fdm.load_model(config.name)
         if not ok:
             self.close()
+            why = "; ".join(self._log_errors or [])[:300]
             raise InputError(f"aircraft: must be a loadable JSBSim model, got {config.name!r} "
-                             f"(root {root})")
+                             f"(root {root}){': ' + why if why else ''}")
         fdm.disable_output()
         fdm.set_dt(self.dt_s)
         self.fdm = fdm
-        self._origin_ok = False
+        self._r_ne_m = (_R_NORTH_M, _R_EAST_M)
 
     def close(self) -> None:
         shutil.rmtree(self._tmp, ignore_errors=True)
@@ -190,8 +241,10 @@ class JSBSimAircraft:
         air velocity + wind; the wind is then written after ``run_ic()``."""
         f = self.fdm
         n0, e0 = float(pos_ne_m[0]), float(pos_ne_m[1])
-        f["ic/lat-geod-rad"] = n0 / _R_NORTH_M
-        f["ic/long-gc-rad"] = e0 / _R_EAST_M
+        # local radii at the flight altitude: the map is then the tangent plane's (pymap3d NED)
+        self._r_ne_m = (_R_NORTH_M + altitude_m, _R_EAST_M + altitude_m)
+        f["ic/lat-geod-rad"] = n0 / self._r_ne_m[0]
+        f["ic/long-gc-rad"] = e0 / self._r_ne_m[1]
         f["ic/h-sl-ft"] = altitude_m / FT_M
         f["ic/phi-rad"] = 0.0
         f["ic/theta-rad"] = pitch_rad
@@ -252,8 +305,8 @@ class JSBSimAircraft:
         f = self.fdm
         return AircraftState(
             time_s=f.get_sim_time(),
-            pos_ne_m=np.array([f["position/lat-geod-rad"] * _R_NORTH_M,
-                               f["position/long-gc-rad"] * _R_EAST_M]),
+            pos_ne_m=np.array([f["position/lat-geod-rad"] * self._r_ne_m[0],
+                               f["position/long-gc-rad"] * self._r_ne_m[1]]),
             vel_ne_mps=np.array([f["velocities/v-north-fps"], f["velocities/v-east-fps"]]) * FT_M,
             altitude_m=f["position/h-sl-ft"] * FT_M,
             climb_rate_mps=-f["velocities/v-down-fps"] * FT_M,
