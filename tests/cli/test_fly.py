@@ -1,0 +1,119 @@
+"""``aerospline fly``: plan folders and files, JSON figures, outputs, bad input (issue 6)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+
+import numpy as np
+import pytest
+
+from aerospline.cli import main
+from aerospline.errors import InputError
+from aerospline.io.trajectory_json import write_trajectory
+from aerospline.spline import SplinePiece, Trajectory, clamped_uniform_knots
+
+pytest.importorskip("jsbsim")
+
+from aerospline.cli.fly import collect_trajectories, parse_wind  # noqa: E402
+
+KEYS = {"cross_track_rms_m", "cross_track_max_m", "max_bank_deg", "altitude_error_max_m",
+        "speed_error_max_mps", "realtime_factor", "vehicles"}
+
+
+def _curve(offset_east_m: float = 0.0) -> Trajectory:
+    n = np.linspace(0.0, 800.0, 12)
+    e = 100.0 * np.sin(np.linspace(0.0, np.pi, 12)) + offset_east_m
+    return Trajectory.of([SplinePiece(4, clamped_uniform_knots(4, 12), np.c_[n, e])], 30.0)
+
+
+@pytest.fixture()
+def plan_dir(tmp_path):
+    d = tmp_path / "plan"
+    (d / "uav1").mkdir(parents=True)
+    write_trajectory(_curve(), d / "uav1" / "trajectory.json")
+    write_trajectory(_curve(300.0), d / "uav2.trajectory.json")
+    return d
+
+
+def test_fly_plan_dir_json(plan_dir, tmp_path, capsys):
+    """A plan folder with both layouts flies both vehicles; --json has the issue's keys."""
+    out = tmp_path / "out"
+    rc = main(["fly", str(plan_dir), "--duration", "22", "--capture", "8", "--wind", "5@90",
+               "-o", str(out), "--json", "--no-plot"])
+    summary = json.loads(capsys.readouterr().out)
+    assert rc in (0, 1)
+    assert KEYS <= set(summary)
+    assert set(summary["vehicles"]) == {"uav1", "uav2"}
+    assert summary["wind"]["speed_mps"] == pytest.approx(5.0)
+    assert summary["wind"]["from_deg"] == pytest.approx(90.0)
+    assert summary["cross_track_max_m"] == max(v["cross_track_max_m"]
+                                               for v in summary["vehicles"].values())
+    assert summary["cross_track_max_m"] < 3.0 and rc == 0
+    with open(out / "tracks.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert {r["vehicle"] for r in rows} == {"uav1", "uav2"}
+    assert "bank_deg" in rows[0] and "cross_track_m" in rows[0]
+    assert json.loads((out / "fly.json").read_text())["vehicles"].keys() == {"uav1", "uav2"}
+
+
+def test_fly_file_writes_figure(tmp_path, capsys):
+    """A trajectory file given directly flies as vehicle <stem> and the PNG figure is written."""
+    f = tmp_path / "alpha.trajectory.json"
+    write_trajectory(_curve(), f)
+    out = tmp_path / "o"
+    rc = main(["fly", str(f), "--follower", "virtual-target", "--duration", "12",
+               "--capture", "5", "-o", str(out)])
+    text = capsys.readouterr().out
+    assert rc == 0
+    assert "alpha" in text and "virtual-target" in text
+    png = (out / "fly.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_parse_wind():
+    """SPEED@FROM_DEG parses to m/s and radians; malformed text names --wind."""
+    assert parse_wind("5@270") == pytest.approx((5.0, math.radians(270.0)))
+    assert parse_wind(" 0 @ 0 ") == (0.0, 0.0)
+    for bad in ("5", "five@90", "-1@0", "5@nan", "", "5@90@1"):
+        with pytest.raises(InputError, match="--wind"):
+            parse_wind(bad)
+
+
+def test_collect_rejects_duplicates_and_empty(tmp_path, plan_dir):
+    """A vehicle given twice or a folder with no trajectory is an InputError naming the path."""
+    with pytest.raises(InputError, match="vehicle 'uav2' must appear once"):
+        collect_trajectories([str(plan_dir / "uav2.trajectory.json"), str(plan_dir)])
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    with pytest.raises(InputError, match="empty"):
+        collect_trajectories([str(empty)])
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--wind", "north"], "--wind"),
+    (["--turbulence", "9"], "gusts"),
+    (["--gust", "-1"], "--gust"),
+    (["--altitude", "10"], "altitude"),
+    (["--jsbsim-root", "/nonexistent", "--aircraft", "rascal"], "aircraft"),
+])
+def test_bad_options_exit_2(plan_dir, tmp_path, capsys, argv, needle):
+    """Bad options exit 2 with a one-line message naming the option, no traceback."""
+    rc = main(["fly", str(plan_dir), "--duration", "2", "-o", str(tmp_path / "x"),
+               "--no-plot"] + argv)
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert needle in err and "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1
+
+
+def test_missing_and_malformed_inputs_exit_2(tmp_path, capsys):
+    """A missing path and a malformed trajectory file exit 2 naming the file."""
+    assert main(["fly", str(tmp_path / "nope")]) == 2
+    assert "nope" in capsys.readouterr().err
+    bad = tmp_path / "b.trajectory.json"
+    bad.write_text('{"format": "aerospline.trajectory/1", "speed_mps": 30, "pieces": []}')
+    assert main(["fly", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert "b.trajectory.json" in err and "pieces" in err
