@@ -24,6 +24,8 @@ from numba import njit
 from aerospline.errors import InputError
 
 TWO_PI = 2.0 * np.pi
+#: Round-off accepted on p^2 and |cos| of degenerate (tangent, coincident) words.
+_EPS = 1e-12
 
 
 class DubinsWord(IntEnum):
@@ -62,42 +64,48 @@ def _word_tpq(word, alpha, beta, d):
     c_ab = np.cos(alpha - beta)
     if word == 0:  # textbook LSL
         p2 = 2.0 + d * d - 2.0 * c_ab + 2.0 * d * (sa - sb)
-        if p2 < 0.0:
+        if p2 < -_EPS:
             return -1.0, 0.0, 0.0
+        p2 = max(p2, 0.0)
         tau = np.arctan2(cb - ca, d + sa - sb)
         return _mod2pi(tau - alpha), np.sqrt(p2), _mod2pi(beta - tau)
     if word == 1:  # textbook RSR
         p2 = 2.0 + d * d - 2.0 * c_ab + 2.0 * d * (sb - sa)
-        if p2 < 0.0:
+        if p2 < -_EPS:
             return -1.0, 0.0, 0.0
+        p2 = max(p2, 0.0)
         tau = np.arctan2(ca - cb, d - sa + sb)
         return _mod2pi(alpha - tau), np.sqrt(p2), _mod2pi(tau - beta)
     if word == 2:  # textbook LSR
         p2 = -2.0 + d * d + 2.0 * c_ab + 2.0 * d * (sa + sb)
-        if p2 < 0.0:
+        if p2 < -_EPS:
             return -1.0, 0.0, 0.0
+        p2 = max(p2, 0.0)
         p = np.sqrt(p2)
         tau = np.arctan2(-ca - cb, d + sa + sb) - np.arctan2(-2.0, p)
         return _mod2pi(tau - alpha), p, _mod2pi(tau - beta)
     if word == 3:  # textbook RSL
         p2 = -2.0 + d * d + 2.0 * c_ab - 2.0 * d * (sa + sb)
-        if p2 < 0.0:
+        if p2 < -_EPS:
             return -1.0, 0.0, 0.0
+        p2 = max(p2, 0.0)
         p = np.sqrt(p2)
         tau = np.arctan2(ca + cb, d - sa - sb) - np.arctan2(2.0, p)
         return _mod2pi(alpha - tau), p, _mod2pi(beta - tau)
     if word == 4:  # textbook RLR
         c = (6.0 - d * d + 2.0 * c_ab + 2.0 * d * (sa - sb)) / 8.0
-        if abs(c) > 1.0:
+        if abs(c) > 1.0 + _EPS:
             return -1.0, 0.0, 0.0
+        c = min(max(c, -1.0), 1.0)
         tau = np.arctan2(ca - cb, d - sa + sb)
         p = _mod2pi(TWO_PI - np.arccos(c))
         t = _mod2pi(alpha - tau + p / 2.0)
         return t, p, _mod2pi(alpha - beta - t + p)
     # word == 5, textbook LRL
     c = (6.0 - d * d + 2.0 * c_ab + 2.0 * d * (sb - sa)) / 8.0
-    if abs(c) > 1.0:
+    if abs(c) > 1.0 + _EPS:
         return -1.0, 0.0, 0.0
+    c = min(max(c, -1.0), 1.0)
     tau = np.arctan2(ca - cb, d + sa - sb)
     p = _mod2pi(TWO_PI - np.arccos(c))
     t = _mod2pi(-alpha - tau + p / 2.0)

@@ -33,7 +33,7 @@ from aerospline.model import Airframe, rk4_step
 from aerospline.units import G_MPS2
 
 #: Bump when the generator changes, so stale caches are not reused.
-GENERATOR_VERSION = 3
+GENERATOR_VERSION = 5
 
 #: Integer grid directions (north, east) of the 16 lattice headings, psi increasing from north.
 DIRECTIONS_16 = np.array(
@@ -177,7 +177,7 @@ def _fly(airframe: Airframe, phases: list[tuple[float, float]], dt_s: float) -> 
     rows = [np.r_[0.0, state[3], state[4], state[2], state[1], state[0]]]
     t = 0.0
     for dur, aileron in phases:
-        if dur <= 0:
+        if dur <= 1e-9:  # a vanishing phase would only duplicate a row
             continue
         n = max(1, math.ceil(dur / dt_s))
         h = dur / n
@@ -241,7 +241,7 @@ def _rotate(rows: np.ndarray, psi0: float, mirror: bool) -> np.ndarray:
 
 def _straight_rows(length_m: float, psi: float, v: float, dt_s: float, t0: float = 0.0,
                    origin=(0.0, 0.0)) -> np.ndarray:
-    n = max(1, math.ceil(length_m / (v * dt_s)))
+    n = math.ceil(length_m / (v * dt_s)) if length_m > 1e-9 else 0  # no duplicate rows
     s = np.linspace(0.0, length_m, n + 1)
     rows = np.zeros((n + 1, 6))
     rows[:, 0] = t0 + s / v
