@@ -199,9 +199,10 @@ def fly_chunk(k0, k1, dt, state, speed, v_cmd, ell, active, gust, noise, decay, 
             rk4(state, i, da, speed[i], lp, lda, wn, we, dt)
             speed[i] += dv * dt
             if follower == 0:
-                new = min(max(ell[i] + l_dot * dt, 0.0), length[i])
-                _crossings(i, cum, n_seg, next_b, arrival, ell[i], new, t, dt)
-                ell[i] = new
+                # Interpolate crossings on the unclipped step so the end time is exact.
+                raw = ell[i] + l_dot * dt
+                _crossings(i, cum, n_seg, next_b, arrival, ell[i], raw, t, dt)
+                ell[i] = min(max(raw, 0.0), length[i])
             gust[i, 0] = decay * gust[i, 0] + kick * noise[k - k0, i, 0]
             gust[i, 1] = decay * gust[i, 1] + kick * noise[k - k0, i, 1]
             if ell[i] >= length[i] - 1e-6:

@@ -498,9 +498,9 @@ def _loop_numpy(run: _Run, net: NeighbourEstimates) -> int:
         run.state = np.where(act[:, None], new_state, state)
         run.speed = np.where(act, run.speed + dv * dt, run.speed)
         if run.use_vt:
-            new_ell = np.where(act, np.clip(run.ell + l_dot * dt, 0.0, path_len), run.ell)
-            _record_crossings(run, run.ell, new_ell, t)
-            run.ell = new_ell
+            raw = run.ell + l_dot * dt
+            _record_crossings(run, run.ell, raw, t)
+            run.ell = np.where(act, np.clip(raw, 0.0, path_len), run.ell)
         g = run.decay * run.gust + run.kick * noise[k % run.n_coord]
         run.gust = np.where(act[:, None], g, run.gust)
         done = act & (run.ell >= path_len - 1e-6)
