@@ -4,6 +4,8 @@ Same conventions as :mod:`aerospline.spline._kernels`: a curve is given by its p
 coefficients ``coeffs`` (n_spans, d+1, 2) in u = tau - breaks[s], plus ``breaks``; its arc-length
 table by ``sub_tau``, ``sub_len`` and the Gauss rule ``gx``, ``gw``. Preconditions are stated,
 not checked: the orchestration in :mod:`aerospline.spline.subdivision` holds validated data.
+Only the cut's helpers are inlined at numba level; inlining the distance helpers multiplied
+the first-call compile time of :func:`max_distance` tenfold (64 s against 7 s).
 """
 
 from __future__ import annotations
@@ -157,16 +159,22 @@ def subdivide_kernel(coeffs, breaks, sub_tau, sub_len, gx, gw, tol_m, cut_len_m,
     return tau_cut
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
+def _point(coeffs, breaks, tau):
+    """:func:`_position` as a plain call: the distance kernels stay quick to compile."""
+    return _position(coeffs, breaks, tau)
+
+
+@njit(cache=True)
 def _foot_distance(coeffs, breaks, px, py, lo, hi):
     """Distance from (px, py) to the curve on [lo, hi] by golden-section on |r(t) - p|^2."""
     g = 0.6180339887498949
     a, b = lo, hi
     c = b - g * (b - a)
     d = a + g * (b - a)
-    x, y = _position(coeffs, breaks, c)
+    x, y = _point(coeffs, breaks, c)
     fc = (x - px) ** 2 + (y - py) ** 2
-    x, y = _position(coeffs, breaks, d)
+    x, y = _point(coeffs, breaks, d)
     fd = (x - px) ** 2 + (y - py) ** 2
     for _ in range(60):
         if b - a <= 1e-13 * (1.0 + abs(b)):
@@ -174,21 +182,21 @@ def _foot_distance(coeffs, breaks, px, py, lo, hi):
         if fc < fd:
             b, d, fd = d, c, fc
             c = b - g * (b - a)
-            x, y = _position(coeffs, breaks, c)
+            x, y = _point(coeffs, breaks, c)
             fc = (x - px) ** 2 + (y - py) ** 2
         else:
             a, c, fc = c, d, fd
             d = a + g * (b - a)
-            x, y = _position(coeffs, breaks, d)
+            x, y = _point(coeffs, breaks, d)
             fd = (x - px) ** 2 + (y - py) ** 2
     best = min(fc, fd)
     for t in (lo, hi):  # the bracket's ends (the curve's own ends at the restriction)
-        x, y = _position(coeffs, breaks, t)
+        x, y = _point(coeffs, breaks, t)
         best = min(best, (x - px) ** 2 + (y - py) ** 2)
     return np.sqrt(best)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _distance_to(coeffs_b, breaks_b, tb, xb, yb, px, py):
     """Distance from p to curve B: nearest dense sample, then golden refinement around it."""
     m = tb.size
@@ -217,11 +225,11 @@ def max_distance(coeffs_a, breaks_a, ta, coeffs_b, breaks_b, tb):
     xb = np.empty(m)
     yb = np.empty(m)
     for j in range(m):
-        xb[j], yb[j] = _position(coeffs_b, breaks_b, tb[j])
+        xb[j], yb[j] = _point(coeffs_b, breaks_b, tb[j])
     n = ta.size
     dist = np.empty(n)
     for i in range(n):
-        px, py = _position(coeffs_a, breaks_a, ta[i])
+        px, py = _point(coeffs_a, breaks_a, ta[i])
         dist[i] = _distance_to(coeffs_b, breaks_b, tb, xb, yb, px, py)
     best = 0.0
     best_t = ta[0]
@@ -238,9 +246,9 @@ def max_distance(coeffs_a, breaks_a, ta, coeffs_b, breaks_b, tb):
         b = ta[min(i + 1, n - 1)]
         c = b - g * (b - a)
         d = a + g * (b - a)
-        x, y = _position(coeffs_a, breaks_a, c)
+        x, y = _point(coeffs_a, breaks_a, c)
         fc = _distance_to(coeffs_b, breaks_b, tb, xb, yb, x, y)
-        x, y = _position(coeffs_a, breaks_a, d)
+        x, y = _point(coeffs_a, breaks_a, d)
         fd = _distance_to(coeffs_b, breaks_b, tb, xb, yb, x, y)
         for _ in range(40):
             if b - a <= 1e-12 * (1.0 + abs(b)):
@@ -248,12 +256,12 @@ def max_distance(coeffs_a, breaks_a, ta, coeffs_b, breaks_b, tb):
             if fc > fd:
                 b, d, fd = d, c, fc
                 c = b - g * (b - a)
-                x, y = _position(coeffs_a, breaks_a, c)
+                x, y = _point(coeffs_a, breaks_a, c)
                 fc = _distance_to(coeffs_b, breaks_b, tb, xb, yb, x, y)
             else:
                 a, c, fc = c, d, fd
                 d = a + g * (b - a)
-                x, y = _position(coeffs_a, breaks_a, d)
+                x, y = _point(coeffs_a, breaks_a, d)
                 fd = _distance_to(coeffs_b, breaks_b, tb, xb, yb, x, y)
         if fc > best:
             best = fc
