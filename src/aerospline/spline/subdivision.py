@@ -24,8 +24,11 @@ paper's choice) or ``Sampling.ARC_LENGTH`` (equally spaced in arc length, the ne
 proportional to arc length). PARAMETER is the default: on planner-like pieces it is as accurate
 or more accurate in both modes (the affine re-parameterisation keeps the original's polynomial
 structure, which the new quartic reproduces well, whereas the arc-length map adds the
-non-polynomial tau(s)), and it needs no Newton inversion per sample, so a cut stays a ~1 us
-kernel. The figures are in the module's benchmark notes (``bench``) and the issue report.
+non-polynomial tau(s)), and it needs no Newton inversion per sample, so a cut stays a
+microsecond kernel. Measured on 24 fitted 1.2 km pieces with 150 m turns, 5 cuts each (120
+cuts): max / median deviation SMOOTH+PARAMETER 1.58 / 0.19 m, SMOOTH+ARC_LENGTH 3.52 / 0.34 m,
+PAPER+PARAMETER 4.63 / 0.78 m with heading jumps up to 6.7 deg and bank jumps up to 6.2 deg
+(SMOOTH: 0 to 1e-12), PAPER+ARC_LENGTH 4.71 / 0.84 m.
 """
 
 from __future__ import annotations
