@@ -1,7 +1,8 @@
 """Benchmark of the JSBSim flight check (issue 6): J3Cub, both followers, five winds.
 
 Prints, for a two-vehicle mission planned for the ``j3cub`` airframe (legs joined by turns of
-250 m radius, fitted with ``fit_path`` at 30 m/s; the planner's own output is not used so the
+250 m radius, fitted with ``fit_path`` at 5 m tolerance and 30 m/s; the planner's own output is
+not used so the
 benchmark runs without it), the cross-track RMS / max after the 20 s capture for both followers
 side by side in calm air and in a 5 m/s wind from 0, 90, 180 and 270 deg, with the wall-clock and
 CPU-time real-time factors. Targets: RMS <= 1 m, max <= 3 m, >= 100x real time.
@@ -32,6 +33,9 @@ from aerospline.spline.fit import fit_path
 from aerospline.units import wind_vector
 
 SPEED_MPS = 30.0
+#: Fit tolerance. At 2 m, fit_path put a 43.6 deg bank spike into uav2 (250 m turns need 24.5),
+#: which check_feasibility rightly rejects; 5 m gives feasible fits of both vehicles.
+FIT_TOL_M = 5.0
 
 
 def legs_and_turns(start_ne_m, heading_deg, legs_m, turns_deg, radius_m, spacing_m=10.0):
@@ -57,8 +61,8 @@ def mission(radius_m=250.0):
     """Two vehicles, about 4-5 km each, in the style of the default two-UAV mission."""
     a = legs_and_turns((0, 0), 0, [900, 700, 900, 600], [110, -140, 120], radius_m)
     b = legs_and_turns((-600, 1500), 90, [800, 900, 600, 700], [-100, 130, -120], radius_m)
-    return {"uav1": fit_path(a, 2.0, speed_mps=SPEED_MPS).trajectory,
-            "uav2": fit_path(b, 2.0, speed_mps=SPEED_MPS).trajectory}
+    return {"uav1": fit_path(a, FIT_TOL_M, speed_mps=SPEED_MPS).trajectory,
+            "uav2": fit_path(b, FIT_TOL_M, speed_mps=SPEED_MPS).trajectory}
 
 
 def main(argv=None) -> int:
@@ -110,7 +114,7 @@ def main(argv=None) -> int:
     w = tuple(wind_vector(5.0, math.radians(90.0)))
     for radius in (250.0, 80.0):
         pts = legs_and_turns((0, 0), 0, [900, 700, 900, 600], [110, -140, 120], radius)
-        tr = fit_path(pts, 2.0, speed_mps=SPEED_MPS).trajectory
+        tr = fit_path(pts, FIT_TOL_M, speed_mps=SPEED_MPS).trajectory
         rep = check_feasibility(tr, af)
         verdict = "feasible" if rep.feasible else "INFEASIBLE"
         line = (f"  turns {radius:5.0f} m: check says {verdict}"

@@ -128,7 +128,7 @@ def _j3cub() -> Airframe:
       bank loop after turn coordination;
     - bank limit: the largest bank the loops hold in a level coordinated turn at the planning
       speed with altitude within 5 m and throttle below 95%, less a 10 deg margin for the
-      guidance to correct errors and gusts (steps of 5 deg; 45 deg failed on throttle and speed).
+      guidance to correct errors and gusts (steps of 5 deg; at 45 deg the airspeed sagged 1.6 m/s).
 
     The J3Cub rolls quickly and is heavily damped: the roll time constant is far below the
     Rascal's, so in Eq. 1 it behaves almost as a first-order bank-rate command.

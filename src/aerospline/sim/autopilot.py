@@ -88,9 +88,9 @@ class AutopilotGains:
     kp_pitch: float = 2.5
     ki_pitch_per_s: float = 1.5
     kd_pitch_s: float = 0.6
-    kp_bank: float = 1.6
+    kp_bank: float = 5.0
     ki_bank_per_s: float = 0.3
-    kd_bank_s: float = 0.25
+    kd_bank_s: float = 0.5
     kp_beta: float = 2.0
     ki_beta_per_s: float = 1.0
     k_yaw_damper_s: float = 0.3
@@ -357,10 +357,12 @@ class L1Guidance(Guidance):
         return _clip(math.atan(a / G_MPS2), -self.max_bank_rad, self.max_bank_rad)
 
 
-def make_guidance(kind: FollowerKind, table: PathTable, max_bank_rad: float) -> Guidance:
-    """The guidance law of ``kind`` on ``table`` (one path), default gains."""
+def make_guidance(kind: FollowerKind, table: PathTable, max_bank_rad: float, *,
+                  vt_gains: VirtualTargetGains | None = None,
+                  l1_gains: L1Gains | None = None) -> Guidance:
+    """The guidance law of ``kind`` on ``table`` (one path); None gains: the laws' defaults."""
     if kind is FollowerKind.VIRTUAL_TARGET:
-        return VirtualTargetGuidance(table, max_bank_rad)
+        return VirtualTargetGuidance(table, max_bank_rad, vt_gains)
     if kind is FollowerKind.L1:
-        return L1Guidance(table, max_bank_rad)
+        return L1Guidance(table, max_bank_rad, l1_gains)
     raise InputError(f"follower: must be one of {[k.value for k in FollowerKind]}, got {kind!r}")

@@ -55,7 +55,7 @@ from aerospline.sim.autopilot import (
     Guidance,
     make_guidance,
 )
-from aerospline.sim.follower import FollowerKind
+from aerospline.sim.follower import FollowerKind, L1Gains, VirtualTargetGains
 from aerospline.sim.path import PathTable, path_frame
 from aerospline.sim.simulate import WindModel
 from aerospline.spline.trajectory import Trajectory
@@ -70,6 +70,13 @@ _R_EAST_M = _A_M
 
 #: Capture window excluded from the cross-track statistics, s (issue 6).
 CAPTURE_S = 20.0
+
+#: Guidance gains tuned for the J3Cub in JSBSim (bench/jsbsim_bench.py layout, 5 m/s wind):
+#: its fast, well-damped roll allows a stiffer course loop than follower.py's defaults
+#: (k_psi 0.8 -> 1.5 1/s, k_delta 0.02 -> 0.04 1/m halved the cross-track; k_psi 2.5 already
+#: overshoots) and a shorter L1 period than ArduPlane's 17 s (10 s: 0.79 m RMS, 7 s: 0.39 m).
+J3CUB_VT_GAINS = VirtualTargetGains(k_psi_per_s=1.5, k_delta_per_m=0.04)
+J3CUB_L1_GAINS = L1Gains(period_s=7.0, damping=0.75)
 
 
 @dataclass(frozen=True)
@@ -89,6 +96,8 @@ class AircraftConfig:
     guidance_max_bank_rad : float or None
         Bank the guidance may command, rad; None: the planning limit plus 10 deg (the margin
         the ``j3cub`` preset keeps below the 40 deg its loops hold).
+    vt_gains, l1_gains : VirtualTargetGains, L1Gains
+        Guidance gains (defaults: :data:`J3CUB_VT_GAINS`, :data:`J3CUB_L1_GAINS`).
     """
 
     name: str
@@ -96,6 +105,8 @@ class AircraftConfig:
     airframe: Airframe
     gains: AutopilotGains = field(default_factory=AutopilotGains)
     guidance_max_bank_rad: float | None = None
+    vt_gains: VirtualTargetGains = field(default_factory=lambda: J3CUB_VT_GAINS)
+    l1_gains: L1Gains = field(default_factory=lambda: J3CUB_L1_GAINS)
 
     @property
     def bank_limit_rad(self) -> float:
@@ -468,7 +479,8 @@ def fly_trajectory(trajectory: Trajectory, *, config: AircraftConfig | None = No
     kick = wind.gust_std_mps * math.sqrt(1.0 - decay * decay)
     gust = (rng.standard_normal(2) * wind.gust_std_mps if wind.gust_std_mps > 0
             else np.zeros(2))
-    guidance: Guidance = make_guidance(follower, table, cfg.bank_limit_rad)
+    guidance: Guidance = make_guidance(follower, table, cfg.bank_limit_rad,
+                                       vt_gains=cfg.vt_gains, l1_gains=cfg.l1_gains)
     ap = Autopilot(cfg.gains)
     t_end = duration_s if duration_s is not None else trajectory.duration_s * 3 + 60.0
     rows = []
