@@ -117,3 +117,30 @@ def test_missing_and_malformed_inputs_exit_2(tmp_path, capsys):
     assert main(["fly", str(bad)]) == 2
     err = capsys.readouterr().err
     assert "b.trajectory.json" in err and "pieces" in err
+
+
+def test_mission_wind_in_plan_dir_and_user_aircraft(plan_dir, tmp_path, capsys):
+    """A mission file in the plan folder supplies wind and gusts; --jsbsim-root flies a user's
+    model (here the J3Cub copied under another name)."""
+    import shutil
+    from pathlib import Path
+
+    import jsbsim
+
+    shutil.copy(Path(__file__).parents[1] / "data" / "missions" / "local_two_uav.yaml",
+                plan_dir / "mission.yaml")
+    (plan_dir / "uav2.trajectory.json").unlink()
+    root = tmp_path / "root"
+    src = Path(jsbsim.get_default_root_dir()) / "aircraft" / "J3Cub"
+    dst = root / "aircraft" / "mycub"
+    shutil.copytree(src, dst)
+    (dst / "J3Cub.xml").rename(dst / "mycub.xml")
+    rc = main(["fly", str(plan_dir), "--jsbsim-root", str(root), "--aircraft", "mycub",
+               "--duration", "10", "--capture", "4", "-o", str(tmp_path / "o"), "--json",
+               "--no-plot"])
+    summary = json.loads(capsys.readouterr().out)
+    assert rc == 0
+    assert summary["aircraft"] == "mycub"
+    assert summary["wind"] == {"speed_mps": pytest.approx(4.0), "from_deg": pytest.approx(90.0),
+                               "gust_mps": pytest.approx(1.0)}
+    assert summary["vehicles"]["uav1"]["flown_s"] == pytest.approx(10.0, abs=0.1)
