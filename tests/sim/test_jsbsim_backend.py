@@ -69,6 +69,10 @@ def test_wind_is_set_after_run_ic_and_ground_velocity_includes_it():
     ac.reset(pos_ne_m=(0.0, 0.0), altitude_m=300.0, heading_rad=0.0, airspeed_mps=30.0,
              pitch_rad=math.radians(2.0), wind_ne_mps=wind)
     assert ac.fdm["atmosphere/wind-east-fps"] * FT_M == pytest.approx(wind[1], abs=1e-9)
+    s0 = ac.state()  # consistent before any step: air data already see the wind
+    assert s0.time_s == 0.0
+    assert s0.airspeed_mps == pytest.approx(30.0, abs=1e-6)
+    assert abs(s0.beta_rad) < 1e-6
     ac.run(1)
     s = ac.state()
     np.testing.assert_allclose(s.vel_ne_mps, [30.0, -5.0], atol=0.3)

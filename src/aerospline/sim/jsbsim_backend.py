@@ -277,6 +277,11 @@ class JSBSimAircraft:
         f["propulsion/set-running"] = -1
         f["fcs/mixture-cmd-norm"] = 1.0
         self.set_wind(w)
+        # one pass of the models with integration suspended (dt = 0): airspeed, alpha and beta
+        # now see the wind, so the first sample is consistent
+        f.suspend_integration()
+        f.run()
+        f.resume_integration()
 
     def set_wind(self, wind_ne_mps) -> None:
         """Constant wind (north, east) m/s, the direction it blows TO (units.wind_vector)."""
