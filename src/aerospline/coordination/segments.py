@@ -1,0 +1,435 @@
+"""Equal-duration segment table of a team's trajectories (Sec. 2, 6.3, Fig. 1, footnotes b, e).
+
+Each vehicle i flies its trajectory at its planned speed V_i, so it reaches its sub-goals at
+mission times t = s / V_i. The team's plans are cut at every such time, for every vehicle that
+is still flying: segment k spans [t_k, t_k+1] of mission time and each active vehicle flies the
+part of its path between s_i,k = V_i t_k and s_i,k+1 = V_i t_k+1 in exactly T_k = t_k+1 - t_k
+seconds. A piece that straddles a cut is split with :func:`aerospline.spline.subdivision.subdivide`
+(the trajectory core's subdivision; no second one here), so every piece keeps the common knot
+vector and 12 control points.
+
+Rules (Sec. 2, 6.3):
+
+* A cut that would leave a segment shorter than ``min_duration_s`` (10 s, footnote b) is deferred
+  to the next sub-goal. A vehicle's end is a cut that cannot be deferred (it has no path after
+  it), so a deferrable cut less than 10 s before one is dropped instead; only two vehicle ends
+  closer than 10 s (or a route shorter than 10 s) can leave a short segment, and it is reported.
+* A vehicle that finishes drops out of the table and is reported free (:class:`FreeVehicle`,
+  time and position), available for the next target.
+* Once a single vehicle remains it flies the rest of its path as one last segment ("until only
+  one remains to complete the last path by itself", Sec. 6.3): there is nobody left to
+  coordinate with.
+
+One piece per vehicle per segment (the issue) versus the fit: :func:`aerospline.spline.fit.fit_path`
+fits a leg between two sub-goals with as many C2-joined pieces as its tolerance needs, so the part
+of a path between two cuts may hold several fitted pieces. With ``merge=True`` (default) those
+parts are re-fitted as one piece with the subdivision core's SMOOTH operator
+(:func:`~aerospline.spline.subdivision.subdivision_operator`: position, heading and curvature of
+the original at both ends, interior control points by least squares on samples spread by arc
+length), and the merged piece is kept only if it stays within ``merge_tolerance_m`` of the
+original path and its peak curvature does not exceed the original's by more than 5 %. Where that
+fails (a long or winding part that 12 control points cannot hold) the segment keeps several pieces
+of that vehicle, consecutive, whose durations add up to the segment's; :attr:`SegmentTable.
+pieces_per_segment` says where. Keeping them is the honest choice: forcing one piece there would
+trade the fit's tolerance for a format rule, and the coordination maps only need each segment's
+length.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from aerospline.coordination.maps import CoordinationMaps, coordination_maps
+from aerospline.errors import InputError
+from aerospline.spline.fit import deviation
+from aerospline.spline.subdivision import (
+    SubdivisionMode,
+    subdivide,
+    subdivision_error,
+    subdivision_operator,
+)
+from aerospline.spline.trajectory import SplinePiece, Trajectory
+
+#: Minimum segment duration of Sec. 2, footnote b, s.
+MIN_SEGMENT_S = 10.0
+#: A cut closer than this to a piece's end is moved onto it (no sliver pieces), m.
+SNAP_M = 0.05
+#: Interior samples of the merge fit (the SMOOTH operator's least-squares part).
+MERGE_SAMPLES = 48
+#: Times closer than this are one event, s.
+_TIME_EPS_S = 1e-6
+
+
+@dataclass(frozen=True)
+class FreeVehicle:
+    """A vehicle that has finished its route: free for the next target (Sec. 2, Fig. 1).
+
+    vehicle : int (index into the team);  time_s : mission time of its arrival, s;
+    pos_ne_m : (2,) where it ends, m;  heading_rad : its final heading, rad.
+    """
+
+    vehicle: int
+    time_s: float
+    pos_ne_m: np.ndarray
+    heading_rad: float
+
+
+@dataclass(frozen=True)
+class SegmentTable:
+    """The team's plans cut into segments of common duration (Sec. 6.3, Fig. 1).
+
+    Attributes
+    ----------
+    boundaries_s : array (K+1,)
+        Mission times t_0 = 0 < t_1 < ... < t_K of the segment ends, s.
+    pieces : tuple over vehicles of tuple over that vehicle's segments of tuple of SplinePiece
+        ``pieces[i][k]``: vehicle i's piece(s) in segment k, consecutive (one piece after a
+        successful merge or when the part lies inside one fitted piece). Vehicle i flies
+        segments 0..K_i-1.
+    speeds_mps : array (n,)
+        Planned speed V_i of every vehicle, m/s.
+    free : tuple of FreeVehicle
+        Every vehicle, in the order it finishes.
+    deferred_s : tuple of float
+        Sub-goal times at which no cut was made (10 s rule), s.
+    subdivision_error_m : float
+        Largest :func:`~aerospline.spline.subdivision.subdivision_error` of any cut, m (each
+        new piece against the piece it was cut from); 0 if nothing was cut.
+    max_deviation_m : float
+        Largest distance of any piece of the table from the original path, m (covers chained
+        cuts and merges).
+    n_cuts, n_merged : int
+        Number of subdivisions made and of multi-piece parts merged into one piece.
+    min_duration_s : float
+        The minimum segment duration asked for, s.
+    """
+
+    boundaries_s: np.ndarray
+    pieces: tuple[tuple[tuple[SplinePiece, ...], ...], ...]
+    speeds_mps: np.ndarray
+    free: tuple[FreeVehicle, ...]
+    deferred_s: tuple[float, ...]
+    subdivision_error_m: float
+    max_deviation_m: float
+    n_cuts: int
+    n_merged: int
+    min_duration_s: float = MIN_SEGMENT_S
+
+    @property
+    def durations_s(self) -> np.ndarray:
+        """T_k, shape (K,), s."""
+        return np.diff(self.boundaries_s)
+
+    @property
+    def n_segments(self) -> int:
+        """K, the number of segments of the team."""
+        return self.durations_s.size
+
+    @property
+    def n_vehicles(self) -> int:
+        return len(self.pieces)
+
+    @property
+    def vehicle_segments(self) -> np.ndarray:
+        """K_i, the number of segments each vehicle flies, shape (n,) int."""
+        return np.array([len(p) for p in self.pieces], dtype=np.int64)
+
+    @property
+    def shortest_s(self) -> float:
+        """Duration of the shortest segment, s."""
+        return float(self.durations_s.min())
+
+    @property
+    def short_segments(self) -> tuple[int, ...]:
+        """Indices of segments shorter than ``min_duration_s`` (only forced ones), in order."""
+        d = self.durations_s
+        return tuple(int(k) for k in np.nonzero(d < self.min_duration_s - 1e-9)[0])
+
+    @property
+    def segment_lengths_m(self) -> list[np.ndarray]:
+        """Each vehicle's segment lengths L_i,k (sum of its pieces), list of (K_i,) arrays, m."""
+        return [np.array([sum(p.length_m for p in seg) for seg in veh]) for veh in self.pieces]
+
+    @property
+    def pieces_per_segment(self) -> np.ndarray:
+        """How many pieces vehicle i holds in segment k, shape (n, K) int (0 when finished)."""
+        out = np.zeros((self.n_vehicles, self.n_segments), dtype=np.int64)
+        for i, veh in enumerate(self.pieces):
+            for k, seg in enumerate(veh):
+                out[i, k] = len(seg)
+        return out
+
+    def trajectories(self) -> list[Trajectory]:
+        """Each vehicle's subdivided trajectory (its pieces in order) at its planned speed."""
+        return [Trajectory(tuple(p for seg in veh for p in seg), float(v))
+                for veh, v in zip(self.pieces, self.speeds_mps, strict=True)]
+
+    def coordination_maps(self, *, min_speed_mps: float | None = None,
+                          max_speed_mps: float | None = None) -> CoordinationMaps:
+        """The coordination maps eta_i of this table (Sec. 5; coordination.maps).
+
+        Segment lengths are the pieces' own lengths, so the maps match :meth:`trajectories`
+        exactly; the desired speeds L_i,k / T_k differ from V_i by the subdivision's length
+        error (well under 0.1 %).
+        """
+        return coordination_maps(self.segment_lengths_m, self.durations_s,
+                                 min_speed_mps=min_speed_mps, max_speed_mps=max_speed_mps,
+                                 rtol=1e-3)
+
+    def summary(self) -> dict:
+        """Plain-JSON figures: segments, shortest, errors, pieces per segment, free vehicles."""
+        return {
+            "n_segments": self.n_segments,
+            "shortest_s": self.shortest_s,
+            "durations_s": self.durations_s.tolist(),
+            "short_segments": list(self.short_segments),
+            "deferred_s": list(self.deferred_s),
+            "subdivision_error_m": self.subdivision_error_m,
+            "max_deviation_m": self.max_deviation_m,
+            "n_cuts": self.n_cuts,
+            "n_merged": self.n_merged,
+            "pieces_per_segment": self.pieces_per_segment.tolist(),
+            "free": [{"vehicle": f.vehicle, "time_s": f.time_s,
+                      "north_m": float(f.pos_ne_m[0]), "east_m": float(f.pos_ne_m[1])}
+                     for f in self.free],
+        }
+
+
+# -- cut times ---------------------------------------------------------------------------------
+def cut_times(sub_goal_times_s: Sequence[Sequence[float]], end_times_s: Sequence[float], *,
+              min_duration_s: float = MIN_SEGMENT_S) -> tuple[np.ndarray, tuple[float, ...]]:
+    """Segment boundaries from every vehicle's sub-goal and end times (Sec. 2, footnote b).
+
+    Parameters
+    ----------
+    sub_goal_times_s : sequence of n sequences
+        Mission times at which each vehicle reaches its sub-goals, s (deferrable cuts).
+    end_times_s : sequence of n floats
+        Mission time at which each vehicle ends its route, s (> 0; cuts that cannot move).
+    min_duration_s : float
+        Shortest segment allowed where a cut can be deferred, s (>= 0).
+
+    Returns
+    -------
+    boundaries : (K+1,) array from 0 to max(end_times_s), s;  deferred : the times not cut at.
+
+    >>> b, d = cut_times([[30.0, 35.0, 70.0], [50.0]], [100.0, 55.0])
+    >>> b.tolist(), d
+    ([0.0, 30.0, 55.0, 100.0], (35.0, 50.0))
+    """
+    ends = np.asarray(end_times_s, dtype=float)
+    t_final = float(ends.max())
+    # The last vehicle flies alone after the others finish: no cuts beyond the second last end.
+    t_alone = float(np.sort(ends)[-2]) if ends.size >= 2 else 0.0
+    events: dict[float, bool] = {}
+    for times in sub_goal_times_s:
+        for t in times:
+            if _TIME_EPS_S < t < t_alone + _TIME_EPS_S:
+                events.setdefault(float(t), False)
+    for t in ends:
+        if t < t_final - _TIME_EPS_S:
+            events[float(t)] = True
+    merged: list[tuple[float, bool]] = []
+    for t in sorted(events):
+        if merged and t - merged[-1][0] < _TIME_EPS_S:
+            merged[-1] = (merged[-1][0], merged[-1][1] or events[t])
+        else:
+            merged.append((t, events[t]))
+    merged.append((t_final, True))
+    cuts: list[tuple[float, bool]] = [(0.0, True)]
+    deferred: list[float] = []
+    for t, forced in merged:
+        if t - cuts[-1][0] >= min_duration_s - 1e-9:
+            cuts.append((t, forced))
+        elif forced:
+            # Defer the cuts before it: a vehicle's end cannot move.
+            while not cuts[-1][1] and t - cuts[-1][0] < min_duration_s - 1e-9:
+                deferred.append(cuts.pop()[0])
+            if t - cuts[-1][0] > _TIME_EPS_S:
+                cuts.append((t, forced))
+        else:
+            deferred.append(t)
+    return np.array([c[0] for c in cuts]), tuple(sorted(deferred))
+
+
+# -- slicing a trajectory ----------------------------------------------------------------------
+class _Slicer:
+    """Cuts parts [s_a, s_b] out of one trajectory with the core's subdivision."""
+
+    def __init__(self, traj: Trajectory, mode: SubdivisionMode, speed_mps: float) -> None:
+        self.traj, self.mode, self.speed = traj, mode, speed_mps
+        self.starts = traj.piece_start_m
+        self.cut_errors: list[float] = []
+        self.n_cuts = 0
+
+    def _cut(self, piece: SplinePiece, at_m: float) -> tuple[SplinePiece, SplinePiece]:
+        parts = subdivide(piece, at_m, mode=self.mode)
+        err = subdivision_error(piece, at_m, parts, speed_mps=self.speed, samples_per_span=8)
+        self.cut_errors.append(err.max_m)
+        self.n_cuts += 1
+        return parts
+
+    def part(self, s_a: float, s_b: float) -> list[SplinePiece]:
+        out = []
+        for j, piece in enumerate(self.traj.pieces):
+            p0, p1 = self.starts[j], self.starts[j + 1]
+            if p1 <= s_a + SNAP_M or p0 >= s_b - SNAP_M:
+                continue
+            a, b = max(s_a - p0, 0.0), min(s_b - p0, p1 - p0)
+            cur = piece
+            if a > SNAP_M:
+                cur = self._cut(cur, a)[1]
+                b -= a
+            if b < cur.length_m - SNAP_M:
+                cur = self._cut(cur, b)[0]
+            out.append(cur)
+        return out
+
+
+def _frame_at(traj: Trajectory, s: float, *, end: bool) -> tuple[np.ndarray, np.ndarray, float]:
+    """Position, unit tangent and signed curvature of ``traj`` at arc length s (one side)."""
+    idx, local = traj.locate([s])
+    j, loc = int(idx[0]), float(local[0])
+    if end and j > 0 and loc < 1e-9:  # s on a junction: take the piece that ends there
+        j, loc = j - 1, traj.pieces[j - 1].length_m
+    p = traj.pieces[j]
+    d = p.derivatives(p.param_at_length([loc]), 2)[0]
+    sp = math.hypot(*d[1])
+    t = d[1] / sp
+    kappa = (d[1][0] * d[2][1] - d[1][1] * d[2][0]) / sp ** 3
+    return d[0], t, kappa
+
+
+def _max_curvature(pieces: Sequence[SplinePiece], n: int = 200) -> float:
+    k = 0.0
+    for p in pieces:
+        tau = np.linspace(p.tau_min, p.tau_max, n)
+        d = p.derivatives(tau, 2)
+        d1, d2 = d[:, 1], d[:, 2]
+        sp = np.hypot(d1[:, 0], d1[:, 1])
+        k = max(k, float(np.max(np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / sp ** 3)))
+    return k
+
+
+def merge_part(traj: Trajectory, s_a: float, s_b: float, template: SplinePiece) -> SplinePiece:
+    """One piece on ``template``'s knots for ``traj`` between arc lengths s_a and s_b.
+
+    The SMOOTH subdivision operator (spline.subdivision) with :data:`MERGE_SAMPLES` interior
+    samples equally spaced in arc length: position, heading and curvature of the original at
+    both ends (so the table stays C2 at every segment boundary), the interior by least squares.
+    """
+    op = subdivision_operator(template.knots, template.degree, SubdivisionMode.SMOOTH,
+                              MERGE_SAMPLES)
+    length = s_b - s_a
+    h = length / op.u_range  # the new parameter runs proportional to arc length
+    samples = traj.position_at_length(s_a + length * op.frac)
+    data = [samples]
+    for s, end in ((s_a, False), (s_b, True)):
+        pos, t, kappa = _frame_at(traj, s, end=end)
+        normal = np.array([-t[1], t[0]])  # +90 deg of the tangent in (north, east)
+        data.append(np.vstack([pos, t * h, kappa * normal * h * h]))
+    ctrl = op.matrix @ np.vstack(data)
+    return SplinePiece._trusted(template.degree, template.knots, np.ascontiguousarray(ctrl))
+
+
+def _part_deviation(pieces: Sequence[SplinePiece], traj: Trajectory, s_a: float,
+                    s_b: float) -> float:
+    n = max(3, int(math.ceil((s_b - s_a) / 0.5)) + 1)
+    ref = traj.position_at_length(np.linspace(s_a, s_b, n))
+    return deviation(Trajectory(tuple(pieces), traj.speed_mps), ref, spacing_m=1.0)[0]
+
+
+# -- the table ---------------------------------------------------------------------------------
+def segment_table(trajectories: Sequence[Trajectory], sub_goal_pieces: Sequence[Sequence[int]],
+                  *, min_duration_s: float = MIN_SEGMENT_S, merge: bool = True,
+                  merge_tolerance_m: float = 2.0,
+                  mode: SubdivisionMode = SubdivisionMode.SMOOTH) -> SegmentTable:
+    """Cut the team's trajectories into segments of equal duration (Sec. 6.3, Fig. 1).
+
+    Parameters
+    ----------
+    trajectories : sequence of n Trajectory
+        Each vehicle's planned trajectory, flown at its ``speed_mps``; pieces never straddle a
+        sub-goal.
+    sub_goal_pieces : sequence of n sequences of int
+        For each vehicle, the index of the piece that ENDS at each sub-goal it reaches, in
+        visiting order (the plan-format's ``sub_goal_pieces``). The trajectory's end is always
+        a cut and need not be listed.
+    min_duration_s : float, keyword-only
+        Minimum segment duration, s (footnote b: 10 s).
+    merge : bool, keyword-only
+        Re-fit a vehicle's several pieces within a segment as one piece where it stays within
+        ``merge_tolerance_m`` (m; default 2 m, fit_path's default tolerance) of the original
+        fitted path (module notes).
+    mode : SubdivisionMode, keyword-only
+        Subdivision mode of the cuts (SMOOTH: C2 at the cuts; PAPER: App. D exactly).
+
+    Returns
+    -------
+    SegmentTable
+
+    Raises
+    ------
+    InputError
+        Mismatched lengths, a piece index out of range or not increasing.
+    """
+    trajs = list(trajectories)
+    n = len(trajs)
+    if n == 0:
+        raise InputError("trajectories: must hold at least one trajectory, got none")
+    if not all(isinstance(t, Trajectory) for t in trajs):
+        raise InputError("trajectories: must be Trajectory objects, got "
+                         f"{[type(t).__name__ for t in trajs]}")
+    if len(sub_goal_pieces) != n:
+        raise InputError(f"sub_goal_pieces: must hold one list per vehicle ({n}), "
+                         f"got {len(sub_goal_pieces)}")
+    if not (isinstance(min_duration_s, (int, float)) and min_duration_s >= 0):
+        raise InputError(f"min_duration_s: must be a number >= 0, got {min_duration_s!r}")
+    if not merge_tolerance_m > 0:
+        raise InputError(f"merge_tolerance_m: must be > 0, got {merge_tolerance_m!r}")
+    speeds = np.array([t.speed_mps for t in trajs])
+    sub_times = []
+    for i, (tr, idx) in enumerate(zip(trajs, sub_goal_pieces, strict=True)):
+        ix = [int(j) for j in idx]
+        m = len(tr.pieces)
+        if any(not 0 <= j < m for j in ix) or any(b <= a for a, b in zip(ix, ix[1:], strict=False)):
+            raise InputError(f"sub_goal_pieces[{i}]: must be increasing piece indices in "
+                             f"[0, {m - 1}], got {ix}")
+        sub_times.append([float(tr.piece_start_m[j + 1]) / tr.speed_mps for j in ix])
+    ends = np.array([t.duration_s for t in trajs])
+    bounds, deferred = cut_times(sub_times, ends, min_duration_s=float(min_duration_s))
+
+    all_pieces = []
+    free = []
+    dev_max, n_cuts, n_merged, cut_err = 0.0, 0, 0, 0.0
+    for i, tr in enumerate(trajs):
+        v = speeds[i]
+        # The vehicle flies every segment that ends no later than its own end.
+        k_i = int(np.sum(bounds[1:] <= ends[i] + _TIME_EPS_S))
+        s = np.minimum(bounds[: k_i + 1] * v, tr.length_m)
+        s[-1] = tr.length_m
+        slicer = _Slicer(tr, mode, float(v))
+        segs = []
+        for k in range(k_i):
+            parts = slicer.part(s[k], s[k + 1])
+            if merge and len(parts) > 1:
+                one = merge_part(tr, s[k], s[k + 1], parts[0])
+                dev = _part_deviation([one], tr, s[k], s[k + 1])
+                k_orig = _max_curvature(parts)
+                if dev <= merge_tolerance_m and _max_curvature([one]) <= 1.05 * k_orig + 1e-5:
+                    parts = [one]
+                    n_merged += 1
+            dev_max = max(dev_max, _part_deviation(parts, tr, s[k], s[k + 1]))
+            segs.append(tuple(parts))
+        n_cuts += slicer.n_cuts
+        cut_err = max([cut_err, *slicer.cut_errors])
+        all_pieces.append(tuple(segs))
+        pos, t_end, _ = _frame_at(tr, tr.length_m, end=True)
+        free.append(FreeVehicle(i, float(ends[i]), pos.copy(), math.atan2(t_end[1], t_end[0])))
+    free.sort(key=lambda f: (f.time_s, f.vehicle))
+    return SegmentTable(bounds, tuple(all_pieces), speeds, tuple(free), deferred, cut_err,
+                        dev_max, n_cuts, n_merged, float(min_duration_s))

@@ -1,0 +1,302 @@
+"""The plan directory ``aerospline.plan/1`` (docs/plan-format.md): read it, and write it.
+
+``DIR/plan.json`` is the index; ``DIR/mission.yaml`` the mission the plan was made for;
+``DIR/<vehicle>/trajectory.json`` an ``aerospline.trajectory/1`` file with the extra keys
+``sub_goal_pieces`` (for each sub-goal, the index of the piece that ENDS at it) and
+``vehicle_id``; ``DIR/<vehicle>/path.csv`` the dense planner path. Positions are in the
+mission's local frame (x north, y east, m); all errors name the file and the field.
+
+:func:`read_plan_dir` returns a :class:`Plan`; :func:`write_plan_dir` writes one (used by tests
+and by any planner that holds a :class:`Plan`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from aerospline.errors import InputError
+from aerospline.io.path_csv import read_path_csv, write_path_csv
+from aerospline.io.trajectory_json import trajectory_from_dict, trajectory_to_dict
+from aerospline.spline.trajectory import Trajectory
+
+FORMAT = "aerospline.plan/1"
+INDEX = "plan.json"
+MISSION = "mission.yaml"
+#: Largest distance between a sub-goal and the end of the piece said to end at it, m.
+SUB_GOAL_TOL_M = 25.0
+
+
+@dataclass(frozen=True)
+class SubGoal:
+    """A sub-goal in visiting order: ``id``, ``pos_ne_m`` (2,) m, planned ``arrival_s`` s."""
+
+    id: str
+    pos_ne_m: np.ndarray
+    arrival_s: float
+
+
+@dataclass(frozen=True)
+class VehiclePlan:
+    """One vehicle's part of a plan (plan.json ``vehicles[id]`` and its files).
+
+    Attributes
+    ----------
+    id : str
+    airframe : str
+        Airframe name (a preset, or the mission's vehicle airframe name).
+    speed_mps, time_budget_s : float
+    sub_goals : tuple of SubGoal
+    goal_ne_m : (2,) array or None
+    trajectory : Trajectory
+    sub_goal_pieces : tuple of int
+        For each sub-goal, the index of the trajectory piece that ends at it.
+    path_ne_m : (m, 2) array or None
+        The dense planner path (None when the file is absent).
+    """
+
+    id: str
+    airframe: str
+    speed_mps: float
+    time_budget_s: float
+    sub_goals: tuple[SubGoal, ...]
+    goal_ne_m: np.ndarray | None
+    trajectory: Trajectory
+    sub_goal_pieces: tuple[int, ...]
+    path_ne_m: np.ndarray | None = None
+
+    @property
+    def length_m(self) -> float:
+        return self.trajectory.length_m
+
+    @property
+    def duration_s(self) -> float:
+        return self.trajectory.duration_s
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A plan directory in memory.
+
+    ``vehicles`` keeps plan.json's order; ``mission_text`` is mission.yaml's text (None when
+    absent); ``root`` is where it was read from (None when built in memory).
+    """
+
+    mission_name: str
+    target: str | None
+    vehicles: dict[str, VehiclePlan]
+    planning_seconds: float = 0.0
+    mission_text: str | None = None
+    root: Path | None = None
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def vehicle_ids(self) -> tuple[str, ...]:
+        return tuple(self.vehicles)
+
+    def trajectories(self) -> list[Trajectory]:
+        """Trajectories in vehicle order."""
+        return [v.trajectory for v in self.vehicles.values()]
+
+    def sub_goal_pieces(self) -> list[tuple[int, ...]]:
+        """Sub-goal piece indices in vehicle order (input of coordination.segments)."""
+        return [v.sub_goal_pieces for v in self.vehicles.values()]
+
+    def mission(self):
+        """The plan's mission (:class:`aerospline.mission.spec.Mission`), or None."""
+        if self.mission_text is None:
+            return None
+        from aerospline.io.mission_file import load_mission
+
+        where = str(self.root / MISSION) if self.root is not None else MISSION
+        try:
+            return load_mission(self.mission_text)
+        except InputError as exc:
+            raise InputError(f"{where}: {exc}") from None
+
+    def airframes(self) -> list:
+        """Each vehicle's Airframe: the mission's when it names the vehicle, else the preset."""
+        from aerospline.model.airframe import airframe_preset
+
+        mission = self.mission()
+        out = []
+        for vid, vp in self.vehicles.items():
+            if mission is not None and vid in mission.vehicle_ids:
+                out.append(mission.vehicle(vid).airframe)
+            else:
+                try:
+                    out.append(airframe_preset(vp.airframe))
+                except InputError as exc:
+                    raise InputError(f"vehicles.{vid}.{exc}") from None
+        return out
+
+
+# -- reading -----------------------------------------------------------------------------------
+def _number(d: Mapping, key: str, where: str, *, positive: bool = False,
+            optional: bool = False) -> float | None:
+    v = d.get(key)
+    if v is None and optional:
+        return None
+    ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+    if not ok or (positive and not v > 0):
+        must = "a finite number > 0" if positive else "a finite number"
+        raise InputError(f"{where}.{key}: must be {must}, got {v!r}")
+    return float(v)
+
+
+def _point(d, where: str) -> np.ndarray:
+    if not isinstance(d, Mapping):
+        raise InputError(f"{where}: must be an object with north_m and east_m, got {d!r}")
+    return np.array([_number(d, "north_m", where), _number(d, "east_m", where)])
+
+
+def _load_json(path: Path) -> dict:
+    if not path.is_file():
+        raise InputError(f"{path}: must be an existing file, got no such file")
+    try:
+        d = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise InputError(f"{path}: must be valid JSON, got {exc}") from None
+    if not isinstance(d, dict):
+        raise InputError(f"{path}: must hold a JSON object, got {type(d).__name__}")
+    return d
+
+
+def _vehicle(root: Path, vid: str, d, where: str) -> VehiclePlan:
+    if not isinstance(d, Mapping):
+        raise InputError(f"{where}: must be an object, got {d!r}")
+    airframe = d.get("airframe", "rascal")
+    if not isinstance(airframe, str) or not airframe:
+        raise InputError(f"{where}.airframe: must be an airframe name, got {airframe!r}")
+    speed = _number(d, "speed_mps", where, positive=True)
+    budget = _number(d, "time_budget_s", where, positive=True, optional=True)
+    raw_sg = d.get("sub_goals", [])
+    if not isinstance(raw_sg, list):
+        raise InputError(f"{where}.sub_goals: must be a list, got {raw_sg!r}")
+    sub_goals = []
+    for k, sg in enumerate(raw_sg):
+        w = f"{where}.sub_goals[{k}]"
+        pos = _point(sg, w)
+        sid = sg.get("id", f"sg{k}")
+        if not isinstance(sid, str):
+            raise InputError(f"{w}.id: must be a string, got {sid!r}")
+        sub_goals.append(SubGoal(sid, pos, _number(sg, "arrival_s", w)))
+    goal = d.get("goal")
+    goal_ne = None if goal is None else _point(goal, f"{where}.goal")
+    rel = d.get("trajectory", f"{vid}/trajectory.json")
+    if not isinstance(rel, str):
+        raise InputError(f"{where}.trajectory: must be a relative file name, got {rel!r}")
+    tpath = root / rel
+    td = _load_json(tpath)
+    try:
+        traj = trajectory_from_dict(td)
+    except InputError as exc:
+        raise InputError(f"{tpath}: {exc}") from None
+    if abs(traj.speed_mps - speed) > 1e-6 * speed:
+        raise InputError(f"{tpath}: speed_mps must equal plan.json's {speed} m/s, got "
+                         f"{traj.speed_mps}")
+    idx = td.get("sub_goal_pieces", [])
+    m = len(traj.pieces)
+    if not (isinstance(idx, list) and all(isinstance(j, int) and not isinstance(j, bool)
+                                          for j in idx)):
+        raise InputError(f"{tpath}: sub_goal_pieces must be a list of piece indices, got {idx!r}")
+    if any(not 0 <= j < m for j in idx) or any(b <= a for a, b in zip(idx, idx[1:], strict=False)):
+        raise InputError(f"{tpath}: sub_goal_pieces must increase within [0, {m - 1}], "
+                         f"got {idx}")
+    if len(idx) != len(sub_goals):
+        raise InputError(f"{tpath}: sub_goal_pieces must hold one index per sub-goal "
+                         f"({len(sub_goals)}), got {len(idx)}")
+    for k, (j, sg) in enumerate(zip(idx, sub_goals, strict=True)):
+        gap = float(np.hypot(*(traj.pieces[j].end_ne_m - sg.pos_ne_m)))
+        if gap > SUB_GOAL_TOL_M:
+            raise InputError(f"{tpath}: sub_goal_pieces[{k}] = {j} must end at sub-goal "
+                             f"{sg.id!r} (within {SUB_GOAL_TOL_M:g} m), got {gap:.1f} m away")
+    path = None
+    prel = d.get("path", f"{vid}/path.csv")
+    if isinstance(prel, str) and (root / prel).is_file():
+        try:
+            path = read_path_csv(root / prel)
+        except InputError as exc:
+            raise InputError(f"{root / prel}: {exc}") from None
+    return VehiclePlan(vid, airframe, speed, budget if budget is not None else math.inf,
+                       tuple(sub_goals), goal_ne, traj, tuple(idx), path)
+
+
+def read_plan_dir(path) -> Plan:
+    """Read a plan directory (docs/plan-format.md); InputError naming the file and field.
+
+    >>> read_plan_dir("/nonexistent")  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    aerospline.errors.InputError: /nonexistent: must be a plan directory holding plan.json, ...
+    """
+    root = Path(path)
+    if not root.is_dir():
+        raise InputError(f"{path}: must be a plan directory holding {INDEX}, got no such "
+                         f"directory")
+    index = root / INDEX
+    if not index.is_file():
+        raise InputError(f"{path}: must be a plan directory holding {INDEX}, got none")
+    d = _load_json(index)
+    if d.get("format") != FORMAT:
+        raise InputError(f"{index}: format must be {FORMAT!r}, got {d.get('format')!r}")
+    vehicles = d.get("vehicles")
+    if not isinstance(vehicles, dict) or not vehicles:
+        raise InputError(f"{index}: vehicles must be a non-empty object, got {vehicles!r}")
+    out = {}
+    for vid, vd in vehicles.items():
+        out[vid] = _vehicle(root, vid, vd, f"{index}: vehicles.{vid}")
+    name = d.get("mission", root.name)
+    target = d.get("target")
+    secs = d.get("planning_seconds", 0.0)
+    mpath = root / MISSION
+    text = mpath.read_text(encoding="utf-8") if mpath.is_file() else None
+    known = {"format", "mission", "target", "planning_seconds", "vehicles"}
+    return Plan(str(name), None if target is None else str(target), out,
+                float(secs) if isinstance(secs, (int, float)) else 0.0, text, root,
+                {k: v for k, v in d.items() if k not in known})
+
+
+# -- writing -----------------------------------------------------------------------------------
+def write_plan_dir(path, plan: Plan) -> Path:
+    """Write ``plan`` as a plan directory at ``path`` (created); returns the directory.
+
+    plan.png is not written here (io does not draw; viz does).
+    """
+    root = Path(path)
+    root.mkdir(parents=True, exist_ok=True)
+    index = {"format": FORMAT, "mission": plan.mission_name, "target": plan.target,
+             "planning_seconds": plan.planning_seconds, "vehicles": {}}
+    for vid, vp in plan.vehicles.items():
+        (root / vid).mkdir(exist_ok=True)
+        tfile, pfile = f"{vid}/trajectory.json", f"{vid}/path.csv"
+        td = trajectory_to_dict(vp.trajectory, sub_goal_pieces=[int(j) for j in
+                                                                vp.sub_goal_pieces],
+                                vehicle_id=vid)
+        (root / tfile).write_text(json.dumps(td, indent=1) + "\n")
+        if vp.path_ne_m is not None:
+            write_path_csv(vp.path_ne_m, root / pfile)
+        index["vehicles"][vid] = {
+            "airframe": vp.airframe,
+            "speed_mps": vp.speed_mps,
+            "time_budget_s": vp.time_budget_s if math.isfinite(vp.time_budget_s) else None,
+            "sub_goals": [{"id": s.id, "north_m": float(s.pos_ne_m[0]),
+                           "east_m": float(s.pos_ne_m[1]), "arrival_s": s.arrival_s}
+                          for s in vp.sub_goals],
+            "goal": None if vp.goal_ne_m is None else {"north_m": float(vp.goal_ne_m[0]),
+                                                       "east_m": float(vp.goal_ne_m[1])},
+            "length_m": vp.length_m,
+            "duration_s": vp.duration_s,
+            "trajectory": tfile,
+            "path": pfile if vp.path_ne_m is not None else None,
+        }
+    index.update(plan.extra)
+    (root / INDEX).write_text(json.dumps(index, indent=1) + "\n")
+    if plan.mission_text is not None:
+        (root / MISSION).write_text(plan.mission_text, encoding="utf-8")
+    return root

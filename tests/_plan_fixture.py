@@ -1,0 +1,106 @@
+"""A small stand-in for ``aerospline plan`` in tests: fitted legs written as a plan directory.
+
+Paths are straight legs joined by arcs (heading continuous), each vehicle's route is split at
+its sub-goals and every leg is fitted with ``fit_path``, so pieces end exactly at sub-goals.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from aerospline.io.plan_dir import Plan, SubGoal, VehiclePlan, write_plan_dir
+from aerospline.spline import Trajectory
+from aerospline.spline.fit import fit_path
+
+MISSION_TEXT = """\
+format: aerospline.mission/1
+name: fixture-two-uav
+altitude_m: 100
+area:
+  - {north_m: -3000, east_m: -3000}
+  - {north_m: -3000, east_m: 3000}
+  - {north_m: 3000, east_m: 3000}
+  - {north_m: 3000, east_m: -3000}
+wind: {speed_mps: 5, from_deg: 45, gust_mps: 0.5}
+network: {rate_hz: 5, packet_loss: 0.1, range_m: null}
+vehicles:
+  - id: uav1
+    airframe: rascal
+    start: {north_m: 0, east_m: 0, heading_deg: 0}
+    time_budget_s: 900
+  - id: uav2
+    airframe: rascal
+    start: {north_m: 0, east_m: 400, heading_deg: 0}
+    time_budget_s: 900
+targets:
+  - id: T1
+    locations:
+      - {north_m: 1200, east_m: 0}
+"""
+
+
+def turn_path(start_ne_m, psi0_rad: float, moves, step_m: float = 5.0) -> np.ndarray:
+    """Polyline of straights ("S", length) and arcs ("T", radius, signed angle; + right)."""
+    p = np.asarray(start_ne_m, float)
+    psi = psi0_rad
+    pts = [p.copy()]
+    for mv in moves:
+        if mv[0] == "S":
+            n = max(1, int(np.ceil(mv[1] / step_m)))
+            for _ in range(n):
+                p = p + mv[1] / n * np.array([np.cos(psi), np.sin(psi)])
+                pts.append(p.copy())
+        else:
+            radius, ang = mv[1], mv[2]
+            n = max(2, int(np.ceil(abs(ang) * radius / step_m)))
+            for _ in range(n):
+                d = ang / n
+                chord = 2 * radius * np.sin(abs(d) / 2)
+                psi_mid = psi + d / 2
+                p = p + chord * np.array([np.cos(psi_mid), np.sin(psi_mid)])
+                psi += d
+                pts.append(p.copy())
+    return np.array(pts)
+
+
+def fit_legs(points_ne_m, split_rows, speed_mps: float, *, tolerance_m: float = 1.0
+             ) -> tuple[Trajectory, tuple[int, ...], np.ndarray]:
+    """Fit each leg between split rows; returns the trajectory, sub-goal piece indices, and the
+    sub-goal points (the split rows)."""
+    rows = [0, *split_rows, len(points_ne_m) - 1]
+    pieces, ends = [], []
+    for a, b in zip(rows, rows[1:], strict=False):
+        r = fit_path(points_ne_m[a:b + 1], tolerance_m, speed_mps=speed_mps)
+        pieces.extend(r.trajectory.pieces)
+        ends.append(len(pieces) - 1)
+    return Trajectory.of(pieces, speed_mps), tuple(ends[:-1]), points_ne_m[list(split_rows)]
+
+
+def two_vehicle_plan(*, scale: float = 1.0) -> Plan:
+    """Two Rascals on racetrack-like routes with two sub-goals each (about 3.3 and 3.0 km)."""
+    specs = {
+        "uav1": ((0.0, 0.0), 0.0, [("S", 1200 * scale), ("T", 250, np.pi / 2),
+                                   ("S", 400 * scale), ("T", 250, np.pi / 2),
+                                   ("S", 1000 * scale)], 22.0),
+        "uav2": ((0.0, 400.0), 0.0, [("S", 900 * scale), ("T", 220, -np.pi / 2),
+                                     ("S", 500 * scale), ("T", 220, -np.pi / 2),
+                                     ("S", 900 * scale)], 21.0),
+    }
+    vehicles = {}
+    for vid, (start, psi0, moves, v) in specs.items():
+        pts = turn_path(start, psi0, moves)
+        n = len(pts)
+        split = [int(n * 0.35), int(n * 0.7)]
+        traj, sgp, sg_pts = fit_legs(pts, split, v)
+        ends = traj.piece_start_m[[j + 1 for j in sgp]] / v
+        sub_goals = tuple(SubGoal(f"T1.L{k + 1}", sg_pts[k], float(ends[k]))
+                          for k in range(len(sgp)))
+        vehicles[vid] = VehiclePlan(vid, "rascal", v, 900.0, sub_goals, None, traj, sgp, pts)
+    return Plan("fixture-two-uav", "T1", vehicles, 0.1, MISSION_TEXT)
+
+
+def write_fixture_plan(path, **kw) -> Path:
+    """Write :func:`two_vehicle_plan` to ``path``; returns the directory."""
+    return write_plan_dir(path, two_vehicle_plan(**kw))
