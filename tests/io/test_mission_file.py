@@ -81,7 +81,7 @@ BAD_FILES = {
     "packet_loss_out_of_range": "network.packet_loss: must be in [0, 1], got -0.1",
     # airframe presets
     "unknown_preset": "vehicles[1].airframe: must be a preset (rascal)",
-    "airframe_not_mapping": "vehicles[1].airframe: must be a preset name (rascal) or a mapping",
+    "airframe_not_mapping": "vehicles[1].airframe: must be a preset name (j3cub, rascal) or a mapping",
     # positions, faults, text
     "position_mixed": "targets[1].locations[0]: must be either {lat_deg, lon_deg} or",
     "position_half": "vehicles[0].start.lon_deg: is required with lat_deg",
