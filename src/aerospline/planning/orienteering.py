@@ -518,13 +518,18 @@ def _inter_route(cost, budgets, R, L, rc, wh, saved1, saved2):
                         saved2[:l2] = R[k2, :l2]
                         _remove_at(R, L, k1, i)
                         _insert_at(R, L, k2, p, u)
-                        if _commit(cost, budgets, R, L, rc, k2, saved2, l2):
-                            _commit(cost, budgets, R, L, rc, k1, saved1, l1)
-                            wh[u] = k2
-                            done = True
+                        # without the triangle inequality a removal can lengthen k1
+                        if _commit(cost, budgets, R, L, rc, k1, saved1, l1):
+                            if _commit(cost, budgets, R, L, rc, k2, saved2, l2):
+                                wh[u] = k2
+                                done = True
+                            else:
+                                R[k1, :l1] = saved1[:l1]
+                                L[k1] = l1
+                                rc[k1] = _exact_cost(cost, R, L, k1)
                         else:
-                            R[k1, :l1] = saved1[:l1]
-                            L[k1] = l1
+                            R[k2, :l2] = saved2[:l2]
+                            L[k2] = l2
                         break
                 if done:
                     improved = True
@@ -555,6 +560,8 @@ def _inter_route(cost, budgets, R, L, rc, wh, saved1, saved2):
                             else:
                                 R[k1, :l1] = saved1[:l1]
                                 rc[k1] = _exact_cost(cost, R, L, k1)
+                        else:
+                            R[k2, :l2] = saved2[:l2]
                         break
                 if done:
                     improved = True
@@ -780,9 +787,29 @@ def _perturb(cost, scores, wps, R, L, rc, wh, removed, rng, shake_pos, shake_len
 
 
 @njit(cache=True)
-def _refresh_costs(cost, R, L, rc):
+def _refresh_costs(cost, budgets, R, L, rc, wh):
+    """Exact route costs after removals; restore the budget of routes they lengthened.
+
+    Removals lengthen a route only where costs break the triangle inequality; then the
+    visit whose removal saves most goes next, until the route fits (start -> end always does).
+    """
     for k in range(R.shape[0]):
-        if L[k] > 0:
+        if L[k] == 0:
+            continue
+        rc[k] = _exact_cost(cost, R, L, k)
+        while rc[k] > budgets[k] and L[k] > 2:
+            best = -np.inf
+            bi = 1
+            for i in range(1, L[k] - 1):
+                a = R[k, i - 1]
+                u = R[k, i]
+                b = R[k, i + 1]
+                sv = cost[a, u] + cost[u, b] - cost[a, b]
+                if sv > best:
+                    best = sv
+                    bi = i
+            wh[R[k, bi]] = -1
+            _remove_at(R, L, k, bi)
             rc[k] = _exact_cost(cost, R, L, k)
 
 
@@ -834,7 +861,7 @@ def _ils_run(
         _perturb(
             cost, scores, wps, Rc, Lc, rcc, whc, removed, rng, int(ctl[2]), int(ctl[3]), ctl[8]
         )
-        _refresh_costs(cost, Rc, Lc, rcc)
+        _refresh_costs(cost, budgets, Rc, Lc, rcc, whc)
         for i in range(n):
             notremoved[i] = not removed[i]
         noise = 0.5 * _rand(rng)
@@ -881,7 +908,8 @@ def _ils_run(
 
 
 @njit(cache=True)
-def _ils_init(cost, scores, budgets, wps, R, L, rc, wh):
+def _ils_init(cost, scores, budgets, wps, R, L, rc, wh, insert):
+    """Starting solution: best-ratio insertion (if ``insert``) then the local optimisation."""
     n = cost.shape[0]
     cap = R.shape[1]
     fw = np.empty(cap + 1)
@@ -890,7 +918,8 @@ def _ils_init(cost, scores, budgets, wps, R, L, rc, wh):
     s2 = np.empty(cap, dtype=np.int64)
     allowed = np.ones(n, dtype=np.bool_)
     rng = np.zeros(1, dtype=np.uint64)
-    _insert_greedy(cost, scores, budgets, wps, allowed, R, L, rc, wh, 0.0, 2.0, rng)
+    if insert:
+        _insert_greedy(cost, scores, budgets, wps, allowed, R, L, rc, wh, 0.0, 2.0, rng)
     _local_opt(cost, scores, budgets, wps, allowed, R, L, rc, wh, fw, bw, s1, s2)
 
 
@@ -965,17 +994,30 @@ def solve_team_orienteering(
     m = starts.size
     wps = _waypoints(n, starts, ends, scores)
     cap = wps.size + 2
-    R = np.zeros((m, cap), dtype=np.int64)
-    L = np.zeros(m, dtype=np.int64)
-    rc = np.zeros(m)
-    wh = np.full(n, -1, dtype=np.int64)
-    for k in range(m):
-        if ok[k]:
-            R[k, 0] = starts[k]
-            R[k, 1] = ends[k]
-            L[k] = 2
-            rc[k] = route_cost(cost, [starts[k], ends[k]])
-    _ils_init(cost, scores, budgets, wps, R, L, rc, wh)
+    # Two starts, each polished by the local optimisation: best-ratio insertion from empty
+    # routes, and the paper's greedy; the better one seeds the search, so the ILS never
+    # returns less than the greedy.
+    greedy = greedy_team_orienteering(
+        cost, scores, starts, ends, budgets, skip_unreachable=skip_unreachable
+    )
+    states = []
+    for from_greedy in (False, True):
+        R = np.zeros((m, cap), dtype=np.int64)
+        L = np.zeros(m, dtype=np.int64)
+        rc = np.zeros(m)
+        wh = np.full(n, -1, dtype=np.int64)
+        for k in range(m):
+            route = greedy.routes[k] if from_greedy else (
+                [starts[k], ends[k]] if ok[k] else []
+            )
+            L[k] = len(route)
+            R[k, : L[k]] = route
+            rc[k] = route_cost(cost, route)
+            wh[route[1:-1]] = k
+        _ils_init(cost, scores, budgets, wps, R, L, rc, wh, not from_greedy)
+        states.append((float(_score(scores, R, L)), -float(_total(rc, L)), from_greedy,
+                       (R, L, rc, wh)))
+    R, L, rc, wh = max(states, key=lambda s: s[:3])[3]
     total_iter = DEFAULT_ITERATIONS if max_iterations is None else int(max_iterations)
     Rb, Lb, rcb, whb = R.copy(), L.copy(), rc.copy(), wh.copy()
     sc0 = float(_score(scores, R, L))

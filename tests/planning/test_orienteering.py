@@ -1,0 +1,185 @@
+"""Team orienteering: greedy baseline and ILS (algorithms.md §4.4)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from aerospline.errors import InfeasibleError, InputError
+from aerospline.planning.orienteering import (
+    Method,
+    greedy_team_orienteering,
+    route_cost,
+    solve_team_orienteering,
+)
+
+
+def _random_problem(seed: int, n_wp: int, *, asymmetric: bool):
+    """Waypoints 0..n_wp-1, then two vehicles with their own start, end and budget."""
+    rng = np.random.default_rng(seed)
+    n = n_wp + 4
+    pts = rng.uniform(0.0, 10.0, size=(n, 2))
+    cost = np.hypot(*(pts[:, None, :] - pts[None, :, :]).transpose(2, 0, 1))
+    if asymmetric:
+        cost = cost * rng.uniform(1.0, 1.5, size=(n, n))
+        np.fill_diagonal(cost, 0.0)
+    scores = rng.integers(1, 10, size=n).astype(float)
+    starts = [n_wp, n_wp + 1]
+    ends = [n_wp + 2, n_wp + 3]
+    budgets = [cost[starts[k], ends[k]] + rng.uniform(5.0, 15.0) for k in range(2)]
+    return cost, scores, starts, ends, budgets
+
+
+def _best_path_costs(cost, wps, start, end):
+    """Held-Karp: cheapest start -> (all of subset) -> end cost for every subset mask."""
+    n = len(wps)
+    full = 1 << n
+    dp = np.full((full, n), np.inf)
+    for i, w in enumerate(wps):
+        dp[1 << i, i] = cost[start, w]
+    for mask in range(full):
+        for i in range(n):
+            if not mask >> i & 1 or not np.isfinite(dp[mask, i]):
+                continue
+            for j in range(n):
+                if mask >> j & 1:
+                    continue
+                c = dp[mask, i] + cost[wps[i], wps[j]]
+                if c < dp[mask | 1 << j, j]:
+                    dp[mask | 1 << j, j] = c
+    best = np.full(full, np.inf)
+    best[0] = cost[start, end]
+    for mask in range(1, full):
+        best[mask] = min(dp[mask, i] + cost[wps[i], end] for i in range(n) if mask >> i & 1)
+    return best
+
+
+def _brute_force_optimum(cost, scores, starts, ends, budgets, n_wp):
+    """Exact optimum over disjoint subsets for two vehicles (independent of the solver)."""
+    wps = list(range(n_wp))
+    full = 1 << n_wp
+    sub_score = np.array([sum(scores[w] for w in wps if mask >> w & 1) for mask in range(full)])
+    feas = []
+    for k in range(2):
+        # 1e-9 margin: the brute force sums in another order than the routes are costed
+        c = _best_path_costs(cost, wps, starts[k], ends[k])
+        feas.append(np.flatnonzero(c <= budgets[k] - 1e-9))
+    best = 0.0
+    for a in feas[0]:
+        for b in feas[1]:
+            if a & b == 0:
+                best = max(best, sub_score[a] + sub_score[b])
+    return best
+
+
+def _check_routes(sol, cost, scores, starts, ends, budgets):
+    seen = set()
+    for k, r in enumerate(sol.routes):
+        assert r[0] == starts[k] and r[-1] == ends[k]
+        assert route_cost(cost, r) <= budgets[k]
+        assert sol.route_costs[k] == route_cost(cost, r)
+        for v in r[1:-1]:
+            assert v not in seen and v not in starts and v not in ends
+            seen.add(v)
+    assert sol.score == sum(scores[v] for v in seen)
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+@pytest.mark.parametrize("asymmetric", [False, True])
+def test_ils_finds_brute_force_optimum(seed, asymmetric):
+    """On 9-waypoint two-vehicle problems (own starts, ends, budgets) the ILS is optimal."""
+    n_wp = 9
+    prob = _random_problem(seed, n_wp, asymmetric=asymmetric)
+    opt = _brute_force_optimum(*prob, n_wp)
+    sol = solve_team_orienteering(*prob, max_iterations=300, time_limit_s=30.0, seed=seed)
+    _check_routes(sol, *prob)
+    assert sol.score >= opt
+
+
+@settings(deadline=None, max_examples=15)
+@given(seed=st.integers(0, 10_000), n_wp=st.integers(0, 14), asym=st.booleans())
+def test_routes_within_budget(seed, n_wp, asym):
+    """Greedy and ILS routes stay within budget, visit waypoints once; ILS >= greedy."""
+    prob = _random_problem(seed, n_wp, asymmetric=asym)
+    g = greedy_team_orienteering(*prob)
+    s = solve_team_orienteering(*prob, max_iterations=50, seed=seed)
+    _check_routes(g, *prob)
+    _check_routes(s, *prob)
+    assert g.method is Method.GREEDY and s.method is Method.ILS
+    assert s.score >= g.score
+
+
+def test_deterministic_for_a_seed():
+    """Same seed and iteration budget give the same routes."""
+    prob = _random_problem(7, 30, asymmetric=True)
+    a = solve_team_orienteering(*prob, max_iterations=200, time_limit_s=60.0, seed=5)
+    b = solve_team_orienteering(*prob, max_iterations=200, time_limit_s=60.0, seed=5)
+    assert a.routes == b.routes and a.iterations == b.iterations == 200
+
+
+def test_shared_depot_round_trip():
+    """Vehicles sharing one base (start == end) return to it; the base is never a waypoint."""
+    pts = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
+    cost = np.hypot(*(pts[:, None, :] - pts[None, :, :]).transpose(2, 0, 1))
+    scores = np.array([100.0, 1.0, 1.0, 1.0, 1.0])
+    sol = solve_team_orienteering(cost, scores, [0, 0], [0, 0], [2.0, 2.0], max_iterations=20)
+    assert sol.score == 2.0
+    assert all(r[0] == 0 and r[-1] == 0 and len(r) == 3 for r in sol.routes)
+
+
+def test_unreachable_end_raises_or_idles():
+    """A budget shorter than start-to-end raises InfeasibleError, or idles the vehicle."""
+    cost = np.array([[0.0, 1.0, 5.0], [1.0, 0.0, 5.0], [5.0, 5.0, 0.0]])
+    scores = np.array([0.0, 3.0, 0.0])
+    with pytest.raises(InfeasibleError, match=r"budgets\[1\]"):
+        solve_team_orienteering(cost, scores, [0, 0], [2, 2], [20.0, 4.0])
+    sol = solve_team_orienteering(cost, scores, [0, 0], [2, 2], [20.0, 4.0],
+                                  skip_unreachable=True, max_iterations=10)
+    assert sol.routes[1] == [] and sol.score == 3.0 and sol.route_costs[1] == 0.0
+
+
+def test_budget_exactly_met_is_feasible():
+    """A route costing exactly its budget is kept (no slack either way)."""
+    cost = np.array([[0.0, 0.5, 1.0], [0.5, 0.0, 0.5], [1.0, 0.5, 0.0]])
+    scores = np.array([0.0, 1.0, 0.0])
+    for method in Method:
+        sol = solve_team_orienteering(cost, scores, [0], [2], [1.0], method=method)
+        assert sol.routes == [[0, 1, 2]] and sol.route_costs == [1.0]
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"cost": np.ones((3, 2))}, "cost"),
+        ({"cost": np.array([[0.0, np.nan, 1], [1, 0, 1], [1, 1, 0]])}, r"cost\[0, 1\]"),
+        ({"scores": np.array([0.0, -1.0, 0.0])}, r"scores\[1\]"),
+        ({"starts": [3]}, r"starts\[0\]"),
+        ({"ends": [0, 2]}, "ends"),
+        ({"budgets": [np.inf]}, r"budgets\[0\]"),
+    ],
+)
+def test_bad_input_names_the_field(kwargs, field):
+    """Malformed arrays raise InputError naming the field."""
+    base = {
+        "cost": np.ones((3, 3)) - np.eye(3),
+        "scores": np.array([0.0, 1.0, 0.0]),
+        "starts": [0],
+        "ends": [2],
+        "budgets": [5.0],
+    }
+    base.update(kwargs)
+    with pytest.raises(InputError, match=field):
+        solve_team_orienteering(**base)
+
+
+def test_greedy_matches_hand_trace():
+    """The greedy moves to the best score/cost waypoint still able to reach the end."""
+    pts = np.array([[0.0, 0.0], [1.0, 0.0], [3.0, 0.0], [0.0, 4.0], [4.0, 0.0]])
+    cost = np.hypot(*(pts[:, None, :] - pts[None, :, :]).transpose(2, 0, 1))
+    scores = np.array([0.0, 1.0, 5.0, 50.0, 0.0])
+    # from 0: 3 is out of reach (4 + 5.66 > 9); ratios 1/1 and 5/3 -> 2; then 1 (2 + 3 more)
+    sol = greedy_team_orienteering(cost, scores, [0], [4], [9.0])
+    assert sol.routes == [[0, 2, 1, 4]]
+    assert sol.score == 6.0 and sol.route_costs == [8.0]
