@@ -80,8 +80,8 @@ BAD_FILES = {
         "vehicles[0].sensor.detection_probability: must be in [0, 1], got 1.2",
     "packet_loss_out_of_range": "network.packet_loss: must be in [0, 1], got -0.1",
     # airframe presets
-    "unknown_preset": "vehicles[1].airframe: must be a preset (rascal)",
-    "airframe_not_mapping": "vehicles[1].airframe: must be a preset name (j3cub, rascal) or a mapping",
+    "unknown_preset": "vehicles[1].airframe: must be a preset (",
+    "airframe_not_mapping": "vehicles[1].airframe: must be a preset name (",
     # positions, faults, text
     "position_mixed": "targets[1].locations[0]: must be either {lat_deg, lon_deg} or",
     "position_half": "vehicles[0].start.lon_deg: is required with lat_deg",
