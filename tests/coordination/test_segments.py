@@ -24,8 +24,8 @@ def plan():
 
 @pytest.fixture(scope="module")
 def table(plan):
-    """Its segment table with merging on."""
-    return segment_table(plan.trajectories(), plan.sub_goal_pieces())
+    """Its segment table, merging within 2 m (the fixture's parts need 1.1 and 2.0 m)."""
+    return segment_table(plan.trajectories(), plan.sub_goal_pieces(), merge_tolerance_m=2.0)
 
 
 def straight(lengths_m, speed_mps, psi=0.0, start=(0.0, 0.0)):
@@ -79,6 +79,13 @@ def test_fixture_table_counts_and_errors(table, plan):
             for p in seg:
                 assert p.n_control == 12
                 np.testing.assert_array_equal(p.knots, knots)
+
+
+def test_default_merge_tolerance_keeps_pieces(plan):
+    """At the default 1 m the fixture's multi-piece parts are kept as several pieces."""
+    t = segment_table(plan.trajectories(), plan.sub_goal_pieces())
+    assert t.max_deviation_m <= 1.0
+    assert t.pieces_per_segment.max() > 1
 
 
 def test_without_merging_deviation_is_the_subdivision_error(plan):

@@ -346,7 +346,7 @@ def _part_deviation(pieces: Sequence[SplinePiece], traj: Trajectory, s_a: float,
 # -- the table ---------------------------------------------------------------------------------
 def segment_table(trajectories: Sequence[Trajectory], sub_goal_pieces: Sequence[Sequence[int]],
                   *, min_duration_s: float = MIN_SEGMENT_S, merge: bool = True,
-                  merge_tolerance_m: float = 2.0,
+                  merge_tolerance_m: float = 1.0,
                   mode: SubdivisionMode = SubdivisionMode.SMOOTH) -> SegmentTable:
     """Cut the team's trajectories into segments of equal duration (Sec. 6.3, Fig. 1).
 
@@ -363,7 +363,8 @@ def segment_table(trajectories: Sequence[Trajectory], sub_goal_pieces: Sequence[
         Minimum segment duration, s (footnote b: 10 s).
     merge : bool, keyword-only
         Re-fit a vehicle's several pieces within a segment as one piece where it stays within
-        ``merge_tolerance_m`` (m; default 2 m, fit_path's default tolerance) of the original
+        ``merge_tolerance_m`` (m; default 1 m, half of fit_path's default tolerance: a merged
+        piece that strays 2 m from a straight already shows a visible wave) of the original
         fitted path (module notes).
     mode : SubdivisionMode, keyword-only
         Subdivision mode of the cuts (SMOOTH: C2 at the cuts; PAPER: App. D exactly).

@@ -1,0 +1,267 @@
+"""``aerospline simulate [PLAN_DIR]``: fly a plan as a coordinated team in wind (issue 4).
+
+Reads a plan directory written by ``aerospline plan`` (docs/plan-format.md); without one it
+plans the embedded default mission first (``aerospline.mission.planner.plan_mission``). The
+plans are cut into the equal-duration segment table (coordination.segments, Sec. 6.3), and the
+team flies it in the planar simulator (sim.simulate) with path following, the PI consensus on
+coordination states over a lossy network, and wind with gusts.
+
+Writes to ``-o DIR`` (default ``simulation``): ``<vehicle>.csv`` logs (time, position, heading,
+bank, roll rate, commanded and actual speed, cross-track error, xi, neighbours heard; degrees at
+this edge), ``simulate.json`` (the metrics) and the figures ``segments.png`` (Fig. 1),
+``tracks.png`` (Fig. 11), ``progress.png`` (Fig. 12) and ``coordination.png``.
+
+``--json`` prints the metrics: ``cross_track_rms_m``, ``cross_track_max_m`` (after capture, all
+vehicles), ``coordination_error_max_s`` (max |xi_i - xi_j| once all are captured),
+``arrival_spread_max_s`` (over every segment end reached by two or more vehicles),
+``saturation_s`` (the largest per-vehicle time at the bank or roll-rate limit),
+``realtime_factor`` (simulated / wall seconds), ``vehicles`` (the same per vehicle) and
+``segments`` (the segment table's figures). Exit 0 when every vehicle reaches its end, 1 when
+one does not, 2 on bad input.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from aerospline.errors import InputError
+from aerospline.sim.follower import FollowerKind
+
+_FOLLOWERS = {"virtual-target": FollowerKind.VIRTUAL_TARGET, "l1": FollowerKind.L1}
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "simulate", help="fly a plan as a coordinated team in wind (planar simulator)",
+        description="Cut a plan into equal-duration segments and fly it with path following "
+                    "and time coordination over a lossy network, in wind with gusts. Without "
+                    "PLAN_DIR the default mission is planned first.")
+    p.add_argument("plan_dir", nargs="?", default=None, metavar="PLAN_DIR",
+                   help="plan directory written by 'aerospline plan' (default: plan the "
+                        "default mission)")
+    p.add_argument("--wind", default=None, metavar="SPEED@FROM_DEG",
+                   help="mean wind, m/s from a direction in degrees (default: the mission's)")
+    p.add_argument("--gust", type=float, default=None, metavar="MPS",
+                   help="gust standard deviation per component, m/s (default: the mission's)")
+    p.add_argument("--packet-loss", type=float, default=None, metavar="P",
+                   help="probability a coordination packet is lost on a link (default: the "
+                        "mission's)")
+    p.add_argument("--seed", type=int, default=0, help="seed of gusts and packet drops")
+    p.add_argument("--no-coordination", action="store_true",
+                   help="fly the nominal speed profiles without consensus")
+    p.add_argument("--follower", default="virtual-target", choices=sorted(_FOLLOWERS),
+                   help="path-following law (default virtual-target)")
+    p.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="stop after this simulated time, s (default: until all finish)")
+    p.add_argument("--min-segment", type=float, default=10.0, metavar="S",
+                   help="minimum segment duration, s (default 10, Sec. 2 footnote b)")
+    p.add_argument("-o", "--output", default="simulation", metavar="DIR",
+                   help="output folder for logs, simulate.json and figures")
+    p.add_argument("--no-plot", action="store_true", help="do not write the figures")
+    p.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
+    p.set_defaults(func=run)
+
+
+def _default_plan():
+    """(names, trajectories, sub-goal pieces, airframes, mission) of the default mission."""
+    from aerospline.io.mission_file import default_mission
+
+    try:
+        from aerospline.mission.planner import plan_mission
+    except ImportError:
+        raise InputError("PLAN_DIR: must be given until the default mission's planner "
+                         "(aerospline.mission.planner.plan_mission) is available; run "
+                         "'aerospline plan -o DIR' and pass DIR, got none") from None
+    mission = default_mission()
+    mp = plan_mission(mission)
+    vs = [v for v in mp.vehicles if len(v.trajectory.pieces) > 0]
+    return ([v.vehicle.id for v in vs], [v.trajectory for v in vs],
+            [tuple(v.sub_goal_pieces) for v in vs], [v.vehicle.airframe for v in vs], mission)
+
+
+def load_team(plan_dir: str | None):
+    """Names, trajectories, sub-goal pieces, airframes and mission (or None) of a plan."""
+    if plan_dir is None:
+        return _default_plan()
+    from aerospline.io.plan_dir import read_plan_dir
+
+    plan = read_plan_dir(plan_dir)
+    return (list(plan.vehicle_ids), plan.trajectories(), plan.sub_goal_pieces(),
+            plan.airframes(), plan.mission())
+
+
+def _wind(args, mission):
+    from aerospline.cli.fly import parse_wind
+    from aerospline.sim.simulate import WindModel
+    from aerospline.units import wind_vector
+
+    gust = args.gust
+    if gust is not None and not (math.isfinite(gust) and gust >= 0):
+        raise InputError(f"--gust: must be a number >= 0 m/s, got {gust!r}")
+    if args.wind is not None:
+        speed, from_rad = parse_wind(args.wind)
+        vec = wind_vector(speed, from_rad)
+        return WindModel((float(vec[0]), float(vec[1])), gust or 0.0)
+    if mission is None:
+        return WindModel((0.0, 0.0), gust or 0.0)
+    w = mission.wind
+    vec = w.vector_ne_mps
+    return WindModel((float(vec[0]), float(vec[1])), w.gust_mps if gust is None else gust)
+
+
+def _network(args, mission, n: int):
+    from aerospline.coordination.network import LossyNetwork, RangeTopology
+
+    loss = args.packet_loss
+    if loss is None:
+        loss = mission.network.packet_loss if mission is not None else 0.0
+    if not (math.isfinite(loss) and 0.0 <= loss <= 1.0):
+        raise InputError(f"--packet-loss: must be a probability in [0, 1], got {loss!r}")
+    rate = mission.network.rate_hz if mission is not None else 5.0
+    rng_m = mission.network.range_m if mission is not None else None
+    topo = RangeTopology(rng_m) if rng_m is not None else None
+    return LossyNetwork(n, rate_hz=rate, drop_probability=loss, topology=topo,
+                        rng=args.seed + 1000003), loss
+
+
+def _per_vehicle(res, names, trajs, table):
+    m = res.metrics
+    out = {}
+    for i, name in enumerate(names):
+        cap = m.capture_time_s[i]
+        sel = res.active[:, i] & (res.time_s >= cap if np.isfinite(cap) else False)
+        y = res.cross_track_m[sel, i]
+        fin = res.finish_time_s[i]
+        out[name] = {
+            "cross_track_rms_m": float(np.sqrt(np.mean(y * y))) if y.size else None,
+            "cross_track_max_m": float(np.max(np.abs(y))) if y.size else None,
+            "capture_time_s": float(cap) if np.isfinite(cap) else None,
+            "saturation_s": float(m.saturation_s[i]),
+            "planned_duration_s": trajs[i].duration_s,
+            "finish_time_s": float(fin) if np.isfinite(fin) else None,
+            "finish_north_m": float(res.finish_pos_ne_m[i, 0]) if np.isfinite(fin) else None,
+            "finish_east_m": float(res.finish_pos_ne_m[i, 1]) if np.isfinite(fin) else None,
+            "segments": int(table.vehicle_segments[i]),
+            "speed_command_min_mps": float(np.min(res.speed_command_mps[res.active[:, i], i])),
+            "speed_command_max_mps": float(np.max(res.speed_command_mps[res.active[:, i], i])),
+        }
+    return out
+
+
+LOG_COLUMNS = ("time_s", "north_m", "east_m", "heading_deg", "bank_deg", "roll_rate_dps",
+               "speed_command_mps", "speed_mps", "cross_track_m", "xi_s", "neighbours_heard")
+
+
+def write_logs(res, names, out: Path) -> list[Path]:
+    """One CSV per vehicle (rows while it is active), degrees at this edge."""
+    paths = []
+    for i, name in enumerate(names):
+        act = res.active[:, i]
+        cols = [res.time_s[act], res.pos_ne_m[act, i, 0], res.pos_ne_m[act, i, 1],
+                np.degrees(res.heading_rad[act, i]) % 360.0, np.degrees(res.bank_rad[act, i]),
+                np.degrees(res.roll_rate_radps[act, i]), res.speed_command_mps[act, i],
+                res.speed_mps[act, i], res.cross_track_m[act, i], res.xi_s[act, i]]
+        heard = res.neighbours[act, i]
+        p = out / f"{name}.csv"
+        with open(p, "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(LOG_COLUMNS)
+            data = np.column_stack(cols)
+            for row, h in zip(data, heard, strict=True):
+                w.writerow([f"{v:.4f}" for v in row] + [int(h)])
+        paths.append(p)
+    return paths
+
+
+def run(args) -> int:
+    from aerospline.coordination.segments import segment_table
+    from aerospline.sim.simulate import SimConfig, simulate_team
+
+    for name in ("duration", "min_segment"):
+        v = getattr(args, name)
+        if v is not None and not (math.isfinite(v) and v >= 0):
+            raise InputError(f"--{name.replace('_', '-')}: must be a number >= 0, got {v!r}")
+    names, trajs, sgp, airframes, mission = load_team(args.plan_dir)
+    if not trajs:
+        raise InputError("plan: must hold at least one vehicle with a trajectory, got none")
+    table = segment_table(trajs, sgp, min_duration_s=args.min_segment)
+    airframe = airframes[0]
+    notes = []
+    if any(a.name != airframe.name for a in airframes):
+        notes.append(f"the simulator shares one airframe: all vehicles fly {airframe.name!r}")
+    maps = table.coordination_maps()
+    wind = _wind(args, mission)
+    net, loss = _network(args, mission, len(trajs))
+    cfg = SimConfig(follower=_FOLLOWERS[args.follower], coordinate=not args.no_coordination,
+                    seed=args.seed, max_duration_s=args.duration or None)
+    res = simulate_team(table.trajectories(), airframe, maps=maps, network=net, wind=wind,
+                        config=cfg)
+    m = res.metrics
+    md = m.as_dict()
+    vehicles = _per_vehicle(res, names, trajs, table)
+    summary = {
+        "cross_track_rms_m": md["cross_track_rms_m"],
+        "cross_track_max_m": md["cross_track_max_m"],
+        "coordination_error_max_s": md["coordination_error_max_s"],
+        "arrival_spread_max_s": md["arrival_spread_max_s"],
+        "saturation_s": float(np.max(m.saturation_s)),
+        "realtime_factor": md["realtime_factor"],
+        "vehicles": vehicles,
+        "arrival_spread_s": md["arrival_spread_s"],
+        "coordination_error_final_s": md["coordination_error_final_s"],
+        "wall_time_s": md["wall_time_s"],
+        "simulated_s": float(res.time_s[-1]),
+        "segments": {k: v for k, v in table.summary().items() if k != "free"},
+        "follower": args.follower,
+        "coordination": not args.no_coordination,
+        "wind": {"north_mps": wind.mean_ne_mps[0], "east_mps": wind.mean_ne_mps[1],
+                 "gust_mps": wind.gust_std_mps},
+        "packet_loss": loss,
+        "packets": {"sent": int(net.sent.sum()), "delivered": int(net.delivered.sum())},
+        "airframe": airframe.name,
+        "notes": notes,
+    }
+    out = Path(args.output)
+    out.mkdir(parents=True, exist_ok=True)
+    write_logs(res, names, out)
+    (out / "simulate.json").write_text(json.dumps(summary, indent=1) + "\n")
+    if not args.no_plot:
+        from aerospline.viz.coordination import (
+            plot_coordination_error,
+            plot_progress,
+            plot_segments,
+            plot_tracks,
+        )
+
+        plot_segments(trajs, table, out / "segments.png", sub_goal_pieces=sgp, names=names)
+        plot_tracks(trajs, res, out / "tracks.png", names=names, wind_ne_mps=wind.mean_ne_mps)
+        plot_progress(res, out / "progress.png", names=names)
+        plot_coordination_error(res, out / "coordination.png")
+    finished = bool(np.all(np.isfinite(res.finish_time_s)))
+    if args.json:
+        print(json.dumps(summary, indent=1))
+    else:
+        def f(x, unit):
+            return "n/a" if x is None else f"{x:.2f} {unit}"
+        print(f"{len(names)} vehicles, {table.n_segments} segments (shortest "
+              f"{table.shortest_s:.1f} s), follower {args.follower}, coordination "
+              f"{'on' if not args.no_coordination else 'off'}, packet loss {loss:g}")
+        for name, v in vehicles.items():
+            print(f"  {name:10s} cross-track rms {f(v['cross_track_rms_m'], 'm')}, max "
+                  f"{f(v['cross_track_max_m'], 'm')}; finish {f(v['finish_time_s'], 's')} "
+                  f"(planned {v['planned_duration_s']:.1f} s); at limits "
+                  f"{v['saturation_s']:.1f} s")
+        print(f"  all        cross-track rms {f(summary['cross_track_rms_m'], 'm')}, max "
+              f"{f(summary['cross_track_max_m'], 'm')}; coordination error max "
+              f"{f(summary['coordination_error_max_s'], 's')}; arrival spread max "
+              f"{f(summary['arrival_spread_max_s'], 's')}; x{m.realtime_factor:.0f} real time; "
+              f"wrote {out}", file=sys.stdout)
+        for note in notes:
+            print(f"  note: {note}")
+    return 0 if finished else 1

@@ -1,0 +1,62 @@
+"""Tests of ``aerospline simulate`` (short runs on the fixture plan)."""
+
+import json
+
+import pytest
+
+from aerospline.cli import main
+from tests._plan_fixture import write_fixture_plan
+
+
+@pytest.fixture(scope="module")
+def plan_dir(tmp_path_factory):
+    """The two-Rascal fixture plan directory."""
+    return write_fixture_plan(tmp_path_factory.mktemp("plan") / "plan")
+
+
+def test_json_metrics_and_outputs(plan_dir, tmp_path, capsys):
+    """--json prints the issue's keys; logs, simulate.json and figures are written."""
+    out = tmp_path / "sim"
+    rc = main(["simulate", str(plan_dir), "--wind", "6@45", "--gust", "1", "--packet-loss",
+               "0.3", "--seed", "3", "-o", str(out), "--json"])
+    assert rc == 0
+    d = json.loads(capsys.readouterr().out)
+    for key in ("cross_track_rms_m", "cross_track_max_m", "coordination_error_max_s",
+                "arrival_spread_max_s", "saturation_s", "realtime_factor", "vehicles"):
+        assert key in d
+    assert set(d["vehicles"]) == {"uav1", "uav2"}
+    assert d["cross_track_max_m"] < 15.0
+    assert d["segments"]["n_segments"] == 4
+    assert d["packet_loss"] == 0.3 and d["packets"]["delivered"] < d["packets"]["sent"]
+    header = (out / "uav1.csv").read_text().splitlines()[0].split(",")
+    assert header[:3] == ["time_s", "north_m", "east_m"] and header[-1] == "neighbours_heard"
+    for name in ("segments.png", "tracks.png", "progress.png", "coordination.png",
+                 "simulate.json"):
+        assert (out / name).stat().st_size > 1000
+
+
+def test_no_coordination_and_l1(plan_dir, tmp_path, capsys):
+    """--no-coordination and --follower l1 run; the text report names them."""
+    rc = main(["simulate", str(plan_dir), "--no-coordination", "--follower", "l1",
+               "--duration", "40", "--no-plot", "-o", str(tmp_path / "s")])
+    text = capsys.readouterr().out
+    assert rc == 1  # stopped at 40 s: nobody finished
+    assert "follower l1" in text and "coordination off" in text
+
+
+@pytest.mark.parametrize("argv, field", [
+    (["--wind", "fast"], "--wind"),
+    (["--packet-loss", "1.5"], "--packet-loss"),
+    (["--gust", "-1"], "--gust"),
+])
+def test_bad_options_exit_2(plan_dir, tmp_path, capsys, argv, field):
+    """Bad option values exit 2 with a one-line message naming the option."""
+    rc = main(["simulate", str(plan_dir), "--no-plot", "-o", str(tmp_path / "s"), *argv])
+    assert rc == 2
+    assert field in capsys.readouterr().err
+
+
+def test_missing_plan_dir_exits_2(tmp_path, capsys):
+    """A folder without plan.json exits 2 naming it."""
+    assert main(["simulate", str(tmp_path), "--no-plot"]) == 2
+    assert "plan.json" in capsys.readouterr().err
