@@ -41,8 +41,9 @@ def fit_lsq(points, basis_coeffs, first, breaks, n_head, min_per_span, ctrl, tau
         Output control points, m (rows < n_head read as fixed values).
     tau : (L+1,) float64
         Work array; on return tau[:n_kept] are the chord parameters of the kept points.
-    info : (2,) int64
-        info[0] the offending span/control index, info[1] the number of kept points.
+    info : (3,) int64
+        info[0] the offending span/control index, info[1] the number of kept points, info[2]
+        the offending span's count of interior points.
 
     Returns
     -------
@@ -123,6 +124,7 @@ def fit_lsq(points, basis_coeffs, first, breaks, n_head, min_per_span, ctrl, tau
     for sp in range(n_spans):
         if counts[sp] < min_per_span:
             info[0] = sp
+            info[2] = counts[sp]
             return SPARSE_SPAN
     # banded Cholesky of the free block [n_head, last) (half bandwidth deg), in place
     for j in range(n_head, last):
@@ -156,8 +158,8 @@ def fit_lsq(points, basis_coeffs, first, breaks, n_head, min_per_span, ctrl, tau
     for m in range(n_head, last):
         ctrl[m, 0] = r[m, 0] + ox
         ctrl[m, 1] = r[m, 1] + oy
-    ctrl[last, 0] = c[last, 0] + ox
-    ctrl[last, 1] = c[last, 1] + oy
+    ctrl[last, 0] = points[keep[nk - 1], 0]  # exactly q_L, not (q_L - q_0) + q_0
+    ctrl[last, 1] = points[keep[nk - 1], 1]
     return OK
 
 

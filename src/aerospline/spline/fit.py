@@ -133,7 +133,7 @@ def _solve(q: np.ndarray, degree: int, n_control: int, head: np.ndarray | None):
         n_head = head.shape[0]
         ctrl[:n_head] = head
     tau = np.empty(q.shape[0])
-    info = np.zeros(2, dtype=np.int64)
+    info = np.zeros(3, dtype=np.int64)
     status = _fk.fit_lsq(q, coeffs, first, breaks, n_head, MIN_POINTS_PER_SPAN, ctrl, tau, info)
     return status, info, ctrl
 
@@ -149,7 +149,7 @@ def _fit_piece_trusted(q: np.ndarray, degree: int = DEFAULT_DEGREE,
     A path too sparse for the knot spans is densified along its own segments and refitted.
     """
     status, info, ctrl = _solve(q, degree, n_control, head)
-    if status == _fk.SPARSE_SPAN or status == _fk.SINGULAR:
+    if status == _fk.SPARSE_SPAN or status == _fk.SINGULAR:  # too sparse: densify, refit
         length = float(np.hypot(*np.diff(q, axis=0).T).sum())
         n_spans = n_control - degree
         dense, _ = _densify(q, length / (_DENSIFY_PER_SPAN * n_spans * max(1, degree - 2)))
@@ -168,7 +168,7 @@ def _raise_status(status: int, info: np.ndarray, degree: int) -> None:
     if status == _fk.SPARSE_SPAN:
         s = int(info[0])
         raise InputError(f"points_ne_m: knot span {s} (tau in [{s}, {s + 1}]) must hold at "
-                         f"least {MIN_POINTS_PER_SPAN} data points, got fewer")
+                         f"least {MIN_POINTS_PER_SPAN} interior data points, got {info[2]}")
     m = int(info[0])  # N_m is supported on spans m-d .. m: name the first of them
     lo = max(0, m - degree)
     raise InputError(f"points_ne_m: the normal equations are singular at control point {m}; "
@@ -176,7 +176,7 @@ def _raise_status(status: int, info: np.ndarray, degree: int) -> None:
 
 
 def fit_piece(points_ne_m, *, degree: int = DEFAULT_DEGREE,
-              n_control: int = DEFAULT_CONTROL_POINTS) -> SplinePiece:
+              n_control: int = DEFAULT_CONTROL_POINTS, resample: bool = True) -> SplinePiece:
     """Least-squares B-spline fit of a point path with pinned ends (Sec. 6.2.2, App. C).
 
     Chord-length parameters (Eqs. 15-16) on the clamped uniform knots of ``degree`` and
@@ -189,6 +189,8 @@ def fit_piece(points_ne_m, *, degree: int = DEFAULT_DEGREE,
         Path points (north, east), m; consecutive duplicates are dropped.
     degree, n_control : int
         Degree d (>= 1) and number of control points M+1 (>= d + 1).
+    resample : bool
+        Densify a path too sparse for the knot spans (default) instead of raising.
 
     Returns
     -------
@@ -199,7 +201,8 @@ def fit_piece(points_ne_m, *, degree: int = DEFAULT_DEGREE,
     InputError
         Not (n, 2), NaN or inf, fewer than two distinct points. A path with fewer than
         ``MIN_POINTS_PER_SPAN`` points in some knot span is densified along its own segments
-        (the polyline is unchanged) rather than refused.
+        (the polyline is unchanged) rather than refused; with ``resample=False`` it raises an
+        InputError naming the knot span.
 
     >>> p = fit_piece([[0.0, 0.0], [50.0, 0.0], [100.0, 0.0]])
     >>> p.control_points_ne_m[[0, -1]].tolist()
@@ -219,6 +222,11 @@ def fit_piece(points_ne_m, *, degree: int = DEFAULT_DEGREE,
     if q.ndim != 2 or q.shape[1] != 2 or q.shape[0] == 0:
         raise InputError(f"points_ne_m: must be an (n, 2) array (north_m, east_m), "
                          f"got shape {q.shape}")
+    if not resample:
+        status, info, ctrl = _solve(q, degree, n_control, None)
+        if status != _fk.OK:
+            _raise_status(status, info, degree)
+        return SplinePiece._trusted(degree, _tables(degree, n_control)[0], ctrl)
     return _fit_piece_trusted(q, degree, n_control)
 
 
