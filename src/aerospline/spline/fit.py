@@ -273,9 +273,11 @@ def deviation(piece_or_traj, points_ne_m, *, spacing_m: float = DEVIATION_SPACIN
     * ``max_m`` is the two-way (Hausdorff) distance between the polyline and the curve: the
       largest of (a) the distance from any polyline point — vertices and points along every
       segment at most ``spacing_m`` apart — to the closest point of the curve (found by dense
-      sampling refined by Newton's method, so exact for those points), and (b) the distance
-      from curve samples about ``spacing_m`` apart in arc length to the polyline. Part (b) is
-      measured at samples, so it can miss a narrow excursion by at most spacing_m / 2.
+      sampling refined by Newton's method, so exact for those points), and (b) the exact
+      distance to the polyline from curve samples equally spaced in parameter, length /
+      spacing_m of them (at least 16 per knot). Part (b) is measured at samples, so it can
+      underestimate by at most half the largest step between samples (distance is
+      1-Lipschitz); in practice far less, since the curve is smooth.
     * ``rms_m`` is the root mean square of the input points' (vertices') distances to the curve.
 
     Parameters
