@@ -95,7 +95,7 @@ def chord_parameters(points_ne_m, tau_max: float) -> np.ndarray:
 
 @lru_cache(maxsize=32)
 def _tables(degree: int, n_control: int):
-    """Knots, span tables and the start-derivative matrix for (degree, n_control)."""
+    """Knots, span tables and the inverse start-derivative matrix for (degree, n_control)."""
     knots = clamped_uniform_knots(degree, n_control)
     coeffs, first, breaks = _basis.span_polynomials(knots, degree)
     coeffs = np.ascontiguousarray(coeffs)
@@ -104,7 +104,7 @@ def _tables(degree: int, n_control: int):
     start = np.stack([_basis.design_matrix([0.0], knots, degree, nu)[0, :n_head]
                       for nu in range(n_head)])
     knots.setflags(write=False)
-    return knots, coeffs, first, breaks, start
+    return knots, coeffs, first, breaks, np.linalg.inv(start)  # tiny, triangular, exact enough
 
 
 def _densify(q: np.ndarray, max_spacing_m: float) -> tuple[np.ndarray, np.ndarray]:
@@ -358,15 +358,15 @@ def _c2_head(prev: SplinePiece, sub: np.ndarray, degree: int, n_control: int) ->
     a = v / |r'_prev| — same point, heading and curvature (curvature is invariant under a
     linear change of parameter).
     """
-    start = _tables(degree, n_control)[4]
-    n_head = start.shape[0]
+    start_inv = _tables(degree, n_control)[4]
+    n_head = start_inv.shape[0]
     d = prev.derivatives([prev.tau_max], n_head - 1)[0]  # (n_head, 2)
     length = float(np.hypot(*np.diff(sub, axis=0).T).sum())
     speed = float(np.hypot(*d[1])) if n_head > 1 else 1.0
     a = (length / (n_control - degree)) / speed if speed > 0 else 1.0
     target = d * (a ** np.arange(n_head))[:, None]
     target[0] = sub[0]
-    head = np.linalg.solve(start, target)
+    head = start_inv @ target
     head[0] = sub[0]  # exact, not through the solve
     return head
 
