@@ -181,3 +181,26 @@ def test_segments_equal_duration_and_keep_length(vehicles, rnd):
                                                                            abs=1e-3)
         assert t.free[[f.vehicle for f in t.free].index(i)].time_s == pytest.approx(
             tr.duration_s)
+
+
+def test_wind_aware_timing_on_a_straight():
+    """Headwind H along a straight: t = L / (V - H) (wind triangle, closed form)."""
+    from aerospline.coordination.segments import nominal_timing
+
+    tr = straight([1000.0], 22.0)  # flies north
+    s, t = nominal_timing(tr, (-6.0, 0.0))
+    assert t[-1] == pytest.approx(1000.0 / 16.0, rel=1e-9)
+    s, t = nominal_timing(tr, (0.0, 6.0))  # crosswind
+    assert t[-1] == pytest.approx(1000.0 / math.sqrt(22.0**2 - 36.0), rel=1e-9)
+
+
+def test_wind_aware_table_and_fine_maps(plan):
+    """With wind the table's cuts follow the wind-aware times; 5 s maps keep the lengths."""
+    w = (-5.0, -5.0)
+    t = segment_table(plan.trajectories(), plan.sub_goal_pieces(), wind_ne_mps=w)
+    assert t.boundaries_s[-1] == pytest.approx(t.timing[0][1][-1])
+    maps = t.coordination_maps()
+    assert maps.segment_durations_s.max() <= 5.0 + 1e-9
+    ends = t.map_segment_ends()
+    np.testing.assert_allclose(maps.segment_start_s[ends + 1], t.boundaries_s[1:])
+    np.testing.assert_allclose(maps.total_length_m, [tr.length_m for tr in t.trajectories()])

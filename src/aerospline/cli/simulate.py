@@ -4,7 +4,9 @@ Reads a plan directory written by ``aerospline plan`` (docs/plan-format.md); wit
 plans the embedded default mission first (``aerospline.mission.planner.plan_mission``). The
 plans are cut into the equal-duration segment table (coordination.segments, Sec. 6.3), and the
 team flies it in the planar simulator (sim.simulate) with path following, the PI consensus on
-coordination states over a lossy network, and wind with gusts.
+coordination states over a lossy network, and wind with gusts. The schedule is wind-aware by
+default (each vehicle flies its planned speed as airspeed; ground speed from the mean wind, see
+coordination.segments) and the coordination maps use 5 s intervals of it.
 
 Writes to ``-o DIR`` (default ``simulation``): ``<vehicle>.csv`` logs (time, position, heading,
 bank, roll rate, commanded and actual speed, cross-track error, xi, neighbours heard; degrees at
@@ -61,6 +63,9 @@ def register(subparsers) -> None:
                    help="stop after this simulated time, s (default: until all finish)")
     p.add_argument("--min-segment", type=float, default=10.0, metavar="S",
                    help="minimum segment duration, s (default 10, Sec. 2 footnote b)")
+    p.add_argument("--ground-speed-timing", action="store_true",
+                   help="schedule at the plan's constant ground speed instead of the default "
+                        "wind-aware timing (airspeed V, ground speed from the mean wind)")
     p.add_argument("-o", "--output", default="simulation", metavar="DIR",
                    help="output folder for logs, simulate.json and figures")
     p.add_argument("--no-plot", action="store_true", help="do not write the figures")
@@ -143,7 +148,7 @@ def _per_vehicle(res, names, trajs, table):
             "cross_track_max_m": float(np.max(np.abs(y))) if y.size else None,
             "capture_time_s": float(cap) if np.isfinite(cap) else None,
             "saturation_s": float(m.saturation_s[i]),
-            "planned_duration_s": trajs[i].duration_s,
+            "planned_duration_s": float(table.timing[i][1][-1]),
             "finish_time_s": float(fin) if np.isfinite(fin) else None,
             "finish_north_m": float(res.finish_pos_ne_m[i, 0]) if np.isfinite(fin) else None,
             "finish_east_m": float(res.finish_pos_ne_m[i, 1]) if np.isfinite(fin) else None,
@@ -190,13 +195,14 @@ def run(args) -> int:
     names, trajs, sgp, airframes, mission = load_team(args.plan_dir)
     if not trajs:
         raise InputError("plan: must hold at least one vehicle with a trajectory, got none")
-    table = segment_table(trajs, sgp, min_duration_s=args.min_segment)
+    wind = _wind(args, mission)
+    table = segment_table(trajs, sgp, min_duration_s=args.min_segment,
+                          wind_ne_mps=None if args.ground_speed_timing else wind.mean_ne_mps)
     airframe = airframes[0]
     notes = []
     if any(a.name != airframe.name for a in airframes):
         notes.append(f"the simulator shares one airframe: all vehicles fly {airframe.name!r}")
     maps = table.coordination_maps()
-    wind = _wind(args, mission)
     net, loss = _network(args, mission, len(trajs))
     cfg = SimConfig(follower=_FOLLOWERS[args.follower], coordinate=not args.no_coordination,
                     seed=args.seed, max_duration_s=args.duration or None)
@@ -204,16 +210,25 @@ def run(args) -> int:
                         config=cfg)
     m = res.metrics
     md = m.as_dict()
+    # Arrival spread at the table's segment ends (sub-goal cuts); the maps may be finer.
+    spreads = []
+    for k, col in enumerate(table.map_segment_ends()):
+        a = res.segment_arrival_s[table.vehicle_segments > k, col]
+        a = a[np.isfinite(a)]
+        spreads.append(float(a.max() - a.min()) if a.size >= 2 else None)
+    known = [x for x in spreads if x is not None]
     vehicles = _per_vehicle(res, names, trajs, table)
     summary = {
         "cross_track_rms_m": md["cross_track_rms_m"],
         "cross_track_max_m": md["cross_track_max_m"],
         "coordination_error_max_s": md["coordination_error_max_s"],
-        "arrival_spread_max_s": md["arrival_spread_max_s"],
+        "arrival_spread_max_s": max(known) if known else None,
         "saturation_s": float(np.max(m.saturation_s)),
         "realtime_factor": md["realtime_factor"],
         "vehicles": vehicles,
-        "arrival_spread_s": md["arrival_spread_s"],
+        "arrival_spread_s": spreads,
+        "arrival_spread_map_intervals_max_s": md["arrival_spread_max_s"],
+        "timing": "ground-speed" if args.ground_speed_timing else "wind-aware",
         "coordination_error_final_s": md["coordination_error_final_s"],
         "wall_time_s": md["wall_time_s"],
         "simulated_s": float(res.time_s[-1]),

@@ -8,6 +8,12 @@ seconds. A piece that straddles a cut is split with :func:`aerospline.spline.sub
 (the trajectory core's subdivision; no second one here), so every piece keeps the common knot
 vector and 12 control points.
 
+In wind (``wind_ne_mps``, beyond the paper) the nominal timing is wind-aware: each vehicle flies
+its planned speed as airspeed and reaches arc length s at t_i(s) = int ds / v_g, v_g from the wind
+triangle (:func:`nominal_timing`). A constant ground-speed schedule cannot be flown in strong wind:
+at 22 m/s over the ground in 8 m/s wind a Rascal needs 30 m/s airspeed upwind and 14 m/s
+downwind, outside its [17, 28] m/s band at both ends.
+
 Rules (Sec. 2, 6.3):
 
 * A cut that would leave a segment shorter than ``min_duration_s`` (10 s, footnote b) is deferred
@@ -106,6 +112,11 @@ class SegmentTable:
         Number of subdivisions made and of multi-piece parts merged into one piece.
     min_duration_s : float
         The minimum segment duration asked for, s.
+    timing : tuple over vehicles of (s_m, t_s) arrays
+        Each vehicle's nominal timing: mission time t_s at arc length s_m (linear, s / V_i,
+        without wind; wind-aware with ``wind_ne_mps``).
+    wind_ne_mps : (north, east) or None
+        The mean wind the nominal timing allows for, m/s (None: constant ground speed V_i).
     """
 
     boundaries_s: np.ndarray
@@ -118,6 +129,8 @@ class SegmentTable:
     n_cuts: int
     n_merged: int
     min_duration_s: float = MIN_SEGMENT_S
+    timing: tuple = ()
+    wind_ne_mps: tuple[float, float] | None = None
 
     @property
     def durations_s(self) -> np.ndarray:
@@ -169,16 +182,61 @@ class SegmentTable:
                 for veh, v in zip(self.pieces, self.speeds_mps, strict=True)]
 
     def coordination_maps(self, *, min_speed_mps: float | None = None,
-                          max_speed_mps: float | None = None) -> CoordinationMaps:
+                          max_speed_mps: float | None = None,
+                          resolution_s: float | None = None) -> CoordinationMaps:
         """The coordination maps eta_i of this table (Sec. 5; coordination.maps).
 
         Segment lengths are the pieces' own lengths, so the maps match :meth:`trajectories`
-        exactly; the desired speeds L_i,k / T_k differ from V_i by the subdivision's length
-        error (well under 0.1 %).
+        exactly; without wind the desired speeds L_i,k / T_k differ from V_i only by the
+        subdivision's length error (well under 0.1 %).
+
+        ``resolution_s``: split every segment into equal intervals of at most this duration
+        (default: none without wind, 5 s with ``wind_ne_mps``), each with the length the
+        nominal timing gives it, so the desired ground speed follows the wind along the path
+        (piecewise-constant v_d over a whole segment would ask for the segment's mean ground
+        speed upwind and downwind alike). :meth:`map_segment_ends` gives the map intervals
+        that end at segment ends.
         """
-        return coordination_maps(self.segment_lengths_m, self.durations_s,
-                                 min_speed_mps=min_speed_mps, max_speed_mps=max_speed_mps,
-                                 rtol=1e-3)
+        sub = self._map_intervals(resolution_s)
+        if sub is None:
+            return coordination_maps(self.segment_lengths_m, self.durations_s,
+                                     min_speed_mps=min_speed_mps, max_speed_mps=max_speed_mps,
+                                     rtol=1e-3)
+        times, counts = sub
+        lengths = []
+        for i, veh in enumerate(self.pieces):
+            s_grid, t_grid = self.timing[i]
+            row = []
+            for k, seg in enumerate(veh):
+                c0 = int(np.sum(counts[:k]))
+                tk = times[c0: c0 + counts[k] + 1]
+                sk = np.interp(tk, t_grid, s_grid)
+                d = np.diff(sk)
+                total = sum(p.length_m for p in seg)
+                row.extend((d * (total / d.sum())).tolist())
+            lengths.append(row)
+        return coordination_maps(lengths, np.diff(times), min_speed_mps=min_speed_mps,
+                                 max_speed_mps=max_speed_mps, rtol=1e-3)
+
+    def _map_intervals(self, resolution_s):
+        if resolution_s is None and self.wind_ne_mps is None:
+            return None
+        res = 5.0 if resolution_s is None else float(resolution_s)
+        if not res > 0:
+            raise InputError(f"resolution_s: must be > 0, got {resolution_s!r}")
+        counts = np.maximum(1, np.ceil(self.durations_s / res - 1e-9)).astype(np.int64)
+        times = [0.0]
+        for k, c in enumerate(counts):
+            t0, t1 = self.boundaries_s[k], self.boundaries_s[k + 1]
+            times.extend((t0 + (t1 - t0) * np.arange(1, c + 1) / c).tolist())
+        return np.array(times), counts
+
+    def map_segment_ends(self, resolution_s: float | None = None) -> np.ndarray:
+        """Index of the map interval of :meth:`coordination_maps` ending at each segment end."""
+        sub = self._map_intervals(resolution_s)
+        if sub is None:
+            return np.arange(self.n_segments)
+        return np.cumsum(sub[1]) - 1
 
     def summary(self) -> dict:
         """Plain-JSON figures: segments, shortest, errors, pieces per segment, free vehicles."""
@@ -343,11 +401,39 @@ def _part_deviation(pieces: Sequence[SplinePiece], traj: Trajectory, s_a: float,
     return deviation(Trajectory(tuple(pieces), traj.speed_mps), ref, spacing_m=1.0)[0]
 
 
+def nominal_timing(traj: Trajectory, wind_ne_mps=None, *, spacing_m: float = 2.0
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Mission time at arc length along ``traj``: arrays (s_m, t_s) on a grid.
+
+    Without wind t = s / V (V = ``traj.speed_mps``). With a mean wind w the vehicle flies
+    airspeed V and its ground speed along the tangent T is v_g = w.T + sqrt(V^2 - (w x T)^2)
+    (the wind triangle); t(s) integrates 1 / v_g by the trapezoidal rule.
+    """
+    length, v = traj.length_m, traj.speed_mps
+    if wind_ne_mps is None:
+        return np.array([0.0, length]), np.array([0.0, length / v])
+    w = np.asarray(wind_ne_mps, dtype=float)
+    if not np.hypot(*w) < v:
+        raise InputError(f"wind_ne_mps: must be slower than the airspeed {v} m/s, "
+                         f"got {np.hypot(*w):.2f} m/s")
+    n = max(2, int(math.ceil(length / spacing_m)) + 1)
+    s = np.linspace(0.0, length, n)
+    d1 = traj.derivatives_at_length(s, order=1)[:, 1]
+    t = d1 / np.hypot(d1[:, 0], d1[:, 1])[:, None]
+    along = t @ w
+    cross = t[:, 0] * w[1] - t[:, 1] * w[0]
+    vg = along + np.sqrt(v * v - cross * cross)
+    inv = 1.0 / vg
+    times = np.concatenate([[0.0], np.cumsum(0.5 * (inv[1:] + inv[:-1]) * np.diff(s))])
+    return s, times
+
+
 # -- the table ---------------------------------------------------------------------------------
 def segment_table(trajectories: Sequence[Trajectory], sub_goal_pieces: Sequence[Sequence[int]],
                   *, min_duration_s: float = MIN_SEGMENT_S, merge: bool = True,
                   merge_tolerance_m: float = 1.0,
-                  mode: SubdivisionMode = SubdivisionMode.SMOOTH) -> SegmentTable:
+                  mode: SubdivisionMode = SubdivisionMode.SMOOTH,
+                  wind_ne_mps=None) -> SegmentTable:
     """Cut the team's trajectories into segments of equal duration (Sec. 6.3, Fig. 1).
 
     Parameters
@@ -368,6 +454,10 @@ def segment_table(trajectories: Sequence[Trajectory], sub_goal_pieces: Sequence[
         fitted path (module notes).
     mode : SubdivisionMode, keyword-only
         Subdivision mode of the cuts (SMOOTH: C2 at the cuts; PAPER: App. D exactly).
+    wind_ne_mps : (north, east), optional, keyword-only
+        Known mean wind, m/s. Given, each vehicle's nominal timing is wind-aware
+        (:func:`nominal_timing`: airspeed V_i, ground speed from the wind triangle) instead of
+        constant ground speed V_i; sub-goal times, cuts and durations follow from it.
 
     Returns
     -------
@@ -393,6 +483,8 @@ def segment_table(trajectories: Sequence[Trajectory], sub_goal_pieces: Sequence[
     if not merge_tolerance_m > 0:
         raise InputError(f"merge_tolerance_m: must be > 0, got {merge_tolerance_m!r}")
     speeds = np.array([t.speed_mps for t in trajs])
+    wind = None if wind_ne_mps is None else (float(wind_ne_mps[0]), float(wind_ne_mps[1]))
+    timing = tuple(nominal_timing(t, wind) for t in trajs)
     sub_times = []
     for i, (tr, idx) in enumerate(zip(trajs, sub_goal_pieces, strict=True)):
         ix = [int(j) for j in idx]
@@ -400,8 +492,8 @@ def segment_table(trajectories: Sequence[Trajectory], sub_goal_pieces: Sequence[
         if any(not 0 <= j < m for j in ix) or any(b <= a for a, b in zip(ix, ix[1:], strict=False)):
             raise InputError(f"sub_goal_pieces[{i}]: must be increasing piece indices in "
                              f"[0, {m - 1}], got {ix}")
-        sub_times.append([float(tr.piece_start_m[j + 1]) / tr.speed_mps for j in ix])
-    ends = np.array([t.duration_s for t in trajs])
+        sub_times.append(np.interp(tr.piece_start_m[[j + 1 for j in ix]], *timing[i]).tolist())
+    ends = np.array([tm[1][-1] for tm in timing])
     bounds, deferred = cut_times(sub_times, ends, min_duration_s=float(min_duration_s))
 
     all_pieces = []
@@ -411,7 +503,7 @@ def segment_table(trajectories: Sequence[Trajectory], sub_goal_pieces: Sequence[
         v = speeds[i]
         # The vehicle flies every segment that ends no later than its own end.
         k_i = int(np.sum(bounds[1:] <= ends[i] + _TIME_EPS_S))
-        s = np.minimum(bounds[: k_i + 1] * v, tr.length_m)
+        s = np.minimum(np.interp(bounds[: k_i + 1], timing[i][1], timing[i][0]), tr.length_m)
         s[-1] = tr.length_m
         slicer = _Slicer(tr, mode, float(v))
         segs = []
@@ -433,4 +525,4 @@ def segment_table(trajectories: Sequence[Trajectory], sub_goal_pieces: Sequence[
         free.append(FreeVehicle(i, float(ends[i]), pos.copy(), math.atan2(t_end[1], t_end[0])))
     free.sort(key=lambda f: (f.time_s, f.vehicle))
     return SegmentTable(bounds, tuple(all_pieces), speeds, tuple(free), deferred, cut_err,
-                        dev_max, n_cuts, n_merged, float(min_duration_s))
+                        dev_max, n_cuts, n_merged, float(min_duration_s), timing, wind)
