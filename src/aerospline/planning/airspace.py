@@ -37,10 +37,14 @@ class AirspaceLike(Protocol):
 
 @dataclass(frozen=True)
 class NoFlyZone:
-    """A named no-fly polygon, vertices (n, 2) in (north_m, east_m), before buffering."""
+    """A named no-fly polygon, vertices (n, 2) in (north_m, east_m), before buffering.
+
+    ``buffer_m`` is the zone's own safety buffer, m; None takes the airspace's.
+    """
 
     name: str
     vertices_ne_m: np.ndarray
+    buffer_m: float | None = None
 
     def __post_init__(self) -> None:
         v = np.asarray(self.vertices_ne_m, dtype=float)
@@ -50,26 +54,48 @@ class NoFlyZone:
         if not np.all(np.isfinite(v)):
             raise InputError(f"zone {self.name!r}.vertices: must be finite, got {v.tolist()}")
         object.__setattr__(self, "vertices_ne_m", v)
+        if self.buffer_m is not None and not (np.isfinite(self.buffer_m) and self.buffer_m >= 0):
+            raise InputError(f"zone {self.name!r}.buffer_m: must be a finite number >= 0, "
+                             f"got {self.buffer_m!r}")
 
 
 @dataclass
 class Airspace:
-    """A rectangular operating area with buffered no-fly zones.
+    """An operating area (a rectangle, or a polygon inside it) with buffered no-fly zones.
 
     Parameters
     ----------
     bounds_m : (north_min, north_max, east_min, east_max)
-        Operating area, m; points on its boundary are valid.
+        Operating area, m; points on its boundary are valid. With ``area_ne_m`` it is the
+        polygon's bounding box (see :meth:`from_polygon`).
     zones : sequence of NoFlyZone
         Unbuffered no-fly polygons.
     buffer_m : float
-        Safety buffer around every zone, m (>= 0).
+        Safety buffer around every zone without a buffer of its own, m (>= 0).
+    area_ne_m : (n, 2), optional
+        Operating-area polygon (north_m, east_m); points must also lie inside it.
     """
 
     bounds_m: tuple[float, float, float, float]
     zones: Sequence[NoFlyZone] = ()
     buffer_m: float = 0.0
+    area_ne_m: np.ndarray | None = None
     _cache: dict = field(default_factory=dict, init=False, repr=False)
+
+    @classmethod
+    def from_polygon(cls, area_ne_m, zones: Sequence[NoFlyZone] = (),
+                     buffer_m: float = 0.0) -> Airspace:
+        """An airspace whose operating area is the polygon ``area_ne_m`` (n >= 3, open)."""
+        a = np.asarray(area_ne_m, dtype=float)
+        if a.ndim != 2 or a.shape[1] != 2 or a.shape[0] < 3 or not np.all(np.isfinite(a)):
+            raise InputError(f"area: must be >= 3 finite points (north_m, east_m), got shape "
+                             f"{a.shape}")
+        poly = Polygon(a)
+        if not poly.is_valid or poly.area <= 0:
+            raise InputError("area: must be a simple polygon with positive area, got a "
+                             "self-intersecting or degenerate one")
+        n0, e0, n1, e1 = poly.bounds
+        return cls((n0, n1, e0, e1), zones, buffer_m, a)
 
     def __post_init__(self) -> None:
         b = tuple(float(v) for v in self.bounds_m)
@@ -86,8 +112,31 @@ class Airspace:
             if not poly.is_valid or poly.area <= 0:
                 raise InputError(f"zone {z.name!r}.vertices: must form a simple polygon with "
                                  f"positive area, got {z.vertices_ne_m.tolist()}")
-            polys.append(poly.buffer(self.buffer_m, quad_segs=QUAD_SEGS))
+            buf = self.buffer_m if z.buffer_m is None else z.buffer_m
+            polys.append(poly.buffer(buf, quad_segs=QUAD_SEGS))
         self._buffered = polys
+        self._area = None
+        if self.area_ne_m is not None:
+            self.area_ne_m = np.asarray(self.area_ne_m, dtype=float)
+            self._area = Polygon(self.area_ne_m)
+
+    @property
+    def area_polygon(self):
+        """The operating area as a shapely polygon."""
+        if self._area is not None:
+            return self._area
+        n0, n1, e0, e1 = self.bounds_m
+        return Polygon([(n0, e0), (n1, e0), (n1, e1), (n0, e1)])
+
+    def _area_inner(self, margin_m: float):
+        key = ("area", round(float(margin_m), 9))
+        geom = self._cache.get(key)
+        if geom is None:
+            geom = self._area if margin_m == 0 else self._area.buffer(-margin_m,
+                                                                      quad_segs=QUAD_SEGS)
+            shapely.prepare(geom)
+            self._cache[key] = geom
+        return geom
 
     @property
     def buffered_zones(self) -> list:
@@ -133,6 +182,9 @@ class Airspace:
         x, y = pts[:, 0], pts[:, 1]
         n0, n1, e0, e1 = self.bounds_m
         ok = (x >= n0 + m) & (x <= n1 - m) & (y >= e0 + m) & (y <= e1 - m)
+        if self._area is not None and ok.any():
+            idx = np.flatnonzero(ok)
+            ok[idx] = shapely.intersects_xy(self._area_inner(m), x[idx], y[idx])
         if self._buffered and ok.any():
             idx = np.flatnonzero(ok)
             ok[idx] = ~shapely.intersects_xy(self._union(m), x[idx], y[idx])
@@ -146,7 +198,9 @@ class Airspace:
         p = np.asarray(point_ne, dtype=float).reshape(2)
         n0, n1, e0, e1 = self.bounds_m
         m = float(margin_m)
-        if not (n0 + m <= p[0] <= n1 - m and e0 + m <= p[1] <= e1 - m):
+        if not (n0 + m <= p[0] <= n1 - m and e0 + m <= p[1] <= e1 - m) or (
+                self._area is not None
+                and not shapely.intersects_xy(self._area_inner(m), p[0], p[1])):
             return "outside the operating area"
         for z, poly in zip(self.zones, self._buffered, strict=True):
             geom = poly if m == 0 else poly.buffer(m, quad_segs=QUAD_SEGS)

@@ -351,6 +351,24 @@ def _commit(cost, budgets, R, L, rc, k, saved, saved_len):
 
 
 @njit(cache=True)
+def _commit_improving(cost, budgets, R, L, rc, k, saved, saved_len):
+    """As :func:`_commit`, but also undo unless the exact cost really drops.
+
+    Cost-reducing moves estimate their gain from prefix sums; with large arc costs those carry
+    rounding errors above ``_IMPROVE_EPS``, and a move of zero true gain accepted on such an
+    estimate can cycle with its inverse forever.
+    """
+    c = _exact_cost(cost, R, L, k)
+    if c <= budgets[k] and c < rc[k] - _IMPROVE_EPS:
+        rc[k] = c
+        return True
+    for i in range(saved_len):
+        R[k, i] = saved[i]
+    L[k] = saved_len
+    return False
+
+
+@njit(cache=True)
 def _insert_greedy(cost, scores, budgets, wps, allowed, R, L, rc, wh, noise, power, rng):
     """Best-ratio insertion until nothing fits (algorithms.md §4.3, move 1).
 
@@ -432,7 +450,7 @@ def _two_opt(cost, budgets, R, L, rc, k, fw, bw, saved):
                         R[k, hi] = t
                         lo += 1
                         hi -= 1
-                    if _commit(cost, budgets, R, L, rc, k, saved, n):
+                    if _commit_improving(cost, budgets, R, L, rc, k, saved, n):
                         improved = True
                         again = True
                         break
@@ -478,7 +496,7 @@ def _or_opt(cost, budgets, R, L, rc, k, saved):
                                 continue
                             R[k, w] = saved[q]
                             w += 1
-                        if _commit(cost, budgets, R, L, rc, k, saved, n):
+                        if _commit_improving(cost, budgets, R, L, rc, k, saved, n):
                             improved = True
                             again = True
                             break
