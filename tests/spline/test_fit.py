@@ -376,3 +376,13 @@ def test_property_fit_path_meets_tolerance(legs, tol):
     pieces = res.trajectory.pieces
     for a, b in zip(pieces[:-1], pieces[1:], strict=True):
         assert abs(curvature(b, 0.0)[0] - curvature(a, a.tau_max)[0]) < 1e-8
+
+
+def test_fit_path_breaks_at_requested_points():
+    """Pieces never straddle a requested break, whose point is a piece end exactly."""
+    q = read_example_path()
+    res = fit_path(q, 2.0, breaks=[100, 250])
+    assert {100, 250} <= set(res.break_indices)
+    ends = {tuple(p.end_ne_m) for p in res.trajectory.pieces}
+    assert tuple(q[100]) in ends and tuple(q[250]) in ends
+    assert res.tolerance_met

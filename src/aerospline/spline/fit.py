@@ -394,7 +394,7 @@ def _fit_part(q: np.ndarray, i: int, j: int, prev, degree: int, n_control: int,
 
 def fit_path(points_ne_m, tolerance_m: float = 2.0, *, pieces: int | None = None,
              degree: int = DEFAULT_DEGREE, n_control: int = DEFAULT_CONTROL_POINTS,
-             speed_mps: float = 22.0) -> FitResult:
+             speed_mps: float = 22.0, breaks=()) -> FitResult:
     """Fit a long point path with consecutive C2-joined pieces meeting a tolerance.
 
     The first piece is the paper's fit (:func:`fit_piece`); each later piece starts at the
@@ -422,6 +422,10 @@ def fit_path(points_ne_m, tolerance_m: float = 2.0, *, pieces: int | None = None
         Degree and control points of every piece.
     speed_mps : float
         Speed of the trajectory, m/s.
+    breaks : sequence of int
+        Indices of input points where a piece must end (sub-goals): pieces never straddle
+        them, and ``break_indices`` contains them (mapped to the de-duplicated points). Only
+        with ``pieces=None``.
 
     Returns
     -------
@@ -442,8 +446,12 @@ def fit_path(points_ne_m, tolerance_m: float = 2.0, *, pieces: int | None = None
     if not (isinstance(speed_mps, (int, float, np.floating)) and np.isfinite(speed_mps)
             and speed_mps > 0):
         raise InputError(f"speed_mps: must be a finite number > 0, got {speed_mps!r}")
+    raw_n = np.shape(points_ne_m)[0] if np.ndim(points_ne_m) == 2 else 0
     q = _as_path(points_ne_m)
     n = q.shape[0]
+    must = _mapped_breaks(points_ne_m, breaks, raw_n, n)
+    if must and pieces is not None:
+        raise InputError(f"breaks: cannot be combined with pieces={pieces!r}, got {breaks!r}")
     if pieces is not None:
         if not (isinstance(pieces, (int, np.integer)) and 1 <= pieces <= n - 1):
             raise InputError(f"pieces: must be an integer in [1, {n - 1}] (one per segment at "
@@ -476,8 +484,10 @@ def fit_path(points_ne_m, tolerance_m: float = 2.0, *, pieces: int | None = None
         starts = idx
     else:
         i = 0
+        stops = sorted(set(must) | {n - 1})
         while i < n - 1:
-            j, res = _next_piece(fit, i, n - 1, out[-1] if out else None, tol)
+            last = next(b for b in stops if b > i)
+            j, res = _next_piece(fit, i, last, out[-1] if out else None, tol)
             out.append(res[0])
             devs.append(res[1])
             i = j
@@ -497,6 +507,23 @@ def fit_path(points_ne_m, tolerance_m: float = 2.0, *, pieces: int | None = None
             stacklevel=2)
     return FitResult(traj, max_m, rms_m, tuple(devs), tuple(int(s) for s in starts), tol, met,
                      time.perf_counter() - t0)
+
+
+def _mapped_breaks(points_ne_m, breaks, raw_n: int, n: int) -> list[int]:
+    """Break indices of the raw points mapped onto the de-duplicated ones (validated)."""
+    out = []
+    if breaks is None or len(breaks) == 0:
+        return out
+    q = np.asarray(points_ne_m, dtype=float)
+    keep = np.concatenate([[True], np.any(np.diff(q, axis=0) != 0.0, axis=1)])
+    new_index = np.cumsum(keep) - 1
+    for k, b in enumerate(breaks):
+        if not (isinstance(b, (int, np.integer)) and 0 <= b < raw_n):
+            raise InputError(f"breaks[{k}]: must be a point index in [0, {raw_n - 1}], got {b!r}")
+        m = int(new_index[b])
+        if 0 < m < n - 1:
+            out.append(m)
+    return out
 
 
 #: Backed-off end candidates the look-ahead tries, as fractions of the farthest reach.
