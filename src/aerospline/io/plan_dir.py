@@ -300,3 +300,24 @@ def write_plan_dir(path, plan: Plan) -> Path:
     if plan.mission_text is not None:
         (root / MISSION).write_text(plan.mission_text, encoding="utf-8")
     return root
+
+
+def plan_from_mission_plan(mission_plan, *, mission_text: str | None = None) -> Plan:
+    """The plan directory view of a :class:`aerospline.mission.planner.MissionPlan`."""
+    vehicles = {}
+    for vp in mission_plan.vehicles:
+        v = vp.vehicle
+        subs = tuple(SubGoal(i, np.asarray(p, dtype=float), float(a))
+                     for i, p, a in zip(vp.sub_goal_ids, vp.sub_goals_ne_m, vp.arrival_s,
+                                        strict=True))
+        vehicles[v.id] = VehiclePlan(v.id, v.airframe.name, v.airframe.speed_mps,
+                                     float(v.time_budget_s), subs, v.goal_ne_m, vp.trajectory,
+                                     vp.sub_goal_pieces, vp.path_ne_m)
+    extra = {
+        "unassigned": list(mission_plan.unassigned_ids),
+        "idle": list(mission_plan.idle_ids),
+        "feasible": {vp.vehicle.id: bool(vp.feasibility.feasible)
+                     for vp in mission_plan.vehicles},
+    }
+    return Plan(mission_plan.mission.name, mission_plan.target_id, vehicles,
+                float(mission_plan.planning_seconds), mission_text, None, extra)

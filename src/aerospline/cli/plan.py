@@ -1,0 +1,87 @@
+"""``aerospline plan``: route the team through the highest-priority target's locations (Sec. 4).
+
+Reads a mission file (``aerospline.mission/1``; the embedded default mission when none is
+given), plans with the team planner, fits 12-point quartic trajectories that break at every
+sub-goal, checks them against each airframe, and writes a plan directory
+(``docs/plan-format.md``) with a Fig. 3-like ``plan.png``.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("plan", help="plan the team for the highest-priority target",
+                              description=__doc__.splitlines()[0])
+    p.add_argument("mission", nargs="?", help="mission file (YAML or JSON); default: embedded")
+    p.add_argument("-o", "--output", default="plan", help="plan directory to write (default: plan)")
+    p.add_argument("--target", type=int, default=0,
+                   help="index of the target in priority order (default 0: the first)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the team planner's search")
+    p.add_argument("--time-limit", type=float, default=0.3,
+                   help="team orienteering search limit, s (default 0.3)")
+    p.add_argument("--no-plot", action="store_true", help="do not draw plan.png")
+    p.add_argument("--json", action="store_true", help="print the plan index as JSON")
+    p.set_defaults(func=run)
+
+
+def load_mission_arg(path: str | None):
+    """(Mission, its source text) for a MISSION argument (None: the embedded default)."""
+    from aerospline.errors import InputError
+    from aerospline.io.mission_file import default_mission, default_mission_text, load_mission
+
+    if path is None:
+        return default_mission(), default_mission_text()
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(f"{path}: must be an existing mission file, got no such file")
+    text = p.read_text(encoding="utf-8")
+    try:
+        return load_mission(p), text
+    except InputError as exc:
+        raise InputError(f"{path}: {exc}") from None
+
+
+def run(args) -> int:
+    from aerospline.io.plan_dir import plan_from_mission_plan, read_plan_dir, write_plan_dir
+    from aerospline.mission.planner import plan_mission
+
+    mission, text = load_mission_arg(args.mission)
+    mp = plan_mission(mission, target_index=args.target, seed=args.seed,
+                      time_limit_s=args.time_limit)
+    out = write_plan_dir(args.output, plan_from_mission_plan(mp, mission_text=text))
+    if not args.no_plot:
+        from aerospline.viz.plan import plot_plan
+
+        plot_plan(mp, out / "plan.png")
+    if args.json:
+        print((out / "plan.json").read_text().strip())
+    else:
+        print(f"plan for {mp.target_id} of {mission.name!r} in {mp.planning_seconds:.2f} s "
+              f"-> {out}/")
+        for vp in mp.vehicles:
+            rep = vp.feasibility
+            print(f"  {vp.vehicle.id}: {', '.join(vp.sub_goal_ids) or '(no sub-goal)'}; "
+                  f"{vp.length_m / 1000:.2f} km, {vp.duration_s:.0f} s of "
+                  f"{vp.vehicle.time_budget_s:.0f} s; {len(vp.trajectory.pieces)} pieces "
+                  f"(fit within {vp.fit_max_deviation_m:.1f} m); max bank "
+                  f"{np.degrees(rep.max_bank_rad):.1f} deg, roll rate "
+                  f"{np.degrees(rep.max_roll_rate_radps):.1f} deg/s: "
+                  f"{'feasible' if rep.feasible else 'INFEASIBLE'}")
+        for vid in mp.idle_ids:
+            print(f"  {vid}: idle (nothing left to cover)")
+        if mp.unassigned_ids:
+            print(f"  not covered within the budgets: {', '.join(mp.unassigned_ids)}")
+    read_plan_dir(out)  # what we wrote must read back
+    if not all(vp.feasibility.feasible for vp in mp.vehicles):
+        print("aerospline plan: some trajectories exceed the airframe limits (see above)",
+              file=sys.stderr)
+        return 1
+    return 0
+
+
+__all__ = ["register", "run", "load_mission_arg"]

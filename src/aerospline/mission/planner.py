@@ -1,0 +1,206 @@
+"""Mission planning (Sec. 2, 4, 6): route the team through a target's probable locations, fit.
+
+Composes the planning and trajectory layers: the mission's area and zones become an
+:class:`~aerospline.planning.airspace.Airspace`, its vehicles and the probable locations of one
+target become the team planner's input (:func:`~aerospline.planning.team.plan_team`), and each
+vehicle's dense path is fitted to 12-point quartic pieces that break at every sub-goal
+(:func:`~aerospline.spline.fit.fit_path`), then checked for feasibility.
+
+Planning radius: the planner turns no tighter than r_plan = max(r_min / 0.7, r_wind), where
+r_min / 0.7 leaves the path follower 30 % of the bank authority (algorithms.md §1.4 margin rule)
+and r_wind = (V + W)^2 / (g tan phi_max) / 0.9 is the radius the aircraft can still hold over the
+ground with a tailwind W of the mission's mean wind plus gusts.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from aerospline.errors import InputError
+from aerospline.mission.spec import Mission, Vehicle
+from aerospline.planning.airspace import Airspace, NoFlyZone
+from aerospline.planning.team import SubGoal, TeamPlan, TeamVehicle, plan_team
+from aerospline.spline import Trajectory
+from aerospline.spline.feasibility import FeasibilityReport, check_feasibility
+from aerospline.spline.fit import fit_path
+from aerospline.units import G_MPS2
+
+#: Position tolerance of the fitted trajectories, m.
+FIT_TOLERANCE_M = 2.0
+#: Looser tolerances tried, in order, when a fit breaks the airframe's limits: a looser fit
+#: smooths the planner's curvature steps (Dubins arcs meet straights with a jump in bank).
+FIT_TOLERANCE_ESCALATION = (3.0, 5.0, 8.0, 12.0)
+#: Share of the bank authority the planned path may use (algorithms.md §1.4).
+BANK_MARGIN = 0.7
+
+
+@dataclass(frozen=True)
+class VehiclePlan:
+    """One vehicle's plan: sub-goals in visiting order, dense path, fitted trajectory.
+
+    ``sub_goal_pieces[k]`` is the index of the trajectory piece that ends at sub-goal k.
+    """
+
+    vehicle: Vehicle
+    sub_goal_ids: tuple[str, ...]
+    sub_goals_ne_m: np.ndarray
+    arrival_s: tuple[float, ...]
+    path_ne_m: np.ndarray
+    trajectory: Trajectory
+    sub_goal_pieces: tuple[int, ...]
+    fit_max_deviation_m: float
+    feasibility: FeasibilityReport
+    turn_radius_m: float
+
+    @property
+    def length_m(self) -> float:
+        return self.trajectory.length_m
+
+    @property
+    def duration_s(self) -> float:
+        return self.trajectory.duration_s
+
+
+@dataclass(frozen=True)
+class MissionPlan:
+    """A plan of the team for one target."""
+
+    mission: Mission
+    target_id: str
+    vehicles: tuple[VehiclePlan, ...]
+    unassigned_ids: tuple[str, ...]
+    planning_seconds: float
+    team: TeamPlan
+    stats: dict = field(default_factory=dict)
+    idle_ids: tuple[str, ...] = ()
+
+
+def mission_airspace(mission: Mission) -> Airspace:
+    """The mission's area polygon and zones, each with its own buffer."""
+    zones = [NoFlyZone(z.name, z.polygon_ne_m, z.buffer_m) for z in mission.zones]
+    return Airspace.from_polygon(mission.area_ne_m, zones)
+
+
+def planning_radius_m(vehicle: Vehicle, mission: Mission) -> float:
+    """r_plan = max(r_min / 0.7, (V + W)^2 / (g tan phi_max) / 0.9), m (see module docs)."""
+    af = vehicle.airframe
+    w = mission.wind.speed_mps + mission.wind.gust_mps
+    r_wind = (af.speed_mps + w) ** 2 / (G_MPS2 * math.tan(af.max_bank_rad)) / 0.9
+    return max(af.min_turn_radius_m / BANK_MARGIN, r_wind)
+
+
+def target_sub_goals(mission: Mission, target_index: int, *,
+                     exclude: set[int] | None = None) -> list[SubGoal]:
+    """The probable locations of target ``target_index`` as sub-goals ``<target>.L<k>``."""
+    if not 0 <= target_index < len(mission.targets):
+        raise InputError(f"target_index: must be in [0, {len(mission.targets) - 1}], "
+                         f"got {target_index!r}")
+    t = mission.targets[target_index]
+    exclude = exclude or set()
+    return [SubGoal(f"{t.id}.L{k + 1}", loc.path_ne_m) for k, loc in enumerate(t.locations)
+            if k not in exclude]
+
+
+def plan_mission(mission: Mission, *, target_index: int = 0, exclude_locations=None,
+                 start_poses: dict | None = None, budgets_s: dict | None = None,
+                 vehicle_ids=None, time_limit_s: float = 0.3, seed: int = 0,
+                 fit_tolerance_m: float = FIT_TOLERANCE_M) -> MissionPlan:
+    """Plan the team through the probable locations of one target and fit the trajectories.
+
+    Parameters
+    ----------
+    mission : Mission
+    target_index : int
+        Which target (0 = highest priority).
+    exclude_locations : set of int, optional
+        Location indices of that target already covered.
+    start_poses, budgets_s : dict, optional
+        Per vehicle id: start pose (north_m, east_m, psi_rad) and remaining budget, s, for
+        re-tasking from current positions or from the ends of unfolding plans (Sec. 2).
+    vehicle_ids : iterable of str, optional
+        Only these vehicles (default: all).
+    time_limit_s, seed
+        Team orienteering search limit and seed (deterministic for a seed).
+    fit_tolerance_m : float
+        Position tolerance of the fitted pieces, m.
+    """
+    t0 = time.perf_counter()
+    airspace = mission_airspace(mission)
+    ids = mission.vehicle_ids if vehicle_ids is None else tuple(vehicle_ids)
+    team = []
+    for vid in ids:
+        v = mission.vehicle(vid)
+        pose = (float(v.start_ne_m[0]), float(v.start_ne_m[1]), float(v.start_heading_rad))
+        if start_poses and vid in start_poses:
+            pose = tuple(float(x) for x in start_poses[vid])
+        budget = v.time_budget_s if not budgets_s or vid not in budgets_s else budgets_s[vid]
+        team.append(TeamVehicle(vid, v.airframe, pose, float(budget), v.goal_ne_m,
+                                planning_radius_m(v, mission)))
+    goals = target_sub_goals(mission, target_index, exclude=exclude_locations)
+    tp = plan_team(airspace, team, goals, time_limit_s=time_limit_s, seed=seed)
+    t_plan = time.perf_counter() - t0
+    plans = []
+    idle = []
+    for tv, route in zip(team, tp.routes, strict=True):
+        v = mission.vehicle(tv.id)
+        if not route.sub_goals and (v.goal_ne_m is None or route.length_m < 1.0):
+            idle.append(tv.id)  # nothing to fly: free for the next target (Sec. 2)
+            continue
+        fit, rep = fit_feasible(route.points_ne_m, v.airframe, route.sub_goal_point_index,
+                                fit_tolerance_m)
+        traj = fit.trajectory
+        pieces = _pieces_ending_at(fit.break_indices, route.sub_goal_point_index)
+        sg = (np.array([goals[j].exit for j in route.sub_goals]) if route.sub_goals
+              else np.empty((0, 2)))
+        plans.append(VehiclePlan(v, tuple(goals[j].id for j in route.sub_goals), sg,
+                                 _arrivals(traj, pieces), route.points_ne_m, traj, pieces,
+                                 fit.max_deviation_m, rep, tv.radius_m))
+    unassigned = tuple(goals[j].id for j in tp.unassigned)
+    total = time.perf_counter() - t0
+    stats = dict(tp.stats, route_s=t_plan, fit_and_check_s=total - t_plan)
+    return MissionPlan(mission, mission.targets[target_index].id, tuple(plans), unassigned,
+                       total, tp, stats, tuple(idle))
+
+
+def fit_feasible(points_ne_m, airframe, breaks, tolerance_m: float = FIT_TOLERANCE_M):
+    """Fit a planner path, loosening the tolerance until the airframe can fly it (Sec. 6.1).
+
+    Tries ``tolerance_m`` then each looser value of :data:`FIT_TOLERANCE_ESCALATION`; returns
+    the first (FitResult, FeasibilityReport) that is feasible, else the last one tried (its
+    report says why it is not; callers decide). Sub-goal points stay exact: the pieces break
+    there.
+    """
+    import warnings
+
+    from aerospline.errors import FidelityWarning
+
+    tried = None
+    for tol in (tolerance_m,) + tuple(t for t in FIT_TOLERANCE_ESCALATION if t > tolerance_m):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", FidelityWarning)
+            fit = fit_path(points_ne_m, tol, speed_mps=airframe.speed_mps, breaks=breaks)
+        rep = check_feasibility(fit.trajectory, airframe)
+        tried = (fit, rep)
+        if rep.feasible:
+            break
+    return tried
+
+
+def _pieces_ending_at(break_indices, point_indices) -> tuple[int, ...]:
+    """Index of the piece ending at each point index (the fit breaks at every one)."""
+    ends = list(break_indices[1:])
+    out = []
+    for p in point_indices:
+        if p not in ends:
+            raise AssertionError(f"fit did not break at sub-goal point {p}")  # a bug if fired
+        out.append(ends.index(p))
+    return tuple(out)
+
+
+def _arrivals(traj: Trajectory, pieces) -> tuple[float, ...]:
+    ends = traj.piece_start_m[1:]
+    return tuple(float(ends[k] / traj.speed_mps) for k in pieces)

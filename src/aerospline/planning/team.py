@@ -1,0 +1,407 @@
+"""The team planner (Sec. 4): which sub-goals each aircraft covers, and the dense paths flying them.
+
+Two graph levels, as in the paper:
+
+* G_H — transition costs between all starts, goals and sub-goals. Lengths come from a
+  visibility graph around the buffered zones (:mod:`aerospline.planning.visibility`), plus a
+  turn allowance of one planning turn radius per leg; a traverse adds its own length. The
+  allocation is a team orienteering problem (:mod:`aerospline.planning.orienteering`, ILS)
+  with each vehicle's budget T_MAX_i turned into metres at its speed, less a reserve.
+* G_L — each chosen leg is flown between poses: a Dubins path at the planning radius when it is
+  free, otherwise lattice A* with the airframe's motion primitives
+  (:mod:`aerospline.planning.lattice`).
+
+Headings at sub-goals: a point sub-goal is crossed on the bisector of the arrival bearing (the
+last edge of the obstacle-aware shortest path from the previous sub-goal) and the departure
+bearing (the first edge of the path to the next one), so the aircraft flies through it without
+a loop; a traverse is entered and left along the road; a goal is reached on the arrival
+bearing. If a flown route exceeds its budget (the G_H costs are estimates), the sub-goal whose
+removal saves the most time is dropped and the route flown again.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from aerospline.errors import InfeasibleError, InputError
+from aerospline.model import Airframe
+from aerospline.planning.airspace import Airspace
+from aerospline.planning.dubins import dubins_path
+from aerospline.planning.lattice import airframe_for_radius, plan_route
+from aerospline.planning.orienteering import solve_team_orienteering
+from aerospline.planning.primitives import primitive_set
+from aerospline.planning.visibility import VisibilityGraph
+from aerospline.units import wrap_pi
+
+#: Fraction of each budget the allocation may use; the rest absorbs the estimate's error.
+BUDGET_RESERVE = 0.03
+#: Spacing of the dense paths, m.
+PATH_STEP_M = 2.0
+#: Clearance kept by Dubins legs from the buffered zones, m.
+LEG_CLEARANCE_M = 1.0
+_BIG = 1e9
+
+
+@dataclass(frozen=True)
+class TeamVehicle:
+    """One aircraft as the team planner sees it.
+
+    ``start_pose`` is (north_m, east_m, psi_rad); ``goal_ne_m`` None lets the route end at its
+    last sub-goal; ``turn_radius_m`` is the planning radius (>= the airframe's r_min).
+    """
+
+    id: str
+    airframe: Airframe
+    start_pose: tuple[float, float, float]
+    budget_s: float
+    goal_ne_m: np.ndarray | None = None
+    turn_radius_m: float | None = None
+
+    @property
+    def radius_m(self) -> float:
+        r = self.airframe.min_turn_radius_m
+        return r if self.turn_radius_m is None else max(r, float(self.turn_radius_m))
+
+
+@dataclass(frozen=True)
+class SubGoal:
+    """A probable location: a point (path of one row) or a traverse flown in order."""
+
+    id: str
+    path_ne_m: np.ndarray
+
+    @property
+    def entry(self) -> np.ndarray:
+        return self.path_ne_m[0]
+
+    @property
+    def exit(self) -> np.ndarray:
+        return self.path_ne_m[-1]
+
+    @property
+    def inner_length_m(self) -> float:
+        return float(np.hypot(*np.diff(self.path_ne_m, axis=0).T).sum())
+
+
+@dataclass(frozen=True)
+class VehicleRoute:
+    """The flown route of one vehicle.
+
+    ``points_ne_m`` (n, 2) dense path; ``sub_goal_point_index`` the index in it where each
+    visited sub-goal (in ``sub_goals`` order) is reached (a traverse: its exit);
+    ``arrival_s`` the planned times of those arrivals; ``leg_kinds`` how each leg was flown.
+    """
+
+    vehicle_id: str
+    sub_goals: tuple[int, ...]
+    points_ne_m: np.ndarray
+    sub_goal_point_index: tuple[int, ...]
+    arrival_s: tuple[float, ...]
+    length_m: float
+    duration_s: float
+    leg_kinds: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class TeamPlan:
+    """Routes of the team, the sub-goals nobody covers, and timing."""
+
+    routes: tuple[VehicleRoute, ...]
+    unassigned: tuple[int, ...]
+    seconds: float
+    stats: dict = field(default_factory=dict)
+
+
+def _bearing(a, b) -> float:
+    d = np.asarray(b, dtype=float) - np.asarray(a, dtype=float)
+    return math.atan2(d[1], d[0])
+
+
+def _check(vehicles, sub_goals, airspace):
+    if not vehicles:
+        raise InputError("vehicles: must hold at least one vehicle, got none")
+    for i, v in enumerate(vehicles):
+        if not (math.isfinite(v.budget_s) and v.budget_s > 0):
+            raise InputError(f"vehicles[{i}].budget_s: must be a finite number > 0, "
+                             f"got {v.budget_s!r}")
+        pts = [np.asarray(v.start_pose[:2], dtype=float)]
+        if v.goal_ne_m is not None:
+            pts.append(np.asarray(v.goal_ne_m, dtype=float))
+        for name, p in zip(("start", "goal"), pts, strict=False):
+            zone = airspace.zone_containing(p)
+            if zone is not None:
+                raise InputError(f"vehicles[{i}].{name}: must be in free airspace, got a point "
+                                 f"in {zone}")
+    for j, g in enumerate(sub_goals):
+        p = np.asarray(g.path_ne_m, dtype=float)
+        if p.ndim != 2 or p.shape[1] != 2 or p.shape[0] < 1 or not np.all(np.isfinite(p)):
+            raise InputError(f"sub_goals[{j}].path_ne_m: must be (n >= 1, 2) finite, got shape "
+                             f"{p.shape}")
+        bad = ~airspace.is_free(p)
+        if bad.any():
+            zone = airspace.zone_containing(p[np.argmax(bad)])
+            raise InputError(f"sub_goals[{j}] ({g.id}): must be in free airspace, got a point "
+                             f"in {zone}")
+
+
+class _LegFlyer:
+    """Flies legs between poses: Dubins when free, lattice A* otherwise (G_L)."""
+
+    def __init__(self, airspace: Airspace):
+        self.airspace = airspace
+        self.calls = {"dubins": 0, "lattice": 0}
+
+    def fly(self, a, b, vehicle: TeamVehicle) -> tuple[np.ndarray, str]:
+        rho = vehicle.radius_m
+        dp = dubins_path(a, b, rho)
+        pts = dp.sample(PATH_STEP_M)[:, :2]
+        # samples PATH_STEP_M apart with a margin of half a step: the whole path is free
+        if self.airspace.is_free(pts, margin_m=LEG_CLEARANCE_M + PATH_STEP_M / 2).all():
+            self.calls["dubins"] += 1
+            return pts, "dubins"
+        self.calls["lattice"] += 1
+        prims = primitive_set(airframe_for_radius(vehicle.airframe.speed_mps, rho * (1 + 1e-6),
+                                                  max_roll_rate_radps=vehicle.airframe
+                                                  .max_roll_rate_radps,
+                                                  roll_time_constant_s=vehicle.airframe
+                                                  .roll_time_constant_s))
+        route = plan_route(self.airspace, a, b, prims, turning_radius_m=rho * (1 + 1e-6),
+                           step_m=PATH_STEP_M)
+        return route.points_ne_m, "lattice"
+
+
+def _densify(path: np.ndarray, step_m: float) -> np.ndarray:
+    out = [path[:1]]
+    for a, b in zip(path[:-1], path[1:], strict=True):
+        n = max(1, int(math.ceil(np.hypot(*(b - a)) / step_m)))
+        t = np.arange(1, n + 1)[:, None] / n
+        out.append(a + t * (b - a))
+    return np.vstack(out)
+
+
+def _fly_route(order, vehicle, sub_goals, vis, qidx, flyer):
+    """Poses through the sub-goals in ``order`` and the dense path flying them."""
+    start = np.asarray(vehicle.start_pose, dtype=float)
+    stops = [qidx[("start", vehicle.id)]]
+    for j in order:
+        stops.append(qidx[("entry", j)])
+    end_idx = qidx.get(("goal", vehicle.id))
+    poses = []
+    # headings at point sub-goals: bisector of arrival and departure bearings
+    for n, j in enumerate(order):
+        g = sub_goals[j]
+        if g.path_ne_m.shape[0] >= 2:
+            poses.append((g.entry, _bearing(g.path_ne_m[0], g.path_ne_m[1]),
+                          g.exit, _bearing(g.path_ne_m[-2], g.path_ne_m[-1])))
+            continue
+        prev = qidx[("start", vehicle.id)] if n == 0 else qidx[("exit", order[n - 1])]
+        arr_path = vis.path(prev, qidx[("entry", j)])
+        arr = _bearing(arr_path[-2], arr_path[-1]) if len(arr_path) >= 2 else start[2]
+        if n + 1 < len(order):
+            nxt = qidx[("entry", order[n + 1])]
+        else:
+            nxt = end_idx
+        if nxt is not None:
+            dep_path = vis.path(qidx[("exit", j)], nxt)
+            dep = _bearing(dep_path[0], dep_path[1]) if len(dep_path) >= 2 else arr
+            if abs(wrap_pi(dep - arr)) < 0.9 * math.pi:
+                arr = arr + 0.5 * float(wrap_pi(dep - arr))
+        poses.append((g.entry, arr, g.exit, arr))
+    pts = [start[None, :2]]
+    kinds = []
+    sub_idx = []
+    cur = (float(start[0]), float(start[1]), float(start[2]))
+    for (entry, h_in, exit_, h_out), j in zip(poses, order, strict=True):
+        target = (float(entry[0]), float(entry[1]), float(h_in))
+        leg, kind = flyer.fly(cur, target, vehicle)
+        pts.append(leg[1:])
+        kinds.append(kind)
+        g = sub_goals[j]
+        if g.path_ne_m.shape[0] >= 2:
+            inner = _densify(g.path_ne_m, PATH_STEP_M)
+            pts.append(inner[1:])
+            kinds.append("traverse")
+        sub_idx.append(sum(p.shape[0] for p in pts) - 1)
+        cur = (float(exit_[0]), float(exit_[1]), float(h_out))
+    if vehicle.goal_ne_m is not None:
+        g = np.asarray(vehicle.goal_ne_m, dtype=float)
+        if np.hypot(*(g - np.array(cur[:2]))) > 1e-6:
+            last = vis.path(stops[-1] if not order else qidx[("exit", order[-1])], end_idx)
+            h = _bearing(last[-2], last[-1]) if len(last) >= 2 else cur[2]
+            leg, kind = flyer.fly(cur, (float(g[0]), float(g[1]), h), vehicle)
+            pts.append(leg[1:])
+            kinds.append(kind)
+    path = np.vstack(pts)
+    seg = np.hypot(*np.diff(path, axis=0).T)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    v = vehicle.airframe.speed_mps
+    return path, tuple(sub_idx), tuple(float(cum[i] / v) for i in sub_idx), float(cum[-1]), \
+        tuple(kinds)
+
+
+def _route_cost(cost, r) -> float:
+    return float(sum(cost[a, b] for a, b in zip(r[:-1], r[1:], strict=True)))
+
+
+def balance_routes(cost, routes, budgets):
+    """Shorten the team's longest route without losing a sub-goal (makespan tie-break).
+
+    Team orienteering maximises how many sub-goals are covered; among allocations that cover
+    the same ones, the team should finish soonest, because the target is found sooner. Moves:
+    relocate a waypoint from the longest route into another route, swap two waypoints between
+    the longest and another route, and 2-opt inside a route; each is taken when it lowers the
+    longest route's cost and keeps every route within its budget.
+    """
+    routes = [list(r) for r in routes]
+
+    def costs():
+        return [_route_cost(cost, r) if r else 0.0 for r in routes]
+
+    def two_opt(r):
+        improved = True
+        while improved:
+            improved = False
+            for i in range(1, len(r) - 2):
+                for j in range(i + 1, len(r) - 1):
+                    cand = r[:i] + r[i:j + 1][::-1] + r[j + 1:]
+                    if _route_cost(cost, cand) < _route_cost(cost, r) - 1e-9:
+                        r[:] = cand
+                        improved = True
+        return r
+
+    for r in routes:
+        if len(r) > 3:
+            two_opt(r)
+    for _ in range(100):
+        c = costs()
+        k = int(np.argmax(c))
+        best = None
+        worst = c[k]
+        for pos in range(1, len(routes[k]) - 1):
+            w = routes[k][pos]
+            rk = routes[k][:pos] + routes[k][pos + 1:]
+            ck = _route_cost(cost, rk)
+            for o, ro in enumerate(routes):
+                if o == k or not ro:
+                    continue
+                for ins in range(1, len(ro)):  # relocate w into route o
+                    cand = ro[:ins] + [w] + ro[ins:]
+                    co = _route_cost(cost, cand)
+                    new = max(ck, co, *(c[x] for x in range(len(routes)) if x not in (k, o)))
+                    if co <= budgets[o] and new < worst - 1e-6 and (best is None or new < best[0]):
+                        best = (new, k, rk, o, cand)
+                for q in range(1, len(ro) - 1):  # swap w with ro[q]
+                    rk2 = routes[k][:pos] + [ro[q]] + routes[k][pos + 1:]
+                    ro2 = ro[:q] + [w] + ro[q + 1:]
+                    ck2, co2 = _route_cost(cost, rk2), _route_cost(cost, ro2)
+                    new = max(ck2, co2, *(c[x] for x in range(len(routes)) if x not in (k, o)))
+                    if (ck2 <= budgets[k] and co2 <= budgets[o] and new < worst - 1e-6
+                            and (best is None or new < best[0])):
+                        best = (new, k, rk2, o, ro2)
+        if best is None:
+            break
+        _, k, rk, o, ro = best
+        routes[k] = two_opt(rk)
+        routes[o] = two_opt(ro)
+    return routes
+
+
+def plan_team(airspace: Airspace, vehicles: list[TeamVehicle], sub_goals: list[SubGoal], *,
+              time_limit_s: float = 0.5, seed: int = 0) -> TeamPlan:
+    """Allocate ``sub_goals`` to ``vehicles`` within their budgets and fly the routes (Sec. 4).
+
+    Returns a :class:`TeamPlan`; raises InfeasibleError when a vehicle cannot reach its goal
+    within its budget at all, InputError for points in zones or malformed input.
+    """
+    t0 = time.perf_counter()
+    vehicles = list(vehicles)
+    sub_goals = [SubGoal(g.id, np.asarray(g.path_ne_m, dtype=float).reshape(-1, 2))
+                 for g in sub_goals]
+    _check(vehicles, sub_goals, airspace)
+    # query points of the visibility graph
+    qpts, qidx = [], {}
+
+    def add(key, p):
+        qidx[key] = len(qpts)
+        qpts.append(np.asarray(p, dtype=float)[:2])
+
+    for v in vehicles:
+        add(("start", v.id), v.start_pose)
+        if v.goal_ne_m is not None:
+            add(("goal", v.id), v.goal_ne_m)
+    for j, g in enumerate(sub_goals):
+        add(("entry", j), g.entry)
+        add(("exit", j), g.exit)
+    vis = VisibilityGraph(airspace, np.array(qpts))
+    d = vis.distance()
+    t_graph = time.perf_counter() - t0
+    m, k = len(vehicles), len(sub_goals)
+    n = 2 * m + k
+    allowance = max(v.radius_m for v in vehicles)
+    cost = np.full((n, n), _BIG)
+    np.fill_diagonal(cost, 0.0)
+
+    def exit_q(node):
+        return qidx[("start", vehicles[node].id)] if node < m else qidx[("exit", node - 2 * m)]
+
+    for u in list(range(m)) + list(range(2 * m, n)):
+        for w in range(2 * m, n):
+            if u == w:
+                continue
+            j = w - 2 * m
+            dd = d[exit_q(u), qidx[("entry", j)]]
+            if np.isfinite(dd):
+                cost[u, w] = dd + allowance + sub_goals[j].inner_length_m
+        for i, v in enumerate(vehicles):
+            if v.goal_ne_m is None:
+                cost[u, m + i] = 0.0
+            else:
+                dd = d[exit_q(u), qidx[("goal", v.id)]]
+                if np.isfinite(dd):
+                    cost[u, m + i] = dd + (allowance if dd > 0 else 0.0)
+    budgets_m = np.array([v.budget_s * v.airframe.speed_mps * (1 - BUDGET_RESERVE)
+                          for v in vehicles])
+    for i, v in enumerate(vehicles):
+        if not cost[i, m + i] <= budgets_m[i]:
+            need = cost[i, m + i] / v.airframe.speed_mps
+            raise InfeasibleError(f"vehicles[{i}].time_budget_s: {v.budget_s:.0f} s cannot take "
+                                  f"{v.id!r} from its start to its goal, which needs about "
+                                  f"{need:.0f} s")
+    scores = np.ones(n)
+    t1 = time.perf_counter()
+    sol = solve_team_orienteering(cost, scores, np.arange(m), np.arange(m, 2 * m), budgets_m,
+                                  time_limit_s=time_limit_s, seed=seed)
+    balanced = balance_routes(cost, sol.routes, budgets_m)
+    t_top = time.perf_counter() - t1
+    flyer = _LegFlyer(airspace)
+    routes = []
+    assigned = set()
+    dropped = 0
+    for i, v in enumerate(vehicles):
+        order = [w - 2 * m for w in balanced[i][1:-1]]
+        while True:
+            path, sidx, arr, length, kinds = _fly_route(order, v, sub_goals, vis, qidx, flyer)
+            dur = length / v.airframe.speed_mps
+            if dur <= v.budget_s or not order:
+                break
+            # drop the sub-goal whose removal saves the most estimated cost
+            stops = [i] + [2 * m + j for j in order] + [m + i]
+            saving = [cost[stops[p - 1], stops[p]] + cost[stops[p], stops[p + 1]]
+                      - cost[stops[p - 1], stops[p + 1]] for p in range(1, len(stops) - 1)]
+            order.pop(int(np.argmax(saving)))
+            dropped += 1
+        if dur > v.budget_s:
+            raise InfeasibleError(f"vehicles[{i}].time_budget_s: {v.budget_s:.0f} s is too short "
+                                  f"for {v.id!r} to fly from its start to its goal "
+                                  f"({dur:.0f} s)")
+        assigned.update(order)
+        routes.append(VehicleRoute(v.id, tuple(order), path, sidx, arr, length, dur, kinds))
+    unassigned = tuple(j for j in range(k) if j not in assigned)
+    stats = {"graph_s": t_graph, "allocation_s": t_top, "legs": dict(flyer.calls),
+             "dropped_after_flying": dropped, "visibility_nodes": int(vis.nodes_ne_m.shape[0]),
+             "top_score": sol.score}
+    return TeamPlan(tuple(routes), unassigned, time.perf_counter() - t0, stats)

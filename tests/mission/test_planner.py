@@ -1,0 +1,64 @@
+"""Mission planning on the embedded default mission (Sec. 2, 4, 6)."""
+
+import numpy as np
+import pytest
+
+from aerospline.io.mission_file import default_mission
+from aerospline.mission.planner import mission_airspace, plan_mission, planning_radius_m
+
+
+@pytest.fixture(scope="module")
+def plan():
+    return plan_mission(default_mission())
+
+
+def test_every_location_of_the_first_target_is_covered(plan):
+    """All probable locations of T1 are sub-goals of some vehicle."""
+    got = sorted(i for vp in plan.vehicles for i in vp.sub_goal_ids)
+    assert got == ["T1.L1", "T1.L2", "T1.L3"]
+    assert plan.unassigned_ids == ()
+
+
+def test_trajectories_are_feasible_and_within_budget(plan):
+    """Each fitted trajectory passes the feasibility check and fits its vehicle's budget."""
+    for vp in plan.vehicles:
+        assert vp.feasibility.feasible
+        assert vp.duration_s <= vp.vehicle.time_budget_s
+
+
+def test_pieces_end_exactly_at_sub_goals(plan):
+    """The piece said to end at a sub-goal ends on it (pieces never straddle a sub-goal)."""
+    for vp in plan.vehicles:
+        for k, p in zip(vp.sub_goal_pieces, vp.sub_goals_ne_m, strict=True):
+            end = vp.trajectory.pieces[k].end_ne_m
+            assert np.hypot(*(end - p)) < 1e-9
+        assert np.all(np.diff(vp.arrival_s) > 0)
+
+
+def test_trajectories_stay_clear_of_the_zone(plan):
+    """Sampled every 2 m, the fitted trajectories stay out of the buffered zone and in the area."""
+    air = mission_airspace(plan.mission)
+    for vp in plan.vehicles:
+        assert air.is_free(vp.trajectory.sample(2.0)).all()
+
+
+def test_planning_radius_respects_wind_and_margin():
+    """The planning radius leaves 30 % of the bank authority and covers the tailwind."""
+    m = default_mission()
+    v = m.vehicles[0]
+    r = planning_radius_m(v, m)
+    assert r >= v.airframe.min_turn_radius_m / 0.7
+    assert r >= (v.airframe.speed_mps + 7.5) ** 2 / (9.80665 * np.tan(v.airframe.max_bank_rad))
+
+
+def test_retasking_from_given_poses():
+    """Planning from current poses and remaining budgets (re-tasking) covers the next target."""
+    m = default_mission()
+    poses = {"uav1": (500.0, 0.0, 0.0), "uav2": (-500.0, 1500.0, np.pi / 2)}
+    p = plan_mission(m, target_index=1, start_poses=poses, budgets_s={"uav1": 1200.0,
+                                                                      "uav2": 1200.0})
+    assert sorted(i for vp in p.vehicles for i in vp.sub_goal_ids) == ["T2.L1", "T2.L2",
+                                                                         "T2.L3"]
+    for vp in p.vehicles:
+        np.testing.assert_allclose(vp.trajectory.pieces[0].start_ne_m, poses[vp.vehicle.id][:2],
+                                   atol=1e-9)

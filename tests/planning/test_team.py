@@ -1,0 +1,137 @@
+"""The team planner (Sec. 4): visibility graph G_H, allocation, legs flown around zones."""
+
+import math
+
+import numpy as np
+import pytest
+import shapely
+from shapely.geometry import Polygon
+
+from aerospline.errors import InfeasibleError, InputError
+from aerospline.model import airframe_preset
+from aerospline.planning.airspace import Airspace, NoFlyZone
+from aerospline.planning.orienteering import solve_team_orienteering
+from aerospline.planning.team import SubGoal, TeamVehicle, balance_routes, plan_team
+from aerospline.planning.visibility import VisibilityGraph
+
+SQUARE = np.array([[2000.0, 2000.0], [2000.0, 3000.0], [3000.0, 3000.0], [3000.0, 2000.0]])
+
+
+@pytest.fixture
+def airspace():
+    return Airspace.from_polygon([[0, 0], [0, 5000], [5000, 5000], [5000, 0]],
+                                 [NoFlyZone("square", SQUARE, 50.0)])
+
+
+def test_visibility_detour_around_a_square(airspace):
+    """Shortest distance around a buffered square is longer than the chord, and free."""
+    pts = np.array([[2500.0, 1000.0], [2500.0, 4000.0], [500.0, 500.0]])
+    vg = VisibilityGraph(airspace, pts)
+    d = vg.distance()
+    assert d[0, 2] == pytest.approx(np.hypot(2000, 500))  # clear line of sight
+    assert d[0, 1] > 3000.0 + 100  # must go around the 1100 m wide buffered square
+    assert d[0, 1] < 3000.0 + 2 * 700
+    path = vg.path(0, 1)
+    line = shapely.LineString(path)
+    assert not line.intersects(airspace.buffered_zones[0])
+    assert line.length == pytest.approx(d[0, 1])
+
+
+def test_polygon_area_is_respected():
+    """Points outside an L-shaped area are not free, inside ones are."""
+    a = Airspace.from_polygon([[0, 0], [0, 1000], [500, 1000], [500, 500], [1000, 500],
+                               [1000, 0]])
+    assert a.is_free([[250, 250], [750, 750], [250, 750]]).tolist() == [True, False, True]
+    assert a.zone_containing([750, 750]) == "outside the operating area"
+
+
+def _vehicle(i, pose, budget, goal=None):
+    return TeamVehicle(f"uav{i}", airframe_preset("rascal"), pose, budget, goal, 120.0)
+
+
+def _check_routes(plan, airspace, vehicles, goals):
+    buffered = shapely.union_all(airspace.buffered_zones)
+    for r, v in zip(plan.routes, vehicles, strict=True):
+        pts = r.points_ne_m
+        seg = np.hypot(*np.diff(pts, axis=0).T)
+        assert seg.max() <= 2.0 + 1e-9
+        assert not shapely.LineString(pts).intersects(buffered)
+        assert r.duration_s <= v.budget_s
+        assert np.allclose(pts[0], v.start_pose[:2])
+        if v.goal_ne_m is not None:
+            assert np.hypot(*(pts[-1] - v.goal_ne_m)) < 1e-6
+        for j, idx in zip(r.sub_goals, r.sub_goal_point_index, strict=True):
+            assert np.hypot(*(pts[idx] - goals[j].exit)) < 1e-6
+
+
+def test_team_covers_all_within_budget(airspace):
+    """Two vehicles cover six sub-goals (one a traverse) around a zone within their budgets."""
+    vehicles = [_vehicle(1, (200.0, 200.0, 0.0), 900.0, np.array([200.0, 200.0])),
+                _vehicle(2, (200.0, 400.0, 0.0), 900.0, np.array([200.0, 400.0]))]
+    goals = [SubGoal("a", [[4500, 4500]]), SubGoal("b", [[4500, 500]]),
+             SubGoal("c", [[500, 4500]]), SubGoal("d", [[2500, 4200]]),
+             SubGoal("e", [[3800, 1000]]),
+             SubGoal("road", [[1200, 1500], [1500, 1800], [1700, 2300]])]
+    plan = plan_team(airspace, vehicles, goals, seed=1)
+    assert plan.unassigned == ()
+    assert sorted(j for r in plan.routes for j in r.sub_goals) == list(range(6))
+    _check_routes(plan, airspace, vehicles, goals)
+    # the road is flown along: its interior point lies on the path
+    r = next(r for r in plan.routes if 5 in r.sub_goals)
+    assert np.hypot(*(r.points_ne_m - [1500, 1800]).T).min() < 1.5
+
+
+def test_short_budget_leaves_sub_goals_unassigned(airspace):
+    """A budget too short for everything covers what it can, within budget."""
+    vehicles = [_vehicle(1, (200.0, 200.0, 0.0), 300.0, np.array([200.0, 200.0]))]
+    goals = [SubGoal("near", [[1500, 500]]), SubGoal("far", [[4800, 4800]])]
+    plan = plan_team(airspace, vehicles, goals)
+    assert plan.routes[0].sub_goals == (0,)
+    assert plan.unassigned == (1,)
+    _check_routes(plan, airspace, vehicles, goals)
+
+
+def test_goal_out_of_reach_is_infeasible(airspace):
+    """A budget that cannot reach the goal is an InfeasibleError naming the budget."""
+    vehicles = [_vehicle(1, (200.0, 200.0, 0.0), 60.0, np.array([4800.0, 4800.0]))]
+    with pytest.raises(InfeasibleError, match="time_budget_s"):
+        plan_team(airspace, vehicles, [SubGoal("x", [[1000, 1000]])])
+
+
+def test_sub_goal_in_zone_is_named(airspace):
+    """A sub-goal inside the buffered zone is an InputError naming the zone."""
+    vehicles = [_vehicle(1, (200.0, 200.0, 0.0), 900.0)]
+    with pytest.raises(InputError, match="square"):
+        plan_team(airspace, vehicles, [SubGoal("bad", [[2030, 2030]])])
+
+
+def test_balance_shortens_the_longest_route():
+    """Makespan balancing moves waypoints to the idle vehicle without losing any."""
+    pts = np.array([[0, 0], [0, 0], [0, 0], [0, 0], [1000, 0], [2000, 0], [1000, 100]])
+    cost = np.hypot(*(pts[:, None] - pts[None]).T).T
+    routes = [[0, 4, 5, 6, 2], [1, 3]]
+    out = balance_routes(cost, routes, np.array([1e5, 1e5]))
+    c = [sum(cost[a, b] for a, b in zip(r[:-1], r[1:], strict=True)) for r in out]
+    assert sorted(w for r in out for w in r[1:-1]) == [4, 5, 6]
+    assert max(c) < 4200 - 1.0
+
+
+def test_top_terminates_with_large_asymmetric_costs():
+    """Large 'forbidden' arc costs do not make the local search cycle (regression)."""
+    cost = np.array([[0, 1e9, 0, 569, 4050, 4565, 6758], [1e9, 0, 569, 0, 4147, 4264, 6669],
+                     [1e9] * 7, [1e9] * 7, [1e9, 1e9, 4050, 4147, 0, 4502, 3923],
+                     [1e9, 1e9, 4565, 4264, 4502, 0, 3842], [1e9, 1e9, 6758, 6669, 3923,
+                                                             3842, 0]], dtype=float)
+    cost[2, 2] = cost[3, 3] = 0.0
+    sol = solve_team_orienteering(cost, np.ones(7), [0, 1], [2, 3], [36278.0, 36278.0],
+                                  max_iterations=200, time_limit_s=30.0)
+    assert sol.score == 3.0
+    assert all(c <= 36278.0 for c in sol.route_costs)
+    assert math.isfinite(sum(sol.route_costs))
+
+
+def test_from_polygon_rejects_bowtie():
+    """A self-intersecting area polygon is an InputError naming the area."""
+    with pytest.raises(InputError, match="area"):
+        Airspace.from_polygon([[0, 0], [10, 10], [10, 0], [0, 10]])
+    assert Polygon(SQUARE).is_valid
