@@ -1,0 +1,84 @@
+"""The mission manager's event log (Sec. 2): one :class:`Event` per thing that happens.
+
+An event is ``{time_s, vehicle, kind, data}``: mission time in s, the vehicle id it concerns (None
+for team-wide events), an :class:`EventKind` and a plain-JSON ``data`` mapping (SI units, names
+carry them). :func:`event_line` writes one JSON line of ``events.jsonl``.
+
+Kinds and their ``data`` keys:
+
+==================  ========================================================================
+planned             the team's first plan: ``target``, ``sub_goals`` (this vehicle's, in order),
+                    ``planning_s``, ``length_m``, ``duration_s``
+segment_started     ``phase``, ``segment`` (index in the phase's table), ``duration_s``
+detected            ``target``, ``target_north_m``, ``target_east_m``, ``range_m``, ``look``
+orbit_started       ``target``, ``radius_m``, ``center_north_m``, ``center_east_m``,
+                    ``orbit_s``, ``entry_s`` (time from the switch to the circle)
+confirmed           ``target``, ``orbit_s``
+retasked            ``target`` (or None: home), ``trigger`` (the event kind that caused it),
+                    ``from`` ("current" / "future_point" / "terminal_point"),
+                    ``sub_goals``, ``planning_s``, ``switch_s``, ``budget_s``
+freed               ``reason`` ("route_complete" / "orbit_complete" / "idle")
+target_abandoned    ``target``, ``covered`` (the location ids)
+finished            ``north_m``, ``east_m``, ``distance_m``, ``reason``
+vehicle_lost        ``north_m``, ``east_m``, ``released`` (its sub-goals not yet covered)
+==================  ========================================================================
+"""
+
+from __future__ import annotations
+
+import enum
+import json
+import math
+from dataclasses import dataclass, field
+
+__all__ = ["Event", "EventKind", "event_line"]
+
+
+class EventKind(enum.Enum):
+    """What happened (the ``kind`` of an event line)."""
+
+    PLANNED = "planned"
+    SEGMENT_STARTED = "segment_started"
+    DETECTED = "detected"
+    ORBIT_STARTED = "orbit_started"
+    CONFIRMED = "confirmed"
+    RETASKED = "retasked"
+    FREED = "freed"
+    TARGET_ABANDONED = "target_abandoned"
+    FINISHED = "finished"
+    VEHICLE_LOST = "vehicle_lost"
+
+
+@dataclass(frozen=True)
+class Event:
+    """One log entry: mission time (s), vehicle id (None: the team), kind, plain-JSON data."""
+
+    time_s: float
+    vehicle: str | None
+    kind: EventKind
+    data: dict = field(default_factory=dict)
+
+    def as_dict(self) -> dict:
+        """``{time_s, vehicle, kind, data}`` with the kind as its string value."""
+        return {"time_s": round(float(self.time_s), 3), "vehicle": self.vehicle,
+                "kind": self.kind.value, "data": _plain(self.data)}
+
+
+def _plain(x):
+    """JSON-safe copy: numpy scalars to floats, NaN/inf to None, tuples to lists."""
+    if isinstance(x, dict):
+        return {str(k): _plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_plain(v) for v in x]
+    if isinstance(x, enum.Enum):
+        return x.value
+    if hasattr(x, "item") and not isinstance(x, (str, bytes)):
+        x = x.item()
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    return x
+
+
+def event_line(event: Event) -> str:
+    """One line of ``events.jsonl`` (no trailing newline)."""
+    return json.dumps(event.as_dict(), separators=(",", ":"))
