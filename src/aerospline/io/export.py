@@ -52,6 +52,7 @@ from aerospline.spline import Trajectory
 __all__ = [
     "DetectionExport",
     "Firmware",
+    "TrajectorySpan",
     "LoiterCommand",
     "OrbitExport",
     "VehicleExport",
@@ -62,6 +63,7 @@ __all__ = [
     "qgc_plan",
     "simplify_polyline",
     "waypoint_path_ne_m",
+    "exports_from_result",
     "write_all",
     "write_exports",
     "write_geojson",
@@ -76,6 +78,8 @@ COORD_DECIMALS = 8
 WAYPOINT_TOLERANCE_M = 5.0
 #: Default spacing of the dense trajectory samples the waypoints are chosen from, m.
 SAMPLE_SPACING_M = 0.5
+#: Legs that meet closer than this share one waypoint, m.
+JUNCTION_M = 0.5
 
 # MAVLink command and frame numbers (common.xml)
 MAV_CMD_NAV_WAYPOINT = 16
@@ -192,22 +196,65 @@ class OrbitExport:
 
 @dataclass(frozen=True, eq=False)
 class DetectionExport:
-    """A target detection: ``vehicle_id`` saw ``target_id`` at ``pos_ne_m`` at ``time_s``."""
+    """A target detection: ``vehicle_id`` saw ``target_id`` at ``pos_ne_m`` at ``time_s``.
+
+    ``range_m`` (vehicle to target, m) and ``confirmed_s`` (mission time of confirmation, s)
+    are optional; NaN is read as unknown.
+    """
 
     time_s: float
     vehicle_id: str
     target_id: str
     pos_ne_m: np.ndarray
+    range_m: float | None = None
+    confirmed_s: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "time_s", _finite(self.time_s, "detection.time_s"))
+        for name in ("range_m", "confirmed_s"):
+            v = getattr(self, name)
+            if v is not None and not (isinstance(v, (int, float, np.floating))
+                                      and math.isfinite(v)):
+                object.__setattr__(self, name, None)   # NaN: not (yet) known
         p = _ne_array(self.pos_ne_m, "detection.pos_ne_m")
         if p.shape[0] != 1:
             raise InputError(f"detection.pos_ne_m: must be one point, got shape {p.shape}")
         object.__setattr__(self, "pos_ne_m", p[0])
 
 
-Leg = Trajectory | np.ndarray | OrbitExport
+@dataclass(frozen=True, eq=False)
+class TrajectorySpan:
+    """The part of ``trajectory`` between arc lengths ``start_m`` and ``end_m`` (what was flown).
+
+    ``end_m`` None means to the end; both are clipped to [0, trajectory.length_m].
+    """
+
+    trajectory: Trajectory
+    start_m: float = 0.0
+    end_m: float | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.trajectory, Trajectory):
+            raise InputError(f"span.trajectory: must be a Trajectory, "
+                             f"got {type(self.trajectory).__name__}")
+        total = self.trajectory.length_m
+        s0 = min(max(_finite(self.start_m, "span.start_m"), 0.0), total)
+        s1 = total if self.end_m is None else min(max(_finite(self.end_m, "span.end_m"), s0),
+                                                  total)
+        object.__setattr__(self, "start_m", s0)
+        object.__setattr__(self, "end_m", s1)
+
+    @property
+    def length_m(self) -> float:
+        return self.end_m - self.start_m
+
+    def sample(self, spacing_m: float) -> np.ndarray:
+        """Points (n, 2) at most ``spacing_m`` apart along the span, ends included."""
+        n = max(2, int(np.ceil(self.length_m / spacing_m)) + 1)
+        return self.trajectory.position_at_length(np.linspace(self.start_m, self.end_m, n))
+
+
+Leg = Trajectory | TrajectorySpan | np.ndarray | OrbitExport
 
 
 @dataclass(frozen=True, eq=False)
@@ -222,9 +269,9 @@ class VehicleExport:
         Flown positions (simulation log), (north_m, east_m).
     planned : sequence of Trajectory
         Planned trajectories in the order they were issued (GeoJSON/KML lines).
-    legs : sequence of Trajectory, array (n, 2) or OrbitExport
-        What the QGC plan flies, in order: trajectories or dense paths become waypoints, orbits
-        become loiter items. Empty: the planned trajectories in order.
+    legs : sequence of Trajectory, TrajectorySpan, array (n, 2) or OrbitExport
+        What the QGC plan flies, in order: trajectories, spans of them and dense paths become
+        waypoints, orbits become loiter items. Empty: the planned trajectories in order.
     orbits : sequence of OrbitExport
         Orbits to draw (GeoJSON/KML); empty: the orbits among ``legs``.
     """
@@ -247,7 +294,7 @@ class VehicleExport:
                                  f"got {type(t).__name__}")
         legs = []
         for k, leg in enumerate(self.legs):
-            if isinstance(leg, (Trajectory, OrbitExport)):
+            if isinstance(leg, (Trajectory, TrajectorySpan, OrbitExport)):
                 legs.append(leg)
             else:
                 legs.append(_ne_array(leg, f"vehicle {vid!r}.legs[{k}]", min_points=1))
@@ -342,23 +389,18 @@ def polyline_distance_m(points_ne_m, polyline_ne_m, *, chunk: int = 4096) -> np.
     return out
 
 
-def _dense(leg: Trajectory | np.ndarray, spacing_m: float) -> np.ndarray:
-    if isinstance(leg, Trajectory):
-        return leg.sample(spacing_m)
-    return np.asarray(leg, dtype=float)
-
-
 def waypoint_path_ne_m(path, *, tolerance_m: float = WAYPOINT_TOLERANCE_M,
                        spacing_m: float = SAMPLE_SPACING_M) -> np.ndarray:
     """Waypoints (k, 2) whose polyline stays within ``tolerance_m`` of a trajectory or path.
 
-    A :class:`Trajectory` is sampled every ``spacing_m`` and simplified with tolerance
-    ``tolerance_m - spacing_m`` (see the module notes); a dense path (n, 2) is simplified with
-    ``tolerance_m`` itself, so it must already be dense.
+    A :class:`Trajectory` or :class:`TrajectorySpan` is sampled every ``spacing_m`` and
+    simplified with tolerance ``tolerance_m - spacing_m`` (see the module notes); a dense path
+    (n, 2) is simplified with ``tolerance_m`` itself (the bound then holds for its vertices).
+    The first and last points are always kept.
     """
     tol = _finite(tolerance_m, "tolerance_m", positive=True)
     h = _finite(spacing_m, "spacing_m", positive=True)
-    if isinstance(path, Trajectory):
+    if isinstance(path, (Trajectory, TrajectorySpan)):
         if not h < tol:
             raise InputError(f"spacing_m: must be < tolerance_m = {tol}, got {h}")
         pts, dp_tol = path.sample(h), tol - h
@@ -533,7 +575,7 @@ def geojson_document(mission: Mission, vehicles: Sequence[VehicleExport] = (),
             raise InputError(f"detections[{k}]: must be a DetectionExport, "
                              f"got {type(d).__name__}")
         point(d.pos_ne_m, kind="detection", time_s=d.time_s, vehicle=d.vehicle_id,
-              target=d.target_id)
+              target=d.target_id, range_m=d.range_m, confirmed_s=d.confirmed_s)
     lat0, lon0 = origin_to_deg(geo.origin)
     return {"type": "FeatureCollection", "name": mission.name,
             "properties": {"origin_lat_deg": lat0, "origin_lon_deg": lon0,
@@ -797,7 +839,7 @@ def qgc_plan(mission: Mission, vehicle: VehicleExport, *,
             change_speed(leg.speed_mps)
             speed = leg.speed_mps
         wps = waypoint_path_ne_m(leg, tolerance_m=tolerance_m, spacing_m=spacing_m)
-        if last_ne is not None and np.linalg.norm(wps[0] - last_ne) < 1e-3:
+        if last_ne is not None and np.linalg.norm(wps[0] - last_ne) < JUNCTION_M:
             wps = wps[1:]
         if len(wps) == 0:
             continue
@@ -897,8 +939,70 @@ def write_exports(directory, mission: Mission, result) -> list[Path]:
     return write_all(directory, mission, vehicles, detections)
 
 
-def exports_from_result(mission: Mission,
-                        result) -> tuple[list[VehicleExport], list[DetectionExport]]:
-    """Plain export inputs from a mission manager result (adapter; filled in with the manager)."""
-    raise NotImplementedError("exports_from_result: waiting for the mission manager's result")
+def _circle_entry_m(traj: Trajectory, center_ne_m: np.ndarray, radius_m: float,
+                    tolerance_m: float, spacing_m: float) -> float:
+    """Arc length where ``traj`` joins its circle for good (within ``tolerance_m``), m."""
+    s = np.linspace(0.0, traj.length_m, max(2, int(np.ceil(traj.length_m / spacing_m)) + 1))
+    off = np.abs(np.linalg.norm(traj.position_at_length(s) - center_ne_m, axis=1) - radius_m)
+    outside = np.flatnonzero(off > tolerance_m)
+    return 0.0 if outside.size == 0 else float(s[min(outside[-1] + 1, s.size - 1)])
 
+
+def exports_from_result(mission: Mission, result, *,
+                        tolerance_m: float = WAYPOINT_TOLERANCE_M,
+                        spacing_m: float = SAMPLE_SPACING_M,
+                        ) -> tuple[list[VehicleExport], list[DetectionExport]]:
+    """Plain export inputs from a :class:`~aerospline.mission.manager.MissionResult`.
+
+    Per vehicle (mission order): the track is ``result.tracks[id].pos_ne_m``; the planned lines
+    are the trajectories of its ``result.legs`` in the order it flew them; the QGC plan flies
+    each leg up to ``flown_length_m`` (the last leg in full: the plan it held at the end), and an
+    ORBIT leg as its entry up to where it joins the circle (within ``tolerance_m``) followed by a
+    loiter item for the matching ``result.orbits`` entry. Detections are placed at the target
+    (``target_ne_m``) with the detecting vehicle and time.
+
+    Only attributes named in the manager's module docs are read (duck typing), so io stays
+    below the manager in the layering.
+    """
+    vehicles: list[VehicleExport] = []
+    legs_all = sorted(getattr(result, "legs", ()), key=lambda leg: (leg.start_s, leg.phase))
+    orbits_all = list(getattr(result, "orbits", ()))
+    tracks = getattr(result, "tracks", {}) or {}
+    for vid in mission.vehicle_ids:
+        legs = [leg for leg in legs_all if leg.vehicle == vid]
+        my_orbits = [o for o in orbits_all if o.vehicle == vid]
+        orbit_marks = [OrbitExport(o.center_ne_m, o.radius_m, o.duration_s,
+                                   speed_mps=o.trajectory.speed_mps, clockwise=bool(o.clockwise),
+                                   target_id=o.target, start_s=o.start_s) for o in my_orbits]
+        plan_legs: list = []
+        used: set[int] = set()
+        for k, leg in enumerate(legs):
+            last = k == len(legs) - 1
+            kind = getattr(leg.kind, "value", leg.kind)
+            if kind == "orbit":
+                cands = [j for j, o in enumerate(my_orbits)
+                         if j not in used and o.target == leg.target]
+                if cands:
+                    j = min(cands, key=lambda j: abs(my_orbits[j].start_s - leg.start_s))
+                    used.add(j)
+                    o = my_orbits[j]
+                    entry = _circle_entry_m(leg.trajectory, o.center_ne_m, o.radius_m,
+                                            tolerance_m, spacing_m)
+                    if entry > 0:
+                        plan_legs.append(TrajectorySpan(leg.trajectory, 0.0, entry))
+                    plan_legs.append(orbit_marks[j])
+                    continue
+            end = None if last else float(leg.flown_length_m)
+            if end is not None and not end > 0:
+                continue
+            plan_legs.append(TrajectorySpan(leg.trajectory, 0.0, end))
+        track = tracks.get(vid)
+        vehicles.append(VehicleExport(
+            vid, track_ne_m=None if track is None or len(track.pos_ne_m) == 0 else track.pos_ne_m,
+            planned=tuple(leg.trajectory for leg in legs), legs=tuple(plan_legs),
+            orbits=tuple(orbit_marks)))
+    detections = [DetectionExport(d.time_s, d.vehicle, d.target, d.target_ne_m,
+                                  range_m=getattr(d, "range_m", None),
+                                  confirmed_s=getattr(d, "confirmed_s", None))
+                  for d in getattr(result, "detections", ())]
+    return vehicles, detections
