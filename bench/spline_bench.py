@@ -116,7 +116,9 @@ def main(argv=None) -> int:
     ctrl = piece.control_points_ne_m
     spl = si.BSpline(T, ctrl, 4)
     dspl = spl.derivative()
-    pp = si.PPoly.from_spline(spl)
+    ppx = si.PPoly.from_spline(si.BSpline(T, ctrl[:, 0], 4))
+    ppy = si.PPoly.from_spline(si.BSpline(T, ctrl[:, 1], 4))
+    pp = si.PPoly(np.stack([ppx.c, ppy.c], axis=-1), ppx.x)  # one PPoly with 2-D values
     c, b = piece._pp
     tau = np.random.default_rng(1).uniform(0, 8, 100_000)
     s_q = np.random.default_rng(2).uniform(0, piece.length_m, 10_000)

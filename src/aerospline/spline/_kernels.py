@@ -36,29 +36,77 @@ G7_W = GK15_WG[1::2].copy()
 
 @njit(cache=True, inline="always")
 def find_span(breaks, tau):
-    """Span s with breaks[s] <= tau < breaks[s+1], clamped to the first and last span."""
+    """Span s with breaks[s] <= tau < breaks[s+1], clamped to the first and last span.
+
+    Guesses the span as if the breaks were uniform (exact for the clamped uniform knots of
+    App. A, so no data-dependent branch is taken) and walks from there for other knots.
+    """
     n = breaks.size - 1
-    if tau <= breaks[0]:
+    b0 = breaks[0]
+    bn = breaks[n]
+    if tau <= b0:
         return 0
-    if tau >= breaks[n]:
+    if tau >= bn:
         return n - 1
-    lo, hi = 0, n
-    while hi - lo > 1:
-        mid = (lo + hi) >> 1
-        if breaks[mid] <= tau:
-            lo = mid
-        else:
-            hi = mid
-    return lo
+    s = int((tau - b0) * (n / (bn - b0)))
+    if s > n - 1:
+        s = n - 1
+    while s > 0 and tau < breaks[s]:
+        s -= 1
+    while s < n - 1 and tau >= breaks[s + 1]:
+        s += 1
+    return s
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
+def _is_uniform(breaks):
+    """Whether the breaks are equally spaced (to rounding), so the span is one division."""
+    n = breaks.size - 1
+    h = (breaks[n] - breaks[0]) / n
+    for i in range(1, n):
+        if abs(breaks[i] - (breaks[0] + i * h)) > 1e-12 * max(1.0, abs(breaks[n])):
+            return False
+    return True
+
+
+@njit(cache=True, inline="always")
+def _span_guess(breaks, tau, b0, scale, n, uniform):
+    """find_span with the uniform-break guess precomputed by the caller (hot loops)."""
+    s = int((tau - b0) * scale)
+    s = min(max(s, 0), n - 1)
+    if uniform:
+        return s
+    while s > 0 and tau < breaks[s]:
+        s -= 1
+    while s < n - 1 and tau >= breaks[s + 1]:
+        s += 1
+    return s
+
+
+@njit(cache=True, error_model="numpy")
 def eval_pp(coeffs, breaks, tau, nu_max, out):
-    """out[iq, k, :] = k-th derivative of the curve at tau[iq], k = 0..nu_max (Horner)."""
+    """out[l, k, :] = k-th derivative of the curve at tau[l], k = 0..nu_max (Horner)."""
     deg = coeffs.shape[1] - 1
+    n = breaks.size - 1
+    b0 = breaks[0]
+    scale = n / (breaks[n] - b0)
+    uniform = _is_uniform(breaks)
     for iq in range(tau.size):
-        s = find_span(breaks, tau[iq])
+        s = _span_guess(breaks, tau[iq], b0, scale, n, uniform)
         u = tau[iq] - breaks[s]
+        if deg == 4 and nu_max == 4:  # the paper's quartic, unrolled
+            for c in range(2):
+                a0 = coeffs[s, 0, c]
+                a1 = coeffs[s, 1, c]
+                a2 = coeffs[s, 2, c]
+                a3 = coeffs[s, 3, c]
+                a4 = coeffs[s, 4, c]
+                out[iq, 0, c] = (((a4 * u + a3) * u + a2) * u + a1) * u + a0
+                out[iq, 1, c] = ((4.0 * a4 * u + 3.0 * a3) * u + 2.0 * a2) * u + a1
+                out[iq, 2, c] = (12.0 * a4 * u + 6.0 * a3) * u + 2.0 * a2
+                out[iq, 3, c] = 24.0 * a4 * u + 6.0 * a3
+                out[iq, 4, c] = 24.0 * a4
+            continue
         for k in range(nu_max + 1):
             x = 0.0
             y = 0.0
@@ -72,13 +120,23 @@ def eval_pp(coeffs, breaks, tau, nu_max, out):
             out[iq, k, 1] = y
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def eval_pos(coeffs, breaks, tau, out):
-    """out[iq, :] = position at tau[iq] (Horner)."""
+    """out[l, :] = position at tau[l] (Horner)."""
     deg = coeffs.shape[1] - 1
+    n = breaks.size - 1
+    b0 = breaks[0]
+    scale = n / (breaks[n] - b0)
+    uniform = _is_uniform(breaks)
     for iq in range(tau.size):
-        s = find_span(breaks, tau[iq])
+        s = _span_guess(breaks, tau[iq], b0, scale, n, uniform)
         u = tau[iq] - breaks[s]
+        if deg == 4:  # the paper's quartic, unrolled
+            out[iq, 0] = (((coeffs[s, 4, 0] * u + coeffs[s, 3, 0]) * u + coeffs[s, 2, 0]) * u
+                          + coeffs[s, 1, 0]) * u + coeffs[s, 0, 0]
+            out[iq, 1] = (((coeffs[s, 4, 1] * u + coeffs[s, 3, 1]) * u + coeffs[s, 2, 1]) * u
+                          + coeffs[s, 1, 1]) * u + coeffs[s, 0, 1]
+            continue
         x = coeffs[s, deg, 0]
         y = coeffs[s, deg, 1]
         for p in range(deg - 1, -1, -1):
@@ -109,6 +167,12 @@ def design_matrix(basis_coeffs, first, breaks, tau, nu, out):
 def speed_at(coeffs, s, u):
     """|r'(tau)| on span s at local parameter u (parametric speed, Eq. B.3)."""
     deg = coeffs.shape[1] - 1
+    if deg == 4:  # unrolled for the paper's quartic
+        x = ((4.0 * coeffs[s, 4, 0] * u + 3.0 * coeffs[s, 3, 0]) * u
+             + 2.0 * coeffs[s, 2, 0]) * u + coeffs[s, 1, 0]
+        y = ((4.0 * coeffs[s, 4, 1] * u + 3.0 * coeffs[s, 3, 1]) * u
+             + 2.0 * coeffs[s, 2, 1]) * u + coeffs[s, 1, 1]
+        return np.sqrt(x * x + y * y)
     x = deg * coeffs[s, deg, 0]
     y = deg * coeffs[s, deg, 1]
     for p in range(deg - 1, 0, -1):
@@ -180,11 +244,24 @@ def params_at_lengths(coeffs, breaks, sub_tau, sub_len, lengths, gx, gw, tol_m, 
         s = find_span(breaks, 0.5 * (lo + hi))
         u_base = lo - breaks[s]
         ds = sub_len[k + 1] - sub_len[k]
-        t = lo + (hi - lo) * ((target - sub_len[k]) / ds if ds > 0 else 0.0)
+        # cubic Hermite guess of tau(s) on the sub-interval (dtau/ds = 1 / |r'| at its ends)
+        v0 = speed_at(coeffs, s, u_base)
+        v1 = speed_at(coeffs, s, hi - breaks[s])
+        sig = (target - sub_len[k]) / ds if ds > 0 else 0.0
+        if v0 > 0 and v1 > 0:
+            s2 = sig * sig
+            s3 = s2 * sig
+            t = ((2 * s3 - 3 * s2 + 1) * lo + (s3 - 2 * s2 + sig) * ds / v0
+                 + (-2 * s3 + 3 * s2) * hi + (s3 - s2) * ds / v1)
+            if not (lo <= t <= hi):
+                t = lo + (hi - lo) * sig
+        else:
+            t = lo + (hi - lo) * sig
+        # Newton (Eq. B.3), each residual integrated from the sub-interval start so that the
+        # result agrees with lengths_at to the tolerance, bisection as the safeguard.
         f_prev = np.inf
         for _ in range(100):
-            f = sub_len[k] + gauss_integral(coeffs, s, u_base, t - breaks[s], gx, gw) \
-                - target
+            f = sub_len[k] + gauss_integral(coeffs, s, u_base, t - breaks[s], gx, gw) - target
             if abs(f) <= tol_m or hi - lo <= 1e-15:
                 break
             if f > 0:
@@ -199,6 +276,18 @@ def params_at_lengths(coeffs, breaks, sub_tau, sub_len, lengths, gx, gw, tol_m, 
             f_prev = abs(f)
             t = tn
         out[iq] = t
+
+
+@njit(cache=True)
+def length_table_paper(coeffs, breaks, work):
+    """App. B as printed: 3-point Gauss per span; work (2, n_spans + 1) <- (tau, s) at knots."""
+    length_table(coeffs, breaks, 1, GL3_X, GL3_W, work[0], work[1])
+
+
+@njit(cache=True)
+def length_table_accurate(coeffs, breaks, rtol, max_depth, work):
+    """:func:`length_table_adaptive` writing (tau, s) rows of ``work``; returns the count."""
+    return length_table_adaptive(coeffs, breaks, rtol, max_depth, work[0], work[1])
 
 
 @njit(cache=True)

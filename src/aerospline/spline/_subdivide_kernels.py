@@ -123,7 +123,11 @@ def subdivide_kernel(coeffs, breaks, sub_tau, sub_len, gx, gw, tol_m, cut_len_m,
             ta, tb, sa, sb = tau_cut, sub_tau[n], cut_len_m, total
         guess = -1.0
         for j in range(k_s):
-            if by_length:
+            if by_length and frac[j] == 0.0:
+                t = ta  # the part's ends are the cut itself: no second solve, no gap
+            elif by_length and frac[j] == 1.0:
+                t = tb
+            elif by_length:
                 t = _param_at_length(coeffs, breaks, sub_tau, sub_len, gx, gw, tol_m,
                                      sa + (sb - sa) * frac[j], guess)
                 guess = t

@@ -14,7 +14,6 @@ sub-interval that holds the length (Eq. B.3), with bisection as a fallback.
 from __future__ import annotations
 
 import enum
-from typing import NamedTuple
 
 import numpy as np
 
@@ -39,24 +38,38 @@ ACCURATE_RTOL = 1e-8
 #: At most 2**ACCURATE_MAX_DEPTH sub-intervals per span.
 ACCURATE_MAX_DEPTH = 5
 
-#: Newton stops when |s(tau) - s| is below this, m.
-INVERSE_TOL_M = 1e-9
+#: Newton stops when |s(tau) - s| is below this, m (the contract is 1e-6 m; quadrature
+#: rounding on a 10 km piece is about 1e-9 m, so a tighter stop would only spin).
+INVERSE_TOL_M = 1e-7
 
 
-class LengthTable(NamedTuple):
+class LengthTable:
     """Cumulative arc length at sub-interval boundaries of a piece.
 
-    ``sub_tau`` (n+1,) parameters and ``sub_len`` (n+1,) arc lengths in m; with PAPER mode the
-    boundaries are the knots themselves.
+    ``sub_tau`` (n+1,) parameters and ``sub_len`` (n+1,) arc lengths in m, the two rows of
+    ``table`` (2, n+1); with PAPER mode the boundaries are the knots themselves.
     """
 
-    sub_tau: np.ndarray
-    sub_len: np.ndarray
-    mode: ArcLengthMode
+    __slots__ = ("table", "mode")
+
+    def __init__(self, table: np.ndarray, mode: ArcLengthMode) -> None:
+        self.table = table
+        self.mode = mode
+
+    @property
+    def sub_tau(self) -> np.ndarray:
+        return self.table[0]
+
+    @property
+    def sub_len(self) -> np.ndarray:
+        return self.table[1]
 
     @property
     def total_m(self) -> float:
-        return float(self.sub_len[-1])
+        return float(self.table[1, -1])
+
+    def __repr__(self) -> str:
+        return f"LengthTable({self.table.shape[1]} boundaries, {self.mode.value})"
 
 
 def length_table(coeffs_pp: np.ndarray, breaks: np.ndarray,
@@ -65,13 +78,12 @@ def length_table(coeffs_pp: np.ndarray, breaks: np.ndarray,
     n_spans = breaks.size - 1
     if mode is ArcLengthMode.PAPER:
         work = np.empty((2, n_spans + 1))
-        _kernels.length_table(coeffs_pp, breaks, 1, _kernels.GL3_X, _kernels.GL3_W,
-                              work[0], work[1])
-        return LengthTable(work[0], work[1], mode)
+        _kernels.length_table_paper(coeffs_pp, breaks, work)
+        return LengthTable(work, mode)
     work = np.empty((2, n_spans * 2**ACCURATE_MAX_DEPTH + 1))
-    used = _kernels.length_table_adaptive(coeffs_pp, breaks, ACCURATE_RTOL, ACCURATE_MAX_DEPTH,
-                                          work[0], work[1])
-    return LengthTable(work[0, :used], work[1, :used], mode)
+    used = _kernels.length_table_accurate(coeffs_pp, breaks, ACCURATE_RTOL, ACCURATE_MAX_DEPTH,
+                                          work)
+    return LengthTable(work[:, :used], mode)
 
 
 def lengths_at(coeffs_pp, breaks, table: LengthTable, tau) -> np.ndarray:
