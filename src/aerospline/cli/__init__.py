@@ -15,7 +15,8 @@ from aerospline import __version__
 from aerospline.errors import AerosplineError, InfeasibleError
 
 #: Subcommand modules, in the order ``--help`` lists them.
-COMMANDS = ("plan", "fit", "check", "simulate", "fly", "route", "top", "schema")
+COMMANDS = ("plan", "fit", "check", "simulate", "fly", "route", "top", "schema",
+            "campaign")
 
 
 def build_parser() -> argparse.ArgumentParser:
