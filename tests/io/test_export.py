@@ -449,7 +449,10 @@ def test_write_exports_from_a_manager_result(tmp_path, mission, trajectory, orbi
     assert sorted(p.name for p in paths) == ["mission.geojson", "mission.kml", "uav1.plan",
                                              "uav2.plan"]
     doc = json.loads((tmp_path / "mission.geojson").read_text())
-    assert len(_features(doc, "planned")) == 3 and len(_features(doc, "track")) == 1
+    planned = _features(doc, "planned")
+    assert len(planned) == 3 and len(_features(doc, "track")) == 1
+    assert [(f["properties"]["vehicle"], f["properties"]["leg_kind"]) for f in planned] == [
+        ("uav1", "search"), ("uav1", "orbit"), ("uav2", "search")]
     (dd,) = _features(doc, "detection")
     assert dd["properties"]["confirmed_s"] == 140.0
     ET.parse(tmp_path / "mission.kml")

@@ -181,7 +181,9 @@ class OrbitExport:
             object.__setattr__(self, "speed_mps", _finite(self.speed_mps, "orbit.speed_mps",
                                                           positive=True))
         if self.start_s is not None:
-            object.__setattr__(self, "start_s", _finite(self.start_s, "orbit.start_s"))
+            st = self.start_s
+            known = isinstance(st, (int, float, np.floating)) and math.isfinite(st)
+            object.__setattr__(self, "start_s", float(st) if known else None)  # NaN: unknown
 
     def circle_ne_m(self, n: int = 72) -> np.ndarray:
         """``n + 1`` points on the circle, first repeated last, in flying order, (n+1, 2)."""
@@ -274,6 +276,9 @@ class VehicleExport:
         waypoints, orbits become loiter items. Empty: the planned trajectories in order.
     orbits : sequence of OrbitExport
         Orbits to draw (GeoJSON/KML); empty: the orbits among ``legs``.
+    planned_properties : sequence of dict
+        Extra JSON-ready properties of each planned line (e.g. phase, kind, target, start_s),
+        one mapping per entry of ``planned``, or empty.
     """
 
     vehicle_id: str
@@ -281,6 +286,7 @@ class VehicleExport:
     planned: tuple[Trajectory, ...] = ()
     legs: tuple[Leg, ...] = ()
     orbits: tuple[OrbitExport, ...] = field(default=())
+    planned_properties: tuple[dict, ...] = ()
 
     def __post_init__(self) -> None:
         vid = self.vehicle_id
@@ -305,6 +311,11 @@ class VehicleExport:
             if not isinstance(o, OrbitExport):
                 raise InputError(f"vehicle {vid!r}.orbits[{k}]: must be an OrbitExport, "
                                  f"got {type(o).__name__}")
+        props = tuple(dict(x) for x in self.planned_properties)
+        if props and len(props) != len(planned):
+            raise InputError(f"vehicle {vid!r}.planned_properties: must have one mapping per "
+                             f"planned trajectory ({len(planned)}), got {len(props)}")
+        object.__setattr__(self, "planned_properties", props or tuple({} for _ in planned))
         object.__setattr__(self, "planned", planned)
         object.__setattr__(self, "legs", tuple(legs))
         object.__setattr__(self, "orbits", orbits)
@@ -560,10 +571,10 @@ def geojson_document(mission: Mission, vehicles: Sequence[VehicleExport] = (),
             point(t.true_location_ne_m, kind="true_location", target=t.id, priority=priority)
     for v in vehicles:
         stroke = "#" + _colour(mission, v.vehicle_id)
-        for k, traj in enumerate(v.planned):
-            line(_light(traj.sample(planned_spacing_m), tol), kind="planned",
-                 vehicle=v.vehicle_id, index=k, length_m=traj.length_m,
-                 speed_mps=traj.speed_mps, stroke=stroke)
+        for k, (traj, extra) in enumerate(zip(v.planned, v.planned_properties, strict=True)):
+            line(_light(traj.sample(planned_spacing_m), tol), **{
+                **extra, "kind": "planned", "vehicle": v.vehicle_id, "index": k,
+                "length_m": traj.length_m, "speed_mps": traj.speed_mps, "stroke": stroke})
         if v.track_ne_m is not None:
             line(_light(v.track_ne_m, tol), kind="track", vehicle=v.vehicle_id, stroke=stroke)
         for o in v.orbits:
@@ -948,6 +959,16 @@ def _circle_entry_m(traj: Trajectory, center_ne_m: np.ndarray, radius_m: float,
     return 0.0 if outside.size == 0 else float(s[min(outside[-1] + 1, s.size - 1)])
 
 
+def _leg_properties(leg) -> dict:
+    def num(x):
+        x = float(x)
+        return x if math.isfinite(x) else None
+    return {"phase": int(leg.phase), "leg_kind": getattr(leg.kind, "value", str(leg.kind)),
+            "target": leg.target, "sub_goals": list(leg.sub_goal_ids),
+            "start_s": num(leg.start_s), "end_s": num(leg.end_s),
+            "flown_length_m": num(leg.flown_length_m)}
+
+
 def exports_from_result(mission: Mission, result, *,
                         tolerance_m: float = WAYPOINT_TOLERANCE_M,
                         spacing_m: float = SAMPLE_SPACING_M,
@@ -993,14 +1014,17 @@ def exports_from_result(mission: Mission, result, *,
                     plan_legs.append(orbit_marks[j])
                     continue
             end = None if last else float(leg.flown_length_m)
+            if end is not None and not math.isfinite(end):
+                end = None
             if end is not None and not end > 0:
-                continue
+                continue        # replaced before it was flown
             plan_legs.append(TrajectorySpan(leg.trajectory, 0.0, end))
         track = tracks.get(vid)
         vehicles.append(VehicleExport(
             vid, track_ne_m=None if track is None or len(track.pos_ne_m) == 0 else track.pos_ne_m,
             planned=tuple(leg.trajectory for leg in legs), legs=tuple(plan_legs),
-            orbits=tuple(orbit_marks)))
+            orbits=tuple(orbit_marks),
+            planned_properties=tuple(_leg_properties(leg) for leg in legs)))
     detections = [DetectionExport(d.time_s, d.vehicle, d.target, d.target_ne_m,
                                   range_m=getattr(d, "range_m", None),
                                   confirmed_s=getattr(d, "confirmed_s", None))
