@@ -69,8 +69,8 @@ __all__ = [
     "run",
 ]
 
-#: Row columns taken from the flown mission (so figures need no --vary of them).
-WIND_BINS_MPS = 6
+#: Bins of the success-rate tables and figures (over the flown wind speed and packet loss).
+WIND_BINS = 6
 LOSS_BINS = 6
 
 
@@ -238,6 +238,7 @@ def open_client(*, workers: int | None = None, scheduler: str | None = None,
     """
     import logging
 
+    import dask
     from distributed import Client, LocalCluster
 
     if scheduler is not None:
@@ -254,9 +255,16 @@ def open_client(*, workers: int | None = None, scheduler: str | None = None,
     n = workers if workers is not None else (os.cpu_count() or 1)
     if not (isinstance(n, int) and n >= 1):
         raise InputError(f"--workers: must be >= 1, got {n!r}")
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           host="127.0.0.1", dashboard_address=dashboard,
-                           silence_logs=logging.ERROR)
+    if dashboard is None:
+        # distributed's scheduler always serves HTTP (on :8787 by default); without a dashboard
+        # it gets no routes and a free loopback port, so campaigns side by side never collide
+        extra = {"scheduler_kwargs": {"dashboard": False, "dashboard_address": "127.0.0.1:0"}}
+        config = {"distributed.scheduler.http.routes": []}
+    else:
+        extra, config = {"dashboard_address": dashboard}, {}
+    with dask.config.set(config):
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                               host="127.0.0.1", silence_logs=logging.ERROR, **extra)
     try:
         client = Client(cluster)
         try:
@@ -377,14 +385,16 @@ def _failed_row(document: Mapping, campaign: Campaign, seed: int, exc: BaseExcep
 # Summary
 # --------------------------------------------------------------------------------------------
 
-def _edges(rows: Sequence[Mapping], column: str, n: int) -> list[float] | None:
+def _edges(rows: Sequence[Mapping], column: str, n: int, step: float) -> list[float] | None:
+    """``n`` equal bins over the values, the ends rounded out to multiples of ``step``."""
     values = [r[column] for r in rows if isinstance(r.get(column), (int, float))]
     if not values:
         return None
-    lo, hi = min(values), max(values)
+    lo = math.floor(min(values) / step + 1e-9) * step
+    hi = math.ceil(max(values) / step - 1e-9) * step
     if hi <= lo:
         return [lo, hi]
-    return [lo + (hi - lo) * k / n for k in range(n + 1)]
+    return [round(lo + (hi - lo) * k / n, 9) for k in range(n + 1)]
 
 
 def campaign_summary(rows: Sequence[Mapping], *, threshold: float = 0.9) -> dict:
@@ -394,9 +404,9 @@ def campaign_summary(rows: Sequence[Mapping], *, threshold: float = 0.9) -> dict
     low to high) whose success rate is below ``threshold`` (None if none is).
     """
     out = summarize(rows)
-    for column, n, name in (("wind_speed_mps", WIND_BINS_MPS, "by_wind_speed_mps"),
-                            ("packet_loss", LOSS_BINS, "by_packet_loss")):
-        edges = _edges(rows, column, n)
+    for column, n, step, name in (("wind_speed_mps", WIND_BINS, 1.0, "by_wind_speed_mps"),
+                                  ("packet_loss", LOSS_BINS, 0.1, "by_packet_loss")):
+        edges = _edges(rows, column, n, step)
         out[name] = rate_by_bins(rows, column, edges) if edges and len(edges) > 2 else None
     below = None
     for b in out["by_wind_speed_mps"] or []:
@@ -475,14 +485,16 @@ def run(args) -> int:
     manifest = {"format": "aerospline.campaign/1", "mission_digest": document_digest(document),
                 "mission_name": document.get("name"), **campaign.describe()}
     store = CampaignStore(out, manifest)
-    bar = ProgressBar(len(seeds) - len(store.done_seeds & set(seeds)))
+    already = len(store.done_seeds & set(seeds))
+    bar = ProgressBar(len(seeds) - already)
     interrupted = False
-    stats = None
+    stats = CampaignStats(len(seeds), already, 0, 0, 0.0, 0.0, 0)
     try:
-        with open_client(workers=args.workers, scheduler=args.scheduler,
-                         dashboard=args.dashboard) as client:
-            stats = execute_campaign(document, campaign, seeds, store, client=client,
-                                     progress=bar)
+        if already < len(seeds):  # a finished campaign needs no cluster
+            with open_client(workers=args.workers, scheduler=args.scheduler,
+                             dashboard=args.dashboard) as client:
+                stats = execute_campaign(document, campaign, seeds, store, client=client,
+                                         progress=bar)
     except KeyboardInterrupt:
         interrupted = True
         print("aerospline campaign: interrupted; finished runs are kept, rerun to resume",
@@ -502,7 +514,7 @@ def run(args) -> int:
         "runs_stored": len(rows),
         **manifest,
         "summary": summary,
-        "execution": None if stats is None else {
+        "execution": {
             "new_runs": stats.completed, "already_done": stats.skipped,
             "failed": stats.failed, "workers": stats.workers, "wall_s": stats.wall_s,
             "run_s_sum": stats.run_s_sum,

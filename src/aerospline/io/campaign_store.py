@@ -80,8 +80,9 @@ def _cell(value: Any) -> Any:
     if hasattr(value, "tolist"):
         value = value.tolist()
     if isinstance(value, (list, tuple)) and all(
-            isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
-        return [float(v) if math.isfinite(v) else None for v in value]
+            v is None or (isinstance(v, (int, float)) and not isinstance(v, bool))
+            for v in value):
+        return [None if v is None or not math.isfinite(v) else float(v) for v in value]
     if isinstance(value, Enum):
         return _cell(value.value)
     return json.dumps(value, default=str)
