@@ -1,0 +1,170 @@
+"""Confirmation orbit (Sec. 2): fly from a pose onto a circle around a detection, as spline pieces.
+
+On detection the vehicle is "directed to an orbiting flight plan to confirm the identity of the
+target". The orbit is a circle of radius R about the detected position, entered along a Dubins
+path (radius r_plan of the planner) from the vehicle's pose, flown for ``orbit_s``, then for a
+further ``hold_s`` (the vehicle keeps circling while the planner works out where it goes next).
+The dense path is fitted with :func:`aerospline.mission.planner.fit_feasible` (pieces break at
+the circle entry and at the end of the confirmation) and checked with
+:func:`aerospline.spline.feasibility.check_feasibility`.
+
+Radius: R = max(r_min / BANK_MARGIN, min(r_plan, 0.95 footprint)). r_min / 0.7 leaves the path
+follower 30 % of the bank authority in calm air; r_plan also allows for the mean wind plus gusts
+(:func:`~aerospline.mission.planner.planning_radius_m`) and is used when the sensor footprint is
+wide enough to keep the target in view from it; otherwise the orbit shrinks to 95 % of the
+footprint radius, never below r_min / 0.7 (the vehicle may then reach its bank limit briefly at
+the downwind side of the circle in strong wind). R >= r_min always.
+
+Direction: the circle is flown clockwise (right turns) when the detected point lies to the right
+of the vehicle's heading, counter-clockwise otherwise; the entry point on the circle is the one
+with the shortest Dubins entry among 72 candidates whose samples are all free in the airspace.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from aerospline.errors import InputError
+from aerospline.mission.planner import BANK_MARGIN, fit_feasible
+from aerospline.model import Airframe
+from aerospline.planning.dubins import dubins_path
+from aerospline.spline.feasibility import FeasibilityReport
+from aerospline.spline.trajectory import Trajectory
+
+__all__ = ["OrbitPlan", "orbit_radius_m", "plan_orbit"]
+
+#: Sample spacing of the dense entry and circle before the fit, m.
+SAMPLE_SPACING_M = 5.0
+#: Candidate entry angles on the circle.
+N_ENTRY_CANDIDATES = 72
+
+
+@dataclass(frozen=True, eq=False)
+class OrbitPlan:
+    """An orbit flight plan: entry + circle, fitted.
+
+    ``trajectory`` pieces up to ``confirm_piece`` (the piece that ends where the confirmation
+    ends) are the entry and the confirmation orbit, the rest the holding lap. ``entry_length_m``
+    and ``confirm_length_m`` are the arc lengths along ``trajectory`` where the circle starts
+    (from the dense path's share; no piece ends there, see the code) and where the confirmation
+    ends (a piece end). ``entry_piece`` is the piece holding the entry (-1: already on it).
+    """
+
+    trajectory: Trajectory
+    center_ne_m: np.ndarray
+    radius_m: float
+    clockwise: bool
+    entry_piece: int
+    confirm_piece: int
+    entry_length_m: float
+    confirm_length_m: float
+    feasibility: FeasibilityReport
+    fit_tolerance_m: float
+    airspace_clear: bool
+
+    @property
+    def feasible(self) -> bool:
+        return bool(self.feasibility.feasible)
+
+
+def orbit_radius_m(airframe: Airframe, *, planning_radius_m: float,
+                   footprint_radius_m: float) -> float:
+    """R = max(r_min / 0.7, min(r_plan, 0.95 footprint)), m (module notes).
+
+    >>> from aerospline.model import airframe_preset
+    >>> round(orbit_radius_m(airframe_preset("rascal"), planning_radius_m=170.8,
+    ...                      footprint_radius_m=150.0), 1)
+    142.5
+    """
+    r_floor = airframe.min_turn_radius_m / BANK_MARGIN
+    return max(r_floor, min(float(planning_radius_m), 0.95 * float(footprint_radius_m)))
+
+
+def _circle(center, radius, theta0, length, clockwise, spacing):
+    n = max(2, int(math.ceil(length / spacing)) + 1)
+    sgn = 1.0 if clockwise else -1.0
+    th = theta0 + sgn * np.linspace(0.0, length / radius, n)
+    return np.column_stack([center[0] + radius * np.cos(th), center[1] + radius * np.sin(th)])
+
+
+def plan_orbit(pose, center_ne_m, *, airframe: Airframe, radius_m: float, orbit_s: float,
+               entry_radius_m: float, hold_s: float = 30.0, airspace=None) -> OrbitPlan:
+    """Plan the confirmation orbit from ``pose`` (north_m, east_m, psi_rad) about a point.
+
+    Parameters
+    ----------
+    pose : (3,)
+        Where the orbit plan starts (a future point on the vehicle's current plan).
+    center_ne_m : (2,)
+        The detected target position, m.
+    airframe : Airframe
+        Its speed V sets the lengths (V * orbit_s of circle).
+    radius_m : float
+        Orbit radius R, m (>= the airframe's r_min).
+    orbit_s : float
+        Confirmation time on the circle, s (>= 0).
+    entry_radius_m : float
+        Turn radius of the Dubins entry, m (>= r_min; the planner's r_plan).
+    hold_s : float
+        Further circling after the confirmation, s (> 0).
+    airspace : object with ``is_free(points)``, optional
+        Entry candidates whose samples are not all free are skipped (all blocked: the shortest
+        is kept and ``airspace_clear`` is False).
+    """
+    r_min = airframe.min_turn_radius_m
+    if not radius_m >= r_min * (1 - 1e-9):
+        raise InputError(f"radius_m: must be >= the airframe's r_min {r_min:.1f} m, "
+                         f"got {radius_m!r}")
+    if not entry_radius_m >= r_min * (1 - 1e-9):
+        raise InputError(f"entry_radius_m: must be >= r_min {r_min:.1f} m, got {entry_radius_m!r}")
+    if not (orbit_s >= 0 and hold_s > 0):
+        raise InputError(f"orbit_s, hold_s: must be >= 0 and > 0 s, got {orbit_s!r}, {hold_s!r}")
+    x, y, psi = (float(v) for v in pose)
+    c = np.asarray(center_ne_m, dtype=float).reshape(2)
+    rel = c - np.array([x, y])
+    # right of heading: the cross product of heading and the line of sight is positive
+    clockwise = bool(math.cos(psi) * rel[1] - math.sin(psi) * rel[0] >= 0.0)
+    sgn = 1.0 if clockwise else -1.0
+    v = airframe.speed_mps
+    best = None  # (rank, length, theta, path, clear); rank 0 is best
+    for th in np.linspace(0.0, 2 * math.pi, N_ENTRY_CANDIDATES, endpoint=False):
+        p = c + radius_m * np.array([math.cos(th), math.sin(th)])
+        heading = th + sgn * math.pi / 2
+        dp = dubins_path((x, y, psi), (p[0], p[1], heading), entry_radius_m)
+        clear = True
+        if airspace is not None:
+            clear = bool(np.all(airspace.is_free(dp.sample(10.0)[:, :2])))
+        # an entry whose last arc turns against the orbit would reverse the bank on the circle
+        turns = [int(sg) for sg, ln in zip(dp.signs, dp.segment_lengths_m, strict=True)
+                 if ln > 1.0]
+        against = bool(turns) and turns[-1] == -int(sgn)
+        cand = ((0 if clear else 2) + (1 if against else 0), dp.length_m, th, dp, clear)
+        if best is None or cand[:2] < best[:2]:
+            best = cand
+    _, length, th, dp, clear = best
+    if length > 0.5:
+        entry = dp.sample(SAMPLE_SPACING_M)[:, :2]
+    else:
+        entry = np.array([[x, y]])
+    circ_conf = _circle(c, radius_m, th, max(orbit_s * v, SAMPLE_SPACING_M), clockwise,
+                        SAMPLE_SPACING_M)
+    last = circ_conf[-1] - c
+    th_end = math.atan2(last[1], last[0])
+    hold = _circle(c, radius_m, th_end, hold_s * v, clockwise, SAMPLE_SPACING_M)
+    pts = np.vstack([entry, circ_conf[1:], hold[1:]])
+    i_entry = entry.shape[0] - 1
+    i_conf = i_entry + circ_conf.shape[0] - 1
+    # Only the end of the confirmation is a forced break: one at the circle entry would pin the
+    # fit to the curvature step between the entry arc and the circle (a roll-rate spike).
+    fit, rep = fit_feasible(pts, airframe, [i_conf])
+    traj = fit.trajectory
+    c_piece = list(fit.break_indices[1:]).index(i_conf)
+    s = traj.piece_start_m
+    poly = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+    s_entry = float(poly[i_entry] / poly[i_conf] * s[c_piece + 1])
+    e_piece = int(np.searchsorted(s, s_entry, side="right")) - 2 if i_entry > 0 else -1
+    return OrbitPlan(traj, c.copy(), float(radius_m), clockwise, e_piece, c_piece, s_entry,
+                     float(s[c_piece + 1]), rep, float(fit.tolerance_m), clear)
