@@ -15,7 +15,7 @@ from aerospline import __version__
 from aerospline.errors import AerosplineError, InfeasibleError
 
 #: Subcommand modules, in the order ``--help`` lists them.
-COMMANDS = ("plan", "fit", "check", "simulate", "fly", "route", "top", "schema",
+COMMANDS = ("run", "plan", "fit", "check", "simulate", "fly", "route", "top", "schema",
             "campaign")
 
 

@@ -244,9 +244,14 @@ class ManagerConfig:
         None: one sensor look per pass through the footprint (at entry), with the sensor's
         detection probability. A number: one look every this many seconds while inside.
     replan_latency_s : float
-        Look-ahead of the future point from which vehicles are re-planned, s: the planner's
-        measured time is checked against it and, when longer, the plan is redone from further
-        ahead (Sec. 2).
+        Look-ahead of the future point from which vehicles are re-planned, s (Sec. 2: "from a
+        future point on their current plan based on the time required for the solver").
+    adaptive_latency : bool
+        True: the look-ahead follows the measured planning time (1.25 x the last one, at least
+        ``replan_latency_s``), and a plan that took longer than its look-ahead is redone from
+        further ahead; runs then depend slightly on the machine's speed. False: always
+        ``replan_latency_s`` (reproducible for a seed; a late plan is flagged ``late`` in its
+        ``retasked`` events).
     planner_time_limit_s : float
         Team orienteering search limit per re-plan, s.
     dt_s : float
@@ -259,6 +264,7 @@ class ManagerConfig:
 
     look_interval_s: float | None = None
     replan_latency_s: float = 1.0
+    adaptive_latency: bool = True
     planner_time_limit_s: float = 0.3
     dt_s: float = 0.05
     min_segment_s: float = 10.0
@@ -698,7 +704,8 @@ class _Flow:
                 break
             planned = self.plan(decision["target"], decision["starts"], decision["budgets"])
             look_ahead = float(T[k_sw]) - trig["t_e"]
-            if planned[1] <= look_ahead + 1e-9 or k_sw == T.size - 1:
+            if planned[1] <= look_ahead + 1e-9 or k_sw == T.size - 1 or \
+                    not self.cfg.adaptive_latency:
                 break
             # the planner took longer than the look-ahead: plan again from further ahead
             trig = self.trigger(trig["kind"], trig["i"], trig["t_e"], T,
@@ -925,7 +932,8 @@ class _Flow:
         if not team:
             return
         mp, secs, target = planned
-        self.latency_s = max(self.cfg.replan_latency_s, 1.25 * secs)
+        if self.cfg.adaptive_latency:
+            self.latency_s = max(self.cfg.replan_latency_s, 1.25 * secs)
         self.mark_unassigned(mp, target, self.t)
         trigger_kind = {"freed": EventKind.FREED, "confirmed": EventKind.CONFIRMED,
                         "fault": EventKind.VEHICLE_LOST,
