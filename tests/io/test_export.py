@@ -479,3 +479,39 @@ def test_write_exports_from_a_manager_result(tmp_path, mission, trajectory, orbi
 def test_origin_round_trip_constant():
     """The test's origin constants are the mission's (guards the fixtures)."""
     assert origin_to_deg(_mission().origin) == pytest.approx((LAT0, LON0))
+
+
+@pytest.fixture(scope="module")
+def flown():
+    """geo_one_uav.json flown by the mission manager (10 Hz steps): mission and result."""
+    m = load_mission(DATA / "missions" / "geo_one_uav.json")
+    return m, mgr.run_mission(m, seed=0, config=mgr.ManagerConfig(dt_s=0.1))
+
+
+def test_exports_of_a_real_run(tmp_path, flown):
+    """A real run: detections and orbits reach the files; the flown spans are within 5 m."""
+    m, result = flown
+    assert result.error is None and result.orbits and result.detections
+    paths = ex.write_exports(tmp_path, m, result)
+    assert {p.name for p in paths} == {"mission.geojson", "mission.kml", "uav1.plan"}
+    doc = json.loads((tmp_path / "mission.geojson").read_text())
+    dets = _features(doc, "detection")
+    assert len(dets) == len(result.detections)
+    for f, d in zip(dets, result.detections, strict=True):
+        assert f["properties"]["vehicle"] == d.vehicle and f["properties"]["target"] == d.target
+        assert np.allclose(_lonlat_to_ne(m, f["geometry"]["coordinates"]), d.target_ne_m,
+                           atol=0.01)
+    plan = json.loads((tmp_path / "uav1.plan").read_text())
+    loiters = [it for it in plan["mission"]["items"] if it["command"] == 19]
+    assert len(loiters) == len(result.orbits)
+    assert np.allclose(_waypoints_ne(m, plan, 19), [o.center_ne_m for o in result.orbits],
+                       atol=0.01)
+    wp = shapely.LineString(_waypoints_ne(m, plan))
+    (vehicle,), _ = ex.exports_from_result(m, result)
+    spans = [leg for leg in vehicle.legs if isinstance(leg, ex.TrajectorySpan)]
+    assert spans
+    for span in spans:
+        assert shapely.distance(shapely.points(span.sample(0.2)), wp).max() <= 5.0
+    root = ET.parse(tmp_path / "mission.kml").getroot()
+    names = {pm.findtext(f"{KML}name") for pm in root.iter(f"{KML}Placemark")}
+    assert "uav1 track" in names and any(n.startswith("uav1 orbit") for n in names)
