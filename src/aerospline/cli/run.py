@@ -17,7 +17,8 @@ default mission) and writes in ``-o DIR`` (default ``run``):
 * figures ``overview.png``, ``tracks.png`` (Fig. 11), ``segments.png`` (Fig. 1),
   ``progress.png`` (Fig. 12), ``coordination.png``;
 * ``mission.geojson``, ``mission.kml`` and ``<vehicle>.plan`` from
-  :func:`aerospline.io.export.write_exports`.
+  :func:`aerospline.io.export.write_exports` (they need the mission's ``origin``; a local
+  mission without one gets a note on stderr instead).
 
 Progress goes to stderr. Exit 0 when every present target is confirmed, 1 when one is not
 (a negative verdict), 2 on bad input.
@@ -188,8 +189,13 @@ def run(args) -> int:
                          encoder=encode_piece)
     out = Path(args.output)
     write_outputs(result, out, figures=not args.no_plot)
-    write_exports(out, mission, result)
     s = summary_dict(result)
+    if mission.origin is not None:
+        s["exports"] = [p.name for p in write_exports(out, mission, result)]
+    else:
+        s["exports"] = []
+        print("aerospline run: note: the mission has no origin; GeoJSON, KML and "
+              "QGroundControl exports need one and were not written", file=sys.stderr)
     (out / "summary.json").write_text(json.dumps(s, indent=1) + "\n")
     if args.json:
         print(json.dumps(s, indent=1))

@@ -12,14 +12,19 @@ planned             the team's first plan: ``target``, ``sub_goals`` (this vehic
 segment_started     ``phase``, ``segment`` (index in the phase's table), ``duration_s``
 detected            ``target``, ``target_north_m``, ``target_east_m``, ``range_m``, ``look``
 orbit_started       ``target``, ``radius_m``, ``center_north_m``, ``center_east_m``,
-                    ``orbit_s``, ``entry_s`` (time from the switch to the circle)
+                    ``orbit_s``, ``entry_s`` (time from the switch to the circle); logged when
+                    the vehicle reaches the circle
 confirmed           ``target``, ``orbit_s``
 retasked            ``target`` (or None: home), ``trigger`` (the event kind that caused it),
                     ``from`` ("current" / "future_point" / "terminal_point"),
-                    ``sub_goals``, ``planning_s``, ``switch_s``, ``budget_s``
+                    ``sub_goals``, ``planning_s`` (measured), ``switch_s``, ``budget_s``
+                    (remaining), ``look_ahead_s``, ``late`` (planning took longer than the
+                    look-ahead)
 freed               ``reason`` ("route_complete" / "orbit_complete" / "idle")
-target_abandoned    ``target``, ``covered`` (the location ids)
-finished            ``north_m``, ``east_m``, ``distance_m``, ``reason``
+target_abandoned    ``target``, ``covered`` (the location ids), ``unreachable`` (left out by
+                    the planner for lack of budget)
+finished            ``north_m``, ``east_m``, ``reason`` ("home", "end_of_plan",
+                    "nothing_to_do", "mission_time_limit")
 vehicle_lost        ``north_m``, ``east_m``, ``released`` (its sub-goals not yet covered)
 ==================  ========================================================================
 """

@@ -484,6 +484,18 @@ def _piece_ends_at(traj: Trajectory, s_list) -> list[int]:
     return out
 
 
+def _snap_goals(v) -> None:
+    """Put sub-goal and confirmation marks back on the piece ends they belong to (cuts by
+    subdivision change lengths by millimetres, which would otherwise add up)."""
+    ends = v.path.piece_start_m
+    for g in v.goals:
+        if g.kind == "orbit_entry":
+            continue
+        k = int(np.argmin(np.abs(ends - g.s_m)))
+        if abs(ends[k] - g.s_m) < 1.0:
+            g.s_m = float(ends[k])
+
+
 class _Flow:
     """The manager's state machine: phases of coordinated flight between re-plans."""
 
@@ -593,6 +605,9 @@ class _Flow:
                 loc = int(gid.rsplit(".L", 1)[1]) - 1
                 new_goals.append(_Goal(gid, target, loc, float(off + ends[k])))
         v.goals = list(prefix_goals) + new_goals
+        if pieces:
+            v.path = Trajectory(tuple(pieces), v.spec.airframe.speed_mps)
+            _snap_goals(v)
         v.kind = LegKind.SEARCH if v.goals else LegKind.HOME
         v.target = target if new_goals else (prefix_goals[0].target if prefix_goals else None)
         v.home = v.spec.goal_ne_m is not None
@@ -608,11 +623,8 @@ class _Flow:
             return
         v.status = _DONE
         pos = v.state[3:5] if v.state is not None else v.spec.start_ne_m
-        tr = self.rows[v.spec.id]
-        dist = sum(float(np.sum(np.linalg.norm(np.diff(r[1], axis=0), axis=1)))
-                   for r in tr if r[1].shape[0] > 1)
         self.log(t, v.spec.id, EventKind.FINISHED, north_m=float(pos[0]), east_m=float(pos[1]),
-                 distance_m=dist, reason=reason)
+                 reason=reason)
         v.path = None
 
     # -- the main loop -----------------------------------------------------------------------
@@ -910,7 +922,10 @@ class _Flow:
                         and g.s_m > s_sw[trig_v.spec.id]]
             trig_v.status = _LOST
             self.lost[trig_v.spec.id] = f.lost_at_s
-            pos = trig_v.state[3:5]
+            last = self.rows[trig_v.spec.id][-1]  # this phase's rows: keep those up to the loss
+            keep = last[0] <= f.lost_at_s + 1e-9
+            self.rows[trig_v.spec.id][-1] = tuple(c[keep] for c in last)
+            pos = last[1][keep][-1] if np.any(keep) else trig_v.state[3:5]
             self.log(f.lost_at_s, trig_v.spec.id, EventKind.VEHICLE_LOST, north_m=float(pos[0]),
                      east_m=float(pos[1]), released=released)
             if trig_v.orbit is not None:
@@ -971,6 +986,7 @@ class _Flow:
                 self.cover(g.target, g.loc, self.t)
         v.path = Trajectory(tuple(_cut(v.path, s0)), v.path.speed_mps)
         self.shift_goals(v, s0)
+        _snap_goals(v)
 
     def shift_goals(self, v: _Veh, s0: float) -> None:
         v.goals = [_Goal(g.id, g.target, g.loc, g.s_m - s0, g.kind) for g in v.goals
@@ -1014,8 +1030,6 @@ class _Flow:
             act = res.active[:last_phase_row, i].copy()
             if last_phase_row:
                 act[0] = True
-            if vid in self.lost:
-                act &= (t0 + T[:last_phase_row]) <= self.lost[vid] + 1e-9
             rows = np.nonzero(act)[0]
             self.rows[vid].append((t0 + T[rows], res.pos_ne_m[rows, i].copy(),
                                    res.heading_rad[rows, i].copy(), res.bank_rad[rows, i].copy(),

@@ -1,12 +1,12 @@
 """Confirmation orbit (Sec. 2): fly from a pose onto a circle around a detection, as spline pieces.
 
 On detection the vehicle is "directed to an orbiting flight plan to confirm the identity of the
-target". The orbit is a circle of radius R about the detected position, entered along a Dubins
-path (radius r_plan of the planner) from the vehicle's pose, flown for ``orbit_s``, then for a
-further ``hold_s`` (the vehicle keeps circling while the planner works out where it goes next).
-The dense path is fitted with :func:`aerospline.mission.planner.fit_feasible` (pieces break at
-the circle entry and at the end of the confirmation) and checked with
-:func:`aerospline.spline.feasibility.check_feasibility`.
+target". The orbit is a circle of radius R about the detected position, entered after a 2 s
+straight lead-in along a Dubins path (radius ``entry_radius_m``) from the vehicle's pose,
+flown for ``orbit_s``, then for a further ``hold_s`` (the vehicle keeps circling while the
+planner works out where it goes next). The dense path is fitted with
+:func:`aerospline.mission.planner.fit_feasible` (a piece ends at the end of the confirmation)
+and checked with :func:`aerospline.spline.feasibility.check_feasibility`.
 
 Radius: R = max(r_min / BANK_MARGIN, min(r_plan, 0.95 footprint)). r_min / 0.7 leaves the path
 follower 30 % of the bank authority in calm air; r_plan also allows for the mean wind plus gusts
@@ -37,7 +37,9 @@ from aerospline.spline.trajectory import Trajectory
 __all__ = ["OrbitPlan", "orbit_radius_m", "plan_orbit"]
 
 #: Sample spacing of the dense entry and circle before the fit, m.
-SAMPLE_SPACING_M = 5.0
+SAMPLE_SPACING_M = 2.0
+#: Straight lead-in before the Dubins entry, s of flight (roll-in time at the start).
+LEAD_IN_S = 2.0
 #: Candidate entry angles on the circle.
 N_ENTRY_CANDIDATES = 72
 
@@ -123,6 +125,12 @@ def plan_orbit(pose, center_ne_m, *, airframe: Airframe, radius_m: float, orbit_
     if not (orbit_s >= 0 and hold_s > 0):
         raise InputError(f"orbit_s, hold_s: must be >= 0 and > 0 s, got {orbit_s!r}, {hold_s!r}")
     x, y, psi = (float(v) for v in pose)
+    # a straight lead-in along the heading gives the roll loop time to bank into the entry
+    lead_m = LEAD_IN_S * airframe.speed_mps
+    n_lead = max(2, int(math.ceil(lead_m / SAMPLE_SPACING_M)) + 1)
+    lead = np.column_stack([x + np.linspace(0.0, lead_m, n_lead) * math.cos(psi),
+                            y + np.linspace(0.0, lead_m, n_lead) * math.sin(psi)])
+    x, y = float(lead[-1, 0]), float(lead[-1, 1])
     c = np.asarray(center_ne_m, dtype=float).reshape(2)
     rel = c - np.array([x, y])
     # right of heading: the cross product of heading and the line of sight is positive
@@ -145,10 +153,8 @@ def plan_orbit(pose, center_ne_m, *, airframe: Airframe, radius_m: float, orbit_
         if best is None or cand[:2] < best[:2]:
             best = cand
     _, length, th, dp, clear = best
-    if length > 0.5:
-        entry = dp.sample(SAMPLE_SPACING_M)[:, :2]
-    else:
-        entry = np.array([[x, y]])
+    entry = dp.sample(SAMPLE_SPACING_M)[:, :2] if length > 0.5 else np.array([[x, y]])
+    entry = np.vstack([lead[:-1], entry])
     circ_conf = _circle(c, radius_m, th, max(orbit_s * v, SAMPLE_SPACING_M), clockwise,
                         SAMPLE_SPACING_M)
     last = circ_conf[-1] - c
@@ -159,7 +165,10 @@ def plan_orbit(pose, center_ne_m, *, airframe: Airframe, radius_m: float, orbit_
     i_conf = i_entry + circ_conf.shape[0] - 1
     # Only the end of the confirmation is a forced break: one at the circle entry would pin the
     # fit to the curvature step between the entry arc and the circle (a roll-rate spike).
-    fit, rep = fit_feasible(pts, airframe, [i_conf])
+    # the lead-in is its own piece: a long first piece leaves the start curvature to least
+    # squares (it wobbled to a 70 m radius); from its end the fit's C2 junction ramps the
+    # curvature up from zero into the entry
+    fit, rep = fit_feasible(pts, airframe, [n_lead - 1, i_conf])
     traj = fit.trajectory
     c_piece = list(fit.break_indices[1:]).index(i_conf)
     s = traj.piece_start_m
