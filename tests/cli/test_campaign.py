@@ -17,6 +17,7 @@ import yaml
 
 from aerospline.cli import main
 from aerospline.cli.campaign import (
+    CAMPAIGN_PLANNER_LIMIT_S,
     campaign_summary,
     execute_campaign,
     open_client,
@@ -152,7 +153,7 @@ def test_worker_killed_from_outside_loses_no_run(tmp_path, document, campaign, c
     rows = read_runs(tmp_path)
     assert [r["seed"] for r in rows] == list(range(20))
     assert len(_raw_rows(tmp_path)) == 20
-    assert not any(r["error"] for r in rows)
+    assert not [(r["seed"], r["error"]) for r in rows if r["error"]]
     assert rows == [toy_row(document, campaign, s) for s in range(20)]
 
 
@@ -164,8 +165,9 @@ def test_worker_killed_inside_a_run_reruns_it(tmp_path, document, campaign, clie
     with CampaignStore(tmp_path / "c", _manifest(campaign), flush_every_s=0.0) as store:
         stats = execute_campaign(document, campaign, range(20), store, client=client, task=task)
     assert marker.exists()  # the kill happened
-    assert stats.completed == 20 and stats.failed == 0
     rows = read_runs(tmp_path / "c")
+    assert not [(r["seed"], r["error"]) for r in rows if r["error"]]
+    assert stats.completed == 20 and stats.failed == 0
     assert [r["seed"] for r in rows] == list(range(20))
     assert len(_raw_rows(tmp_path / "c")) == 20
     assert rows[7]["wind.speed_mps"] == sample_run(document, campaign, 7).params[
@@ -249,7 +251,8 @@ def test_finished_campaign_reruns_without_a_cluster(tmp_path, capsys, document):
     doc = mission_document(None)
     camp = campaign_from_args(Args)
     manifest = {"format": "aerospline.campaign/1", "mission_digest": document_digest(doc),
-                "mission_name": doc["name"], **camp.describe()}
+                "mission_name": doc["name"], **camp.describe(),
+                "planner_time_limit_s": CAMPAIGN_PLANNER_LIMIT_S}
     with CampaignStore(tmp_path, manifest) as store:
         store.add_many(toy_row(doc, camp, s) for s in range(3))
     t0 = time.perf_counter()
@@ -259,3 +262,86 @@ def test_finished_campaign_reruns_without_a_cluster(tmp_path, capsys, document):
     report = json.loads(capsys.readouterr().out)
     assert report["runs_stored"] == 3 and report["execution"]["new_runs"] == 0
     assert json.loads((tmp_path / "summary.json").read_text())["summary"]["runs"] == 3
+
+
+SHORT_MISSION = """\
+format: aerospline.mission/1
+name: campaign-short
+altitude_m: 120
+area:
+  - {north_m: -200, east_m: -200}
+  - {north_m: -200, east_m: 1800}
+  - {north_m: 1800, east_m: 1800}
+  - {north_m: 1800, east_m: -200}
+wind: {speed_mps: 3, from_deg: 45, gust_mps: 0.5}
+network: {rate_hz: 5, packet_loss: 0.1}
+vehicles:
+  - id: uav1
+    start: {north_m: 0, east_m: 0, heading_deg: 45}
+    goal: {north_m: 0, east_m: 0}
+    time_budget_s: 400
+  - id: uav2
+    start: {north_m: 0, east_m: 300, heading_deg: 45}
+    goal: {north_m: 0, east_m: 300}
+    time_budget_s: 400
+targets:
+  - id: T1
+    locations:
+      - {north_m: 1200, east_m: 300}
+      - {north_m: 600, east_m: 1300}
+    true_location: {north_m: 1210, east_m: 310}
+    confirm_orbit_s: 20
+"""
+
+#: Row columns that are measured wall times, not functions of (mission, campaign, seed).
+WALL_CLOCK = {"run_s", "wall_time_s", "replan_max_s", "replan_mean_s"}
+
+
+def test_real_campaign_twenty_runs_two_workers_and_resume(tmp_path, capsys):
+    """20 runs of a short mission through run_mission on 2 workers; a rerun adds only new seeds."""
+    from aerospline.cli.campaign import campaign_run
+
+    mission = tmp_path / "short.yaml"
+    mission.write_text(SHORT_MISSION, encoding="utf-8")
+    out = tmp_path / "campaign"
+    argv = ["campaign", str(mission), "--workers", "2", "--vary", "wind.speed_mps=0:10",
+            "--vary", "network.packet_loss=0:0.5",
+            "--vary", "targets[*].true_location=locations|none", "--lose-vehicle", "0.3",
+            "-o", str(out), "--json"]
+    assert main([*argv, "--runs", "20"]) == 0
+    cap = capsys.readouterr()
+    report = json.loads(cap.out)
+    assert "campaign [" in cap.err  # the progress bar
+    assert report["runs_stored"] == 20 and report["execution"]["new_runs"] == 20
+    rows = read_runs(out)
+    assert [r["seed"] for r in rows] == list(range(20))
+    assert len(_raw_rows(out)) == 20
+    s = report["summary"]
+    assert s["runs"] == 20
+    assert s["succeeded"] == sum(bool(r.get("success")) for r in rows)
+    assert s["failed"] == sum(bool(r["error"]) for r in rows)
+    for r in rows:
+        draws = sample_run(yaml.safe_load(SHORT_MISSION), _short_campaign(), r["seed"]).params
+        assert r["wind.speed_mps"] == draws["wind.speed_mps"] == r["wind_speed_mps"]
+        assert r["targets[0].true_location"] == draws["targets[0].true_location"]
+        if not r["error"]:
+            assert r["targets_present"] == int(draws["targets[0].true_location"] >= 0)
+            assert r["faults"] == int(draws["lost_vehicle"] is not None)
+    assert (out / "summary.json").exists()
+    assert (out / "campaign_histograms.png").stat().st_size > 0
+    assert (out / "campaign_success.png").stat().st_size > 0
+    # a run on a worker is the run here (up to measured wall times)
+    local = campaign_run(yaml.safe_load(SHORT_MISSION), _short_campaign(), 3)
+    far = rows[3]
+    assert {k: v for k, v in local.items() if k not in WALL_CLOCK} == {
+        k: v for k, v in far.items() if k in local and k not in WALL_CLOCK}
+
+    assert main([*argv, "--runs", "22"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["execution"]["new_runs"] == 2 and report["execution"]["already_done"] == 20
+    assert [r["seed"] for r in read_runs(out)] == list(range(22))
+
+
+def _short_campaign() -> Campaign:
+    return Campaign((parse_vary("wind.speed_mps=0:10"), parse_vary("network.packet_loss=0:0.5"),
+                     parse_vary("targets[*].true_location=locations|none")), LossSpec(0.3))

@@ -37,6 +37,7 @@ seed of the campaign has its row (failed runs included), 1 when some are missing
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import math
 import os
@@ -105,6 +106,11 @@ def register(subparsers) -> None:
                    const="127.0.0.1:8787",
                    help="serve the Dask dashboard of the local cluster (default off; "
                         "127.0.0.1:8787 when given without an address)")
+    p.add_argument("--planner-time-limit", type=float, default=CAMPAIGN_PLANNER_LIMIT_S,
+                   metavar="S",
+                   help=f"wall-clock limit of each re-plan's search, s (default "
+                        f"{CAMPAIGN_PLANNER_LIMIT_S:g}: runs reproducible for a seed; 'aerospline "
+                        f"run' uses 0.3, faster but dependent on the machine's load)")
     p.add_argument("-o", "--output", default="campaign", metavar="DIR",
                    help="campaign folder: runs.parquet, summary.json, figures (default campaign)")
     p.add_argument("--no-plot", action="store_true", help="do not write the figures")
@@ -143,10 +149,30 @@ def _outcome_columns(result) -> dict:
     }
 
 
-def campaign_run(document: Mapping, campaign: Campaign, seed: int) -> dict:
+#: Wall-clock safety limit of each re-plan's orienteering search in a campaign, s. The search
+#: is deterministic when its iteration budget ends it, not this limit (planning.orienteering);
+#: a campaign's workers share the cores, so the manager's default (0.3 s) could cut it short
+#: depending on the load.
+CAMPAIGN_PLANNER_LIMIT_S = 30.0
+
+
+def _reproducible_config(planner_time_limit_s: float = CAMPAIGN_PLANNER_LIMIT_S):
+    """The manager's settings for campaigns: a fixed re-plan look-ahead (not the measured
+    planning time) and, by default, a search ended by its iteration budget, so that a run does
+    not depend on how loaded its worker is."""
+    from aerospline.mission.manager import ManagerConfig
+
+    return ManagerConfig(adaptive_latency=False, planner_time_limit_s=planner_time_limit_s)
+
+
+def campaign_run(document: Mapping, campaign: Campaign, seed: int, *,
+                 planner_time_limit_s: float = CAMPAIGN_PLANNER_LIMIT_S) -> dict:
     """Run ``seed`` of a campaign: draw, check, fly; one row (a failed run is a row too).
 
-    Pure in (document, campaign, seed) except ``run_s``, the measured wall time.
+    Pure in (document, campaign, seed) except the measured wall times (``run_s``,
+    ``wall_time_s``, ``replan_*_s``), as long as ``planner_time_limit_s`` does not cut a
+    re-plan's search short (the default leaves the search to its iteration budget; the 0.3 s
+    of ``aerospline run`` is faster and depends on the worker's load).
     """
     from aerospline.io.mission_file import load_mission
     from aerospline.mission.manager import run_mission
@@ -158,7 +184,8 @@ def campaign_run(document: Mapping, campaign: Campaign, seed: int) -> dict:
         row.update(sampled.params)
         mission = load_mission(sampled.document)
         row.update(_flown_conditions(mission))
-        result = run_mission(mission, seed=int(seed), figures=False, capture_errors=True)
+        result = run_mission(mission, seed=int(seed), figures=False, capture_errors=True,
+                             config=_reproducible_config(planner_time_limit_s))
         metrics = result.row()
         for key, value in metrics.items():
             if key != "seed":
@@ -482,8 +509,12 @@ def run(args) -> int:
 
     seeds = list(range(args.seed, args.seed + args.runs))
     out = Path(args.output)
+    if not (math.isfinite(args.planner_time_limit) and args.planner_time_limit > 0):
+        raise InputError(f"--planner-time-limit: must be > 0 s, got {args.planner_time_limit}")
     manifest = {"format": "aerospline.campaign/1", "mission_digest": document_digest(document),
-                "mission_name": document.get("name"), **campaign.describe()}
+                "mission_name": document.get("name"), **campaign.describe(),
+                "planner_time_limit_s": args.planner_time_limit}
+    task = functools.partial(campaign_run, planner_time_limit_s=args.planner_time_limit)
     store = CampaignStore(out, manifest)
     already = len(store.done_seeds & set(seeds))
     bar = ProgressBar(len(seeds) - already)
@@ -494,7 +525,7 @@ def run(args) -> int:
             with open_client(workers=args.workers, scheduler=args.scheduler,
                              dashboard=args.dashboard) as client:
                 stats = execute_campaign(document, campaign, seeds, store, client=client,
-                                         progress=bar)
+                                         task=task, progress=bar)
     except KeyboardInterrupt:
         interrupted = True
         print("aerospline campaign: interrupted; finished runs are kept, rerun to resume",

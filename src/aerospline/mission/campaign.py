@@ -535,7 +535,7 @@ DEFAULT_METRICS = {
 def rate_by_bins(rows: Sequence[Mapping], column: str, edges: Sequence[float]) -> list[dict]:
     """Success rate of the runs binned by ``column`` (e.g. the wind speed) on ``edges``.
 
-    Returns one ``{"lo", "hi", "runs", "success_rate"}`` per bin (rate None for an empty bin);
+    Returns one ``{"lo", "hi", "runs", "succeeded", "success_rate"}`` per bin (rate None for an empty bin);
     the last bin includes its upper edge.
     """
     edges = [float(e) for e in edges]
@@ -545,6 +545,7 @@ def rate_by_bins(rows: Sequence[Mapping], column: str, edges: Sequence[float]) -
         last = k == len(edges) - 2
         sel = [r for r in rows if isinstance(r.get(column), (int, float))
                and (lo <= r[column] < hi or (last and r[column] == hi))]
-        rate = sum(map(run_succeeded, sel)) / len(sel) if sel else None
-        out.append({"lo": lo, "hi": hi, "runs": len(sel), "success_rate": rate})
+        ok = sum(map(run_succeeded, sel))
+        out.append({"lo": lo, "hi": hi, "runs": len(sel), "succeeded": ok,
+                    "success_rate": ok / len(sel) if sel else None})
     return out

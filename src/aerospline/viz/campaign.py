@@ -80,9 +80,9 @@ def _success_panel(ax, bins: Sequence[Mapping] | None, label: str) -> None:
         centres.append(0.5 * (b["lo"] + b["hi"]))
         rates.append(b["success_rate"])
         n = b["runs"]
-        lo, hi = wilson_interval(round(b["success_rate"] * n), n)
-        lo_err.append(b["success_rate"] - lo)
-        hi_err.append(hi - b["success_rate"])
+        lo, hi = wilson_interval(b.get("succeeded", round(b["success_rate"] * n)), n)
+        lo_err.append(max(0.0, b["success_rate"] - lo))
+        hi_err.append(max(0.0, hi - b["success_rate"]))
         counts.append(n)
     ax.errorbar(centres, rates, yerr=[lo_err, hi_err], fmt="o-", capsize=3)
     for x, y, n in zip(centres, rates, counts, strict=True):
