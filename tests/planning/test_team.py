@@ -76,9 +76,10 @@ def test_team_covers_all_within_budget(airspace):
     assert plan.unassigned == ()
     assert sorted(j for r in plan.routes for j in r.sub_goals) == list(range(6))
     _check_routes(plan, airspace, vehicles, goals)
-    # the road is flown along: its interior point lies on the path
+    # the road is flown along: the path passes its 40-degree bend as close as a roll-rate
+    # bounded turn can (the curvature smoothing rounds the corner), well inside a footprint
     r = next(r for r in plan.routes if 5 in r.sub_goals)
-    assert np.hypot(*(r.points_ne_m - [1500, 1800]).T).min() < 1.5
+    assert np.hypot(*(r.points_ne_m - [1500, 1800]).T).min() < 25.0
 
 
 def test_short_budget_leaves_sub_goals_unassigned(airspace):

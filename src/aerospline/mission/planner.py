@@ -31,9 +31,10 @@ from aerospline.units import G_MPS2
 
 #: Position tolerance of the fitted trajectories, m.
 FIT_TOLERANCE_M = 2.0
-#: Looser tolerances tried, in order, when a fit breaks the airframe's limits: a looser fit
-#: smooths the planner's curvature steps (Dubins arcs meet straights with a jump in bank).
-FIT_TOLERANCE_ESCALATION = (3.0, 5.0, 8.0, 12.0)
+#: Other tolerances tried, in order, when a fit breaks the airframe's limits: a looser fit
+#: smooths what is left of the planner's curvature steps, a tighter one moves the junctions
+#: (the 4th derivative of a quartic, and so the aileron, steps at every knot).
+FIT_TOLERANCE_ESCALATION = (1.0, 3.0, 5.0, 0.5, 8.0, 12.0)
 #: Share of the bank authority the planned path may use (algorithms.md §1.4).
 BANK_MARGIN = 0.7
 
@@ -139,7 +140,8 @@ def plan_mission(mission: Mission, *, target_index: int = 0, exclude_locations=N
             pose = tuple(float(x) for x in start_poses[vid])
         budget = v.time_budget_s if not budgets_s or vid not in budgets_s else budgets_s[vid]
         team.append(TeamVehicle(vid, v.airframe, pose, float(budget), v.goal_ne_m,
-                                planning_radius_m(v, mission)))
+                                planning_radius_m(v, mission),
+                                mission.wind.speed_mps + mission.wind.gust_mps))
     goals = target_sub_goals(mission, target_index, exclude=exclude_locations)
     tp = plan_team(airspace, team, goals, time_limit_s=time_limit_s, seed=seed)
     t_plan = time.perf_counter() - t0
@@ -150,10 +152,10 @@ def plan_mission(mission: Mission, *, target_index: int = 0, exclude_locations=N
         if not route.sub_goals and (v.goal_ne_m is None or route.length_m < 1.0):
             idle.append(tv.id)  # nothing to fly: free for the next target (Sec. 2)
             continue
-        fit, rep = fit_feasible(route.points_ne_m, v.airframe, route.sub_goal_point_index,
-                                fit_tolerance_m)
+        pts, breaks = decimate(route.points_ne_m, route.sub_goal_point_index)
+        fit, rep = fit_feasible(pts, v.airframe, breaks, fit_tolerance_m)
         traj = fit.trajectory
-        pieces = _pieces_ending_at(fit.break_indices, route.sub_goal_point_index)
+        pieces = _pieces_ending_at(fit.break_indices, breaks)
         sg = (np.array([goals[j].exit for j in route.sub_goals]) if route.sub_goals
               else np.empty((0, 2)))
         plans.append(VehiclePlan(v, tuple(goals[j].id for j in route.sub_goals), sg,
@@ -166,28 +168,51 @@ def plan_mission(mission: Mission, *, target_index: int = 0, exclude_locations=N
                        total, tp, stats, tuple(idle))
 
 
-def fit_feasible(points_ne_m, airframe, breaks, tolerance_m: float = FIT_TOLERANCE_M):
-    """Fit a planner path, loosening the tolerance until the airframe can fly it (Sec. 6.1).
+#: Spacing of the points handed to the fit, m. The planner's paths are curvature-smoothed, so a
+#: chord of 10 m on the tightest planning turn (~120 m) strays 0.1 m from the arc.
+FIT_SPACING_M = 10.0
 
-    Tries ``tolerance_m`` then each looser value of :data:`FIT_TOLERANCE_ESCALATION`; returns
-    the first (FitResult, FeasibilityReport) that is feasible, else the last one tried (its
-    report says why it is not; callers decide). Sub-goal points stay exact: the pieces break
-    there.
+
+def decimate(points_ne_m: np.ndarray, keep, spacing_m: float = FIT_SPACING_M):
+    """Every point about ``spacing_m`` apart plus the ``keep`` indices and the ends.
+
+    Returns the points and the rows of ``keep`` in them.
+    """
+    seg = np.hypot(*np.diff(points_ne_m, axis=0).T)
+    step = max(1, int(round(spacing_m / max(float(np.median(seg)), 1e-9))))
+    rows = set(range(0, points_ne_m.shape[0], step)) | {int(k) for k in keep}
+    rows.add(points_ne_m.shape[0] - 1)
+    order = np.array(sorted(rows))
+    where = {int(r): i for i, r in enumerate(order)}
+    return points_ne_m[order], tuple(where[int(k)] for k in keep)
+
+
+def fit_feasible(points_ne_m, airframe, breaks, tolerance_m: float = FIT_TOLERANCE_M):
+    """Fit a planner path, changing the fit until the airframe can fly it (Sec. 6.1).
+
+    Two fits per tolerance, ``tolerance_m`` first and then each of
+    :data:`FIT_TOLERANCE_ESCALATION`: the fast one for smooth paths (every piece end takes the
+    path's own heading and curvature, farthest reach), then the careful one for paths with
+    curvature steps left (free ends, look-ahead over break points). Returns the first
+    (FitResult, FeasibilityReport) that is feasible, else the first one tried (its report says
+    why it is not; callers decide). Sub-goal points stay exact: the pieces break there.
     """
     import warnings
 
     from aerospline.errors import FidelityWarning
 
-    tried = None
-    for tol in (tolerance_m,) + tuple(t for t in FIT_TOLERANCE_ESCALATION if t > tolerance_m):
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", FidelityWarning)
-            fit = fit_path(points_ne_m, tol, speed_mps=airframe.speed_mps, breaks=breaks)
-        rep = check_feasibility(fit.trajectory, airframe)
-        tried = (fit, rep)
-        if rep.feasible:
-            break
-    return tried
+    first = None
+    for tol in (tolerance_m,) + tuple(t for t in FIT_TOLERANCE_ESCALATION if t != tolerance_m):
+        for smooth_path in (True, False):
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", FidelityWarning)
+                fit = fit_path(points_ne_m, tol, speed_mps=airframe.speed_mps, breaks=breaks,
+                               lookahead=not smooth_path, end_frames=smooth_path)
+            rep = check_feasibility(fit.trajectory, airframe)
+            if rep.feasible:
+                return fit, rep
+            first = first or (fit, rep)
+    return first
 
 
 def _pieces_ending_at(break_indices, point_indices) -> tuple[int, ...]:

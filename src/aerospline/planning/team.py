@@ -34,8 +34,9 @@ from aerospline.planning.dubins import dubins_path
 from aerospline.planning.lattice import airframe_for_radius, plan_route
 from aerospline.planning.orienteering import solve_team_orienteering
 from aerospline.planning.primitives import primitive_set
+from aerospline.planning.smoothing import max_curvature_rate, smooth_curvature
 from aerospline.planning.visibility import VisibilityGraph
-from aerospline.units import wrap_pi
+from aerospline.units import G_MPS2, wrap_pi
 
 #: Fraction of each budget the allocation may use; the rest absorbs the estimate's error.
 BUDGET_RESERVE = 0.03
@@ -44,6 +45,9 @@ PATH_STEP_M = 2.0
 #: Clearance kept by Dubins legs from the buffered zones, m.
 LEG_CLEARANCE_M = 1.0
 _BIG = 1e9
+#: Share of the roll-rate limit the smoothed path's turn entries may use (the rest is left to
+#: the path follower and the fit).
+ROLL_RATE_SHARE = 0.5
 
 
 @dataclass(frozen=True)
@@ -60,6 +64,14 @@ class TeamVehicle:
     budget_s: float
     goal_ne_m: np.ndarray | None = None
     turn_radius_m: float | None = None
+    wind_mps: float = 0.0
+
+    @property
+    def max_curvature_rate_per_m2(self) -> float:
+        """Curvature-rate budget of the smoothed path: half of p_max at the tailwind speed."""
+        v = self.airframe.speed_mps + self.wind_mps
+        bank = math.atan(v**2 / (G_MPS2 * self.radius_m))
+        return max_curvature_rate(v, ROLL_RATE_SHARE * self.airframe.max_roll_rate_radps, bank)
 
     @property
     def radius_m(self) -> float:
@@ -149,20 +161,64 @@ def _check(vehicles, sub_goals, airspace):
 
 
 class _LegFlyer:
-    """Flies legs between poses: Dubins when free, lattice A* otherwise (G_L)."""
+    """Flies legs between poses (G_L), cheapest first.
+
+    1. one Dubins path, if it is free;
+    2. a chain of Dubins paths through the corners of the leg's visibility-graph path, each
+       corner crossed on the bisector of its two edges, if free;
+    3. lattice A* with the airframe's motion primitives.
+    """
 
     def __init__(self, airspace: Airspace):
         self.airspace = airspace
-        self.calls = {"dubins": 0, "lattice": 0}
+        self.calls = {"dubins": 0, "corners": 0, "lattice": 0}
 
-    def fly(self, a, b, vehicle: TeamVehicle) -> tuple[np.ndarray, str]:
+    def _free(self, pts) -> bool:
+        # samples PATH_STEP_M apart with a margin of half a step: the whole path is free
+        return bool(self.airspace.is_free(pts, margin_m=LEG_CLEARANCE_M + PATH_STEP_M / 2).all())
+
+    def fly(self, a, b, vehicle: TeamVehicle, corners=None, *, free_heading: bool = False
+            ) -> tuple[np.ndarray, str, float]:
+        """Dense points (n, 2) from pose a to pose b, how they were found, the final heading.
+
+        With ``free_heading`` (a point sub-goal) other arrival headings are tried, 45 degrees
+        apart, when none of the three methods reaches b's own.
+        """
+        headings = [b[2]]
+        if free_heading:
+            headings += [b[2] + k * math.pi / 4 for k in (1, -1, 2, -2, 3, -3, 4)]
+        last_error = None
+        for h in headings:
+            target = (b[0], b[1], float(wrap_pi(h)))
+            try:
+                pts, kind = self._fly(a, target, vehicle, corners)
+                return pts, kind, target[2]
+            except InfeasibleError as exc:
+                last_error = exc
+        raise InfeasibleError(f"no flyable leg from ({a[0]:.0f}, {a[1]:.0f}) to "
+                              f"({b[0]:.0f}, {b[1]:.0f}) m around the zones: {last_error}")
+
+    def _fly(self, a, b, vehicle: TeamVehicle, corners=None) -> tuple[np.ndarray, str]:
         rho = vehicle.radius_m
         dp = dubins_path(a, b, rho)
         pts = dp.sample(PATH_STEP_M)[:, :2]
-        # samples PATH_STEP_M apart with a margin of half a step: the whole path is free
-        if self.airspace.is_free(pts, margin_m=LEG_CLEARANCE_M + PATH_STEP_M / 2).all():
+        if self._free(pts):
             self.calls["dubins"] += 1
             return pts, "dubins"
+        if corners is not None and len(corners) >= 3:
+            poses = [a]
+            for k in range(1, len(corners) - 1):
+                h_in = _bearing(corners[k - 1], corners[k])
+                h_out = _bearing(corners[k], corners[k + 1])
+                h = h_in + 0.5 * float(wrap_pi(h_out - h_in))
+                poses.append((float(corners[k][0]), float(corners[k][1]), h))
+            poses.append(b)
+            parts = [dubins_path(p, q, rho).sample(PATH_STEP_M)[:, :2]
+                     for p, q in zip(poses[:-1], poses[1:], strict=True)]
+            chain = np.vstack([parts[0]] + [p[1:] for p in parts[1:]])
+            if self._free(chain):
+                self.calls["corners"] += 1
+                return chain, "corners"
         self.calls["lattice"] += 1
         prims = primitive_set(airframe_for_radius(vehicle.airframe.speed_mps, rho * (1 + 1e-6),
                                                   max_roll_rate_radps=vehicle.airframe
@@ -213,11 +269,18 @@ def _fly_route(order, vehicle, sub_goals, vis, qidx, flyer):
         poses.append((g.entry, arr, g.exit, arr))
     pts = [start[None, :2]]
     kinds = []
+    last_j = None
     sub_idx = []
     cur = (float(start[0]), float(start[1]), float(start[2]))
     for (entry, h_in, exit_, h_out), j in zip(poses, order, strict=True):
         target = (float(entry[0]), float(entry[1]), float(h_in))
-        leg, kind = flyer.fly(cur, target, vehicle)
+        prev_q = qidx[("start", vehicle.id)] if last_j is None else qidx[("exit", last_j)]
+        is_point = sub_goals[j].path_ne_m.shape[0] == 1
+        leg, kind, h_arr = flyer.fly(cur, target, vehicle, vis.path(prev_q, qidx[("entry", j)]),
+                                     free_heading=is_point)
+        if is_point:
+            h_out = h_arr
+        last_j = j
         pts.append(leg[1:])
         kinds.append(kind)
         g = sub_goals[j]
@@ -232,10 +295,20 @@ def _fly_route(order, vehicle, sub_goals, vis, qidx, flyer):
         if np.hypot(*(g - np.array(cur[:2]))) > 1e-6:
             last = vis.path(stops[-1] if not order else qidx[("exit", order[-1])], end_idx)
             h = _bearing(last[-2], last[-1]) if len(last) >= 2 else cur[2]
-            leg, kind = flyer.fly(cur, (float(g[0]), float(g[1]), h), vehicle)
+            leg, kind, _ = flyer.fly(cur, (float(g[0]), float(g[1]), h), vehicle, last,
+                                     free_heading=True)
             pts.append(leg[1:])
             kinds.append(kind)
-    path = np.vstack(pts)
+    raw = np.vstack(pts)
+    # turn the curvature steps of Dubins and lattice legs into roll-rate-bounded ramps
+    path, rows = smooth_curvature(raw, vehicle.max_curvature_rate_per_m2, anchors=sub_idx,
+                                  step_m=PATH_STEP_M, start_heading_rad=float(start[2]))
+    if flyer.airspace.is_free(path).all():
+        sub_idx = [rows[i] for i in sub_idx]
+        flyer.calls["smoothed"] = flyer.calls.get("smoothed", 0) + 1
+    else:  # smoothing moved the path into a zone: keep the planner's own
+        path = raw
+        flyer.calls["unsmoothed"] = flyer.calls.get("unsmoothed", 0) + 1
     seg = np.hypot(*np.diff(path, axis=0).T)
     cum = np.concatenate([[0.0], np.cumsum(seg)])
     v = vehicle.airframe.speed_mps

@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 import shapely
+from shapely.geometry import Polygon
 
 from aerospline.planning.airspace import Airspace
 
@@ -40,10 +41,14 @@ class VisibilityGraph:
         self.n_query = q.shape[0]
         corners = []
         blocked = []
-        for poly in airspace.buffered_zones:
-            # Chords of a polygon buffered with few segments lie inside the round buffer by
-            # at most r (1 - cos(pi / 8)): enlarge the radius so the chords stay outside.
-            grown = poly.buffer(clearance_m / math.cos(math.pi / 8), quad_segs=2)
+        for zone, poly in zip(airspace.zones, airspace.buffered_zones, strict=True):
+            # Corner nodes: the raw polygon grown by buffer + clearance with 2 segments per
+            # quarter circle. Those chords lie inside the round offset by at most
+            # r (1 - cos(pi / 8)), so the radius is enlarged by 1 / cos(pi / 8) to keep them
+            # outside; growing the raw polygon (not the 16-segment buffer) keeps few nodes.
+            buf = airspace.buffer_m if zone.buffer_m is None else zone.buffer_m
+            grown = Polygon(zone.vertices_ne_m).buffer(
+                (buf + clearance_m) / math.cos(math.pi / 8), quad_segs=2)
             corners.append(np.asarray(grown.exterior.coords)[:-1])
             blocked.append(poly)
         c = np.vstack(corners) if corners else np.empty((0, 2))

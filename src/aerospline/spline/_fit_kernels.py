@@ -22,7 +22,8 @@ NOT_FINITE = 4  # info[0]: the first row holding NaN or inf
 
 
 @njit(cache=True)
-def fit_lsq(points, basis_coeffs, first, breaks, n_head, min_per_span, ctrl, tau, info):
+def fit_lsq(points, basis_coeffs, first, breaks, n_head, min_per_span, ctrl, tau, info,
+            n_tail=1):
     """Least-squares control points with pinned ends (Eqs. 15-16, C.1-C.5).
 
     Parameters
@@ -35,6 +36,9 @@ def fit_lsq(points, basis_coeffs, first, breaks, n_head, min_per_span, ctrl, tau
     n_head : int >= 1
         Control points fixed at the start. ctrl[0] is set to q_0 here; rows 1..n_head-1 must be
         filled by the caller (C2 junction constraints).
+    n_tail : int >= 1
+        Control points fixed at the end: ctrl[M] is set to q_L here; rows M-n_tail+1..M-1 must
+        be filled by the caller (end tangent and curvature constraints).
     min_per_span : int
         Interior data points each knot span must hold (the paper's precondition is 1).
     ctrl : (M+1, 2) float64
@@ -53,6 +57,7 @@ def fit_lsq(points, basis_coeffs, first, breaks, n_head, min_per_span, ctrl, tau
     deg = basis_coeffs.shape[1] - 1
     n_ctrl = ctrl.shape[0]
     last = n_ctrl - 1
+    tail0 = n_ctrl - n_tail  # first control point fixed at the end
     n_spans = breaks.size - 1
     tau_max = breaks[n_spans]
     for row in range(n):
@@ -86,6 +91,9 @@ def fit_lsq(points, basis_coeffs, first, breaks, n_head, min_per_span, ctrl, tau
     for m in range(1, n_head):
         c[m, 0] = ctrl[m, 0] - ox
         c[m, 1] = ctrl[m, 1] - oy
+    for m in range(tail0, last):
+        c[m, 0] = ctrl[m, 0] - ox
+        c[m, 1] = ctrl[m, 1] - oy
     c[last, 0] = points[keep[nk - 1], 0] - ox
     c[last, 1] = points[keep[nk - 1], 1] - oy
     a = np.zeros((n_ctrl, n_ctrl))
@@ -108,18 +116,18 @@ def fit_lsq(points, basis_coeffs, first, breaks, n_head, min_per_span, ctrl, tau
                 v = v * u + basis_coeffs[s, j, p]
             b[j] = v
             m = f0 + j
-            if m < n_head or m == last:  # Eq. C.3: move the fixed terms to the right side
+            if m < n_head or m >= tail0:  # Eq. C.3: move the fixed terms to the right side
                 qx -= v * c[m, 0]
                 qy -= v * c[m, 1]
         for j in range(deg + 1):
             m = f0 + j
-            if m < n_head or m == last:
+            if m < n_head or m >= tail0:
                 continue
             r[m, 0] += b[j] * qx
             r[m, 1] += b[j] * qy
             for i in range(j + 1):  # lower triangle of N^T N
                 mi = f0 + i
-                if mi >= n_head:
+                if mi >= n_head and mi < tail0:
                     a[m, mi] += b[j] * b[i]
     for sp in range(n_spans):
         if counts[sp] < min_per_span:
@@ -127,7 +135,7 @@ def fit_lsq(points, basis_coeffs, first, breaks, n_head, min_per_span, ctrl, tau
             info[2] = counts[sp]
             return SPARSE_SPAN
     # banded Cholesky of the free block [n_head, last) (half bandwidth deg), in place
-    for j in range(n_head, last):
+    for j in range(n_head, tail0):
         d0 = a[j, j]
         acc = d0
         for k in range(max(n_head, j - deg), j):
@@ -137,25 +145,25 @@ def fit_lsq(points, basis_coeffs, first, breaks, n_head, min_per_span, ctrl, tau
             return SINGULAR
         ljj = np.sqrt(acc)
         a[j, j] = ljj
-        for i in range(j + 1, min(j + deg + 1, last)):
+        for i in range(j + 1, min(j + deg + 1, tail0)):
             acc = a[i, j]
             for k in range(max(n_head, i - deg), j):
                 acc -= a[i, k] * a[j, k]
             a[i, j] = acc / ljj
     for col in range(2):  # L y = R, then L^T x = y
-        for j in range(n_head, last):
+        for j in range(n_head, tail0):
             acc = r[j, col]
             for k in range(max(n_head, j - deg), j):
                 acc -= a[j, k] * r[k, col]
             r[j, col] = acc / a[j, j]
-        for j in range(last - 1, n_head - 1, -1):
+        for j in range(tail0 - 1, n_head - 1, -1):
             acc = r[j, col]
-            for i in range(j + 1, min(j + deg + 1, last)):
+            for i in range(j + 1, min(j + deg + 1, tail0)):
                 acc -= a[i, j] * r[i, col]
             r[j, col] = acc / a[j, j]
     ctrl[0, 0] = ox
     ctrl[0, 1] = oy
-    for m in range(n_head, last):
+    for m in range(n_head, tail0):
         ctrl[m, 0] = r[m, 0] + ox
         ctrl[m, 1] = r[m, 1] + oy
     ctrl[last, 0] = points[keep[nk - 1], 0]  # exactly q_L, not (q_L - q_0) + q_0

@@ -103,8 +103,12 @@ def _tables(degree: int, n_control: int):
     # start[nu, m] = d^nu N_m / dtau^nu at tau = 0, m < n_head (lower triangular)
     start = np.stack([_basis.design_matrix([0.0], knots, degree, nu)[0, :n_head]
                       for nu in range(n_head)])
+    # end[nu, m] = d^nu N_{M-m} / dtau^nu at tau_max, m < n_head (the same, mirrored)
+    end = np.stack([_basis.design_matrix([knots[-1]], knots, degree, nu)[0, ::-1][:n_head]
+                    for nu in range(n_head)])
     knots.setflags(write=False)
-    return knots, coeffs, first, breaks, np.linalg.inv(start)  # tiny, triangular, exact enough
+    return (knots, coeffs, first, breaks, np.linalg.inv(start),  # tiny, triangular, exact
+            np.linalg.inv(end))
 
 
 def _densify(q: np.ndarray, max_spacing_m: float) -> tuple[np.ndarray, np.ndarray]:
@@ -124,23 +128,33 @@ def _densify(q: np.ndarray, max_spacing_m: float) -> tuple[np.ndarray, np.ndarra
 
 
 # -- the fit ---------------------------------------------------------------------------------
-def _solve(q: np.ndarray, degree: int, n_control: int, head: np.ndarray | None):
-    """One kernel call; returns (status, info, control points)."""
-    _, coeffs, first, breaks, _ = _tables(degree, n_control)
+def _solve(q: np.ndarray, degree: int, n_control: int, head: np.ndarray | None,
+           tail: np.ndarray | None = None):
+    """One kernel call; returns (status, info, control points).
+
+    ``tail`` (k, 2), if given, fixes the last k control points, tail[0] the last one.
+    """
+    coeffs, first, breaks = _tables(degree, n_control)[1:4]
     ctrl = np.empty((n_control, 2))
     n_head = 1
     if head is not None:
         n_head = head.shape[0]
         ctrl[:n_head] = head
+    n_tail = 1
+    if tail is not None:
+        n_tail = tail.shape[0]
+        ctrl[n_control - n_tail:] = tail[::-1]
     tau = np.empty(q.shape[0])
     info = np.zeros(3, dtype=np.int64)
-    status = _fk.fit_lsq(q, coeffs, first, breaks, n_head, MIN_POINTS_PER_SPAN, ctrl, tau, info)
+    status = _fk.fit_lsq(q, coeffs, first, breaks, n_head, MIN_POINTS_PER_SPAN, ctrl, tau, info,
+                         n_tail)
     return status, info, ctrl
 
 
 def _fit_piece_trusted(q: np.ndarray, degree: int = DEFAULT_DEGREE,
                        n_control: int = DEFAULT_CONTROL_POINTS,
-                       head: np.ndarray | None = None) -> SplinePiece:
+                       head: np.ndarray | None = None,
+                       tail: np.ndarray | None = None) -> SplinePiece:
     """:func:`fit_piece` without input checks.
 
     ``q`` is a C-contiguous (n >= 1, 2) float64 array (NaN/inf and too few distinct points
@@ -148,12 +162,12 @@ def _fit_piece_trusted(q: np.ndarray, degree: int = DEFAULT_DEGREE,
     ``head`` (k, 2), if given, fixes control points 0..k-1 (head[0] must equal q[0]).
     A path too sparse for the knot spans is densified along its own segments and refitted.
     """
-    status, info, ctrl = _solve(q, degree, n_control, head)
+    status, info, ctrl = _solve(q, degree, n_control, head, tail)
     if status == _fk.SPARSE_SPAN or status == _fk.SINGULAR:  # too sparse: densify, refit
         length = float(np.hypot(*np.diff(q, axis=0).T).sum())
         n_spans = n_control - degree
         dense, _ = _densify(q, length / (_DENSIFY_PER_SPAN * n_spans * max(1, degree - 2)))
-        status, info, ctrl = _solve(dense, degree, n_control, head)
+        status, info, ctrl = _solve(dense, degree, n_control, head, tail)
     if status != _fk.OK:
         _raise_status(status, info, degree)
     knots = _tables(degree, n_control)[0]
@@ -371,8 +385,52 @@ def _c2_head(prev: SplinePiece, sub: np.ndarray, degree: int, n_control: int) ->
     return head
 
 
+def _path_frame(q: np.ndarray, j: int, reach_m: float = 10.0, cum: np.ndarray | None = None):
+    """Unit tangent and signed curvature (1/m, > 0 right) of polyline ``q`` at vertex j.
+
+    From the circle through the points about ``reach_m`` before and after j; ``cum`` is the
+    cumulative chord length of ``q`` if the caller has it.
+    """
+    if cum is None:
+        cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(q, axis=0).T))])
+    a = int(np.searchsorted(cum, cum[j] - reach_m))
+    b = int(min(np.searchsorted(cum, cum[j] + reach_m), q.shape[0] - 1))
+    a = min(max(a, 0), j - 1)
+    b = max(b, j + 1)
+    p0, p1, p2 = q[a], q[j], q[b]
+    t = p2 - p0
+    t = t / np.hypot(*t)
+    d1, d2 = p1 - p0, p2 - p1
+    cross = d1[0] * d2[1] - d1[1] * d2[0]
+    denom = np.hypot(*d1) * np.hypot(*d2) * np.hypot(*(p2 - p0))
+    kappa = 2.0 * cross / denom if denom > 0 else 0.0
+    return t, float(kappa)
+
+
+def _tail(q_end: np.ndarray, tangent: np.ndarray, kappa: float, length: float,
+          degree: int, n_control: int) -> np.ndarray:
+    """Last control points giving end position ``q_end``, heading and curvature (C2 target).
+
+    At the chord parameter speed a = L / tau_max: r' = a T and r'' = a^2 kappa N, with N the
+    unit normal to the right (units.py: positive curvature turns right).
+    """
+    end_inv = _tables(degree, n_control)[5]
+    n = end_inv.shape[0]
+    a = length / (n_control - degree)
+    normal = np.array([-tangent[1], tangent[0]])
+    target = np.zeros((n, 2))
+    target[0] = q_end
+    if n > 1:
+        target[1] = a * tangent
+    if n > 2:
+        target[2] = a * a * kappa * normal
+    tail = end_inv @ target
+    tail[0] = q_end
+    return tail
+
+
 def _fit_part(q: np.ndarray, i: int, j: int, prev, degree: int, n_control: int,
-              spacing_m: float, tol: float = np.inf):
+              spacing_m: float, tol: float = np.inf, end_frame=None):
     """Fit points i..j (C2 after ``prev``); returns (piece, max deviation from that part).
 
     When the vertices alone already deviate more than ``tol`` the returned deviation is that
@@ -380,7 +438,11 @@ def _fit_part(q: np.ndarray, i: int, j: int, prev, degree: int, n_control: int,
     """
     sub = np.ascontiguousarray(q[i:j + 1])
     head = None if prev is None else _c2_head(prev, sub, degree, n_control)
-    piece = _fit_piece_trusted(sub, degree, n_control, head)
+    tail = None
+    if end_frame is not None:
+        length = float(np.hypot(*np.diff(sub, axis=0).T).sum())
+        tail = _tail(sub[-1], end_frame[0], end_frame[1], length, degree, n_control)
+    piece = _fit_piece_trusted(sub, degree, n_control, head, tail)
     if np.isfinite(tol):
         tau, pos = _samples(piece, spacing_m)
         c, b = piece._pp
@@ -394,7 +456,8 @@ def _fit_part(q: np.ndarray, i: int, j: int, prev, degree: int, n_control: int,
 
 def fit_path(points_ne_m, tolerance_m: float = 2.0, *, pieces: int | None = None,
              degree: int = DEFAULT_DEGREE, n_control: int = DEFAULT_CONTROL_POINTS,
-             speed_mps: float = 22.0, breaks=()) -> FitResult:
+             speed_mps: float = 22.0, breaks=(), lookahead: bool = True,
+             end_frames: bool = False) -> FitResult:
     """Fit a long point path with consecutive C2-joined pieces meeting a tolerance.
 
     The first piece is the paper's fit (:func:`fit_piece`); each later piece starts at the
@@ -426,6 +489,14 @@ def fit_path(points_ne_m, tolerance_m: float = 2.0, *, pieces: int | None = None
         Indices of input points where a piece must end (sub-goals): pieces never straddle
         them, and ``break_indices`` contains them (mapped to the de-duplicated points). Only
         with ``pieces=None``.
+    end_frames : bool
+        Give every piece end (not only the forced breaks) the path's own heading and
+        curvature there: no end-effect of least squares at any junction, so no bank or roll
+        spike; suits smooth paths (the planner's, curvature-smoothed), not polylines with
+        corners.
+    lookahead : bool
+        Try backed-off break points that let the next piece reach farther (fewer pieces, about
+        five times the fits); False takes each piece's farthest reach (faster, for long paths).
 
     Returns
     -------
@@ -461,10 +532,22 @@ def fit_path(points_ne_m, tolerance_m: float = 2.0, *, pieces: int | None = None
 
     memo: dict = {}  # the look-ahead revisits fits; prev pieces stay alive in memo's values
 
+    # with end_frames, a piece also takes the path's own heading and curvature at its end, so
+    # that the end-effects of least squares put no bank or roll-rate spike at a junction
+    cum_q = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(q, axis=0).T))])
+    frames = {j: _path_frame(q, j, cum=cum_q) for j in must} if end_frames else {}
+
+    def frame(j):
+        if j in frames or not end_frames or j >= n - 1:
+            return frames.get(j)
+        frames[j] = _path_frame(q, j, cum=cum_q)
+        return frames[j]
+
     def fit(i, j, prev):
         key = (i, j, id(prev))
         if key not in memo:
-            memo[key] = (_fit_part(q, i, j, prev, degree, n_control, spacing_m, tol), prev)
+            memo[key] = (_fit_part(q, i, j, prev, degree, n_control, spacing_m, tol,
+                                   frame(j)), prev)
         return memo[key][0]
 
     out: list[SplinePiece] = []
@@ -487,7 +570,20 @@ def fit_path(points_ne_m, tolerance_m: float = 2.0, *, pieces: int | None = None
         stops = sorted(set(must) | {n - 1})
         while i < n - 1:
             last = next(b for b in stops if b > i)
-            j, res = _next_piece(fit, i, last, out[-1] if out else None, tol)
+            if lookahead:
+                j, res = _next_piece(fit, i, last, out[-1] if out else None, tol)
+            else:
+                res = fit(i, last, out[-1] if out else None)
+                j = last
+                if res[1] > tol:
+                    hint = starts[-1] - starts[-2] if len(starts) >= 2 else None
+                    j, res = _farthest(fit, i, last, out[-1] if out else None, tol, hint)
+                    if last - j < (j - i) // 2:
+                        # a short stub would be left before the break: split evenly instead
+                        mid = (i + last) // 2
+                        r = fit(i, mid, out[-1] if out else None)
+                        if r[1] <= tol:
+                            j, res = mid, r
             out.append(res[0])
             devs.append(res[1])
             i = j
@@ -498,7 +594,7 @@ def fit_path(points_ne_m, tolerance_m: float = 2.0, *, pieces: int | None = None
     if pieces is None and not met:
         devs = [d if d <= tol else _fit_part(q, starts[k], starts[k + 1],
                                              out[k - 1] if k else None, degree, n_control,
-                                             spacing_m)[1]
+                                             spacing_m, np.inf, frames.get(starts[k + 1]))[1]
                 for k, d in enumerate(devs)]  # exact values where a bound was kept
         worst = int(np.argmax(devs))
         warnings.warn(FidelityWarning(
@@ -572,12 +668,39 @@ def _reach(fit, i: int, last: int, prev, tol: float) -> int:
     return j if res[1] <= tol else i
 
 
-def _farthest(fit, i: int, j_fail: int, prev, tol: float):
+def _farthest(fit, i: int, j_fail: int, prev, tol: float, hint: int | None = None):
     """Largest end index j in (i, j_fail) whose piece meets ``tol`` (gallop + bisection).
 
-    Returns (j, (piece, deviation)); when even j = i + 1 fails, that piece is returned anyway
-    (the caller warns).
+    ``hint``, a likely piece length in points (the previous piece's), starts the gallop there
+    instead of at one point. Returns (j, (piece, deviation)); when even j = i + 1 fails, that
+    piece is returned anyway (the caller warns).
     """
+    if hint is not None and 2 <= hint and i + hint < j_fail:
+        r = fit(i, i + hint, prev)
+        if r[1] <= tol:  # gallop up from the hint
+            good, res = i + hint, r
+            step = max(2, hint // 2)
+            while good + step < j_fail:
+                r = fit(i, good + step, prev)
+                if r[1] > tol:
+                    j_fail = good + step
+                    break
+                good, res = good + step, r
+                step *= 2
+        else:
+            j_fail = i + hint
+            good = i + 1
+            res = fit(i, good, prev)
+            if res[1] > tol:
+                return good, res
+        while j_fail - good > 1:
+            mid = (good + j_fail) // 2
+            r = fit(i, mid, prev)
+            if r[1] <= tol:
+                good, res = mid, r
+            else:
+                j_fail = mid
+        return good, res
     good = i + 1
     res = fit(i, good, prev)
     if res[1] > tol:

@@ -1,0 +1,83 @@
+"""Mission-planning benchmark (issue 3): 4 aircraft, 20 locations, a 10 km area, zones.
+
+Builds seeded random missions on the nfz-10km airspace (five buffered zones), plans them with
+``plan_mission`` (G_H visibility graph, team orienteering, legs by Dubins or lattice A*, fit,
+feasibility) and prints the wall time of each stage; target: the whole plan in <= 2 s.
+
+    .venv/bin/python bench/plan_bench.py [--seeds 5] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import shapely
+from shapely.geometry import Polygon
+
+from aerospline.mission.planner import plan_mission
+from aerospline.mission.spec import Location, Mission, NoFlyZone, Target, Vehicle, Wind
+from aerospline.model import airframe_preset
+
+SCENARIO = Path(__file__).resolve().parents[1] / "tests" / "data" / "scenarios" / "nfz-10km.json"
+
+
+def build_mission(seed: int, n_vehicles: int = 4, n_locations: int = 20) -> Mission:
+    doc = json.loads(SCENARIO.read_text())
+    zones = []
+    for k, ob in enumerate(doc["obstacles"]):
+        v = np.asarray(ob["vertices"] if isinstance(ob, dict) else ob, dtype=float)
+        zones.append(NoFlyZone(ob.get("name", f"zone{k}") if isinstance(ob, dict) else f"z{k}",
+                               v, float(doc["buffer_m"])))
+    blocked = shapely.union_all([Polygon(z.polygon_ne_m).buffer(z.buffer_m + 60) for z in zones])
+    rng = np.random.default_rng(seed)
+    locs = []
+    while len(locs) < n_locations:
+        p = rng.uniform(600, 9400, 2)
+        if not blocked.contains(shapely.Point(p)):
+            locs.append(Location.point(p))
+    rascal = airframe_preset("rascal")
+    vehicles = [Vehicle(f"uav{i + 1}", rascal, np.array([800.0 + 250 * i, 800.0]),
+                        math.radians(45), 2400.0, np.array([800.0 + 250 * i, 800.0]))
+                for i in range(n_vehicles)]
+    area = np.array([[0, 0], [0, 10000], [10000, 10000], [10000, 0]], dtype=float)
+    return Mission(f"bench-{seed}", area, tuple(vehicles), (Target("T", tuple(locs)),),
+                   tuple(zones), Wind(6.0, math.radians(45), 1.5))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=5)
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+    plan_mission(build_mission(99))  # warm: numba caches, primitive sets
+    rows = []
+    for seed in range(args.seeds):
+        m = build_mission(seed)
+        t0 = time.perf_counter()
+        p = plan_mission(m, seed=seed)
+        wall = time.perf_counter() - t0
+        covered = sum(len(v.sub_goal_ids) for v in p.vehicles)
+        rows.append({"seed": seed, "wall_s": wall, "route_s": p.stats["route_s"],
+                     "allocation_s": p.stats["allocation_s"],
+                     "fit_and_check_s": p.stats["fit_and_check_s"], "covered": covered,
+                     "feasible": all(v.feasibility.feasible for v in p.vehicles),
+                     "legs": p.stats["legs"]})
+        print(f"seed {seed}: {wall:.2f} s (route {rows[-1]['route_s']:.2f}, of which allocation "
+              f"{rows[-1]['allocation_s']:.2f}; fit+check {rows[-1]['fit_and_check_s']:.2f}); "
+              f"{covered}/20 locations; legs {rows[-1]['legs']}; feasible {rows[-1]['feasible']}")
+    med = statistics.median(r["wall_s"] for r in rows)
+    print(f"median {med:.2f} s, worst {max(r['wall_s'] for r in rows):.2f} s (target <= 2 s)")
+    if args.json:
+        print(json.dumps({"median_s": med, "rows": rows}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
