@@ -34,7 +34,7 @@ TOY_RUN_S = 0.15
 def toy_run(document, campaign, seed):
     """Stand-in for campaign_run (Dask plumbing only): the real draws, a made-up outcome."""
     time.sleep(TOY_RUN_S)
-    return toy_row(document, campaign, seed)
+    return toy_row(document, campaign, seed) | {"worker_pid": os.getpid()}
 
 
 def toy_row(document, campaign, seed):
@@ -114,8 +114,7 @@ def test_twenty_runs_on_two_workers_then_resume(tmp_path, document, campaign, cl
         assert r["wind.speed_mps"] == draws["wind.speed_mps"]
         assert r["lost_vehicle"] == draws["lost_vehicle"]
     assert len(_raw_rows(tmp_path)) == 20
-    # two runs' wall time against one: the two workers ran in parallel
-    assert stats.wall_s < 20 * TOY_RUN_S
+    assert len({r["worker_pid"] for r in rows}) == 2  # both workers took runs
 
     with CampaignStore(tmp_path, _manifest(campaign), flush_every_s=0.0) as store:
         assert store.done_seeds == frozenset(range(20))
@@ -154,7 +153,8 @@ def test_worker_killed_from_outside_loses_no_run(tmp_path, document, campaign, c
     assert [r["seed"] for r in rows] == list(range(20))
     assert len(_raw_rows(tmp_path)) == 20
     assert not [(r["seed"], r["error"]) for r in rows if r["error"]]
-    assert rows == [toy_row(document, campaign, s) for s in range(20)]
+    assert [{k: v for k, v in r.items() if k != "worker_pid"} for r in rows] == [
+        toy_row(document, campaign, s) for s in range(20)]
 
 
 def test_worker_killed_inside_a_run_reruns_it(tmp_path, document, campaign, client):

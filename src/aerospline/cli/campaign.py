@@ -70,6 +70,8 @@ __all__ = [
     "run",
 ]
 
+#: Submissions of one seed before a cluster error becomes the run's row.
+MAX_ATTEMPTS = 3
 #: Bins of the success-rate tables and figures (over the flown wind speed and packet loss).
 WIND_BINS = 6
 LOSS_BINS = 6
@@ -368,21 +370,36 @@ def execute_campaign(document: Mapping, campaign: Campaign, seeds: Sequence[int]
     tag = getattr(store, "tag", "campaign")
     t0 = time.perf_counter()
     futures = {}
-    for s in todo:
-        fut = client.submit(task, document, campaign, s, key=f"aerospline-run-{tag}-{s}",
+    attempts: dict[int, int] = {}
+
+    def submit(s: int):
+        attempts[s] = attempts.get(s, 0) + 1
+        suffix = "" if attempts[s] == 1 else f"-again{attempts[s]}"
+        fut = client.submit(task, document, campaign, s, key=f"aerospline-run-{tag}-{s}{suffix}",
                             pure=False, retries=0)
         futures[fut.key] = (fut, s)
+        return fut
+
+    for s in todo:
+        submit(s)
     completed = failed = 0
     run_s = 0.0
     if progress:
         progress(0, 0)
     try:
-        for fut in as_completed([f for f, _ in futures.values()]):
+        pending = as_completed([f for f, _ in futures.values()])
+        for fut in pending:
             seed = futures[fut.key][1]
             if fut.status == "finished":
                 row = fut.result()
-            else:  # the task itself never raises: this is the cluster giving up on it
+            else:  # the task itself never raises: this is the cluster failing it
                 exc = fut.exception()
+                fut.release()
+                # a task that killed workers again and again (KilledWorker) is a failed run;
+                # anything else (a lost connection, a cancelled task) is worth another go
+                if type(exc).__name__ != "KilledWorker" and attempts[seed] < MAX_ATTEMPTS:
+                    pending.add(submit(seed))
+                    continue
                 row = _failed_row(document, campaign, seed, exc)
             fut.release()
             if store.add(row):
