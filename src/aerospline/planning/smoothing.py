@@ -5,9 +5,10 @@ for an infinite roll rate (p = V^3 cos^2(phi) dkappa/ds / g, algorithms.md notat
 fitted tightly to such a path overshoots in bank and roll rate. This kernel rebuilds the path
 from its curvature profile with every step turned into an S-shaped ramp (two passes of a box
 filter: piecewise-quadratic curvature) whose slope keeps the roll rate, and whose curvature
-bounds the roll acceleration and so the aileron, within a budget, then bends the result back onto the anchor points
-(sub-goals, the goal) with a correction whose slope vanishes at every anchor, so the heading
-stays continuous there. The heading change of every turn is kept.
+bounds the roll acceleration and so the aileron, within a budget, then bends the result back
+onto the anchor points (sub-goals, the goal, and a pin every 200 m against drift) with a
+correction whose slope vanishes at every anchor, so the heading stays continuous there. The
+heading change of every turn is kept.
 """
 
 from __future__ import annotations
