@@ -901,8 +901,12 @@ class _Flow:
             vid = v.spec.id
             if v in busy:
                 last = max(g.s_m for g in v.goals if g.kind == "sub_goal" and g.target == c)
-                prefix[vid] = (s_sw[vid], last)
-                starts[vid] = _pose_at(v.path, last)
+                pre = _cut(v.path, s_sw[vid], last)
+                prefix[vid] = (s_sw[vid], last, pre)
+                # the new plan starts where the cut prefix really ends (a subdivided piece's
+                # end can sit centimetres off the original's)
+                end = Trajectory(tuple(pre), v.path.speed_mps)
+                starts[vid] = _pose_at(end, end.length_m)
                 used = self.t + (last - s_sw[vid]) / v.path.speed_mps
             else:
                 starts[vid] = _pose_at(v.path, s_sw[vid])
@@ -964,8 +968,7 @@ class _Flow:
                         self.status[g.target] is None:
                     self.cover(g.target, g.loc, self.t)
             if vid in prefix:
-                a, b = prefix[vid]
-                pre = _cut(v.path, a, b)
+                a, b, pre = prefix[vid]
                 goals = [_Goal(g.id, g.target, g.loc, g.s_m - a, g.kind) for g in v.goals
                          if a < g.s_m <= b + 0.5]
                 frm = "terminal_point"
