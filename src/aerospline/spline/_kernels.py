@@ -227,55 +227,63 @@ def lengths_at(coeffs, breaks, sub_tau, sub_len, tau, gx, gw, out):
         out[iq] = _length_at(coeffs, breaks, sub_tau, sub_len, k, t, gx, gw)
 
 
-@njit(cache=True)
-def params_at_lengths(coeffs, breaks, sub_tau, sub_len, lengths, gx, gw, tol_m, out):
-    """Parameter tau with s(tau) = length, by Newton bounded in its sub-interval (Eq. B.3).
+@njit(cache=True, inline="always")
+def param_at_length(coeffs, breaks, sub_tau, sub_len, gx, gw, tol_m, target, guess):
+    """Scalar tau with s(tau) = target (Eq. B.3): Newton bounded in its sub-interval.
 
-    Falls back to bisection when a Newton step would leave the bracket. lengths are clamped to
-    [0, total]. Converges to |s(tau) - length| <= tol_m.
+    The start is ``guess`` when it lies in the bracket (warm start for monotone sequences of
+    lengths; pass a negative value otherwise), else a cubic Hermite guess of tau(s) on the
+    sub-interval (dtau/ds = 1 / |r'| at its ends). Each residual is integrated from the
+    sub-interval start, so the result agrees with :func:`lengths_at` to ``tol_m``; bisection
+    is the safeguard. ``target`` is clamped to [0, total].
     """
     n = sub_tau.size - 1
-    total = sub_len[n]
-    for iq in range(lengths.size):
-        target = min(max(lengths[iq], 0.0), total)
-        k = find_span(sub_len, target)
-        lo = sub_tau[k]
-        hi = sub_tau[k + 1]
-        s = find_span(breaks, 0.5 * (lo + hi))
-        u_base = lo - breaks[s]
-        ds = sub_len[k + 1] - sub_len[k]
-        # cubic Hermite guess of tau(s) on the sub-interval (dtau/ds = 1 / |r'| at its ends)
+    target = min(max(target, 0.0), sub_len[n])
+    k = find_span(sub_len, target)
+    lo = sub_tau[k]
+    hi = sub_tau[k + 1]
+    s = find_span(breaks, 0.5 * (lo + hi))
+    u_base = lo - breaks[s]
+    ds = sub_len[k + 1] - sub_len[k]
+    sig = (target - sub_len[k]) / ds if ds > 0 else 0.0
+    if lo < guess < hi:
+        t = guess
+    else:
         v0 = speed_at(coeffs, s, u_base)
         v1 = speed_at(coeffs, s, hi - breaks[s])
-        sig = (target - sub_len[k]) / ds if ds > 0 else 0.0
+        t = lo + (hi - lo) * sig
         if v0 > 0 and v1 > 0:
             s2 = sig * sig
             s3 = s2 * sig
-            t = ((2 * s3 - 3 * s2 + 1) * lo + (s3 - 2 * s2 + sig) * ds / v0
-                 + (-2 * s3 + 3 * s2) * hi + (s3 - s2) * ds / v1)
-            if not (lo <= t <= hi):
-                t = lo + (hi - lo) * sig
+            th = ((2 * s3 - 3 * s2 + 1) * lo + (s3 - 2 * s2 + sig) * ds / v0
+                  + (-2 * s3 + 3 * s2) * hi + (s3 - s2) * ds / v1)
+            if lo <= th <= hi:
+                t = th
+    f_prev = np.inf
+    for _ in range(100):
+        f = sub_len[k] + gauss_integral(coeffs, s, u_base, t - breaks[s], gx, gw) - target
+        if abs(f) <= tol_m or hi - lo <= 1e-15:
+            break
+        if f > 0:
+            hi = t
         else:
-            t = lo + (hi - lo) * sig
-        # Newton (Eq. B.3), each residual integrated from the sub-interval start so that the
-        # result agrees with lengths_at to the tolerance, bisection as the safeguard.
-        f_prev = np.inf
-        for _ in range(100):
-            f = sub_len[k] + gauss_integral(coeffs, s, u_base, t - breaks[s], gx, gw) - target
-            if abs(f) <= tol_m or hi - lo <= 1e-15:
-                break
-            if f > 0:
-                hi = t
-            else:
-                lo = t
-            sp = speed_at(coeffs, s, t - breaks[s])
-            tn = t - f / sp if sp > 0 else 0.5 * (lo + hi)
-            # Newton slows near a vanishing parametric speed: bisect when it stops halving |f|
-            if not (lo < tn < hi) or abs(f) > 0.5 * f_prev:
-                tn = 0.5 * (lo + hi)
-            f_prev = abs(f)
-            t = tn
-        out[iq] = t
+            lo = t
+        sp = speed_at(coeffs, s, t - breaks[s])
+        tn = t - f / sp if sp > 0 else 0.5 * (lo + hi)
+        # Newton slows near a vanishing parametric speed: bisect when it stops halving |f|
+        if not (lo < tn < hi) or abs(f) > 0.5 * f_prev:
+            tn = 0.5 * (lo + hi)
+        f_prev = abs(f)
+        t = tn
+    return t
+
+
+@njit(cache=True)
+def params_at_lengths(coeffs, breaks, sub_tau, sub_len, lengths, gx, gw, tol_m, out):
+    """Parameter tau with s(tau) = length for many lengths (:func:`param_at_length`)."""
+    for iq in range(lengths.size):
+        out[iq] = param_at_length(coeffs, breaks, sub_tau, sub_len, gx, gw, tol_m,
+                                  lengths[iq], -1.0)
 
 
 @njit(cache=True)

@@ -13,44 +13,10 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from aerospline.spline._kernels import find_span, gauss_integral, speed_at
+from aerospline.spline._kernels import find_span, param_at_length
 
-
-@njit(cache=True, inline="always")
-def _param_at_length(coeffs, breaks, sub_tau, sub_len, gx, gw, tol_m, target, guess):
-    """Scalar tau with s(tau) = target (Eq. B.3): Newton bounded in its sub-interval.
-
-    ``guess`` < 0 starts from linear interpolation in the table; otherwise from guess if it
-    lies in the bracket (warm start for monotone sequences of lengths).
-    """
-    n = sub_tau.size - 1
-    target = min(max(target, 0.0), sub_len[n])
-    k = find_span(sub_len, target)
-    lo = sub_tau[k]
-    hi = sub_tau[k + 1]
-    s = find_span(breaks, 0.5 * (lo + hi))
-    u_base = lo - breaks[s]
-    ds = sub_len[k + 1] - sub_len[k]
-    if lo < guess < hi:
-        t = guess
-    else:
-        t = lo + (hi - lo) * ((target - sub_len[k]) / ds if ds > 0 else 0.0)
-    f_prev = np.inf
-    for _ in range(100):
-        f = sub_len[k] + gauss_integral(coeffs, s, u_base, t - breaks[s], gx, gw) - target
-        if abs(f) <= tol_m or hi - lo <= 1e-15:
-            break
-        if f > 0:
-            hi = t
-        else:
-            lo = t
-        sp = speed_at(coeffs, s, t - breaks[s])
-        tn = t - f / sp if sp > 0 else 0.5 * (lo + hi)
-        if not (lo < tn < hi) or abs(f) > 0.5 * f_prev:
-            tn = 0.5 * (lo + hi)
-        f_prev = abs(f)
-        t = tn
-    return t
+#: The arc-length inverse of the trajectory core (Eq. B.3), one query at a time.
+_param_at_length = param_at_length
 
 
 @njit(cache=True, inline="always")
