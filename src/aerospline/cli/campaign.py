@@ -544,7 +544,7 @@ def run(args) -> int:
                 stats = execute_campaign(document, campaign, seeds, store, client=client,
                                          task=task, progress=bar)
     except KeyboardInterrupt:
-        interrupted = True
+        interrupted, stats = True, None
         print("aerospline campaign: interrupted; finished runs are kept, rerun to resume",
               file=sys.stderr)
     finally:
@@ -562,7 +562,7 @@ def run(args) -> int:
         "runs_stored": len(rows),
         **manifest,
         "summary": summary,
-        "execution": {
+        "execution": None if stats is None else {
             "new_runs": stats.completed, "already_done": stats.skipped,
             "failed": stats.failed, "workers": stats.workers, "wall_s": stats.wall_s,
             "run_s_sum": stats.run_s_sum,
