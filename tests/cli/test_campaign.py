@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import json
+import math
 import os
 import signal
 import time
@@ -330,11 +331,19 @@ def test_real_campaign_twenty_runs_two_workers_and_resume(tmp_path, capsys):
     assert (out / "summary.json").exists()
     assert (out / "campaign_histograms.png").stat().st_size > 0
     assert (out / "campaign_success.png").stat().st_size > 0
-    # a run on a worker is the run here (up to measured wall times)
+    # a run on a worker is the run here (up to measured wall times, and to rounding: a worker
+    # process may take other SIMD/BLAS paths, which moves float sums by ~1e-13)
     local = campaign_run(yaml.safe_load(SHORT_MISSION), _short_campaign(), 3)
     far = rows[3]
-    assert {k: v for k, v in local.items() if k not in WALL_CLOCK} == {
-        k: v for k, v in far.items() if k in local and k not in WALL_CLOCK}
+    mine = {k: v for k, v in local.items() if k not in WALL_CLOCK}
+    theirs = {k: v for k, v in far.items() if k in local and k not in WALL_CLOCK}
+    assert mine.keys() == theirs.keys()
+    for k, v in mine.items():
+        numbers = isinstance(v, (list, tuple)) and v and all(isinstance(x, float) for x in v)
+        if (isinstance(v, float) and math.isfinite(v)) or numbers:
+            assert theirs[k] == pytest.approx(v, rel=1e-9, abs=1e-9), k
+        else:
+            assert theirs[k] == v, k
 
     assert main([*argv, "--runs", "22"]) == 0
     report = json.loads(capsys.readouterr().out)
