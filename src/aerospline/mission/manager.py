@@ -1005,7 +1005,8 @@ class _Flow:
         pose = _pose_at(v.path, s_now)
         op = plan_orbit(pose, tgt.true_location_ne_m, airframe=af, radius_m=r,
                         orbit_s=tgt.confirm_orbit_s,
-                        entry_radius_m=r, hold_s=max(30.0, 3 * self.latency_s),
+                        entry_radius_m=max(r, self.r_plan[v.spec.id]),
+                        hold_s=max(30.0, 3 * self.latency_s),
                         airspace=self.airspace)
         v.status = _ORBIT
         v.path = op.trajectory
