@@ -204,3 +204,21 @@ def test_wind_aware_table_and_fine_maps(plan):
     ends = t.map_segment_ends()
     np.testing.assert_allclose(maps.segment_start_s[ends + 1], t.boundaries_s[1:])
     np.testing.assert_allclose(maps.total_length_m, [tr.length_m for tr in t.trajectories()])
+
+
+def test_cut_near_a_piece_start_leaves_no_gap_at_its_end():
+    """A cut just inside a curved piece keeps the piece's far end on the next piece (regression:
+    the cut part's length error used to trigger a second, sliver cut at its end)."""
+    from aerospline.coordination.segments import _Slicer
+    from aerospline.spline.subdivision import SubdivisionMode
+    from tests.sim._paths import hairpin
+
+    tr = hairpin(22.0)
+    for j, (p0, p1) in enumerate(zip(tr.piece_start_m[:-1], tr.piece_start_m[1:], strict=True)):
+        if j == len(tr.pieces) - 1:
+            break
+        slicer = _Slicer(tr, SubdivisionMode.SMOOTH, 22.0)
+        parts, s_a, s_b = slicer.part_span(p0 + 0.3 * (p1 - p0), tr.piece_start_m[j + 2])
+        assert len(parts) == 2
+        assert np.hypot(*(parts[0].end_ne_m - parts[1].start_ne_m)) < 1e-9
+        assert s_b == pytest.approx(tr.piece_start_m[j + 2])

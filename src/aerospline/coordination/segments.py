@@ -332,20 +332,39 @@ class _Slicer:
         return parts
 
     def part(self, s_a: float, s_b: float) -> list[SplinePiece]:
+        return self.part_span(s_a, s_b)[0]
+
+    def part_span(self, s_a: float, s_b: float) -> tuple[list[SplinePiece], float, float]:
+        """The pieces of [s_a, s_b] and the arc lengths where they really start and end.
+
+        A boundary within SNAP_M of a piece junction snaps to the junction (no sliver piece),
+        so the pieces may start or end up to SNAP_M away from s_a, s_b.
+        """
         out = []
+        eff_a, eff_b = None, None
         for j, piece in enumerate(self.traj.pieces):
             p0, p1 = self.starts[j], self.starts[j + 1]
             if p1 <= s_a + SNAP_M or p0 >= s_b - SNAP_M:
                 continue
             a, b = max(s_a - p0, 0.0), min(s_b - p0, p1 - p0)
             cur = piece
+            start = p0
+            # decide on the original piece: a cut part's length differs from its nominal share
+            # by the subdivision error, so testing it again could cut a sliver off its end
+            cut_end = b < (p1 - p0) - SNAP_M
             if a > SNAP_M:
                 cur = self._cut(cur, a)[1]
                 b -= a
-            if b < cur.length_m - SNAP_M:
+                start = p0 + a
+            end = p1
+            if cut_end:
                 cur = self._cut(cur, b)[0]
+                end = start + b
+            if eff_a is None:
+                eff_a = start
+            eff_b = end
             out.append(cur)
-        return out
+        return out, (s_a if eff_a is None else eff_a), (s_b if eff_b is None else eff_b)
 
 
 def _frame_at(traj: Trajectory, s: float, *, end: bool) -> tuple[np.ndarray, np.ndarray, float]:
@@ -508,10 +527,12 @@ def segment_table(trajectories: Sequence[Trajectory], sub_goal_pieces: Sequence[
         slicer = _Slicer(tr, mode, float(v))
         segs = []
         for k in range(k_i):
-            parts = slicer.part(s[k], s[k + 1])
+            parts, s_a, s_b = slicer.part_span(s[k], s[k + 1])
             if merge and len(parts) > 1:
-                one = merge_part(tr, s[k], s[k + 1], parts[0])
-                dev = _part_deviation([one], tr, s[k], s[k + 1])
+                # merge over the span the parts really cover, so the merged piece meets its
+                # neighbours where their (snapped) pieces end
+                one = merge_part(tr, s_a, s_b, parts[0])
+                dev = _part_deviation([one], tr, s_a, s_b)
                 k_orig = _max_curvature(parts)
                 if dev <= merge_tolerance_m and _max_curvature([one]) <= 1.05 * k_orig + 1e-5:
                     parts = [one]

@@ -300,6 +300,8 @@ def _fly_route(order, vehicle, sub_goals, vis, qidx, flyer):
             pts.append(leg[1:])
             kinds.append(kind)
     raw = np.vstack(pts)
+    if raw.shape[0] < 2:  # nothing to fly (no sub-goal, no goal)
+        return raw, (), (), 0.0, tuple(kinds)
     # turn the curvature steps of Dubins and lattice legs into roll-rate-bounded ramps
     path, rows = smooth_curvature(raw, vehicle.max_curvature_rate_per_m2, anchors=sub_idx,
                                   step_m=PATH_STEP_M, start_heading_rad=float(start[2]))
