@@ -169,9 +169,10 @@ def main(argv=None) -> int:
         for mode in sub.SubdivisionMode:
             a, b2 = sub.subdivide(fresh, s_cut, mode=mode)
             e = sub.subdivision_error(fresh, s_cut, (a, b2))
-            accuracy[f"subdivide_{mode.value}"] = {
-                k: float(v) for k, v in vars(e).items() if isinstance(v, (int, float, np.floating))
-            }
+            d = {k: float(v) for k, v in vars(e).items()
+                 if isinstance(v, (int, float, np.floating))}
+            d["max_deviation_m"] = float(e.max_m)
+            accuracy[f"subdivide_{mode.value}"] = d
     except Exception as exc:  # report, don't hide
         accuracy["subdivide_error"] = repr(exc)
 
