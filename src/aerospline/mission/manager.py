@@ -800,7 +800,9 @@ class _Flow:
                          radius_m=o["radius_m"], center_north_m=float(o["center"][0]),
                          center_east_m=float(o["center"][1]), orbit_s=o["duration_s"],
                          entry_s=t_abs - o["switch_s"])
-            elif kind == "confirm" and trig is None:
+            elif kind == "confirm" and self.status[pay.target] is not TargetStatus.CONFIRMED:
+                # A confirmation between an earlier trigger and its switch still counts (the
+                # orbit was flown); only the re-tasking it would start waits for that switch.
                 o = self.orbits[v.orbit]
                 o["end_s"] = t_abs
                 j = pay.target
@@ -809,7 +811,8 @@ class _Flow:
                 self.log(t_abs, v.spec.id, EventKind.CONFIRMED, target=m.targets[j].id,
                          orbit_s=t_abs - o.get("start_s", t_abs))
                 self.log(t_abs, v.spec.id, EventKind.FREED, reason="orbit_complete")
-                trig = self.trigger("confirmed", i, tl, T)
+                if trig is None:
+                    trig = self.trigger("confirmed", i, tl, T)
             elif kind == "fault" and trig is None:
                 trig = self.trigger("fault", i, tl, T)
                 trig["fault"] = pay
