@@ -187,21 +187,24 @@ class _LegFlyer:
         headings = [b[2]]
         if free_heading:
             headings += [b[2] + k * math.pi / 4 for k in (1, -1, 2, -2, 3, -3, 4)]
+        targets = [(b[0], b[1], float(wrap_pi(h))) for h in headings]
+        for target in targets:  # the cheap methods at every heading first
+            got = self._cheap(a, target, vehicle, corners)
+            if got is not None:
+                return got[0], got[1], target[2]
         last_error = None
-        for h in headings:
-            target = (b[0], b[1], float(wrap_pi(h)))
+        for target in targets:  # then the lattice search
             try:
-                pts, kind = self._fly(a, target, vehicle, corners)
-                return pts, kind, target[2]
+                return self._lattice(a, target, vehicle), "lattice", target[2]
             except InfeasibleError as exc:
                 last_error = exc
         raise InfeasibleError(f"no flyable leg from ({a[0]:.0f}, {a[1]:.0f}) to "
                               f"({b[0]:.0f}, {b[1]:.0f}) m around the zones: {last_error}")
 
-    def _fly(self, a, b, vehicle: TeamVehicle, corners=None) -> tuple[np.ndarray, str]:
+    def _cheap(self, a, b, vehicle: TeamVehicle, corners=None):
+        """(points, kind) by one Dubins path or a Dubins chain through corners, else None."""
         rho = vehicle.radius_m
-        dp = dubins_path(a, b, rho)
-        pts = dp.sample(PATH_STEP_M)[:, :2]
+        pts = dubins_path(a, b, rho).sample(PATH_STEP_M)[:, :2]
         if self._free(pts):
             self.calls["dubins"] += 1
             return pts, "dubins"
@@ -219,6 +222,11 @@ class _LegFlyer:
             if self._free(chain):
                 self.calls["corners"] += 1
                 return chain, "corners"
+        return None
+
+    def _lattice(self, a, b, vehicle: TeamVehicle) -> np.ndarray:
+        """Lattice A* with the airframe's motion primitives at the planning radius."""
+        rho = vehicle.radius_m
         self.calls["lattice"] += 1
         prims = primitive_set(airframe_for_radius(vehicle.airframe.speed_mps, rho * (1 + 1e-6),
                                                   max_roll_rate_radps=vehicle.airframe
@@ -227,7 +235,7 @@ class _LegFlyer:
                                                   .roll_time_constant_s))
         route = plan_route(self.airspace, a, b, prims, turning_radius_m=rho * (1 + 1e-6),
                            step_m=PATH_STEP_M)
-        return route.points_ne_m, "lattice"
+        return route.points_ne_m
 
 
 def _densify(path: np.ndarray, step_m: float) -> np.ndarray:
