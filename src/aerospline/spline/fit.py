@@ -393,12 +393,18 @@ def _path_frame(q: np.ndarray, j: int, reach_m: float = 10.0, cum: np.ndarray | 
     """
     if cum is None:
         cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(q, axis=0).T))])
-    a = int(np.searchsorted(cum, cum[j] - reach_m))
-    b = int(min(np.searchsorted(cum, cum[j] + reach_m), q.shape[0] - 1))
-    a = min(max(a, 0), j - 1)
-    b = max(b, j + 1)
-    p0, p1, p2 = q[a], q[j], q[b]
-    t = p2 - p0
+    if j == 0:  # the start: the circle through the first points ahead
+        b = int(min(max(np.searchsorted(cum, 2 * reach_m), 2), q.shape[0] - 1))
+        m = max(1, b // 2)
+        p0, p1, p2 = q[0], q[m], q[b]
+        t = p1 - p0
+    else:
+        a = int(np.searchsorted(cum, cum[j] - reach_m))
+        b = int(min(np.searchsorted(cum, cum[j] + reach_m), q.shape[0] - 1))
+        a = min(max(a, 0), j - 1)
+        b = max(b, j + 1)
+        p0, p1, p2 = q[a], q[j], q[b]
+        t = p2 - p0
     t = t / np.hypot(*t)
     d1, d2 = p1 - p0, p2 - p1
     cross = d1[0] * d2[1] - d1[1] * d2[0]
@@ -429,8 +435,27 @@ def _tail(q_end: np.ndarray, tangent: np.ndarray, kappa: float, length: float,
     return tail
 
 
+def _head_from_frame(q0: np.ndarray, tangent: np.ndarray, kappa: float, length: float,
+                     degree: int, n_control: int) -> np.ndarray:
+    """First control points giving start position ``q0``, heading and curvature (mirror of
+    :func:`_tail`)."""
+    start_inv = _tables(degree, n_control)[4]
+    n = start_inv.shape[0]
+    a = length / (n_control - degree)
+    normal = np.array([-tangent[1], tangent[0]])
+    target = np.zeros((n, 2))
+    target[0] = q0
+    if n > 1:
+        target[1] = a * tangent
+    if n > 2:
+        target[2] = a * a * kappa * normal
+    head = start_inv @ target
+    head[0] = q0
+    return head
+
+
 def _fit_part(q: np.ndarray, i: int, j: int, prev, degree: int, n_control: int,
-              spacing_m: float, tol: float = np.inf, end_frame=None):
+              spacing_m: float, tol: float = np.inf, end_frame=None, start_frame=None):
     """Fit points i..j (C2 after ``prev``); returns (piece, max deviation from that part).
 
     When the vertices alone already deviate more than ``tol`` the returned deviation is that
@@ -438,6 +463,10 @@ def _fit_part(q: np.ndarray, i: int, j: int, prev, degree: int, n_control: int,
     """
     sub = np.ascontiguousarray(q[i:j + 1])
     head = None if prev is None else _c2_head(prev, sub, degree, n_control)
+    if head is None and start_frame is not None:
+        length0 = float(np.hypot(*np.diff(sub, axis=0).T).sum())
+        head = _head_from_frame(sub[0], start_frame[0], start_frame[1], length0, degree,
+                                n_control)
     tail = None
     if end_frame is not None:
         length = float(np.hypot(*np.diff(sub, axis=0).T).sum())
@@ -537,6 +566,9 @@ def fit_path(points_ne_m, tolerance_m: float = 2.0, *, pieces: int | None = None
     cum_q = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(q, axis=0).T))])
     frames = {j: _path_frame(q, j, cum=cum_q) for j in must} if end_frames else {}
 
+    # with end_frames the first piece also starts on the path's own heading and curvature
+    start0 = _path_frame(q, 0, cum=cum_q) if end_frames else None
+
     def frame(j):
         if j in frames or not end_frames or j >= n - 1:
             return frames.get(j)
@@ -547,7 +579,8 @@ def fit_path(points_ne_m, tolerance_m: float = 2.0, *, pieces: int | None = None
         key = (i, j, id(prev))
         if key not in memo:
             memo[key] = (_fit_part(q, i, j, prev, degree, n_control, spacing_m, tol,
-                                   frame(j)), prev)
+                                   frame(j), start0 if prev is None and i == 0 else None),
+                         prev)
         return memo[key][0]
 
     out: list[SplinePiece] = []
