@@ -1,9 +1,9 @@
 """Benchmark of the JSBSim flight check (issue 6): J3Cub, both followers, five winds.
 
-Prints, for a two-vehicle mission planned for the ``j3cub`` airframe (legs joined by turns of
-250 m radius, fitted with ``fit_path`` at 5 m tolerance and 30 m/s; the planner's own output is
-not used so the
-benchmark runs without it), the cross-track RMS / max after the 20 s capture for both followers
+Prints, for the embedded default mission with its two vehicles re-equipped as ``j3cub`` and
+planned by ``plan_mission`` (the same plan ``aerospline plan`` writes; ``--synthetic`` flies the
+older hand-made layout instead: legs joined by 250 m turns, fitted at 5 m and 30 m/s), the
+cross-track RMS / max after the 20 s capture for both followers
 side by side in calm air and in a 5 m/s wind from 0, 90, 180 and 270 deg, with the wall-clock and
 CPU-time real-time factors. Targets: RMS <= 1 m, max <= 3 m, >= 100x real time.
 
@@ -65,13 +65,25 @@ def mission(radius_m=250.0):
             "uav2": fit_path(b, FIT_TOL_M, speed_mps=SPEED_MPS).trajectory}
 
 
+def planned_mission():
+    """The default mission's plan for T1 with both vehicles flown as ``j3cub``."""
+    from aerospline.io.mission_file import default_mission_text, load_mission
+    from aerospline.mission.planner import plan_mission
+
+    m = load_mission(default_mission_text().replace("airframe: rascal", "airframe: j3cub"))
+    plan = plan_mission(m)
+    return {vp.vehicle.id: vp.trajectory for vp in plan.vehicles}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description="JSBSim flight-check benchmark (issue 6)")
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--synthetic", action="store_true",
+                    help="fly the hand-made two-vehicle layout instead of the planner's output")
     args = ap.parse_args(argv)
     cfg = aircraft_config("j3cub")
     af = airframe_preset("j3cub")
-    trajs = mission()
+    trajs = mission() if args.synthetic else planned_mission()
     if args.quick:
         trajs = {"uav1": trajs["uav1"]}
     for name, tr in trajs.items():
