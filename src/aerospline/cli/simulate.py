@@ -204,8 +204,11 @@ def run(args) -> int:
         notes.append(f"the simulator shares one airframe: all vehicles fly {airframe.name!r}")
     maps = table.coordination_maps()
     net, loss = _network(args, mission, len(trajs))
+    from aerospline.coordination.consensus import TEAM_GAINS
+
     cfg = SimConfig(follower=_FOLLOWERS[args.follower], coordinate=not args.no_coordination,
-                    seed=args.seed, max_duration_s=args.duration or None)
+                    seed=args.seed, max_duration_s=args.duration or None,
+                    consensus_gains=TEAM_GAINS)
     res = simulate_team(table.trajectories(), airframe, maps=maps, network=net, wind=wind,
                         config=cfg)
     m = res.metrics

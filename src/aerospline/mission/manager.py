@@ -414,7 +414,6 @@ def run_mission(mission: Mission, *, seed: int = 0, figures: bool = False,
 # Vehicle status inside the flow.
 _FLY, _ORBIT, _DONE, _LOST = "fly", "orbit", "done", "lost"
 _SNAP_M = 0.05  # a cut this close to a piece end is made at the end
-_CONSENSUS = (0.5, 0.0625)  # a (1/s), b (1/s^2): zeta 2, omega_n 0.25 rad/s (coordination bench)
 
 
 @dataclass
@@ -669,7 +668,7 @@ class _Flow:
         self.check_abandon(target, t)
 
     def fly_phase(self) -> None:
-        from aerospline.coordination.consensus import ConsensusGains
+        from aerospline.coordination.consensus import TEAM_GAINS
         from aerospline.coordination.network import LossyNetwork, RangeTopology
         from aerospline.coordination.segments import segment_table
         from aerospline.sim.simulate import SimConfig, simulate_team
@@ -696,7 +695,7 @@ class _Flow:
                            topology=RangeTopology(net_m.range_m) if net_m.range_m else None,
                            rng=self.seed * 7919 + self.phase + 1)
         scfg = SimConfig(dt_s=cfg.dt_s, seed=self.seed * 1000 + self.phase,
-                         consensus_gains=ConsensusGains(*_CONSENSUS),
+                         consensus_gains=TEAM_GAINS,
                          max_duration_s=max(horizon, 2 * cfg.dt_s))
         states = np.array([v.state for v in fl])
         res = simulate_team(tt, fl[0].spec.airframe, maps=maps, network=net, wind=self.wind,
