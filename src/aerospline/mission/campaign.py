@@ -535,8 +535,8 @@ DEFAULT_METRICS = {
 def rate_by_bins(rows: Sequence[Mapping], column: str, edges: Sequence[float]) -> list[dict]:
     """Success rate of the runs binned by ``column`` (e.g. the wind speed) on ``edges``.
 
-    Returns one ``{"lo", "hi", "runs", "succeeded", "success_rate"}`` per bin (rate None for an empty bin);
-    the last bin includes its upper edge.
+    Returns one ``{"lo", "hi", "runs", "succeeded", "success_rate"}`` per bin (rate None for an
+    empty bin); the last bin includes its upper edge.
     """
     edges = [float(e) for e in edges]
     out = []
