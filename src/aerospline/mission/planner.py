@@ -190,10 +190,10 @@ def decimate(points_ne_m: np.ndarray, keep, spacing_m: float = FIT_SPACING_M):
 def fit_feasible(points_ne_m, airframe, breaks, tolerance_m: float = FIT_TOLERANCE_M):
     """Fit a planner path, changing the fit until the airframe can fly it (Sec. 6.1).
 
-    Two fits per tolerance, ``tolerance_m`` first and then each of
-    :data:`FIT_TOLERANCE_ESCALATION`: the fast one for smooth paths (every piece end takes the
-    path's own heading and curvature, farthest reach), then the careful one for paths with
-    curvature steps left (free ends, look-ahead over break points). Returns the first
+    The fast fit for smooth paths (every piece end takes the path's own heading and curvature,
+    farthest reach) at ``tolerance_m`` and then each of :data:`FIT_TOLERANCE_ESCALATION`, then
+    the careful one for paths with curvature steps left (free ends, look-ahead over break
+    points) at the same tolerances. Returns the first
     (FitResult, FeasibilityReport) that is feasible, else the first one tried (its report says
     why it is not; callers decide). Sub-goal points stay exact: the pieces break there.
     """
@@ -202,8 +202,10 @@ def fit_feasible(points_ne_m, airframe, breaks, tolerance_m: float = FIT_TOLERAN
     from aerospline.errors import FidelityWarning
 
     first = None
-    for tol in (tolerance_m,) + tuple(t for t in FIT_TOLERANCE_ESCALATION if t != tolerance_m):
-        for smooth_path in (True, False):
+    tolerances = (tolerance_m,) + tuple(t for t in FIT_TOLERANCE_ESCALATION if t != tolerance_m)
+    # the fast fit at every tolerance first (a quarter of the careful one's cost)
+    for smooth_path in (True, False):
+        for tol in tolerances:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", FidelityWarning)
                 fit = fit_path(points_ne_m, tol, speed_mps=airframe.speed_mps, breaks=breaks,

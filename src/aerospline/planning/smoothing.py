@@ -52,7 +52,8 @@ ANCHOR_SPACING_M = 200.0
 
 def smooth_curvature(points_ne_m, max_curvature_rate_per_m2: float, *, anchors=(),
                      step_m: float = 2.0, start_heading_rad: float | None = None,
-                     anchor_spacing_m: float = ANCHOR_SPACING_M):
+                     anchor_spacing_m: float = ANCHOR_SPACING_M,
+                     max_curvature_per_m: float | None = None):
     """A path with the curvature steps of ``points_ne_m`` turned into ramps of bounded slope.
 
     Parameters
@@ -68,6 +69,10 @@ def smooth_curvature(points_ne_m, max_curvature_rate_per_m2: float, *, anchors=(
         Spacing of the result, m.
     start_heading_rad : float, optional
         Initial heading (the start pose's); default: the first segment's.
+    max_curvature_per_m : float, optional
+        The planning curvature 1 / r_plan. The ramp length is sized for a full reversal
+        (-kappa to +kappa) of this curvature; a sharper kink in the input (a road vertex) is
+        rounded over the same ramp instead of stretching every ramp of the path.
     anchor_spacing_m : float
         The rebuilt path is also pinned to the original every this many metres, so that the
         small heading errors of the rebuild cannot add up to a drift across a long leg.
@@ -97,6 +102,8 @@ def smooth_curvature(points_ne_m, max_curvature_rate_per_m2: float, *, anchors=(
     dpsi = np.diff(np.concatenate([[psi0], psi]))
     kappa = dpsi / h
     jump = np.abs(np.diff(kappa)).max() if kappa.size > 1 else 0.0
+    if max_curvature_per_m is not None:
+        jump = min(jump, 2.0 * max_curvature_per_m)
     ramp_m = jump / max_curvature_rate_per_m2
     w = int(math.ceil(ramp_m / step_m))
     if w >= 2:
@@ -114,7 +121,12 @@ def smooth_curvature(points_ne_m, max_curvature_rate_per_m2: float, *, anchors=(
     out = np.vstack([pts[:1], pts[0] + np.cumsum(steps, axis=0)])
     # bend back onto the anchors with a smoothstep blend (zero slope at every anchor)
     every = max(1, int(round(anchor_spacing_m / step_m)))
-    pins = sorted(set(rows.values()) | set(range(0, n, every)))
+    # regular pins, but none closer than half a spacing to an anchor: the blend's curvature
+    # grows as 1 / (pin interval)^2, so a pin just before a sub-goal would kink the path
+    fixed = np.array(sorted(set(rows.values())))
+    regular = [r for r in range(0, n, every)
+               if np.min(np.abs(fixed - r)) >= every // 2]
+    pins = sorted(set(fixed.tolist()) | set(regular))
     err = {r: pts[r] - out[r] for r in pins}
     corr = np.zeros_like(out)
     for ra, rb in zip(pins[:-1], pins[1:], strict=True):

@@ -312,7 +312,8 @@ def _fly_route(order, vehicle, sub_goals, vis, qidx, flyer):
         return raw, (), (), 0.0, tuple(kinds)
     # turn the curvature steps of Dubins and lattice legs into roll-rate-bounded ramps
     path, rows = smooth_curvature(raw, vehicle.max_curvature_rate_per_m2, anchors=sub_idx,
-                                  step_m=PATH_STEP_M, start_heading_rad=float(start[2]))
+                                  step_m=PATH_STEP_M, start_heading_rad=float(start[2]),
+                                  max_curvature_per_m=1.0 / vehicle.radius_m)
     if flyer.airspace.is_free(path).all():
         sub_idx = [rows[i] for i in sub_idx]
         flyer.calls["smoothed"] = flyer.calls.get("smoothed", 0) + 1
