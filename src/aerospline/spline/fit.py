@@ -413,45 +413,27 @@ def _path_frame(q: np.ndarray, j: int, reach_m: float = 10.0, cum: np.ndarray | 
     return t, float(kappa)
 
 
-def _tail(q_end: np.ndarray, tangent: np.ndarray, kappa: float, length: float,
-          degree: int, n_control: int) -> np.ndarray:
-    """Last control points giving end position ``q_end``, heading and curvature (C2 target).
+def _frame_points(q: np.ndarray, tangent: np.ndarray, kappa: float, length: float,
+                  degree: int, n_control: int, *, at_end: bool) -> np.ndarray:
+    """Control points that give a piece end (``at_end``) or start position ``q``, heading and
+    curvature: the last ones (last first) or the first ones (a C2 target).
 
     At the chord parameter speed a = L / tau_max: r' = a T and r'' = a^2 kappa N, with N the
     unit normal to the right (units.py: positive curvature turns right).
     """
-    end_inv = _tables(degree, n_control)[5]
-    n = end_inv.shape[0]
+    inv = _tables(degree, n_control)[5 if at_end else 4]
+    n = inv.shape[0]
     a = length / (n_control - degree)
     normal = np.array([-tangent[1], tangent[0]])
     target = np.zeros((n, 2))
-    target[0] = q_end
+    target[0] = q
     if n > 1:
         target[1] = a * tangent
     if n > 2:
         target[2] = a * a * kappa * normal
-    tail = end_inv @ target
-    tail[0] = q_end
-    return tail
-
-
-def _head_from_frame(q0: np.ndarray, tangent: np.ndarray, kappa: float, length: float,
-                     degree: int, n_control: int) -> np.ndarray:
-    """First control points giving start position ``q0``, heading and curvature (mirror of
-    :func:`_tail`)."""
-    start_inv = _tables(degree, n_control)[4]
-    n = start_inv.shape[0]
-    a = length / (n_control - degree)
-    normal = np.array([-tangent[1], tangent[0]])
-    target = np.zeros((n, 2))
-    target[0] = q0
-    if n > 1:
-        target[1] = a * tangent
-    if n > 2:
-        target[2] = a * a * kappa * normal
-    head = start_inv @ target
-    head[0] = q0
-    return head
+    pts = inv @ target
+    pts[0] = q
+    return pts
 
 
 def _fit_part(q: np.ndarray, i: int, j: int, prev, degree: int, n_control: int,
@@ -465,12 +447,13 @@ def _fit_part(q: np.ndarray, i: int, j: int, prev, degree: int, n_control: int,
     head = None if prev is None else _c2_head(prev, sub, degree, n_control)
     if head is None and start_frame is not None:
         length0 = float(np.hypot(*np.diff(sub, axis=0).T).sum())
-        head = _head_from_frame(sub[0], start_frame[0], start_frame[1], length0, degree,
-                                n_control)
+        head = _frame_points(sub[0], start_frame[0], start_frame[1], length0, degree,
+                             n_control, at_end=False)
     tail = None
     if end_frame is not None:
         length = float(np.hypot(*np.diff(sub, axis=0).T).sum())
-        tail = _tail(sub[-1], end_frame[0], end_frame[1], length, degree, n_control)
+        tail = _frame_points(sub[-1], end_frame[0], end_frame[1], length, degree, n_control,
+                             at_end=True)
     piece = _fit_piece_trusted(sub, degree, n_control, head, tail)
     if np.isfinite(tol):
         tau, pos = _samples(piece, spacing_m)
