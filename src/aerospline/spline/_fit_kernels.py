@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from aerospline.spline._kernels import find_span
+from aerospline.spline._kernels import eval2_at
 
 #: Status codes of :func:`fit_lsq` (info[0] holds the span or control index).
 OK = 0
@@ -171,28 +171,8 @@ def fit_lsq(points, basis_coeffs, first, breaks, n_head, min_per_span, ctrl, tau
     return OK
 
 
-@njit(cache=True, inline="always")
-def _eval2(coeffs, breaks, t):
-    """Position, first and second derivative of a curve at parameter t."""
-    s = find_span(breaks, t)
-    u = t - breaks[s]
-    deg = coeffs.shape[1] - 1
-    x = coeffs[s, deg, 0]
-    y = coeffs[s, deg, 1]
-    dx = deg * coeffs[s, deg, 0]
-    dy = deg * coeffs[s, deg, 1]
-    ddx = deg * (deg - 1) * coeffs[s, deg, 0]
-    ddy = deg * (deg - 1) * coeffs[s, deg, 1]
-    for p in range(deg - 1, -1, -1):
-        x = x * u + coeffs[s, p, 0]
-        y = y * u + coeffs[s, p, 1]
-        if p >= 1:
-            dx = dx * u + p * coeffs[s, p, 0]
-            dy = dy * u + p * coeffs[s, p, 1]
-        if p >= 2:
-            ddx = ddx * u + p * (p - 1) * coeffs[s, p, 0]
-            ddy = ddy * u + p * (p - 1) * coeffs[s, p, 1]
-    return x, y, dx, dy, ddx, ddy
+#: Position and first two derivatives at one parameter: the core kernel.
+_eval2 = eval2_at
 
 
 #: Samples per window of the branch-and-bound nearest searches below.

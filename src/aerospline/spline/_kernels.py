@@ -83,6 +83,30 @@ def _span_guess(breaks, tau, b0, scale, n, uniform):
     return s
 
 
+@njit(cache=True, inline="always")
+def eval2_at(coeffs, breaks, tau):
+    """Position, first and second derivative (x, y each) of a curve at one parameter (Horner)."""
+    deg = coeffs.shape[1] - 1
+    s = find_span(breaks, tau)
+    u = tau - breaks[s]
+    x0 = coeffs[s, deg, 0]
+    y0 = coeffs[s, deg, 1]
+    x1 = deg * coeffs[s, deg, 0]
+    y1 = deg * coeffs[s, deg, 1]
+    x2 = deg * (deg - 1) * coeffs[s, deg, 0]
+    y2 = deg * (deg - 1) * coeffs[s, deg, 1]
+    for p in range(deg - 1, -1, -1):
+        x0 = x0 * u + coeffs[s, p, 0]
+        y0 = y0 * u + coeffs[s, p, 1]
+        if p >= 1:
+            x1 = x1 * u + p * coeffs[s, p, 0]
+            y1 = y1 * u + p * coeffs[s, p, 1]
+        if p >= 2:
+            x2 = x2 * u + p * (p - 1) * coeffs[s, p, 0]
+            y2 = y2 * u + p * (p - 1) * coeffs[s, p, 1]
+    return x0, y0, x1, y1, x2, y2
+
+
 @njit(cache=True, error_model="numpy")
 def eval_pp(coeffs, breaks, tau, nu_max, out):
     """out[l, k, :] = k-th derivative of the curve at tau[l], k = 0..nu_max (Horner)."""

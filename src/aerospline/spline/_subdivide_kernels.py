@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from aerospline.spline._kernels import find_span, param_at_length
+from aerospline.spline._kernels import eval2_at, find_span, param_at_length
 
 #: The arc-length inverse of the trajectory core (Eq. B.3), one query at a time.
 _param_at_length = param_at_length
@@ -33,28 +33,8 @@ def _position(coeffs, breaks, tau):
     return x, y
 
 
-@njit(cache=True, inline="always")
-def _derivs2(coeffs, breaks, tau):
-    """Position, first and second derivative (x, y each) at one parameter (Horner)."""
-    deg = coeffs.shape[1] - 1
-    s = find_span(breaks, tau)
-    u = tau - breaks[s]
-    x0 = coeffs[s, deg, 0]
-    y0 = coeffs[s, deg, 1]
-    x1 = deg * coeffs[s, deg, 0]
-    y1 = deg * coeffs[s, deg, 1]
-    x2 = deg * (deg - 1) * coeffs[s, deg, 0]
-    y2 = deg * (deg - 1) * coeffs[s, deg, 1]
-    for p in range(deg - 1, -1, -1):
-        x0 = x0 * u + coeffs[s, p, 0]
-        y0 = y0 * u + coeffs[s, p, 1]
-        if p >= 1:
-            x1 = x1 * u + p * coeffs[s, p, 0]
-            y1 = y1 * u + p * coeffs[s, p, 1]
-        if p >= 2:
-            x2 = x2 * u + p * (p - 1) * coeffs[s, p, 0]
-            y2 = y2 * u + p * (p - 1) * coeffs[s, p, 1]
-    return x0, y0, x1, y1, x2, y2
+#: Position and first two derivatives at one parameter: the core kernel.
+_derivs2 = eval2_at
 
 
 @njit(cache=True)

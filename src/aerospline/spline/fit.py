@@ -709,14 +709,7 @@ def _farthest(fit, i: int, j_fail: int, prev, tol: float, hint: int | None = Non
             res = fit(i, good, prev)
             if res[1] > tol:
                 return good, res
-        while j_fail - good > 1:
-            mid = (good + j_fail) // 2
-            r = fit(i, mid, prev)
-            if r[1] <= tol:
-                good, res = mid, r
-            else:
-                j_fail = mid
-        return good, res
+        return _bisect(fit, i, good, res, j_fail, prev, tol)
     good = i + 1
     res = fit(i, good, prev)
     if res[1] > tol:
@@ -729,6 +722,11 @@ def _farthest(fit, i: int, j_fail: int, prev, tol: float, hint: int | None = Non
             break
         good, res = i + step, r
         step *= 2
+    return _bisect(fit, i, good, res, j_fail, prev, tol)
+
+
+def _bisect(fit, i: int, good: int, res, j_fail: int, prev, tol: float):
+    """Largest end in [good, j_fail) meeting ``tol``, given that good does and j_fail does not."""
     while j_fail - good > 1:
         mid = (good + j_fail) // 2
         r = fit(i, mid, prev)
