@@ -23,8 +23,3 @@ class AerosplineWarning(UserWarning):
 class FidelityWarning(AerosplineWarning):
     """A fitted or subdivided curve deviates from its source more than asked."""
 
-
-def require(condition: bool, field: str, must: str, got: object) -> None:
-    """Raise :class:`InputError` ``"<field>: <must>, got <got>"`` unless ``condition`` holds."""
-    if not condition:
-        raise InputError(f"{field}: {must}, got {got!r}")

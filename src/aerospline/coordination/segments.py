@@ -331,9 +331,6 @@ class _Slicer:
         self.n_cuts += 1
         return parts
 
-    def part(self, s_a: float, s_b: float) -> list[SplinePiece]:
-        return self.part_span(s_a, s_b)[0]
-
     def part_span(self, s_a: float, s_b: float) -> tuple[list[SplinePiece], float, float]:
         """The pieces of [s_a, s_b] and the arc lengths where they really start and end.
 

@@ -10,12 +10,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-# Gauss-Legendre nodes on [0, 1] and weights (sum 1), 3 and 5 points (App. B, Eq. B.1).
+# Gauss-Legendre nodes on [0, 1] and weights (sum 1), 3 points (App. B, Eq. B.1).
 GL3_X = np.array([0.5 - 0.5 * np.sqrt(3 / 5), 0.5, 0.5 + 0.5 * np.sqrt(3 / 5)])
 GL3_W = np.array([5 / 18, 8 / 18, 5 / 18])
-_x5, _w5 = np.polynomial.legendre.leggauss(5)
-GL5_X = 0.5 * (_x5 + 1.0)
-GL5_W = 0.5 * _w5
 
 # Gauss-Kronrod 7-15 on [0, 1]: K15 weights, and the G7 weights on the same nodes (0 on the
 # Kronrod-only nodes). The G7 value is kept; |K15 - G7| bounds its error.
