@@ -169,7 +169,7 @@ def main() -> int:
     vec = wind_vector(args.wind, math.radians(FROM_DEG))
     wind = WindModel((float(vec[0]), float(vec[1])), GUST_MPS)
     t0 = time.perf_counter()
-    table = segment_table(trajs, sgps,
+    table = segment_table(trajs, sgps, airframe=rascal,
                           wind_ne_mps=None if args.ground_speed_plan else wind.mean_ne_mps)
     t_table = time.perf_counter() - t0
     print(f"plan: {source}, {t_plan:.1f} s; vehicles {names}")

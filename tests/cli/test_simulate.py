@@ -26,7 +26,9 @@ def test_json_metrics_and_outputs(plan_dir, tmp_path, capsys):
         assert key in d
     assert set(d["vehicles"]) == {"uav1", "uav2"}
     assert d["cross_track_max_m"] < 15.0
-    assert d["segments"]["n_segments"] == 4
+    seg = d["segments"]  # 4 sub-goal cuts, split until each vehicle holds one piece
+    assert seg["n_segments"] == 4 + len(seg["split_s"])
+    assert all(n == 1 for row in seg["pieces_per_segment"] for n in row if n)
     assert d["packet_loss"] == 0.3 and d["packets"]["delivered"] < d["packets"]["sent"]
     header = (out / "uav1.csv").read_text().splitlines()[0].split(",")
     assert header[:3] == ["time_s", "north_m", "east_m"] and header[-1] == "neighbours_heard"

@@ -81,16 +81,39 @@ def test_fixture_table_counts_and_errors(table, plan):
                 np.testing.assert_array_equal(p.knots, knots)
 
 
-def test_default_merge_tolerance_keeps_pieces(plan):
-    """At the default 1 m the fixture's multi-piece parts are kept as several pieces."""
-    t = segment_table(plan.trajectories(), plan.sub_goal_pieces())
+def test_without_splits_the_default_merge_tolerance_keeps_pieces(plan):
+    """one_piece=False, at the default 1 m: the fixture's multi-piece parts stay several pieces."""
+    t = segment_table(plan.trajectories(), plan.sub_goal_pieces(), one_piece=False)
     assert t.max_deviation_m <= 1.0
     assert t.pieces_per_segment.max() > 1
+    assert t.split_s == ()
+
+
+def test_table_holds_one_piece_per_vehicle_per_segment(plan):
+    """Where a merge fails the segment is split in time until each vehicle holds one piece;
+    every sub-goal cut is still a boundary and no segment is shorter than 10 s."""
+    base = segment_table(plan.trajectories(), plan.sub_goal_pieces(), one_piece=False)
+    t = segment_table(plan.trajectories(), plan.sub_goal_pieces(),
+                      airframe=airframe_preset("rascal"))
+    active = t.pieces_per_segment[t.pieces_per_segment > 0]
+    assert np.all(active == 1)
+    assert len(t.split_s) >= 1
+    assert t.n_segments == base.n_segments + len(t.split_s)
+    for b in base.boundaries_s:
+        assert np.min(np.abs(t.boundaries_s - b)) < 1e-6
+    assert t.shortest_s >= MIN_SEGMENT_S
+    assert t.max_deviation_m <= 1.0
+    for veh, tr in zip(t.trajectories(), plan.trajectories(), strict=True):
+        assert veh.length_m == pytest.approx(tr.length_m, rel=1e-3)
+        j_new, j_old = _junction_jumps(veh), _junction_jumps(tr)
+        assert j_new[:, 0].max() < 1e-6
+        assert j_new[:, 1].max() <= j_old[:, 1].max() + 1e-6
+        assert j_new[:, 2].max() <= j_old[:, 2].max() + 1e-6
 
 
 def test_without_merging_deviation_is_the_subdivision_error(plan):
     """merge=False keeps several fitted pieces per segment and stays within 5 cm of the path."""
-    t = segment_table(plan.trajectories(), plan.sub_goal_pieces(), merge=False)
+    t = segment_table(plan.trajectories(), plan.sub_goal_pieces(), merge=False, one_piece=False)
     assert t.n_merged == 0
     assert t.pieces_per_segment.max() > 1
     assert t.max_deviation_m < 0.05

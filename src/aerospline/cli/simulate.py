@@ -196,9 +196,9 @@ def run(args) -> int:
     if not trajs:
         raise InputError("plan: must hold at least one vehicle with a trajectory, got none")
     wind = _wind(args, mission)
-    table = segment_table(trajs, sgp, min_duration_s=args.min_segment,
-                          wind_ne_mps=None if args.ground_speed_timing else wind.mean_ne_mps)
     airframe = airframes[0]
+    table = segment_table(trajs, sgp, min_duration_s=args.min_segment, airframe=airframe,
+                          wind_ne_mps=None if args.ground_speed_timing else wind.mean_ne_mps)
     notes = []
     if any(a.name != airframe.name for a in airframes):
         notes.append(f"the simulator shares one airframe: all vehicles fly {airframe.name!r}")

@@ -26,19 +26,26 @@ Rules (Sec. 2, 6.3):
   one remains to complete the last path by itself", Sec. 6.3): there is nobody left to
   coordinate with.
 
-One piece per vehicle per segment (the issue) versus the fit: :func:`aerospline.spline.fit.fit_path`
+One piece per vehicle per segment (Sec. 6.3, the issue): :func:`aerospline.spline.fit.fit_path`
 fits a leg between two sub-goals with as many C2-joined pieces as its tolerance needs, so the part
-of a path between two cuts may hold several fitted pieces. With ``merge=True`` (default) those
-parts are re-fitted as one piece with the subdivision core's SMOOTH operator
-(:func:`~aerospline.spline.subdivision.subdivision_operator`: position, heading and curvature of
-the original at both ends, interior control points by least squares on samples spread by arc
-length), and the merged piece is kept only if it stays within ``merge_tolerance_m`` of the
-original path and its peak curvature does not exceed the original's by more than 5 %. Where that
-fails (a long or winding part that 12 control points cannot hold) the segment keeps several pieces
-of that vehicle, consecutive, whose durations add up to the segment's; :attr:`SegmentTable.
-pieces_per_segment` says where. Keeping them is the honest choice: forcing one piece there would
-trade the fit's tolerance for a format rule, and the coordination maps only need each segment's
-length.
+of a path between two sub-goal cuts may hold several fitted pieces. Two steps make it one:
+
+1. Merge (``merge=True``): the part is re-fitted as one piece with the subdivision core's SMOOTH
+   operator (:func:`~aerospline.spline.subdivision.subdivision_operator`: position, heading and
+   curvature of the original at both ends, interior control points by least squares on samples
+   spread by arc length), kept only if it stays within ``merge_tolerance_m`` of the original
+   path and its peak curvature does not exceed the original's by more than 5 % (or, given the
+   airframe, the core's feasibility check passes it).
+2. Split (``one_piece=True``): where a merge fails (a long or winding part that 12 control
+   points cannot hold), the segment is split in time for the whole team, at a piece junction
+   of the vehicle that holds several pieces (nearest the middle, both halves >= the 10 s
+   minimum), and each half is tried again. The other vehicles are cut there with the core's
+   subdivision. The added boundaries are coordination points like the sub-goal cuts
+   (:attr:`SegmentTable.split_s` lists them).
+
+Only a segment shorter than twice the minimum that still holds several pieces of a vehicle keeps
+them (consecutive, durations adding up to the segment's; :attr:`SegmentTable.pieces_per_segment`
+says where): forcing one piece there would trade the fit's tolerance for a format rule.
 """
 
 from __future__ import annotations
@@ -51,6 +58,8 @@ import numpy as np
 
 from aerospline.coordination.maps import CoordinationMaps, coordination_maps
 from aerospline.errors import InputError
+from aerospline.model.airframe import Airframe
+from aerospline.spline.feasibility import check_feasibility
 from aerospline.spline.fit import deviation
 from aerospline.spline.subdivision import (
     SubdivisionMode,
@@ -68,6 +77,8 @@ SNAP_M = 0.05
 MERGE_SAMPLES = 48
 #: Times closer than this are one event, s.
 _TIME_EPS_S = 1e-6
+#: Shortest half a one-piece split may leave when ``min_duration_s`` is smaller, s.
+MIN_SPLIT_S = 2.0
 
 
 @dataclass(frozen=True)
@@ -117,6 +128,9 @@ class SegmentTable:
         without wind; wind-aware with ``wind_ne_mps``).
     wind_ne_mps : (north, east) or None
         The mean wind the nominal timing allows for, m/s (None: constant ground speed V_i).
+    split_s : tuple of float
+        Boundaries added beyond the sub-goal cuts so that every vehicle holds one piece per
+        segment (``one_piece``), s.
     """
 
     boundaries_s: np.ndarray
@@ -131,6 +145,7 @@ class SegmentTable:
     min_duration_s: float = MIN_SEGMENT_S
     timing: tuple = ()
     wind_ne_mps: tuple[float, float] | None = None
+    split_s: tuple[float, ...] = ()
 
     @property
     def durations_s(self) -> np.ndarray:
@@ -250,6 +265,7 @@ class SegmentTable:
             "max_deviation_m": self.max_deviation_m,
             "n_cuts": self.n_cuts,
             "n_merged": self.n_merged,
+            "split_s": list(self.split_s),
             "pieces_per_segment": self.pieces_per_segment.tolist(),
             "free": [{"vehicle": f.vehicle, "time_s": f.time_s,
                       "north_m": float(f.pos_ne_m[0]), "east_m": float(f.pos_ne_m[1])}
@@ -349,12 +365,19 @@ class _Slicer:
             # decide on the original piece: a cut part's length differs from its nominal share
             # by the subdivision error, so testing it again could cut a sliver off its end
             cut_end = b < (p1 - p0) - SNAP_M
-            if a > SNAP_M:
-                cur = self._cut(cur, a)[1]
-                b -= a
-                start = p0 + a
             end = p1
-            if cut_end:
+            if a > SNAP_M and cut_end:
+                # both ends inside one piece: one extraction from the original, not two chained
+                # cuts (the second would cut an approximation, and its end would miss the
+                # point where the next part, cut from the original, starts)
+                start, end = p0 + a, p0 + b
+                cur = merge_part(self.traj, start, end, piece)
+                self.cut_errors.append(_part_deviation([cur], self.traj, start, end))
+                self.n_cuts += 2
+            elif a > SNAP_M:
+                cur = self._cut(cur, a)[1]
+                start = p0 + a
+            elif cut_end:
                 cur = self._cut(cur, b)[0]
                 end = start + b
             if eff_a is None:
@@ -387,6 +410,16 @@ def _max_curvature(pieces: Sequence[SplinePiece], n: int = 200) -> float:
         sp = np.hypot(d1[:, 0], d1[:, 1])
         k = max(k, float(np.max(np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / sp ** 3)))
     return k
+
+
+def _flyable(one: SplinePiece, parts: Sequence[SplinePiece], airframe: Airframe | None,
+             speed_mps: float) -> bool:
+    """Whether a merged piece may replace ``parts``: peak curvature within 5 % of theirs, or
+    (with an airframe) feasible at ``speed_mps`` by the core's check."""
+    if _max_curvature([one]) <= 1.05 * _max_curvature(parts) + 1e-5:
+        return True
+    return airframe is not None and check_feasibility(one, airframe,
+                                                      speed_mps=float(speed_mps)).feasible
 
 
 def merge_part(traj: Trajectory, s_a: float, s_b: float, template: SplinePiece) -> SplinePiece:
@@ -447,7 +480,8 @@ def nominal_timing(traj: Trajectory, wind_ne_mps=None, *, spacing_m: float = 2.0
 # -- the table ---------------------------------------------------------------------------------
 def segment_table(trajectories: Sequence[Trajectory], sub_goal_pieces: Sequence[Sequence[int]],
                   *, min_duration_s: float = MIN_SEGMENT_S, merge: bool = True,
-                  merge_tolerance_m: float = 1.0,
+                  merge_tolerance_m: float = 1.0, one_piece: bool = True,
+                  airframe: Airframe | None = None,
                   mode: SubdivisionMode = SubdivisionMode.SMOOTH,
                   wind_ne_mps=None) -> SegmentTable:
     """Cut the team's trajectories into segments of equal duration (Sec. 6.3, Fig. 1).
@@ -468,6 +502,15 @@ def segment_table(trajectories: Sequence[Trajectory], sub_goal_pieces: Sequence[
         ``merge_tolerance_m`` (m; default 1 m, half of fit_path's default tolerance: a merged
         piece that strays 2 m from a straight already shows a visible wave) of the original
         fitted path (module notes).
+    one_piece : bool, keyword-only
+        Where a vehicle's part of a segment still holds several pieces after the merge, split
+        the segment in time (at one of that vehicle's piece junctions near the middle, both
+        halves >= ``min_duration_s``) until every vehicle holds one piece per segment or the
+        segment cannot be split further (module notes).
+    airframe : Airframe, optional, keyword-only
+        The team's airframe. Given, a merged piece whose peak curvature exceeds the original's
+        by more than 5 % is still kept when the trajectory core's feasibility check passes it
+        at the vehicle's speed (bank, roll rate, aileron).
     mode : SubdivisionMode, keyword-only
         Subdivision mode of the cuts (SMOOTH: C2 at the cuts; PAPER: App. D exactly).
     wind_ne_mps : (north, east), optional, keyword-only
@@ -512,35 +555,76 @@ def segment_table(trajectories: Sequence[Trajectory], sub_goal_pieces: Sequence[
     ends = np.array([tm[1][-1] for tm in timing])
     bounds, deferred = cut_times(sub_times, ends, min_duration_s=float(min_duration_s))
 
-    all_pieces = []
-    free = []
-    dev_max, n_cuts, n_merged, cut_err = 0.0, 0, 0, 0.0
-    for i, tr in enumerate(trajs):
-        v = speeds[i]
-        # The vehicle flies every segment that ends no later than its own end.
-        k_i = int(np.sum(bounds[1:] <= ends[i] + _TIME_EPS_S))
-        s = np.minimum(np.interp(bounds[: k_i + 1], timing[i][1], timing[i][0]), tr.length_m)
-        s[-1] = tr.length_m
-        slicer = _Slicer(tr, mode, float(v))
-        segs = []
-        for k in range(k_i):
-            parts, s_a, s_b = slicer.part_span(s[k], s[k + 1])
+    slicers = [_Slicer(tr, mode, float(v)) for tr, v in zip(trajs, speeds, strict=True)]
+    junction_t = [np.interp(tr.piece_start_m[1:-1], *timing[i]) for i, tr in enumerate(trajs)]
+    split_floor_s = max(float(min_duration_s), MIN_SPLIT_S)
+
+    def arc_at(i: int, t: float) -> float:
+        if t >= ends[i] - _TIME_EPS_S:
+            return trajs[i].length_m
+        return min(float(np.interp(t, timing[i][1], timing[i][0])), trajs[i].length_m)
+
+    def build(t0: float, t1: float) -> list[tuple[float, float, dict]]:
+        """Segment [t0, t1] with one piece per vehicle, split in time where one is not enough."""
+        active = [i for i in range(n) if ends[i] >= t1 - _TIME_EPS_S]
+        marks = {i: (len(slicers[i].cut_errors), slicers[i].n_cuts) for i in active}
+        per, several = {}, []
+        for i in active:
+            tr = trajs[i]
+            parts, s_a, s_b = slicers[i].part_span(arc_at(i, t0), arc_at(i, t1))
+            merged = False
             if merge and len(parts) > 1:
                 # merge over the span the parts really cover, so the merged piece meets its
                 # neighbours where their (snapped) pieces end
                 one = merge_part(tr, s_a, s_b, parts[0])
                 dev = _part_deviation([one], tr, s_a, s_b)
-                k_orig = _max_curvature(parts)
-                if dev <= merge_tolerance_m and _max_curvature([one]) <= 1.05 * k_orig + 1e-5:
-                    parts = [one]
-                    n_merged += 1
-            dev_max = max(dev_max, _part_deviation(parts, tr, s[k], s[k + 1]))
-            segs.append(tuple(parts))
-        n_cuts += slicer.n_cuts
-        cut_err = max([cut_err, *slicer.cut_errors])
+                if dev <= merge_tolerance_m and _flyable(one, parts, airframe, speeds[i]):
+                    parts, merged = [one], True
+            if len(parts) > 1:
+                several.append(i)
+            per[i] = (tuple(parts), merged)
+        if not (one_piece and several and t1 - t0 >= 2 * split_floor_s - 1e-9):
+            return [(t0, t1, per)]
+        for i in active:  # this try is discarded: forget its cuts
+            slicers[i].cut_errors[marks[i][0]:] = []
+            slicers[i].n_cuts = marks[i][1]
+        return build(t0, tm := _split_time(t0, t1, [junction_t[i] for i in several],
+                                           split_floor_s)) + build(tm, t1)
+
+    built = []
+    for k in range(bounds.size - 1):
+        built.extend(build(float(bounds[k]), float(bounds[k + 1])))
+    split = tuple(b[0] for b in built if not np.any(np.abs(bounds - b[0]) < _TIME_EPS_S))
+    bounds = np.array([built[0][0]] + [b[1] for b in built])
+    all_pieces = []
+    free = []
+    dev_max, n_cuts, n_merged, cut_err = 0.0, 0, 0, 0.0
+    for i, tr in enumerate(trajs):
+        segs = []
+        for t0, t1, per in built:
+            if i not in per:
+                break
+            parts, merged = per[i]
+            n_merged += int(merged)
+            dev_max = max(dev_max, _part_deviation(parts, tr, arc_at(i, t0), arc_at(i, t1)))
+            segs.append(parts)
+        n_cuts += slicers[i].n_cuts
+        cut_err = max([cut_err, *slicers[i].cut_errors])
         all_pieces.append(tuple(segs))
         pos, t_end, _ = _frame_at(tr, tr.length_m, end=True)
         free.append(FreeVehicle(i, float(ends[i]), pos.copy(), math.atan2(t_end[1], t_end[0])))
     free.sort(key=lambda f: (f.time_s, f.vehicle))
     return SegmentTable(bounds, tuple(all_pieces), speeds, tuple(free), deferred, cut_err,
-                        dev_max, n_cuts, n_merged, float(min_duration_s), timing, wind)
+                        dev_max, n_cuts, n_merged, float(min_duration_s), timing, wind, split)
+
+
+def _split_time(t0: float, t1: float, junction_times: Sequence[np.ndarray],
+                floor_s: float) -> float:
+    """Where to split [t0, t1] so each half keeps >= ``floor_s``: the piece junction (of a
+    vehicle that holds several pieces there) nearest the middle, else the middle itself."""
+    mid = 0.5 * (t0 + t1)
+    cand = np.concatenate([np.asarray(j, dtype=float) for j in junction_times] or [np.empty(0)])
+    cand = cand[(cand >= t0 + floor_s - 1e-9) & (cand <= t1 - floor_s + 1e-9)]
+    if cand.size == 0:
+        return mid
+    return float(cand[np.argmin(np.abs(cand - mid))])

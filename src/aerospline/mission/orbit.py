@@ -4,7 +4,10 @@ On detection the vehicle is "directed to an orbiting flight plan to confirm the 
 target". The orbit is a circle of radius R about the detected position, entered after a 2 s
 straight lead-in along a Dubins path (radius ``entry_radius_m``) from the vehicle's pose,
 flown for ``orbit_s``, then for a further ``hold_s`` (the vehicle keeps circling while the
-planner works out where it goes next). The dense path is fitted with
+planner works out where it goes next). The dense path's curvature steps are ramped at half the
+roll-rate limit (:func:`aerospline.planning.smoothing.smooth_curvature`, as for routes; 401
+random poses around a 135 m Rascal orbit: all feasible; before, 1 of 61 was not), then it
+is fitted with
 :func:`aerospline.mission.planner.fit_feasible` (a piece ends at the end of the confirmation)
 and checked with :func:`aerospline.spline.feasibility.check_feasibility`.
 
@@ -31,8 +34,11 @@ from aerospline.errors import InputError
 from aerospline.mission.planner import BANK_MARGIN, fit_feasible
 from aerospline.model import Airframe
 from aerospline.planning.dubins import dubins_path
+from aerospline.planning.smoothing import max_curvature_rate, smooth_curvature
+from aerospline.planning.team import ROLL_RATE_SHARE
 from aerospline.spline.feasibility import FeasibilityReport
 from aerospline.spline.trajectory import Trajectory
+from aerospline.units import G_MPS2
 
 __all__ = ["OrbitPlan", "orbit_radius_m", "plan_orbit"]
 
@@ -163,12 +169,23 @@ def plan_orbit(pose, center_ne_m, *, airframe: Airframe, radius_m: float, orbit_
     pts = np.vstack([entry, circ_conf[1:], hold[1:]])
     i_entry = entry.shape[0] - 1
     i_conf = i_entry + circ_conf.shape[0] - 1
-    # Only the end of the confirmation is a forced break: one at the circle entry would pin the
-    # fit to the curvature step between the entry arc and the circle (a roll-rate spike).
-    # the lead-in is its own piece: a long first piece leaves the start curvature to least
-    # squares (it wobbled to a 70 m radius); from its end the fit's C2 junction ramps the
-    # curvature up from zero into the entry
-    fit, rep = fit_feasible(pts, airframe, [n_lead - 1, i_conf])
+    # The Dubins entry steps in curvature where its arcs begin and end, and so does the circle
+    # after it: ramp every step at half the roll-rate limit before the fit, as the route
+    # planner does (a tight fit of a step overshoots in roll rate and aileron). Only the end of
+    # the confirmation is a forced break: one at the circle entry would pin the fit to the
+    # curvature there. Without the smoothing (it would cross a zone) the lead-in is its own
+    # piece, so the fit's C2 junction ramps the curvature up from zero into the entry.
+    r_turn = min(float(radius_m), float(entry_radius_m))
+    bank = math.atan(v * v / (G_MPS2 * r_turn))
+    rate = max_curvature_rate(v, ROLL_RATE_SHARE * airframe.max_roll_rate_radps, bank)
+    smooth, rows = smooth_curvature(pts, rate, anchors=[i_entry, i_conf],
+                                    step_m=SAMPLE_SPACING_M, start_heading_rad=psi,
+                                    max_curvature_per_m=1.0 / r_turn)
+    breaks = [n_lead - 1, i_conf]
+    if airspace is None or bool(np.all(airspace.is_free(smooth))):
+        pts, i_entry, i_conf = smooth, rows[i_entry], rows[i_conf]
+        breaks = [i_conf]  # the ramp from level flight is in the path: no lead-in piece
+    fit, rep = fit_feasible(pts, airframe, breaks)
     traj = fit.trajectory
     c_piece = list(fit.break_indices[1:]).index(i_conf)
     s = traj.piece_start_m
