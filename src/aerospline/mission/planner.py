@@ -168,21 +168,31 @@ def plan_mission(mission: Mission, *, target_index: int = 0, exclude_locations=N
                        total, tp, stats, tuple(idle))
 
 
-#: Spacing of the points handed to the fit, m. The planner's paths are curvature-smoothed, so a
-#: chord of 10 m on the tightest planning turn (~120 m) strays 0.1 m from the arc.
-FIT_SPACING_M = 10.0
+#: Spacing of the points handed to the fit, m. A 12-point piece between two sub-goals 200 m
+#: apart has 25 m knot spans; at 10 m (2.5 points per span) the least squares nearly
+#: interpolates and its curvature waves (aileron up to 1.3x the limit at every tolerance of
+#: fit_feasible, measured on bench/plan_bench.py seeds 1-2 and the 4-vehicle re-plan of
+#: bench/mission_bench.py); at 4 m all of them are feasible at the first fit. 3 m and 2 m cost
+#: 10 % and 40 % more and gained nothing there.
+FIT_SPACING_M = 4.0
 
 
 def decimate(points_ne_m: np.ndarray, keep, spacing_m: float = FIT_SPACING_M):
-    """Every point about ``spacing_m`` apart plus the ``keep`` indices and the ends.
+    """Points about ``spacing_m`` apart, evenly spread between the ``keep`` indices and the ends.
 
-    Returns the points and the rows of ``keep`` in them.
+    Between two kept points the rows are equally spaced in index, so the spacing never drops to
+    a short remainder next to a sub-goal (an uneven triple there skews the path's curvature
+    that the fit pins at the piece end). Returns the points and the rows of ``keep`` in them.
     """
+    n = points_ne_m.shape[0]
     seg = np.hypot(*np.diff(points_ne_m, axis=0).T)
     step = max(1, int(round(spacing_m / max(float(np.median(seg)), 1e-9))))
-    rows = set(range(0, points_ne_m.shape[0], step)) | {int(k) for k in keep}
-    rows.add(points_ne_m.shape[0] - 1)
-    order = np.array(sorted(rows))
+    anchors = sorted({0, n - 1} | {int(k) for k in keep})
+    rows = [0]
+    for a, b in zip(anchors[:-1], anchors[1:], strict=True):
+        m = max(1, int(round((b - a) / step)))
+        rows.extend(int(r) for r in np.rint(a + (b - a) * np.arange(1, m + 1) / m))
+    order = np.array(rows)
     where = {int(r): i for i, r in enumerate(order)}
     return points_ne_m[order], tuple(where[int(k)] for k in keep)
 

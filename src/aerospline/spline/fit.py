@@ -725,9 +725,15 @@ def _farthest(fit, i: int, j_fail: int, prev, tol: float, hint: int | None = Non
     return _bisect(fit, i, good, res, j_fail, prev, tol)
 
 
+#: Relative resolution of the farthest-reach bisection: a piece may end up to this share of its
+#: length short of the farthest end that meets the tolerance.
+_BISECT_RESOLUTION = 1.0 / 32.0
+
+
 def _bisect(fit, i: int, good: int, res, j_fail: int, prev, tol: float):
-    """Largest end in [good, j_fail) meeting ``tol``, given that good does and j_fail does not."""
-    while j_fail - good > 1:
+    """Largest end in [good, j_fail) meeting ``tol``, given that good does and j_fail does not,
+    to within :data:`_BISECT_RESOLUTION` of the piece's length in points (each step is a fit)."""
+    while j_fail - good > max(1, int((good - i) * _BISECT_RESOLUTION)):
         mid = (good + j_fail) // 2
         r = fit(i, mid, prev)
         if r[1] <= tol:
