@@ -147,13 +147,19 @@ def coordination_maps(segment_lengths_m: Sequence, segment_durations_s, *,
 
 
 def segment_index(maps: CoordinationMaps, length_m) -> np.ndarray:
-    """Segment k holding each vehicle's arc length, shape (n,) int (clamped to 0..K_i-1).
+    """Segment k holding each vehicle's arc length, shape (n,) or (m, n) int (clamped to
+    0..K_i-1): ``length_m`` is one length per vehicle, or m rows of them (a log).
 
     A vehicle past its end reports its last segment.
     """
     ell = np.asarray(length_m, dtype=float)
     inner = maps.cumulative_length_m[:, 1:-1]
-    k = np.sum(inner <= ell[:, None], axis=1)
+    if ell.ndim == 1:
+        k = np.sum(inner <= ell[:, None], axis=1)
+    else:
+        k = np.empty(ell.shape, dtype=np.int64)
+        for i in range(maps.n_vehicles):  # inner[i] is non-decreasing
+            k[:, i] = np.searchsorted(inner[i], ell[:, i], side="right")
     return np.minimum(k, maps.n_segments - 1)
 
 
@@ -162,9 +168,10 @@ def coordination_state(maps: CoordinationMaps, length_m) -> np.ndarray:
 
     Parameters
     ----------
-    length_m : array (n,)
-        Virtual-target arc length l_i along vehicle i's path, m. Negative lengths and lengths
-        past the end extrapolate linearly with the first / last desired speed.
+    length_m : array (n,) or (m, n)
+        Virtual-target arc length l_i along vehicle i's path, m (or m rows of them: xi has the
+        same shape). Negative lengths and lengths past the end extrapolate linearly with the
+        first / last desired speed.
     """
     ell = np.asarray(length_m, dtype=float)
     k = segment_index(maps, ell)

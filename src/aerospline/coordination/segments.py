@@ -115,10 +115,11 @@ class SegmentTable:
         Sub-goal times at which no cut was made (10 s rule), s.
     subdivision_error_m : float
         Largest :func:`~aerospline.spline.subdivision.subdivision_error` of any cut, m (each
-        new piece against the piece it was cut from); 0 if nothing was cut.
+        new piece against the piece it was cut from); 0 if nothing was cut, NaN if not
+        measured (``measure=False``).
     max_deviation_m : float
-        Largest distance of any piece of the table from the original path, m (covers chained
-        cuts and merges).
+        Largest distance of any piece of the table from the original path, m: a merged
+        piece's measured deviation, else the errors of the cuts that made it.
     n_cuts, n_merged : int
         Number of subdivisions made and of multi-piece parts merged into one piece.
     min_duration_s : float
@@ -261,8 +262,8 @@ class SegmentTable:
             "durations_s": self.durations_s.tolist(),
             "short_segments": list(self.short_segments),
             "deferred_s": list(self.deferred_s),
-            "subdivision_error_m": self.subdivision_error_m,
-            "max_deviation_m": self.max_deviation_m,
+            "subdivision_error_m": _or_none(self.subdivision_error_m),
+            "max_deviation_m": _or_none(self.max_deviation_m),
             "n_cuts": self.n_cuts,
             "n_merged": self.n_merged,
             "split_s": list(self.split_s),
@@ -271,6 +272,10 @@ class SegmentTable:
                       "north_m": float(f.pos_ne_m[0]), "east_m": float(f.pos_ne_m[1])}
                      for f in self.free],
         }
+
+
+def _or_none(x: float) -> float | None:
+    return None if math.isnan(x) else float(x)
 
 
 # -- cut times ---------------------------------------------------------------------------------
@@ -334,16 +339,19 @@ def cut_times(sub_goal_times_s: Sequence[Sequence[float]], end_times_s: Sequence
 class _Slicer:
     """Cuts parts [s_a, s_b] out of one trajectory with the core's subdivision."""
 
-    def __init__(self, traj: Trajectory, mode: SubdivisionMode, speed_mps: float) -> None:
-        self.traj, self.mode, self.speed = traj, mode, speed_mps
+    def __init__(self, traj: Trajectory, mode: SubdivisionMode, speed_mps: float,
+                 measure: bool = True) -> None:
+        self.traj, self.mode, self.speed, self.measure = traj, mode, speed_mps, measure
         self.starts = traj.piece_start_m
         self.cut_errors: list[float] = []
         self.n_cuts = 0
 
     def _cut(self, piece: SplinePiece, at_m: float) -> tuple[SplinePiece, SplinePiece]:
         parts = subdivide(piece, at_m, mode=self.mode)
-        err = subdivision_error(piece, at_m, parts, speed_mps=self.speed, samples_per_span=8)
-        self.cut_errors.append(err.max_m)
+        if self.measure:
+            err = subdivision_error(piece, at_m, parts, speed_mps=self.speed,
+                                    samples_per_span=8)
+            self.cut_errors.append(err.max_m)
         self.n_cuts += 1
         return parts
 
@@ -372,7 +380,8 @@ class _Slicer:
                 # point where the next part, cut from the original, starts)
                 start, end = p0 + a, p0 + b
                 cur = merge_part(self.traj, start, end, piece)
-                self.cut_errors.append(_part_deviation([cur], self.traj, start, end))
+                if self.measure:
+                    self.cut_errors.append(_part_deviation([cur], self.traj, start, end))
                 self.n_cuts += 2
             elif a > SNAP_M:
                 cur = self._cut(cur, a)[1]
@@ -444,10 +453,13 @@ def merge_part(traj: Trajectory, s_a: float, s_b: float, template: SplinePiece) 
 
 
 def _part_deviation(pieces: Sequence[SplinePiece], traj: Trajectory, s_a: float,
-                    s_b: float) -> float:
-    n = max(3, int(math.ceil((s_b - s_a) / 0.5)) + 1)
+                    s_b: float, reject_above_m: float | None = None) -> float:
+    """Two-way distance of ``pieces`` from ``traj`` between arc lengths s_a and s_b, m (the
+    reference sampled every 2 m: its chords stray 3 mm from a 150 m turn)."""
+    n = max(3, int(math.ceil((s_b - s_a) / 2.0)) + 1)
     ref = traj.position_at_length(np.linspace(s_a, s_b, n))
-    return deviation(Trajectory(tuple(pieces), traj.speed_mps), ref, spacing_m=1.0)[0]
+    return deviation(Trajectory(tuple(pieces), traj.speed_mps), ref, spacing_m=1.0,
+                     reject_above_m=reject_above_m)[0]
 
 
 def nominal_timing(traj: Trajectory, wind_ne_mps=None, *, spacing_m: float = 2.0
@@ -481,7 +493,7 @@ def nominal_timing(traj: Trajectory, wind_ne_mps=None, *, spacing_m: float = 2.0
 def segment_table(trajectories: Sequence[Trajectory], sub_goal_pieces: Sequence[Sequence[int]],
                   *, min_duration_s: float = MIN_SEGMENT_S, merge: bool = True,
                   merge_tolerance_m: float = 1.0, one_piece: bool = True,
-                  airframe: Airframe | None = None,
+                  airframe: Airframe | None = None, measure: bool = True,
                   mode: SubdivisionMode = SubdivisionMode.SMOOTH,
                   wind_ne_mps=None) -> SegmentTable:
     """Cut the team's trajectories into segments of equal duration (Sec. 6.3, Fig. 1).
@@ -511,6 +523,9 @@ def segment_table(trajectories: Sequence[Trajectory], sub_goal_pieces: Sequence[
         The team's airframe. Given, a merged piece whose peak curvature exceeds the original's
         by more than 5 % is still kept when the trajectory core's feasibility check passes it
         at the vehicle's speed (bank, roll rate, aileron).
+    measure : bool, keyword-only
+        Measure every cut's error (``subdivision_error_m``, ``max_deviation_m``; about 7 ms a
+        cut). False leaves both NaN, for callers that only fly the table.
     mode : SubdivisionMode, keyword-only
         Subdivision mode of the cuts (SMOOTH: C2 at the cuts; PAPER: App. D exactly).
     wind_ne_mps : (north, east), optional, keyword-only
@@ -555,7 +570,8 @@ def segment_table(trajectories: Sequence[Trajectory], sub_goal_pieces: Sequence[
     ends = np.array([tm[1][-1] for tm in timing])
     bounds, deferred = cut_times(sub_times, ends, min_duration_s=float(min_duration_s))
 
-    slicers = [_Slicer(tr, mode, float(v)) for tr, v in zip(trajs, speeds, strict=True)]
+    slicers = [_Slicer(tr, mode, float(v), measure)
+               for tr, v in zip(trajs, speeds, strict=True)]
     junction_t = [np.interp(tr.piece_start_m[1:-1], *timing[i]) for i, tr in enumerate(trajs)]
     split_floor_s = max(float(min_duration_s), MIN_SPLIT_S)
 
@@ -569,21 +585,24 @@ def segment_table(trajectories: Sequence[Trajectory], sub_goal_pieces: Sequence[
         active = [i for i in range(n) if ends[i] >= t1 - _TIME_EPS_S]
         marks = {i: (len(slicers[i].cut_errors), slicers[i].n_cuts) for i in active}
         per, several = {}, []
+        can_split = one_piece and t1 - t0 >= 2 * split_floor_s - 1e-9
         for i in active:
             tr = trajs[i]
             parts, s_a, s_b = slicers[i].part_span(arc_at(i, t0), arc_at(i, t1))
+            # a part's deviation from the path: its cuts' errors (0 for whole fitted pieces)
+            dev = max([0.0, *slicers[i].cut_errors[marks[i][0]:]])
             merged = False
             if merge and len(parts) > 1:
                 # merge over the span the parts really cover, so the merged piece meets its
                 # neighbours where their (snapped) pieces end
                 one = merge_part(tr, s_a, s_b, parts[0])
-                dev = _part_deviation([one], tr, s_a, s_b)
-                if dev <= merge_tolerance_m and _flyable(one, parts, airframe, speeds[i]):
-                    parts, merged = [one], True
+                dev_one = _part_deviation([one], tr, s_a, s_b, reject_above_m=merge_tolerance_m)
+                if dev_one <= merge_tolerance_m and _flyable(one, parts, airframe, speeds[i]):
+                    parts, merged, dev = [one], True, dev_one
             if len(parts) > 1:
                 several.append(i)
-            per[i] = (tuple(parts), merged)
-        if not (one_piece and several and t1 - t0 >= 2 * split_floor_s - 1e-9):
+            per[i] = (tuple(parts), merged, dev)
+        if not (can_split and several):
             return [(t0, t1, per)]
         for i in active:  # this try is discarded: forget its cuts
             slicers[i].cut_errors[marks[i][0]:] = []
@@ -601,12 +620,12 @@ def segment_table(trajectories: Sequence[Trajectory], sub_goal_pieces: Sequence[
     dev_max, n_cuts, n_merged, cut_err = 0.0, 0, 0, 0.0
     for i, tr in enumerate(trajs):
         segs = []
-        for t0, t1, per in built:
+        for _t0, _t1, per in built:
             if i not in per:
                 break
-            parts, merged = per[i]
+            parts, merged, dev = per[i]
             n_merged += int(merged)
-            dev_max = max(dev_max, _part_deviation(parts, tr, arc_at(i, t0), arc_at(i, t1)))
+            dev_max = max(dev_max, dev)
             segs.append(parts)
         n_cuts += slicers[i].n_cuts
         cut_err = max([cut_err, *slicers[i].cut_errors])
@@ -614,6 +633,8 @@ def segment_table(trajectories: Sequence[Trajectory], sub_goal_pieces: Sequence[
         pos, t_end, _ = _frame_at(tr, tr.length_m, end=True)
         free.append(FreeVehicle(i, float(ends[i]), pos.copy(), math.atan2(t_end[1], t_end[0])))
     free.sort(key=lambda f: (f.time_s, f.vehicle))
+    if not measure:
+        cut_err = dev_max = math.nan
     return SegmentTable(bounds, tuple(all_pieces), speeds, tuple(free), deferred, cut_err,
                         dev_max, n_cuts, n_merged, float(min_duration_s), timing, wind, split)
 

@@ -679,7 +679,8 @@ class _Flow:
         sgp = [_piece_ends_at(v.path, [g.s_m for g in v.goals if g.kind != "orbit_entry"])
                for v in fl]
         table = segment_table(trajs, sgp, min_duration_s=cfg.min_segment_s,
-                              airframe=fl[0].spec.airframe, wind_ne_mps=self.wind.mean_ne_mps)
+                              airframe=fl[0].spec.airframe, wind_ne_mps=self.wind.mean_ne_mps,
+                              measure=False)
         tt = table.trajectories()
         maps = table.coordination_maps()
         scale = np.array([a.length_m / b.length_m for a, b in zip(tt, trajs, strict=True)])

@@ -379,8 +379,7 @@ class _Run:
         f = self.log_f[:m]
         times = np.arange(m) * self.dt
         ell = f[:, :, 7]
-        xi = np.column_stack([coordination_state(self.maps, row) for row in ell]).T \
-            if m else np.zeros((0, self.n))
+        xi = coordination_state(self.maps, ell) if m else np.zeros((0, self.n))
         act = self.log_act[:m]
         metrics = _metrics(times, f[:, :, 5], xi, act, self.arrival, self.maps.n_segments,
                            self.cfg.capture_threshold_m, self.sat_time, wall)

@@ -280,8 +280,8 @@ def _distances(pieces, q: np.ndarray, spacing_m: float
     return d_q, d_c, rows
 
 
-def deviation(piece_or_traj, points_ne_m, *, spacing_m: float = DEVIATION_SPACING_M
-              ) -> tuple[float, float]:
+def deviation(piece_or_traj, points_ne_m, *, spacing_m: float = DEVIATION_SPACING_M,
+              reject_above_m: float | None = None) -> tuple[float, float]:
     """Fidelity of a fitted curve to its input polyline: (max_m, rms_m).
 
     * ``max_m`` is the two-way (Hausdorff) distance between the polyline and the curve: the
@@ -301,6 +301,9 @@ def deviation(piece_or_traj, points_ne_m, *, spacing_m: float = DEVIATION_SPACIN
         The input polyline, m.
     spacing_m : float
         Sample spacing, m (> 0).
+    reject_above_m : float, optional
+        When the vertices alone are farther than this from the curve, return at once with
+        their largest distance (a lower bound of ``max_m``, enough to reject) and NaN RMS.
 
     >>> p = fit_piece([[0.0, 0.0], [50.0, 0.0], [100.0, 0.0]])
     >>> [round(v, 9) for v in deviation(p, [[0.0, 0.0], [100.0, 0.0]])]
@@ -310,6 +313,16 @@ def deviation(piece_or_traj, points_ne_m, *, spacing_m: float = DEVIATION_SPACIN
         raise InputError(f"spacing_m: must be > 0, got {spacing_m!r}")
     q = _as_path(points_ne_m)
     pieces = _pieces_of(piece_or_traj)
+    if reject_above_m is not None:
+        d_v = np.full(q.shape[0], np.inf)
+        tmp = np.empty(q.shape[0])
+        for p in pieces:
+            tau, pos = _samples(p, spacing_m)
+            c, b = p._pp
+            _fk.project_points(c, b, tau, pos, q, tmp)
+            np.minimum(d_v, tmp, out=d_v)
+        if d_v.max() > reject_above_m:
+            return float(d_v.max()), float("nan")
     return _summary(*_distances(pieces, q, spacing_m))
 
 
