@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from aerospline.coordination import _kernels as _ck
 from aerospline.coordination.consensus import ConsensusGains, consensus_step, speed_command
 from aerospline.coordination.maps import (
     CoordinationMaps,
@@ -273,7 +274,7 @@ def simulate_team(trajectories: Sequence[Trajectory], airframe: Airframe, *,
         raise InputError(f"maps: segment lengths must add up to the trajectory lengths "
                          f"{np.round(table.length_m, 1).tolist()} m, got "
                          f"{np.round(maps.total_length_m, 1).tolist()} m")
-    run = _Run(cfg, wind, airframe, maps, table, n)
+    run = _Run(cfg, wind, airframe, maps, table, n, compiled_tick=engine is Engine.COMPILED)
     run.init_state(initial_states, initial_length_m, initial_speed_mps)
     net = network if network is not None else PerfectNetwork(n)
     wall0 = time.perf_counter()
@@ -289,9 +290,13 @@ class _Run:
     """Mutable state and logs of one simulation (shared by both engines)."""
 
     def __init__(self, cfg: SimConfig, wind: WindModel, airframe: Airframe,
-                 maps: CoordinationMaps, table: PathTable, n: int) -> None:
+                 maps: CoordinationMaps, table: PathTable, n: int, *,
+                 compiled_tick: bool = False) -> None:
         self.cfg, self.wind, self.airframe, self.maps, self.table, self.n = (
             cfg, wind, airframe, maps, table, n)
+        # the compiled twins of the coordination functions (coordination._kernels) for the
+        # compiled engine; the numpy engine keeps the reference functions
+        self.map_args = _ck.as_map_args(maps) if compiled_tick else None
         self.dt = cfg.dt_s
         self.n_coord = max(1, int(round(cfg.coordination_dt_s / cfg.dt_s)))
         t_end = cfg.max_duration_s or 1.5 * float(np.max(maps.end_time_s)) + 120.0
@@ -350,10 +355,29 @@ class _Run:
         """Coordination tick at step k: broadcast, consensus, speed command."""
         cfg, maps, af = self.cfg, self.maps, self.airframe
         t = k * self.dt
-        xi = coordination_state(maps, self.ell)
-        v_d = desired_speed_at(maps, xi)
+        if self.map_args is not None:
+            cum, start, speed, n_seg = self.map_args
+            xi, v_d = np.empty(self.n), np.empty(self.n)
+            _ck.coordination_state(cum, start, speed, n_seg, self.ell, xi)
+            _ck.desired_speed(start, speed, n_seg, xi, v_d)
+        else:
+            xi = coordination_state(maps, self.ell)
+            v_d = desired_speed_at(maps, xi)
         net.broadcast(t, xi, self.state[:, 3:5], self.active)
-        if cfg.coordinate:
+        if cfg.coordinate and self.map_args is not None:
+            act = self.active
+            est = np.where(act[None, :] & act[:, None], net.estimates(t), np.nan)
+            g = cfg.consensus_gains
+            v_c, chi, heard = np.empty(self.n), np.empty(self.n), np.empty(self.n, np.int64)
+            _ck.consensus_tick(xi, np.ascontiguousarray(est), self.chi, self.is_leader, v_d,
+                               x_f, psi_e, course, self.n_coord * self.dt, g.a_per_s,
+                               g.b_per_s2, g.acquisition_angle_rad, af.min_speed_mps,
+                               af.max_speed_mps, self.k_l, self.wind_mean[0],
+                               self.wind_mean[1], v_c, chi, heard)
+            self.v_cmd = np.where(act, v_c, self.v_cmd)
+            self.chi = np.where(act, chi, self.chi)
+            self.heard = heard
+        elif cfg.coordinate:
             act = self.active
             est = np.where(act[None, :] & act[:, None], net.estimates(t), np.nan)
             step = consensus_step(xi, est, self.chi, self.is_leader, v_d, x_f, psi_e, course,
