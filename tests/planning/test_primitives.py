@@ -1,7 +1,6 @@
 """Contract tests every motion-primitive set passes (algorithms.md Sec. 3.6)."""
 
 import math
-import warnings
 from dataclasses import replace
 
 import numpy as np
@@ -119,34 +118,46 @@ def _chain(pset, ids):
     return np.vstack(pts)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "trajectory-core gap: least-squares quartic fits (12 control points) of primitive chains "
-    "overshoot bank/roll-rate/aileron even with primitives at 0.8 of the limits"))
-def test_fitted_chain_passes_the_trajectory_core_feasibility_check():
-    """A chain of primitives, fitted by the trajectory core, passes its feasibility check."""
-    from aerospline.spline.feasibility import check_feasibility
-    from aerospline.spline.fit import fit_path
+@pytest.mark.parametrize(("preset", "resolution_m"),
+                         [("rascal", 25.0), ("rascal", 50.0), ("j3cub", 25.0), ("j3cub", 50.0)])
+def test_fitted_chain_passes_the_trajectory_core_feasibility_check(preset, resolution_m):
+    """Random chains of six primitives, fitted by the trajectory core's fit_feasible, pass its
+    feasibility check (bank, roll rate, aileron)."""
+    from aerospline.model import airframe_preset
+    from aerospline.spline.flyable import fit_feasible
 
-    pset = primitive_set(RASCAL, LatticeSpec(25.0))
+    af = airframe_preset(preset)
+    pset = primitive_set(af, LatticeSpec(resolution_m))
     rng = np.random.default_rng(3)
     verdicts = []
-    for _ in range(5):
+    for _ in range(8):
         h, ids = 0, []
-        for _ in range(4):
+        for _ in range(6):
             k = int(rng.choice(pset.from_heading(h)))
             ids.append(k)
             h = int(pset.end_heading[k])
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            fit = fit_path(_chain(pset, ids)[::2], tolerance_m=1.0, speed_mps=RASCAL.speed_mps)
-        verdicts.append(check_feasibility(fit.trajectory, RASCAL).feasible)
+        _, rep = fit_feasible(_chain(pset, ids)[::2], af)
+        verdicts.append(rep.feasible)
     assert all(verdicts), f"feasible chains: {verdicts}"
 
 
-def test_roll_in_time_closed_form():
-    """The roll-in solver reaches the bank with zero roll rate (first-order roll, Eq. 1)."""
-    t1, t2 = prim._roll_in_time(math.radians(20), math.radians(45), 1.0)
+def test_smoothstep_roll_meets_its_limits_and_eq1():
+    """A smoothstep roll of the shortest duration reaches the bank with p = 0 and keeps |p| and
+    the Eq. 1 aileron within the fraction of the limits, one of them reached."""
     af = RASCAL
-    rows = prim._fly(af, [(t1, af.max_aileron_radps), (t2, -af.max_aileron_radps)], 0.001)
-    assert rows[-1, 4] == pytest.approx(math.radians(20), abs=1e-6)
-    assert rows[-1, 5] == pytest.approx(0.0, abs=1e-6)
+    for dphi, frac in ((math.radians(24), 0.8), (math.radians(5), 0.5)):
+        t = prim.roll_time_s(dphi, af, frac)
+        x = np.linspace(0.0, 1.0, 20001)  # finer than the solver's grid
+        s, ds, dds = prim._smoothstep(x)
+        p = dphi * ds / t
+        aileron = dphi * (dds / t**2 - af.roll_damping_per_s * ds / t) / af.roll_control_per_s
+        assert s[-1] == pytest.approx(1.0) and p[0] == 0.0 and p[-1] == pytest.approx(0.0)
+        ratio = max(np.abs(p).max() / af.max_roll_rate_radps,
+                    np.abs(aileron).max() / af.max_aileron_radps)
+        assert ratio == pytest.approx(frac, rel=1e-5)
+        # Eq. 1 holds: p' = L_p p + L_da delta_a, with p' from finite differences of p
+        dp = np.gradient(p, x * t)
+        resid = dp - (af.roll_damping_per_s * p + af.roll_control_per_s * aileron)
+        assert np.abs(resid[5:-5]).max() < 1e-3 * np.abs(dp).max()
+
+

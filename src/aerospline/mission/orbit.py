@@ -8,7 +8,7 @@ planner works out where it goes next). The dense path's curvature steps are ramp
 roll-rate limit (:func:`aerospline.planning.smoothing.smooth_curvature`, as for routes; 401
 random poses around a 135 m Rascal orbit: all feasible; before, 1 of 61 was not), then it
 is fitted with
-:func:`aerospline.mission.planner.fit_feasible` (a piece ends at the end of the confirmation)
+:func:`aerospline.spline.flyable.fit_feasible` (a piece ends at the end of the confirmation)
 and checked with :func:`aerospline.spline.feasibility.check_feasibility`.
 
 Radius: R = max(r_min / BANK_MARGIN, min(r_plan, 0.95 footprint)). r_min / 0.7 leaves the path
@@ -31,12 +31,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from aerospline.errors import InputError
-from aerospline.mission.planner import BANK_MARGIN, fit_feasible
+from aerospline.mission.planner import BANK_MARGIN
 from aerospline.model import Airframe
 from aerospline.planning.dubins import dubins_path
 from aerospline.planning.smoothing import max_curvature_rate, smooth_curvature
 from aerospline.planning.team import ROLL_RATE_SHARE
 from aerospline.spline.feasibility import FeasibilityReport
+from aerospline.spline.flyable import fit_feasible
 from aerospline.spline.trajectory import Trajectory
 from aerospline.units import G_MPS2
 

@@ -4,7 +4,7 @@ Composes the planning and trajectory layers: the mission's area and zones become
 :class:`~aerospline.planning.airspace.Airspace`, its vehicles and the probable locations of one
 target become the team planner's input (:func:`~aerospline.planning.team.plan_team`), and each
 vehicle's dense path is fitted to 12-point quartic pieces that break at every sub-goal
-(:func:`~aerospline.spline.fit.fit_path`), then checked for feasibility.
+(:func:`~aerospline.spline.flyable.fit_feasible`: fitted, checked, re-fitted until flyable).
 
 Planning radius: the planner turns no tighter than r_plan = max(r_min / 0.7, r_wind), where
 r_min / 0.7 leaves the path follower 30 % of the bank authority (algorithms.md §1.4 margin rule)
@@ -25,16 +25,10 @@ from aerospline.mission.spec import Mission, Vehicle
 from aerospline.planning.airspace import Airspace, NoFlyZone
 from aerospline.planning.team import SubGoal, TeamPlan, TeamVehicle, plan_team
 from aerospline.spline import Trajectory
-from aerospline.spline.feasibility import FeasibilityReport, check_feasibility
-from aerospline.spline.fit import fit_path
+from aerospline.spline.feasibility import FeasibilityReport
+from aerospline.spline.flyable import FIT_TOLERANCE_M, fit_feasible
 from aerospline.units import G_MPS2
 
-#: Position tolerance of the fitted trajectories, m.
-FIT_TOLERANCE_M = 2.0
-#: Other tolerances tried, in order, when a fit breaks the airframe's limits: a looser fit
-#: smooths what is left of the planner's curvature steps, a tighter one moves the junctions
-#: (the 4th derivative of a quartic, and so the aileron, steps at every knot).
-FIT_TOLERANCE_ESCALATION = (1.0, 3.0, 5.0, 0.5, 8.0, 12.0)
 #: Share of the bank authority the planned path may use (algorithms.md §1.4).
 BANK_MARGIN = 0.7
 
@@ -195,36 +189,6 @@ def decimate(points_ne_m: np.ndarray, keep, spacing_m: float = FIT_SPACING_M):
     order = np.array(rows)
     where = {int(r): i for i, r in enumerate(order)}
     return points_ne_m[order], tuple(where[int(k)] for k in keep)
-
-
-def fit_feasible(points_ne_m, airframe, breaks, tolerance_m: float = FIT_TOLERANCE_M):
-    """Fit a planner path, changing the fit until the airframe can fly it (Sec. 6.1).
-
-    The fast fit for smooth paths (every piece end takes the path's own heading and curvature,
-    farthest reach) at ``tolerance_m`` and then each of :data:`FIT_TOLERANCE_ESCALATION`, then
-    the careful one for paths with curvature steps left (free ends, look-ahead over break
-    points) at the same tolerances. Returns the first
-    (FitResult, FeasibilityReport) that is feasible, else the first one tried (its report says
-    why it is not; callers decide). Sub-goal points stay exact: the pieces break there.
-    """
-    import warnings
-
-    from aerospline.errors import FidelityWarning
-
-    first = None
-    tolerances = (tolerance_m,) + tuple(t for t in FIT_TOLERANCE_ESCALATION if t != tolerance_m)
-    # the fast fit at every tolerance first (a quarter of the careful one's cost)
-    for smooth_path in (True, False):
-        for tol in tolerances:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", FidelityWarning)
-                fit = fit_path(points_ne_m, tol, speed_mps=airframe.speed_mps, breaks=breaks,
-                               lookahead=not smooth_path, end_frames=smooth_path)
-            rep = check_feasibility(fit.trajectory, airframe)
-            if rep.feasible:
-                return fit, rep
-            first = first or (fit, rep)
-    return first
 
 
 def _pieces_ending_at(break_indices, point_indices) -> tuple[int, ...]:

@@ -5,10 +5,13 @@ Lattice (algorithms.md Sec. 3.1): states (north, east, heading) on a square grid
 (1, 0), (2, 1), (1, 1), (1, 2) per quadrant (0, 26.57, 45, 63.43 deg, ...).
 
 Every primitive starts and ends at level roll (phi = 0, p = 0) on a lattice state. A turn is
-straight(a) + roll-in + steady bank + roll-out + straight(b); the roll transients are flown by the
-airframe's Eqs. 1-2 (:func:`aerospline.model.rk4_step`) with the aileron saturated at the value that
-holds ``max_roll_rate_radps`` against damping, so |p| < p_max and |phi| <= phi_max along the whole
-primitive, including the roll lag of ``roll_time_constant_s``. The straight lengths a, b >= 0 solve
+straight(a) + roll-in + steady bank + roll-out + straight(b). Each roll is a C3 smoothstep in bank
+(flatness, as in Sec. 6.1): p = phi' and the aileron that Eq. 1 needs for it,
+delta_a = (p' - L_p p) / L_delta_a, follow in closed form, and the roll's duration is the shortest
+that keeps |p| and |delta_a| within ``limit_fraction`` of p_max and of the aileron authority, roll
+lag (``roll_time_constant_s``) included; heading and position (Eqs. 3-5) are integrated by RK4.
+The time-optimal alternative, a step aileron, is discontinuous, and a quartic spline fitted to a
+chain of such turns overshot it by up to 60 %. The straight lengths a, b >= 0 solve
 the 2x2 linear system that puts the end exactly on a grid point (as SBPL's generator does for
 line + arc). Cost = flight time.
 
@@ -29,11 +32,11 @@ from pathlib import Path
 import numpy as np
 
 from aerospline.errors import InputError
-from aerospline.model import Airframe, rk4_step
+from aerospline.model import Airframe
 from aerospline.units import G_MPS2
 
 #: Bump when the generator changes, so stale caches are not reused.
-GENERATOR_VERSION = 5
+GENERATOR_VERSION = 6
 
 #: Integer grid directions (north, east) of the 16 lattice headings, psi increasing from north.
 DIRECTIONS_16 = np.array(
@@ -72,6 +75,7 @@ class LatticeSpec:
     turn_bins: tuple[int, ...] = (1, 2, 4)
     sample_dt_s: float = 0.02
     limit_fraction: float = 0.8
+    aileron_fraction: float = 0.5
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.resolution_m) and self.resolution_m > 0):
@@ -86,6 +90,9 @@ class LatticeSpec:
             raise InputError(f"sample_dt_s: must be in (0, 0.5] s, got {self.sample_dt_s!r}")
         if not (0 < self.limit_fraction <= 1):
             raise InputError(f"limit_fraction: must be in (0, 1], got {self.limit_fraction!r}")
+        if not (0 < self.aileron_fraction <= 1):
+            raise InputError(f"aileron_fraction: must be in (0, 1], got "
+                             f"{self.aileron_fraction!r}")
 
     @property
     def n_headings(self) -> int:
@@ -141,69 +148,112 @@ class PrimitiveSet:
         return HEADINGS_16
 
 
-def _roll_in_time(phi_target: float, p_ss: float, tau: float) -> tuple[float, float]:
-    """Durations (t1, t2) of full and reversed aileron that reach ``phi_target`` with p = 0.
+def _smoothstep(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The C3 smoothstep S(x) = 35x^4 - 84x^5 + 70x^6 - 20x^7 on [0, 1] and S', S''."""
+    x = np.clip(x, 0.0, 1.0)
+    s = x**4 * (35.0 - 84.0 * x + 70.0 * x**2 - 20.0 * x**3)
+    ds = 140.0 * x**3 * (1.0 - x) ** 3
+    dds = 420.0 * x**2 * (1.0 - x) ** 2 * (1.0 - 2.0 * x)
+    return s, ds, dds
 
-    First-order roll (Eq. 1) with steady roll rate +/-p_ss: phase 1 from p = 0 for t1, then
-    reversed until p = 0 again after t2 = tau ln(2 - exp(-t1/tau)); the bank gained is
-    p_ss (t1 - tau (1 - e1)) + tau p1 - p_ss t2 with e1 = exp(-t1/tau), p1 = p_ss (1 - e1).
+
+#: Where the roll-time solver samples the smoothstep's shape (x in [0, 1]).
+_X = np.linspace(0.0, 1.0, 4001)
+
+
+def roll_time_s(delta_phi_rad: float, airframe: Airframe, fraction: float,
+                aileron_fraction: float | None = None) -> float:
+    """Shortest duration T of a smoothstep roll by ``delta_phi_rad`` within the limits.
+
+    phi(t) = phi_0 + dphi S(t / T), so p = dphi S' / T and, from Eq. 1, the aileron
+    delta_a = (p' - L_p p) / L_delta_a = dphi (S'' / T^2 - L_p S' / T) / L_delta_a. T is the
+    smallest duration with |p| <= fraction p_max and |delta_a| <= ``aileron_fraction`` (default
+    ``fraction``) of the aileron authority everywhere (both decrease with T; bisection).
     """
+    d = abs(float(delta_phi_rad))
+    if d <= 0.0:
+        return 0.0
+    _, ds, dds = _smoothstep(_X)
+    lp, lda = airframe.roll_damping_per_s, airframe.roll_control_per_s
+    p_lim = fraction * airframe.max_roll_rate_radps
+    a_lim = (fraction if aileron_fraction is None else aileron_fraction) \
+        * airframe.max_aileron_radps
 
-    def bank(t1: float) -> tuple[float, float]:
-        e1 = math.exp(-t1 / tau)
-        p1 = p_ss * (1.0 - e1)
-        t2 = tau * math.log(2.0 - e1)
-        return p_ss * (t1 - tau * (1.0 - e1)) + tau * p1 - p_ss * t2, t2
+    def ok(t: float) -> bool:
+        p = d * ds / t
+        aileron = d * (dds / t**2 - lp * ds / t) / lda
+        return float(np.abs(p).max()) <= p_lim and float(np.abs(aileron).max()) <= a_lim
 
     lo, hi = 0.0, 1.0
-    while bank(hi)[0] < phi_target:
+    while not ok(hi):
         hi *= 2.0
-    for _ in range(100):
+    for _ in range(60):
         mid = 0.5 * (lo + hi)
-        if bank(mid)[0] < phi_target:
-            lo = mid
-        else:
+        if ok(mid):
             hi = mid
-    t1 = 0.5 * (lo + hi)
-    return t1, bank(t1)[1]
+        else:
+            lo = mid
+    return hi
 
 
-def _fly(airframe: Airframe, phases: list[tuple[float, float]], dt_s: float) -> np.ndarray:
-    """Integrate Eqs. 1-5 from the origin heading north through (duration, aileron) phases.
+def _fly_bank(airframe: Airframe, phases: list[tuple[float, float, float]],
+              dt_s: float) -> np.ndarray:
+    """Fly Eqs. 2-5 from the origin heading north through smoothstep bank phases.
 
-    Returns rows (t, north, east, psi, phi, p).
+    ``phases``: (duration_s, phi_from, phi_to); phi follows the smoothstep between them (a hold
+    when they are equal), p = phi', and the aileron is the one of Eq. 1 (see
+    :func:`roll_time_s`). Heading and position are integrated by RK4 with phi exact at every
+    stage. Returns rows (t, north, east, psi, phi, p).
     """
-    state = np.zeros(5)
-    rows = [np.r_[0.0, state[3], state[4], state[2], state[1], state[0]]]
-    t = 0.0
-    for dur, aileron in phases:
-        if dur <= 1e-9:  # a vanishing phase would only duplicate a row
+    v = airframe.speed_mps
+    rows = [np.zeros(6)]
+    t, psi, x, y = 0.0, 0.0, 0.0, 0.0
+    for dur, phi0, phi1 in phases:
+        if dur <= 1e-9:
             continue
         n = max(1, math.ceil(dur / dt_s))
         h = dur / n
-        for _ in range(n):
-            state = rk4_step(state, aileron, h, airframe)
+
+        def bank(tl: float, phi0=phi0, phi1=phi1, dur=dur) -> tuple[float, float]:
+            s, ds, _ = _smoothstep(np.array([tl / dur]))
+            return phi0 + (phi1 - phi0) * float(s[0]), (phi1 - phi0) * float(ds[0]) / dur
+
+        def deriv(tl: float, psi_: float) -> tuple[float, float, float]:
+            phi = bank(tl)[0]
+            return G_MPS2 * math.tan(phi) / v, v * math.cos(psi_), v * math.sin(psi_)
+
+        for k in range(n):
+            tl = k * h
+            k1 = deriv(tl, psi)
+            k2 = deriv(tl + 0.5 * h, psi + 0.5 * h * k1[0])
+            k3 = deriv(tl + 0.5 * h, psi + 0.5 * h * k2[0])
+            k4 = deriv(tl + h, psi + h * k3[0])
+            psi += h / 6.0 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
+            x += h / 6.0 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+            y += h / 6.0 * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2])
             t += h
-            rows.append(np.r_[t, state[3], state[4], state[2], state[1], state[0]])
+            phi, p = bank(tl + h)
+            rows.append(np.array([t, x, y, psi, phi, p]))
     return np.array(rows)
 
 
-def _turn_core(airframe: Airframe, dpsi: float, dt_s: float, fraction: float) -> np.ndarray:
+def _turn_core(airframe: Airframe, dpsi: float, dt_s: float, fraction: float,
+               aileron_fraction: float) -> np.ndarray:
     """Roll-in, steady bank, roll-out for a right turn of ``dpsi`` > 0 rad, from heading 0.
 
-    Uses ``fraction`` of the bank limit and of the aileron that holds p_max.
+    Uses ``fraction`` of the bank limit, of p_max and of the aileron authority. The rolls are
+    smoothsteps in bank, so the aileron Eq. 1 needs is continuous (C1): the time-optimal step
+    aileron is not, and a spline fitted to a chain of such primitives overshot it by up to
+    60 % (aileron 1.3x the limit at fraction 0.8).
     """
-    v = airframe.speed_mps
-    tau = airframe.roll_time_constant_s
-    p_ss = airframe.max_roll_rate_radps * fraction
-    aileron = airframe.max_aileron_radps * fraction
+    tau = float(fraction)
 
     def manoeuvre(phi_h: float, t_hold: float) -> np.ndarray:
-        t1, t2 = _roll_in_time(phi_h, p_ss, tau)
-        # roll-out is not the time reverse of roll-in (t1 != t2), so it is flown, not mirrored
-        return _fly(airframe, [(t1, aileron), (t2, -aileron), (t_hold, 0.0), (t1, -aileron),
-                               (t2, aileron)], dt_s)
+        t_roll = roll_time_s(phi_h, airframe, tau, aileron_fraction)
+        return _fly_bank(airframe, [(t_roll, 0.0, phi_h), (t_hold, phi_h, phi_h),
+                                    (t_roll, phi_h, 0.0)], dt_s)
 
+    v = airframe.speed_mps
     phi_h = airframe.max_bank_rad * min(fraction, 1.0 - 1e-9)  # strictly inside the limit
     dpsi_rolls = float(manoeuvre(phi_h, 0.0)[-1, 3])
     if dpsi_rolls > dpsi:  # the heading change is too small for a full roll: bank less
@@ -288,7 +338,8 @@ def generate_primitives(airframe: Airframe, spec: LatticeSpec | None = None) -> 
                 dpsi = float(np.mod(sign * (HEADINGS_16[h1] - psi0), 2 * np.pi))
                 key = round(dpsi, 12)
                 if key not in cores:
-                    cores[key] = _turn_core(airframe, dpsi, dt, spec.limit_fraction)
+                    cores[key] = _turn_core(airframe, dpsi, dt, spec.limit_fraction,
+                                            spec.aileron_fraction)
                 core = _rotate(cores[key], psi0, mirror=sign < 0)
                 psi1 = psi0 + sign * dpsi
                 u0 = np.array([math.cos(psi0), math.sin(psi0)])
