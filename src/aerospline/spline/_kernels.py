@@ -313,59 +313,460 @@ def length_table_paper(coeffs, breaks, work):
     length_table(coeffs, breaks, 1, GL3_X, GL3_W, work[0], work[1])
 
 
-@njit(cache=True)
-def length_table_accurate(coeffs, breaks, rtol, max_depth, work):
-    """:func:`length_table_adaptive` writing (tau, s) rows of ``work``; returns the count."""
-    return length_table_adaptive(coeffs, breaks, rtol, max_depth, work[0], work[1])
+#: Accurate knot table (``ArcLengthMode.ACCURATE``): the relative error allowed to each adaptive
+#: sub-interval's 15-point Kronrod value, and the most bisections per span. |K15 - G7| is the
+#: error of the 7-point value; the 15-point one's error falls like its 3/2 power (the power law
+#: of QUADPACK's estimate), so a sub-interval is accepted when (|K15 - G7| / K15)^(3/2) <=
+#: ACCURATE_RTOL, i.e. |K15 - G7| <= ACCURATE_RTOL^(2/3) K15. On 67 planner-like pieces the
+#: measured error of the kept value stayed at least 40 times below that estimate (total error
+#: at most 2.4e-8 of scipy quad, against 1.5e-7 when the 7-point value was kept at
+#: |K15 - G7| <= 1e-6 K15) with half the evaluations.
+ACCURATE_RTOL = 1e-6
+ACCURATE_MAX_DEPTH = 5
+_ACCURATE_GK_RTOL = ACCURATE_RTOL ** (2.0 / 3.0)
+
+#: Fine table of a piece (s(tau) and its inverse): every span starts as 2**FINE_MIN_DEPTH equal
+#: sub-intervals, each bisected until |K15 - G7| <= FINE_ATOL_M (so the 7-point partial integral
+#: inside any sub-interval is that accurate), at most FINE_MAX_DEPTH times.
+FINE_MIN_DEPTH = 2
+FINE_MAX_DEPTH = 8
+FINE_ATOL_M = 1e-8
+#: Header length of a fine table (see :func:`fine_table`).
+FINE_HEADER = 4
+
+# reassociation lets LLVM vectorize the 15-node sums (2.2 against 5 ns per node); no NaN or
+# inf assumptions, so a degenerate curve still gives IEEE results
+_FAST = {"reassoc", "contract", "nsz"}
 
 
-@njit(cache=True)
-def length_table_adaptive(coeffs, breaks, rtol, max_depth, sub_tau, sub_len):
+@njit(cache=True, inline="always")
+def _gk15(coeffs, s, u0, h):
+    """(K15, G7) integrals of |r'| over local [u0, u0 + h] of span s."""
+    kr = 0.0
+    ga = 0.0
+    if coeffs.shape[1] == 5:  # the paper's quartic: r' is a cubic, coefficients hoisted
+        a1x = coeffs[s, 1, 0]
+        a2x = 2.0 * coeffs[s, 2, 0]
+        a3x = 3.0 * coeffs[s, 3, 0]
+        a4x = 4.0 * coeffs[s, 4, 0]
+        a1y = coeffs[s, 1, 1]
+        a2y = 2.0 * coeffs[s, 2, 1]
+        a3y = 3.0 * coeffs[s, 3, 1]
+        a4y = 4.0 * coeffs[s, 4, 1]
+        for j in range(15):
+            u = u0 + h * GK15_X[j]
+            x = ((a4x * u + a3x) * u + a2x) * u + a1x
+            y = ((a4y * u + a3y) * u + a2y) * u + a1y
+            v = np.sqrt(x * x + y * y)
+            kr += GK15_WK[j] * v
+            ga += GK15_WG[j] * v
+    else:
+        for j in range(15):
+            v = speed_at(coeffs, s, u0 + h * GK15_X[j])
+            kr += GK15_WK[j] * v
+            ga += GK15_WG[j] * v
+    return kr * h, ga * h
+
+
+@njit(cache=True, inline="always")
+def _g7(coeffs, s, u0, u1):
+    """7-point Gauss integral of |r'| over local [u0, u1] of span s."""
+    h = u1 - u0
+    acc = 0.0
+    if coeffs.shape[1] == 5:
+        a1x = coeffs[s, 1, 0]
+        a2x = 2.0 * coeffs[s, 2, 0]
+        a3x = 3.0 * coeffs[s, 3, 0]
+        a4x = 4.0 * coeffs[s, 4, 0]
+        a1y = coeffs[s, 1, 1]
+        a2y = 2.0 * coeffs[s, 2, 1]
+        a3y = 3.0 * coeffs[s, 3, 1]
+        a4y = 4.0 * coeffs[s, 4, 1]
+        for j in range(7):
+            u = u0 + h * G7_X[j]
+            x = ((a4x * u + a3x) * u + a2x) * u + a1x
+            y = ((a4y * u + a3y) * u + a2y) * u + a1y
+            acc += G7_W[j] * np.sqrt(x * x + y * y)
+    else:
+        for j in range(7):
+            acc += G7_W[j] * speed_at(coeffs, s, u0 + h * G7_X[j])
+    return acc * h
+
+
+@njit(cache=True, inline="always")
+def _adaptive(coeffs, breaks, rtol, atol, min_depth, max_depth, sub_tau, sub_len, spans,
+              store_span):
     """Cumulative arc length on adaptively bisected sub-intervals of every span (App. B).
 
-    Each sub-interval's length is the 7-point Gauss value, accepted when it agrees with the
-    15-point Kronrod value within ``rtol`` (relative) or at ``max_depth`` bisections.
-    sub_tau/sub_len need n_spans * 2**max_depth + 1 entries; returns the count used.
+    Each span starts as 2**min_depth equal sub-intervals; a sub-interval's length is its K15
+    value, accepted when |K15 - G7| <= max(rtol * K15, atol) or at ``max_depth`` bisections.
+    Writes boundaries to sub_tau/sub_len (sub_len[0] = 0) and, if ``store_span``, the span of
+    each sub-interval to ``spans``; returns the count of boundaries, or -1 if sub_tau is too short.
     """
     n_spans = breaks.size - 1
+    cap = sub_tau.size
     sub_tau[0] = breaks[0]
     sub_len[0] = 0.0
     k = 0
-    stack_u0 = np.empty(max_depth + 2)
-    stack_u1 = np.empty(max_depth + 2)
-    stack_d = np.empty(max_depth + 2, dtype=np.int64)
+    acc = 0.0
+    first = 1 << min_depth
     for s in range(n_spans):
-        top = 0
-        stack_u0[0] = 0.0
-        stack_u1[0] = breaks[s + 1] - breaks[s]
-        stack_d[0] = 0
-        while top >= 0:
-            u0 = stack_u0[top]
-            u1 = stack_u1[top]
-            d = stack_d[top]
-            top -= 1
-            h = u1 - u0
-            kr = 0.0
-            ga = 0.0
-            for j in range(GK15_X.size):
-                v = speed_at(coeffs, s, u0 + h * GK15_X[j])
-                kr += GK15_WK[j] * v
-                ga += GK15_WG[j] * v
-            kr *= h
-            ga *= h
-            if d >= max_depth or abs(kr - ga) <= rtol * max(kr, 1e-300):
-                k += 1
-                sub_tau[k] = breaks[s] + u1
-                sub_len[k] = sub_len[k - 1] + ga
-            else:  # right half below left half so that the left is taken first
-                mid = 0.5 * (u0 + u1)
-                top += 1
-                stack_u0[top] = mid
-                stack_u1[top] = u1
-                stack_d[top] = d + 1
-                top += 1
-                stack_u0[top] = u0
-                stack_u1[top] = mid
-                stack_d[top] = d + 1
+        h_span = breaks[s + 1] - breaks[s]
+        # depth-first walk of the dyadic sub-intervals [i, i+1] * h_span / 2**d, no stack
+        d = min_depth
+        i = 0
+        while True:
+            h = h_span / (1 << d)
+            u0 = i * h
+            kr, ga = _gk15(coeffs, s, u0, h)
+            if d < max_depth and abs(kr - ga) > max(rtol * kr, atol):
+                d += 1
+                i *= 2
+                continue
+            k += 1
+            if k >= cap:
+                return -1
+            acc += kr
+            sub_tau[k] = breaks[s] + (u0 + h)
+            sub_len[k] = acc
+            if store_span:
+                spans[k - 1] = s
+            while d > min_depth and i & 1:  # a right half done: its parent is done
+                i >>= 1
+                d -= 1
+            i += 1
+            if d == min_depth and i == first:
+                break
         sub_tau[k] = breaks[s + 1]
     return k + 1
+
+
+@njit(cache=True, fastmath=_FAST)
+def length_table_accurate(coeffs, breaks, work):
+    """ACCURATE knot table: (tau, s) rows of ``work`` (2, cap); returns the count, -1 if short.
+
+    Adaptive Gauss-Kronrod 7/15 per span, the 15-point value kept at ``ACCURATE_RTOL``
+    (:func:`_adaptive`).
+    """
+    return _adaptive(coeffs, breaks, _ACCURATE_GK_RTOL, 0.0, 0, ACCURATE_MAX_DEPTH, work[0],
+                     work[1], work[0], False)
+
+
+def fine_capacity(n_spans: int, full: bool) -> int:
+    """Boundaries a fine table may need: a first guess, or the most FINE_MAX_DEPTH allows."""
+    return n_spans * (2 ** FINE_MAX_DEPTH if full else 4 * 2 ** FINE_MIN_DEPTH) + 1
+
+
+@njit(cache=True, fastmath=_FAST)
+def fine_table(coeffs, breaks, buf):
+    """Fill the fine arc-length table of a curve into ``buf``; returns its boundary count n + 1.
+
+    Layout, with cap = (buf.size - FINE_HEADER) // 5 and n sub-intervals:
+    header [n, total_m, cap, 0]; then five rows of cap entries: tau_k, s_k (m), |r'(tau_k)|
+    (m per unit tau) at the boundaries, the span of sub-interval k, and the bucket index
+    (entry j: the sub-interval holding s = j * total / n). Returns -1 if cap is too small.
+    """
+    cap = (buf.size - FINE_HEADER) // 5
+    o = FINE_HEADER
+    tau = buf[o:o + cap]
+    slen = buf[o + cap:o + 2 * cap]
+    speed = buf[o + 2 * cap:o + 3 * cap]
+    spans = buf[o + 3 * cap:o + 4 * cap]
+    bucket = buf[o + 4 * cap:o + 5 * cap]
+    m = _adaptive(coeffs, breaks, 0.0, FINE_ATOL_M, FINE_MIN_DEPTH, FINE_MAX_DEPTH, tau, slen,
+                  spans, True)
+    if m < 0:
+        return -1
+    n = m - 1
+    for k in range(m):
+        s = int(spans[k]) if k < n else breaks.size - 2
+        speed[k] = speed_at(coeffs, s, tau[k] - breaks[s])
+    total = slen[n]
+    k = 0
+    for j in range(n):
+        target = j * (total / n)
+        while k < n - 1 and slen[k + 1] <= target:
+            k += 1
+        bucket[j] = k
+    buf[0] = n
+    buf[1] = total
+    buf[2] = cap
+    buf[3] = 0.0
+    return m
+
+
+@njit(cache=True, inline="always")
+def _fine_rows(buf):
+    cap = int(buf[2])
+    o = FINE_HEADER
+    return (int(buf[0]), buf[1], buf[o:o + cap], buf[o + cap:o + 2 * cap],
+            buf[o + 2 * cap:o + 3 * cap], buf[o + 3 * cap:o + 4 * cap],
+            buf[o + 4 * cap:o + 5 * cap])
+
+
+@njit(cache=True, inline="always")
+def fine_length_at(coeffs, breaks, n, total, tau, slen, spans, t):
+    """Arc length s(t), m, from the rows of a fine table: s_k plus the 7-point partial integral."""
+    if t <= tau[0]:
+        return 0.0
+    if t >= tau[n]:
+        return total
+    lo = 0
+    hi = n
+    while hi - lo > 1:  # tau[lo] <= t < tau[hi]
+        mid = (lo + hi) >> 1
+        if tau[mid] <= t:
+            lo = mid
+        else:
+            hi = mid
+    s = int(spans[lo])
+    return slen[lo] + _g7(coeffs, s, tau[lo] - breaks[s], t - breaks[s])
+
+
+@njit(cache=True, inline="always")
+def _speed_accel(coeffs, s, u):
+    """|r'| and d|r'|/dtau = r'.r''/|r'| on span s at local parameter u."""
+    deg = coeffs.shape[1] - 1
+    x1 = deg * coeffs[s, deg, 0]
+    y1 = deg * coeffs[s, deg, 1]
+    x2 = deg * (deg - 1) * coeffs[s, deg, 0]
+    y2 = deg * (deg - 1) * coeffs[s, deg, 1]
+    for p in range(deg - 1, 0, -1):
+        x1 = x1 * u + p * coeffs[s, p, 0]
+        y1 = y1 * u + p * coeffs[s, p, 1]
+        if p >= 2:
+            x2 = x2 * u + p * (p - 1) * coeffs[s, p, 0]
+            y2 = y2 * u + p * (p - 1) * coeffs[s, p, 1]
+    v = np.sqrt(x1 * x1 + y1 * y1)
+    return v, (x1 * x2 + y1 * y2) / v if v > 0.0 else 0.0
+
+
+@njit(cache=True, inline="always")
+def _hermite(lo, hi, ds, v0, v1):
+    """Power coefficients (a1, a2, a3) in sigma of the cubic Hermite tau(s) on [lo, hi].
+
+    tau = lo + a1 sigma + a2 sigma^2 + a3 sigma^3, sigma = (s - s_lo) / ds, with
+    dtau/ds = 1 / |r'| (v0, v1) at both ends; linear where a speed vanishes.
+    """
+    w = hi - lo
+    if v0 > 0.0 and v1 > 0.0:
+        m0 = ds / v0
+        m1 = ds / v1
+        return m0, 3.0 * w - 2.0 * m0 - m1, m0 + m1 - 2.0 * w
+    return w, 0.0, 0.0
+
+
+@njit(cache=True, inline="always")
+def _newton_once(coeffs, breaks, s, base_tau, base_s, lo, hi, target, t, tight):
+    """One checked Newton step from ``t`` for s(tau) = target (Eq. B.3), then the safeguard.
+
+    s(tau) = base_s + 7-point integral from base_tau. The guess is the answer when its residual
+    is within ``tight``; the step is when its quadratic remainder 0.5 |d|r'|/dtau| dtau^2 is;
+    otherwise (near a vanishing parametric speed) :func:`_param_bracketed` on [lo, hi].
+    """
+    b = breaks[s]
+    u_base = base_tau - b
+    f = base_s + _g7(coeffs, s, u_base, t - b) - target
+    if abs(f) <= tight:
+        return t
+    v, dv = _speed_accel(coeffs, s, t - b)
+    if v > 0.0:
+        dt = -f / v
+        tn = t + dt
+        if lo <= tn <= hi and 0.5 * abs(dv) * dt * dt <= tight:
+            return tn
+    else:
+        tn = lo
+    if f > 0.0:
+        hi = t
+    else:
+        lo = t
+    start = tn if lo < tn < hi else 0.5 * (lo + hi)
+    return _param_bracketed(coeffs, breaks, s, base_tau, base_s, lo, hi, target, start, tight)
+
+
+@njit(cache=True, inline="always")
+def _param_bracketed(coeffs, breaks, s, base_tau, base_s, lo, hi, target, t, tol_m):
+    """Newton-bisection for s(tau) = target on [lo, hi] of span s, start t.
+
+    Every residual is base_s + the 7-point integral from the fixed ``base_tau`` (as
+    :func:`fine_length_at` computes s), so the answer agrees with it to ``tol_m``.
+    """
+    b = breaks[s]
+    u_base = base_tau - b
+    f_prev = np.inf
+    for _ in range(100):
+        f = base_s + _g7(coeffs, s, u_base, t - b) - target
+        if abs(f) <= tol_m or hi - lo <= 1e-15:
+            break
+        if f > 0:
+            hi = t
+        else:
+            lo = t
+        sp = speed_at(coeffs, s, t - b)
+        tn = t - f / sp if sp > 0 else 0.5 * (lo + hi)
+        # Newton slows near a vanishing parametric speed: bisect when it stops halving |f|
+        if not (lo < tn < hi) or abs(f) > 0.5 * f_prev:
+            tn = 0.5 * (lo + hi)
+        f_prev = abs(f)
+        t = tn
+    return t
+
+
+@njit(cache=True, inline="always")
+def fine_param_at_length(coeffs, breaks, n, total, tau, slen, speed, spans, bucket, target,
+                         tol_m):
+    """Scalar tau with s(tau) = target from the rows of a fine table (Eq. B.3).
+
+    For single queries (a cut): the bucket index finds the sub-interval, a cubic Hermite guess
+    of tau(s) on it starts :func:`_newton_once`. ``target`` is clamped to [0, total]; every
+    exit has |s(tau) - target| <= tol_m / 10 with s as :func:`fine_length_at` computes it.
+    """
+    if not target > 0.0 or n <= 0:
+        return tau[0]
+    if target >= total:
+        return tau[n]
+    j = min(int(target * (n / total)), n - 1)
+    k = int(bucket[j])
+    while k < n - 1 and slen[k + 1] <= target:
+        k += 1
+    lo = tau[k]
+    hi = tau[k + 1]
+    ds = slen[k + 1] - slen[k]
+    if not ds > 0.0:
+        return lo
+    sig = (target - slen[k]) / ds
+    a1, a2, a3 = _hermite(lo, hi, ds, speed[k], speed[k + 1])
+    t = min(max(lo + ((a3 * sig + a2) * sig + a1) * sig, lo), hi)
+    return _newton_once(coeffs, breaks, int(spans[k]), lo, slen[k], lo, hi, target, t,
+                        0.1 * tol_m)
+
+
+@njit(cache=True, fastmath=_FAST)
+def fine_lengths_at(coeffs, breaks, buf, tau, out):
+    """out[i] = s(tau[i]), m (:func:`fine_length_at`)."""
+    n, total, tab_tau, slen, speed, spans, bucket = _fine_rows(buf)
+    for i in range(tau.size):
+        out[i] = fine_length_at(coeffs, breaks, n, total, tab_tau, slen, spans, tau[i])
+
+
+# -- the inverse table: Hermite nodes inside the fine table's sub-intervals -----------------------
+#: Node intervals per fine sub-interval (1/16 of a knot span at least): on planner-like pieces
+#: one Newton step from the Hermite guess then meets the tolerance for about 99 % of queries.
+INVERSE_NODES = 4
+#: Rows of an inverse table (see :func:`inverse_table`).
+INVERSE_ROWS = 11
+
+
+@njit(cache=True, fastmath=_FAST)
+def inverse_table(coeffs, breaks, fine, buf):
+    """Fill the inverse table of a curve from its fine table ``fine``; returns the node count.
+
+    Each fine sub-interval [tau_k, tau_k+1] is cut into INVERSE_NODES equal node intervals;
+    s at the nodes is s_k plus the 7-point integral from tau_k (the residual of the queries
+    uses the same sum). Layout, cap = (buf.size - FINE_HEADER) // INVERSE_ROWS, m nodes:
+    header [m, total_m, m / total_m, cap]; rows of cap entries: s at the node's start, 1 / ds,
+    Hermite coefficients a0 (= lo), a1, a2, a3 of tau(sigma), hi, the fine sub-interval's
+    tau_k and s_k, its span, and the bucket index (entry j: the node holding j * total / m).
+    """
+    n, total, tau, slen, speed, spans, bucket = _fine_rows(fine)
+    cap = (buf.size - FINE_HEADER) // INVERSE_ROWS
+    o = FINE_HEADER
+    r_s0 = buf[o:o + cap]
+    r_ids = buf[o + cap:o + 2 * cap]
+    r_a0 = buf[o + 2 * cap:o + 3 * cap]
+    r_a1 = buf[o + 3 * cap:o + 4 * cap]
+    r_a2 = buf[o + 4 * cap:o + 5 * cap]
+    r_a3 = buf[o + 5 * cap:o + 6 * cap]
+    r_hi = buf[o + 6 * cap:o + 7 * cap]
+    r_bt = buf[o + 7 * cap:o + 8 * cap]
+    r_bs = buf[o + 8 * cap:o + 9 * cap]
+    r_sp = buf[o + 9 * cap:o + 10 * cap]
+    r_bk = buf[o + 10 * cap:o + 11 * cap]
+    m = 0
+    for k in range(n):
+        s = int(spans[k])
+        b = breaks[s]
+        lo_k = tau[k]
+        w = (tau[k + 1] - lo_k) / INVERSE_NODES
+        t0 = lo_k
+        s_0 = slen[k]
+        v_0 = speed[k]
+        for i in range(INVERSE_NODES):
+            if i == INVERSE_NODES - 1:
+                t1 = tau[k + 1]
+                s_1 = slen[k + 1]
+                v_1 = speed[k + 1]
+            else:
+                t1 = lo_k + (i + 1) * w
+                s_1 = slen[k] + _g7(coeffs, s, lo_k - b, t1 - b)
+                v_1 = speed_at(coeffs, s, t1 - b)
+            ds = s_1 - s_0
+            a1, a2, a3 = _hermite(t0, t1, ds, v_0, v_1)
+            r_s0[m] = s_0
+            r_ids[m] = 1.0 / ds if ds > 0.0 else 0.0
+            r_a0[m] = t0
+            r_a1[m] = a1
+            r_a2[m] = a2
+            r_a3[m] = a3
+            r_hi[m] = t1
+            r_bt[m] = lo_k
+            r_bs[m] = slen[k]
+            r_sp[m] = s
+            m += 1
+            t0, s_0, v_0 = t1, s_1, v_1
+    j_node = 0
+    for j in range(m):
+        target = j * (total / m)
+        while j_node < m - 1 and r_s0[j_node + 1] <= target:
+            j_node += 1
+        r_bk[j] = j_node
+    buf[0] = m
+    buf[1] = total
+    buf[2] = m / total if total > 0.0 else 0.0
+    buf[3] = cap
+    return m
+
+
+@njit(cache=True, fastmath=_FAST)
+def inverse_params_at_lengths(coeffs, breaks, buf, lengths, tol_m, out):
+    """out[i] = tau(lengths[i]) from an inverse table (Eq. B.3), lengths clamped to [0, total].
+
+    Per query: the bucket index and a short walk find the node, the cubic Hermite guess of
+    tau(s) on it starts one checked Newton step (:func:`_newton_once`). Every exit has
+    |s(tau) - s| <= tol_m / 10, s(tau) as :func:`fine_length_at` computes it.
+    """
+    m = int(buf[0])
+    total = buf[1]
+    scale = buf[2]
+    cap = int(buf[3])
+    o = FINE_HEADER
+    r_s0 = buf[o:o + cap]
+    r_ids = buf[o + cap:o + 2 * cap]
+    r_a0 = buf[o + 2 * cap:o + 3 * cap]
+    r_a1 = buf[o + 3 * cap:o + 4 * cap]
+    r_a2 = buf[o + 4 * cap:o + 5 * cap]
+    r_a3 = buf[o + 5 * cap:o + 6 * cap]
+    r_hi = buf[o + 6 * cap:o + 7 * cap]
+    r_bt = buf[o + 7 * cap:o + 8 * cap]
+    r_bs = buf[o + 8 * cap:o + 9 * cap]
+    r_sp = buf[o + 9 * cap:o + 10 * cap]
+    r_bk = buf[o + 10 * cap:o + 11 * cap]
+    tight = 0.1 * tol_m
+    for i in range(lengths.size):
+        target = lengths[i]
+        if not target > 0.0 or m <= 0:
+            out[i] = r_a0[0]
+            continue
+        if target >= total:
+            out[i] = r_hi[m - 1]
+            continue
+        k = int(r_bk[min(int(target * scale), m - 1)])
+        while k < m - 1 and r_s0[k + 1] <= target:
+            k += 1
+        lo = r_a0[k]
+        hi = r_hi[k]
+        sig = (target - r_s0[k]) * r_ids[k]
+        t = min(max(lo + ((r_a3[k] * sig + r_a2[k]) * sig + r_a1[k]) * sig, lo), hi)
+        out[i] = _newton_once(coeffs, breaks, int(r_sp[k]), r_bt[k], r_bs[k], lo, hi, target,
+                              t, tight)

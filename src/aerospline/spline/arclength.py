@@ -3,12 +3,18 @@
 Two quadrature modes:
 
 * ``ArcLengthMode.PAPER`` — 3-point Gauss-Legendre per knot span, as App. B does.
-* ``ArcLengthMode.ACCURATE`` (default) — adaptive Gauss-Kronrod: each span is bisected until the
-  7-point Gauss value of every sub-interval agrees with the 15-point Kronrod value within
-  ``ACCURATE_RTOL``; error below 1e-6 relative to ``scipy.integrate.quad``.
+* ``ArcLengthMode.ACCURATE`` (default) — adaptive Gauss-Kronrod 7/15: each span is bisected
+  until the estimated error of every sub-interval is below ``ACCURATE_RTOL``, and the
+  sub-interval keeps the Kronrod value (the more accurate one: |K15 - G7| is the Gauss value's
+  error, and the Kronrod value's is estimated by its 3/2 power); error below 1e-6 relative to
+  ``scipy.integrate.quad`` (measured at most 2.4e-8).
 
-The inverse, the parameter at a given arc length, is Newton's method bounded inside the
-sub-interval that holds the length (Eq. B.3), with bisection as a fallback.
+A spline piece keeps a finer table of its own (:func:`fine_table`): every span in at least four
+sub-intervals, refined until the 7-point partial integral inside any sub-interval is good to
+1e-8 m, with the parametric speed at the boundaries and a bucket index over arc length. Its
+s(tau) is the table value plus that partial integral; its inverse tau(s) (Eq. B.3) finds the
+sub-interval in O(1), starts from a cubic Hermite guess (dtau/ds = 1 / |r'|) and takes one
+Newton step, with a bracketed Newton-bisection loop as the fallback.
 """
 
 from __future__ import annotations
@@ -17,6 +23,7 @@ import enum
 
 import numpy as np
 
+from aerospline.errors import InputError
 from aerospline.spline import _kernels
 
 
@@ -24,8 +31,11 @@ class ArcLengthMode(enum.Enum):
     """Quadrature used for the arc-length table."""
 
     PAPER = "paper"  # 3-point Gauss per span (App. B)
-    ACCURATE = "accurate"  # 5-point Gauss on 4 sub-intervals per span
+    ACCURATE = "accurate"  # adaptive Gauss-Kronrod 7/15 per span
 
+
+_PAPER = ArcLengthMode.PAPER
+_ACCURATE = ArcLengthMode.ACCURATE
 
 # Rule used for partial integrals from a table boundary to tau (the same rule as the table's).
 _RULES = {
@@ -33,16 +43,19 @@ _RULES = {
     ArcLengthMode.ACCURATE: (_kernels.G7_X, _kernels.G7_W),
 }
 
-#: Relative tolerance of each adaptive sub-interval (|K15 - G7| / G7). The estimate is
-#: pessimistic: measured errors are 1e-8 to 2e-7 of scipy quad on planner-like pieces, and
-#: at this value the accurate table costs 1.8-1.9x the 3-point one (the issue asks < 2x).
-ACCURATE_RTOL = 1e-6
+#: Relative error allowed to each adaptive sub-interval's kept 15-point value, estimated as
+#: (|K15 - G7| / K15)^(3/2) (see :mod:`aerospline.spline._kernels`); measured errors are 1e-15
+#: (median) to 2.4e-8 of scipy quad on planner-like pieces.
+ACCURATE_RTOL = _kernels.ACCURATE_RTOL
 #: At most 2**ACCURATE_MAX_DEPTH sub-intervals per span.
-ACCURATE_MAX_DEPTH = 5
+ACCURATE_MAX_DEPTH = _kernels.ACCURATE_MAX_DEPTH
 
 #: Newton stops when |s(tau) - s| is below this, m (the contract is 1e-6 m; quadrature
 #: rounding on a 10 km piece is about 1e-9 m, so a tighter stop would only spin).
 INVERSE_TOL_M = 1e-7
+
+_new = object.__new__
+_empty = np.empty
 
 
 class LengthTable:
@@ -52,40 +65,63 @@ class LengthTable:
     ``table`` (2, n+1); with PAPER mode the boundaries are the knots themselves.
     """
 
-    __slots__ = ("table", "mode")
+    __slots__ = ("_work", "_n", "mode")
 
     def __init__(self, table: np.ndarray, mode: ArcLengthMode) -> None:
-        self.table = table
+        self._work = table
+        self._n = table.shape[1]
         self.mode = mode
 
     @property
+    def table(self) -> np.ndarray:
+        return self._work[:, :self._n]
+
+    @property
     def sub_tau(self) -> np.ndarray:
-        return self.table[0]
+        return self._work[0, :self._n]
 
     @property
     def sub_len(self) -> np.ndarray:
-        return self.table[1]
+        return self._work[1, :self._n]
 
     @property
     def total_m(self) -> float:
-        return float(self.table[1, -1])
+        return float(self._work[1, self._n - 1])
 
     def __repr__(self) -> str:
-        return f"LengthTable({self.table.shape[1]} boundaries, {self.mode.value})"
+        return f"LengthTable({self._n} boundaries, {self.mode.value})"
+
+
+def _table(work: np.ndarray, n: int, mode: ArcLengthMode) -> LengthTable:
+    """Trusted constructor: the first ``n`` columns of ``work`` (2, cap) are the table."""
+    obj = _new(LengthTable)
+    obj._work = work
+    obj._n = n
+    obj.mode = mode
+    return obj
 
 
 def length_table(coeffs_pp: np.ndarray, breaks: np.ndarray,
-                 mode: ArcLengthMode = ArcLengthMode.ACCURATE) -> LengthTable:
-    """Arc length at every knot (and sub-knot) of a piece from its span coefficients (Eq. B.1)."""
-    n_spans = breaks.size - 1
-    if mode is ArcLengthMode.PAPER:
-        work = np.empty((2, n_spans + 1))
+                 mode: ArcLengthMode = _ACCURATE) -> LengthTable:
+    """Arc length at every knot (and sub-knot) of a piece from its span coefficients (Eq. B.1).
+
+    ``coeffs_pp`` (n_spans, d+1, 2) and ``breaks`` (n_spans+1,) are the span tables of
+    :func:`aerospline.spline.basis.curve_coefficients` (C-contiguous float64, trusted).
+    """
+    if mode is _ACCURATE:
+        # room for four sub-intervals per span first (planner pieces use one or two), the
+        # most ACCURATE_MAX_DEPTH allows if that is short
+        work = _empty((2, 4 * breaks.size - 3))
+        used = _kernels.length_table_accurate(coeffs_pp, breaks, work)
+        if used < 0:
+            work = _empty((2, (breaks.size - 1) * 2**ACCURATE_MAX_DEPTH + 1))
+            used = _kernels.length_table_accurate(coeffs_pp, breaks, work)
+        return _table(work, used, mode)
+    if mode is _PAPER:
+        work = _empty((2, breaks.size))
         _kernels.length_table_paper(coeffs_pp, breaks, work)
-        return LengthTable(work, mode)
-    work = np.empty((2, n_spans * 2**ACCURATE_MAX_DEPTH + 1))
-    used = _kernels.length_table_accurate(coeffs_pp, breaks, ACCURATE_RTOL, ACCURATE_MAX_DEPTH,
-                                          work)
-    return LengthTable(work[:, :used], mode)
+        return _table(work, breaks.size, mode)
+    raise InputError(f"mode: must be an ArcLengthMode, got {mode!r}")
 
 
 def lengths_at(coeffs_pp, breaks, table: LengthTable, tau) -> np.ndarray:
@@ -104,4 +140,60 @@ def params_at_lengths(coeffs_pp, breaks, table: LengthTable, lengths_m) -> np.nd
     out = np.empty(s.size)
     _kernels.params_at_lengths(coeffs_pp, breaks, table.sub_tau, table.sub_len, s, gx, gw,
                                INVERSE_TOL_M, out)
+    return out
+
+
+# -- the fine table of a piece ----------------------------------------------------------------
+def fine_table(coeffs_pp: np.ndarray, breaks: np.ndarray) -> np.ndarray:
+    """The packed fine arc-length table of a piece (layout: :func:`_kernels.fine_table`).
+
+    Every span in at least 2**FINE_MIN_DEPTH sub-intervals, each bisected until
+    |K15 - G7| <= FINE_ATOL_M; holds s at the boundaries (15-point Kronrod sums), |r'| there,
+    each sub-interval's span and a bucket index over arc length.
+    """
+    n_spans = breaks.size - 1
+    buf = _empty(_kernels.FINE_HEADER + 5 * _kernels.fine_capacity(n_spans, False))
+    if _kernels.fine_table(coeffs_pp, breaks, buf) < 0:
+        buf = _empty(_kernels.FINE_HEADER + 5 * _kernels.fine_capacity(n_spans, True))
+        _kernels.fine_table(coeffs_pp, breaks, buf)
+    return buf
+
+
+def fine_total_m(buf: np.ndarray) -> float:
+    """Arc length of the whole piece from its fine table, m."""
+    return float(buf[1])
+
+
+def fine_length_table(buf: np.ndarray) -> LengthTable:
+    """The (tau, s) boundaries of a fine table as an ACCURATE-mode :class:`LengthTable`."""
+    n, cap, o = int(buf[0]), int(buf[2]), _kernels.FINE_HEADER
+    work = np.stack([buf[o:o + n + 1], buf[o + cap:o + cap + n + 1]])
+    return _table(work, n + 1, _ACCURATE)
+
+
+def fine_lengths_at(coeffs_pp, breaks, buf: np.ndarray, tau) -> np.ndarray:
+    """Arc length s(tau), m, for parameters ``tau`` (clamped to the piece's range)."""
+    tau = np.ascontiguousarray(tau, dtype=float).ravel()
+    out = _empty(tau.size)
+    _kernels.fine_lengths_at(coeffs_pp, breaks, buf, tau, out)
+    return out
+
+
+def inverse_table(coeffs_pp: np.ndarray, breaks: np.ndarray, fine: np.ndarray) -> np.ndarray:
+    """The packed inverse table of a piece from its fine table (layout:
+    :func:`_kernels.inverse_table`): INVERSE_NODES Hermite nodes per fine sub-interval."""
+    n = int(fine[0])
+    buf = _empty(_kernels.FINE_HEADER + _kernels.INVERSE_ROWS * n * _kernels.INVERSE_NODES)
+    _kernels.inverse_table(coeffs_pp, breaks, fine, buf)
+    return buf
+
+
+def inverse_params_at_lengths(coeffs_pp, breaks, inverse: np.ndarray, lengths_m) -> np.ndarray:
+    """Parameter tau(s) for arc lengths ``lengths_m`` (clamped to [0, total]) by Eq. B.3.
+
+    |s(tau(s)) - s| <= INVERSE_TOL_M / 10, s(tau) as :func:`fine_lengths_at` computes it.
+    """
+    s = np.ascontiguousarray(lengths_m, dtype=float).ravel()
+    out = _empty(s.size)
+    _kernels.inverse_params_at_lengths(coeffs_pp, breaks, inverse, s, INVERSE_TOL_M, out)
     return out

@@ -59,10 +59,21 @@ class SplinePiece:
         return _basis.curve_coefficients(self.control_points_ne_m, self.knots, self.degree)
 
     @cached_property
-    def length_table(self) -> _arc.LengthTable:
-        """Arc-length table in the default (accurate) mode."""
+    def _arc_table(self) -> np.ndarray:
+        """The piece's fine arc-length table (:func:`arclength.fine_table`), packed."""
         c, b = self._pp
-        return _arc.length_table(c, b)
+        return _arc.fine_table(c, b)
+
+    @cached_property
+    def _inverse_table(self) -> np.ndarray:
+        """Hermite nodes of tau(s) for :meth:`param_at_length` (built on the first query)."""
+        c, b = self._pp
+        return _arc.inverse_table(c, b, self._arc_table)
+
+    @cached_property
+    def length_table(self) -> _arc.LengthTable:
+        """Arc-length table in the default (accurate) mode: the boundaries of the fine table."""
+        return _arc.fine_length_table(self._arc_table)
 
     @property
     def tau_max(self) -> float:
@@ -79,7 +90,7 @@ class SplinePiece:
     @property
     def length_m(self) -> float:
         """Arc length of the piece, m."""
-        return self.length_table.total_m
+        return _arc.fine_total_m(self._arc_table)
 
     @property
     def start_ne_m(self) -> np.ndarray:
@@ -106,12 +117,12 @@ class SplinePiece:
     def length_at(self, tau) -> np.ndarray:
         """Arc length s(tau), m."""
         c, b = self._pp
-        return _arc.lengths_at(c, b, self.length_table, tau)
+        return _arc.fine_lengths_at(c, b, self._arc_table, tau)
 
     def param_at_length(self, length_m) -> np.ndarray:
         """Parameter tau(s) for arc lengths in m (Eq. B.3)."""
         c, b = self._pp
-        return _arc.params_at_lengths(c, b, self.length_table, length_m)
+        return _arc.inverse_params_at_lengths(c, b, self._inverse_table, length_m)
 
     def position_at_length(self, length_m) -> np.ndarray:
         """Positions (n, 2) at arc lengths, m."""
