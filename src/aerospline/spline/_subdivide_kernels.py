@@ -1,9 +1,10 @@
 """Compiled kernels of spline subdivision (Sec. 6.3, App. D) and its error measure.
 
 Same conventions as :mod:`aerospline.spline._kernels`: a curve is given by its per-span power
-coefficients ``coeffs`` (n_spans, d+1, 2) in u = tau - breaks[s], plus ``breaks``; its arc-length
-table by ``sub_tau``, ``sub_len`` and the Gauss rule ``gx``, ``gw``. Preconditions are stated,
-not checked: the orchestration in :mod:`aerospline.spline.subdivision` holds validated data.
+coefficients ``coeffs`` (n_spans, d+1, 2) in u = tau - breaks[s], plus ``breaks``; its arc
+length by the rows of its fine table (:func:`aerospline.spline._kernels.fine_table`).
+Preconditions are stated, not checked: the orchestration in :mod:`aerospline.spline.subdivision`
+holds validated data.
 Only the cut's helpers are inlined at numba level; inlining the distance helpers multiplied
 the first-call compile time of :func:`max_distance` tenfold (64 s against 7 s).
 """
@@ -13,10 +14,13 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from aerospline.spline._kernels import eval2_at, find_span, param_at_length
-
-#: The arc-length inverse of the trajectory core (Eq. B.3), one query at a time.
-_param_at_length = param_at_length
+from aerospline.spline._kernels import (
+    _FAST,
+    FINE_HEADER,
+    eval2_at,
+    find_span,
+    fine_param_at_length,
+)
 
 
 @njit(cache=True, inline="always")
@@ -37,16 +41,18 @@ def _position(coeffs, breaks, tau):
 _derivs2 = eval2_at
 
 
-@njit(cache=True)
-def subdivide_kernel(coeffs, breaks, sub_tau, sub_len, gx, gw, tol_m, cut_len_m, frac, op,
-                     n_deriv, by_length, u_range, out):
+@njit(cache=True, fastmath=_FAST)
+def subdivide_kernel(coeffs, breaks, n, total, tau, slen, speed, spans, bucket, tol_m, cut_len_m,
+                     frac, op, n_deriv, by_length, u_range, out):
     """Control points of the two parts of a curve cut at arc length ``cut_len_m`` (App. D).
 
     Parameters
     ----------
+    n, total, tau, slen, speed, spans, bucket
+        The rows of the curve's fine arc-length table (``_kernels._fine_rows``).
     frac : (K,)
-        Sample positions as fractions of each part, in parameter (``by_length`` False, the
-        paper) or in arc length (``by_length`` True).
+        Sample positions as fractions of each part (increasing), in parameter (``by_length``
+        False, the paper) or in arc length (``by_length`` True).
     op : (n_ctrl, K + 2 * n_deriv)
         Linear operator from one part's data to its control points: columns 0..K-1 multiply
         the K samples, then (n_deriv = 3) position, first and second derivative at the part's
@@ -56,30 +62,45 @@ def subdivide_kernel(coeffs, breaks, sub_tau, sub_len, gx, gw, tol_m, cut_len_m,
 
     Returns tau_cut, the original parameter at the cut.
     """
-    n = sub_tau.size - 1
-    total = sub_len[n]
-    tau_cut = _param_at_length(coeffs, breaks, sub_tau, sub_len, gx, gw, tol_m, cut_len_m, -1.0)
+    tau_cut = fine_param_at_length(coeffs, breaks, n, total, tau, slen, speed, spans, bucket,
+                                   cut_len_m, tol_m)
     k_s = frac.size
     n_col = op.shape[1]
+    n_spans = breaks.size - 1
+    deg = coeffs.shape[1] - 1
     data = np.empty((2, n_col))  # one part's samples and end data, x row and y row
     for part in range(2):
         if part == 0:
-            ta, tb, sa, sb = sub_tau[0], tau_cut, 0.0, cut_len_m
+            ta, tb, sa, sb = tau[0], tau_cut, 0.0, cut_len_m
         else:
-            ta, tb, sa, sb = tau_cut, sub_tau[n], cut_len_m, total
-        guess = -1.0
+            ta, tb, sa, sb = tau_cut, tau[n], cut_len_m, total
+        sp = find_span(breaks, ta)  # the samples increase: their span only moves forward
         for j in range(k_s):
             if by_length and frac[j] == 0.0:
                 t = ta  # the part's ends are the cut itself: no second solve, no gap
             elif by_length and frac[j] == 1.0:
                 t = tb
             elif by_length:
-                t = _param_at_length(coeffs, breaks, sub_tau, sub_len, gx, gw, tol_m,
-                                     sa + (sb - sa) * frac[j], guess)
-                guess = t
+                t = fine_param_at_length(coeffs, breaks, n, total, tau, slen, speed, spans,
+                                         bucket, sa + (sb - sa) * frac[j], tol_m)
             else:
                 t = ta + (tb - ta) * frac[j]
-            data[0, j], data[1, j] = _position(coeffs, breaks, t)
+            while sp < n_spans - 1 and t >= breaks[sp + 1]:
+                sp += 1
+            u = t - breaks[sp]
+            if deg == 4:  # the paper's quartic, unrolled
+                x = ((((coeffs[sp, 4, 0] * u + coeffs[sp, 3, 0]) * u + coeffs[sp, 2, 0]) * u
+                      + coeffs[sp, 1, 0]) * u + coeffs[sp, 0, 0])
+                y = ((((coeffs[sp, 4, 1] * u + coeffs[sp, 3, 1]) * u + coeffs[sp, 2, 1]) * u
+                      + coeffs[sp, 1, 1]) * u + coeffs[sp, 0, 1])
+            else:
+                x = coeffs[sp, deg, 0]
+                y = coeffs[sp, deg, 1]
+                for q in range(deg):
+                    x = x * u + coeffs[sp, deg - 1 - q, 0]
+                    y = y * u + coeffs[sp, deg - 1 - q, 1]
+            data[0, j] = x
+            data[1, j] = y
         if n_deriv > 0:
             for e in range(2):
                 x0, y0, d1x, d1y, d2x, d2y = _derivs2(coeffs, breaks, ta if e == 0 else tb)
@@ -98,7 +119,7 @@ def subdivide_kernel(coeffs, breaks, sub_tau, sub_len, gx, gw, tol_m, cut_len_m,
                 data[0, col], data[1, col] = x0, y0
                 data[0, col + 1], data[1, col + 1] = d1x * h, d1y * h
                 data[0, col + 2], data[1, col + 2] = d2x * h * h, d2y * h * h
-        for i in range(op.shape[0]):
+        for i in range(op.shape[0]):  # reassociated sums: vectorized dot products
             x = 0.0
             y = 0.0
             for j in range(n_col):
@@ -223,20 +244,20 @@ def max_distance(coeffs_a, breaks_a, ta, coeffs_b, breaks_b, tb):
 
 
 #: Header length of a packed subdivision buffer (see :func:`pack`).
-HEADER = 16
+HEADER = 8
 
 
-def pack(coeffs, breaks, sub_tau, sub_len, gx, gw, tol_m, frac, op, n_deriv, by_length,
-         u_range):
+def pack(coeffs, breaks, fine, tol_m, frac, op, n_deriv, by_length, u_range):
     """All arguments of :func:`subdivide_kernel` but the cut in one float64 buffer.
 
-    One array argument instead of fourteen: the dispatcher's per-argument type check is most
-    of the cost of a microsecond kernel call.
+    ``fine`` is the curve's packed fine table, ``op`` the (n_ctrl, K + 2 n_deriv) operator.
+    One array argument instead of many: the dispatcher's per-argument
+    type check is most of the cost of a microsecond kernel call.
     """
     head = np.zeros(HEADER)
-    head[:10] = (breaks.size - 1, coeffs.shape[1] - 1, sub_tau.size, gx.size, op.shape[0],
-                 frac.size, n_deriv, float(by_length), u_range, tol_m)
-    return np.concatenate([head, coeffs.ravel(), breaks, sub_tau, sub_len, gx, gw, frac,
+    head[:8] = (breaks.size - 1, coeffs.shape[1] - 1, fine.size, op.shape[0], frac.size,
+                n_deriv, float(by_length), u_range)
+    return np.concatenate([head, [tol_m], coeffs.ravel(), breaks, fine, frac,
                            op.ravel()])
 
 
@@ -248,27 +269,25 @@ def subdivide_packed(buf, cut_len_m, out):
     """
     n_spans = int(buf[0])
     deg = int(buf[1])
-    n_tab = int(buf[2])
-    n_g = int(buf[3])
-    n_ctrl = int(buf[4])
-    k_s = int(buf[5])
-    n_deriv = int(buf[6])
-    o = HEADER
+    n_fine = int(buf[2])
+    n_ctrl = int(buf[3])
+    k_s = int(buf[4])
+    n_deriv = int(buf[5])
+    tol_m = buf[HEADER]
+    o = HEADER + 1
     coeffs = buf[o:o + n_spans * (deg + 1) * 2].reshape((n_spans, deg + 1, 2))
     o += n_spans * (deg + 1) * 2
     breaks = buf[o:o + n_spans + 1]
     o += n_spans + 1
-    sub_tau = buf[o:o + n_tab]
-    o += n_tab
-    sub_len = buf[o:o + n_tab]
-    o += n_tab
-    gx = buf[o:o + n_g]
-    o += n_g
-    gw = buf[o:o + n_g]
-    o += n_g
+    fine = buf[o:o + n_fine]
+    o += n_fine
     frac = buf[o:o + k_s]
     o += k_s
     n_col = k_s + 2 * n_deriv
     op = buf[o:o + n_ctrl * n_col].reshape((n_ctrl, n_col))
-    return subdivide_kernel(coeffs, breaks, sub_tau, sub_len, gx, gw, buf[9], cut_len_m, frac,
-                            op, n_deriv, buf[7] != 0.0, buf[8], out)
+    cap = int(fine[2])
+    f = FINE_HEADER
+    return subdivide_kernel(coeffs, breaks, int(fine[0]), fine[1], fine[f:f + cap],
+                            fine[f + cap:f + 2 * cap], fine[f + 2 * cap:f + 3 * cap],
+                            fine[f + 3 * cap:f + 4 * cap], fine[f + 4 * cap:f + 5 * cap], tol_m,
+                            cut_len_m, frac, op, n_deriv, buf[6] != 0.0, buf[7], out)

@@ -185,7 +185,16 @@ def _operator(knots_bytes: bytes, degree: int, mode: SubdivisionMode,
                                n_deriv, u1 - u0)
 
 
-_trusted = SplinePiece._trusted  # bound once: this call path is timed in microseconds
+_new = object.__new__
+
+
+def _trusted(degree: int, knots: np.ndarray, control_points_ne_m: np.ndarray) -> SplinePiece:
+    """SplinePiece._trusted without the classmethod call: this path is timed in microseconds."""
+    obj = _new(SplinePiece)
+    obj.degree = degree
+    obj.knots = knots
+    obj.control_points_ne_m = control_points_ne_m
+    return obj
 
 
 # -- the cut -----------------------------------------------------------------------------------
@@ -265,12 +274,10 @@ def _prepare(piece, mode, sampling):
                          f"got degree {piece.degree} with {piece.n_control}")
     op = subdivision_operator(piece.knots, piece.degree, mode)
     coeffs, breaks = piece._pp
-    table = piece.length_table
-    gx, gw = _arc._RULES[table.mode][-2:]  # the partial-integral rule of the table
-    buf = _sk.pack(np.ascontiguousarray(coeffs), np.ascontiguousarray(breaks), table.sub_tau,
-                   table.sub_len, gx, gw, _arc.INVERSE_TOL_M, op.frac, op.matrix, op.n_deriv,
+    buf = _sk.pack(np.ascontiguousarray(coeffs), np.ascontiguousarray(breaks), piece._arc_table,
+                   _arc.INVERSE_TOL_M, op.frac, op.matrix, op.n_deriv,
                    sampling is Sampling.ARC_LENGTH, op.u_range)
-    return buf, table.total_m, (2,) + piece.control_points_ne_m.shape
+    return buf, piece.length_m, (2,) + piece.control_points_ne_m.shape
 
 
 # -- the error of a cut ------------------------------------------------------------------------
