@@ -9,11 +9,13 @@ Prints figures, asserts nothing. Targets of the issue on this 2-core machine:
 
 Throughput is measured on warm workers (each has flown one run first, so imports and the numba
 cache load are not counted) as new rows per wall minute from the first submission to the last
-row. Overhead is ``(K * wall - sum of the runs' own times) / runs``, i.e. worker time not spent
-inside a run (scheduling, transfer, idle tail), against the mean run time; and, separately,
-the round trip of a no-op task.
+row. Dask overhead per run is measured from the task stream: per worker, the time from the
+first task's start to its last task's end not spent inside a run (scheduling gaps, transfer,
+serialisation, the task wrapper), against the mean run time; printed beside it is all worker
+time outside runs, ``(K * wall - sum of the runs' own times) / runs``, which also counts the
+idle tail at the end of a short campaign, and the round trip of a no-op task.
 
-Usage: ``python bench/campaign_bench.py [--throughput-runs 8] [--campaign-runs 100]
+Usage: ``python bench/campaign_bench.py [--throughput-runs 16] [--campaign-runs 100]
 [--mission short|default] [--skip-campaign] [--out DIR]``
 """
 
@@ -63,15 +65,33 @@ def throughput(document: dict, campaign: Campaign, workers: int, runs: int) -> d
         for k in range(50):
             client.submit(_noop, None, None, k, key=f"noop-{workers}-{k}", pure=False).result()
         noop_s = (time.perf_counter() - t0) / 50
-        with CampaignStore(Path(tmp) / "c", {"c": workers}, flush_every_s=0.0) as store:
+        from distributed import get_task_stream
+
+        with CampaignStore(Path(tmp) / "c", {"c": workers}, flush_every_s=0.0) as store, \
+                get_task_stream(client) as stream:
             stats = execute_campaign(document, campaign, range(runs), store, client=client)
         rows = read_runs(Path(tmp) / "c")
     run_times = [r["run_s"] for r in rows if r.get("run_s")]
     mean_run = statistics.fmean(run_times)
+    # all worker time not spent inside a run, idle tail included (the last runs leave a
+    # worker with nothing to do: load imbalance of a short campaign, not Dask)
     overhead = (workers * stats.wall_s - sum(run_times)) / len(run_times)
+    # Dask's own share from the task stream: per worker, the time from its first task's start
+    # to its last task's end that is not spent inside a run (scheduling gaps, transfers,
+    # (de)serialisation, the task wrapper), plus the wait before its first task
+    computes = {}
+    for rec in stream.data:
+        for ss in rec.get("startstops", ()):
+            if ss.get("action") == "compute":
+                computes.setdefault(rec["worker"], []).append((ss["start"], ss["stop"]))
+    t_first = min(a for iv in computes.values() for a, _ in iv)
+    busy = sum(max(b for _, b in iv) - t_first for iv in computes.values())
+    dask_overhead = (busy - sum(run_times)) / len(run_times)
     return {"workers": workers, "runs": runs, "wall_s": stats.wall_s,
             "runs_per_min": runs / stats.wall_s * 60, "mean_run_s": mean_run,
             "overhead_per_run_s": overhead, "overhead_fraction": overhead / mean_run,
+            "dask_overhead_per_run_s": dask_overhead,
+            "dask_overhead_fraction": dask_overhead / mean_run,
             "noop_roundtrip_s": noop_s, "noop_fraction": noop_s / mean_run,
             "failed": stats.failed}
 
@@ -94,7 +114,7 @@ def confirmation_by_wind(rows: list[dict], edges: list[float]) -> list[dict]:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--throughput-runs", type=int, default=8)
+    ap.add_argument("--throughput-runs", type=int, default=16)
     ap.add_argument("--campaign-runs", type=int, default=100)
     ap.add_argument("--mission", choices=("default", "short"), default="default",
                     help="mission of the throughput runs (the campaign flies the default)")
@@ -117,8 +137,9 @@ def main() -> int:
         for r in (one, two):
             print(f"{args.mission} mission, {r['workers']} worker(s): {r['runs']} runs in "
                   f"{r['wall_s']:.1f} s = {r['runs_per_min']:.2f} runs/min; mean run "
-                  f"{r['mean_run_s']:.2f} s; Dask overhead {r['overhead_per_run_s']:.3f} s/run "
-                  f"= {100 * r['overhead_fraction']:.1f} % (no-op round trip "
+                  f"{r['mean_run_s']:.2f} s; Dask overhead {r['dask_overhead_per_run_s']:.3f} "
+                  f"s/run = {100 * r['dask_overhead_fraction']:.1f} % (with the idle tail "
+                  f"{100 * r['overhead_fraction']:.1f} %; no-op round trip "
                   f"{1000 * r['noop_roundtrip_s']:.1f} ms = {100 * r['noop_fraction']:.2f} %)")
         print(f"scaling 1 -> 2 workers: {scaling:.2f}x (target >= 1.8x)")
         # a run's own time inside a campaign against alone (contention of the 2 cores)
