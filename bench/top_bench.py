@@ -8,7 +8,8 @@ Chao's 1996 reference. ``--all``: all 387 instances against chao_reference.csv (
 Usage::
 
     .venv/bin/python bench/top_bench.py [--all] [--time-limit 5] [--seed 0] [--jobs 1]
-        [--iterations N] [--dir ../shared/benchmarks/top] [--only p4.2.a,p4.2.b] [--json]
+        [--iterations N] [--stall N] [--dir ../shared/benchmarks/top] [--only p4.2.a,p4.2.b]
+        [--json]
 """
 
 from __future__ import annotations
@@ -24,10 +25,13 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_DIR = REPO.parent / "shared" / "benchmarks" / "top"
+#: Benchmark mode: the time limit or the stall count ends the search, not an iteration budget.
+BENCH_ITERATIONS = 10**9
+BENCH_STALL = 20_000
 
 
 def _solve(task):
-    path, time_limit_s, seed, iterations = task
+    path, time_limit_s, seed, iterations, stall = task
     from aerospline.cli.top import euclidean_route_length
     from aerospline.io.top_instance import load_top_instance
     from aerospline.planning.orienteering import (
@@ -42,7 +46,7 @@ def _solve(task):
     t0 = time.perf_counter()
     sol = solve_team_orienteering(
         *args, time_limit_s=time_limit_s, seed=seed, max_iterations=iterations,
-        skip_unreachable=True,
+        stall_iterations=stall, skip_unreachable=True,
     )
     seconds = time.perf_counter() - t0
     pts = inst.points.tolist()
@@ -70,7 +74,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--all", action="store_true", help="all 387 instances vs chao_reference")
     p.add_argument("--only", default=None, help="comma-separated instance names")
     p.add_argument("--time-limit", type=float, default=5.0, help="per instance, s")
-    p.add_argument("--iterations", type=int, default=None, help="ILS iteration budget")
+    p.add_argument("--iterations", type=int, default=BENCH_ITERATIONS,
+                   help="ILS iteration budget (default: so large that the time limit or "
+                        "--stall ends the search)")
+    p.add_argument("--stall", type=int, default=BENCH_STALL,
+                   help="stop after this many iterations without a better score")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--jobs", type=int, default=1, help="parallel processes")
     p.add_argument("--json", action="store_true", help="JSON summary on the last line")
@@ -81,10 +89,11 @@ def main(argv: list[str] | None = None) -> int:
     names = sorted(chao) if a.all else list(bks)
     if a.only:
         names = [n for n in a.only.split(",") if n]
-    tasks = [(a.dir / "instances" / f"{n}.txt", a.time_limit, a.seed, a.iterations) for n in names]
+    tasks = [(a.dir / "instances" / f"{n}.txt", a.time_limit, a.seed, a.iterations, a.stall)
+             for n in names]
 
     # compile (or load the numba cache) once before timing anything
-    _solve((a.dir / "instances" / "p2.2.a.txt", 0.5, 0, 10))
+    _solve((a.dir / "instances" / "p2.2.a.txt", 0.5, 0, 10, None))
 
     t_all = time.perf_counter()
     if a.jobs > 1:

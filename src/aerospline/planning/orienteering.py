@@ -848,12 +848,12 @@ def _ils_run(
     ctl,
     rng,
     n_iter,
-    total_iter,
 ):
     """Run ``n_iter`` ILS iterations on the current state (R, ...) and best (Rb, ...).
 
     ``ctl`` holds the loop state across calls: [iteration, no-improvement count, shake
-    position, shake length, current score, best score, temperature scale].
+    position, shake length, current score, best score, temperature scale, restart factor,
+    removal fraction, annealing cycle length, iteration of the last best-score rise].
     """
     n = cost.shape[0]
     cap = R.shape[1]
@@ -870,8 +870,17 @@ def _ils_run(
     whc = wh.copy()
     n_wps = wps.shape[0]
     restart_after = max(200, int(ctl[7] * n_wps))
+    cycle = max(1.0, ctl[9])
     for _ in range(n_iter):
         it = int(ctl[0])
+        if it > 0 and it % int(cycle) == 0:
+            # a new annealing cycle starts from the best solution
+            R[:, :] = Rb
+            L[:] = Lb
+            rc[:] = rcb
+            wh[:] = whb
+            ctl[4] = ctl[5]
+            ctl[1] = 0
         Rc[:, :] = R
         Lc[:] = L
         rcc[:] = rc
@@ -888,7 +897,8 @@ def _ils_run(
         _local_opt(cost, scores, budgets, wps, allowed_all, Rc, Lc, rcc, whc, fw, bw, s1, s2)
         sc = _score(scores, Rc, Lc)
         cur = ctl[4]
-        frac = it / max(1.0, total_iter)
+        # annealing cycles of ctl[9] iterations (one cycle spans the whole default budget)
+        frac = (it % cycle) / cycle
         temp = ctl[6] * max(0.0, 1.0 - frac)
         accept = sc >= cur
         if not accept and temp > 0.0:
@@ -908,6 +918,7 @@ def _ils_run(
         if better:
             if sc > ctl[5]:
                 ctl[1] = 0
+                ctl[10] = it
             Rb[:, :] = Rc
             Lb[:] = Lc
             rcb[:] = rcc
@@ -955,6 +966,7 @@ def solve_team_orienteering(
     method: Method = Method.ILS,
     time_limit_s: float = 5.0,
     max_iterations: int | None = None,
+    stall_iterations: int | None = None,
     seed: int = 0,
     skip_unreachable: bool = False,
 ) -> TeamOrienteeringSolution:
@@ -978,6 +990,11 @@ def solve_team_orienteering(
     max_iterations
         ILS iterations (perturbation + repair + local search); None picks a default. The
         result is deterministic for a seed when this budget, not the time limit, ends it.
+        Annealing cycles of at most :data:`DEFAULT_ITERATIONS` iterations repeat, each from
+        the best solution, so a large budget with a time limit searches until the limit.
+    stall_iterations
+        If given (>= 1), also stop once the best score has not risen for this many
+        iterations (deterministic, like the iteration budget).
     seed
         Seed of the ILS's random generator (any int).
     skip_unreachable
@@ -1005,6 +1022,8 @@ def solve_team_orienteering(
         raise InputError(f"time_limit_s: must be finite and > 0, got {time_limit_s}")
     if max_iterations is not None and not (int(max_iterations) == max_iterations >= 0):
         raise InputError(f"max_iterations: must be an integer >= 0, got {max_iterations}")
+    if stall_iterations is not None and not (int(stall_iterations) == stall_iterations >= 1):
+        raise InputError(f"stall_iterations: must be an integer >= 1, got {stall_iterations}")
     t0 = time.perf_counter()
     cost, scores, starts, ends, budgets = _check_problem(cost, scores, starts, ends, budgets)
     ok = _reachable(cost, starts, ends, budgets, skip_unreachable)
@@ -1040,8 +1059,10 @@ def solve_team_orienteering(
     Rb, Lb, rcb, whb = R.copy(), L.copy(), rc.copy(), wh.copy()
     sc0 = float(_score(scores, R, L))
     mean_score = float(scores[wps].mean()) if wps.size else 0.0
+    cycle = float(max(1, min(total_iter, DEFAULT_ITERATIONS)))
     ctl = np.array([0.0, 0.0, 0.0, 1.0, sc0, sc0, _TUNING["temperature"] * mean_score,
-                    _TUNING["restart_factor"], _TUNING["removal_frac"]])
+                    _TUNING["restart_factor"], _TUNING["removal_frac"], cycle, 0.0])
+    stall = math.inf if stall_iterations is None else int(stall_iterations)
     rng = np.array([np.uint64(seed & 0xFFFFFFFFFFFFFFFF) ^ np.uint64(0x9E3779B97F4A7C15)])
     if rng[0] == 0:
         rng[0] = np.uint64(1)
@@ -1050,10 +1071,9 @@ def solve_team_orienteering(
     deadline = t0 + time_limit_s
     while done < total_iter and wps.size > 0:
         step = min(chunk, total_iter - done)
-        _ils_run(cost, scores, budgets, wps, R, L, rc, wh, Rb, Lb, rcb, whb, ctl, rng, step,
-                 total_iter)
+        _ils_run(cost, scores, budgets, wps, R, L, rc, wh, Rb, Lb, rcb, whb, ctl, rng, step)
         done += step
-        if time.perf_counter() >= deadline:
+        if time.perf_counter() >= deadline or ctl[0] - ctl[10] >= stall:
             break
     routes = [list(Rb[k, : Lb[k]]) for k in range(m)]
     sol = _solution(cost, scores, routes, Method.ILS, done, time.perf_counter() - t0)
