@@ -678,19 +678,37 @@ def _local_opt(cost, scores, budgets, wps, allowed_all, R, L, rc, wh, fw, bw, s1
     """Cost-reducing local search, insertion and replace until none of them applies."""
     m = R.shape[0]
     dummy = np.zeros(1, dtype=np.uint64)
+    # (length, cost) of each route when 2-opt and or-opt last found nothing in it, and of all
+    # routes when the inter-route moves last found nothing: an unchanged route (or set of
+    # routes) is skipped, since those moves would find nothing again.
+    intra_len = np.full(m, -1, dtype=np.int64)
+    intra_cost = np.full(m, np.nan)
+    inter_len = np.full(m, -1, dtype=np.int64)
+    inter_cost = np.full(m, np.nan)
     while True:
         again = True
         while again:
             again = False
             for k in range(m):
-                if L[k] == 0:
+                if L[k] == 0 or (L[k] == intra_len[k] and rc[k] == intra_cost[k]):
                     continue
                 a = _two_opt(cost, budgets, R, L, rc, k, fw, bw, s1)
                 b = _or_opt(cost, budgets, R, L, rc, k, s1)
                 if a or b:
                     again = True
-            if _inter_route(cost, budgets, R, L, rc, wh, s1, s2):
-                again = True
+                else:
+                    intra_len[k] = L[k]
+                    intra_cost[k] = rc[k]
+            unchanged = True
+            for k in range(m):
+                if L[k] != inter_len[k] or not rc[k] == inter_cost[k]:
+                    unchanged = False
+            if not unchanged:
+                if _inter_route(cost, budgets, R, L, rc, wh, s1, s2):
+                    again = True
+                else:
+                    inter_len[:] = L
+                    inter_cost[:] = rc
         if _insert_greedy(cost, scores, budgets, wps, allowed_all, R, L, rc, wh, 0.0, 1.0, dummy):
             continue
         if not _replace(cost, scores, budgets, wps, R, L, rc, wh, s1):
