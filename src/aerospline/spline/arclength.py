@@ -108,20 +108,29 @@ def length_table(coeffs_pp: np.ndarray, breaks: np.ndarray,
     ``coeffs_pp`` (n_spans, d+1, 2) and ``breaks`` (n_spans+1,) are the span tables of
     :func:`aerospline.spline.basis.curve_coefficients` (C-contiguous float64, trusted).
     """
+    # this call is timed in microseconds: the trusted constructor is inlined
     if mode is _ACCURATE:
         # room for four sub-intervals per span first (planner pieces use one or two), the
         # most ACCURATE_MAX_DEPTH allows if that is short
         work = _empty((2, 4 * breaks.size - 3))
-        used = _kernels.length_table_accurate(coeffs_pp, breaks, work)
+        used = _accurate_kernel(coeffs_pp, breaks, work)
         if used < 0:
             work = _empty((2, (breaks.size - 1) * 2**ACCURATE_MAX_DEPTH + 1))
-            used = _kernels.length_table_accurate(coeffs_pp, breaks, work)
-        return _table(work, used, mode)
-    if mode is _PAPER:
+            used = _accurate_kernel(coeffs_pp, breaks, work)
+    elif mode is _PAPER:
         work = _empty((2, breaks.size))
         _kernels.length_table_paper(coeffs_pp, breaks, work)
-        return _table(work, breaks.size, mode)
-    raise InputError(f"mode: must be an ArcLengthMode, got {mode!r}")
+        used = breaks.size
+    else:
+        raise InputError(f"mode: must be an ArcLengthMode, got {mode!r}")
+    obj = _new(LengthTable)
+    obj._work = work
+    obj._n = used
+    obj.mode = mode
+    return obj
+
+
+_accurate_kernel = _kernels.length_table_accurate
 
 
 def lengths_at(coeffs_pp, breaks, table: LengthTable, tau) -> np.ndarray:
