@@ -141,8 +141,14 @@ def main(argv=None) -> int:
     row("arclength", timeit(lambda: arc.length_table(c, b), repeat=r),
         timeit(lambda: scipy_knot_lengths(dspl), repeat=r), "BSpline(nu=1) at 3-pt Gauss nodes")
     t_paper = timeit(lambda: arc.length_table(c, b, ArcLengthMode.PAPER), repeat=r)
+    # the same work as the scipy route (3-point Gauss per span, the paper's mode); the default
+    # (accurate) mode above evaluates the speed six times as often
+    row("arclength_gauss3", t_paper, rows["arclength"]["scipy_us"] * 1e-6,
+        "BSpline(nu=1) at 3-pt Gauss nodes (same rule)")
     row("inverse", timeit(lambda: piece.param_at_length(s_q), repeat=r),
         timeit(lambda: scipy_inverse(dspl, knot_len, s_q), repeat=r), "Newton, BSpline(nu=1)")
+    # a piece builds its fine table (length, s(tau)) and inverse table once, on first use
+    t_tables = timeit(lambda: arc.inverse_table(c, b, arc.fine_table(c, b)), repeat=r)
     fresh = SplinePiece(4, T, ctrl)
     fresh.length_table  # noqa: B018  (a trajectory piece holds its table)
     row("subdivide", timeit(lambda: sub.subdivide(fresh, s_cut), repeat=r),
@@ -154,6 +160,13 @@ def main(argv=None) -> int:
                       limit=400)[0] for a in range(8))
     paper_len = arc.length_table(c, b, ArcLengthMode.PAPER).total_m
     inv_err = float(np.abs(piece.length_at(piece.param_at_length(s_q)) - s_q).max())
+    # against the independent reference: quad from 0 to tau(s), 100 random lengths
+    s_ref = s_q[:100]
+    tau_ref = piece.param_at_length(s_ref)
+    quad_s = np.array([sum(sq.quad(lambda x: float(np.hypot(*dspl(x))), a, min(a + 1.0, t),
+                                   epsabs=0, epsrel=1e-13, limit=400)[0]
+                           for a in range(int(min(t, 7.999999)) + 1)) for t in tau_ref])
+    inv_err_quad = float(np.abs(quad_s - s_ref).max())
     dev = fitmod.deviation(piece, q)
     accuracy = {
         "quad_length_m": ref,
@@ -161,6 +174,8 @@ def main(argv=None) -> int:
         "accurate_rel_error": abs(piece.length_m - ref) / ref,
         "accurate_cost_vs_paper": rows["arclength"]["aerospline_us"] / (t_paper * 1e6),
         "inverse_max_error_m": inv_err,
+        "inverse_max_error_vs_quad_m": inv_err_quad,
+        "piece_tables_build_us": t_tables * 1e6,
         "single_fit_max_dev_m": dev[0],
         "single_fit_rms_dev_m": dev[1],
         "first_call_s": first_call_s,

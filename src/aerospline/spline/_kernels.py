@@ -309,8 +309,9 @@ def params_at_lengths(coeffs, breaks, sub_tau, sub_len, lengths, gx, gw, tol_m, 
 
 @njit(cache=True)
 def length_table_paper(coeffs, breaks, work):
-    """App. B as printed: 3-point Gauss per span; work (2, n_spans + 1) <- (tau, s) at knots."""
-    length_table(coeffs, breaks, 1, GL3_X, GL3_W, work[0], work[1])
+    """App. B as printed: 3-point Gauss per span; work (2 (n_spans + 1),) <- tau, s at knots."""
+    cap = work.size // 2
+    length_table(coeffs, breaks, 1, GL3_X, GL3_W, work[:cap], work[cap:])
 
 
 #: Accurate knot table (``ArcLengthMode.ACCURATE``): the relative error allowed to each adaptive
@@ -463,13 +464,15 @@ def _adaptive(coeffs, breaks, rtol, atol, min_depth, max_depth, sub_tau, sub_len
 
 @njit(cache=True, fastmath=_FAST)
 def length_table_accurate(coeffs, breaks, work):
-    """ACCURATE knot table: (tau, s) rows of ``work`` (2, cap); returns the count, -1 if short.
+    """ACCURATE knot table: tau then s in the halves of ``work`` (2 cap,); returns the count of
+    boundaries, -1 if cap is too small.
 
     Adaptive Gauss-Kronrod 7/15 per span, the 15-point value kept at ``ACCURATE_RTOL``
     (:func:`_adaptive`).
     """
-    return _adaptive(coeffs, breaks, _ACCURATE_GK_RTOL, 0.0, 0, ACCURATE_MAX_DEPTH, work[0],
-                     work[1], work[0], False)
+    cap = work.size // 2
+    return _adaptive(coeffs, breaks, _ACCURATE_GK_RTOL, 0.0, 0, ACCURATE_MAX_DEPTH, work[:cap],
+                     work[cap:], work, False)
 
 
 def fine_capacity(n_spans: int, full: bool) -> int:
@@ -660,6 +663,15 @@ def fine_param_at_length(coeffs, breaks, n, total, tau, slen, speed, spans, buck
     t = min(max(lo + ((a3 * sig + a2) * sig + a1) * sig, lo), hi)
     return _newton_once(coeffs, breaks, int(spans[k]), lo, slen[k], lo, hi, target, t,
                         0.1 * tol_m)
+
+
+@njit(cache=True, fastmath=_FAST)
+def fine_params_at_lengths(coeffs, breaks, buf, lengths, tol_m, out):
+    """out[i] = tau(lengths[i]) from a fine table (:func:`fine_param_at_length`)."""
+    n, total, tau, slen, speed, spans, bucket = _fine_rows(buf)
+    for i in range(lengths.size):
+        out[i] = fine_param_at_length(coeffs, breaks, n, total, tau, slen, speed, spans, bucket,
+                                      lengths[i], tol_m)
 
 
 @njit(cache=True, fastmath=_FAST)

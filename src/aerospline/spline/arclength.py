@@ -62,38 +62,41 @@ class LengthTable:
     """Cumulative arc length at sub-interval boundaries of a piece.
 
     ``sub_tau`` (n+1,) parameters and ``sub_len`` (n+1,) arc lengths in m, the two rows of
-    ``table`` (2, n+1); with PAPER mode the boundaries are the knots themselves.
+    ``table`` (2, n+1); with PAPER mode the boundaries are the knots themselves. Stored as one
+    flat buffer (tau in the first half, s in the second), as the kernels fill it.
     """
 
     __slots__ = ("_work", "_n", "mode")
 
     def __init__(self, table: np.ndarray, mode: ArcLengthMode) -> None:
-        self._work = table
+        table = np.asarray(table, dtype=float)
+        self._work = np.ascontiguousarray(table).ravel()
         self._n = table.shape[1]
         self.mode = mode
 
     @property
     def table(self) -> np.ndarray:
-        return self._work[:, :self._n]
+        return self._work.reshape(2, -1)[:, :self._n]
 
     @property
     def sub_tau(self) -> np.ndarray:
-        return self._work[0, :self._n]
+        return self._work[:self._n]
 
     @property
     def sub_len(self) -> np.ndarray:
-        return self._work[1, :self._n]
+        cap = self._work.size >> 1
+        return self._work[cap:cap + self._n]
 
     @property
     def total_m(self) -> float:
-        return float(self._work[1, self._n - 1])
+        return float(self._work[(self._work.size >> 1) + self._n - 1])
 
     def __repr__(self) -> str:
         return f"LengthTable({self._n} boundaries, {self.mode.value})"
 
 
 def _table(work: np.ndarray, n: int, mode: ArcLengthMode) -> LengthTable:
-    """Trusted constructor: the first ``n`` columns of ``work`` (2, cap) are the table."""
+    """Trusted constructor: ``work`` (2 cap,) holds tau then s, the first ``n`` of each valid."""
     obj = _new(LengthTable)
     obj._work = work
     obj._n = n
@@ -108,18 +111,18 @@ def length_table(coeffs_pp: np.ndarray, breaks: np.ndarray,
     ``coeffs_pp`` (n_spans, d+1, 2) and ``breaks`` (n_spans+1,) are the span tables of
     :func:`aerospline.spline.basis.curve_coefficients` (C-contiguous float64, trusted).
     """
-    # this call is timed in microseconds: the trusted constructor is inlined
+    # this call is timed in microseconds: flat buffers, the trusted constructor inlined
     if mode is _ACCURATE:
         # room for four sub-intervals per span first (planner pieces use one or two), the
         # most ACCURATE_MAX_DEPTH allows if that is short
-        work = _empty((2, 4 * breaks.size - 3))
+        work = _empty(8 * breaks.size - 6)
         used = _accurate_kernel(coeffs_pp, breaks, work)
         if used < 0:
-            work = _empty((2, (breaks.size - 1) * 2**ACCURATE_MAX_DEPTH + 1))
+            work = _empty(2 * ((breaks.size - 1) * 2**ACCURATE_MAX_DEPTH + 1))
             used = _accurate_kernel(coeffs_pp, breaks, work)
     elif mode is _PAPER:
-        work = _empty((2, breaks.size))
-        _kernels.length_table_paper(coeffs_pp, breaks, work)
+        work = _empty(2 * breaks.size)
+        _paper_kernel(coeffs_pp, breaks, work)
         used = breaks.size
     else:
         raise InputError(f"mode: must be an ArcLengthMode, got {mode!r}")
@@ -131,6 +134,7 @@ def length_table(coeffs_pp: np.ndarray, breaks: np.ndarray,
 
 
 _accurate_kernel = _kernels.length_table_accurate
+_paper_kernel = _kernels.length_table_paper
 
 
 def lengths_at(coeffs_pp, breaks, table: LengthTable, tau) -> np.ndarray:
@@ -176,7 +180,7 @@ def fine_total_m(buf: np.ndarray) -> float:
 def fine_length_table(buf: np.ndarray) -> LengthTable:
     """The (tau, s) boundaries of a fine table as an ACCURATE-mode :class:`LengthTable`."""
     n, cap, o = int(buf[0]), int(buf[2]), _kernels.FINE_HEADER
-    work = np.stack([buf[o:o + n + 1], buf[o + cap:o + cap + n + 1]])
+    work = np.concatenate([buf[o:o + n + 1], buf[o + cap:o + cap + n + 1]])
     return _table(work, n + 1, _ACCURATE)
 
 
@@ -186,6 +190,22 @@ def fine_lengths_at(coeffs_pp, breaks, buf: np.ndarray, tau) -> np.ndarray:
     out = _empty(tau.size)
     _kernels.fine_lengths_at(coeffs_pp, breaks, buf, tau, out)
     return out
+
+
+def fine_params_at_lengths(coeffs_pp, breaks, buf: np.ndarray, lengths_m) -> np.ndarray:
+    """Parameter tau(s) from the fine table alone (a few queries; no inverse table to build).
+
+    |s(tau(s)) - s| <= INVERSE_TOL_M / 10, s(tau) as :func:`fine_lengths_at` computes it.
+    """
+    s = np.ascontiguousarray(lengths_m, dtype=float).ravel()
+    out = _empty(s.size)
+    _kernels.fine_params_at_lengths(coeffs_pp, breaks, buf, s, INVERSE_TOL_M, out)
+    return out
+
+
+#: Batches at least this large build a piece's inverse table (about 10 µs, once), smaller ones
+#: invert on the fine table (about 0.3 µs a query against 0.1 µs).
+INVERSE_TABLE_MIN_QUERIES = 48
 
 
 def inverse_table(coeffs_pp: np.ndarray, breaks: np.ndarray, fine: np.ndarray) -> np.ndarray:

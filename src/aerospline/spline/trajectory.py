@@ -122,7 +122,12 @@ class SplinePiece:
     def param_at_length(self, length_m) -> np.ndarray:
         """Parameter tau(s) for arc lengths in m (Eq. B.3)."""
         c, b = self._pp
-        return _arc.inverse_params_at_lengths(c, b, self._inverse_table, length_m)
+        inverse = self.__dict__.get("_inverse_table")
+        if inverse is None:
+            if np.size(length_m) < _arc.INVERSE_TABLE_MIN_QUERIES:  # not worth the table yet
+                return _arc.fine_params_at_lengths(c, b, self._arc_table, length_m)
+            inverse = self._inverse_table
+        return _arc.inverse_params_at_lengths(c, b, inverse, length_m)
 
     def position_at_length(self, length_m) -> np.ndarray:
         """Positions (n, 2) at arc lengths, m."""
