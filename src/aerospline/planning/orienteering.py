@@ -43,7 +43,7 @@ __all__ = [
 ]
 
 #: Search tunables (module level so the benchmark can study them; not part of the API).
-_TUNING = {"temperature": 4.0, "restart_factor": 10.0, "removal_frac": 0.2}
+_TUNING = {"temperature": 2.0, "restart_factor": 10.0, "removal_frac": 0.35}
 
 #: Smallest cost decrease a local-search move must achieve to count as an improvement.
 _IMPROVE_EPS = 1e-9
