@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 
 from aerospline.errors import InfeasibleError, InputError
 from aerospline.planning.orienteering import (
+    DEFAULT_ITERATIONS,
     Method,
     greedy_team_orienteering,
     route_cost,
@@ -117,6 +118,34 @@ def test_deterministic_for_a_seed():
     a = solve_team_orienteering(*prob, max_iterations=200, time_limit_s=60.0, seed=5)
     b = solve_team_orienteering(*prob, max_iterations=200, time_limit_s=60.0, seed=5)
     assert a.routes == b.routes and a.iterations == b.iterations == 200
+
+
+def test_stall_stop_is_deterministic():
+    """A stall count ends the search early, at the same iteration with the same routes."""
+    prob = _random_problem(11, 25, asymmetric=False)
+    a = solve_team_orienteering(*prob, max_iterations=10**6, stall_iterations=100,
+                                time_limit_s=60.0, seed=3)
+    b = solve_team_orienteering(*prob, max_iterations=10**6, stall_iterations=100,
+                                time_limit_s=60.0, seed=3)
+    assert a.routes == b.routes and a.iterations == b.iterations < 10**6
+
+
+def test_more_iterations_never_lower_the_score():
+    """Past the default budget the search runs new annealing cycles; the best never drops."""
+    prob = _random_problem(4, 20, asymmetric=True)
+    short = solve_team_orienteering(*prob, max_iterations=DEFAULT_ITERATIONS, time_limit_s=60.0)
+    long = solve_team_orienteering(*prob, max_iterations=DEFAULT_ITERATIONS + 600,
+                                   time_limit_s=60.0)
+    _check_routes(long, *prob)
+    assert long.iterations == DEFAULT_ITERATIONS + 600
+    assert long.score >= short.score
+
+
+def test_bad_stall_count_names_the_field():
+    """stall_iterations below 1 raises InputError naming it."""
+    prob = _random_problem(1, 5, asymmetric=False)
+    with pytest.raises(InputError, match="stall_iterations"):
+        solve_team_orienteering(*prob, stall_iterations=0)
 
 
 def test_shared_depot_round_trip():

@@ -17,6 +17,11 @@ from aerospline.errors import InputError
 from aerospline.io.top_instance import load_top_instance
 from aerospline.planning.orienteering import Method, solve_team_orienteering
 
+#: Benchmark mode: without --iterations the search runs until the time limit or this many
+#: iterations without a better score.
+BENCH_STALL = 20_000
+_UNBOUNDED_ITERATIONS = 10**9
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -29,7 +34,10 @@ def register(subparsers) -> None:
                    help="wall-clock limit of the search, s (default 5)")
     p.add_argument("--seed", type=int, default=0, metavar="N", help="random seed (default 0)")
     p.add_argument("--iterations", type=int, default=None, metavar="N",
-                   help="ILS iteration budget (default: chosen from the instance size)")
+                   help="ILS iteration budget (default: none, the time limit or --stall ends "
+                        "the search; give one for a result that does not depend on speed)")
+    p.add_argument("--stall", type=int, default=BENCH_STALL, metavar="N",
+                   help=f"stop after N iterations without a better score (default {BENCH_STALL})")
     p.add_argument("--greedy", action="store_true", help="run only the paper's greedy baseline")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
@@ -48,6 +56,8 @@ def run(args) -> int:
         raise InputError(f"--time-limit: must be finite and > 0, got {args.time_limit}")
     if args.iterations is not None and args.iterations < 0:
         raise InputError(f"--iterations: must be >= 0, got {args.iterations}")
+    if args.stall < 1:
+        raise InputError(f"--stall: must be >= 1, got {args.stall}")
     t0 = time.perf_counter()
     inst = load_top_instance(args.instance)
     m = inst.n_vehicles
@@ -59,7 +69,8 @@ def run(args) -> int:
         [inst.tmax] * m,
         method=Method.GREEDY if args.greedy else Method.ILS,
         time_limit_s=args.time_limit,
-        max_iterations=args.iterations,
+        max_iterations=_UNBOUNDED_ITERATIONS if args.iterations is None else args.iterations,
+        stall_iterations=args.stall,
         seed=args.seed,
         skip_unreachable=True,
     )
