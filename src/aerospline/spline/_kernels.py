@@ -608,7 +608,7 @@ def _newton_once(coeffs, breaks, s, base_tau, base_s, lo, hi, target, t, tight):
     return _param_bracketed(coeffs, breaks, s, base_tau, base_s, lo, hi, target, start, tight)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, fastmath=_FAST)
 def _param_bracketed(coeffs, breaks, s, base_tau, base_s, lo, hi, target, t, tol_m):
     """Newton-bisection for s(tau) = target on [lo, hi] of span s, start t.
 
@@ -636,7 +636,7 @@ def _param_bracketed(coeffs, breaks, s, base_tau, base_s, lo, hi, target, t, tol
     return t
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, fastmath=_FAST)
 def fine_param_at_length(coeffs, breaks, n, total, tau, slen, speed, spans, bucket, target,
                          tol_m):
     """Scalar tau with s(tau) = target from the rows of a fine table (Eq. B.3).
