@@ -182,3 +182,14 @@ def test_near_cusp_piece_meets_contract():
     for i in (10, 40, 48, 49, 50, 60, 90):
         ref = quad_length_to(piece.control_points_ne_m, tau[i])
         assert abs(ref - s[i]) <= arclength.INVERSE_TOL_M
+
+
+@pytest.mark.parametrize("width_m", [1.0, 10.0])
+def test_knot_table_within_1e6_of_quad_on_zigzags(width_m):
+    """Near-stops of the parametric speed (a zigzag) keep the accurate mode within 1e-6 of quad."""
+    x = np.array([0, 100, 0, 100, 0, 100, 0, 100, 0, 100, 0, 100.0])
+    piece = SplinePiece(4, T, np.c_[x, np.linspace(0, width_m, 12)])
+    c, b = piece._pp
+    ref = quad_length(piece.control_points_ne_m)
+    assert abs(arclength.length_table(c, b).total_m - ref) <= 1e-6 * ref
+    assert abs(piece.length_m - ref) <= 1e-9 * ref

@@ -318,13 +318,17 @@ def length_table_paper(coeffs, breaks, work):
 #: sub-interval's 15-point Kronrod value, and the most bisections per span. |K15 - G7| is the
 #: error of the 7-point value; the 15-point one's error falls like its 3/2 power (the power law
 #: of QUADPACK's estimate), so a sub-interval is accepted when (|K15 - G7| / K15)^(3/2) <=
-#: ACCURATE_RTOL, i.e. |K15 - G7| <= ACCURATE_RTOL^(2/3) K15. On 67 planner-like pieces the
-#: measured error of the kept value stayed at least 40 times below that estimate (total error
-#: at most 2.4e-8 of scipy quad, against 1.5e-7 when the 7-point value was kept at
-#: |K15 - G7| <= 1e-6 K15) with half the evaluations.
+#: ACCURATE_RTOL, i.e. |K15 - G7| <= ACCURATE_RTOL^(2/3) K15. The law needs the rule to be
+#: asymptotic, which it is not near a stop of the parametric speed: where the speed at the
+#: nodes varies more than ROUGH_RATIO times, the strict |K15 - G7| <= ACCURATE_RTOL K15 holds.
+#: Measured against scipy quad: 67 planner-like pieces at most 2.4e-8 (was 1.5e-7 when the
+#: 7-point value was kept at the strict test) with half the evaluations on the bench piece;
+#: 30 random pieces at most 7.7e-8; hairpins and zigzags at most 3.5e-7 (the law alone:
+#: 5.3e-4; the old table: 6.3e-6 on the worst zigzag).
 ACCURATE_RTOL = 1e-6
 ACCURATE_MAX_DEPTH = 5
 _ACCURATE_GK_RTOL = ACCURATE_RTOL ** (2.0 / 3.0)
+ROUGH_RATIO = 4.0
 
 #: Fine table of a piece (s(tau) and its inverse): every span starts as 2**FINE_MIN_DEPTH equal
 #: sub-intervals, each bisected until |K15 - G7| <= FINE_ATOL_M (so the 7-point partial integral
@@ -351,9 +355,12 @@ _FAST = {"reassoc", "contract", "nsz"}
 
 @njit(cache=True, inline="always")
 def _gk15(coeffs, s, u0, h):
-    """(K15, G7) integrals of |r'| over local [u0, u0 + h] of span s."""
+    """(K15, G7) integrals of |r'| over local [u0, u0 + h] of span s, and the smallest and
+    largest |r'| at the nodes."""
     kr = 0.0
     ga = 0.0
+    v_lo = np.inf
+    v_hi = 0.0
     if coeffs.shape[1] == 5:  # the paper's quartic: r' is a cubic, coefficients hoisted
         a1x = coeffs[s, 1, 0]
         a2x = 2.0 * coeffs[s, 2, 0]
@@ -370,12 +377,16 @@ def _gk15(coeffs, s, u0, h):
             v = np.sqrt(x * x + y * y)
             kr += _GK16_WK[j] * v
             ga += _GK16_WG[j] * v
+            v_lo = min(v_lo, v)
+            v_hi = max(v_hi, v)
     else:
         for j in range(15):
             v = speed_at(coeffs, s, u0 + h * GK15_X[j])
             kr += GK15_WK[j] * v
             ga += GK15_WG[j] * v
-    return kr * h, ga * h
+            v_lo = min(v_lo, v)
+            v_hi = max(v_hi, v)
+    return kr * h, ga * h, v_lo, v_hi
 
 
 @njit(cache=True, inline="always")
@@ -404,12 +415,14 @@ def _g7(coeffs, s, u0, u1):
 
 
 @njit(cache=True, inline="always")
-def _adaptive(coeffs, breaks, rtol, atol, min_depth, max_depth, sub_tau, sub_len, spans,
-              store_span):
+def _adaptive(coeffs, breaks, rtol, rtol_rough, atol, min_depth, max_depth, sub_tau, sub_len,
+              spans, store_span):
     """Cumulative arc length on adaptively bisected sub-intervals of every span (App. B).
 
     Each span starts as 2**min_depth equal sub-intervals; a sub-interval's length is its K15
-    value, accepted when |K15 - G7| <= max(rtol * K15, atol) or at ``max_depth`` bisections.
+    value, accepted when |K15 - G7| <= max(rtol * K15, atol) or at ``max_depth`` bisections;
+    ``rtol_rough`` replaces ``rtol`` where the speed at the nodes varies more than ROUGH_RATIO
+    times (a near-stop of the parametric speed, where the rule is not yet asymptotic).
     Writes boundaries to sub_tau/sub_len (sub_len[0] = 0) and, if ``store_span``, the span of
     each sub-interval to ``spans``; returns the count of boundaries, or -1 if sub_tau is too short.
     """
@@ -422,11 +435,14 @@ def _adaptive(coeffs, breaks, rtol, atol, min_depth, max_depth, sub_tau, sub_len
     first = 1 << min_depth
     # the first level of every span in one branch-free pass, so that the rules overlap in the
     # pipeline instead of waiting on each accept-or-split decision (15 % faster)
-    first_kg = np.empty((n_spans * first, 2))
+    first_kg = np.empty((n_spans * first, 3))
     for s in range(n_spans):
         h = (breaks[s + 1] - breaks[s]) * _INV_POW2[min_depth]
         for i in range(first):
-            first_kg[s * first + i, 0], first_kg[s * first + i, 1] = _gk15(coeffs, s, i * h, h)
+            kr, ga, v_lo, v_hi = _gk15(coeffs, s, i * h, h)
+            first_kg[s * first + i, 0] = kr
+            first_kg[s * first + i, 1] = ga
+            first_kg[s * first + i, 2] = rtol if v_lo * ROUGH_RATIO >= v_hi else rtol_rough
     for s in range(n_spans):
         h_span = breaks[s + 1] - breaks[s]
         # depth-first walk of the dyadic sub-intervals [i, i+1] * h_span / 2**d, no stack
@@ -438,9 +454,11 @@ def _adaptive(coeffs, breaks, rtol, atol, min_depth, max_depth, sub_tau, sub_len
             if d == min_depth:
                 kr = first_kg[s * first + i, 0]
                 ga = first_kg[s * first + i, 1]
+                lim = first_kg[s * first + i, 2]
             else:
-                kr, ga = _gk15(coeffs, s, u0, h)
-            if d < max_depth and abs(kr - ga) > max(rtol * kr, atol):
+                kr, ga, v_lo, v_hi = _gk15(coeffs, s, u0, h)
+                lim = rtol if v_lo * ROUGH_RATIO >= v_hi else rtol_rough
+            if d < max_depth and abs(kr - ga) > max(lim * kr, atol):
                 d += 1
                 i *= 2
                 continue
@@ -471,8 +489,8 @@ def length_table_accurate(coeffs, breaks, work):
     (:func:`_adaptive`).
     """
     cap = work.size // 2
-    return _adaptive(coeffs, breaks, _ACCURATE_GK_RTOL, 0.0, 0, ACCURATE_MAX_DEPTH, work[:cap],
-                     work[cap:], work, False)
+    return _adaptive(coeffs, breaks, _ACCURATE_GK_RTOL, ACCURATE_RTOL, 0.0, 0, ACCURATE_MAX_DEPTH,
+                     work[:cap], work[cap:], work, False)
 
 
 def fine_capacity(n_spans: int, full: bool) -> int:
@@ -496,7 +514,7 @@ def fine_table(coeffs, breaks, buf):
     speed = buf[o + 2 * cap:o + 3 * cap]
     spans = buf[o + 3 * cap:o + 4 * cap]
     bucket = buf[o + 4 * cap:o + 5 * cap]
-    m = _adaptive(coeffs, breaks, 0.0, FINE_ATOL_M, FINE_MIN_DEPTH, FINE_MAX_DEPTH, tau, slen,
+    m = _adaptive(coeffs, breaks, 0.0, 0.0, FINE_ATOL_M, FINE_MIN_DEPTH, FINE_MAX_DEPTH, tau, slen,
                   spans, True)
     if m < 0:
         return -1
