@@ -320,7 +320,8 @@ def length_table_paper(coeffs, breaks, work):
 #: of QUADPACK's estimate), so a sub-interval is accepted when (|K15 - G7| / K15)^(3/2) <=
 #: ACCURATE_RTOL, i.e. |K15 - G7| <= ACCURATE_RTOL^(2/3) K15. The law needs the rule to be
 #: asymptotic, which it is not near a stop of the parametric speed: where the speed at the
-#: nodes varies more than ROUGH_RATIO times, the strict |K15 - G7| <= ACCURATE_RTOL K15 holds.
+#: nodes has a squared coefficient of variation above ROUGH_CV2 (0.2: a speed rising linearly
+#: 1 to 4.6 times), the strict |K15 - G7| <= ACCURATE_RTOL K15 holds.
 #: Measured against scipy quad: 67 planner-like pieces at most 2.4e-8 (was 1.5e-7 when the
 #: 7-point value was kept at the strict test) with half the evaluations on the bench piece;
 #: 30 random pieces at most 7.7e-8; hairpins and zigzags at most 3.5e-7 (the law alone:
@@ -328,7 +329,7 @@ def length_table_paper(coeffs, breaks, work):
 ACCURATE_RTOL = 1e-6
 ACCURATE_MAX_DEPTH = 5
 _ACCURATE_GK_RTOL = ACCURATE_RTOL ** (2.0 / 3.0)
-ROUGH_RATIO = 4.0
+ROUGH_CV2 = 0.2
 
 #: Fine table of a piece (s(tau) and its inverse): every span starts as 2**FINE_MIN_DEPTH equal
 #: sub-intervals, each bisected until |K15 - G7| <= FINE_ATOL_M (so the 7-point partial integral
@@ -355,12 +356,12 @@ _FAST = {"reassoc", "contract", "nsz"}
 
 @njit(cache=True, inline="always")
 def _gk15(coeffs, s, u0, h):
-    """(K15, G7) integrals of |r'| over local [u0, u0 + h] of span s, and the smallest and
-    largest |r'| at the nodes."""
+    """(K15, G7) integrals of |r'| over local [u0, u0 + h] of span s, and the squared
+    coefficient of variation of |r'| under the K15 weights (a roughness measure; sums only, so
+    the loop stays vectorized)."""
     kr = 0.0
     ga = 0.0
-    v_lo = np.inf
-    v_hi = 0.0
+    m2 = 0.0
     if coeffs.shape[1] == 5:  # the paper's quartic: r' is a cubic, coefficients hoisted
         a1x = coeffs[s, 1, 0]
         a2x = 2.0 * coeffs[s, 2, 0]
@@ -377,16 +378,15 @@ def _gk15(coeffs, s, u0, h):
             v = np.sqrt(x * x + y * y)
             kr += _GK16_WK[j] * v
             ga += _GK16_WG[j] * v
-            v_lo = min(v_lo, v)
-            v_hi = max(v_hi, v)
+            m2 += _GK16_WK[j] * v * v
     else:
         for j in range(15):
             v = speed_at(coeffs, s, u0 + h * GK15_X[j])
             kr += GK15_WK[j] * v
             ga += GK15_WG[j] * v
-            v_lo = min(v_lo, v)
-            v_hi = max(v_hi, v)
-    return kr * h, ga * h, v_lo, v_hi
+            m2 += GK15_WK[j] * v * v
+    cv2 = m2 / (kr * kr) - 1.0 if kr > 0.0 else 0.0  # the K15 weights sum to 1
+    return kr * h, ga * h, cv2
 
 
 @njit(cache=True, inline="always")
@@ -421,8 +421,9 @@ def _adaptive(coeffs, breaks, rtol, rtol_rough, atol, min_depth, max_depth, sub_
 
     Each span starts as 2**min_depth equal sub-intervals; a sub-interval's length is its K15
     value, accepted when |K15 - G7| <= max(rtol * K15, atol) or at ``max_depth`` bisections;
-    ``rtol_rough`` replaces ``rtol`` where the speed at the nodes varies more than ROUGH_RATIO
-    times (a near-stop of the parametric speed, where the rule is not yet asymptotic).
+    ``rtol_rough`` replaces ``rtol`` where the squared coefficient of variation of the speed at
+    the nodes exceeds ROUGH_CV2 (a near-stop of the parametric speed, where the rule is not yet
+    asymptotic).
     Writes boundaries to sub_tau/sub_len (sub_len[0] = 0) and, if ``store_span``, the span of
     each sub-interval to ``spans``; returns the count of boundaries, or -1 if sub_tau is too short.
     """
@@ -439,10 +440,10 @@ def _adaptive(coeffs, breaks, rtol, rtol_rough, atol, min_depth, max_depth, sub_
     for s in range(n_spans):
         h = (breaks[s + 1] - breaks[s]) * _INV_POW2[min_depth]
         for i in range(first):
-            kr, ga, v_lo, v_hi = _gk15(coeffs, s, i * h, h)
+            kr, ga, cv2 = _gk15(coeffs, s, i * h, h)
             first_kg[s * first + i, 0] = kr
             first_kg[s * first + i, 1] = ga
-            first_kg[s * first + i, 2] = rtol if v_lo * ROUGH_RATIO >= v_hi else rtol_rough
+            first_kg[s * first + i, 2] = rtol if cv2 <= ROUGH_CV2 else rtol_rough
     for s in range(n_spans):
         h_span = breaks[s + 1] - breaks[s]
         # depth-first walk of the dyadic sub-intervals [i, i+1] * h_span / 2**d, no stack
@@ -456,8 +457,8 @@ def _adaptive(coeffs, breaks, rtol, rtol_rough, atol, min_depth, max_depth, sub_
                 ga = first_kg[s * first + i, 1]
                 lim = first_kg[s * first + i, 2]
             else:
-                kr, ga, v_lo, v_hi = _gk15(coeffs, s, u0, h)
-                lim = rtol if v_lo * ROUGH_RATIO >= v_hi else rtol_rough
+                kr, ga, cv2 = _gk15(coeffs, s, u0, h)
+                lim = rtol if cv2 <= ROUGH_CV2 else rtol_rough
             if d < max_depth and abs(kr - ga) > max(lim * kr, atol):
                 d += 1
                 i *= 2
