@@ -171,7 +171,8 @@ def main(argv=None) -> int:
     accuracy = {
         "quad_length_m": ref,
         "gauss3_rel_error": abs(paper_len - ref) / ref,
-        "accurate_rel_error": abs(piece.length_m - ref) / ref,
+        "accurate_rel_error": abs(arc.length_table(c, b).total_m - ref) / ref,
+        "piece_length_rel_error": abs(piece.length_m - ref) / ref,  # its fine table
         "accurate_cost_vs_paper": rows["arclength"]["aerospline_us"] / (t_paper * 1e6),
         "inverse_max_error_m": inv_err,
         "inverse_max_error_vs_quad_m": inv_err_quad,
