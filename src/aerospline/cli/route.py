@@ -12,8 +12,9 @@ import json
 from aerospline.io.scenario import RouteScenario, load_scenario
 from aerospline.planning.lattice import Route, solve_route
 
-#: Spacing of the printed path, m (the contract: at most 5 m).
-JSON_STEP_M = 5.0
+#: Spacing of the printed path, m (the contract: at most 5 m, after rounding every coordinate
+#: to the millimetre, which can stretch a step by up to 0.7 mm).
+JSON_STEP_M = 4.99
 
 
 def solve_scenario(sc: RouteScenario, **kwargs) -> Route:
