@@ -386,3 +386,24 @@ def test_fit_path_breaks_at_requested_points():
     ends = {tuple(p.end_ne_m) for p in res.trajectory.pieces}
     assert tuple(q[100]) in ends and tuple(q[250]) in ends
     assert res.tolerance_met
+
+
+@pytest.mark.parametrize(("gap_m", "amp_m", "n_pieces"), [(1.0, 4.0, 9), (0.5, 6.0, 6)])
+def test_fit_path_summary_by_part_equals_the_all_pairs_measure(gap_m, amp_m, n_pieces):
+    """fit_path's fidelity summary, measured part by part with box pruning, equals the
+    all-pieces-against-all-points measure exactly, also where the path passes closer to itself
+    than the fit's deviation (a wavy spiral whose laps lie ``gap_m`` apart: for many points
+    another lap's piece is nearer than their own)."""
+    from aerospline.spline import fit as fitmod
+
+    th = np.linspace(0.0, 2.3 * 2 * np.pi, 1500)
+    r = 200.0 + gap_m * th / (2 * np.pi) + amp_m * np.sin(11 * th)
+    q = np.column_stack([r * np.cos(th), r * np.sin(th)])
+    res = fitmod.fit_path(q, pieces=n_pieces)
+    assert res.max_deviation_m > gap_m  # the case the pruning must get right
+    a = fitmod._distances(res.trajectory.pieces, q, fitmod.DEVIATION_SPACING_M)
+    b = fitmod._distances_by_part(res.trajectory.pieces, q, res.break_indices,
+                                  fitmod.DEVIATION_SPACING_M)
+    np.testing.assert_allclose(b[0], a[0], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(b[1], a[1], rtol=0, atol=1e-12)
+    assert (res.max_deviation_m, res.rms_deviation_m) == fitmod._summary(*a)

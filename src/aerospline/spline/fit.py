@@ -280,6 +280,76 @@ def _distances(pieces, q: np.ndarray, spacing_m: float
     return d_q, d_c, rows
 
 
+def _box_distance(pts: np.ndarray, boxes: np.ndarray) -> np.ndarray:
+    """Distance from each point (m, 2) to each axis-aligned box (k, 4: n0, n1, e0, e1), (m, k)."""
+    dn = np.maximum(np.maximum(boxes[None, :, 0] - pts[:, None, 0], 0.0),
+                    pts[:, None, 0] - boxes[None, :, 1])
+    de = np.maximum(np.maximum(boxes[None, :, 2] - pts[:, None, 1], 0.0),
+                    pts[:, None, 1] - boxes[None, :, 3])
+    return np.hypot(dn, de)
+
+
+def _distances_by_part(pieces, q: np.ndarray, starts, spacing_m: float
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_distances` for a fitted path whose piece k was fitted to vertices
+    starts[k]..starts[k+1], with the same (exact) result at a fraction of the cost.
+
+    Each point is first measured against its own part (piece k for its polyline points, the
+    polyline part k for its curve samples): an upper bound u of its distance. Another part can
+    only be nearer if its bounding box lies within u of the point; those pairs alone are
+    measured too, so the minimum over all parts is exact without projecting every point onto
+    every piece (the O(pieces x points) work of :func:`_distances`).
+    """
+    if len(pieces) == 1:
+        return _distances(pieces, q, spacing_m)
+    dense_q, rows = _densify(q, spacing_m)
+    lo = rows[np.asarray(starts[:-1])]
+    hi = rows[np.asarray(starts[1:])]
+    d_q = np.full(dense_q.shape[0], np.inf)
+    samples, boxes, own_c = [], [], []
+    for k, p in enumerate(pieces):
+        tau, pos = _samples(p, spacing_m)
+        samples.append((tau, pos))
+        step = float(np.hypot(*np.diff(pos, axis=0).T).max()) if pos.shape[0] > 1 else 0.0
+        boxes.append([pos[:, 0].min() - step, pos[:, 0].max() + step,
+                      pos[:, 1].min() - step, pos[:, 1].max() + step])
+        c, b = p._pp
+        sub = np.ascontiguousarray(dense_q[lo[k]:hi[k] + 1])
+        tmp = np.empty(sub.shape[0])
+        _fk.project_points(c, b, tau, pos, sub, tmp)
+        np.minimum(d_q[lo[k]:hi[k] + 1], tmp, out=d_q[lo[k]:hi[k] + 1])
+        own_c.append(np.full(pos.shape[0], k))
+    owner = np.searchsorted(hi, np.arange(dense_q.shape[0]), side="left")
+    near = _box_distance(dense_q, np.array(boxes)) < d_q[:, None]
+    near[np.arange(dense_q.shape[0]), owner] = False
+    for k in np.nonzero(near.any(axis=0))[0]:
+        r = np.nonzero(near[:, k])[0]
+        tau, pos = samples[k]
+        c, b = pieces[k]._pp
+        tmp = np.empty(r.size)
+        _fk.project_points(c, b, tau, pos, np.ascontiguousarray(dense_q[r]), tmp)
+        d_q[r] = np.minimum(d_q[r], tmp)
+    # curve samples -> polyline: own part first, then the parts whose box is near enough
+    curve = np.concatenate([pos for _, pos in samples])
+    owner_c = np.concatenate(own_c)
+    d_c = np.empty(curve.shape[0])
+    parts = [np.ascontiguousarray(q[starts[k]:starts[k + 1] + 1]) for k in range(len(pieces))]
+    off = 0
+    for k, (_, pos) in enumerate(samples):
+        _fk.distance_to_polyline(pos, parts[k], d_c[off:off + pos.shape[0]])
+        off += pos.shape[0]
+    pboxes = np.array([[v[:, 0].min(), v[:, 0].max(), v[:, 1].min(), v[:, 1].max()]
+                       for v in parts])
+    near = _box_distance(curve, pboxes) < d_c[:, None]
+    near[np.arange(curve.shape[0]), owner_c] = False
+    for k in np.nonzero(near.any(axis=0))[0]:
+        r = np.nonzero(near[:, k])[0]
+        tmp = np.empty(r.size)
+        _fk.distance_to_polyline(np.ascontiguousarray(curve[r]), parts[k], tmp)
+        d_c[r] = np.minimum(d_c[r], tmp)
+    return d_q, d_c, rows
+
+
 def deviation(piece_or_traj, points_ne_m, *, spacing_m: float = DEVIATION_SPACING_M,
               reject_above_m: float | None = None) -> tuple[float, float]:
     """Fidelity of a fitted curve to its input polyline: (max_m, rms_m).
@@ -618,7 +688,7 @@ def fit_path(points_ne_m, tolerance_m: float = 2.0, *, pieces: int | None = None
             i = j
             starts.append(i)
     traj = Trajectory(tuple(out), float(speed_mps))
-    max_m, rms_m = _summary(*_distances(traj.pieces, q, spacing_m))
+    max_m, rms_m = _summary(*_distances_by_part(traj.pieces, q, starts, spacing_m))
     met = bool(max(devs) <= tol)
     if pieces is None and not met:
         devs = [d if d <= tol else _fit_part(q, starts[k], starts[k + 1],
