@@ -35,7 +35,7 @@ from aerospline.cli import main as cli_main
 from aerospline.cli.campaign import campaign_run, execute_campaign, open_client
 from aerospline.io.campaign_store import CampaignStore, read_runs
 from aerospline.io.mission_file import default_mission_text
-from aerospline.mission.campaign import Campaign, parse_vary
+from aerospline.mission.campaign import Campaign, parse_vary, wilson_interval
 
 SHORT = Path(__file__).resolve().parents[1] / "tests" / "cli" / "test_campaign.py"
 
@@ -108,8 +108,24 @@ def confirmation_by_wind(rows: list[dict], edges: list[float]) -> list[dict]:
         ok = sum(bool(r.get("success")) for r in sel)
         out.append({"lo": lo, "hi": hi, "runs": len(sel),
                     "confirmation_rate": confirmed / present if present else None,
+                    "confirmation_ci": wilson_interval(confirmed, present) if present else None,
                     "success_rate": ok / len(sel) if sel else None})
     return out
+
+
+def wind_of_drop(bins: list[dict], level: float = 0.9) -> float | None:
+    """Lowest bin edge from which every (non-empty) bin's confirmation rate is below ``level``:
+    the wind speed above which confirmation drops below it (a single low bin among higher ones
+    is sampling noise at ~15 runs a bin, not a drop)."""
+    drop = None
+    for b in reversed(bins):
+        rate = b["confirmation_rate"]
+        if rate is None:
+            continue
+        if rate >= level:
+            break
+        drop = b["lo"]
+    return drop
 
 
 def main() -> int:
@@ -159,8 +175,7 @@ def main() -> int:
         rows = read_runs(out)
         summary = json.loads((out / "summary.json").read_text())["summary"]
         bins = confirmation_by_wind(rows, [0, 2.5, 5, 7.5, 10, 12.5, 15])
-        drop = next((b["lo"] for b in bins if b["confirmation_rate"] is not None
-                     and b["confirmation_rate"] < 0.9), None)
+        drop = wind_of_drop(bins)
         report["campaign"] = {"runs": len(rows), "exit": code, "wall_s": wall,
                               "success_rate": summary["success_rate"],
                               "failures": summary["failures"], "by_wind": bins,
@@ -170,11 +185,13 @@ def main() -> int:
         print(f"success rate {summary['success_rate']:.2f}; failures {summary['failures']}")
         for b in bins:
             cr = "-" if b["confirmation_rate"] is None else f"{100 * b['confirmation_rate']:.0f} %"
+            lo_hi = b["confirmation_ci"]
+            ci = "" if lo_hi is None else f" (95 % CI {100 * lo_hi[0]:.0f}-{100 * lo_hi[1]:.0f})"
             sr = "-" if b["success_rate"] is None else f"{100 * b['success_rate']:.0f} %"
             print(f"  wind [{b['lo']:4.1f}, {b['hi']:4.1f}) m/s: {b['runs']:3d} runs, "
-                  f"targets confirmed {cr}, all confirmed {sr}")
-        print("confirmation rate drops below 90 % from wind "
-              + (f"{drop:.1f} m/s" if drop is not None else "(never, up to 15 m/s)"))
+                  f"targets confirmed {cr}{ci}, all confirmed {sr}")
+        print("confirmation rate below 90 % in every bin from wind "
+              + (f"{drop:.1f} m/s up" if drop is not None else "(none: not up to 15 m/s)"))
         print(f"outputs in {out}")
     print(json.dumps(report, indent=1, default=str), file=sys.stderr)
     return 0

@@ -206,6 +206,19 @@ def test_summary_and_table_from_toy_rows(document, campaign):
     assert "success rate" in text and "time_to_confirmation_s" in text
 
 
+def test_a_single_low_wind_bin_is_not_a_drop(document, campaign):
+    """The drop is where success stays below 90 % up to the highest wind, not the first low bin:
+    failures only in the calmest bin report none; failures above 8 m/s report that bin."""
+    rows = [toy_row(document, campaign, s) for s in range(80)]
+    for r in rows:
+        r["targets_confirmed"] = int(r["wind_speed_mps"] >= 1.0)
+    assert campaign_summary(rows)["wind_speed_above_which_success_below"] is None
+    for r in rows:
+        r["targets_confirmed"] = int(r["wind_speed_mps"] < 8.0)
+    drop = campaign_summary(rows)["wind_speed_above_which_success_below"]
+    assert drop is not None and 7.0 <= drop <= 8.5
+
+
 @pytest.mark.parametrize("vary, names", [
     ("wind.speed=0:3", "--vary wind.speed: wind.speed: unknown key"),
     ("network.packet_loss=0:1.5", "--vary network.packet_loss: network.packet_loss: must be "

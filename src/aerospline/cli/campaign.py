@@ -444,8 +444,9 @@ def _edges(rows: Sequence[Mapping], column: str, n: int, step: float) -> list[fl
 def campaign_summary(rows: Sequence[Mapping], *, threshold: float = 0.9) -> dict:
     """:func:`~aerospline.mission.campaign.summarize` plus success by wind and packet loss.
 
-    ``wind_speed_above_which_success_below`` is the lower edge of the first wind bin (from
-    low to high) whose success rate is below ``threshold`` (None if none is).
+    ``wind_speed_above_which_success_below`` is the lowest wind-bin edge from which the
+    success rate of every (non-empty) bin is below ``threshold`` (None if the highest bin is
+    not): one low bin among higher ones is sampling noise at a few runs a bin, not a drop.
     """
     out = summarize(rows)
     for column, n, step, name in (("wind_speed_mps", WIND_BINS, 1.0, "by_wind_speed_mps"),
@@ -453,10 +454,12 @@ def campaign_summary(rows: Sequence[Mapping], *, threshold: float = 0.9) -> dict
         edges = _edges(rows, column, n, step)
         out[name] = rate_by_bins(rows, column, edges) if edges and len(edges) > 2 else None
     below = None
-    for b in out["by_wind_speed_mps"] or []:
-        if b["success_rate"] is not None and b["success_rate"] < threshold:
-            below = b["lo"]
+    for b in reversed(out["by_wind_speed_mps"] or []):
+        if b["success_rate"] is None:
+            continue
+        if b["success_rate"] >= threshold:
             break
+        below = b["lo"]
     out["threshold"] = threshold
     out["wind_speed_above_which_success_below"] = below
     return out
