@@ -8,7 +8,8 @@ Chao's 1996 reference. ``--all``: all 387 instances against chao_reference.csv (
 Usage::
 
     .venv/bin/python bench/top_bench.py [--all] [--time-limit 5] [--seed 0] [--jobs 1]
-        [--iterations N] [--stall N] [--dir ../shared/benchmarks/top] [--only p4.2.a,p4.2.b]
+        [--iterations N] [--stall N] [--moves BITS] [--dir ../shared/benchmarks/top]
+        [--only p4.2.a,p4.2.b]
         [--json]
 """
 
@@ -31,13 +32,17 @@ BENCH_STALL = 20_000
 
 
 def _solve(task):
-    path, time_limit_s, seed, iterations, stall = task
+    path, time_limit_s, seed, iterations, stall, moves = task
     from aerospline.cli.top import euclidean_route_length
     from aerospline.io.top_instance import load_top_instance
+    from aerospline.planning import orienteering
     from aerospline.planning.orienteering import (
         greedy_team_orienteering,
         solve_team_orienteering,
     )
+
+    if moves is not None:
+        orienteering._TUNING["moves"] = moves
 
     inst = load_top_instance(path)
     m = inst.n_vehicles
@@ -80,6 +85,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--stall", type=int, default=BENCH_STALL,
                    help="stop after this many iterations without a better score")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--moves", type=int, default=None,
+                   help="bit mask of the inter-route segment moves (1 2-opt*, 2 cross-exchange, "
+                        "4 ejection insert; default: the solver's)")
     p.add_argument("--jobs", type=int, default=1, help="parallel processes")
     p.add_argument("--json", action="store_true", help="JSON summary on the last line")
     a = p.parse_args(argv)
@@ -89,11 +97,11 @@ def main(argv: list[str] | None = None) -> int:
     names = sorted(chao) if a.all else list(bks)
     if a.only:
         names = [n for n in a.only.split(",") if n]
-    tasks = [(a.dir / "instances" / f"{n}.txt", a.time_limit, a.seed, a.iterations, a.stall)
-             for n in names]
+    tasks = [(a.dir / "instances" / f"{n}.txt", a.time_limit, a.seed, a.iterations, a.stall,
+              a.moves) for n in names]
 
     # compile (or load the numba cache) once before timing anything
-    _solve((a.dir / "instances" / "p2.2.a.txt", 0.5, 0, 10, None))
+    _solve((a.dir / "instances" / "p2.2.a.txt", 0.5, 0, 10, None, a.moves))
 
     t_all = time.perf_counter()
     if a.jobs > 1:

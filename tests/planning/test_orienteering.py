@@ -8,6 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from aerospline.errors import InfeasibleError, InputError
+from aerospline.planning import orienteering
 from aerospline.planning.orienteering import (
     DEFAULT_ITERATIONS,
     Method,
@@ -212,3 +213,72 @@ def test_greedy_matches_hand_trace():
     sol = greedy_team_orienteering(cost, scores, [0], [4], [9.0])
     assert sol.routes == [[0, 2, 1, 4]]
     assert sol.score == 6.0 and sol.route_costs == [8.0]
+
+
+def _move_state(seed: int, n_wp: int = 30, m: int = 3):
+    """A shared-depot problem and the greedy's routes as the numba state (R, L, rc, wh)."""
+    rng = np.random.default_rng(seed)
+    pts = rng.uniform(0.0, 10.0, size=(n_wp + 2, 2))
+    cost = np.hypot(*(pts[:, None, :] - pts[None, :, :]).transpose(2, 0, 1))
+    scores = rng.integers(1, 10, size=n_wp + 2).astype(float)
+    scores[[0, n_wp + 1]] = 0.0
+    budgets = np.full(m, cost[0, n_wp + 1] + 12.0)
+    g = greedy_team_orienteering(cost, scores, [0] * m, [n_wp + 1] * m, budgets)
+    cap = n_wp + 2
+    R = np.zeros((m, cap), dtype=np.int64)
+    L = np.array([len(r) for r in g.routes], dtype=np.int64)
+    wh = np.full(n_wp + 2, -1, dtype=np.int64)
+    for k, r in enumerate(g.routes):
+        R[k, : len(r)] = r
+        wh[r[1:-1]] = k
+    rc = np.array(g.route_costs)
+    wps = np.arange(1, n_wp + 1, dtype=np.int64)
+    return cost, scores, budgets, wps, R, L, rc, wh
+
+
+def _apply_move(name, seed):
+    """Run one segment move on the greedy state; return (applied, state, state before)."""
+    cost, scores, budgets, wps, R, L, rc, wh = _move_state(seed)
+    before = (R.copy(), L.copy(), rc.copy(), wh.copy())
+    cap = R.shape[1]
+    f1, f2 = np.empty(cap + 1), np.empty(cap + 1)
+    s1, s2 = np.empty(cap, dtype=np.int64), np.empty(cap, dtype=np.int64)
+    if name == "two_opt_star":
+        ok = orienteering._two_opt_star(cost, budgets, R, L, rc, wh, f1, f2, s1, s2)
+    elif name == "cross_exchange":
+        ok = orienteering._cross_exchange(cost, budgets, R, L, rc, wh, f1, f2, s1, s2, 3)
+    else:
+        ok = orienteering._eject_insert(cost, scores, budgets, wps, R, L, rc, wh, s1, s2)
+    return ok, (cost, scores, budgets, R, L, rc, wh), before
+
+
+def _routes_of(R, L):
+    return [list(R[k, : L[k]]) for k in range(R.shape[0])]
+
+
+@pytest.mark.parametrize("name", ["two_opt_star", "cross_exchange", "eject_insert"])
+def test_segment_moves_keep_budgets_and_score(name):
+    """Each inter-route move keeps routes within budget, never lowers the score, and (the
+    cost moves) lowers the summed cost; it applies on some seeds and is deterministic."""
+    applied = 0
+    for seed in range(12):
+        ok, (cost, scores, budgets, R, L, rc, wh), (R0, L0, rc0, wh0) = _apply_move(name, seed)
+        again = _apply_move(name, seed)
+        assert again[0] == ok and _routes_of(*again[1][3:5]) == _routes_of(R, L)
+        routes, old = _routes_of(R, L), _routes_of(R0, L0)
+        seen = [v for r in routes for v in r[1:-1]]
+        assert len(seen) == len(set(seen))
+        for k, r in enumerate(routes):
+            assert r[0] == 0 and r[-1] == cost.shape[0] - 1
+            assert route_cost(cost, r) <= budgets[k] and rc[k] == route_cost(cost, r)
+            assert all(wh[v] == k for v in r[1:-1])
+        gain = sum(scores[v] for v in seen) - sum(scores[v] for r in old for v in r[1:-1])
+        if not ok:
+            assert routes == old
+            continue
+        applied += 1
+        if name == "eject_insert":
+            assert gain > 0.0 and len(seen) == sum(len(r) - 2 for r in old) + 1
+        else:
+            assert gain == 0.0 and rc.sum() < rc0.sum()
+    assert applied >= 3

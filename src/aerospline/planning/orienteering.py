@@ -43,7 +43,10 @@ __all__ = [
 ]
 
 #: Search tunables (module level so the benchmark can study them; not part of the API).
-_TUNING = {"temperature": 2.0, "restart_factor": 10.0, "removal_frac": 0.35}
+_TUNING = {"temperature": 2.0, "restart_factor": 10.0, "removal_frac": 0.35, "moves": 4}
+
+#: Bits of ``_TUNING["moves"]``: the inter-route segment moves the local search may use.
+_MOVES = {"two_opt_star": 1, "cross_exchange": 2, "eject_insert": 4}
 
 #: Smallest cost decrease a local-search move must achieve to count as an improvement.
 _IMPROVE_EPS = 1e-9
@@ -588,6 +591,298 @@ def _inter_route(cost, budgets, R, L, rc, wh, saved1, saved2):
 
 
 @njit(cache=True)
+def _prefix(cost, R, L, k, f):
+    """Prefix arc sums of route k: ``f[i]`` is the cost from R[k, 0] to R[k, i]."""
+    f[0] = 0.0
+    for i in range(L[k] - 1):
+        f[i + 1] = f[i] + cost[R[k, i], R[k, i + 1]]
+
+
+@njit(cache=True)
+def _commit_pair(cost, budgets, R, L, rc, wh, k1, k2, s1, l1, s2, l2, improving):
+    """Recompute routes k1 and k2 exactly; keep them only if both fit their budgets (and, if
+    ``improving``, their summed cost really drops), else restore ``s1``/``s2``."""
+    c1 = _exact_cost(cost, R, L, k1)
+    c2 = _exact_cost(cost, R, L, k2)
+    ok = c1 <= budgets[k1] and c2 <= budgets[k2]
+    if ok and improving:
+        ok = c1 + c2 < rc[k1] + rc[k2] - _IMPROVE_EPS
+    if ok:
+        rc[k1] = c1
+        rc[k2] = c2
+        for i in range(1, L[k1] - 1):
+            wh[R[k1, i]] = k1
+        for i in range(1, L[k2] - 1):
+            wh[R[k2, i]] = k2
+        return True
+    R[k1, :l1] = s1[:l1]
+    L[k1] = l1
+    R[k2, :l2] = s2[:l2]
+    L[k2] = l2
+    return False
+
+
+@njit(cache=True)
+def _two_opt_star(cost, budgets, R, L, rc, wh, f1, f2, s1, s2):
+    """2-opt* between vehicles: exchange the waypoint tails of two routes (each keeps its own
+    start and end) when both fit their budgets and the summed cost drops. Tails are not
+    reversed, so asymmetric costs are safe. Best exchange per pair of routes; returns True if
+    any was applied."""
+    m = R.shape[0]
+    improved = False
+    for k1 in range(m):
+        for k2 in range(k1 + 1, m):
+            if L[k1] < 2 or L[k2] < 2 or L[k1] + L[k2] < 5:
+                continue
+            n1 = L[k1]
+            n2 = L[k2]
+            _prefix(cost, R, L, k1, f1)
+            _prefix(cost, R, L, k2, f2)
+            e1 = R[k1, n1 - 1]
+            e2 = R[k2, n2 - 1]
+            t1 = R[k1, n1 - 2]  # last waypoint of k1 (its start if it has none)
+            t2 = R[k2, n2 - 2]
+            old = rc[k1] + rc[k2]
+            best = old - _IMPROVE_EPS
+            bi = -1
+            bj = -1
+            for i in range(n1 - 1):
+                a = R[k1, i]
+                # k1 keeps R1[0..i]; its tail R1[i+1..n1-2] (maybe empty) goes to k2
+                tail1 = i + 1 <= n1 - 2
+                for j in range(n2 - 1):
+                    if i == n1 - 2 and j == n2 - 2:
+                        continue  # both tails empty: no change
+                    b = R[k2, j]
+                    if j + 1 <= n2 - 2:
+                        c1 = f1[i] + cost[a, R[k2, j + 1]] + (f2[n2 - 2] - f2[j + 1]) + cost[t2, e1]
+                    else:
+                        c1 = f1[i] + cost[a, e1]
+                    if c1 > budgets[k1]:
+                        continue
+                    if tail1:
+                        c2 = f2[j] + cost[b, R[k1, i + 1]] + (f1[n1 - 2] - f1[i + 1]) + cost[t1, e2]
+                    else:
+                        c2 = f2[j] + cost[b, e2]
+                    if c2 > budgets[k2] or c1 + c2 >= best:
+                        continue
+                    best = c1 + c2
+                    bi = i
+                    bj = j
+            if bi < 0:
+                continue
+            s1[:n1] = R[k1, :n1]
+            s2[:n2] = R[k2, :n2]
+            w = bi + 1
+            for q in range(bj + 1, n2 - 1):
+                R[k1, w] = s2[q]
+                w += 1
+            R[k1, w] = e1
+            L[k1] = w + 1
+            w = bj + 1
+            for q in range(bi + 1, n1 - 1):
+                R[k2, w] = s1[q]
+                w += 1
+            R[k2, w] = e2
+            L[k2] = w + 1
+            if _commit_pair(cost, budgets, R, L, rc, wh, k1, k2, s1, n1, s2, n2, True):
+                improved = True
+    return improved
+
+
+@njit(cache=True)
+def _cross_exchange(cost, budgets, R, L, rc, wh, f1, f2, s1, s2, max_seg):
+    """Cross-exchange between vehicles: swap a chain of 0..max_seg consecutive waypoints of
+    one route with a chain of 0..max_seg of another (in visiting order, not reversed) when
+    both fit and the summed cost drops. Single moves and swaps (chains of at most one) are
+    left to :func:`_inter_route`. Best exchange per pair; returns True if any was applied."""
+    m = R.shape[0]
+    improved = False
+    for k1 in range(m):
+        for k2 in range(k1 + 1, m):
+            n1 = L[k1]
+            n2 = L[k2]
+            if n1 < 2 or n2 < 2 or n1 + n2 < 6:
+                continue
+            _prefix(cost, R, L, k1, f1)
+            _prefix(cost, R, L, k2, f2)
+            slack1 = budgets[k1] - rc[k1]
+            slack2 = budgets[k2] - rc[k2]
+            best = -_IMPROVE_EPS
+            ba = -1
+            bb = -1
+            bi = -1
+            bj = -1
+            for a in range(max_seg + 1):
+                for b in range(max_seg + 1):
+                    if a <= 1 and b <= 1:
+                        continue
+                    # chain A = R1[i .. i+a-1] between p1 = R1[i-1] and q1 = R1[i+a]
+                    for i in range(1, n1 - a):
+                        p1 = R[k1, i - 1]
+                        q1 = R[k1, i + a]
+                        if a > 0:
+                            ca = f1[i + a - 1] - f1[i]
+                            out1 = cost[p1, R[k1, i]] + ca + cost[R[k1, i + a - 1], q1]
+                        else:
+                            out1 = cost[p1, q1]
+                            ca = 0.0
+                        for j in range(1, n2 - b):
+                            p2 = R[k2, j - 1]
+                            q2 = R[k2, j + b]
+                            if b > 0:
+                                cb = f2[j + b - 1] - f2[j]
+                                out2 = cost[p2, R[k2, j]] + cb + cost[R[k2, j + b - 1], q2]
+                                in1 = cost[p1, R[k2, j]] + cb + cost[R[k2, j + b - 1], q1]
+                            else:
+                                out2 = cost[p2, q2]
+                                in1 = cost[p1, q1]
+                            if a > 0:
+                                in2 = cost[p2, R[k1, i]] + ca + cost[R[k1, i + a - 1], q2]
+                            else:
+                                in2 = cost[p2, q2]
+                            d1 = in1 - out1
+                            d2 = in2 - out2
+                            if d1 + d2 < best and d1 <= slack1 and d2 <= slack2:
+                                best = d1 + d2
+                                ba = a
+                                bb = b
+                                bi = i
+                                bj = j
+            if ba < 0:
+                continue
+            s1[:n1] = R[k1, :n1]
+            s2[:n2] = R[k2, :n2]
+            w = bi
+            for q in range(bj, bj + bb):
+                R[k1, w] = s2[q]
+                w += 1
+            for q in range(bi + ba, n1):
+                R[k1, w] = s1[q]
+                w += 1
+            L[k1] = w
+            w = bj
+            for q in range(bi, bi + ba):
+                R[k2, w] = s1[q]
+                w += 1
+            for q in range(bj + bb, n2):
+                R[k2, w] = s2[q]
+                w += 1
+            L[k2] = w
+            if _commit_pair(cost, budgets, R, L, rc, wh, k1, k2, s1, n1, s2, n2, True):
+                improved = True
+    return improved
+
+
+@njit(cache=True)
+def _eject_insert(cost, scores, budgets, wps, R, L, rc, wh, s1, s2):
+    """Insert an unvisited waypoint u into route k1 after moving a visit v of k1 to another
+    route k2 (a one-step ejection chain): raises the score by ``scores[u]`` where no plain
+    insertion fits. u goes into the gap left by v or into one of its three cheapest edges of
+    k1; v goes to its cheapest feasible edge of another route. Applies the move of largest
+    ``scores[u]`` (then least added cost); returns True if one was applied."""
+    m = R.shape[0]
+    n = cost.shape[0]
+    if m < 2:
+        return False
+    # cheapest feasible insertion of every visit v into a route other than its own
+    vk = np.full(n, -1, dtype=np.int64)
+    vp = np.zeros(n, dtype=np.int64)
+    vc = np.full(n, np.inf)
+    any_v = False
+    for k in range(m):
+        for j in range(1, L[k] - 1):
+            v = R[k, j]
+            for k2 in range(m):
+                if k2 == k or L[k2] == 0:
+                    continue
+                slack = budgets[k2] - rc[k2]
+                for p in range(1, L[k2]):
+                    a = R[k2, p - 1]
+                    b = R[k2, p]
+                    d = cost[a, v] + cost[v, b] - cost[a, b]
+                    if d <= slack and d < vc[v]:
+                        vc[v] = d
+                        vk[v] = k2
+                        vp[v] = p
+                        any_v = True
+    if not any_v:
+        return False
+    best_s = 0.0
+    best_c = np.inf
+    bu = -1
+    bk = -1
+    bj = -1
+    bp = -1
+    for u in wps:
+        if wh[u] >= 0 or scores[u] < best_s:
+            continue
+        for k in range(m):
+            nk = L[k]
+            if nk < 3:
+                continue
+            c1 = np.inf
+            c2 = np.inf
+            c3 = np.inf
+            e1 = -1
+            e2 = -1
+            e3 = -1
+            for e in range(1, nk):
+                a = R[k, e - 1]
+                b = R[k, e]
+                d = cost[a, u] + cost[u, b] - cost[a, b]
+                if d < c1:
+                    c3, e3 = c2, e2
+                    c2, e2 = c1, e1
+                    c1, e1 = d, e
+                elif d < c2:
+                    c3, e3 = c2, e2
+                    c2, e2 = d, e
+                elif d < c3:
+                    c3, e3 = d, e
+            for j in range(1, nk - 1):
+                v = R[k, j]
+                if vk[v] < 0:
+                    continue
+                p = R[k, j - 1]
+                nx = R[k, j + 1]
+                base = rc[k] - (cost[p, v] + cost[v, nx] - cost[p, nx])
+                add = cost[p, u] + cost[u, nx] - cost[p, nx]
+                pos = j
+                for c, e in ((c1, e1), (c2, e2), (c3, e3)):
+                    if e < 0 or e == j or e == j + 1:
+                        continue
+                    if c < add:
+                        add = c
+                        pos = e if e < j else e - 1
+                    break
+                if base + add > budgets[k]:
+                    continue
+                tot = add + vc[v] - (rc[k] - base)
+                if scores[u] > best_s or tot < best_c:
+                    best_s = scores[u]
+                    best_c = tot
+                    bu = u
+                    bk = k
+                    bj = j
+                    bp = pos
+    if bu < 0:
+        return False
+    v = R[bk, bj]
+    k2 = vk[v]
+    l1 = L[bk]
+    l2 = L[k2]
+    s1[:l1] = R[bk, :l1]
+    s2[:l2] = R[k2, :l2]
+    _remove_at(R, L, bk, bj)
+    _insert_at(R, L, bk, bp, bu)
+    _insert_at(R, L, k2, vp[v], v)
+    if _commit_pair(cost, budgets, R, L, rc, wh, bk, k2, s1, l1, s2, l2, False):
+        return True
+    return False
+
+
+@njit(cache=True)
 def _replace(cost, scores, budgets, wps, R, L, rc, wh, saved):
     """Swap one visited waypoint for an unvisited one of higher score (§4.3 move 3).
 
@@ -674,8 +969,11 @@ def _replace(cost, scores, budgets, wps, R, L, rc, wh, saved):
 
 
 @njit(cache=True)
-def _local_opt(cost, scores, budgets, wps, allowed_all, R, L, rc, wh, fw, bw, s1, s2):
-    """Cost-reducing local search, insertion and replace until none of them applies."""
+def _local_opt(cost, scores, budgets, wps, allowed_all, R, L, rc, wh, fw, bw, s1, s2, moves):
+    """Cost-reducing local search, insertion and replace until none of them applies.
+
+    ``moves`` switches on the inter-route segment moves (bits of :data:`_MOVES`).
+    """
     m = R.shape[0]
     dummy = np.zeros(1, dtype=np.uint64)
     # (length, cost) of each route when 2-opt and or-opt last found nothing in it, and of all
@@ -706,10 +1004,18 @@ def _local_opt(cost, scores, budgets, wps, allowed_all, R, L, rc, wh, fw, bw, s1
             if not unchanged:
                 if _inter_route(cost, budgets, R, L, rc, wh, s1, s2):
                     again = True
+                elif moves & 1 and _two_opt_star(cost, budgets, R, L, rc, wh, fw, bw, s1, s2):
+                    again = True
+                elif moves & 2 and _cross_exchange(
+                    cost, budgets, R, L, rc, wh, fw, bw, s1, s2, 2 if moves & 8 else 3
+                ):
+                    again = True
                 else:
                     inter_len[:] = L
                     inter_cost[:] = rc
         if _insert_greedy(cost, scores, budgets, wps, allowed_all, R, L, rc, wh, 0.0, 1.0, dummy):
+            continue
+        if moves & 4 and _eject_insert(cost, scores, budgets, wps, R, L, rc, wh, s1, s2):
             continue
         if not _replace(cost, scores, budgets, wps, R, L, rc, wh, s1):
             return
@@ -871,7 +1177,8 @@ def _ils_run(
 
     ``ctl`` holds the loop state across calls: [iteration, no-improvement count, shake
     position, shake length, current score, best score, temperature scale, restart factor,
-    removal fraction, annealing cycle length, iteration of the last best-score rise].
+    removal fraction, annealing cycle length, iteration of the last best-score rise, move
+    bits].
     """
     n = cost.shape[0]
     cap = R.shape[1]
@@ -912,7 +1219,9 @@ def _ils_run(
         noise = 0.5 * _rand(rng)
         power = 1.0 if _rand(rng) < 0.5 else 2.0
         _insert_greedy(cost, scores, budgets, wps, notremoved, Rc, Lc, rcc, whc, noise, power, rng)
-        _local_opt(cost, scores, budgets, wps, allowed_all, Rc, Lc, rcc, whc, fw, bw, s1, s2)
+        _local_opt(
+            cost, scores, budgets, wps, allowed_all, Rc, Lc, rcc, whc, fw, bw, s1, s2, int(ctl[11])
+        )
         sc = _score(scores, Rc, Lc)
         cur = ctl[4]
         # annealing cycles of ctl[9] iterations (one cycle spans the whole default budget)
@@ -955,7 +1264,7 @@ def _ils_run(
 
 
 @njit(cache=True)
-def _ils_init(cost, scores, budgets, wps, R, L, rc, wh, insert):
+def _ils_init(cost, scores, budgets, wps, R, L, rc, wh, insert, moves):
     """Starting solution: best-ratio insertion (if ``insert``) then the local optimisation."""
     n = cost.shape[0]
     cap = R.shape[1]
@@ -967,7 +1276,7 @@ def _ils_init(cost, scores, budgets, wps, R, L, rc, wh, insert):
     rng = np.zeros(1, dtype=np.uint64)
     if insert:
         _insert_greedy(cost, scores, budgets, wps, allowed, R, L, rc, wh, 0.0, 2.0, rng)
-    _local_opt(cost, scores, budgets, wps, allowed, R, L, rc, wh, fw, bw, s1, s2)
+    _local_opt(cost, scores, budgets, wps, allowed, R, L, rc, wh, fw, bw, s1, s2, moves)
 
 
 #: Default ILS iteration budget; about 3 s on the largest Chao instances on a 2-core machine.
@@ -1069,7 +1378,7 @@ def solve_team_orienteering(
             R[k, : L[k]] = route
             rc[k] = route_cost(cost, route)
             wh[route[1:-1]] = k
-        _ils_init(cost, scores, budgets, wps, R, L, rc, wh, not from_greedy)
+        _ils_init(cost, scores, budgets, wps, R, L, rc, wh, not from_greedy, _TUNING["moves"])
         states.append((float(_score(scores, R, L)), -float(_total(rc, L)), from_greedy,
                        (R, L, rc, wh)))
     R, L, rc, wh = max(states, key=lambda s: s[:3])[3]
@@ -1079,7 +1388,8 @@ def solve_team_orienteering(
     mean_score = float(scores[wps].mean()) if wps.size else 0.0
     cycle = float(max(1, min(total_iter, DEFAULT_ITERATIONS)))
     ctl = np.array([0.0, 0.0, 0.0, 1.0, sc0, sc0, _TUNING["temperature"] * mean_score,
-                    _TUNING["restart_factor"], _TUNING["removal_frac"], cycle, 0.0])
+                    _TUNING["restart_factor"], _TUNING["removal_frac"], cycle, 0.0,
+                    float(_TUNING["moves"])])
     stall = math.inf if stall_iterations is None else int(stall_iterations)
     rng = np.array([np.uint64(seed & 0xFFFFFFFFFFFFFFFF) ^ np.uint64(0x9E3779B97F4A7C15)])
     if rng[0] == 0:
