@@ -43,7 +43,11 @@ __all__ = [
 ]
 
 #: Search tunables (module level so the benchmark can study them; not part of the API).
-_TUNING = {"temperature": 2.0, "restart_factor": 10.0, "removal_frac": 0.35, "moves": 4}
+#: ``moves`` 0: none of the inter-route segment moves below. Measured on all 387 Chao instances
+#: at 5 s: with ejection insert (4) 12 below Chao's reference and 25/27 best-knowns against 11
+#: and 26/27 without (8 seeds of the 5 search misses: 11 against 9 of 40 reach Chao): within the
+#: seed-to-seed noise, so the cheaper search stays the default (``bench/top_bench.py --moves``).
+_TUNING = {"temperature": 2.0, "restart_factor": 10.0, "removal_frac": 0.35, "moves": 0}
 
 #: Bits of ``_TUNING["moves"]``: the inter-route segment moves the local search may use.
 _MOVES = {"two_opt_star": 1, "cross_exchange": 2, "eject_insert": 4}
