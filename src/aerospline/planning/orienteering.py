@@ -779,6 +779,50 @@ def _cross_exchange(cost, budgets, R, L, rc, wh, f1, f2, s1, s2, max_seg):
 
 
 @njit(cache=True)
+def _cheapest_edges(cost, R, k, n, u):
+    """The three cheapest insertion edges of u in route k (edge e = (R[e-1], R[e])), as
+    (c1, e1, c2, e2, c3, e3), cheapest first; e = -1 where the route has fewer edges."""
+    c1 = np.inf
+    c2 = np.inf
+    c3 = np.inf
+    e1 = -1
+    e2 = -1
+    e3 = -1
+    for e in range(1, n):
+        a = R[k, e - 1]
+        b = R[k, e]
+        d = cost[a, u] + cost[u, b] - cost[a, b]
+        if d < c1:
+            c3, e3 = c2, e2
+            c2, e2 = c1, e1
+            c1, e1 = d, e
+        elif d < c2:
+            c3, e3 = c2, e2
+            c2, e2 = d, e
+        elif d < c3:
+            c3, e3 = d, e
+    return c1, e1, c2, e2, c3, e3
+
+
+@njit(cache=True)
+def _insert_instead(cost, p, nx, u, j, edges):
+    """Cost and index of u's insertion into route k once its visit j (between p and nx) is
+    removed: into that gap, or into the cheapest of ``edges`` not touching it (edges j and
+    j + 1 do); returns (added cost, insertion index after the removal)."""
+    c1, e1, c2, e2, c3, e3 = edges
+    add = cost[p, u] + cost[u, nx] - cost[p, nx]
+    pos = j
+    for c, e in ((c1, e1), (c2, e2), (c3, e3)):
+        if e < 0 or e == j or e == j + 1:
+            continue
+        if c < add:
+            add = c
+            pos = e if e < j else e - 1
+        break
+    return add, pos
+
+
+@njit(cache=True)
 def _eject_insert(cost, scores, budgets, wps, R, L, rc, wh, s1, s2):
     """Insert an unvisited waypoint u into route k1 after moving a visit v of k1 to another
     route k2 (a one-step ejection chain): raises the score by ``scores[u]`` where no plain
@@ -825,25 +869,7 @@ def _eject_insert(cost, scores, budgets, wps, R, L, rc, wh, s1, s2):
             nk = L[k]
             if nk < 3:
                 continue
-            c1 = np.inf
-            c2 = np.inf
-            c3 = np.inf
-            e1 = -1
-            e2 = -1
-            e3 = -1
-            for e in range(1, nk):
-                a = R[k, e - 1]
-                b = R[k, e]
-                d = cost[a, u] + cost[u, b] - cost[a, b]
-                if d < c1:
-                    c3, e3 = c2, e2
-                    c2, e2 = c1, e1
-                    c1, e1 = d, e
-                elif d < c2:
-                    c3, e3 = c2, e2
-                    c2, e2 = d, e
-                elif d < c3:
-                    c3, e3 = d, e
+            edges = _cheapest_edges(cost, R, k, nk, u)
             for j in range(1, nk - 1):
                 v = R[k, j]
                 if vk[v] < 0:
@@ -851,15 +877,7 @@ def _eject_insert(cost, scores, budgets, wps, R, L, rc, wh, s1, s2):
                 p = R[k, j - 1]
                 nx = R[k, j + 1]
                 base = rc[k] - (cost[p, v] + cost[v, nx] - cost[p, nx])
-                add = cost[p, u] + cost[u, nx] - cost[p, nx]
-                pos = j
-                for c, e in ((c1, e1), (c2, e2), (c3, e3)):
-                    if e < 0 or e == j or e == j + 1:
-                        continue
-                    if c < add:
-                        add = c
-                        pos = e if e < j else e - 1
-                    break
+                add, pos = _insert_instead(cost, p, nx, u, j, edges)
                 if base + add > budgets[k]:
                     continue
                 tot = add + vc[v] - (rc[k] - base)
@@ -908,26 +926,7 @@ def _replace(cost, scores, budgets, wps, R, L, rc, wh, saved):
             n = L[k]
             if n < 3:
                 continue
-            # the three cheapest insertion edges of u in route k: edge e = (R[e-1], R[e])
-            c1 = np.inf
-            c2 = np.inf
-            c3 = np.inf
-            e1 = -1
-            e2 = -1
-            e3 = -1
-            for e in range(1, n):
-                a = R[k, e - 1]
-                b = R[k, e]
-                d = cost[a, u] + cost[u, b] - cost[a, b]
-                if d < c1:
-                    c3, e3 = c2, e2
-                    c2, e2 = c1, e1
-                    c1, e1 = d, e
-                elif d < c2:
-                    c3, e3 = c2, e2
-                    c2, e2 = d, e
-                elif d < c3:
-                    c3, e3 = d, e
+            edges = _cheapest_edges(cost, R, k, n, u)
             for j in range(1, n - 1):
                 v = R[k, j]
                 gain = su - scores[v]
@@ -936,17 +935,7 @@ def _replace(cost, scores, budgets, wps, R, L, rc, wh, saved):
                 p = R[k, j - 1]
                 nx = R[k, j + 1]
                 base = rc[k] - (cost[p, v] + cost[v, nx] - cost[p, nx])
-                # u into the gap left by v
-                add = cost[p, u] + cost[u, nx] - cost[p, nx]
-                pos = j  # insert after removal at index j
-                # or into an edge not touching v (edges j and j+1 touch v)
-                for c, e in ((c1, e1), (c2, e2), (c3, e3)):
-                    if e < 0 or e == j or e == j + 1:
-                        continue
-                    if c < add:
-                        add = c
-                        pos = e if e < j else e - 1
-                    break
+                add, pos = _insert_instead(cost, p, nx, u, j, edges)
                 newc = base + add
                 if newc <= budgets[k] and (
                     gain > best_gain or (gain == best_gain and gain > 0.0 and newc < best_cost)
