@@ -355,6 +355,14 @@ _FAST = {"reassoc", "contract", "nsz"}
 
 
 @njit(cache=True, inline="always")
+def _quartic_velocity(coeffs, s):
+    """Coefficients of r' on span s of a quartic, x then y, lowest power first (hoisted out of
+    the quadrature loops so they vectorize)."""
+    return (coeffs[s, 1, 0], 2.0 * coeffs[s, 2, 0], 3.0 * coeffs[s, 3, 0], 4.0 * coeffs[s, 4, 0],
+            coeffs[s, 1, 1], 2.0 * coeffs[s, 2, 1], 3.0 * coeffs[s, 3, 1], 4.0 * coeffs[s, 4, 1])
+
+
+@njit(cache=True, inline="always")
 def _gk15(coeffs, s, u0, h):
     """(K15, G7) integrals of |r'| over local [u0, u0 + h] of span s, and the squared
     coefficient of variation of |r'| under the K15 weights (a roughness measure; sums only, so
@@ -363,14 +371,7 @@ def _gk15(coeffs, s, u0, h):
     ga = 0.0
     m2 = 0.0
     if coeffs.shape[1] == 5:  # the paper's quartic: r' is a cubic, coefficients hoisted
-        a1x = coeffs[s, 1, 0]
-        a2x = 2.0 * coeffs[s, 2, 0]
-        a3x = 3.0 * coeffs[s, 3, 0]
-        a4x = 4.0 * coeffs[s, 4, 0]
-        a1y = coeffs[s, 1, 1]
-        a2y = 2.0 * coeffs[s, 2, 1]
-        a3y = 3.0 * coeffs[s, 3, 1]
-        a4y = 4.0 * coeffs[s, 4, 1]
+        a1x, a2x, a3x, a4x, a1y, a2y, a3y, a4y = _quartic_velocity(coeffs, s)
         for j in range(16):
             u = u0 + h * _GK16_X[j]
             x = ((a4x * u + a3x) * u + a2x) * u + a1x
@@ -395,14 +396,7 @@ def _g7(coeffs, s, u0, u1):
     h = u1 - u0
     acc = 0.0
     if coeffs.shape[1] == 5:
-        a1x = coeffs[s, 1, 0]
-        a2x = 2.0 * coeffs[s, 2, 0]
-        a3x = 3.0 * coeffs[s, 3, 0]
-        a4x = 4.0 * coeffs[s, 4, 0]
-        a1y = coeffs[s, 1, 1]
-        a2y = 2.0 * coeffs[s, 2, 1]
-        a3y = 3.0 * coeffs[s, 3, 1]
-        a4y = 4.0 * coeffs[s, 4, 1]
+        a1x, a2x, a3x, a4x, a1y, a2y, a3y, a4y = _quartic_velocity(coeffs, s)
         for j in range(8):
             u = u0 + h * _G8_X[j]
             x = ((a4x * u + a3x) * u + a2x) * u + a1x
