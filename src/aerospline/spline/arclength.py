@@ -42,12 +42,6 @@ class ArcLengthMode(enum.Enum):
 _PAPER = ArcLengthMode.PAPER
 _ACCURATE = ArcLengthMode.ACCURATE
 
-# Rule used for partial integrals from a table boundary to tau (the same rule as the table's).
-_RULES = {
-    ArcLengthMode.PAPER: (_kernels.GL3_X, _kernels.GL3_W),
-    ArcLengthMode.ACCURATE: (_kernels.G7_X, _kernels.G7_W),
-}
-
 #: Relative error allowed to each adaptive sub-interval's kept 15-point value, estimated as
 #: (|K15 - G7| / K15)^(3/2) (see :mod:`aerospline.spline._kernels`); measured errors are 1e-15
 #: (median) to 2.4e-8 of scipy quad on planner-like pieces.
@@ -140,25 +134,6 @@ def length_table(coeffs_pp: np.ndarray, breaks: np.ndarray,
 
 _accurate_kernel = _kernels.length_table_accurate
 _paper_kernel = _kernels.length_table_paper
-
-
-def lengths_at(coeffs_pp, breaks, table: LengthTable, tau) -> np.ndarray:
-    """Arc length s(tau), m, for parameters ``tau`` (clamped to the piece's range)."""
-    gx, gw = _RULES[table.mode]
-    tau = np.ascontiguousarray(tau, dtype=float).ravel()
-    out = np.empty(tau.size)
-    _kernels.lengths_at(coeffs_pp, breaks, table.sub_tau, table.sub_len, tau, gx, gw, out)
-    return out
-
-
-def params_at_lengths(coeffs_pp, breaks, table: LengthTable, lengths_m) -> np.ndarray:
-    """Parameter tau(s) for arc lengths ``lengths_m`` (clamped to [0, total]) by Eq. B.3."""
-    gx, gw = _RULES[table.mode]
-    s = np.ascontiguousarray(lengths_m, dtype=float).ravel()
-    out = np.empty(s.size)
-    _kernels.params_at_lengths(coeffs_pp, breaks, table.sub_tau, table.sub_len, s, gx, gw,
-                               INVERSE_TOL_M, out)
-    return out
 
 
 # -- the fine table of a piece ----------------------------------------------------------------
