@@ -779,31 +779,25 @@ def _farthest(fit, i: int, j_fail: int, prev, tol: float, hint: int | None = Non
         if r[1] <= tol:  # gallop up from the hint
             good, res = i + hint, r
             step = max(2, hint // 2)
-            while good + step < j_fail:
-                r = fit(i, good + step, prev)
-                if r[1] > tol:
-                    j_fail = good + step
-                    break
-                good, res = good + step, r
-                step *= 2
         else:
             j_fail = i + hint
             good = i + 1
             res = fit(i, good, prev)
             if res[1] > tol:
                 return good, res
-        return _bisect(fit, i, good, res, j_fail, prev, tol)
-    good = i + 1
-    res = fit(i, good, prev)
-    if res[1] > tol:
-        return good, res
-    step = 2
-    while i + step < j_fail:
-        r = fit(i, i + step, prev)
+            step = 0  # the hint bounds the reach: bisect at once
+    else:
+        good = i + 1
+        res = fit(i, good, prev)
+        if res[1] > tol:
+            return good, res
+        step = 1  # i + 2, i + 4, i + 8, ...
+    while step and good + step < j_fail:
+        r = fit(i, good + step, prev)
         if r[1] > tol:
-            j_fail = i + step
+            j_fail = good + step
             break
-        good, res = i + step, r
+        good, res = good + step, r
         step *= 2
     return _bisect(fit, i, good, res, j_fail, prev, tol)
 
