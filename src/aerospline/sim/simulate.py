@@ -364,30 +364,28 @@ class _Run:
             xi = coordination_state(maps, self.ell)
             v_d = desired_speed_at(maps, xi)
         net.broadcast(t, xi, self.state[:, 3:5], self.active)
-        if cfg.coordinate and self.map_args is not None:
+        if cfg.coordinate:
             act = self.active
             est = np.where(act[None, :] & act[:, None], net.estimates(t), np.nan)
-            g = cfg.consensus_gains
-            v_c, chi, heard = np.empty(self.n), np.empty(self.n), np.empty(self.n, np.int64)
-            _ck.consensus_tick(xi, np.ascontiguousarray(est), self.chi, self.is_leader, v_d,
-                               x_f, psi_e, course, self.n_coord * self.dt, g.a_per_s,
-                               g.b_per_s2, g.acquisition_angle_rad, af.min_speed_mps,
-                               af.max_speed_mps, self.k_l, self.wind_mean[0],
-                               self.wind_mean[1], v_c, chi, heard)
+            if self.map_args is not None:
+                g = cfg.consensus_gains
+                v_c, chi = np.empty(self.n), np.empty(self.n)
+                heard = np.empty(self.n, np.int64)
+                _ck.consensus_tick(xi, np.ascontiguousarray(est), self.chi, self.is_leader, v_d,
+                                   x_f, psi_e, course, self.n_coord * self.dt, g.a_per_s,
+                                   g.b_per_s2, g.acquisition_angle_rad, af.min_speed_mps,
+                                   af.max_speed_mps, self.k_l, self.wind_mean[0],
+                                   self.wind_mean[1], v_c, chi, heard)
+            else:
+                step = consensus_step(xi, est, self.chi, self.is_leader, v_d, x_f, psi_e,
+                                      course, self.n_coord * self.dt, cfg.consensus_gains,
+                                      min_speed_mps=af.min_speed_mps,
+                                      max_speed_mps=af.max_speed_mps,
+                                      k_l_per_s=self.k_l, wind_ne_mps=self.wind_mean)
+                v_c, chi, heard = step.speed_command_mps, step.chi, step.neighbours
             self.v_cmd = np.where(act, v_c, self.v_cmd)
             self.chi = np.where(act, chi, self.chi)
             self.heard = heard
-        elif cfg.coordinate:
-            act = self.active
-            est = np.where(act[None, :] & act[:, None], net.estimates(t), np.nan)
-            step = consensus_step(xi, est, self.chi, self.is_leader, v_d, x_f, psi_e, course,
-                                  self.n_coord * self.dt, cfg.consensus_gains,
-                                  min_speed_mps=af.min_speed_mps,
-                                  max_speed_mps=af.max_speed_mps,
-                                  k_l_per_s=self.k_l, wind_ne_mps=self.wind_mean)
-            self.v_cmd = np.where(act, step.speed_command_mps, self.v_cmd)
-            self.chi = np.where(act, step.chi, self.chi)
-            self.heard = step.neighbours
         else:
             v_c, _ = speed_command(np.ones(self.n), v_d, x_f, psi_e, course,
                                    min_speed_mps=af.min_speed_mps,
