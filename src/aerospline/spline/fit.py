@@ -260,6 +260,19 @@ def _samples(piece: SplinePiece, spacing_m: float) -> tuple[np.ndarray, np.ndarr
     return tau, piece.position(tau)
 
 
+def _vertex_distances(pieces, q: np.ndarray, spacing_m: float) -> np.ndarray:
+    """Distance from each vertex of ``q`` to the nearest of ``pieces`` (exact foot points), m:
+    a lower bound of the two-way deviation, enough to reject a fit."""
+    d = np.full(q.shape[0], np.inf)
+    tmp = np.empty(q.shape[0])
+    for p in pieces:
+        tau, pos = _samples(p, spacing_m)
+        c, b = p._pp
+        _fk.project_points(c, b, tau, pos, q, tmp)
+        np.minimum(d, tmp, out=d)
+    return d
+
+
 def _distances(pieces, q: np.ndarray, spacing_m: float
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Polyline points -> curve distances, curve samples -> polyline distances (m), and the
@@ -384,13 +397,7 @@ def deviation(piece_or_traj, points_ne_m, *, spacing_m: float = DEVIATION_SPACIN
     q = _as_path(points_ne_m)
     pieces = _pieces_of(piece_or_traj)
     if reject_above_m is not None:
-        d_v = np.full(q.shape[0], np.inf)
-        tmp = np.empty(q.shape[0])
-        for p in pieces:
-            tau, pos = _samples(p, spacing_m)
-            c, b = p._pp
-            _fk.project_points(c, b, tau, pos, q, tmp)
-            np.minimum(d_v, tmp, out=d_v)
+        d_v = _vertex_distances(pieces, q, spacing_m)
         if d_v.max() > reject_above_m:
             return float(d_v.max()), float("nan")
     return _summary(*_distances(pieces, q, spacing_m))
@@ -539,10 +546,7 @@ def _fit_part(q: np.ndarray, i: int, j: int, prev, degree: int, n_control: int,
                              at_end=True)
     piece = _fit_piece_trusted(sub, degree, n_control, head, tail)
     if np.isfinite(tol):
-        tau, pos = _samples(piece, spacing_m)
-        c, b = piece._pp
-        d_v = np.empty(sub.shape[0])
-        _fk.project_points(c, b, tau, pos, sub, d_v)
+        d_v = _vertex_distances((piece,), sub, spacing_m)
         if d_v.max() > tol:
             return piece, float(d_v.max())
     d_q, d_c, _ = _distances((piece,), sub, spacing_m)
