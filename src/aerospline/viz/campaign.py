@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from aerospline.mission.campaign import wilson_interval
+from aerospline.viz._figure import pyplot, save
 
 __all__ = ["plot_campaign", "plot_histograms", "plot_success"]
 
@@ -44,10 +45,7 @@ def _values(rows: Sequence[Mapping], column: str) -> np.ndarray:
 
 def plot_histograms(rows: Sequence[Mapping], path: str | Path) -> Path:
     """Histograms of the campaign's main metrics (one panel each); returns ``path``."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, axes = plt.subplots(2, 2, figsize=(10, 7))
     for ax, (column, label) in zip(axes.ravel(), _HISTOGRAMS, strict=True):
@@ -61,11 +59,7 @@ def plot_histograms(rows: Sequence[Mapping], path: str | Path) -> Path:
             ax.text(0.5, 0.5, "no data", ha="center", va="center", transform=ax.transAxes)
         ax.set_xlabel(label)
         ax.set_ylabel("count")
-    fig.suptitle(f"campaign of {len(rows)} runs")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return save(fig, path, f"campaign of {len(rows)} runs")
 
 
 def _success_panel(ax, bins: Sequence[Mapping] | None, label: str) -> None:
@@ -97,19 +91,12 @@ def _success_panel(ax, bins: Sequence[Mapping] | None, label: str) -> None:
 
 def plot_success(summary: Mapping, path: str | Path) -> Path:
     """Success rate against wind speed and against packet loss; returns ``path``."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 4))
     _success_panel(axes[0], summary.get("by_wind_speed_mps"), "wind speed (m/s)")
     _success_panel(axes[1], summary.get("by_packet_loss"), "packet loss")
-    fig.suptitle("success: every present target confirmed (run counts above the points)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return save(fig, path, "success: every present target confirmed (run counts above the points)")
 
 
 def plot_campaign(rows: Sequence[Mapping], summary: Mapping, out_dir: str | Path) -> list[Path]:

@@ -21,29 +21,11 @@ import numpy as np
 from aerospline.coordination.segments import SegmentTable
 from aerospline.sim.simulate import SimResult
 from aerospline.spline.trajectory import Trajectory
-
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+from aerospline.viz._figure import pyplot, save
 
 
 def _names(names, n):
     return list(names) if names is not None else [f"uav{i + 1}" for i in range(n)]
-
-
-def _save(fig, path, title: str) -> Path:
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    out = Path(path)
-    fig.savefig(out, dpi=110)
-    _plt().close(fig)
-    return out
 
 
 def plot_segments(planned: Sequence[Trajectory], table: SegmentTable, path, *,
@@ -59,7 +41,7 @@ def plot_segments(planned: Sequence[Trajectory], table: SegmentTable, path, *,
         Their segment table.
     sub_goal_pieces : optional, per vehicle the pieces ending at sub-goals (marked on top).
     """
-    plt = _plt()
+    plt = pyplot()
     names = _names(names, len(planned))
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 11))
@@ -96,13 +78,13 @@ def plot_segments(planned: Sequence[Trajectory], table: SegmentTable, path, *,
         ax.set_xlabel("east (m)")
         ax.grid(True, lw=0.3)
     top.legend(fontsize=8)
-    return _save(fig, path, title)
+    return save(fig, path, title)
 
 
 def plot_tracks(planned: Sequence[Trajectory], result: SimResult, path, *, names=None,
                 wind_ne_mps=None, title: str = "") -> Path:
     """Fig. 11-like PNG: planned (dashed) and flown (solid) tracks, wind arrow."""
-    plt = _plt()
+    plt = pyplot()
     names = _names(names, len(planned))
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     fig, ax = plt.subplots(figsize=(9, 8))
@@ -129,7 +111,7 @@ def plot_tracks(planned: Sequence[Trajectory], result: SimResult, path, *, names
     ax.set_ylabel("north (m)")
     ax.grid(True, lw=0.3)
     ax.legend(fontsize=8)
-    return _save(fig, path, title)
+    return save(fig, path, title)
 
 
 def segment_progress_history(result: SimResult) -> tuple[np.ndarray, np.ndarray]:
@@ -159,7 +141,7 @@ def plot_progress(result: SimResult, path, *, names=None, segments: tuple[int, i
 
     ``segments=(k0, k1)`` restricts the time axis to segments k0..k1-1 (the paper shows two).
     """
-    plt = _plt()
+    plt = pyplot()
     n = result.length_m.shape[1]
     names = _names(names, n)
     k, tau = segment_progress_history(result)
@@ -183,7 +165,7 @@ def plot_progress(result: SimResult, path, *, names=None, segments: tuple[int, i
     ax.set_ylabel("tau' (normalised progress in segment)")
     ax.grid(True, lw=0.3)
     ax.legend(fontsize=8)
-    return _save(fig, path, title)
+    return save(fig, path, title)
 
 
 def coordination_error_history(result: SimResult) -> np.ndarray:
@@ -197,7 +179,7 @@ def coordination_error_history(result: SimResult) -> np.ndarray:
 
 def plot_coordination_error(result: SimResult, path, *, title: str = "") -> Path:
     """PNG of the coordination error max |xi_i - xi_j| (s) against time, log scale."""
-    plt = _plt()
+    plt = pyplot()
     err = coordination_error_history(result)
     fig, ax = plt.subplots(figsize=(10, 4))
     ok = np.isfinite(err)
@@ -210,4 +192,4 @@ def plot_coordination_error(result: SimResult, path, *, title: str = "") -> Path
     ax.set_xlabel("time (s); dotted: nominal segment ends")
     ax.set_ylabel("max |xi_i - xi_j| (s)")
     ax.grid(True, which="both", lw=0.3)
-    return _save(fig, path, title)
+    return save(fig, path, title)

@@ -9,6 +9,7 @@ import numpy as np
 
 from aerospline.sim.jsbsim_backend import FlightRecord
 from aerospline.spline.trajectory import Trajectory
+from aerospline.viz._figure import pyplot, save
 
 
 def plot_flight(planned: Mapping[str, Trajectory], flown: Mapping[str, FlightRecord], path, *,
@@ -22,10 +23,7 @@ def plot_flight(planned: Mapping[str, Trajectory], flown: Mapping[str, FlightRec
     path : str or Path
         Output file (its suffix picks the format).
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig = plt.figure(figsize=(12, 7.5))
     ax_map = fig.add_subplot(1, 2, 1)
@@ -60,10 +58,4 @@ def plot_flight(planned: Mapping[str, Trajectory], flown: Mapping[str, FlightRec
     ax_bank.set_ylabel("bank (deg)")
     ax_bank.set_xlabel(f"time (s); shaded: {cap:g} s capture, not scored")
     ax_bank.legend(fontsize=7, loc="best", ncol=2)
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    out = Path(path)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+    return save(fig, path, title)

@@ -17,16 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from aerospline.viz._figure import pyplot, save
 from aerospline.viz.plan import VEHICLE_COLOURS, _axes_en, draw_mission
-
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def _colour(result, vid):
@@ -36,7 +28,7 @@ def _colour(result, vid):
 
 def plot_overview(result, path, *, title: str | None = None) -> Path:
     """Overview PNG of a :class:`~aerospline.mission.manager.MissionResult`."""
-    plt = _plt()
+    plt = pyplot()
     from aerospline.mission.planner import mission_airspace
 
     m = result.mission
@@ -73,16 +65,12 @@ def plot_overview(result, path, *, title: str | None = None) -> Path:
     found = sum(t.status.value == "confirmed" for t in result.targets)
     ax.set_title(title or f"{m.name}: {found}/{len(result.targets)} targets confirmed, "
                           f"{result.end_s:.0f} s")
-    fig.tight_layout()
-    out = Path(path)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+    return save(fig, path)
 
 
 def plot_flown(result, path, *, title: str = "") -> Path:
     """Fig. 11-like PNG: trajectories sent (dashed, the flown part of each) and tracks flown."""
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(9, 8))
     for leg in result.legs:
         c = _colour(result, leg.vehicle)
@@ -106,13 +94,7 @@ def plot_flown(result, path, *, title: str = "") -> Path:
                  f"max {mt['cross_track_max_m']:.2f} m")
     _axes_en(ax)
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    if title:
-        fig.suptitle(title)
-    out = Path(path)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+    return save(fig, path, title)
 
 
 def write_mission_figures(result, directory) -> list[Path]:

@@ -6,6 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
+from aerospline.viz._figure import pyplot, save
+
 #: One colour per vehicle, in plan order.
 VEHICLE_COLOURS = ("tab:red", "tab:blue", "tab:green", "tab:purple", "tab:orange", "tab:brown",
                    "tab:pink", "tab:olive")
@@ -50,10 +52,7 @@ def draw_mission(ax, mission, *, target_index: int | None = 0, buffers=None) -> 
 
 def plot_plan(plan, path, *, title: str | None = None) -> Path:
     """Write the Fig. 3-like PNG of a :class:`~aerospline.mission.planner.MissionPlan`."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     from aerospline.mission.planner import mission_airspace
 
@@ -75,8 +74,4 @@ def plot_plan(plan, path, *, title: str | None = None) -> Path:
     ax.legend(loc="best", fontsize=7)
     ax.set_title(title or f"{mission.name}: plan for {plan.target_id} "
                           f"({plan.planning_seconds:.2f} s)")
-    fig.tight_layout()
-    out = Path(path)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+    return save(fig, path)
