@@ -35,7 +35,7 @@ from aerospline.cli import main as cli_main
 from aerospline.cli.campaign import campaign_run, execute_campaign, open_client
 from aerospline.io.campaign_store import CampaignStore, read_runs
 from aerospline.io.mission_file import default_mission_text
-from aerospline.mission.campaign import Campaign, parse_vary, wilson_interval
+from aerospline.mission.campaign import Campaign, drop_edge, parse_vary, wilson_interval
 
 SHORT = Path(__file__).resolve().parents[1] / "tests" / "cli" / "test_campaign.py"
 
@@ -113,21 +113,6 @@ def confirmation_by_wind(rows: list[dict], edges: list[float]) -> list[dict]:
     return out
 
 
-def wind_of_drop(bins: list[dict], level: float = 0.9) -> float | None:
-    """Lowest bin edge from which every (non-empty) bin's confirmation rate is below ``level``:
-    the wind speed above which confirmation drops below it (a single low bin among higher ones
-    is sampling noise at ~15 runs a bin, not a drop)."""
-    drop = None
-    for b in reversed(bins):
-        rate = b["confirmation_rate"]
-        if rate is None:
-            continue
-        if rate >= level:
-            break
-        drop = b["lo"]
-    return drop
-
-
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--throughput-runs", type=int, default=16)
@@ -175,7 +160,7 @@ def main() -> int:
         rows = read_runs(out)
         summary = json.loads((out / "summary.json").read_text())["summary"]
         bins = confirmation_by_wind(rows, [0, 2.5, 5, 7.5, 10, 12.5, 15])
-        drop = wind_of_drop(bins)
+        drop = drop_edge(bins, "confirmation_rate", 0.9)
         report["campaign"] = {"runs": len(rows), "exit": code, "wall_s": wall,
                               "success_rate": summary["success_rate"],
                               "failures": summary["failures"], "by_wind": bins,

@@ -52,6 +52,7 @@ from aerospline.errors import InputError
 from aerospline.mission.campaign import (
     Campaign,
     LossSpec,
+    drop_edge,
     parse_vary,
     probe_documents,
     rate_by_bins,
@@ -453,15 +454,9 @@ def campaign_summary(rows: Sequence[Mapping], *, threshold: float = 0.9) -> dict
                                   ("packet_loss", LOSS_BINS, 0.1, "by_packet_loss")):
         edges = _edges(rows, column, n, step)
         out[name] = rate_by_bins(rows, column, edges) if edges and len(edges) > 2 else None
-    below = None
-    for b in reversed(out["by_wind_speed_mps"] or []):
-        if b["success_rate"] is None:
-            continue
-        if b["success_rate"] >= threshold:
-            break
-        below = b["lo"]
     out["threshold"] = threshold
-    out["wind_speed_above_which_success_below"] = below
+    out["wind_speed_above_which_success_below"] = drop_edge(out["by_wind_speed_mps"] or [],
+                                                            "success_rate", threshold)
     return out
 
 

@@ -549,3 +549,18 @@ def rate_by_bins(rows: Sequence[Mapping], column: str, edges: Sequence[float]) -
         out.append({"lo": lo, "hi": hi, "runs": len(sel), "succeeded": ok,
                     "success_rate": ok / len(sel) if sel else None})
     return out
+
+
+def drop_edge(bins: Sequence[Mapping], key: str, level: float) -> float | None:
+    """Lowest ``lo`` edge from which every non-empty bin's ``key`` rate stays below ``level``
+    (None if the highest non-empty bin is not below): where a rate drops for good. One low bin
+    among higher ones is sampling noise at a few runs a bin, not a drop."""
+    drop = None
+    for b in reversed(bins):
+        rate = b[key]
+        if rate is None:
+            continue
+        if rate >= level:
+            break
+        drop = b["lo"]
+    return drop
