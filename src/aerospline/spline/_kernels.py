@@ -627,6 +627,17 @@ INVERSE_NODES = 4
 INVERSE_ROWS = 11
 
 
+@njit(cache=True, inline="always")
+def _inverse_rows(buf, cap):
+    """The INVERSE_ROWS row views of a packed inverse table (layout: :func:`inverse_table`)."""
+    o = FINE_HEADER
+    return (buf[o:o + cap], buf[o + cap:o + 2 * cap], buf[o + 2 * cap:o + 3 * cap],
+            buf[o + 3 * cap:o + 4 * cap], buf[o + 4 * cap:o + 5 * cap],
+            buf[o + 5 * cap:o + 6 * cap], buf[o + 6 * cap:o + 7 * cap],
+            buf[o + 7 * cap:o + 8 * cap], buf[o + 8 * cap:o + 9 * cap],
+            buf[o + 9 * cap:o + 10 * cap], buf[o + 10 * cap:o + 11 * cap])
+
+
 @njit(cache=True, fastmath=_FAST)
 def inverse_table(coeffs, breaks, fine, buf):
     """Fill the inverse table of a curve from its fine table ``fine``; returns the node count.
@@ -640,18 +651,7 @@ def inverse_table(coeffs, breaks, fine, buf):
     """
     n, total, tau, slen, speed, spans, bucket = _fine_rows(fine)
     cap = (buf.size - FINE_HEADER) // INVERSE_ROWS
-    o = FINE_HEADER
-    r_s0 = buf[o:o + cap]
-    r_ids = buf[o + cap:o + 2 * cap]
-    r_a0 = buf[o + 2 * cap:o + 3 * cap]
-    r_a1 = buf[o + 3 * cap:o + 4 * cap]
-    r_a2 = buf[o + 4 * cap:o + 5 * cap]
-    r_a3 = buf[o + 5 * cap:o + 6 * cap]
-    r_hi = buf[o + 6 * cap:o + 7 * cap]
-    r_bt = buf[o + 7 * cap:o + 8 * cap]
-    r_bs = buf[o + 8 * cap:o + 9 * cap]
-    r_sp = buf[o + 9 * cap:o + 10 * cap]
-    r_bk = buf[o + 10 * cap:o + 11 * cap]
+    r_s0, r_ids, r_a0, r_a1, r_a2, r_a3, r_hi, r_bt, r_bs, r_sp, r_bk = _inverse_rows(buf, cap)
     m = 0
     for k in range(n):
         s = int(spans[k])
@@ -709,18 +709,7 @@ def inverse_params_at_lengths(coeffs, breaks, buf, lengths, tol_m, out):
     total = buf[1]
     scale = buf[2]
     cap = int(buf[3])
-    o = FINE_HEADER
-    r_s0 = buf[o:o + cap]
-    r_ids = buf[o + cap:o + 2 * cap]
-    r_a0 = buf[o + 2 * cap:o + 3 * cap]
-    r_a1 = buf[o + 3 * cap:o + 4 * cap]
-    r_a2 = buf[o + 4 * cap:o + 5 * cap]
-    r_a3 = buf[o + 5 * cap:o + 6 * cap]
-    r_hi = buf[o + 6 * cap:o + 7 * cap]
-    r_bt = buf[o + 7 * cap:o + 8 * cap]
-    r_bs = buf[o + 8 * cap:o + 9 * cap]
-    r_sp = buf[o + 9 * cap:o + 10 * cap]
-    r_bk = buf[o + 10 * cap:o + 11 * cap]
+    r_s0, r_ids, r_a0, r_a1, r_a2, r_a3, r_hi, r_bt, r_bs, r_sp, r_bk = _inverse_rows(buf, cap)
     tight = 0.1 * tol_m
     for i in range(lengths.size):
         target = lengths[i]
