@@ -193,3 +193,12 @@ def test_knot_table_within_1e6_of_quad_on_zigzags(width_m):
     ref = quad_length(piece.control_points_ne_m)
     assert abs(arclength.length_table(c, b).total_m - ref) <= 1e-6 * ref
     assert abs(piece.length_m - ref) <= 1e-9 * ref
+
+
+@pytest.mark.parametrize("seed", [32, 128, 1413])
+def test_knot_table_within_1e6_of_quad_on_sharp_speed_dips(seed):
+    """Random walks with a sharp speed dip inside a span (once off by up to 1.4e-4) stay in 1e-6."""
+    piece = random_walk_piece(seed)
+    c, b = piece._pp
+    ref = quad_length(piece.control_points_ne_m)
+    assert abs(arclength.length_table(c, b).total_m - ref) <= 1e-6 * ref

@@ -238,22 +238,24 @@ def length_table_paper(coeffs, breaks, work):
     length_table(coeffs, breaks, 1, GL3_X, GL3_W, work[:cap], work[cap:])
 
 
-#: Accurate knot table (``ArcLengthMode.ACCURATE``): the relative error allowed to each adaptive
-#: sub-interval's 15-point Kronrod value, and the most bisections per span. |K15 - G7| is the
-#: error of the 7-point value; the 15-point one's error falls like its 3/2 power (the power law
-#: of QUADPACK's estimate), so a sub-interval is accepted when (|K15 - G7| / K15)^(3/2) <=
-#: ACCURATE_RTOL, i.e. |K15 - G7| <= ACCURATE_RTOL^(2/3) K15. The law needs the rule to be
-#: asymptotic, which it is not near a stop of the parametric speed: where the speed at the
-#: nodes has a squared coefficient of variation above ROUGH_CV2 (0.2: a speed rising linearly
-#: 1 to 4.6 times), the strict |K15 - G7| <= ACCURATE_RTOL K15 holds.
-#: Measured against scipy quad: 67 planner-like pieces at most 2.4e-8 (was 1.5e-7 when the
-#: 7-point value was kept at the strict test) with half the evaluations on the bench piece;
-#: 30 random pieces at most 7.7e-8; hairpins and zigzags at most 3.5e-7 (the law alone:
-#: 5.3e-4; the old table: 6.3e-6 on the worst zigzag).
+#: Accurate knot table (``ArcLengthMode.ACCURATE``): the contract is a knot table within
+#: ACCURATE_RTOL (1e-6) relative of scipy quad. Each adaptive sub-interval's 15-point Kronrod
+#: value is accepted at half that (_ACCURATE_SUB_RTOL, a margin for where the estimate is
+#: unlucky). |K15 - G7| is the error of the 7-point value; the 15-point one's error falls like
+#: its 3/2 power (the power law of QUADPACK's estimate), so a sub-interval is accepted when
+#: (|K15 - G7| / K15)^(3/2) <= _ACCURATE_SUB_RTOL. The law needs the rule to be asymptotic,
+#: which it is not where the parametric speed varies strongly: where the speed at the nodes
+#: has a squared coefficient of variation above ROUGH_CV2 (0.05: a speed rising linearly
+#: 1 to 2.3 times), the strict |K15 - G7| <= _ACCURATE_SUB_RTOL K15 holds.
+#: Measured against scipy quad (bench corpus of 1500 random-walk pieces, 60 planner-like ones,
+#: zigzags and hairpins): at most 1.8e-7. The earlier setting (law at 1e-6 up to a CV^2 of 0.2,
+#: 5 bisections) reached 1.4e-4 on 8 of the 1500 random walks: a sharp speed dip inside a
+#: span, where G7 and K15 differ by under 1e-4 but K15 is still off.
 ACCURATE_RTOL = 1e-6
-ACCURATE_MAX_DEPTH = 5
-_ACCURATE_GK_RTOL = ACCURATE_RTOL ** (2.0 / 3.0)
-ROUGH_CV2 = 0.2
+_ACCURATE_SUB_RTOL = 0.5 * ACCURATE_RTOL
+ACCURATE_MAX_DEPTH = 7
+_ACCURATE_GK_RTOL = _ACCURATE_SUB_RTOL ** (2.0 / 3.0)
+ROUGH_CV2 = 0.05
 
 #: Fine table of a piece (s(tau) and its inverse): every span starts as 2**FINE_MIN_DEPTH equal
 #: sub-intervals, each bisected until |K15 - G7| <= FINE_ATOL_M (so the 7-point partial integral
@@ -404,12 +406,12 @@ def length_table_accurate(coeffs, breaks, work):
     """ACCURATE knot table: tau then s in the halves of ``work`` (2 cap,); returns the count of
     boundaries, -1 if cap is too small.
 
-    Adaptive Gauss-Kronrod 7/15 per span, the 15-point value kept at ``ACCURATE_RTOL``
+    Adaptive Gauss-Kronrod 7/15 per span, the 15-point value kept at half ``ACCURATE_RTOL``
     (:func:`_adaptive`).
     """
     cap = work.size // 2
-    return _adaptive(coeffs, breaks, _ACCURATE_GK_RTOL, ACCURATE_RTOL, 0.0, 0, ACCURATE_MAX_DEPTH,
-                     work[:cap], work[cap:], work, False)
+    return _adaptive(coeffs, breaks, _ACCURATE_GK_RTOL, _ACCURATE_SUB_RTOL, 0.0, 0,
+                     ACCURATE_MAX_DEPTH, work[:cap], work[cap:], work, False)
 
 
 def fine_capacity(n_spans: int, full: bool) -> int:

@@ -4,10 +4,11 @@ Two quadrature modes:
 
 * ``ArcLengthMode.PAPER`` — 3-point Gauss-Legendre per knot span, as App. B does.
 * ``ArcLengthMode.ACCURATE`` (default) — adaptive Gauss-Kronrod 7/15: each span is bisected
-  until the estimated error of every sub-interval is below ``ACCURATE_RTOL``, and the
+  until the estimated error of every sub-interval is below half ``ACCURATE_RTOL``, and the
   sub-interval keeps the Kronrod value (the more accurate one: |K15 - G7| is the Gauss value's
-  error, and the Kronrod value's is estimated by its 3/2 power); error below 1e-6 relative to
-  ``scipy.integrate.quad`` (measured at most 2.4e-8).
+  error, and the Kronrod value's is estimated by its 3/2 power where the speed varies little);
+  error below 1e-6 relative to ``scipy.integrate.quad`` (measured at most 1.8e-7 on 1500
+  random-walk pieces, planner-like pieces, zigzags and hairpins).
 
 A spline piece keeps a finer table of its own (:func:`fine_table`): every span in at least four
 sub-intervals, refined until the 7-point partial integral inside any sub-interval is good to
@@ -42,9 +43,9 @@ class ArcLengthMode(enum.Enum):
 _PAPER = ArcLengthMode.PAPER
 _ACCURATE = ArcLengthMode.ACCURATE
 
-#: Relative error allowed to each adaptive sub-interval's kept 15-point value, estimated as
-#: (|K15 - G7| / K15)^(3/2) (see :mod:`aerospline.spline._kernels`); measured errors are 1e-15
-#: (median) to 2.4e-8 of scipy quad on planner-like pieces.
+#: The accurate table's contract: relative error against scipy quad; each adaptive sub-interval's
+#: kept 15-point value is accepted at half of it, its error estimated as (|K15 - G7| / K15)^(3/2)
+#: or |K15 - G7| where the speed varies strongly (see :mod:`aerospline.spline._kernels`).
 ACCURATE_RTOL = _kernels.ACCURATE_RTOL
 #: At most 2**ACCURATE_MAX_DEPTH sub-intervals per span.
 ACCURATE_MAX_DEPTH = _kernels.ACCURATE_MAX_DEPTH
