@@ -184,7 +184,7 @@ def test_near_cusp_piece_meets_contract():
         assert abs(ref - s[i]) <= arclength.INVERSE_TOL_M
 
 
-@pytest.mark.parametrize("width_m", [1.0, 10.0])
+@pytest.mark.parametrize("width_m", [0.1, 1.0, 10.0])  # 0.1: two near-stops in one span
 def test_knot_table_within_1e6_of_quad_on_zigzags(width_m):
     """Near-stops of the parametric speed (a zigzag) keep the accurate mode within 1e-6 of quad."""
     x = np.array([0, 100, 0, 100, 0, 100, 0, 100, 0, 100, 0, 100.0])
@@ -202,3 +202,14 @@ def test_knot_table_within_1e6_of_quad_on_sharp_speed_dips(seed):
     c, b = piece._pp
     ref = quad_length(piece.control_points_ne_m)
     assert abs(arclength.length_table(c, b).total_m - ref) <= 1e-6 * ref
+
+
+@pytest.mark.parametrize("seed", [374, 852])
+def test_fine_table_and_inverse_across_near_cusps(seed):
+    """Near-cusps (speed 1e-4 of its peak, between samples) keep s(tau) and tau(s) within 1e-7 m."""
+    piece = random_walk_piece(seed)  # was off by 1.2e-5 m before spans were cut at near-stops
+    assert abs(piece.length_m - quad_length(piece.control_points_ne_m)) <= arclength.INVERSE_TOL_M
+    s = np.linspace(0.0, piece.length_m, 13)[1:-1]
+    tau = piece.param_at_length(s)
+    ref = np.array([quad_length_to(piece.control_points_ne_m, t) for t in tau])
+    assert np.abs(ref - s).max() <= arclength.INVERSE_TOL_M

@@ -334,6 +334,126 @@ def _g7(coeffs, s, u0, u1):
     return acc * h
 
 
+#: A span whose parametric speed dips below STOP_FRAC of its largest sampled value (a near-stop:
+#: a sharp turn or a cusp of the curve) is cut at the dip before integrating. Across such a dip
+#: |r'| behaves like |u - u_stop| and neither Gauss rule converges (G7 and K15 can agree to 1e-8
+#: and both be off); on each side of the cut it is smooth.
+STOP_FRAC = 0.1
+#: Samples per span of the near-stop search (then Newton on d|r'|^2/du), and the most near-stops
+#: cut per span (a quartic's |r'|^2 is a sextic: at most three interior minima).
+_STOP_SAMPLES = 16
+_MAX_STOPS = 3
+MAX_PARTS_PER_SPAN = _MAX_STOPS + 1
+
+
+@njit(cache=True, inline="always")
+def _speed_sq_slope(coeffs, s, u):
+    """|r'|^2, r'.r'' and |r''|^2 + r'.r''' on span s at local u (the near-stop Newton)."""
+    deg = coeffs.shape[1] - 1
+    x1 = 0.0
+    y1 = 0.0
+    x2 = 0.0
+    y2 = 0.0
+    x3 = 0.0
+    y3 = 0.0
+    for p in range(deg, 0, -1):
+        x1 = x1 * u + p * coeffs[s, p, 0]
+        y1 = y1 * u + p * coeffs[s, p, 1]
+        if p >= 2:
+            x2 = x2 * u + p * (p - 1) * coeffs[s, p, 0]
+            y2 = y2 * u + p * (p - 1) * coeffs[s, p, 1]
+        if p >= 3:
+            x3 = x3 * u + p * (p - 1) * (p - 2) * coeffs[s, p, 0]
+            y3 = y3 * u + p * (p - 1) * (p - 2) * coeffs[s, p, 1]
+    return x1 * x1 + y1 * y1, x1 * x2 + y1 * y2, x2 * x2 + y2 * y2 + x1 * x3 + y1 * y3
+
+
+@njit(cache=True, inline="always")
+def _refine_stop(coeffs, s, lo, hi):
+    """The minimum of |r'|^2 on span s inside [lo, hi], where r'.r'' goes from - to +: Newton on
+    r'.r'' (half the slope of |r'|^2), bisection where a step leaves the bracket."""
+    u = 0.5 * (lo + hi)
+    for _ in range(60):
+        _, g, dg = _speed_sq_slope(coeffs, s, u)
+        if g < 0.0:
+            lo = u
+        else:
+            hi = u
+        u_new = u - g / dg if dg > 0.0 else 0.5 * (lo + hi)
+        if not (lo < u_new < hi):
+            u_new = 0.5 * (lo + hi)
+        done = abs(u_new - u) <= 1e-15 * (1.0 + abs(u)) or hi - lo <= 1e-15 * (1.0 + abs(u))
+        u = u_new
+        if done:
+            break
+    return u
+
+
+@njit(cache=True, inline="always")
+def _speed_stops(coeffs, s, h_span, cuts):
+    """Near-stops of span s: local minima of |r'| inside (0, h_span) below STOP_FRAC times its
+    largest sampled value. Writes their local parameters in increasing order to ``cuts`` (at most
+    its size; the deepest are not preferred, the first are kept) and returns their count."""
+    step = h_span / _STOP_SAMPLES
+    p_max = 0.0
+    for j in range(_STOP_SAMPLES + 1):
+        p_max = max(p_max, _speed_sq_slope(coeffs, s, j * step)[0])
+    if p_max <= 0.0:
+        return 0
+    n = 0
+    g_prev = _speed_sq_slope(coeffs, s, 0.0)[1]
+    for j in range(1, _STOP_SAMPLES + 1):
+        g = _speed_sq_slope(coeffs, s, j * step)[1]
+        if g_prev < 0.0 <= g:  # |r'|^2 falls then rises inside this sample interval
+            u = _refine_stop(coeffs, s, (j - 1) * step, j * step)
+            if (0.0 < u < h_span and n < cuts.size
+                    and _speed_sq_slope(coeffs, s, u)[0] <= STOP_FRAC * STOP_FRAC * p_max):
+                cuts[n] = u
+                n += 1
+        g_prev = g
+    return n
+
+
+@njit(cache=True, inline="always")
+def _walk(coeffs, s, base, lo, width, rtol, rtol_rough, atol, min_depth, max_depth, first_kg,
+          use_first, sub_tau, sub_len, spans, store_span, k, acc):
+    """Dyadic bisection of local [lo, lo + width] of span s (depth-first, no stack): appends the
+    accepted sub-intervals' boundaries (base + u) and cumulative lengths after entry k; returns
+    the new (k, acc), k = -1 if sub_tau is full."""
+    cap = sub_tau.size
+    first = 1 << min_depth
+    d = min_depth
+    i = 0
+    while True:
+        h = width * _INV_POW2[d]
+        u0 = lo + i * h
+        if use_first and d == min_depth:
+            kr = first_kg[s * first + i, 0]
+            ga = first_kg[s * first + i, 1]
+            lim = first_kg[s * first + i, 2]
+        else:
+            kr, ga, cv2 = _gk15(coeffs, s, u0, h)
+            lim = rtol if cv2 <= ROUGH_CV2 else rtol_rough
+        if d < max_depth and abs(kr - ga) > max(lim * kr, atol):
+            d += 1
+            i *= 2
+            continue
+        k += 1
+        if k >= cap:
+            return -1, acc
+        acc += kr
+        sub_tau[k] = base + (u0 + h)
+        sub_len[k] = acc
+        if store_span:
+            spans[k - 1] = s
+        while d > min_depth and i & 1:  # a right half done: its parent is done
+            i >>= 1
+            d -= 1
+        i += 1
+        if d == min_depth and i == first:
+            return k, acc
+
+
 @njit(cache=True, inline="always")
 def _adaptive(coeffs, breaks, rtol, rtol_rough, atol, min_depth, max_depth, sub_tau, sub_len,
               spans, store_span):
@@ -343,12 +463,12 @@ def _adaptive(coeffs, breaks, rtol, rtol_rough, atol, min_depth, max_depth, sub_
     value, accepted when |K15 - G7| <= max(rtol * K15, atol) or at ``max_depth`` bisections;
     ``rtol_rough`` replaces ``rtol`` where the squared coefficient of variation of the speed at
     the nodes exceeds ROUGH_CV2 (a near-stop of the parametric speed, where the rule is not yet
-    asymptotic).
+    asymptotic). A span with a rough first-level sub-interval is searched for a near-stop
+    (:func:`_speed_stops`); the parts between near-stops are bisected on their own.
     Writes boundaries to sub_tau/sub_len (sub_len[0] = 0) and, if ``store_span``, the span of
     each sub-interval to ``spans``; returns the count of boundaries, or -1 if sub_tau is too short.
     """
     n_spans = breaks.size - 1
-    cap = sub_tau.size
     sub_tau[0] = breaks[0]
     sub_len[0] = 0.0
     k = 0
@@ -356,7 +476,7 @@ def _adaptive(coeffs, breaks, rtol, rtol_rough, atol, min_depth, max_depth, sub_
     first = 1 << min_depth
     # the first level of every span in one branch-free pass, so that the rules overlap in the
     # pipeline instead of waiting on each accept-or-split decision (15 % faster)
-    first_kg = np.empty((n_spans * first, 3))
+    first_kg = np.empty((n_spans * first, 4))
     for s in range(n_spans):
         h = (breaks[s + 1] - breaks[s]) * _INV_POW2[min_depth]
         for i in range(first):
@@ -364,39 +484,29 @@ def _adaptive(coeffs, breaks, rtol, rtol_rough, atol, min_depth, max_depth, sub_
             first_kg[s * first + i, 0] = kr
             first_kg[s * first + i, 1] = ga
             first_kg[s * first + i, 2] = rtol if cv2 <= ROUGH_CV2 else rtol_rough
+            first_kg[s * first + i, 3] = cv2
+    cuts = np.empty(_MAX_STOPS + 2)
     for s in range(n_spans):
         h_span = breaks[s + 1] - breaks[s]
-        # depth-first walk of the dyadic sub-intervals [i, i+1] * h_span / 2**d, no stack
-        d = min_depth
-        i = 0
-        while True:
-            h = h_span * _INV_POW2[d]
-            u0 = i * h
-            if d == min_depth:
-                kr = first_kg[s * first + i, 0]
-                ga = first_kg[s * first + i, 1]
-                lim = first_kg[s * first + i, 2]
-            else:
-                kr, ga, cv2 = _gk15(coeffs, s, u0, h)
-                lim = rtol if cv2 <= ROUGH_CV2 else rtol_rough
-            if d < max_depth and abs(kr - ga) > max(lim * kr, atol):
-                d += 1
-                i *= 2
-                continue
-            k += 1
-            if k >= cap:
-                return -1
-            acc += kr
-            sub_tau[k] = breaks[s] + (u0 + h)
-            sub_len[k] = acc
-            if store_span:
-                spans[k - 1] = s
-            while d > min_depth and i & 1:  # a right half done: its parent is done
-                i >>= 1
-                d -= 1
-            i += 1
-            if d == min_depth and i == first:
+        n_stops = 0
+        for i in range(first):
+            if first_kg[s * first + i, 3] > ROUGH_CV2:
+                n_stops = _speed_stops(coeffs, s, h_span, cuts[1:_MAX_STOPS + 1])
                 break
+        if n_stops == 0:
+            k, acc = _walk(coeffs, s, breaks[s], 0.0, h_span, rtol, rtol_rough, atol, min_depth,
+                           max_depth, first_kg, True, sub_tau, sub_len, spans, store_span, k, acc)
+        else:
+            cuts[0] = 0.0
+            cuts[n_stops + 1] = h_span
+            for j in range(n_stops + 1):
+                if k < 0:
+                    break
+                k, acc = _walk(coeffs, s, breaks[s], cuts[j], cuts[j + 1] - cuts[j], rtol,
+                               rtol_rough, atol, min_depth, max_depth, first_kg, False, sub_tau,
+                               sub_len, spans, store_span, k, acc)
+        if k < 0:
+            return -1
         sub_tau[k] = breaks[s + 1]
     return k + 1
 
@@ -415,8 +525,10 @@ def length_table_accurate(coeffs, breaks, work):
 
 
 def fine_capacity(n_spans: int, full: bool) -> int:
-    """Boundaries a fine table may need: a first guess, or the most FINE_MAX_DEPTH allows."""
-    return n_spans * (2 ** FINE_MAX_DEPTH if full else 4 * 2 ** FINE_MIN_DEPTH) + 1
+    """Boundaries a fine table may need: a first guess, or the most FINE_MAX_DEPTH allows (in
+    every part between near-stops)."""
+    per_span = MAX_PARTS_PER_SPAN * 2**FINE_MAX_DEPTH if full else 4 * 2**FINE_MIN_DEPTH
+    return n_spans * per_span + 1
 
 
 @njit(cache=True, fastmath=_FAST)

@@ -10,6 +10,10 @@ Two quadrature modes:
   error below 1e-6 relative to ``scipy.integrate.quad`` (measured at most 1.8e-7 on 1500
   random-walk pieces, planner-like pieces, zigzags and hairpins).
 
+Both adaptive tables first cut a span at its near-stops (local minima of the parametric speed
+below a tenth of its peak: sharp turns and cusps), where |r'| has a kink that no Gauss rule
+integrates well, and bisect the parts between them.
+
 A spline piece keeps a finer table of its own (:func:`fine_table`): every span in at least four
 sub-intervals, refined until the 7-point partial integral inside any sub-interval is good to
 1e-8 m, with the parametric speed at the boundaries and a bucket index over arc length. Its
@@ -47,7 +51,7 @@ _ACCURATE = ArcLengthMode.ACCURATE
 #: kept 15-point value is accepted at half of it, its error estimated as (|K15 - G7| / K15)^(3/2)
 #: or |K15 - G7| where the speed varies strongly (see :mod:`aerospline.spline._kernels`).
 ACCURATE_RTOL = _kernels.ACCURATE_RTOL
-#: At most 2**ACCURATE_MAX_DEPTH sub-intervals per span.
+#: At most 2**ACCURATE_MAX_DEPTH sub-intervals per span (in each part between near-stops).
 ACCURATE_MAX_DEPTH = _kernels.ACCURATE_MAX_DEPTH
 
 #: The inverse's contract, m: |s(tau(s)) - s| <= INVERSE_TOL_M (the issue asks 1e-6 m); every
@@ -118,7 +122,8 @@ def length_table(coeffs_pp: np.ndarray, breaks: np.ndarray,
         work = _empty(8 * breaks.size - 6)
         used = _accurate_kernel(coeffs_pp, breaks, work)
         if used < 0:
-            work = _empty(2 * ((breaks.size - 1) * 2**ACCURATE_MAX_DEPTH + 1))
+            per_span = _kernels.MAX_PARTS_PER_SPAN * 2**ACCURATE_MAX_DEPTH
+            work = _empty(2 * ((breaks.size - 1) * per_span + 1))
             used = _accurate_kernel(coeffs_pp, breaks, work)
     elif mode is _PAPER:
         work = _empty(2 * breaks.size)
