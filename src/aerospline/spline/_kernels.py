@@ -339,6 +339,9 @@ def _g7(coeffs, s, u0, u1):
 #: |r'| behaves like |u - u_stop| and neither Gauss rule converges (G7 and K15 can agree to 1e-8
 #: and both be off); on each side of the cut it is smooth.
 STOP_FRAC = 0.1
+#: The search runs in a span that needs more than this many bisections below the first level
+#: (1 to 3 % of the spans of planner-like pieces; they mostly need none or one).
+STOP_SEARCH_DEPTH = 2
 #: Samples per span of the near-stop search (then Newton on d|r'|^2/du), and the most near-stops
 #: cut per span (a quartic's |r'|^2 is a sextic: at most three interior minima).
 _STOP_SAMPLES = 16
@@ -368,7 +371,7 @@ def _speed_sq_slope(coeffs, s, u):
     return x1 * x1 + y1 * y1, x1 * x2 + y1 * y2, x2 * x2 + y2 * y2 + x1 * x3 + y1 * y3
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _refine_stop(coeffs, s, lo, hi):
     """The minimum of |r'|^2 on span s inside [lo, hi], where r'.r'' goes from - to +: Newton on
     r'.r'' (half the slope of |r'|^2), bisection where a step leaves the bracket."""
@@ -389,7 +392,7 @@ def _refine_stop(coeffs, s, lo, hi):
     return u
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _speed_stops(coeffs, s, h_span, cuts):
     """Near-stops of span s: local minima of |r'| inside (0, h_span) below STOP_FRAC times its
     largest sampled value. Writes their local parameters in increasing order to ``cuts`` (at most
@@ -415,46 +418,6 @@ def _speed_stops(coeffs, s, h_span, cuts):
 
 
 @njit(cache=True, inline="always")
-def _walk(coeffs, s, base, lo, width, rtol, rtol_rough, atol, min_depth, max_depth, first_kg,
-          use_first, sub_tau, sub_len, spans, store_span, k, acc):
-    """Dyadic bisection of local [lo, lo + width] of span s (depth-first, no stack): appends the
-    accepted sub-intervals' boundaries (base + u) and cumulative lengths after entry k; returns
-    the new (k, acc), k = -1 if sub_tau is full."""
-    cap = sub_tau.size
-    first = 1 << min_depth
-    d = min_depth
-    i = 0
-    while True:
-        h = width * _INV_POW2[d]
-        u0 = lo + i * h
-        if use_first and d == min_depth:
-            kr = first_kg[s * first + i, 0]
-            ga = first_kg[s * first + i, 1]
-            lim = first_kg[s * first + i, 2]
-        else:
-            kr, ga, cv2 = _gk15(coeffs, s, u0, h)
-            lim = rtol if cv2 <= ROUGH_CV2 else rtol_rough
-        if d < max_depth and abs(kr - ga) > max(lim * kr, atol):
-            d += 1
-            i *= 2
-            continue
-        k += 1
-        if k >= cap:
-            return -1, acc
-        acc += kr
-        sub_tau[k] = base + (u0 + h)
-        sub_len[k] = acc
-        if store_span:
-            spans[k - 1] = s
-        while d > min_depth and i & 1:  # a right half done: its parent is done
-            i >>= 1
-            d -= 1
-        i += 1
-        if d == min_depth and i == first:
-            return k, acc
-
-
-@njit(cache=True, inline="always")
 def _adaptive(coeffs, breaks, rtol, rtol_rough, atol, min_depth, max_depth, sub_tau, sub_len,
               spans, store_span):
     """Cumulative arc length on adaptively bisected sub-intervals of every span (App. B).
@@ -463,12 +426,14 @@ def _adaptive(coeffs, breaks, rtol, rtol_rough, atol, min_depth, max_depth, sub_
     value, accepted when |K15 - G7| <= max(rtol * K15, atol) or at ``max_depth`` bisections;
     ``rtol_rough`` replaces ``rtol`` where the squared coefficient of variation of the speed at
     the nodes exceeds ROUGH_CV2 (a near-stop of the parametric speed, where the rule is not yet
-    asymptotic). A span with a rough first-level sub-interval is searched for a near-stop
-    (:func:`_speed_stops`); the parts between near-stops are bisected on their own.
+    asymptotic). A span that needs more than STOP_SEARCH_DEPTH bisections below the first level
+    is searched for near-stops (:func:`_speed_stops`); if it has any, it starts again with the
+    parts between them bisected on their own.
     Writes boundaries to sub_tau/sub_len (sub_len[0] = 0) and, if ``store_span``, the span of
     each sub-interval to ``spans``; returns the count of boundaries, or -1 if sub_tau is too short.
     """
     n_spans = breaks.size - 1
+    cap = sub_tau.size
     sub_tau[0] = breaks[0]
     sub_len[0] = 0.0
     k = 0
@@ -476,7 +441,7 @@ def _adaptive(coeffs, breaks, rtol, rtol_rough, atol, min_depth, max_depth, sub_
     first = 1 << min_depth
     # the first level of every span in one branch-free pass, so that the rules overlap in the
     # pipeline instead of waiting on each accept-or-split decision (15 % faster)
-    first_kg = np.empty((n_spans * first, 4))
+    first_kg = np.empty((n_spans * first, 3))
     for s in range(n_spans):
         h = (breaks[s + 1] - breaks[s]) * _INV_POW2[min_depth]
         for i in range(first):
@@ -484,29 +449,68 @@ def _adaptive(coeffs, breaks, rtol, rtol_rough, atol, min_depth, max_depth, sub_
             first_kg[s * first + i, 0] = kr
             first_kg[s * first + i, 1] = ga
             first_kg[s * first + i, 2] = rtol if cv2 <= ROUGH_CV2 else rtol_rough
-            first_kg[s * first + i, 3] = cv2
-    cuts = np.empty(_MAX_STOPS + 2)
+    cuts = np.empty(_MAX_STOPS + 2)  # part ends of a span: 0, its near-stops, its width
     for s in range(n_spans):
         h_span = breaks[s + 1] - breaks[s]
-        n_stops = 0
-        for i in range(first):
-            if first_kg[s * first + i, 3] > ROUGH_CV2:
-                n_stops = _speed_stops(coeffs, s, h_span, cuts[1:_MAX_STOPS + 1])
-                break
-        if n_stops == 0:
-            k, acc = _walk(coeffs, s, breaks[s], 0.0, h_span, rtol, rtol_rough, atol, min_depth,
-                           max_depth, first_kg, True, sub_tau, sub_len, spans, store_span, k, acc)
-        else:
-            cuts[0] = 0.0
-            cuts[n_stops + 1] = h_span
-            for j in range(n_stops + 1):
-                if k < 0:
+        k_span = k
+        acc_span = acc
+        searched = False
+        n_parts = 1
+        part = 0
+        lo = 0.0
+        width = h_span
+        # depth-first walk of the dyadic sub-intervals lo + [i, i+1] * width / 2**d, no stack
+        d = min_depth
+        i = 0
+        while True:
+            h = width * _INV_POW2[d]
+            u0 = lo + i * h
+            if d == min_depth and n_parts == 1:
+                kr = first_kg[s * first + i, 0]
+                ga = first_kg[s * first + i, 1]
+                lim = first_kg[s * first + i, 2]
+            else:
+                kr, ga, cv2 = _gk15(coeffs, s, u0, h)
+                lim = rtol if cv2 <= ROUGH_CV2 else rtol_rough
+            if d < max_depth and abs(kr - ga) > max(lim * kr, atol):
+                if d - min_depth == STOP_SEARCH_DEPTH and not searched:
+                    searched = True
+                    n_stops = _speed_stops(coeffs, s, h_span, cuts[1:_MAX_STOPS + 1])
+                    if n_stops > 0:  # start the span again, part by part
+                        cuts[0] = 0.0
+                        cuts[n_stops + 1] = h_span
+                        n_parts = n_stops + 1
+                        k = k_span
+                        acc = acc_span
+                        part = 0
+                        lo = 0.0
+                        width = cuts[1]
+                        d = min_depth
+                        i = 0
+                        continue
+                d += 1
+                i *= 2
+                continue
+            k += 1
+            if k >= cap:
+                return -1
+            acc += kr
+            sub_tau[k] = breaks[s] + (u0 + h)
+            sub_len[k] = acc
+            if store_span:
+                spans[k - 1] = s
+            while d > min_depth and i & 1:  # a right half done: its parent is done
+                i >>= 1
+                d -= 1
+            i += 1
+            if d == min_depth and i == first:
+                part += 1
+                if part == n_parts:
                     break
-                k, acc = _walk(coeffs, s, breaks[s], cuts[j], cuts[j + 1] - cuts[j], rtol,
-                               rtol_rough, atol, min_depth, max_depth, first_kg, False, sub_tau,
-                               sub_len, spans, store_span, k, acc)
-        if k < 0:
-            return -1
+                lo = cuts[part]
+                width = cuts[part + 1] - lo
+                d = min_depth
+                i = 0
         sub_tau[k] = breaks[s + 1]
     return k + 1
 
