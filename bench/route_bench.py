@@ -23,6 +23,7 @@ from shapely.geometry import Polygon
 
 from aerospline.cli.route import solve_scenario
 from aerospline.io.scenario import load_scenario
+from aerospline.spline.fit import densify_polyline
 
 HERE = Path(__file__).resolve().parent
 DEFAULT = HERE.parent / "tests" / "data" / "scenarios" / "nfz-10km.json"
@@ -30,16 +31,6 @@ DEFAULT = HERE.parent / "tests" / "data" / "scenarios" / "nfz-10km.json"
 OMPL = [("RRT*", "1 s", 12393), ("Informed RRT*", "1 s", 12322), ("BIT*", "1 s", 12573),
         ("RRT*", "2 s", 12322), ("Informed RRT*", "5 s", 12220), ("BIT*", "5 s", 12324),
         ("SORRT* + simplify (best known)", "30 s", 12058), ("Dubins lower bound", "-", 11564)]
-
-
-def densify(points: np.ndarray, step: float = 1.0) -> np.ndarray:
-    """Linear re-sampling of a polyline at most ``step`` m apart (vertices kept)."""
-    out = [points[:1]]
-    for a, b in zip(points[:-1], points[1:], strict=True):
-        n = max(1, int(np.ceil(np.hypot(*(b - a)) / step)))
-        t = np.arange(1, n + 1)[:, None] / n
-        out.append(a + t * (b - a))
-    return np.vstack(out)
 
 
 def min_turn_radius(points: np.ndarray) -> float:
@@ -56,7 +47,7 @@ def min_turn_radius(points: np.ndarray) -> float:
 def check(doc: dict, points: np.ndarray) -> dict:
     """Independent validity check of a path (n, 2) against the raw scenario document."""
     zones = [Polygon(o["vertices"]).buffer(doc["buffer_m"]) for o in doc["obstacles"]]
-    dense = densify(points, 1.0)
+    dense = densify_polyline(np.asarray(points, dtype=float), 1.0)[0]
     hits = {}
     for o, z in zip(doc["obstacles"], zones, strict=True):
         k = int(shapely.intersects_xy(z, dense[:, 0], dense[:, 1]).sum())

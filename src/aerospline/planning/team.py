@@ -36,6 +36,7 @@ from aerospline.planning.orienteering import solve_team_orienteering
 from aerospline.planning.primitives import primitive_set
 from aerospline.planning.smoothing import max_curvature_rate, smooth_curvature
 from aerospline.planning.visibility import VisibilityGraph
+from aerospline.spline.fit import densify_polyline
 from aerospline.units import G_MPS2, wrap_pi
 
 #: Fraction of each budget the allocation may use; the rest absorbs the estimate's error.
@@ -238,15 +239,6 @@ class _LegFlyer:
         return route.points_ne_m
 
 
-def _densify(path: np.ndarray, step_m: float) -> np.ndarray:
-    out = [path[:1]]
-    for a, b in zip(path[:-1], path[1:], strict=True):
-        n = max(1, int(math.ceil(np.hypot(*(b - a)) / step_m)))
-        t = np.arange(1, n + 1)[:, None] / n
-        out.append(a + t * (b - a))
-    return np.vstack(out)
-
-
 def _fly_route(order, vehicle, sub_goals, vis, qidx, flyer):
     """Poses through the sub-goals in ``order`` and the dense path flying them."""
     start = np.asarray(vehicle.start_pose, dtype=float)
@@ -293,7 +285,7 @@ def _fly_route(order, vehicle, sub_goals, vis, qidx, flyer):
         kinds.append(kind)
         g = sub_goals[j]
         if g.path_ne_m.shape[0] >= 2:
-            inner = _densify(g.path_ne_m, PATH_STEP_M)
+            inner = densify_polyline(np.asarray(g.path_ne_m, dtype=float), PATH_STEP_M)[0]
             pts.append(inner[1:])
             kinds.append("traverse")
         sub_idx.append(sum(p.shape[0] for p in pts) - 1)

@@ -111,10 +111,12 @@ def _tables(degree: int, n_control: int):
             np.linalg.inv(end))
 
 
-def _densify(q: np.ndarray, max_spacing_m: float) -> tuple[np.ndarray, np.ndarray]:
+def densify_polyline(q: np.ndarray, max_spacing_m: float) -> tuple[np.ndarray, np.ndarray]:
     """The same polyline with points inserted so no segment exceeds ``max_spacing_m``.
 
-    Returns the dense points and the row of each original vertex in them.
+    Each segment is cut into ceil(length / max_spacing_m) equal parts (at least one), the
+    vertices kept exactly. Returns the dense points and the row of each original vertex in them.
+    ``q`` is a trusted (n, 2) float array, ``max_spacing_m`` > 0.
     """
     seg = np.hypot(*np.diff(q, axis=0).T)
     parts = np.maximum(1, np.ceil(seg / max_spacing_m).astype(np.int64))
@@ -166,7 +168,7 @@ def _fit_piece_trusted(q: np.ndarray, degree: int = DEFAULT_DEGREE,
     if status == _fk.SPARSE_SPAN or status == _fk.SINGULAR:  # too sparse: densify, refit
         length = float(np.hypot(*np.diff(q, axis=0).T).sum())
         n_spans = n_control - degree
-        dense, _ = _densify(q, length / (_DENSIFY_PER_SPAN * n_spans * max(1, degree - 2)))
+        dense, _ = densify_polyline(q, length / (_DENSIFY_PER_SPAN * n_spans * max(1, degree - 2)))
         status, info, ctrl = _solve(dense, degree, n_control, head, tail)
     if status != _fk.OK:
         _raise_status(status, info, degree)
@@ -277,7 +279,7 @@ def _distances(pieces, q: np.ndarray, spacing_m: float
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Polyline points -> curve distances, curve samples -> polyline distances (m), and the
     rows of the vertices among the polyline points."""
-    dense_q, rows = _densify(q, spacing_m)
+    dense_q, rows = densify_polyline(q, spacing_m)
     d_q = np.full(dense_q.shape[0], np.inf)
     tmp = np.empty(dense_q.shape[0])
     samples = []
@@ -315,7 +317,7 @@ def _distances_by_part(pieces, q: np.ndarray, starts, spacing_m: float
     """
     if len(pieces) == 1:
         return _distances(pieces, q, spacing_m)
-    dense_q, rows = _densify(q, spacing_m)
+    dense_q, rows = densify_polyline(q, spacing_m)
     lo = rows[np.asarray(starts[:-1])]
     hi = rows[np.asarray(starts[1:])]
     d_q = np.full(dense_q.shape[0], np.inf)
