@@ -395,8 +395,8 @@ def _refine_stop(coeffs, s, lo, hi):
 @njit(cache=True)
 def _speed_stops(coeffs, s, h_span, cuts):
     """Near-stops of span s: local minima of |r'| inside (0, h_span) below STOP_FRAC times its
-    largest sampled value. Writes their local parameters in increasing order to ``cuts`` (at most
-    its size; the deepest are not preferred, the first are kept) and returns their count."""
+    largest sampled value. Writes their local parameters in increasing order to ``cuts`` (the
+    first ones if there are more than it holds) and returns their count."""
     step = h_span / _STOP_SAMPLES
     p_max = 0.0
     for j in range(_STOP_SAMPLES + 1):
