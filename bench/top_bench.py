@@ -8,7 +8,7 @@ Chao's 1996 reference. ``--all``: all 387 instances against chao_reference.csv (
 Usage::
 
     .venv/bin/python bench/top_bench.py [--all] [--time-limit 5] [--seed 0] [--jobs 1]
-        [--iterations N] [--stall N] [--moves BITS] [--dir ../shared/benchmarks/top]
+        [--iterations N] [--stall N] [--moves BITS] [--workers N] [--dir ../shared/benchmarks/top]
         [--only p4.2.a,p4.2.b]
         [--json]
 """
@@ -32,7 +32,7 @@ BENCH_STALL = 20_000
 
 
 def _solve(task):
-    path, time_limit_s, seed, iterations, stall, moves = task
+    path, time_limit_s, seed, iterations, stall, moves, workers = task
     from aerospline.cli.top import euclidean_route_length
     from aerospline.io.top_instance import load_top_instance
     from aerospline.planning import orienteering
@@ -51,7 +51,7 @@ def _solve(task):
     t0 = time.perf_counter()
     sol = solve_team_orienteering(
         *args, time_limit_s=time_limit_s, seed=seed, max_iterations=iterations,
-        stall_iterations=stall, skip_unreachable=True,
+        stall_iterations=stall, skip_unreachable=True, workers=workers,
     )
     seconds = time.perf_counter() - t0
     pts = inst.points.tolist()
@@ -88,6 +88,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--moves", type=int, default=None,
                    help="bit mask of the inter-route segment moves (1 2-opt*, 2 cross-exchange, "
                         "4 ejection insert; default: the solver's)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="ILS threads per instance (default: the solver's, min(2, cores)); "
+                        "with --jobs > 1 the processes share the cores")
     p.add_argument("--jobs", type=int, default=1, help="parallel processes")
     p.add_argument("--json", action="store_true", help="JSON summary on the last line")
     a = p.parse_args(argv)
@@ -98,10 +101,10 @@ def main(argv: list[str] | None = None) -> int:
     if a.only:
         names = [n for n in a.only.split(",") if n]
     tasks = [(a.dir / "instances" / f"{n}.txt", a.time_limit, a.seed, a.iterations, a.stall,
-              a.moves) for n in names]
+              a.moves, a.workers) for n in names]
 
     # compile (or load the numba cache) once before timing anything
-    _solve((a.dir / "instances" / "p2.2.a.txt", 0.5, 0, 10, None, a.moves))
+    _solve((a.dir / "instances" / "p2.2.a.txt", 0.5, 0, 10, None, a.moves, a.workers))
 
     t_all = time.perf_counter()
     if a.jobs > 1:
@@ -153,6 +156,7 @@ def main(argv: list[str] | None = None) -> int:
         "time_limit_s": a.time_limit,
         "seed": a.seed,
         "jobs": a.jobs,
+        "workers": a.workers,
     }
     print()
     if gaps:
@@ -160,7 +164,7 @@ def main(argv: list[str] | None = None) -> int:
               f"greedy {summary['greedy_mean_gap_pct']:.3f}%   BKS matched {matched}/{len(gaps)}")
     print(f"below chao: {below_chao}  above chao: {above_chao}  infeasible: {infeasible}  "
           f"seconds: mean {summary['mean_seconds']:.2f} max {summary['max_seconds']:.2f}  "
-          f"(wall {wall:.0f} s, {a.jobs} job(s))")
+          f"(wall {wall:.0f} s, {a.jobs} job(s), workers {a.workers or 'default'})")
     if a.json:
         print(json.dumps(summary))
     return 0

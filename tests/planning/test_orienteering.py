@@ -113,30 +113,60 @@ def test_routes_within_budget(seed, n_wp, asym):
     assert s.score >= g.score
 
 
-def test_deterministic_for_a_seed():
-    """Same seed and iteration budget give the same routes."""
+@pytest.mark.parametrize("workers", [1, 2, 3])
+def test_deterministic_for_a_seed(workers):
+    """Same seed, workers and iteration budget give the same valid routes; every worker
+    runs the whole budget."""
     prob = _random_problem(7, 30, asymmetric=True)
-    a = solve_team_orienteering(*prob, max_iterations=200, time_limit_s=60.0, seed=5)
-    b = solve_team_orienteering(*prob, max_iterations=200, time_limit_s=60.0, seed=5)
-    assert a.routes == b.routes and a.iterations == b.iterations == 200
+    kw = {"max_iterations": 200, "time_limit_s": 60.0, "seed": 5, "workers": workers}
+    a = solve_team_orienteering(*prob, **kw)
+    b = solve_team_orienteering(*prob, **kw)
+    _check_routes(a, *prob)
+    assert a.routes == b.routes and a.iterations == b.iterations == 200 * workers
+
+
+def test_two_workers_keep_the_single_worker_search():
+    """Worker 0 of two is the search of workers=1 (same start, same stream), so under an
+    iteration budget two workers never score less; the seed changes the result."""
+    prob = _random_problem(8, 80, asymmetric=False)
+    kw = {"max_iterations": 60, "time_limit_s": 60.0}
+    one = solve_team_orienteering(*prob, workers=1, seed=2, **kw)
+    two = solve_team_orienteering(*prob, workers=2, seed=2, **kw)
+    _check_routes(two, *prob)
+    assert two.score >= one.score
+    runs = {tuple(map(tuple, solve_team_orienteering(*prob, workers=1, seed=s, **kw).routes))
+            for s in range(4)}
+    assert len(runs) > 1
+
+
+@pytest.mark.parametrize("workers", [0, -1, 1.5, True, "2"])
+def test_bad_workers_names_the_field(workers):
+    """workers other than an integer >= 1 (or None) raises InputError naming it."""
+    prob = _random_problem(1, 5, asymmetric=False)
+    with pytest.raises(InputError, match="workers"):
+        solve_team_orienteering(*prob, workers=workers)
 
 
 def test_stall_stop_is_deterministic():
     """A stall count ends the search early, at the same iteration with the same routes."""
     prob = _random_problem(11, 25, asymmetric=False)
-    a = solve_team_orienteering(*prob, max_iterations=10**6, stall_iterations=100,
-                                time_limit_s=60.0, seed=3)
-    b = solve_team_orienteering(*prob, max_iterations=10**6, stall_iterations=100,
-                                time_limit_s=60.0, seed=3)
+    kw = {"max_iterations": 10**6, "stall_iterations": 100, "time_limit_s": 60.0, "seed": 3}
+    a = solve_team_orienteering(*prob, **kw, workers=2)
+    b = solve_team_orienteering(*prob, **kw, workers=2)
     assert a.routes == b.routes and a.iterations == b.iterations < 10**6
+    # the stall check is per iteration, so one worker stops at exactly a stall after its
+    # last best-score rise, whatever the size of the compiled calls
+    one = solve_team_orienteering(*prob, **kw, workers=1)
+    assert one.iterations >= 100 and one.iterations != 10**6
 
 
 def test_more_iterations_never_lower_the_score():
     """Past the default budget the search runs new annealing cycles; the best never drops."""
     prob = _random_problem(4, 20, asymmetric=True)
-    short = solve_team_orienteering(*prob, max_iterations=DEFAULT_ITERATIONS, time_limit_s=60.0)
+    short = solve_team_orienteering(*prob, max_iterations=DEFAULT_ITERATIONS, time_limit_s=60.0,
+                                    workers=1)
     long = solve_team_orienteering(*prob, max_iterations=DEFAULT_ITERATIONS + 600,
-                                   time_limit_s=60.0)
+                                   time_limit_s=60.0, workers=1)
     _check_routes(long, *prob)
     assert long.iterations == DEFAULT_ITERATIONS + 600
     assert long.score >= short.score

@@ -38,6 +38,8 @@ def register(subparsers) -> None:
                         "the search; give one for a result that does not depend on speed)")
     p.add_argument("--stall", type=int, default=BENCH_STALL, metavar="N",
                    help=f"stop after N iterations without a better score (default {BENCH_STALL})")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="parallel ILS searches (threads; default: min(2, CPU count))")
     p.add_argument("--greedy", action="store_true", help="run only the paper's greedy baseline")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
@@ -58,6 +60,8 @@ def run(args) -> int:
         raise InputError(f"--iterations: must be >= 0, got {args.iterations}")
     if args.stall < 1:
         raise InputError(f"--stall: must be >= 1, got {args.stall}")
+    if args.workers is not None and args.workers < 1:
+        raise InputError(f"--workers: must be >= 1, got {args.workers}")
     t0 = time.perf_counter()
     inst = load_top_instance(args.instance)
     m = inst.n_vehicles
@@ -73,6 +77,7 @@ def run(args) -> int:
         stall_iterations=args.stall,
         seed=args.seed,
         skip_unreachable=True,
+        workers=args.workers,
     )
     pts = inst.points.tolist()
     routes = [list(r) for r in sol.routes]

@@ -18,15 +18,20 @@ Two methods:
 * :attr:`Method.ILS` -- iterated local search (algorithms.md §4.3): best-ratio insertion,
   cost-reducing local search (2-opt, or-opt, relocate and swap between vehicles), replace,
   and a shake/ruin-and-recreate perturbation with annealing-style acceptance and restarts from
-  the best. Its hot loops are numba kernels. It is deterministic for a given seed as long as
-  the iteration budget, not the wall-clock limit, ends the search.
+  the best. Its hot loops are numba kernels, which release the GIL: independent searches
+  (``workers``, by default min(2, CPU count)) run in parallel threads, each with its own
+  random stream, and the best is kept. It is deterministic for a given seed and number of
+  workers as long as the iteration budget or the stall count, not the wall-clock limit, ends
+  the search.
 """
 
 from __future__ import annotations
 
 import enum
 import math
+import os
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -249,7 +254,7 @@ def greedy_team_orienteering(
     return _solution(cost, scores, routes, Method.GREEDY, 0, time.perf_counter() - t0)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _greedy_path(cost, scores, wps, visited, start, end, budget):
     """One agent's greedy path search; marks the waypoints it takes in ``visited``."""
     path = [start]
@@ -284,7 +289,7 @@ def _greedy_path(cost, scores, wps, visited, start, end, budget):
 # --------------------------------------------------------------------------------------------
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _rand(rng):
     """xorshift64* in [0, 1); ``rng`` is a one-element uint64 array holding the state."""
     x = rng[0]
@@ -296,14 +301,14 @@ def _rand(rng):
     return float(y) / 9007199254740992.0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _randint(rng, n):
     """Uniform integer in [0, n)."""
     i = int(_rand(rng) * n)
     return i if i < n else n - 1
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _exact_cost(cost, R, L, k):
     s = 0.0
     for i in range(L[k] - 1):
@@ -311,7 +316,7 @@ def _exact_cost(cost, R, L, k):
     return s
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _insert_at(R, L, k, pos, u):
     for i in range(L[k], pos, -1):
         R[k, i] = R[k, i - 1]
@@ -319,14 +324,14 @@ def _insert_at(R, L, k, pos, u):
     L[k] += 1
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _remove_at(R, L, k, pos):
     for i in range(pos, L[k] - 1):
         R[k, i] = R[k, i + 1]
     L[k] -= 1
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _score(scores, R, L):
     s = 0.0
     for k in range(R.shape[0]):
@@ -335,7 +340,7 @@ def _score(scores, R, L):
     return s
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _total(rc, L):
     s = 0.0
     for k in range(rc.shape[0]):
@@ -344,7 +349,7 @@ def _total(rc, L):
     return s
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _commit(cost, budgets, R, L, rc, k, saved, saved_len):
     """Recompute route k exactly; undo the change (restore ``saved``) if it breaks the budget."""
     c = _exact_cost(cost, R, L, k)
@@ -357,7 +362,7 @@ def _commit(cost, budgets, R, L, rc, k, saved, saved_len):
     return False
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _commit_improving(cost, budgets, R, L, rc, k, saved, saved_len):
     """As :func:`_commit`, but also undo unless the exact cost really drops.
 
@@ -375,7 +380,7 @@ def _commit_improving(cost, budgets, R, L, rc, k, saved, saved_len):
     return False
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _insert_greedy(cost, scores, budgets, wps, allowed, R, L, rc, wh, noise, power, rng):
     """Best-ratio insertion until nothing fits (algorithms.md §4.3, move 1).
 
@@ -424,7 +429,7 @@ def _insert_greedy(cost, scores, budgets, wps, allowed, R, L, rc, wh, noise, pow
             blocked[bu] = True
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _two_opt(cost, budgets, R, L, rc, k, fw, bw, saved):
     """Intra-route 2-opt with segment reversal costed in both directions (asymmetric-safe)."""
     improved = False
@@ -466,7 +471,7 @@ def _two_opt(cost, budgets, R, L, rc, k, fw, bw, saved):
     return improved
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _or_opt(cost, budgets, R, L, rc, k, saved):
     """Intra-route relocation of chains of 1-3 consecutive waypoints (or-opt)."""
     improved = False
@@ -512,7 +517,7 @@ def _or_opt(cost, budgets, R, L, rc, k, saved):
     return improved
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _inter_route(cost, budgets, R, L, rc, wh, saved1, saved2):
     """Relocate and swap waypoints between vehicles when the total cost drops."""
     m = R.shape[0]
@@ -594,7 +599,7 @@ def _inter_route(cost, budgets, R, L, rc, wh, saved1, saved2):
     return improved
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _prefix(cost, R, L, k, f):
     """Prefix arc sums of route k: ``f[i]`` is the cost from R[k, 0] to R[k, i]."""
     f[0] = 0.0
@@ -602,7 +607,7 @@ def _prefix(cost, R, L, k, f):
         f[i + 1] = f[i] + cost[R[k, i], R[k, i + 1]]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _commit_pair(cost, budgets, R, L, rc, wh, k1, k2, s1, l1, s2, l2, improving):
     """Recompute routes k1 and k2 exactly; keep them only if both fit their budgets (and, if
     ``improving``, their summed cost really drops), else restore ``s1``/``s2``."""
@@ -626,7 +631,7 @@ def _commit_pair(cost, budgets, R, L, rc, wh, k1, k2, s1, l1, s2, l2, improving)
     return False
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _two_opt_star(cost, budgets, R, L, rc, wh, f1, f2, s1, s2):
     """2-opt* between vehicles: exchange the waypoint tails of two routes (each keeps its own
     start and end) when both fit their budgets and the summed cost drops. Tails are not
@@ -694,7 +699,7 @@ def _two_opt_star(cost, budgets, R, L, rc, wh, f1, f2, s1, s2):
     return improved
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _cross_exchange(cost, budgets, R, L, rc, wh, f1, f2, s1, s2, max_seg):
     """Cross-exchange between vehicles: swap a chain of 0..max_seg consecutive waypoints of
     one route with a chain of 0..max_seg of another (in visiting order, not reversed) when
@@ -778,7 +783,7 @@ def _cross_exchange(cost, budgets, R, L, rc, wh, f1, f2, s1, s2, max_seg):
     return improved
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _cheapest_edges(cost, R, k, n, u):
     """The three cheapest insertion edges of u in route k (edge e = (R[e-1], R[e])), as
     (c1, e1, c2, e2, c3, e3), cheapest first; e = -1 where the route has fewer edges."""
@@ -804,7 +809,7 @@ def _cheapest_edges(cost, R, k, n, u):
     return c1, e1, c2, e2, c3, e3
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _insert_instead(cost, p, nx, u, j, edges):
     """Cost and index of u's insertion into route k once its visit j (between p and nx) is
     removed: into that gap, or into the cheapest of ``edges`` not touching it (edges j and
@@ -822,7 +827,7 @@ def _insert_instead(cost, p, nx, u, j, edges):
     return add, pos
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _eject_insert(cost, scores, budgets, wps, R, L, rc, wh, s1, s2):
     """Insert an unvisited waypoint u into route k1 after moving a visit v of k1 to another
     route k2 (a one-step ejection chain): raises the score by ``scores[u]`` where no plain
@@ -904,7 +909,7 @@ def _eject_insert(cost, scores, budgets, wps, R, L, rc, wh, s1, s2):
     return False
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _replace(cost, scores, budgets, wps, R, L, rc, wh, saved):
     """Swap one visited waypoint for an unvisited one of higher score (§4.3 move 3).
 
@@ -961,7 +966,7 @@ def _replace(cost, scores, budgets, wps, R, L, rc, wh, saved):
     return False
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _local_opt(cost, scores, budgets, wps, allowed_all, R, L, rc, wh, fw, bw, s1, s2, moves):
     """Cost-reducing local search, insertion and replace until none of them applies.
 
@@ -1014,7 +1019,7 @@ def _local_opt(cost, scores, budgets, wps, allowed_all, R, L, rc, wh, fw, bw, s1
             return
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _remove_node(cost, R, L, rc, wh, u):
     k = wh[u]
     for i in range(1, L[k] - 1):
@@ -1024,7 +1029,7 @@ def _remove_node(cost, R, L, rc, wh, u):
     wh[u] = -1
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _perturb(cost, scores, wps, R, L, rc, wh, removed, rng, shake_pos, shake_len, frac):
     """Ruin part of the solution (algorithms.md §4.3 move 4, with random and related variants).
 
@@ -1121,7 +1126,7 @@ def _perturb(cost, scores, wps, R, L, rc, wh, removed, rng, shake_pos, shake_len
     return count
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _refresh_costs(cost, budgets, R, L, rc, wh):
     """Exact route costs after removals; restore the budget of routes they lengthened.
 
@@ -1148,7 +1153,7 @@ def _refresh_costs(cost, budgets, R, L, rc, wh):
             rc[k] = _exact_cost(cost, R, L, k)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _ils_run(
     cost,
     scores,
@@ -1165,13 +1170,16 @@ def _ils_run(
     ctl,
     rng,
     n_iter,
+    stall,
 ):
-    """Run ``n_iter`` ILS iterations on the current state (R, ...) and best (Rb, ...).
+    """Run up to ``n_iter`` ILS iterations on the current state (R, ...) and best (Rb, ...).
 
-    ``ctl`` holds the loop state across calls: [iteration, no-improvement count, shake
-    position, shake length, current score, best score, temperature scale, restart factor,
-    removal fraction, annealing cycle length, iteration of the last best-score rise, move
-    bits].
+    Stops early, before an iteration, once the best score has not risen for ``stall``
+    iterations; returns the number of iterations run. The result does not depend on how a
+    search is split into calls. ``ctl`` holds the loop state across calls: [iteration,
+    no-improvement count, shake position, shake length, current score, best score,
+    temperature scale, restart factor, removal fraction, annealing cycle length, iteration
+    of the last best-score rise, move bits].
     """
     n = cost.shape[0]
     cap = R.shape[1]
@@ -1189,7 +1197,10 @@ def _ils_run(
     n_wps = wps.shape[0]
     restart_after = max(200, int(ctl[7] * n_wps))
     cycle = max(1.0, ctl[9])
+    done = 0
     for _ in range(n_iter):
+        if ctl[0] - ctl[10] >= stall:
+            break
         it = int(ctl[0])
         if it > 0 and it % int(cycle) == 0:
             # a new annealing cycle starts from the best solution
@@ -1254,9 +1265,11 @@ def _ils_run(
             ctl[4] = ctl[5]
             ctl[1] = 0
         ctl[0] += 1
+        done += 1
+    return done
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _ils_init(cost, scores, budgets, wps, R, L, rc, wh, insert, moves):
     """Starting solution: best-ratio insertion (if ``insert``) then the local optimisation."""
     n = cost.shape[0]
@@ -1272,8 +1285,82 @@ def _ils_init(cost, scores, budgets, wps, R, L, rc, wh, insert, moves):
     _local_opt(cost, scores, budgets, wps, allowed, R, L, rc, wh, fw, bw, s1, s2, moves)
 
 
-#: Default ILS iteration budget; about 3 s on the largest Chao instances on a 2-core machine.
+#: Default ILS iteration budget of each worker; about 3 s on the largest Chao instances.
 DEFAULT_ITERATIONS = 5000
+
+#: Worker j draws from the random stream of ``seed + j * _WORKER_SEED_STEP`` (an odd constant,
+#: so worker 0 keeps the stream of ``seed`` and the workers' streams differ).
+_WORKER_SEED_STEP = 0x632BE59BD9B4E019
+
+#: Wall-clock time one compiled ILS call aims at, s. The Python loop between calls holds the
+#: GIL; at this length it costs the other workers nothing, and the time limit is overrun by
+#: at most about one call.
+_CHUNK_TARGET_S = 0.01
+
+#: Stall count that never ends a search (``stall_iterations=None``).
+_NO_STALL = 2**62
+
+
+@dataclass
+class _Search:
+    """One ILS worker: current state (R, L, rc, wh), best state (Rb, ...), loop state ``ctl``
+    (see :func:`_ils_run`), random state ``rng`` and the iterations it has run."""
+
+    R: np.ndarray
+    L: np.ndarray
+    rc: np.ndarray
+    wh: np.ndarray
+    Rb: np.ndarray
+    Lb: np.ndarray
+    rcb: np.ndarray
+    whb: np.ndarray
+    ctl: np.ndarray
+    rng: np.ndarray
+    iterations: int = 0
+
+
+def _rng_state(seed: int) -> np.ndarray:
+    """xorshift64* state of a seed (any int; never the all-zero state)."""
+    x = np.uint64(seed & 0xFFFFFFFFFFFFFFFF) ^ np.uint64(0x9E3779B97F4A7C15)
+    return np.array([x if x != 0 else np.uint64(1)], dtype=np.uint64)
+
+
+def _new_search(scores, wps, state, seed: int, cycle: float, moves: int) -> _Search:
+    R, L, rc, wh = (a.copy() for a in state)
+    sc0 = float(_score(scores, R, L))
+    mean_score = float(scores[wps].mean()) if wps.size else 0.0
+    ctl = np.array([0.0, 0.0, 0.0, 1.0, sc0, sc0, _TUNING["temperature"] * mean_score,
+                    _TUNING["restart_factor"], _TUNING["removal_frac"], cycle, 0.0,
+                    float(moves)])
+    return _Search(R, L, rc, wh, R.copy(), L.copy(), rc.copy(), wh.copy(), ctl,
+                   _rng_state(seed))
+
+
+def _run_search(cost, scores, budgets, wps, s: _Search, n_iter: int, stall: int,
+                deadline: float) -> None:
+    """Advance one worker until ``n_iter`` iterations, ``stall`` iterations without a better
+    score, or the wall-clock ``deadline``; compiled calls of about :data:`_CHUNK_TARGET_S`."""
+    chunk = 10
+    while s.iterations < n_iter:
+        step = min(chunk, n_iter - s.iterations)
+        t = time.perf_counter()
+        got = _ils_run(cost, scores, budgets, wps, s.R, s.L, s.rc, s.wh, s.Rb, s.Lb, s.rcb,
+                       s.whb, s.ctl, s.rng, step, stall)
+        now = time.perf_counter()
+        s.iterations += got
+        if got < step or now >= deadline:
+            return
+        per_iter = max((now - t) / got, 1e-7)
+        fit = min(_CHUNK_TARGET_S, deadline - now) / per_iter
+        chunk = max(1, min(2 * chunk, int(fit)))
+
+
+def _check_workers(workers) -> int:
+    if workers is None:
+        return min(2, os.cpu_count() or 1)
+    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
+        raise InputError(f"workers: must be an integer >= 1 or None, got {workers!r}")
+    return int(workers)
 
 
 def solve_team_orienteering(
@@ -1289,6 +1376,7 @@ def solve_team_orienteering(
     stall_iterations: int | None = None,
     seed: int = 0,
     skip_unreachable: bool = False,
+    workers: int | None = None,
 ) -> TeamOrienteeringSolution:
     """Solve a team orienteering problem (algorithms.md §4) with the greedy or the ILS.
 
@@ -1306,24 +1394,35 @@ def solve_team_orienteering(
     method
         :attr:`Method.ILS` (default) or :attr:`Method.GREEDY`.
     time_limit_s
-        Wall-clock safety limit of the ILS, s (> 0); checked every few iterations.
+        Wall-clock limit of the whole call, s (> 0); the ILS workers check it about every
+        10 ms.
     max_iterations
-        ILS iterations (perturbation + repair + local search); None picks a default. The
-        result is deterministic for a seed when this budget, not the time limit, ends it.
-        Annealing cycles of at most :data:`DEFAULT_ITERATIONS` iterations repeat, each from
-        the best solution, so a large budget with a time limit searches until the limit.
+        ILS iterations of each worker (perturbation + repair + local search); None picks a
+        default. The result is deterministic for a seed when this budget, not the time limit,
+        ends the search. Annealing cycles of at most :data:`DEFAULT_ITERATIONS` iterations
+        repeat, each from the best solution, so a large budget with a time limit searches
+        until the limit.
     stall_iterations
-        If given (>= 1), also stop once the best score has not risen for this many
+        If given (>= 1), a worker also stops once its best score has not risen for this many
         iterations (deterministic, like the iteration budget).
     seed
-        Seed of the ILS's random generator (any int).
+        Seed of the ILS's random generators (any int); worker j uses its own stream derived
+        from it.
     skip_unreachable
         If True, a vehicle whose end is out of reach gets an empty route instead of an error.
+    workers
+        Independent ILS searches run in parallel threads (>= 1); None: ``min(2, cpu count)``.
+        Worker 0 starts from the better of the two starting solutions (best-ratio insertion,
+        greedy), worker 1 from the other, and so on alternately, each with its own random
+        stream; the best final score wins (ties: the lowest worker index). Worker 0 alone is
+        the search of ``workers=1``. For a given seed and ``workers`` the result is
+        deterministic under the same conditions as above.
 
     Returns
     -------
     TeamOrienteeringSolution
-        Routes whose cost, summed in visiting order, is <= the vehicle's budget.
+        Routes whose cost, summed in visiting order, is <= the vehicle's budget;
+        ``iterations`` is summed over the workers.
 
     Raises
     ------
@@ -1344,6 +1443,7 @@ def solve_team_orienteering(
         raise InputError(f"max_iterations: must be an integer >= 0, got {max_iterations}")
     if stall_iterations is not None and not (int(stall_iterations) == stall_iterations >= 1):
         raise InputError(f"stall_iterations: must be an integer >= 1, got {stall_iterations}")
+    n_workers = _check_workers(workers)
     t0 = time.perf_counter()
     cost, scores, starts, ends, budgets = _check_problem(cost, scores, starts, ends, budgets)
     ok = _reachable(cost, starts, ends, budgets, skip_unreachable)
@@ -1352,8 +1452,8 @@ def solve_team_orienteering(
     wps = _waypoints(n, starts, ends, scores)
     cap = wps.size + 2
     # Two starts, each polished by the local optimisation: best-ratio insertion from empty
-    # routes, and the paper's greedy; the better one seeds the search, so the ILS never
-    # returns less than the greedy.
+    # routes, and the paper's greedy; the better one seeds worker 0 (so the ILS never
+    # returns less than the greedy), the other worker 1.
     greedy = greedy_team_orienteering(
         cost, scores, starts, ends, budgets, skip_unreachable=skip_unreachable
     )
@@ -1374,30 +1474,31 @@ def solve_team_orienteering(
         _ils_init(cost, scores, budgets, wps, R, L, rc, wh, not from_greedy, _TUNING["moves"])
         states.append((float(_score(scores, R, L)), -float(_total(rc, L)), from_greedy,
                        (R, L, rc, wh)))
-    R, L, rc, wh = max(states, key=lambda s: s[:3])[3]
+    states.sort(key=lambda s: s[:3], reverse=True)
     total_iter = DEFAULT_ITERATIONS if max_iterations is None else int(max_iterations)
-    Rb, Lb, rcb, whb = R.copy(), L.copy(), rc.copy(), wh.copy()
-    sc0 = float(_score(scores, R, L))
-    mean_score = float(scores[wps].mean()) if wps.size else 0.0
     cycle = float(max(1, min(total_iter, DEFAULT_ITERATIONS)))
-    ctl = np.array([0.0, 0.0, 0.0, 1.0, sc0, sc0, _TUNING["temperature"] * mean_score,
-                    _TUNING["restart_factor"], _TUNING["removal_frac"], cycle, 0.0,
-                    float(_TUNING["moves"])])
-    stall = math.inf if stall_iterations is None else int(stall_iterations)
-    rng = np.array([np.uint64(seed & 0xFFFFFFFFFFFFFFFF) ^ np.uint64(0x9E3779B97F4A7C15)])
-    if rng[0] == 0:
-        rng[0] = np.uint64(1)
-    done = 0
-    chunk = 10
+    searches = [
+        _new_search(scores, wps, states[j % 2][3], seed + j * _WORKER_SEED_STEP, cycle,
+                    _TUNING["moves"])
+        for j in range(n_workers)
+    ]
+    stall = _NO_STALL if stall_iterations is None else int(stall_iterations)
     deadline = t0 + time_limit_s
-    while done < total_iter and wps.size > 0:
-        step = min(chunk, total_iter - done)
-        _ils_run(cost, scores, budgets, wps, R, L, rc, wh, Rb, Lb, rcb, whb, ctl, rng, step)
-        done += step
-        if time.perf_counter() >= deadline or ctl[0] - ctl[10] >= stall:
-            break
-    routes = [list(Rb[k, : Lb[k]]) for k in range(m)]
-    sol = _solution(cost, scores, routes, Method.ILS, done, time.perf_counter() - t0)
+    if wps.size > 0 and total_iter > 0:
+        args = (cost, scores, budgets, wps)
+        if n_workers == 1:
+            _run_search(*args, searches[0], total_iter, stall, deadline)
+        else:
+            with ThreadPoolExecutor(max_workers=n_workers) as pool:
+                futures = [pool.submit(_run_search, *args, s, total_iter, stall, deadline)
+                           for s in searches]
+                for f in futures:
+                    f.result()
+    # best final score; max() keeps the first (lowest worker index) of equal scores
+    best = max(searches, key=lambda s: float(_score(scores, s.Rb, s.Lb)))
+    routes = [list(best.Rb[k, : best.Lb[k]]) for k in range(m)]
+    iterations = sum(s.iterations for s in searches)
+    sol = _solution(cost, scores, routes, Method.ILS, iterations, time.perf_counter() - t0)
     _assert_feasible(sol, budgets)
     return sol
 
