@@ -34,8 +34,9 @@ def register(subparsers) -> None:
                    help="wall-clock limit of the search, s (default 5)")
     p.add_argument("--seed", type=int, default=0, metavar="N", help="random seed (default 0)")
     p.add_argument("--iterations", type=int, default=None, metavar="N",
-                   help="ILS iteration budget (default: none, the time limit or --stall ends "
-                        "the search; give one for a result that does not depend on speed)")
+                   help="ILS iteration budget of each worker (default: none, the time limit "
+                        "or --stall ends the search; give one for a result that does not "
+                        "depend on speed)")
     p.add_argument("--stall", type=int, default=BENCH_STALL, metavar="N",
                    help=f"stop after N iterations without a better score (default {BENCH_STALL})")
     p.add_argument("--workers", type=int, default=None, metavar="N",

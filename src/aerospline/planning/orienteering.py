@@ -85,7 +85,7 @@ class TeamOrienteeringSolution:
     method
         The method that produced the routes.
     iterations
-        ILS iterations run (0 for the greedy).
+        ILS iterations run, summed over the parallel workers (0 for the greedy).
     seconds
         Wall-clock time of the solve, s.
     """
@@ -1288,8 +1288,8 @@ def _ils_init(cost, scores, budgets, wps, R, L, rc, wh, insert, moves):
 #: Default ILS iteration budget of each worker; about 3 s on the largest Chao instances.
 DEFAULT_ITERATIONS = 5000
 
-#: Worker j draws from the random stream of ``seed + j * _WORKER_SEED_STEP`` (an odd constant,
-#: so worker 0 keeps the stream of ``seed`` and the workers' streams differ).
+#: Worker j draws from the random stream of ``seed + j * _WORKER_SEED_STEP``: worker 0 keeps
+#: the stream of ``seed``, and as the step is odd the workers' seeds differ modulo 2**64.
 _WORKER_SEED_STEP = 0x632BE59BD9B4E019
 
 #: Wall-clock time one compiled ILS call aims at, s. The Python loop between calls holds the
