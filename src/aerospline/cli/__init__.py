@@ -2,13 +2,15 @@
 
 Each subcommand lives in its own module of this package with ``register(subparsers)``, which
 adds its parser and sets ``func(args) -> int``. Exit codes: 0 success, 1 a negative verdict
-(e.g. infeasible), 2 bad input (one line on stderr, never a traceback).
+(e.g. infeasible), 2 bad input (one line on stderr, never a traceback); a closed output pipe
+(``| head``) ends a command quietly with 1.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 from aerospline import __version__
@@ -43,12 +45,25 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         return int(args.func(args))
+    except BrokenPipeError:  # the reader went away (``| head``): stop quietly
+        _silence_stdout()
+        return 1
     except InfeasibleError as exc:
         print(f"aerospline {args.command}: infeasible: {exc}", file=sys.stderr)
         return 1
     except (AerosplineError, OSError, ValueError) as exc:
         print(f"aerospline {args.command}: error: {exc}", file=sys.stderr)
         return 2
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null, so the interpreter's final flush of the broken pipe does not
+    print a second error (the recipe of the Python docs on SIGPIPE)."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):  # stdout is not a file (captured, closed)
+        pass
 
 
 if __name__ == "__main__":  # pragma: no cover
