@@ -449,8 +449,10 @@ def plan_team(airspace: Airspace, vehicles: list[TeamVehicle], sub_goals: list[S
                                   f"{need:.0f} s")
     scores = np.ones(n)
     t1 = time.perf_counter()
+    # one search thread: a mission's plan is the same on every machine for a seed (the default
+    # takes min(2, cores) threads), and Monte Carlo workers do not oversubscribe the cores
     sol = solve_team_orienteering(cost, scores, np.arange(m), np.arange(m, 2 * m), budgets_m,
-                                  time_limit_s=time_limit_s, seed=seed)
+                                  time_limit_s=time_limit_s, seed=seed, workers=1)
     balanced = balance_routes(cost, sol.routes, budgets_m)
     t_top = time.perf_counter() - t1
     flyer = _LegFlyer(airspace)
