@@ -631,6 +631,15 @@ def _commit_pair(cost, budgets, R, L, rc, wh, k1, k2, s1, l1, s2, l2, improving)
     return False
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _splice(R, k, w, src, lo, hi):
+    """Write src[lo:hi] into route k from position w on; returns the position after it."""
+    for q in range(lo, hi):
+        R[k, w] = src[q]
+        w += 1
+    return w
+
+
 @njit(cache=True, nogil=True)
 def _two_opt_star(cost, budgets, R, L, rc, wh, f1, f2, s1, s2):
     """2-opt* between vehicles: exchange the waypoint tails of two routes (each keeps its own
@@ -682,16 +691,10 @@ def _two_opt_star(cost, budgets, R, L, rc, wh, f1, f2, s1, s2):
                 continue
             s1[:n1] = R[k1, :n1]
             s2[:n2] = R[k2, :n2]
-            w = bi + 1
-            for q in range(bj + 1, n2 - 1):
-                R[k1, w] = s2[q]
-                w += 1
+            w = _splice(R, k1, bi + 1, s2, bj + 1, n2 - 1)
             R[k1, w] = e1
             L[k1] = w + 1
-            w = bj + 1
-            for q in range(bi + 1, n1 - 1):
-                R[k2, w] = s1[q]
-                w += 1
+            w = _splice(R, k2, bj + 1, s1, bi + 1, n1 - 1)
             R[k2, w] = e2
             L[k2] = w + 1
             if _commit_pair(cost, budgets, R, L, rc, wh, k1, k2, s1, n1, s2, n2, True):
@@ -762,22 +765,8 @@ def _cross_exchange(cost, budgets, R, L, rc, wh, f1, f2, s1, s2, max_seg):
                 continue
             s1[:n1] = R[k1, :n1]
             s2[:n2] = R[k2, :n2]
-            w = bi
-            for q in range(bj, bj + bb):
-                R[k1, w] = s2[q]
-                w += 1
-            for q in range(bi + ba, n1):
-                R[k1, w] = s1[q]
-                w += 1
-            L[k1] = w
-            w = bj
-            for q in range(bi, bi + ba):
-                R[k2, w] = s1[q]
-                w += 1
-            for q in range(bj + bb, n2):
-                R[k2, w] = s2[q]
-                w += 1
-            L[k2] = w
+            L[k1] = _splice(R, k1, _splice(R, k1, bi, s2, bj, bj + bb), s1, bi + ba, n1)
+            L[k2] = _splice(R, k2, _splice(R, k2, bj, s1, bi, bi + ba), s2, bj + bb, n2)
             if _commit_pair(cost, budgets, R, L, rc, wh, k1, k2, s1, n1, s2, n2, True):
                 improved = True
     return improved
