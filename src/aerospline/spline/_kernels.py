@@ -535,6 +535,18 @@ def fine_capacity(n_spans: int, full: bool) -> int:
     return n_spans * per_span + 1
 
 
+@njit(cache=True, inline="always")
+def _fill_buckets(starts, n, total, bucket):
+    """Bucket index over arc length: bucket[j] is the last of the n intervals (ascending start
+    lengths ``starts``) that starts at or before j * total / n."""
+    k = 0
+    for j in range(n):
+        target = j * (total / n)
+        while k < n - 1 and starts[k + 1] <= target:
+            k += 1
+        bucket[j] = k
+
+
 @njit(cache=True, fastmath=_FAST)
 def fine_table(coeffs, breaks, buf):
     """Fill the fine arc-length table of a curve into ``buf``; returns its boundary count n + 1.
@@ -560,12 +572,7 @@ def fine_table(coeffs, breaks, buf):
         s = int(spans[k]) if k < n else breaks.size - 2
         speed[k] = speed_at(coeffs, s, tau[k] - breaks[s])
     total = slen[n]
-    k = 0
-    for j in range(n):
-        target = j * (total / n)
-        while k < n - 1 and slen[k + 1] <= target:
-            k += 1
-        bucket[j] = k
+    _fill_buckets(slen, n, total, bucket)
     buf[0] = n
     buf[1] = total
     buf[2] = cap
@@ -802,12 +809,7 @@ def inverse_table(coeffs, breaks, fine, buf):
             r_sp[m] = s
             m += 1
             t0, s_0, v_0 = t1, s_1, v_1
-    j_node = 0
-    for j in range(m):
-        target = j * (total / m)
-        while j_node < m - 1 and r_s0[j_node + 1] <= target:
-            j_node += 1
-        r_bk[j] = j_node
+    _fill_buckets(r_s0, m, total, r_bk)
     buf[0] = m
     buf[1] = total
     buf[2] = m / total if total > 0.0 else 0.0
