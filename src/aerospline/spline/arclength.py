@@ -170,12 +170,18 @@ def fine_length_table(buf: np.ndarray) -> LengthTable:
     return _table(work, n + 1, _ACCURATE)
 
 
+def _pointwise(kernel, coeffs_pp, breaks, table: np.ndarray, values, *args) -> np.ndarray:
+    """One value per input: ``kernel(coeffs, breaks, table, values, *args, out)`` on the
+    flattened float64 ``values``."""
+    x = np.ascontiguousarray(values, dtype=float).ravel()
+    out = _empty(x.size)
+    kernel(coeffs_pp, breaks, table, x, *args, out)
+    return out
+
+
 def fine_lengths_at(coeffs_pp, breaks, buf: np.ndarray, tau) -> np.ndarray:
     """Arc length s(tau), m, for parameters ``tau`` (clamped to the piece's range)."""
-    tau = np.ascontiguousarray(tau, dtype=float).ravel()
-    out = _empty(tau.size)
-    _kernels.fine_lengths_at(coeffs_pp, breaks, buf, tau, out)
-    return out
+    return _pointwise(_kernels.fine_lengths_at, coeffs_pp, breaks, buf, tau)
 
 
 def fine_params_at_lengths(coeffs_pp, breaks, buf: np.ndarray, lengths_m) -> np.ndarray:
@@ -183,10 +189,8 @@ def fine_params_at_lengths(coeffs_pp, breaks, buf: np.ndarray, lengths_m) -> np.
 
     |s(tau(s)) - s| <= INVERSE_TOL_M / 10, s(tau) as :func:`fine_lengths_at` computes it.
     """
-    s = np.ascontiguousarray(lengths_m, dtype=float).ravel()
-    out = _empty(s.size)
-    _kernels.fine_params_at_lengths(coeffs_pp, breaks, buf, s, INVERSE_TOL_M, out)
-    return out
+    return _pointwise(_kernels.fine_params_at_lengths, coeffs_pp, breaks, buf, lengths_m,
+                      INVERSE_TOL_M)
 
 
 #: Batches at least this large build a piece's inverse table (about 10 µs, once), smaller ones
@@ -208,7 +212,5 @@ def inverse_params_at_lengths(coeffs_pp, breaks, inverse: np.ndarray, lengths_m)
 
     |s(tau(s)) - s| <= INVERSE_TOL_M / 10, s(tau) as :func:`fine_lengths_at` computes it.
     """
-    s = np.ascontiguousarray(lengths_m, dtype=float).ravel()
-    out = _empty(s.size)
-    _kernels.inverse_params_at_lengths(coeffs_pp, breaks, inverse, s, INVERSE_TOL_M, out)
-    return out
+    return _pointwise(_kernels.inverse_params_at_lengths, coeffs_pp, breaks, inverse, lengths_m,
+                      INVERSE_TOL_M)
