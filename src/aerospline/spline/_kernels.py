@@ -611,19 +611,9 @@ def fine_length_at(coeffs, breaks, n, total, tau, slen, spans, t):
 @njit(cache=True, inline="always")
 def _speed_accel(coeffs, s, u):
     """|r'| and d|r'|/dtau = r'.r''/|r'| on span s at local parameter u."""
-    deg = coeffs.shape[1] - 1
-    x1 = deg * coeffs[s, deg, 0]
-    y1 = deg * coeffs[s, deg, 1]
-    x2 = deg * (deg - 1) * coeffs[s, deg, 0]
-    y2 = deg * (deg - 1) * coeffs[s, deg, 1]
-    for p in range(deg - 1, 0, -1):
-        x1 = x1 * u + p * coeffs[s, p, 0]
-        y1 = y1 * u + p * coeffs[s, p, 1]
-        if p >= 2:
-            x2 = x2 * u + p * (p - 1) * coeffs[s, p, 0]
-            y2 = y2 * u + p * (p - 1) * coeffs[s, p, 1]
-    v = np.sqrt(x1 * x1 + y1 * y1)
-    return v, (x1 * x2 + y1 * y2) / v if v > 0.0 else 0.0
+    v2, rr, _ = _speed_sq_slope(coeffs, s, u)
+    v = np.sqrt(v2)
+    return v, rr / v if v > 0.0 else 0.0
 
 
 @njit(cache=True, inline="always")
