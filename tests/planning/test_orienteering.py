@@ -126,8 +126,9 @@ def test_deterministic_for_a_seed(workers):
 
 
 def test_two_workers_keep_the_single_worker_search():
-    """Worker 0 of two is the search of workers=1 (same start, same stream), so under an
-    iteration budget two workers never score less; the seed changes the result."""
+    """Worker 0 of two is the search of workers=1 (same start, same stream; no recombination
+    round before pool_every iterations), so under an iteration budget two workers never
+    score less; the seed changes the result."""
     prob = _random_problem(8, 80, asymmetric=False)
     kw = {"max_iterations": 60, "time_limit_s": 60.0}
     one = solve_team_orienteering(*prob, workers=1, seed=2, **kw)
@@ -312,3 +313,73 @@ def test_segment_moves_keep_budgets_and_score(name):
         else:
             assert gain == 0.0 and rc.sum() < rc0.sum()
     assert applied >= 3
+
+
+def _brute_pack(bits, score, cls, count):
+    """Best node-disjoint team by enumeration of all column subsets (independent check)."""
+    n = len(score)
+    best = 0.0
+    for mask in range(1 << n):
+        cols = [i for i in range(n) if mask >> i & 1]
+        if any(sum(cls[i] == c for i in cols) > count[c] for c in range(len(count))):
+            continue
+        used = 0
+        ok = True
+        for i in cols:
+            if used & bits[i]:
+                ok = False
+                break
+            used |= bits[i]
+        if ok:
+            best = max(best, sum(score[i] for i in cols))
+    return best
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_route_packing_matches_enumeration(seed):
+    """The set packing over pooled routes finds the best node-disjoint team within the class
+    counts (checked against enumerating every subset of 14 random routes)."""
+    rng = np.random.default_rng(seed)
+    n_col, n_wp = 14, 70  # bitsets of two words
+    sets = [rng.choice(n_wp, size=rng.integers(1, 12), replace=False) for _ in range(n_col)]
+    score = np.array([float(len(s)) + rng.integers(0, 3) for s in sets])
+    order = np.argsort(-score, kind="stable")
+    sets = [sets[i] for i in order]
+    score = score[order]
+    cls = rng.integers(0, 2, n_col)
+    count = np.array([2, 1])
+    bits = np.zeros((n_col, 2), dtype=np.uint64)
+    masks = []
+    for i, s in enumerate(sets):
+        for u in s:
+            bits[i, u >> 6] |= np.uint64(1) << np.uint64(u & 63)
+        masks.append(sum(1 << int(u) for u in s))
+    cols, val, _ = orienteering._pack_routes(bits, score, cls, count, 0.0, 10**9)
+    assert val == _brute_pack(masks, score, cls, count)
+    chosen = cols[cols >= 0]
+    assert score[chosen].sum() == val
+    assert len(set().union(*(set(sets[i]) for i in chosen))) == sum(len(sets[i]) for i in chosen)
+    # only teams above the lower bound count
+    _, none, _ = orienteering._pack_routes(bits, score, cls, count, val, 10**9)
+    assert none == val
+
+
+def test_route_pool_keeps_the_cheapest_order_of_a_node_set():
+    """The pool stores a node set once per vehicle class, in its cheapest order seen."""
+    n = 6
+    R = np.array([[0, 1, 2, 3, 5, 0], [0, 1, 2, 3, 5, 0]], dtype=np.int64)
+    L = np.array([5, 5])
+    rc = np.array([4.0, 3.0])
+    pool = np.zeros((8, R.shape[1] + 2), dtype=np.int64)
+    pool_cost = np.zeros(8)
+    hashes = np.zeros(16 + 8 + 1, dtype=np.uint64)
+    keys = np.arange(1, n + 1, dtype=np.uint64) * np.uint64(0x9E3779B97F4A7C15)
+    vclass = np.array([0, 0])
+    orienteering._pool_add(pool, pool_cost, hashes, keys, vclass, R, L, rc, 0)
+    R[1, 1:4] = [3, 1, 2]  # the same nodes in another order, cheaper
+    orienteering._pool_add(pool, pool_cost, hashes, keys, vclass, R, L, rc, 1)
+    assert hashes[-1] == 1 and pool_cost[0] == 3.0
+    assert list(pool[0, 2:7]) == [0, 3, 1, 2, 5]
+    vclass[1] = 1  # another class: a row of its own
+    orienteering._pool_add(pool, pool_cost, hashes, keys, vclass, R, L, rc, 1)
+    assert hashes[-1] == 2

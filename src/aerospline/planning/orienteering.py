@@ -20,9 +20,12 @@ Two methods:
   and a shake/ruin-and-recreate perturbation with annealing-style acceptance and restarts from
   the best. Its hot loops are numba kernels, which release the GIL: independent searches
   (``workers``, by default min(2, CPU count)) run in parallel threads, each with its own
-  random stream, and the best is kept. It is deterministic for a given seed and number of
-  workers as long as the iteration budget or the stall count, not the wall-clock limit, ends
-  the search.
+  random stream, and the best is kept. The searches pool the routes of their good
+  solutions; every few thousand iterations and at the end a set packing puts together the
+  best team of pooled routes (a route-pool recombination, as in the matheuristics that hold
+  most best-known TOP results), and the worker with the lower best adopts it if it beats
+  both. It is deterministic for a given seed and number of workers as long as the iteration
+  budget or the stall count, not the wall-clock limit, ends the search.
 """
 
 from __future__ import annotations
@@ -52,7 +55,18 @@ __all__ = [
 #: at 5 s: with ejection insert (4) 12 below Chao's reference and 25/27 best-knowns against 11
 #: and 26/27 without (8 seeds of the 5 search misses: 11 against 9 of 40 reach Chao): within the
 #: seed-to-seed noise, so the cheaper search stays the default (``bench/top_bench.py --moves``).
-_TUNING = {"temperature": 2.0, "restart_factor": 10.0, "removal_frac": 0.35, "moves": 0}
+#: Route pool (see :func:`_recombine`): routes of solutions scoring at least ``pool_frac`` of
+#: the worker's best are pooled (at most ``pool_size`` distinct ones per worker); every
+#: ``pool_every`` iterations of each worker and at the end, the best team of pooled routes is
+#: sought, with ``pack_share`` of the time limit for the final set packing (rounds: a third
+#: of that each).
+_TUNING = {"temperature": 2.0, "restart_factor": 10.0, "removal_frac": 0.35, "moves": 0,
+           "pool_frac": 0.97, "pool_size": 20000, "pool_every": 2000, "pack_share": 0.1}
+
+#: Compatibility checks of the route packing per second of budget (one takes about 5 ns
+#: here): the check budget follows from the time limit, never from the clock, so the packing
+#: stays deterministic.
+_PACK_CHECKS_PER_S = 2e8
 
 #: Bits of ``_TUNING["moves"]``: the inter-route segment moves the local search may use.
 _MOVES = {"two_opt_star": 1, "cross_exchange": 2, "eject_insert": 4}
@@ -1143,6 +1157,45 @@ def _refresh_costs(cost, budgets, R, L, rc, wh):
 
 
 @njit(cache=True, nogil=True)
+def _pool_add(pool, pool_cost, hashes, keys, vclass, R, L, rc, k):
+    """Record route k of (R, L, rc) in the route pool unless its node set is there, for the
+    same vehicle class, at no higher cost.
+
+    ``pool`` (P, cap + 2) int64 rows: vehicle class, length, then the route; ``pool_cost``
+    (P,) its cost; ``hashes`` (H + P + 1,) uint64: an open-addressing table of H slots (pool
+    row + 1), each row's hash, then the fill count. A node set is hashed by the wrapping sum
+    of its nodes' random 64-bit ``keys``; a collision (about 2**-64) only loses a route.
+    """
+    P = pool.shape[0]
+    H = hashes.size - P - 1
+    c = vclass[k]
+    h = np.uint64(c + 1) * np.uint64(0x9E3779B97F4A7C15)
+    for i in range(1, L[k] - 1):
+        h += keys[R[k, i]]
+    mask = H - 1
+    slot = int(h >> np.uint64(40)) & mask
+    while hashes[slot] != 0:
+        j = int(hashes[slot]) - 1
+        if hashes[H + j] == h:
+            if rc[k] < pool_cost[j] - _IMPROVE_EPS:
+                pool[j, 1] = L[k]
+                pool[j, 2 : 2 + L[k]] = R[k, : L[k]]
+                pool_cost[j] = rc[k]
+            return
+        slot = (slot + 1) & mask
+    j = int(hashes[H + P])
+    if j >= P or 2 * j >= H:
+        return
+    hashes[H + P] = j + 1
+    hashes[slot] = j + 1
+    hashes[H + j] = h
+    pool[j, 0] = c
+    pool[j, 1] = L[k]
+    pool[j, 2 : 2 + L[k]] = R[k, : L[k]]
+    pool_cost[j] = rc[k]
+
+
+@njit(cache=True, nogil=True)
 def _ils_run(
     cost,
     scores,
@@ -1160,6 +1213,12 @@ def _ils_run(
     rng,
     n_iter,
     stall,
+    pool,
+    pool_cost,
+    hashes,
+    keys,
+    vclass,
+    pool_frac,
 ):
     """Run up to ``n_iter`` ILS iterations on the current state (R, ...) and best (Rb, ...).
 
@@ -1216,6 +1275,10 @@ def _ils_run(
             cost, scores, budgets, wps, allowed_all, Rc, Lc, rcc, whc, fw, bw, s1, s2, int(ctl[11])
         )
         sc = _score(scores, Rc, Lc)
+        if sc >= pool_frac * ctl[5]:
+            for k in range(Rc.shape[0]):
+                if Lc[k] > 2:
+                    _pool_add(pool, pool_cost, hashes, keys, vclass, Rc, Lc, rcc, k)
         cur = ctl[4]
         # annealing cycles of ctl[9] iterations (one cycle spans the whole default budget)
         frac = (it % cycle) / cycle
@@ -1312,6 +1375,9 @@ class _Search:
     whb: np.ndarray
     ctl: np.ndarray
     rng: np.ndarray
+    pool: np.ndarray
+    pool_cost: np.ndarray
+    hashes: np.ndarray
     iterations: int = 0
 
 
@@ -1321,34 +1387,54 @@ def _rng_state(seed: int) -> np.ndarray:
     return np.array([x if x != 0 else np.uint64(1)], dtype=np.uint64)
 
 
-def _new_search(scores, wps, state, seed: int, cycle: float, moves: int) -> _Search:
+def _new_search(scores, wps, state, seed: int, cycle: float, moves: int,
+                pool_size: int) -> _Search:
     R, L, rc, wh = (a.copy() for a in state)
+    H = 1 << max(4, int(2 * pool_size).bit_length())
+    pool = np.zeros((pool_size, R.shape[1] + 2), dtype=np.int64)
+    pool_cost = np.zeros(pool_size)
+    hashes = np.zeros(H + pool_size + 1, dtype=np.uint64)
     sc0 = float(_score(scores, R, L))
     mean_score = float(scores[wps].mean()) if wps.size else 0.0
     ctl = np.array([0.0, 0.0, 0.0, 1.0, sc0, sc0, _TUNING["temperature"] * mean_score,
                     _TUNING["restart_factor"], _TUNING["removal_frac"], cycle, 0.0,
                     float(moves)])
     return _Search(R, L, rc, wh, R.copy(), L.copy(), rc.copy(), wh.copy(), ctl,
-                   _rng_state(seed))
+                   _rng_state(seed), pool, pool_cost, hashes)
 
 
-def _run_search(cost, scores, budgets, wps, s: _Search, n_iter: int, stall: int,
-                deadline: float) -> None:
-    """Advance one worker until ``n_iter`` iterations, ``stall`` iterations without a better
-    score, or the wall-clock ``deadline``; compiled calls of about :data:`_CHUNK_TARGET_S`."""
+def _run_search(cost, scores, budgets, wps, keys, vclass, s: _Search, until: int, total: int,
+                stall: int, deadline: float) -> bool:
+    """Advance one worker to ``until`` iterations unless it stalls (``stall`` iterations
+    without a better score) or the wall-clock ``deadline`` passes; compiled calls of about
+    :data:`_CHUNK_TARGET_S`. Returns True once the worker is finished: ``total`` iterations,
+    stalled or out of time."""
     chunk = 10
-    while s.iterations < n_iter:
-        step = min(chunk, n_iter - s.iterations)
+    while s.iterations < until:
+        step = min(chunk, until - s.iterations)
         t = time.perf_counter()
         got = _ils_run(cost, scores, budgets, wps, s.R, s.L, s.rc, s.wh, s.Rb, s.Lb, s.rcb,
-                       s.whb, s.ctl, s.rng, step, stall)
+                       s.whb, s.ctl, s.rng, step, stall, s.pool, s.pool_cost, s.hashes, keys,
+                       vclass, _TUNING["pool_frac"])
         now = time.perf_counter()
         s.iterations += got
         if got < step or now >= deadline:
-            return
+            return True
         per_iter = max((now - t) / got, 1e-7)
         fit = min(_CHUNK_TARGET_S, deadline - now) / per_iter
         chunk = max(1, min(2 * chunk, int(fit)))
+    return s.iterations >= total
+
+
+def _adopt(s: _Search, state, score: float) -> None:
+    """Make ``state`` (R, L, rc, wh) the worker's current and best solution."""
+    for dst, src in zip((s.R, s.L, s.rc, s.wh), state, strict=True):
+        dst[...] = src
+    for dst, src in zip((s.Rb, s.Lb, s.rcb, s.whb), state, strict=True):
+        dst[...] = src
+    s.ctl[4] = s.ctl[5] = score
+    s.ctl[1] = 0.0
+    s.ctl[10] = s.ctl[0]
 
 
 def _check_workers(workers) -> int:
@@ -1410,9 +1496,10 @@ def solve_team_orienteering(
         Independent ILS searches run in parallel threads (>= 1); None: ``min(2, cpu count)``.
         Worker 0 starts from the better of the two starting solutions (best-ratio insertion,
         greedy), worker 1 from the other, and so on alternately, each with its own random
-        stream; the best final score wins (ties: the lowest worker index). Worker 0 alone is
-        the search of ``workers=1``. For a given seed and ``workers`` the result is
-        deterministic under the same conditions as above.
+        stream; the best final score wins (ties: the lowest worker index). The workers meet
+        every ``_TUNING["pool_every"]`` iterations for the route-pool recombination. For a
+        given seed and ``workers`` the result is deterministic under the same conditions as
+        above.
 
     Returns
     -------
@@ -1473,30 +1560,235 @@ def solve_team_orienteering(
     states.sort(key=lambda s: s[:3], reverse=True)
     total_iter = DEFAULT_ITERATIONS if max_iterations is None else int(max_iterations)
     cycle = float(max(1, min(total_iter, DEFAULT_ITERATIONS)))
+    pool_size = int(_TUNING["pool_size"])
     searches = [
         _new_search(scores, wps, states[j % 2][3], seed + j * _WORKER_SEED_STEP, cycle,
-                    _TUNING["moves"])
+                    _TUNING["moves"], pool_size)
         for j in range(n_workers)
     ]
+    vclass = _vehicle_classes(starts, ends, budgets)
+    keys = np.random.default_rng(seed).integers(0, 2**63, n, dtype=np.int64).astype(np.uint64)
+    keys = keys * np.uint64(2) + np.uint64(1)
     stall = _NO_STALL if stall_iterations is None else int(stall_iterations)
-    deadline = t0 + time_limit_s
+    pack_checks = int(_TUNING["pack_share"] * time_limit_s * _PACK_CHECKS_PER_S)
+    deadline = t0 + time_limit_s * (1.0 - (_TUNING["pack_share"] if pool_size > 0 else 0.0))
+    every = int(_TUNING["pool_every"]) if pool_size > 0 else 0
     if wps.size > 0 and total_iter > 0:
-        args = (cost, scores, budgets, wps)
-        if n_workers == 1:
-            _run_search(*args, searches[0], total_iter, stall, deadline)
-        else:
-            with ThreadPoolExecutor(max_workers=n_workers) as pool:
-                futures = [pool.submit(_run_search, *args, s, total_iter, stall, deadline)
-                           for s in searches]
-                for f in futures:
-                    f.result()
+        args = (cost, scores, budgets, wps, keys, vclass)
+        pool = ThreadPoolExecutor(max_workers=n_workers) if n_workers > 1 else None
+        finished = [False] * n_workers
+        try:
+            while not all(finished):
+                jobs = []
+                for j, s in enumerate(searches):
+                    if finished[j]:
+                        continue
+                    until = total_iter if every <= 0 else min(total_iter, s.iterations + every)
+                    job = (*args, s, until, total_iter, stall, deadline)
+                    jobs.append((j, pool.submit(_run_search, *job) if pool else job))
+                for j, job in jobs:
+                    finished[j] = job.result() if pool else _run_search(*job)
+                if all(finished) or time.perf_counter() >= deadline:
+                    break
+                rec = _recombine(cost, scores, starts, ends, budgets, wps, vclass, searches,
+                                 pack_checks // 3)
+                if rec is not None:  # the worker with the lowest best (ties: the last) adopts it
+                    worst = min(range(n_workers), key=lambda j: (
+                        float(_score(scores, searches[j].Rb, searches[j].Lb)), -j))
+                    _adopt(searches[worst], rec[2], rec[0])
+        finally:
+            if pool:
+                pool.shutdown()
     # best final score; max() keeps the first (lowest worker index) of equal scores
     best = max(searches, key=lambda s: float(_score(scores, s.Rb, s.Lb)))
     routes = [list(best.Rb[k, : best.Lb[k]]) for k in range(m)]
+    if pool_size > 0 and wps.size > 0:
+        best_score = float(_score(scores, best.Rb, best.Lb))
+        rec = _recombine(cost, scores, starts, ends, budgets, wps, vclass, searches,
+                         pack_checks)
+        if rec is not None and rec[0] > best_score + 1e-9:
+            routes = rec[1]
     iterations = sum(s.iterations for s in searches)
     sol = _solution(cost, scores, routes, Method.ILS, iterations, time.perf_counter() - t0)
     _assert_feasible(sol, budgets)
     return sol
+
+
+@njit(cache=True, nogil=True)
+def _pack_routes(bits, col_score, col_cls, cls_count, lower, max_checks):
+    """Most valuable set of node-disjoint pooled routes, at most ``cls_count[c]`` of class c
+    (a maximum-weight clique of the compatibility graph).
+
+    Branch and bound over columns sorted by descending score: each level keeps the columns
+    still compatible with every route chosen above it, and a level is cut once its score
+    plus the best scores still compatible cannot beat the best team. Only teams scoring above
+    ``lower`` count. Returns (chosen columns, -1 padded; score; checks done); the search stops
+    after ``max_checks`` compatibility checks, with the best team found so far.
+    """
+    n_col, W = bits.shape
+    depth_max = min(int(cls_count.sum()), n_col)
+    best = lower
+    best_cols = np.full(max(depth_max, 1), -1, dtype=np.int64)
+    if depth_max == 0:
+        return best_cols, best, 0
+    cand = np.empty((depth_max, n_col), dtype=np.int64)
+    n_cand = np.zeros(depth_max, dtype=np.int64)
+    pos = np.zeros(depth_max, dtype=np.int64)
+    chosen = np.full(depth_max, -1, dtype=np.int64)
+    acc = np.zeros(depth_max + 1)
+    used = np.zeros(cls_count.size, dtype=np.int64)
+    for i in range(n_col):
+        cand[0, i] = i
+    n_cand[0] = n_col
+    checks = 0
+    d = 0
+    while d >= 0:
+        if chosen[d] >= 0:  # leave the column chosen at this level
+            used[col_cls[chosen[d]]] -= 1
+            chosen[d] = -1
+        r = depth_max - d
+        p = pos[d]
+        bound = acc[d]
+        for q in range(p, min(p + r, n_cand[d])):
+            bound += col_score[cand[d, q]]
+        if p >= n_cand[d] or bound <= best + 1e-9 or checks >= max_checks:
+            d -= 1
+            continue
+        i = cand[d, p]
+        pos[d] = p + 1
+        c = col_cls[i]
+        if used[c] >= cls_count[c]:
+            continue
+        used[c] += 1
+        chosen[d] = i
+        acc[d + 1] = acc[d] + col_score[i]
+        if acc[d + 1] > best + 1e-9:
+            best = acc[d + 1]
+            best_cols[:] = -1
+            best_cols[: d + 1] = chosen[: d + 1]
+        if d + 1 < depth_max:
+            k = 0
+            for q in range(p + 1, n_cand[d]):
+                j = cand[d, q]
+                if used[col_cls[j]] >= cls_count[col_cls[j]]:
+                    continue
+                checks += 1
+                ok = True
+                for w in range(W):
+                    if bits[i, w] & bits[j, w]:
+                        ok = False
+                        break
+                if ok:
+                    cand[d + 1, k] = j
+                    k += 1
+            d += 1
+            n_cand[d] = k
+            pos[d] = 0
+            chosen[d] = -1
+    return best_cols, best, checks
+
+
+@njit(cache=True, nogil=True)
+def _route_bits(inner, n_inner, widx, rows, W):
+    """Waypoint bitsets (len(rows), W) uint64 of pooled routes ``rows`` (their first
+    ``n_inner`` entries of ``inner`` are the waypoints; ``widx`` numbers the waypoints)."""
+    bits = np.zeros((rows.size, W), dtype=np.uint64)
+    for i in range(rows.size):
+        j = rows[i]
+        for p in range(n_inner[j]):
+            u = widx[inner[j, p]]
+            bits[i, u >> 6] |= np.uint64(1) << np.uint64(u & 63)
+    return bits
+
+
+def _vehicle_classes(starts, ends, budgets) -> np.ndarray:
+    """Class of each vehicle: vehicles with the same start, end and budget share one."""
+    seen: dict[tuple, int] = {}
+    return np.array([seen.setdefault((int(a), int(b), float(c)), len(seen))
+                     for a, b, c in zip(starts, ends, budgets, strict=True)], dtype=np.int64)
+
+
+def _recombine(cost, scores, starts, ends, budgets, wps, vclass, searches, max_checks):
+    """Recombine the workers' route pools: the best team of pooled routes (a set packing:
+    each waypoint at most once, each vehicle class at most its count; :func:`_pack_routes`
+    with ``max_checks``), then best-ratio insertion and the local optimisation on it.
+
+    Good solutions of the search share many routes with each other and with better
+    solutions it has not put together yet; the packing puts them together. Returns
+    (score, routes, state (R, L, rc, wh)) if a team beats the workers' best, else None.
+    """
+    rows = []
+    for s in searches:
+        P = s.pool.shape[0]
+        H = s.hashes.size - P - 1
+        k = int(s.hashes[H + P])
+        rows.append((s.pool[:k], s.pool_cost[:k], s.hashes[H:H + k]))
+    pool = np.concatenate([r[0] for r in rows])
+    pcost = np.concatenate([r[1] for r in rows])
+    phash = np.concatenate([r[2] for r in rows])
+    if pool.shape[0] == 0:
+        return None
+    # the cheapest copy of each node set
+    order = np.lexsort((pcost, phash))
+    first = np.ones(order.size, dtype=bool)
+    first[1:] = phash[order[1:]] != phash[order[:-1]]
+    uniq = order[first]
+    pool, pcost = pool[uniq], pcost[uniq]
+    m = starts.size
+    n_cls = int(vclass.max()) + 1
+    cls_of = np.array([int(np.flatnonzero(vclass == c)[0]) for c in range(n_cls)])
+    cls_count = np.bincount(vclass, minlength=n_cls).astype(np.int64)
+    widx = np.full(cost.shape[0], -1, dtype=np.int64)
+    widx[wps] = np.arange(wps.size)
+    lengths = pool[:, 1]
+    first_node = pool[:, 2]
+    last_node = pool[np.arange(pool.shape[0]), 1 + lengths]
+    inner = pool[:, 3:]
+    inside = np.arange(inner.shape[1]) < (lengths - 2)[:, None]
+    route_score = np.where(inside, scores[inner], 0.0).sum(axis=1)
+    # a column per (route, class) where the route fits the class's start, end and budget
+    fits = ((first_node[:, None] == starts[cls_of][None, :])
+            & (last_node[:, None] == ends[cls_of][None, :])
+            & (pcost[:, None] <= budgets[cls_of][None, :]))
+    col_route, col_cls = np.nonzero(fits)
+    if col_route.size == 0:
+        return None
+    col_score = route_score[col_route]
+    order = np.argsort(-col_score, kind="stable")
+    col_route, col_cls, col_score = col_route[order], col_cls[order], col_score[order]
+    bits = _route_bits(inner, lengths - 2, widx, col_route, (wps.size + 63) // 64)
+    best_score = max(float(_score(scores, s.Rb, s.Lb)) for s in searches)
+    cols, val, _ = _pack_routes(bits, col_score, col_cls, cls_count, best_score,
+                                     max_checks)
+    if val <= best_score + 1e-9:
+        return None
+    chosen = cols[cols >= 0]
+    n = cost.shape[0]
+    cap = wps.size + 2
+    R = np.zeros((m, cap), dtype=np.int64)
+    L = np.zeros(m, dtype=np.int64)
+    rc = np.zeros(m)
+    wh = np.full(n, -1, dtype=np.int64)
+    free = {c: [int(v) for v in np.flatnonzero(vclass == c)] for c in range(n_cls)}
+    for k in range(m):
+        L[k] = 2
+        R[k, 0], R[k, 1] = starts[k], ends[k]
+        rc[k] = cost[starts[k], ends[k]]
+    for col in chosen:
+        j, c = col_route[col], col_cls[col]
+        k = free[c].pop()
+        Lj = int(pool[j, 1])
+        R[k, :Lj] = pool[j, 2:2 + Lj]
+        L[k] = Lj
+        rc[k] = pcost[j]
+        wh[R[k, 1:Lj - 1]] = k
+    for k in range(m):
+        if not rc[k] <= budgets[k]:  # a vehicle out of reach (skip_unreachable): no route
+            L[k] = 0
+            rc[k] = 0.0
+    _ils_init(cost, scores, budgets, wps, R, L, rc, wh, True, _TUNING["moves"])
+    sc = float(_score(scores, R, L))
+    return sc, [list(R[k, :L[k]]) for k in range(m)], (R, L, rc, wh)
 
 
 def _assert_feasible(sol: TeamOrienteeringSolution, budgets) -> None:
