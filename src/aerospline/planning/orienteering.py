@@ -59,14 +59,21 @@ __all__ = [
 #: the worker's best are pooled (at most ``pool_size`` distinct ones per worker); every
 #: ``pool_every`` iterations of each worker and at the end, the best team of pooled routes is
 #: sought, with ``pack_share`` of the time limit for the final set packing (rounds: a third
-#: of that each).
+#: of that each). ``moves_odd``: the move bits of the odd workers. Measured on the six search
+#: misses below Chao (p4.2.o, p4.3.o, p4.3.r, p4.4.n, p4.4.s, p7.2.q), 7 seeds at 5 s, runs
+#: reaching Chao: 23/42 with the pool packed at the end only, 25/42 with rounds adopted by every
+#: worker, 27/42 adopted by the worse one, 28/42 with the ejection insert (4) on worker 1 (p7.2.q
+#: 3/7 against 1/7); p4.4.n stays at 976 (977).
 _TUNING = {"temperature": 2.0, "restart_factor": 10.0, "removal_frac": 0.35, "moves": 0,
-           "pool_frac": 0.97, "pool_size": 20000, "pool_every": 2000, "pack_share": 0.1}
+           "pool_frac": 0.97, "pool_size": 20000, "pool_every": 2000, "pack_share": 0.1,
+           "moves_odd": 4}
 
-#: Compatibility checks of the route packing per second of budget (one takes about 5 ns
+#: Compatibility checks of the route packing per second of budget (one takes about 5.3 ns
 #: here): the check budget follows from the time limit, never from the clock, so the packing
 #: stays deterministic.
-_PACK_CHECKS_PER_S = 2e8
+_PACK_CHECKS_PER_S = 1.6e8
+#: Time kept back from the final packing for the polish after it, s.
+_PACK_MARGIN_S = 0.03
 
 #: Bits of ``_TUNING["moves"]``: the inter-route segment moves the local search may use.
 _MOVES = {"two_opt_star": 1, "cross_exchange": 2, "eject_insert": 4}
@@ -1563,7 +1570,8 @@ def solve_team_orienteering(
     pool_size = int(_TUNING["pool_size"])
     searches = [
         _new_search(scores, wps, states[j % 2][3], seed + j * _WORKER_SEED_STEP, cycle,
-                    _TUNING["moves"], pool_size)
+                    _TUNING["moves"] if j % 2 == 0 else _TUNING["moves_odd"],
+                    pool_size)
         for j in range(n_workers)
     ]
     vclass = _vehicle_classes(starts, ends, budgets)
@@ -1604,8 +1612,12 @@ def solve_team_orienteering(
     routes = [list(best.Rb[k, : best.Lb[k]]) for k in range(m)]
     if pool_size > 0 and wps.size > 0:
         best_score = float(_score(scores, best.Rb, best.Lb))
+        # what is left of the time limit caps the final packing (only when the limit, not
+        # the iteration budget or the stall count, ended the search)
+        left_s = t0 + time_limit_s - time.perf_counter() - _PACK_MARGIN_S
+        final_checks = int(min(pack_checks, max(0.0, left_s) * _PACK_CHECKS_PER_S))
         rec = _recombine(cost, scores, starts, ends, budgets, wps, vclass, searches,
-                         pack_checks)
+                         final_checks)
         if rec is not None and rec[0] > best_score + 1e-9:
             routes = rec[1]
     iterations = sum(s.iterations for s in searches)
