@@ -1583,7 +1583,7 @@ def solve_team_orienteering(
     every = int(_TUNING["pool_every"]) if pool_size > 0 else 0
     if wps.size > 0 and total_iter > 0:
         args = (cost, scores, budgets, wps, keys, vclass)
-        pool = ThreadPoolExecutor(max_workers=n_workers) if n_workers > 1 else None
+        executor = ThreadPoolExecutor(max_workers=n_workers) if n_workers > 1 else None
         finished = [False] * n_workers
         try:
             while not all(finished):
@@ -1593,9 +1593,9 @@ def solve_team_orienteering(
                         continue
                     until = total_iter if every <= 0 else min(total_iter, s.iterations + every)
                     job = (*args, s, until, total_iter, stall, deadline)
-                    jobs.append((j, pool.submit(_run_search, *job) if pool else job))
+                    jobs.append((j, executor.submit(_run_search, *job) if executor else job))
                 for j, job in jobs:
-                    finished[j] = job.result() if pool else _run_search(*job)
+                    finished[j] = job.result() if executor else _run_search(*job)
                 if all(finished) or time.perf_counter() >= deadline:
                     break
                 rec = _recombine(cost, scores, starts, ends, budgets, wps, vclass, searches,
@@ -1605,8 +1605,8 @@ def solve_team_orienteering(
                         float(_score(scores, searches[j].Rb, searches[j].Lb)), -j))
                     _adopt(searches[worst], rec[2], rec[0])
         finally:
-            if pool:
-                pool.shutdown()
+            if executor:
+                executor.shutdown()
     # best final score; max() keeps the first (lowest worker index) of equal scores
     best = max(searches, key=lambda s: float(_score(scores, s.Rb, s.Lb)))
     routes = [list(best.Rb[k, : best.Lb[k]]) for k in range(m)]
