@@ -8,7 +8,7 @@ import sys
 from aerospline import cli
 
 
-def test_closed_pipe_ends_quietly(tmp_path):
+def test_closed_pipe_ends_quietly():
     """`aerospline schema | head -c 1`: exit 1 with nothing on stderr, not 'Broken pipe'."""
     code = ("import sys\nfrom aerospline import cli\n"
             "class Pipe:\n"

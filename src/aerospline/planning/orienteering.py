@@ -1361,7 +1361,8 @@ _CHUNK_TARGET_S = 0.01
 # worker reaches Chao in 9/40 runs, two independent workers in 16/40. Tried and dropped:
 # the worse worker restarting from the better one's best every 1000-5000 iterations (16-20/40;
 # 36 against 32/80 over 16 seeds, within the noise), worker 1 with the ejection insert
-# (17/40) and both workers from the better start (13/40).
+# (17/40; kept once the route pool came, see ``moves_odd`` in _TUNING) and both workers from
+# the better start (13/40).
 
 #: Stall count that never ends a search (``stall_iterations=None``).
 _NO_STALL = 2**62
@@ -1611,14 +1612,13 @@ def solve_team_orienteering(
     best = max(searches, key=lambda s: float(_score(scores, s.Rb, s.Lb)))
     routes = [list(best.Rb[k, : best.Lb[k]]) for k in range(m)]
     if pool_size > 0 and wps.size > 0:
-        best_score = float(_score(scores, best.Rb, best.Lb))
         # what is left of the time limit caps the final packing (only when the limit, not
         # the iteration budget or the stall count, ended the search)
         left_s = t0 + time_limit_s - time.perf_counter() - _PACK_MARGIN_S
         final_checks = int(min(pack_checks, max(0.0, left_s) * _PACK_CHECKS_PER_S))
         rec = _recombine(cost, scores, starts, ends, budgets, wps, vclass, searches,
                          final_checks)
-        if rec is not None and rec[0] > best_score + 1e-9:
+        if rec is not None:  # only a team above every worker's best comes back
             routes = rec[1]
     iterations = sum(s.iterations for s in searches)
     sol = _solution(cost, scores, routes, Method.ILS, iterations, time.perf_counter() - t0)
@@ -1770,8 +1770,7 @@ def _recombine(cost, scores, starts, ends, budgets, wps, vclass, searches, max_c
     col_route, col_cls, col_score = col_route[order], col_cls[order], col_score[order]
     bits = _route_bits(inner, lengths - 2, widx, col_route, (wps.size + 63) // 64)
     best_score = max(float(_score(scores, s.Rb, s.Lb)) for s in searches)
-    cols, val, _ = _pack_routes(bits, col_score, col_cls, cls_count, best_score,
-                                     max_checks)
+    cols, val, _ = _pack_routes(bits, col_score, col_cls, cls_count, best_score, max_checks)
     if val <= best_score + 1e-9:
         return None
     chosen = cols[cols >= 0]
