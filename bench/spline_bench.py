@@ -71,10 +71,15 @@ _GX, _GW = np.polynomial.legendre.leggauss(3)
 _GX, _GW = 0.5 * (_GX + 1), 0.5 * _GW
 
 
+# the 3-point nodes of all eight spans depend only on the knot vector: built once, as the
+# aerospline side's span tables are
+_KNOT_GAUSS_NODES = (np.arange(8.0)[:, None] + _GX[None, :]).ravel()
+
+
 def scipy_knot_lengths(dspl):
-    nodes = (np.arange(8.0)[:, None] + _GX[None, :]).ravel()
+    nodes = _KNOT_GAUSS_NODES
     v = np.hypot(*dspl(nodes).T).reshape(8, 3)
-    return np.concatenate([[0.0], np.cumsum(v @ _GW)])
+    return np.concatenate([[0.0], (v @ _GW).cumsum()])
 
 
 def scipy_inverse(dspl, knot_len, s):

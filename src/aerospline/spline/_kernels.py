@@ -248,7 +248,8 @@ def length_table_paper(coeffs, breaks, work):
 #: has a squared coefficient of variation above ROUGH_CV2 (0.05: a speed rising linearly
 #: 1 to 2.3 times), the strict |K15 - G7| <= _ACCURATE_SUB_RTOL K15 holds.
 #: Measured against scipy quad (bench corpus of 1500 random-walk pieces, 60 planner-like ones,
-#: zigzags and hairpins): at most 1.8e-7. The earlier setting (law at 1e-6 up to a CV^2 of 0.2,
+#: zigzags and hairpins): at most 1.8e-7 on the whole length, 7.7e-7 at single knots (against
+#: quad up to that knot). The earlier setting (law at 1e-6 up to a CV^2 of 0.2,
 #: 5 bisections) reached 1.4e-4 on 8 of the 1500 random walks: a sharp speed dip inside a
 #: span, where G7 and K15 differ by under 1e-4 but K15 is still off.
 ACCURATE_RTOL = 1e-6

@@ -7,8 +7,9 @@ Two quadrature modes:
   until the estimated error of every sub-interval is below half ``ACCURATE_RTOL``, and the
   sub-interval keeps the Kronrod value (the more accurate one: |K15 - G7| is the Gauss value's
   error, and the Kronrod value's is estimated by its 3/2 power where the speed varies little);
-  error below 1e-6 relative to ``scipy.integrate.quad`` (measured at most 1.8e-7 on 1500
-  random-walk pieces, planner-like pieces, zigzags and hairpins).
+  error below 1e-6 relative to ``scipy.integrate.quad`` (measured at most 1.8e-7 of the
+  length and 7.7e-7 at single knots on 1500 random-walk pieces, planner-like pieces, zigzags
+  and hairpins).
 
 Both adaptive tables first cut a span at its near-stops (local minima of the parametric speed
 below a tenth of its peak: sharp turns and cusps), where |r'| has a kink that no Gauss rule
