@@ -32,8 +32,16 @@ def small():
 
 
 @pytest.fixture(scope="module")
-def result(small):
-    return run_mission(small, seed=0, config=CFG, encoder=encode_piece)
+def run_and_progress(small):
+    calls = []
+    res = run_mission(small, seed=0, config=CFG, encoder=encode_piece,
+                      progress=lambda fraction, text: calls.append((fraction, text)))
+    return res, calls
+
+
+@pytest.fixture(scope="module")
+def result(run_and_progress):
+    return run_and_progress[0]
 
 
 @pytest.fixture(scope="module")
@@ -168,3 +176,15 @@ def test_capture_errors_turns_a_failure_into_a_row(small):
     assert res.row()["error"] == res.error and res.row()["success"] is False
     with pytest.raises(ValueError, match="dt_s"):
         run_mission(small, config=bad)
+
+
+def test_progress_announces_every_plan_and_ends_done(run_and_progress):
+    """Progress: the first plan at t=0 is announced before anything is flown, every re-plan
+    too; fractions never fall and the last call is (1.0, "done")."""
+    res, calls = run_and_progress
+    assert calls[0] == (0.0, "planning at t=0 s")
+    assert calls[-1] == (1.0, "done")
+    fractions = [f for f, _ in calls]
+    assert fractions == sorted(fractions) and 0.0 <= min(fractions) and max(fractions) <= 1.0
+    planning = [t for _, t in calls if t.startswith("planning at t=")]
+    assert len(planning) >= len(res.replans) >= 2

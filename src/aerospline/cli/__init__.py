@@ -14,6 +14,7 @@ import os
 import sys
 
 from aerospline import __version__
+from aerospline.cli._first_use import note_first_use
 from aerospline.errors import AerosplineError, InfeasibleError
 
 #: Subcommand modules, in the order ``--help`` lists them.
@@ -44,6 +45,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
+        note_first_use(args.command)
         return int(args.func(args))
     except BrokenPipeError:  # the reader went away (``| head``): stop quietly
         _silence_stdout()

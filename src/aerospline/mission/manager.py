@@ -382,7 +382,8 @@ def run_mission(mission: Mission, *, seed: int = 0, figures: bool = False,
     figures : bool, keyword-only
         Keep every phase's segment table and simulator result (:attr:`MissionResult.phases`).
     progress : callable(fraction, text), optional
-        Called as mission time advances (fraction of the largest budget).
+        Called as mission time advances (fraction of the largest budget), with text
+        ``"t=... s"``, and before every plan (``"planning at t=... s"``); last ``(1.0, "done")``.
     capture_errors : bool, keyword-only
         Return a result whose ``error`` holds the message instead of raising (campaign rows).
     config : ManagerConfig, optional
@@ -572,6 +573,8 @@ class _Flow:
         from aerospline.errors import InfeasibleError
         from aerospline.mission.planner import plan_mission
 
+        if self.progress is not None:  # a plan can take a while (the first one compiles)
+            self.progress(min(1.0, self.t / self.t_max), f"planning at t={self.t:.0f} s")
         if target is None:
             ti, excl = 0, set(range(len(self.m.targets[0].locations)))
         else:
