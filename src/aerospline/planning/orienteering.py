@@ -1388,6 +1388,14 @@ class _Search:
     hashes: np.ndarray
     iterations: int = 0
 
+    def pooled(self):
+        """The filled part of the route pool (layout: :func:`_pool_add`): rows, their costs
+        and their node-set hashes."""
+        P = self.pool.shape[0]
+        H = self.hashes.size - P - 1
+        k = int(self.hashes[H + P])
+        return self.pool[:k], self.pool_cost[:k], self.hashes[H:H + k]
+
 
 def _rng_state(seed: int) -> np.ndarray:
     """xorshift64* state of a seed (any int; never the all-zero state)."""
@@ -1729,12 +1737,7 @@ def _recombine(cost, scores, starts, ends, budgets, wps, vclass, searches, max_c
     solutions it has not put together yet; the packing puts them together. Returns
     (score, routes, state (R, L, rc, wh)) if a team beats the workers' best, else None.
     """
-    rows = []
-    for s in searches:
-        P = s.pool.shape[0]
-        H = s.hashes.size - P - 1
-        k = int(s.hashes[H + P])
-        rows.append((s.pool[:k], s.pool_cost[:k], s.hashes[H:H + k]))
+    rows = [s.pooled() for s in searches]
     pool = np.concatenate([r[0] for r in rows])
     pcost = np.concatenate([r[1] for r in rows])
     phash = np.concatenate([r[2] for r in rows])
