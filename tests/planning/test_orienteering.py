@@ -383,3 +383,32 @@ def test_route_pool_keeps_the_cheapest_order_of_a_node_set():
     vclass[1] = 1  # another class: a row of its own
     orienteering._pool_add(pool, pool_cost, hashes, keys, vclass, R, L, rc, 1)
     assert hashes[-1] == 2
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.data())
+def test_exchange_tails_keeps_ends_and_visits(data):
+    """The perturbation's tail exchange swaps R1[i:-1] and R2[j:-1], each route keeping its own
+    start and end (vehicles may differ), and moves no visit out of the team."""
+    n_wp = data.draw(st.integers(0, 12))
+    order = data.draw(st.permutations(range(n_wp)))
+    cut = data.draw(st.integers(0, n_wp))
+    # depots n_wp..n_wp+3: vehicle 0 from n_wp to n_wp+1, vehicle 1 from n_wp+2 to n_wp+3
+    old = [[n_wp, *order[:cut], n_wp + 1], [n_wp + 2, *order[cut:], n_wp + 3]]
+    cap = data.draw(st.integers(max(map(len, old)), n_wp + 2))
+    R = np.zeros((2, cap), dtype=np.int64)
+    L = np.array([len(r) for r in old], dtype=np.int64)
+    wh = np.full(n_wp + 4, -1, dtype=np.int64)
+    for k, r in enumerate(old):
+        R[k, : len(r)] = r
+        wh[r[1:-1]] = k
+    i = data.draw(st.integers(1, len(old[0]) - 1))
+    j = data.draw(st.integers(1, len(old[1]) - 1))
+    want = [old[0][:i] + old[1][j:-1] + old[0][-1:], old[1][:j] + old[0][i:-1] + old[1][-1:]]
+    ok = orienteering._exchange_tails(R, L, wh, 0, 1, i, j)
+    routes = _routes_of(R, L)
+    assert ok == (max(map(len, want)) <= cap)
+    assert routes == (want if ok else old)
+    for k, r in enumerate(routes):
+        assert all(wh[v] == k for v in r[1:-1])
+    assert sorted(v for r in routes for v in r[1:-1]) == list(range(n_wp))

@@ -17,15 +17,16 @@ Two methods:
   unvisited waypoint of best score / added cost that still lets it reach its goal in budget.
 * :attr:`Method.ILS` -- iterated local search (algorithms.md §4.3): best-ratio insertion,
   cost-reducing local search (2-opt, or-opt, relocate and swap between vehicles), replace,
-  and a shake/ruin-and-recreate perturbation with annealing-style acceptance and restarts from
-  the best. Its hot loops are numba kernels, which release the GIL: independent searches
-  (``workers``, by default min(2, CPU count)) run in parallel threads, each with its own
-  random stream, and the best is kept. The searches pool the routes of their good
-  solutions; every few thousand iterations and at the end a set packing puts together the
-  best team of pooled routes (a route-pool recombination, as in the matheuristics that hold
-  most best-known TOP results), and the worker with the lower best adopts it if it beats
-  both. It is deterministic for a given seed and number of workers as long as the iteration
-  budget or the stall count, not the wall-clock limit, ends the search.
+  and a perturbation (shake, ruin-and-recreate, or an exchange of two routes' tails) with
+  annealing-style acceptance and restarts from the best. Its hot loops are numba kernels,
+  which release the GIL: independent searches (``workers``, by default min(2, CPU count))
+  run in parallel threads, each with its own random stream, and the best is kept. The
+  searches pool the routes of their good solutions; every few thousand iterations and at the
+  end a set packing puts together the best team of pooled routes (a route-pool
+  recombination, as in the matheuristics that hold most best-known TOP results), and the
+  worker with the lower best adopts it if it beats both. It is deterministic for a given
+  seed and number of workers as long as the iteration budget or the stall count, not the
+  wall-clock limit, ends the search.
 """
 
 from __future__ import annotations
@@ -63,7 +64,11 @@ __all__ = [
 #: misses below Chao (p4.2.o, p4.3.o, p4.3.r, p4.4.n, p4.4.s, p7.2.q), 7 seeds at 5 s, runs
 #: reaching Chao: 23/42 with the pool packed at the end only, 25/42 with rounds adopted by every
 #: worker, 27/42 adopted by the worse one, 28/42 with the ejection insert (4) on worker 1 (p7.2.q
-#: 3/7 against 1/7); p4.4.n stays at 976 (977).
+#: 3/7 against 1/7); p4.4.n stays at 976 (977). The perturbation's tail exchange (see
+#: :func:`_perturb`), one of its five variants: p7.2.q reaches 1044 in 12 of 16 seeds at 5 s
+#: against 5 of 16 without it (its 1043 team is a deep local optimum: the 1044 one splits the
+#: area between the two routes differently); all 387 at seed 0: 6 below Chao against 7, 27/27
+#: best-knowns either way.
 _TUNING = {"temperature": 2.0, "restart_factor": 10.0, "removal_frac": 0.35, "moves": 0,
            "pool_frac": 0.97, "pool_size": 20000, "pool_every": 2000, "pack_share": 0.1,
            "moves_odd": 4}
@@ -1040,8 +1045,36 @@ def _remove_node(cost, R, L, rc, wh, u):
 
 
 @njit(cache=True, nogil=True)
+def _exchange_tails(R, L, wh, k1, k2, i, j):
+    """Swap the visits from position ``i`` of route k1 and from ``j`` of route k2 onwards, each
+    route keeping its start and end (``1 <= i < L[k1]``, ``1 <= j < L[k2]``); costs are not
+    updated. Returns False, changing nothing, where a route would outgrow its row."""
+    t1 = R[k1, i:L[k1] - 1].copy()
+    t2 = R[k2, j:L[k2] - 1].copy()
+    n1 = i + t2.size + 1
+    n2 = j + t1.size + 1
+    if n1 > R.shape[1] or n2 > R.shape[1]:
+        return False
+    e1 = R[k1, L[k1] - 1]
+    e2 = R[k2, L[k2] - 1]
+    R[k1, i:i + t2.size] = t2
+    R[k1, n1 - 1] = e1
+    L[k1] = n1
+    R[k2, j:j + t1.size] = t1
+    R[k2, n2 - 1] = e2
+    L[k2] = n2
+    for u in t2:
+        wh[u] = k1
+    for u in t1:
+        wh[u] = k2
+    return True
+
+
+@njit(cache=True, nogil=True)
 def _perturb(cost, scores, wps, R, L, rc, wh, removed, rng, shake_pos, shake_len, frac):
-    """Ruin part of the solution (algorithms.md §4.3 move 4, with random and related variants).
+    """Ruin part of the solution (algorithms.md §4.3 move 4, with random, related and worst
+    removal variants), or exchange the tails of two routes (a random 2-opt*: a team that
+    differs in how the routes split the area, which no single removal reaches).
 
     Returns the number of waypoints removed; marks them in ``removed``.
     """
@@ -1053,7 +1086,9 @@ def _perturb(cost, scores, wps, R, L, rc, wh, removed, rng, shake_pos, shake_len
     if nvis == 0:
         return 0
     removed[:] = False
-    op = _randint(rng, 4)
+    op = _randint(rng, 5)
+    if op == 4 and m < 2:
+        op = 1
     count = 0
     qmax = max(2, int(frac * nvis))
     q = 1 + _randint(rng, qmax)
@@ -1115,6 +1150,17 @@ def _perturb(cost, scores, wps, R, L, rc, wh, removed, rng, shake_pos, shake_len
             removed[u] = True
             _remove_node(cost, R, L, rc, wh, u)
             count += 1
+    elif op == 4:
+        # cross: exchange the tails of two routes, their ends staying (a random 2-opt*); the
+        # budget repair and the reinsertion that follow rebuild both
+        k1 = _randint(rng, m)
+        k2 = _randint(rng, m - 1)
+        if k2 >= k1:
+            k2 += 1
+        if L[k1] < 2 or L[k2] < 2:
+            return 0
+        _exchange_tails(R, L, wh, k1, k2, 1 + _randint(rng, L[k1] - 1),
+                        1 + _randint(rng, L[k2] - 1))
     else:
         # worst removal: visits of lowest score per saved cost, with noise
         vis = np.empty(nvis, dtype=np.int64)
