@@ -51,6 +51,38 @@ def timeit(fn, *, repeat: int, min_time_s: float = 0.05) -> float:
     return float(np.median(runs))
 
 
+# ---- the arc-length call's floor ----------------------------------------------------------------
+def arclength_floor(c, b, *, repeat: int) -> dict:
+    """Where an arc-length call's time goes, µs: numba's dispatch of the kernel's three arrays
+    (an empty kernel), the table's np.empty, and each mode's arithmetic alone (the kernel
+    repeated inside a compiled loop, no dispatch)."""
+    from numba import njit
+
+    from aerospline.spline import _kernels
+
+    @njit(cache=False)
+    def empty_kernel(coeffs, breaks, work):
+        return 0
+
+    @njit(cache=False)
+    def repeated(kernel, coeffs, breaks, work, n):
+        for _ in range(n):
+            kernel(coeffs, breaks, work)
+        return work[-1]
+
+    n = 1000
+    work = np.empty(2 * (b.size - 1) * _kernels.MAX_PARTS_PER_SPAN * 2**arc.ACCURATE_MAX_DEPTH
+                    + 2)
+    acc, paper = _kernels.length_table_accurate, _kernels.length_table_paper
+    return {
+        "dispatch_3_arrays_us": timeit(lambda: empty_kernel(c, b, work), repeat=repeat) * 1e6,
+        "np_empty_us": timeit(lambda: np.empty(8 * b.size - 6), repeat=repeat) * 1e6,
+        "accurate_work_us": timeit(lambda: repeated(acc, c, b, work, n), repeat=repeat) / n * 1e6,
+        "gauss3_work_us": timeit(lambda: repeated(paper, c, b, work[:2 * b.size], n),
+                                 repeat=repeat) / n * 1e6,
+    }
+
+
 # ---- scipy routes -----------------------------------------------------------------------------
 def scipy_fit(q):
     """Endpoint-constrained least squares with BSpline.design_matrix + lstsq (App. C)."""
@@ -162,6 +194,9 @@ def main(argv=None) -> int:
         timeit(lambda: scipy_subdivide(spl, dspl, knot_len, s_cut), repeat=r),
         "Newton + make_interp_spline x2")
 
+    floor = arclength_floor(c, b, repeat=r)
+    floor["budget_at_ratio_20_us"] = rows["arclength"]["scipy_us"] / 20.0
+
     # accuracy
     ref = sum(sq.quad(lambda x: float(np.hypot(*dspl(x))), a, a + 1, epsabs=0, epsrel=1e-13,
                       limit=400)[0] for a in range(8))
@@ -206,12 +241,16 @@ def main(argv=None) -> int:
     for name, v in rows.items():
         print(f"{name:<12} {v['aerospline_us']:14.2f} {v['scipy_us']:10.2f} {v['ratio']:7.1f}  "
               f"{v['scipy_route']}")
+    print("# arclength call floor, µs (a ratio of 20 leaves budget_at_ratio_20_us per call)")
+    for k, v in floor.items():
+        print(f"{k}: {v:.3f}")
     print("# accuracy")
     for k, v in accuracy.items():
         print(f"{k}: {v}")
     if args.json:
         print(json.dumps({"ratios": {k: v["ratio"] for k, v in rows.items()}, "rows": rows,
-                          "accuracy": accuracy, "machine": machine}))
+                          "accuracy": accuracy, "arclength_floor": floor,
+                          "machine": machine}))
     return 0
 
 
