@@ -412,3 +412,27 @@ def test_exchange_tails_keeps_ends_and_visits(data):
     for k, r in enumerate(routes):
         assert all(wh[v] == k for v in r[1:-1])
     assert sorted(v for r in routes for v in r[1:-1]) == list(range(n_wp))
+
+
+def test_time_limit_starts_after_the_kernels_load(monkeypatch):
+    """The first ILS call of a process loads (or compiles) numba's kernels before the time
+    limit's clock starts: a load that takes longer than the limit leaves the search whole,
+    and the reported seconds include it."""
+    clock = [0.0]
+    monkeypatch.setattr(orienteering, "_clock", lambda: clock[0])
+    monkeypatch.setattr(orienteering, "_KERNELS_LOADED", False)
+    real_load = orienteering._load_kernels
+
+    def slow_load():
+        cold = not orienteering._KERNELS_LOADED  # (the warm-up solve calls it again)
+        real_load()
+        if cold:
+            clock[0] += 100.0  # a cold compile, longer than the limit below
+
+    monkeypatch.setattr(orienteering, "_load_kernels", slow_load)
+    cost, scores, starts, ends, budgets = _random_problem(3, 12, asymmetric=False)
+    sol = solve_team_orienteering(cost, scores, starts, ends, budgets, time_limit_s=1.0,
+                                  max_iterations=300, workers=1)
+    assert sol.iterations == 300  # the frozen clock never reaches the deadline after the load
+    assert sol.seconds == 100.0
+    assert orienteering._KERNELS_LOADED

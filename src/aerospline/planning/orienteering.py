@@ -80,6 +80,14 @@ _PACK_CHECKS_PER_S = 1.6e8
 #: Time kept back from the final packing for the polish after it, s.
 _PACK_MARGIN_S = 0.03
 
+#: The solver's clock, s (a module attribute, so tests can drive it).
+_clock = time.perf_counter
+
+#: Whether this process has run the ILS kernels yet: numba compiles them on their first call
+#: (about 30 s on a cold disk cache) or loads its cache (about 1 s), which
+#: :func:`_load_kernels` does before a time limit's clock starts.
+_KERNELS_LOADED = False
+
 #: Bits of ``_TUNING["moves"]``: the inter-route segment moves the local search may use.
 _MOVES = {"two_opt_star": 1, "cross_exchange": 2, "eject_insert": 4}
 
@@ -113,7 +121,8 @@ class TeamOrienteeringSolution:
     iterations
         ILS iterations run, summed over the parallel workers (0 for the greedy).
     seconds
-        Wall-clock time of the solve, s.
+        Wall-clock time of the solve, s (with the first call's kernel load, see
+        :func:`solve_team_orienteering`).
     """
 
     routes: list[list[int]]
@@ -265,7 +274,7 @@ def greedy_team_orienteering(
     InfeasibleError
         A vehicle cannot reach its end within its budget (unless ``skip_unreachable``).
     """
-    t0 = time.perf_counter()
+    t0 = _clock()
     cost, scores, starts, ends, budgets = _check_problem(cost, scores, starts, ends, budgets)
     ok = _reachable(cost, starts, ends, budgets, skip_unreachable)
     wps = _waypoints(cost.shape[0], starts, ends, scores)
@@ -277,7 +286,7 @@ def greedy_team_orienteering(
             continue
         route = _greedy_path(cost, scores, wps, visited, starts[k], ends[k], budgets[k])
         routes.append(list(route))
-    return _solution(cost, scores, routes, Method.GREEDY, 0, time.perf_counter() - t0)
+    return _solution(cost, scores, routes, Method.GREEDY, 0, _clock() - t0)
 
 
 @njit(cache=True, nogil=True)
@@ -1474,11 +1483,11 @@ def _run_search(cost, scores, budgets, wps, keys, vclass, s: _Search, until: int
     chunk = 10
     while s.iterations < until:
         step = min(chunk, until - s.iterations)
-        t = time.perf_counter()
+        t = _clock()
         got = _ils_run(cost, scores, budgets, wps, s.R, s.L, s.rc, s.wh, s.Rb, s.Lb, s.rcb,
                        s.whb, s.ctl, s.rng, step, stall, s.pool, s.pool_cost, s.hashes, keys,
                        vclass, _TUNING["pool_frac"])
-        now = time.perf_counter()
+        now = _clock()
         s.iterations += got
         if got < step or now >= deadline:
             return True
@@ -1538,8 +1547,9 @@ def solve_team_orienteering(
     method
         :attr:`Method.ILS` (default) or :attr:`Method.GREEDY`.
     time_limit_s
-        Wall-clock limit of the whole call, s (> 0); the ILS workers check it about every
-        10 ms.
+        Wall-clock limit of the search, s (> 0); the ILS workers check it about every
+        10 ms. The first call in a process first loads numba's compiled kernels (about 1 s;
+        about 30 s once per machine, when it compiles them), before this clock starts.
     max_iterations
         ILS iterations of each worker (perturbation + repair + local search); None picks a
         default. The result is deterministic for a seed when this budget, not the time limit,
@@ -1589,9 +1599,11 @@ def solve_team_orienteering(
     if stall_iterations is not None and not (int(stall_iterations) == stall_iterations >= 1):
         raise InputError(f"stall_iterations: must be an integer >= 1, got {stall_iterations}")
     n_workers = _check_workers(workers)
-    t0 = time.perf_counter()
+    t_call = _clock()
     cost, scores, starts, ends, budgets = _check_problem(cost, scores, starts, ends, budgets)
     ok = _reachable(cost, starts, ends, budgets, skip_unreachable)
+    _load_kernels()
+    t0 = _clock()  # the time limit's clock
     n = cost.shape[0]
     m = starts.size
     wps = _waypoints(n, starts, ends, scores)
@@ -1651,7 +1663,7 @@ def solve_team_orienteering(
                     jobs.append((j, executor.submit(_run_search, *job) if executor else job))
                 for j, job in jobs:
                     finished[j] = job.result() if executor else _run_search(*job)
-                if all(finished) or time.perf_counter() >= deadline:
+                if all(finished) or _clock() >= deadline:
                     break
                 rec = _recombine(cost, scores, starts, ends, budgets, wps, vclass, searches,
                                  pack_checks // 3)
@@ -1668,16 +1680,29 @@ def solve_team_orienteering(
     if pool_size > 0 and wps.size > 0:
         # what is left of the time limit caps the final packing (only when the limit, not
         # the iteration budget or the stall count, ended the search)
-        left_s = t0 + time_limit_s - time.perf_counter() - _PACK_MARGIN_S
+        left_s = t0 + time_limit_s - _clock() - _PACK_MARGIN_S
         final_checks = int(min(pack_checks, max(0.0, left_s) * _PACK_CHECKS_PER_S))
         rec = _recombine(cost, scores, starts, ends, budgets, wps, vclass, searches,
                          final_checks)
         if rec is not None:  # only a team above every worker's best comes back
             routes = rec[1]
     iterations = sum(s.iterations for s in searches)
-    sol = _solution(cost, scores, routes, Method.ILS, iterations, time.perf_counter() - t0)
+    sol = _solution(cost, scores, routes, Method.ILS, iterations, _clock() - t_call)
     _assert_feasible(sol, budgets)
     return sol
+
+
+def _load_kernels() -> None:
+    """Run the ILS once on a four-node, two-vehicle problem, once per process, so that numba's
+    compile or cache load of every kernel falls before a time limit's clock starts."""
+    global _KERNELS_LOADED
+    if _KERNELS_LOADED:
+        return
+    _KERNELS_LOADED = True
+    pts = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    cost = np.hypot(*(pts[:, None, :] - pts[None, :, :]).transpose(2, 0, 1))
+    solve_team_orienteering(cost, np.ones(4), [0, 0], [3, 3], [3.0, 3.0], max_iterations=20,
+                            workers=1)
 
 
 @njit(cache=True, nogil=True)
