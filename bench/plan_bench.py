@@ -56,7 +56,8 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
-    plan_mission(build_mission(99))  # warm: numba caches, primitive sets
+    # warm: numba caches, primitive sets (mission 91 takes every kind of leg, lattice A* included)
+    plan_mission(build_mission(91))
     rows = []
     for seed in range(args.seeds):
         m = build_mission(seed)
