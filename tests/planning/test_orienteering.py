@@ -354,13 +354,13 @@ def test_route_packing_matches_enumeration(seed):
         for u in s:
             bits[i, u >> 6] |= np.uint64(1) << np.uint64(u & 63)
         masks.append(sum(1 << int(u) for u in s))
-    cols, val, _ = orienteering._pack_routes(bits, score, cls, count, 0.0, 10**9)
+    cols, val = orienteering._pack_routes(bits, score, cls, count, 0.0, 10**9)
     assert val == _brute_pack(masks, score, cls, count)
     chosen = cols[cols >= 0]
     assert score[chosen].sum() == val
     assert len(set().union(*(set(sets[i]) for i in chosen))) == sum(len(sets[i]) for i in chosen)
     # only teams above the lower bound count
-    _, none, _ = orienteering._pack_routes(bits, score, cls, count, val, 10**9)
+    _, none = orienteering._pack_routes(bits, score, cls, count, val, 10**9)
     assert none == val
 
 

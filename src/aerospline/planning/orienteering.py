@@ -645,7 +645,8 @@ def _prefix(cost, R, L, k, f):
 @njit(cache=True, nogil=True)
 def _commit_pair(cost, budgets, R, L, rc, wh, k1, k2, s1, l1, s2, l2, improving):
     """Recompute routes k1 and k2 exactly; keep them only if both fit their budgets (and, if
-    ``improving``, their summed cost really drops), else restore ``s1``/``s2``."""
+    ``improving``, their summed cost really drops), else restore ``s1``/``s2`` (and ``wh`` of
+    their visits)."""
     c1 = _exact_cost(cost, R, L, k1)
     c2 = _exact_cost(cost, R, L, k2)
     ok = c1 <= budgets[k1] and c2 <= budgets[k2]
@@ -663,6 +664,10 @@ def _commit_pair(cost, budgets, R, L, rc, wh, k1, k2, s1, l1, s2, l2, improving)
     L[k1] = l1
     R[k2, :l2] = s2[:l2]
     L[k2] = l2
+    for i in range(1, l1 - 1):
+        wh[s1[i]] = k1
+    for i in range(1, l2 - 1):
+        wh[s2[i]] = k2
     return False
 
 
@@ -726,12 +731,7 @@ def _two_opt_star(cost, budgets, R, L, rc, wh, f1, f2, s1, s2):
                 continue
             s1[:n1] = R[k1, :n1]
             s2[:n2] = R[k2, :n2]
-            w = _splice(R, k1, bi + 1, s2, bj + 1, n2 - 1)
-            R[k1, w] = e1
-            L[k1] = w + 1
-            w = _splice(R, k2, bj + 1, s1, bi + 1, n1 - 1)
-            R[k2, w] = e2
-            L[k2] = w + 1
+            _exchange_tails(R, L, wh, k1, k2, bi + 1, bj + 1)
             if _commit_pair(cost, budgets, R, L, rc, wh, k1, k2, s1, n1, s2, n2, True):
                 improved = True
     return improved
@@ -1670,7 +1670,7 @@ def solve_team_orienteering(
                 if rec is not None:  # the worker with the lowest best (ties: the last) adopts it
                     worst = min(range(n_workers), key=lambda j: (
                         float(_score(scores, searches[j].Rb, searches[j].Lb)), -j))
-                    _adopt(searches[worst], rec[2], rec[0])
+                    _adopt(searches[worst], rec[1], rec[0])
         finally:
             if executor:
                 executor.shutdown()
@@ -1685,7 +1685,8 @@ def solve_team_orienteering(
         rec = _recombine(cost, scores, starts, ends, budgets, wps, vclass, searches,
                          final_checks)
         if rec is not None:  # only a team above every worker's best comes back
-            routes = rec[1]
+            R, L = rec[1][:2]
+            routes = [list(R[k, : L[k]]) for k in range(m)]
     iterations = sum(s.iterations for s in searches)
     sol = _solution(cost, scores, routes, Method.ILS, iterations, _clock() - t_call)
     _assert_feasible(sol, budgets)
@@ -1713,15 +1714,15 @@ def _pack_routes(bits, col_score, col_cls, cls_count, lower, max_checks):
     Branch and bound over columns sorted by descending score: each level keeps the columns
     still compatible with every route chosen above it, and a level is cut once its score
     plus the best scores still compatible cannot beat the best team. Only teams scoring above
-    ``lower`` count. Returns (chosen columns, -1 padded; score; checks done); the search stops
-    after ``max_checks`` compatibility checks, with the best team found so far.
+    ``lower`` count. Returns (chosen columns, -1 padded; score); the search stops after
+    ``max_checks`` compatibility checks, with the best team found so far.
     """
     n_col, W = bits.shape
     depth_max = min(int(cls_count.sum()), n_col)
     best = lower
     best_cols = np.full(max(depth_max, 1), -1, dtype=np.int64)
     if depth_max == 0:
-        return best_cols, best, 0
+        return best_cols, best
     cand = np.empty((depth_max, n_col), dtype=np.int64)
     n_cand = np.zeros(depth_max, dtype=np.int64)
     pos = np.zeros(depth_max, dtype=np.int64)
@@ -1776,7 +1777,7 @@ def _pack_routes(bits, col_score, col_cls, cls_count, lower, max_checks):
             n_cand[d] = k
             pos[d] = 0
             chosen[d] = -1
-    return best_cols, best, checks
+    return best_cols, best
 
 
 @njit(cache=True, nogil=True)
@@ -1806,7 +1807,7 @@ def _recombine(cost, scores, starts, ends, budgets, wps, vclass, searches, max_c
 
     Good solutions of the search share many routes with each other and with better
     solutions it has not put together yet; the packing puts them together. Returns
-    (score, routes, state (R, L, rc, wh)) if a team beats the workers' best, else None.
+    (score, state (R, L, rc, wh)) if a team beats the workers' best, else None.
     """
     rows = [s.pooled() for s in searches]
     pool = np.concatenate([r[0] for r in rows])
@@ -1844,7 +1845,7 @@ def _recombine(cost, scores, starts, ends, budgets, wps, vclass, searches, max_c
     col_route, col_cls, col_score = col_route[order], col_cls[order], col_score[order]
     bits = _route_bits(inner, lengths - 2, widx, col_route, (wps.size + 63) // 64)
     best_score = max(float(_score(scores, s.Rb, s.Lb)) for s in searches)
-    cols, val, _ = _pack_routes(bits, col_score, col_cls, cls_count, best_score, max_checks)
+    cols, val = _pack_routes(bits, col_score, col_cls, cls_count, best_score, max_checks)
     if val <= best_score + 1e-9:
         return None
     chosen = cols[cols >= 0]
@@ -1873,7 +1874,7 @@ def _recombine(cost, scores, starts, ends, budgets, wps, vclass, searches, max_c
             rc[k] = 0.0
     _ils_init(cost, scores, budgets, wps, R, L, rc, wh, True, _TUNING["moves"])
     sc = float(_score(scores, R, L))
-    return sc, [list(R[k, :L[k]]) for k in range(m)], (R, L, rc, wh)
+    return sc, (R, L, rc, wh)
 
 
 def _assert_feasible(sol: TeamOrienteeringSolution, budgets) -> None:
