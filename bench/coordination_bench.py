@@ -99,7 +99,7 @@ def get_plan(args, mission):
         if plan_mission is not None:
             mp = plan_mission(mission)
             vs = list(mp.vehicles)
-            return ([v.vehicle.id for v in vs], [v.trajectory for v in vs],
+            return ([v.vehicle_id for v in vs], [v.trajectory for v in vs],
                     [tuple(v.sub_goal_pieces) for v in vs], "mission.planner.plan_mission")
     return fallback_plan(mission, args.wind)
 

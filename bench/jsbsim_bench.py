@@ -72,7 +72,7 @@ def planned_mission():
 
     m = load_mission(default_mission_text().replace("airframe: rascal", "airframe: j3cub"))
     plan = plan_mission(m)
-    return {vp.vehicle.id: vp.trajectory for vp in plan.vehicles}
+    return {vp.vehicle_id: vp.trajectory for vp in plan.vehicles}
 
 
 def main(argv=None) -> int:

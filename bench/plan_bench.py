@@ -68,7 +68,7 @@ def main(argv=None) -> int:
         rows.append({"seed": seed, "wall_s": wall, "route_s": p.stats["route_s"],
                      "allocation_s": p.stats["allocation_s"],
                      "fit_and_check_s": p.stats["fit_and_check_s"], "covered": covered,
-                     "feasible": all(v.feasibility.feasible for v in p.vehicles),
+                     "feasible": all(v.diagnostics.feasibility.feasible for v in p.vehicles),
                      "legs": p.stats["legs"]})
         print(f"seed {seed}: {wall:.2f} s (route {rows[-1]['route_s']:.2f}, of which allocation "
               f"{rows[-1]['allocation_s']:.2f}; fit+check {rows[-1]['fit_and_check_s']:.2f}); "

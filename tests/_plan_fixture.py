@@ -10,8 +10,10 @@ from pathlib import Path
 
 import numpy as np
 
-from aerospline.io.plan_dir import Plan, SubGoal, VehiclePlan, write_plan_dir
-from aerospline.spline import Trajectory
+from aerospline.io.plan_dir import Plan, write_plan_dir
+from aerospline.mission.plan import SubGoalVisit, VehiclePlan
+from aerospline.model import airframe_preset
+from aerospline.spline import Mark, Trajectory
 from aerospline.spline.fit import fit_path
 
 MISSION_TEXT = """\
@@ -95,9 +97,10 @@ def two_vehicle_plan(*, scale: float = 1.0) -> Plan:
         split = [int(n * 0.35), int(n * 0.7)]
         traj, sgp, sg_pts = fit_legs(pts, split, v)
         ends = traj.piece_start_m[[j + 1 for j in sgp]] / v
-        sub_goals = tuple(SubGoal(f"T1.L{k + 1}", sg_pts[k], float(ends[k]))
-                          for k in range(len(sgp)))
-        vehicles[vid] = VehiclePlan(vid, "rascal", v, 900.0, sub_goals, None, traj, sgp, pts)
+        marks = [Mark(j, SubGoalVisit("T1", k, sg_pts[k], float(ends[k])))
+                 for k, j in enumerate(sgp)]
+        vehicles[vid] = VehiclePlan(vid, airframe_preset("rascal"), traj.with_marks(marks),
+                                    900.0, None, pts)
     return Plan("fixture-two-uav", "T1", vehicles, 0.1, MISSION_TEXT)
 
 

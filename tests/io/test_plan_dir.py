@@ -46,8 +46,10 @@ def test_round_trip(plan_dir, plan):
         a, b = plan.vehicles[vid], back.vehicles[vid]
         assert b.sub_goal_pieces == a.sub_goal_pieces
         assert b.speed_mps == a.speed_mps
-        assert [s.id for s in b.sub_goals] == [s.id for s in a.sub_goals]
-        np.testing.assert_allclose(b.sub_goals[0].pos_ne_m, a.sub_goals[0].pos_ne_m)
+        assert [s.id for s in b.visits] == [s.id for s in a.visits]
+        assert [(s.target_id, s.location_index) for s in b.visits] == \
+            [(s.target_id, s.location_index) for s in a.visits]
+        np.testing.assert_allclose(b.visits[0].pos_ne_m, a.visits[0].pos_ne_m)
         assert len(b.trajectory.pieces) == len(a.trajectory.pieces)
         np.testing.assert_allclose(b.trajectory.pieces[-1].control_points_ne_m,
                                    a.trajectory.pieces[-1].control_points_ne_m)

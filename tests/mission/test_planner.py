@@ -22,14 +22,14 @@ def test_every_location_of_the_first_target_is_covered(plan):
 def test_trajectories_are_feasible_and_within_budget(plan):
     """Each fitted trajectory passes the feasibility check and fits its vehicle's budget."""
     for vp in plan.vehicles:
-        assert vp.feasibility.feasible
-        assert vp.duration_s <= vp.vehicle.time_budget_s
+        assert vp.diagnostics.feasibility.feasible
+        assert vp.duration_s <= vp.time_budget_s
 
 
 def test_pieces_end_exactly_at_sub_goals(plan):
     """The piece said to end at a sub-goal ends on it (pieces never straddle a sub-goal)."""
     for vp in plan.vehicles:
-        for k, p in zip(vp.sub_goal_pieces, vp.sub_goals_ne_m, strict=True):
+        for k, p in zip(vp.sub_goal_pieces, [g.pos_ne_m for g in vp.visits], strict=True):
             end = vp.trajectory.pieces[k].end_ne_m
             assert np.hypot(*(end - p)) < 1e-9
         assert np.all(np.diff(vp.arrival_s) > 0)
@@ -60,5 +60,5 @@ def test_retasking_from_given_poses():
     assert sorted(i for vp in p.vehicles for i in vp.sub_goal_ids) == ["T2.L1", "T2.L2",
                                                                          "T2.L3"]
     for vp in p.vehicles:
-        np.testing.assert_allclose(vp.trajectory.pieces[0].start_ne_m, poses[vp.vehicle.id][:2],
+        np.testing.assert_allclose(vp.trajectory.pieces[0].start_ne_m, poses[vp.vehicle_id][:2],
                                    atol=1e-9)

@@ -64,11 +64,11 @@ def run(args) -> int:
         print(f"plan for {mp.target_id} of {mission.name!r} in {mp.planning_seconds:.2f} s "
               f"-> {out}/")
         for vp in mp.vehicles:
-            rep = vp.feasibility
-            print(f"  {vp.vehicle.id}: {', '.join(vp.sub_goal_ids) or '(no sub-goal)'}; "
+            rep = vp.diagnostics.feasibility
+            print(f"  {vp.vehicle_id}: {', '.join(vp.sub_goal_ids) or '(no sub-goal)'}; "
                   f"{vp.length_m / 1000:.2f} km, {vp.duration_s:.0f} s of "
-                  f"{vp.vehicle.time_budget_s:.0f} s; {len(vp.trajectory.pieces)} pieces "
-                  f"(fit within {vp.fit_max_deviation_m:.1f} m); max bank "
+                  f"{vp.time_budget_s:.0f} s; {len(vp.trajectory.pieces)} pieces "
+                  f"(fit within {vp.diagnostics.fit_max_deviation_m:.1f} m); max bank "
                   f"{np.degrees(rep.max_bank_rad):.1f} deg, roll rate "
                   f"{np.degrees(rep.max_roll_rate_radps):.1f} deg/s: "
                   f"{'feasible' if rep.feasible else 'INFEASIBLE'}")
@@ -77,7 +77,7 @@ def run(args) -> int:
         if mp.unassigned_ids:
             print(f"  not covered within the budgets: {', '.join(mp.unassigned_ids)}")
     read_plan_dir(out)  # what we wrote must read back
-    if not all(vp.feasibility.feasible for vp in mp.vehicles):
+    if not all(vp.diagnostics.feasibility.feasible for vp in mp.vehicles):
         print("aerospline plan: some trajectories exceed the airframe limits (see above)",
               file=sys.stderr)
         return 1

@@ -86,8 +86,8 @@ def _default_plan():
     mission = default_mission()
     mp = plan_mission(mission)
     vs = [v for v in mp.vehicles if len(v.trajectory.pieces) > 0]
-    return ([v.vehicle.id for v in vs], [v.trajectory for v in vs],
-            [tuple(v.sub_goal_pieces) for v in vs], [v.vehicle.airframe for v in vs], mission)
+    return ([v.vehicle_id for v in vs], [v.trajectory for v in vs],
+            [tuple(v.sub_goal_pieces) for v in vs], [v.airframe for v in vs], mission)
 
 
 def load_team(plan_dir: str | None):

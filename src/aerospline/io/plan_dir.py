@@ -6,8 +6,11 @@
 ``vehicle_id``; ``DIR/<vehicle>/path.csv`` the dense planner path. Positions are in the
 mission's local frame (x north, y east, m); all errors name the file and the field.
 
-:func:`read_plan_dir` returns a :class:`Plan`; :func:`write_plan_dir` writes one (used by tests
-and by any planner that holds a :class:`Plan`).
+:func:`read_plan_dir` returns a :class:`Plan` whose vehicles are the mission layer's
+:class:`~aerospline.mission.plan.VehiclePlan` (the sub-goals are marks on the trajectory);
+:func:`write_plan_dir` writes one. Each vehicle's airframe is the mission file's when
+``mission.yaml`` names the vehicle, else the parameters stored in ``plan.json``, else the
+preset of that name.
 """
 
 from __future__ import annotations
@@ -23,60 +26,18 @@ import numpy as np
 from aerospline.errors import InputError
 from aerospline.io.path_csv import read_path_csv, write_path_csv
 from aerospline.io.trajectory_json import trajectory_from_dict, trajectory_to_dict
-from aerospline.spline.trajectory import Trajectory
+from aerospline.mission.plan import SubGoalVisit, VehiclePlan
+from aerospline.model.airframe import Airframe, airframe_preset
+from aerospline.spline.trajectory import Mark, Trajectory
+
+__all__ = ["FORMAT", "Plan", "VehiclePlan", "plan_from_mission_plan", "read_plan_dir",
+           "write_plan_dir"]
 
 FORMAT = "aerospline.plan/1"
 INDEX = "plan.json"
 MISSION = "mission.yaml"
 #: Largest distance between a sub-goal and the end of the piece said to end at it, m.
 SUB_GOAL_TOL_M = 25.0
-
-
-@dataclass(frozen=True)
-class SubGoal:
-    """A sub-goal in visiting order: ``id``, ``pos_ne_m`` (2,) m, planned ``arrival_s`` s."""
-
-    id: str
-    pos_ne_m: np.ndarray
-    arrival_s: float
-
-
-@dataclass(frozen=True)
-class VehiclePlan:
-    """One vehicle's part of a plan (plan.json ``vehicles[id]`` and its files).
-
-    Attributes
-    ----------
-    id : str
-    airframe : str
-        Airframe name (a preset, or the mission's vehicle airframe name).
-    speed_mps, time_budget_s : float
-    sub_goals : tuple of SubGoal
-    goal_ne_m : (2,) array or None
-    trajectory : Trajectory
-    sub_goal_pieces : tuple of int
-        For each sub-goal, the index of the trajectory piece that ends at it.
-    path_ne_m : (m, 2) array or None
-        The dense planner path (None when the file is absent).
-    """
-
-    id: str
-    airframe: str
-    speed_mps: float
-    time_budget_s: float
-    sub_goals: tuple[SubGoal, ...]
-    goal_ne_m: np.ndarray | None
-    trajectory: Trajectory
-    sub_goal_pieces: tuple[int, ...]
-    path_ne_m: np.ndarray | None = None
-
-    @property
-    def length_m(self) -> float:
-        return self.trajectory.length_m
-
-    @property
-    def duration_s(self) -> float:
-        return self.trajectory.duration_s
 
 
 @dataclass(frozen=True)
@@ -107,6 +68,10 @@ class Plan:
         """Sub-goal piece indices in vehicle order (input of coordination.segments)."""
         return [v.sub_goal_pieces for v in self.vehicles.values()]
 
+    def airframes(self) -> list[Airframe]:
+        """Each vehicle's airframe, in vehicle order."""
+        return [v.airframe for v in self.vehicles.values()]
+
     def mission(self):
         """The plan's mission (:class:`aerospline.mission.spec.Mission`), or None."""
         if self.mission_text is None:
@@ -118,22 +83,6 @@ class Plan:
             return load_mission(self.mission_text)
         except InputError as exc:
             raise InputError(f"{where}: {exc}") from None
-
-    def airframes(self) -> list:
-        """Each vehicle's Airframe: the mission's when it names the vehicle, else the preset."""
-        from aerospline.model.airframe import airframe_preset
-
-        mission = self.mission()
-        out = []
-        for vid, vp in self.vehicles.items():
-            if mission is not None and vid in mission.vehicle_ids:
-                out.append(mission.vehicle(vid).airframe)
-            else:
-                try:
-                    out.append(airframe_preset(vp.airframe))
-                except InputError as exc:
-                    raise InputError(f"vehicles.{vid}.{exc}") from None
-        return out
 
 
 # -- reading -----------------------------------------------------------------------------------
@@ -167,25 +116,71 @@ def _load_json(path: Path) -> dict:
     return d
 
 
-def _vehicle(root: Path, vid: str, d, where: str) -> VehiclePlan:
+_AIRFRAME_KEYS = ("speed_mps", "min_speed_mps", "max_speed_mps", "max_bank_deg",
+                  "max_roll_rate_dps", "roll_time_constant_s", "roll_control_derivative")
+
+
+def _airframe_to_dict(af: Airframe) -> dict:
+    return {"speed_mps": af.speed_mps, "min_speed_mps": af.min_speed_mps,
+            "max_speed_mps": af.max_speed_mps, "max_bank_deg": math.degrees(af.max_bank_rad),
+            "max_roll_rate_dps": math.degrees(af.max_roll_rate_radps),
+            "roll_time_constant_s": af.roll_time_constant_s,
+            "roll_control_derivative": af.roll_control_derivative}
+
+
+def _airframe(name: str, params, mission, vid: str, where: str) -> Airframe:
+    """The vehicle's airframe: the mission's, else plan.json's parameters, else the preset."""
+    if mission is not None and vid in mission.vehicle_ids:
+        return mission.vehicle(vid).airframe
+    if params is not None:
+        if not isinstance(params, Mapping) or set(params) - set(_AIRFRAME_KEYS):
+            raise InputError(f"{where}.airframe_parameters: must be an object with keys "
+                             f"{list(_AIRFRAME_KEYS)}, got {params!r}")
+        num = {k: _number(params, k, f"{where}.airframe_parameters", positive=True)
+               for k in _AIRFRAME_KEYS[:-1]}
+        lda = _number(params, "roll_control_derivative", f"{where}.airframe_parameters",
+                      positive=True, optional=True)
+        try:
+            return Airframe(name, num["speed_mps"], num["min_speed_mps"], num["max_speed_mps"],
+                            math.radians(num["max_bank_deg"]),
+                            math.radians(num["max_roll_rate_dps"]),
+                            num["roll_time_constant_s"], lda)
+        except InputError as exc:
+            raise InputError(f"{where}.{exc}") from None
+    try:
+        return airframe_preset(name)
+    except InputError as exc:
+        raise InputError(f"{where}.{exc}") from None
+
+
+def _vehicle(root: Path, vid: str, d, where: str, mission) -> VehiclePlan:
     if not isinstance(d, Mapping):
         raise InputError(f"{where}: must be an object, got {d!r}")
-    airframe = d.get("airframe", "rascal")
-    if not isinstance(airframe, str) or not airframe:
-        raise InputError(f"{where}.airframe: must be an airframe name, got {airframe!r}")
+    name = d.get("airframe", "rascal")
+    if not isinstance(name, str) or not name:
+        raise InputError(f"{where}.airframe: must be an airframe name, got {name!r}")
+    airframe = _airframe(name, d.get("airframe_parameters"), mission, vid, where)
     speed = _number(d, "speed_mps", where, positive=True)
     budget = _number(d, "time_budget_s", where, positive=True, optional=True)
     raw_sg = d.get("sub_goals", [])
     if not isinstance(raw_sg, list):
         raise InputError(f"{where}.sub_goals: must be a list, got {raw_sg!r}")
-    sub_goals = []
+    visits = []
     for k, sg in enumerate(raw_sg):
         w = f"{where}.sub_goals[{k}]"
         pos = _point(sg, w)
         sid = sg.get("id", f"sg{k}")
         if not isinstance(sid, str):
             raise InputError(f"{w}.id: must be a string, got {sid!r}")
-        sub_goals.append(SubGoal(sid, pos, _number(sg, "arrival_s", w)))
+        target = sg.get("target")
+        if target is not None and not isinstance(target, str):
+            raise InputError(f"{w}.target: must be a target id, got {target!r}")
+        loc = sg.get("location")
+        if loc is not None and not (isinstance(loc, int) and not isinstance(loc, bool)
+                                    and loc >= 1):
+            raise InputError(f"{w}.location: must be a location number >= 1, got {loc!r}")
+        visits.append(SubGoalVisit(target, None if loc is None else loc - 1, pos,
+                                   _number(sg, "arrival_s", w), sid))
     goal = d.get("goal")
     goal_ne = None if goal is None else _point(goal, f"{where}.goal")
     rel = d.get("trajectory", f"{vid}/trajectory.json")
@@ -208,10 +203,10 @@ def _vehicle(root: Path, vid: str, d, where: str) -> VehiclePlan:
     if any(not 0 <= j < m for j in idx) or any(b <= a for a, b in zip(idx, idx[1:], strict=False)):
         raise InputError(f"{tpath}: sub_goal_pieces must increase within [0, {m - 1}], "
                          f"got {idx}")
-    if len(idx) != len(sub_goals):
+    if len(idx) != len(visits):
         raise InputError(f"{tpath}: sub_goal_pieces must hold one index per sub-goal "
-                         f"({len(sub_goals)}), got {len(idx)}")
-    for k, (j, sg) in enumerate(zip(idx, sub_goals, strict=True)):
+                         f"({len(visits)}), got {len(idx)}")
+    for k, (j, sg) in enumerate(zip(idx, visits, strict=True)):
         gap = float(np.hypot(*(traj.pieces[j].end_ne_m - sg.pos_ne_m)))
         if gap > SUB_GOAL_TOL_M:
             raise InputError(f"{tpath}: sub_goal_pieces[{k}] = {j} must end at sub-goal "
@@ -223,8 +218,9 @@ def _vehicle(root: Path, vid: str, d, where: str) -> VehiclePlan:
             path = read_path_csv(root / prel)
         except InputError as exc:
             raise InputError(f"{root / prel}: {exc}") from None
-    return VehiclePlan(vid, airframe, speed, budget if budget is not None else math.inf,
-                       tuple(sub_goals), goal_ne, traj, tuple(idx), path)
+    traj = traj.with_marks(Mark(j, v) for j, v in zip(idx, visits, strict=True))
+    return VehiclePlan(vid, airframe, traj, budget if budget is not None else math.inf,
+                       goal_ne, path)
 
 
 def read_plan_dir(path) -> Plan:
@@ -248,18 +244,30 @@ def read_plan_dir(path) -> Plan:
     vehicles = d.get("vehicles")
     if not isinstance(vehicles, dict) or not vehicles:
         raise InputError(f"{index}: vehicles must be a non-empty object, got {vehicles!r}")
+    mpath = root / MISSION
+    text = mpath.read_text(encoding="utf-8") if mpath.is_file() else None
+    mission = _mission(text, mpath)
     out = {}
     for vid, vd in vehicles.items():
-        out[vid] = _vehicle(root, vid, vd, f"{index}: vehicles.{vid}")
+        out[vid] = _vehicle(root, vid, vd, f"{index}: vehicles.{vid}", mission)
     name = d.get("mission", root.name)
     target = d.get("target")
     secs = d.get("planning_seconds", 0.0)
-    mpath = root / MISSION
-    text = mpath.read_text(encoding="utf-8") if mpath.is_file() else None
     known = {"format", "mission", "target", "planning_seconds", "vehicles"}
     return Plan(str(name), None if target is None else str(target), out,
                 float(secs) if isinstance(secs, (int, float)) else 0.0, text, root,
                 {k: v for k, v in d.items() if k not in known})
+
+
+def _mission(text: str | None, where: Path):
+    if text is None:
+        return None
+    from aerospline.io.mission_file import load_mission
+
+    try:
+        return load_mission(text)
+    except InputError as exc:
+        raise InputError(f"{where}: {exc}") from None
 
 
 # -- writing -----------------------------------------------------------------------------------
@@ -282,12 +290,12 @@ def write_plan_dir(path, plan: Plan) -> Path:
         if vp.path_ne_m is not None:
             write_path_csv(vp.path_ne_m, root / pfile)
         index["vehicles"][vid] = {
-            "airframe": vp.airframe,
+            "airframe": vp.airframe.name,
+            "airframe_parameters": _airframe_to_dict(vp.airframe),
             "speed_mps": vp.speed_mps,
             "time_budget_s": vp.time_budget_s if math.isfinite(vp.time_budget_s) else None,
-            "sub_goals": [{"id": s.id, "north_m": float(s.pos_ne_m[0]),
-                           "east_m": float(s.pos_ne_m[1]), "arrival_s": s.arrival_s}
-                          for s in vp.sub_goals],
+            "sub_goals": [_visit_dict(s, a) for s, a in zip(vp.visits, vp.arrival_s,
+                                                              strict=True)],
             "goal": None if vp.goal_ne_m is None else {"north_m": float(vp.goal_ne_m[0]),
                                                        "east_m": float(vp.goal_ne_m[1])},
             "length_m": vp.length_m,
@@ -302,22 +310,25 @@ def write_plan_dir(path, plan: Plan) -> Path:
     return root
 
 
+def _visit_dict(v: SubGoalVisit, arrival_s: float) -> dict:
+    out = {"id": v.id, "north_m": float(v.pos_ne_m[0]), "east_m": float(v.pos_ne_m[1]),
+           "arrival_s": float(arrival_s)}
+    if v.target_id is not None:
+        out["target"] = v.target_id
+    if v.location_index is not None:
+        out["location"] = int(v.location_index) + 1
+    return out
+
+
 def plan_from_mission_plan(mission_plan, *, mission_text: str | None = None) -> Plan:
     """The plan directory view of a :class:`aerospline.mission.planner.MissionPlan`."""
-    vehicles = {}
-    for vp in mission_plan.vehicles:
-        v = vp.vehicle
-        subs = tuple(SubGoal(i, np.asarray(p, dtype=float), float(a))
-                     for i, p, a in zip(vp.sub_goal_ids, vp.sub_goals_ne_m, vp.arrival_s,
-                                        strict=True))
-        vehicles[v.id] = VehiclePlan(v.id, v.airframe.name, v.airframe.speed_mps,
-                                     float(v.time_budget_s), subs, v.goal_ne_m, vp.trajectory,
-                                     vp.sub_goal_pieces, vp.path_ne_m)
+    vehicles = {vp.vehicle_id: vp for vp in mission_plan.vehicles}
     extra = {
         "unassigned": list(mission_plan.unassigned_ids),
         "idle": list(mission_plan.idle_ids),
-        "feasible": {vp.vehicle.id: bool(vp.feasibility.feasible)
-                     for vp in mission_plan.vehicles},
+        "feasible": {vp.vehicle_id: bool(vp.diagnostics.feasibility.feasible)
+                     for vp in mission_plan.vehicles
+                     if vp.diagnostics.feasibility is not None},
     }
     return Plan(mission_plan.mission.name, mission_plan.target_id, vehicles,
                 float(mission_plan.planning_seconds), mission_text, None, extra)

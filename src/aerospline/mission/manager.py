@@ -3,62 +3,15 @@
 Entry point: :func:`run_mission` ``(mission, *, seed=0, figures=False, progress=None,
 capture_errors=False) -> MissionResult``. It is a pure function of (mission, seed): no I/O, no
 printing; ``progress(fraction, text)`` is called as the mission unfolds. ``aerospline run``
-(cli/run.py) writes its outputs from the result; campaigns (issue 7) call it without figures and
+(cli/run.py) writes its outputs from the result; campaigns call it without figures and
 keep :meth:`MissionResult.row`.
 
-The result (stable; exports read it)
-------------------------------------
-All positions are local (north_m, east_m) of ``result.mission`` (``mission.origin`` anchors them
-for GeoJSON / KML / QGroundControl), times are mission times in s from the start, angles rad.
-
-``MissionResult``
-    ``mission`` (Mission), ``seed`` (int), ``events`` (tuple of :class:`~aerospline.mission.
-    events.Event`, in time order), ``tracks`` (dict vehicle id -> :class:`Track`, what was flown),
-    ``legs`` (tuple of :class:`Leg`: every trajectory a vehicle was sent, per vehicle and phase,
-    with the part of it flown), ``detections`` (tuple of :class:`Detection`), ``orbits`` (tuple
-    of :class:`Orbit`), ``targets`` (tuple of :class:`TargetOutcome`, priority order),
-    ``link`` (dict vehicle id -> :class:`LinkTraffic`), ``replans`` (tuple of :class:`Replan`,
-    with the measured planning time of each), ``lost`` (dict vehicle id -> time lost, s),
-    ``metrics`` (dict of coordination and path-following figures, see :meth:`MissionResult.row`),
-    ``phases`` (tuple of :class:`Phase`, only with ``figures=True``: each phase's segment table
-    and simulator result, for Figs. 1, 11, 12), ``wall_time_s``, ``error`` (None, or the message
-    of a run that failed with ``capture_errors=True``).
-
-``Track`` (one vehicle): ``time_s`` (m,), ``pos_ne_m`` (m, 2), ``heading_rad``, ``bank_rad``,
-    ``speed_mps``, ``speed_command_mps``, ``cross_track_m``, ``phase`` (m,) int; one row per
-    simulator step while the vehicle flies (every phase appended, no duplicate switch rows).
-
-``Leg`` (a trajectory sent to a vehicle): ``vehicle``, ``phase``, ``kind`` (:class:`LegKind`:
-    SEARCH, ORBIT, HOME), ``target`` (id or None), ``sub_goal_ids``, ``trajectory`` (the
-    coordinated, subdivided Trajectory the vehicle received), ``start_s`` (when it began flying
-    it), ``end_s`` (when it was replaced or finished), ``flown_length_m``, ``messages`` (tuple of
-    the 122-byte link messages, one per piece, :func:`aerospline.io.messages.encode_piece` layout),
-    ``segment_start_s`` (mission time at which each table segment starts, nominal).
-
-``Orbit``: ``vehicle``, ``target``, ``center_ne_m`` (2,), ``radius_m``, ``clockwise`` (bool),
-    ``start_s`` (circle entry, nominal), ``duration_s`` (confirm_orbit_s), ``end_s`` (confirmed,
-    NaN if not reached), ``trajectory`` (entry + circle pieces), ``feasible`` (bool).
-
-``Detection``: ``target``, ``vehicle``, ``time_s``, ``vehicle_ne_m`` (2,), ``target_ne_m`` (2,),
-    ``range_m``, ``confirmed_s`` (NaN until confirmed).
-
-``TargetOutcome``: ``target``, ``status`` (:class:`TargetStatus`: CONFIRMED, DETECTED (orbit not
-    finished), ABANDONED, NOT_FOUND (the mission ended first)), ``present`` (has a true location),
-    ``detected_s``, ``confirmed_s`` (NaN when not), ``vehicle`` (None when not detected),
-    ``covered`` (location ids covered, with the time each was reached: tuple of (id, time_s)).
-
-``LinkTraffic``: ``messages``, ``bytes`` (sum of the message sizes received),
-    ``dense_points``, ``dense_bytes`` (the same trajectories as waypoints every
-    :data:`DENSE_SPACING_M` m at :data:`DENSE_POINT_BYTES` bytes each).
-
-``Replan``: ``time_s`` (event), ``switch_s`` (when the new plans take over), ``trigger``
-    (EventKind), ``target`` (id or None), ``vehicles``, ``planning_s`` (measured wall time of
-    the planner and fit), ``latency_budget_s`` (the look-ahead used for the future point).
+The result types (:class:`~aerospline.mission.results.MissionResult` and the records it
+holds) live in :mod:`aerospline.mission.results`; they are re-exported here.
 """
 
 from __future__ import annotations
 
-import enum
 import math
 import time
 from collections.abc import Callable
@@ -67,8 +20,26 @@ from dataclasses import dataclass
 import numpy as np
 
 from aerospline.mission.events import Event, EventKind
+from aerospline.mission.plan import ConfirmMark, SubGoalVisit
+from aerospline.mission.results import (
+    DENSE_POINT_BYTES,
+    DENSE_SPACING_M,
+    PIECE_MESSAGE_BYTES,
+    Detection,
+    Leg,
+    LegKind,
+    LinkTraffic,
+    MissionResult,
+    Orbit,
+    Phase,
+    Replan,
+    TargetOutcome,
+    TargetStatus,
+    Track,
+    result_row,
+)
 from aerospline.mission.spec import Mission
-from aerospline.spline.trajectory import Trajectory
+from aerospline.spline.trajectory import Mark, Trajectory
 
 __all__ = [
     "DENSE_POINT_BYTES",
@@ -86,152 +57,9 @@ __all__ = [
     "TargetOutcome",
     "TargetStatus",
     "Track",
+    "result_row",
     "run_mission",
 ]
-
-#: Waypoint spacing of the dense path the link figures compare against, m (the planner's).
-DENSE_SPACING_M = 1.0
-#: Bytes per dense waypoint: north and east as int32 centimetres, like the message's points.
-DENSE_POINT_BYTES = 8
-#: Size of one piece message of ``aerospline.io.messages`` (fixed layout, 12-point quartic), bytes.
-#: The mission layer may not import io; without an ``encoder`` the link is counted with this
-#: (tests/mission check it against io.messages.MESSAGE_SIZE_BYTES).
-PIECE_MESSAGE_BYTES = 122
-
-
-class LegKind(enum.Enum):
-    """What a trajectory sent to a vehicle is for."""
-
-    SEARCH = "search"
-    ORBIT = "orbit"
-    HOME = "home"
-
-
-class TargetStatus(enum.Enum):
-    """How a target ended."""
-
-    CONFIRMED = "confirmed"
-    DETECTED = "detected"
-    ABANDONED = "abandoned"
-    NOT_FOUND = "not_found"
-
-
-@dataclass(frozen=True, eq=False)
-class Track:
-    """What one vehicle flew: per simulator step while it flies (see module docs)."""
-
-    vehicle: str
-    time_s: np.ndarray
-    pos_ne_m: np.ndarray
-    heading_rad: np.ndarray
-    bank_rad: np.ndarray
-    speed_mps: np.ndarray
-    speed_command_mps: np.ndarray
-    cross_track_m: np.ndarray
-    phase: np.ndarray
-
-    @property
-    def distance_m(self) -> float:
-        """Length of the flown polyline, m."""
-        if self.pos_ne_m.shape[0] < 2:
-            return 0.0
-        return float(np.sum(np.linalg.norm(np.diff(self.pos_ne_m, axis=0), axis=1)))
-
-
-@dataclass(frozen=True, eq=False)
-class Leg:
-    """A trajectory sent to a vehicle in one phase, and how much of it was flown."""
-
-    vehicle: str
-    phase: int
-    kind: LegKind
-    target: str | None
-    sub_goal_ids: tuple[str, ...]
-    trajectory: Trajectory
-    start_s: float
-    end_s: float
-    flown_length_m: float
-    messages: tuple[bytes, ...]
-    segment_start_s: tuple[float, ...]
-
-
-@dataclass(frozen=True, eq=False)
-class Orbit:
-    """A confirmation orbit around a detected target (radius >= r_min of the airframe)."""
-
-    vehicle: str
-    target: str
-    center_ne_m: np.ndarray
-    radius_m: float
-    clockwise: bool
-    start_s: float
-    duration_s: float
-    end_s: float
-    trajectory: Trajectory
-    feasible: bool
-
-
-@dataclass(frozen=True, eq=False)
-class Detection:
-    """A target seen by a vehicle's sensor."""
-
-    target: str
-    vehicle: str
-    time_s: float
-    vehicle_ne_m: np.ndarray
-    target_ne_m: np.ndarray
-    range_m: float
-    confirmed_s: float = math.nan
-
-
-@dataclass(frozen=True)
-class TargetOutcome:
-    """How a target of the list ended (see module docs)."""
-
-    target: str
-    status: TargetStatus
-    present: bool
-    detected_s: float
-    confirmed_s: float
-    vehicle: str | None
-    covered: tuple[tuple[str, float], ...]
-
-
-@dataclass(frozen=True)
-class LinkTraffic:
-    """Bytes a vehicle received as piece messages, against the dense path of the same plans."""
-
-    messages: int
-    bytes: int
-    dense_points: int
-    dense_bytes: int
-
-
-@dataclass(frozen=True)
-class Replan:
-    """One call of the planner during the mission, with its measured latency."""
-
-    time_s: float
-    switch_s: float
-    trigger: EventKind
-    target: str | None
-    vehicles: tuple[str, ...]
-    planning_s: float
-    latency_budget_s: float
-
-
-@dataclass(frozen=True, eq=False)
-class Phase:
-    """One stretch of coordinated flight between two re-plans (figures only)."""
-
-    index: int
-    start_s: float
-    end_s: float
-    vehicles: tuple[str, ...]
-    planned: tuple[Trajectory, ...]
-    sub_goal_pieces: tuple[tuple[int, ...], ...]
-    table: object  # coordination.segments.SegmentTable
-    sim: object  # sim.simulate.SimResult, over the whole phase as simulated (times from 0)
 
 
 @dataclass(frozen=True)
@@ -269,102 +97,6 @@ class ManagerConfig:
     dt_s: float = 0.05
     min_segment_s: float = 10.0
     max_mission_s: float | None = None
-
-
-@dataclass(frozen=True, eq=False)
-class MissionResult:
-    """Everything a mission run produced (see the module docs for each field)."""
-
-    mission: Mission
-    seed: int
-    events: tuple[Event, ...]
-    tracks: dict
-    legs: tuple[Leg, ...]
-    detections: tuple[Detection, ...]
-    orbits: tuple[Orbit, ...]
-    targets: tuple[TargetOutcome, ...]
-    link: dict
-    replans: tuple[Replan, ...]
-    lost: dict
-    metrics: dict
-    phases: tuple[Phase, ...] = ()
-    wall_time_s: float = 0.0
-    error: str | None = None
-
-    @property
-    def end_s(self) -> float:
-        """Mission time of the last event, s."""
-        return max((e.time_s for e in self.events), default=0.0)
-
-    def row(self) -> dict:
-        """One flat dict of figures (campaign row); see :func:`result_row`."""
-        return result_row(self)
-
-
-def _f(x) -> float | None:
-    x = float(x)
-    return x if math.isfinite(x) else None
-
-
-def result_row(result: MissionResult) -> dict:
-    """Flat metrics of a run (one campaign row); every value a number, string, bool or None.
-
-    Keys: ``seed``, ``error``, ``targets_present``, ``targets_confirmed``, ``targets_detected``,
-    ``targets_abandoned``, ``success`` (every present target confirmed), per target
-    ``<id>_status``, ``<id>_detected_s``, ``<id>_confirmed_s``, ``<id>_vehicle``;
-    ``first_detection_s``, ``last_confirmation_s``, ``mission_time_s``, ``distance_m`` (team),
-    ``distance_<vehicle>_m``, ``budget_used_<vehicle>_s``; the coordination and path-following
-    figures of :attr:`MissionResult.metrics` (``cross_track_rms_m``, ``cross_track_max_m``,
-    ``coordination_error_max_s``, ``arrival_spread_max_s``, ``saturation_max_s``); link figures
-    ``link_messages``, ``link_bytes``, ``dense_bytes``, ``link_ratio``; ``replans``,
-    ``replan_max_s``, ``replan_mean_s``; faults ``faults`` (count in the mission),
-    ``vehicles_lost`` (comma-separated ids) and ``lost_at_s`` (earliest); ``wall_time_s``.
-    """
-    row: dict = {"seed": int(result.seed), "error": result.error}
-    present = [t for t in result.targets if t.present]
-    conf = [t for t in result.targets if t.status is TargetStatus.CONFIRMED]
-    row["targets_present"] = len(present)
-    row["targets_confirmed"] = len(conf)
-    row["targets_detected"] = sum(t.status in (TargetStatus.CONFIRMED, TargetStatus.DETECTED)
-                                  for t in result.targets)
-    row["targets_abandoned"] = sum(t.status is TargetStatus.ABANDONED for t in result.targets)
-    row["success"] = result.error is None and all(
-        t.status is TargetStatus.CONFIRMED for t in present)
-    for t in result.targets:
-        row[f"{t.target}_status"] = t.status.value
-        row[f"{t.target}_detected_s"] = _f(t.detected_s)
-        row[f"{t.target}_confirmed_s"] = _f(t.confirmed_s)
-        row[f"{t.target}_vehicle"] = t.vehicle
-    det = [t.detected_s for t in result.targets if math.isfinite(t.detected_s)]
-    cf = [t.confirmed_s for t in result.targets if math.isfinite(t.confirmed_s)]
-    row["first_detection_s"] = min(det) if det else None
-    row["last_confirmation_s"] = max(cf) if cf else None
-    row["mission_time_s"] = float(result.end_s)
-    total = 0.0
-    for vid, tr in result.tracks.items():
-        d = tr.distance_m
-        total += d
-        row[f"distance_{vid}_m"] = d
-        row[f"budget_used_{vid}_s"] = float(tr.time_s[-1]) if tr.time_s.size else 0.0
-    row["distance_m"] = total
-    for k in ("cross_track_rms_m", "cross_track_max_m", "coordination_error_max_s",
-              "arrival_spread_max_s", "saturation_max_s"):
-        v = result.metrics.get(k)
-        row[k] = None if v is None else _f(v)
-    msgs = sum(x.messages for x in result.link.values())
-    nb = sum(x.bytes for x in result.link.values())
-    dense = sum(x.dense_bytes for x in result.link.values())
-    row.update(link_messages=msgs, link_bytes=nb, dense_bytes=dense,
-               link_ratio=(nb / dense) if dense else None)
-    lat = [r.planning_s for r in result.replans]
-    row["replans"] = len(lat)
-    row["replan_max_s"] = max(lat) if lat else None
-    row["replan_mean_s"] = float(np.mean(lat)) if lat else None
-    row["faults"] = len(result.mission.faults)
-    row["vehicles_lost"] = ",".join(sorted(result.lost)) or None
-    row["lost_at_s"] = min(result.lost.values()) if result.lost else None
-    row["wall_time_s"] = float(result.wall_time_s)
-    return row
 
 
 def run_mission(mission: Mission, *, seed: int = 0, figures: bool = False,
@@ -417,9 +149,10 @@ _FLY, _ORBIT, _DONE, _LOST = "fly", "orbit", "done", "lost"
 _SNAP_M = 0.05  # a cut this close to a piece end is made at the end
 
 
-@dataclass
+@dataclass(frozen=True, eq=False)
 class _Goal:
-    """A point along a vehicle's current path: a sub-goal, orbit entry or confirmation end."""
+    """A point along a vehicle's current path: a sub-goal, orbit entry or confirmation end
+    (a view of the path's marks, made afresh whenever it is read)."""
 
     id: str
     target: int
@@ -434,7 +167,7 @@ class _Veh:
     spec: object
     status: str = _FLY
     path: Trajectory | None = None
-    goals: list = None
+    orbit_entry_s: float | None = None  # arc length of the orbit circle's start on ``path``
     kind: LegKind = LegKind.SEARCH
     target: int | None = None
     state: np.ndarray | None = None
@@ -454,48 +187,6 @@ def _pose_at(traj: Trajectory, s: float) -> tuple[float, float, float]:
     return float(p[0]), float(p[1]), _heading_at(traj, s)
 
 
-def _cut(traj: Trajectory, s_a: float, s_b: float | None = None) -> list:
-    """Pieces of ``traj`` between arc lengths s_a and s_b (default its end), cut by subdivision."""
-    from aerospline.spline.subdivision import subdivide
-
-    ends = traj.piece_start_m
-    s_b = traj.length_m if s_b is None else s_b
-    out = []
-    for k, pc in enumerate(traj.pieces):
-        a, b = ends[k], ends[k + 1]
-        if b <= s_a + _SNAP_M or a >= s_b - _SNAP_M:
-            continue
-        if s_a - a > _SNAP_M:
-            pc = subdivide(pc, float(s_a - a))[1]
-            a = s_a
-        if b - s_b > _SNAP_M:
-            pc = subdivide(pc, float(s_b - a))[0]
-        out.append(pc)
-    return out
-
-
-def _piece_ends_at(traj: Trajectory, s_list) -> list[int]:
-    ends = traj.piece_start_m[1:]
-    out = []
-    for s in s_list:
-        k = int(np.argmin(np.abs(ends - s)))
-        if abs(ends[k] - s) < 0.5 and (not out or k > out[-1]):
-            out.append(k)
-    return out
-
-
-def _snap_goals(v) -> None:
-    """Put sub-goal and confirmation marks back on the piece ends they belong to (cuts by
-    subdivision change lengths by millimetres, which would otherwise add up)."""
-    ends = v.path.piece_start_m
-    for g in v.goals:
-        if g.kind == "orbit_entry":
-            continue
-        k = int(np.argmin(np.abs(ends - g.s_m)))
-        if abs(ends[k] - g.s_m) < 1.0:
-            g.s_m = float(ends[k])
-
-
 class _Flow:
     """The manager's state machine: phases of coordinated flight between re-plans."""
 
@@ -513,7 +204,7 @@ class _Flow:
         vec = w.vector_ne_mps
         self.wind = WindModel((float(vec[0]), float(vec[1])), w.gust_mps)
         self.r_plan = {v.id: planning_radius_m(v, mission) for v in mission.vehicles}
-        self.vs = [_Veh(i, v, goals=[]) for i, v in enumerate(mission.vehicles)]
+        self.vs = [_Veh(i, v) for i, v in enumerate(mission.vehicles)]
         self.by_id = {v.spec.id: v for v in self.vs}
         self.t = 0.0
         self.t_max = config.max_mission_s or max(v.time_budget_s for v in mission.vehicles) + 300
@@ -548,6 +239,27 @@ class _Flow:
 
     def target_id(self, j):
         return None if j is None else self.m.targets[j].id
+
+    def goals(self, v: _Veh) -> list[_Goal]:
+        """The sub-goals, orbit entry and confirmation along v's path, in order."""
+        if v.path is None:
+            return []
+        out = []
+        ids = self.m.target_ids
+        for mk in v.path.marks:
+            lab = mk.label
+            s_m = v.path.mark_length_m(mk)
+            if isinstance(lab, SubGoalVisit):
+                out.append(_Goal(lab.id, ids.index(lab.target_id), lab.location_index, s_m))
+            elif isinstance(lab, ConfirmMark):
+                out.append(_Goal(f"{lab.target_id}.confirm", ids.index(lab.target_id), -1,
+                                 s_m, "confirm"))
+        if v.orbit_entry_s is not None:
+            j = out[-1].target if out else -1
+            out.append(_Goal(f"{self.target_id(j)}.orbit", j, -1, v.orbit_entry_s,
+                             "orbit_entry"))
+            out.sort(key=lambda g: g.s_m)
+        return out
 
     def excluded(self, j) -> set[int]:
         return set(self.covered[j]) | self.dropped[j]
@@ -592,33 +304,21 @@ class _Flow:
             target = None
         return mp, time.perf_counter() - t0, target
 
-    def assign(self, v: _Veh, mp, target, prefix: list, prefix_goals: list) -> list[str]:
-        """Give v its part of plan ``mp`` after ``prefix`` pieces; returns its new sub-goal ids."""
-        vp = next((x for x in mp.vehicles if x.vehicle.id == v.spec.id), None)
-        if vp is None:
-            pieces = list(prefix)
-            new_goals = []
-        else:
-            off = sum(p.length_m for p in prefix)
-            pieces = list(prefix) + list(vp.trajectory.pieces)
-            ends = vp.trajectory.piece_start_m[1:]
-            new_goals = []
-            for gid, k in zip(vp.sub_goal_ids, vp.sub_goal_pieces, strict=True):
-                loc = int(gid.rsplit(".L", 1)[1]) - 1
-                new_goals.append(_Goal(gid, target, loc, float(off + ends[k])))
-        v.goals = list(prefix_goals) + new_goals
-        if pieces:
-            v.path = Trajectory(tuple(pieces), v.spec.airframe.speed_mps)
-            _snap_goals(v)
-        v.kind = LegKind.SEARCH if v.goals else LegKind.HOME
-        v.target = target if new_goals else (prefix_goals[0].target if prefix_goals else None)
+    def assign(self, v: _Veh, mp, target, prefix: Trajectory | None) -> list[str]:
+        """Give v its part of plan ``mp`` after ``prefix`` (the rest of its current path that it
+        keeps, with its marks); returns its new sub-goal ids."""
+        vp = mp.vehicle_plan(v.spec.id)
+        parts = ([prefix] if prefix is not None else []) + ([vp.trajectory] if vp else [])
+        new_ids = list(vp.sub_goal_ids) if vp is not None else []
+        v.orbit_entry_s = None
+        v.path = Trajectory.join(parts, v.spec.airframe.speed_mps) if parts else None
+        goals = self.goals(v)
+        v.kind = LegKind.SEARCH if goals else LegKind.HOME
+        v.target = target if new_ids else (goals[0].target if goals else None)
         v.home = v.spec.goal_ne_m is not None
-        if pieces:
-            v.path = Trajectory(tuple(pieces), v.spec.airframe.speed_mps)
-        else:
-            v.path = None
+        if v.path is None:
             self.finish(v, self.t, "nothing_to_do")
-        return [g.id for g in new_goals]
+        return new_ids
 
     def finish(self, v: _Veh, t: float, reason: str) -> None:
         if v.status in (_DONE, _LOST):
@@ -641,7 +341,7 @@ class _Flow:
         mp, secs, first = self.plan(first, starts, budgets)
         self.mark_unassigned(mp, first, 0.0)
         for v in self.vs:
-            ids = self.assign(v, mp, first, [], [])
+            ids = self.assign(v, mp, first, None)
             if v.path is not None:
                 self.log(0.0, v.spec.id, EventKind.PLANNED, target=self.target_id(first),
                          sub_goals=ids, planning_s=secs, length_m=v.path.length_m,
@@ -666,8 +366,7 @@ class _Flow:
     def mark_unassigned(self, mp, target, t) -> None:
         if target is None:
             return
-        for gid in mp.unassigned_ids:
-            self.dropped[target].add(int(gid.rsplit(".L", 1)[1]) - 1)
+        self.dropped[target].update(mp.unassigned)
         self.check_abandon(target, t)
 
     def fly_phase(self) -> None:
@@ -679,8 +378,7 @@ class _Flow:
         cfg, m = self.cfg, self.m
         fl = [v for v in self.vs if v.path is not None and v.status in (_FLY, _ORBIT)]
         trajs = [v.path for v in fl]
-        sgp = [_piece_ends_at(v.path, [g.s_m for g in v.goals if g.kind != "orbit_entry"])
-               for v in fl]
+        sgp = [[mk.piece_end for mk in v.path.marks] for v in fl]
         table = segment_table(trajs, sgp, min_duration_s=cfg.min_segment_s,
                               airframe=fl[0].spec.airframe, wind_ne_mps=self.wind.mean_ne_mps,
                               measure=False)
@@ -740,9 +438,10 @@ class _Flow:
         T = res.time_s
         n_rows = T.size
         queue = []  # (local time, order, kind, i, payload)
-        for i, v in enumerate(fl):
+        goals = {i: self.goals(v) for i, v in enumerate(fl)}
+        for i in range(len(fl)):
             ell = res.length_m[:, i]
-            for g in v.goals:
+            for g in goals[i]:
                 s_tab = g.s_m * scale[i]
                 hit = np.nonzero(ell >= s_tab - 0.5)[0]
                 if hit.size:
@@ -778,7 +477,7 @@ class _Flow:
                 for k in ks:
                     queue.append((float(T[k]), 2, "look", i, (j, float(d[k]), int(k))))
         queue.sort(key=lambda e: (e[0], e[1], e[3]))
-        sub_goal_left = {i: [g for g in v.goals if g.kind == "sub_goal"]
+        sub_goal_left = {i: [g for g in goals[i] if g.kind == "sub_goal"]
                          for i, v in enumerate(fl)}
         trig = None
         for tl, _, kind, i, pay in queue:
@@ -892,7 +591,7 @@ class _Flow:
         if kind in ("freed", "confirmed") and c is not None:
             busy = [v for v in team if v is not trig_v and any(
                 g.kind == "sub_goal" and g.target == c and g.s_m > s_sw[v.spec.id]
-                for g in v.goals)]
+                for g in self.goals(v))]
             if busy:
                 later = [j for j in self.unresolved() if j > c]
                 target = later[0] if later else None
@@ -902,17 +601,17 @@ class _Flow:
             # nothing left to search: only a vehicle off its way home needs a plan (one that
             # has finished an orbit, or still holds sub-goals of targets now resolved)
             team = [v for v in team if (v is trig_v and kind == "confirmed") or any(
-                g.kind == "sub_goal" and g.s_m > s_sw[v.spec.id] for g in v.goals)]
+                g.kind == "sub_goal" and g.s_m > s_sw[v.spec.id] for g in self.goals(v))]
         for v in team:
             vid = v.spec.id
             if v in busy:
-                last = max(g.s_m for g in v.goals if g.kind == "sub_goal" and g.target == c)
-                pre = _cut(v.path, s_sw[vid], last)
-                prefix[vid] = (s_sw[vid], last, pre)
+                last = max(g.s_m for g in self.goals(v)
+                           if g.kind == "sub_goal" and g.target == c)
+                pre = v.path.between(s_sw[vid], last)
+                prefix[vid] = pre
                 # the new plan starts where the cut prefix really ends (a subdivided piece's
                 # end can sit centimetres off the original's)
-                end = Trajectory(tuple(pre), v.path.speed_mps)
-                starts[vid] = _pose_at(end, end.length_m)
+                starts[vid] = _pose_at(pre, pre.length_m)
                 used = self.t + (last - s_sw[vid]) / v.path.speed_mps
             else:
                 starts[vid] = _pose_at(v.path, s_sw[vid])
@@ -928,7 +627,7 @@ class _Flow:
         trig_v = fl[trig["i"]] if trig["i"] >= 0 else None
         if kind == "fault":
             f = trig["fault"]
-            released = [g.id for g in trig_v.goals if g.kind == "sub_goal"
+            released = [g.id for g in self.goals(trig_v) if g.kind == "sub_goal"
                         and g.s_m > s_sw[trig_v.spec.id]]
             trig_v.status = _LOST
             self.lost[trig_v.spec.id] = f.lost_at_s
@@ -969,20 +668,17 @@ class _Flow:
         prefix = decision["prefix"]
         for v in team:
             vid = v.spec.id
-            for g in v.goals:  # sub-goals passed while the planner ran
+            for g in self.goals(v):  # sub-goals passed while the planner ran
                 if g.kind == "sub_goal" and g.s_m <= s_sw[vid] + 1e-6 and \
                         self.status[g.target] is None:
                     self.cover(g.target, g.loc, self.t)
-            if vid in prefix:
-                a, b, pre = prefix[vid]
-                goals = [_Goal(g.id, g.target, g.loc, g.s_m - a, g.kind) for g in v.goals
-                         if a < g.s_m <= b + 0.5]
+            pre = prefix.get(vid)
+            if pre is not None:
                 frm = "terminal_point"
             else:
-                pre, goals = [], []
                 frm = "current" if v is trig_v and kind in ("freed", "confirmed") \
                     else "future_point"
-            ids = self.assign(v, mp, target, pre, goals)
+            ids = self.assign(v, mp, target, pre)
             self.log(self.t, vid, EventKind.RETASKED, target=self.target_id(target),
                      trigger=trigger_kind.value, **{"from": frm}, sub_goals=ids,
                      planning_s=secs, switch_s=self.t, budget_s=decision["budgets"][vid],
@@ -990,16 +686,12 @@ class _Flow:
 
     def continue_path(self, v: _Veh, s0: float) -> None:
         """v keeps its path from arc length s0 on (re-cut for the next phase's table)."""
-        for g in v.goals:
+        for g in self.goals(v):
             if g.kind == "sub_goal" and g.s_m <= s0 + 1e-6 and self.status[g.target] is None:
                 self.cover(g.target, g.loc, self.t)
-        v.path = Trajectory(tuple(_cut(v.path, s0)), v.path.speed_mps)
-        self.shift_goals(v, s0)
-        _snap_goals(v)
-
-    def shift_goals(self, v: _Veh, s0: float) -> None:
-        v.goals = [_Goal(g.id, g.target, g.loc, g.s_m - s0, g.kind) for g in v.goals
-                   if g.s_m > s0 + 1e-6]
+        v.path = v.path.between(s0)
+        if v.orbit_entry_s is not None:
+            v.orbit_entry_s = v.orbit_entry_s - s0 if v.orbit_entry_s > s0 + 1e-6 else None
 
     def start_orbit(self, v: _Veh, j: int, s_now: float, t_e: float) -> None:
         from aerospline.mission.orbit import orbit_radius_m, plan_orbit
@@ -1015,12 +707,11 @@ class _Flow:
                         hold_s=max(30.0, 3 * self.latency_s),
                         airspace=self.airspace)
         v.status = _ORBIT
-        v.path = op.trajectory
+        v.path = op.trajectory.with_marks([Mark(op.confirm_piece, ConfirmMark(tgt.id))])
+        v.orbit_entry_s = op.entry_length_m
         v.kind = LegKind.ORBIT
         v.target = j
         v.home = False
-        v.goals = [_Goal(f"{tgt.id}.orbit", j, -1, op.entry_length_m, "orbit_entry"),
-                   _Goal(f"{tgt.id}.confirm", j, -1, op.confirm_length_m, "confirm")]
         v.orbit = len(self.orbits)
         self.orbits.append(dict(vehicle=v.spec.id, target=tgt.id, center=op.center_ne_m,
                                 radius_m=op.radius_m, clockwise=op.clockwise,
@@ -1079,7 +770,8 @@ class _Flow:
             lk[2] += int(math.ceil(tt[i].length_m / DENSE_SPACING_M)) + 1
             flown = min(float(res.length_m[k_sw, i]), tt[i].length_m)
             self.legs.append(Leg(vid, self.phase, v.kind, self.target_id(v.target),
-                                 tuple(g.id for g in v.goals if g.kind == "sub_goal"), tt[i],
+                                 tuple(g.id for g in self.goals(v) if g.kind == "sub_goal"),
+                                 tt[i],
                                  t0, t0 + t_sw, flown, tuple(msgs), tuple(seg_t)))
             # path following: after capture (|y| < 5 m) within this phase, up to the switch
             y = res.cross_track_m[:k_sw + 1, i]

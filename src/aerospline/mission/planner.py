@@ -21,12 +21,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from aerospline.errors import InputError
+from aerospline.mission.plan import PlanDiagnostics, SubGoalVisit, VehiclePlan
 from aerospline.mission.spec import Mission, Vehicle
 from aerospline.planning.airspace import Airspace, NoFlyZone
 from aerospline.planning.team import SubGoal, TeamPlan, TeamVehicle, plan_team
-from aerospline.spline import Trajectory
-from aerospline.spline.feasibility import FeasibilityReport
 from aerospline.spline.flyable import FIT_TOLERANCE_M, fit_feasible
+from aerospline.spline.trajectory import Mark
 from aerospline.units import G_MPS2
 
 #: Share of the bank authority the planned path may use (algorithms.md §1.4).
@@ -34,44 +34,32 @@ BANK_MARGIN = 0.7
 
 
 @dataclass(frozen=True)
-class VehiclePlan:
-    """One vehicle's plan: sub-goals in visiting order, dense path, fitted trajectory.
-
-    ``sub_goal_pieces[k]`` is the index of the trajectory piece that ends at sub-goal k.
-    """
-
-    vehicle: Vehicle
-    sub_goal_ids: tuple[str, ...]
-    sub_goals_ne_m: np.ndarray
-    arrival_s: tuple[float, ...]
-    path_ne_m: np.ndarray
-    trajectory: Trajectory
-    sub_goal_pieces: tuple[int, ...]
-    fit_max_deviation_m: float
-    feasibility: FeasibilityReport
-    turn_radius_m: float
-
-    @property
-    def length_m(self) -> float:
-        return self.trajectory.length_m
-
-    @property
-    def duration_s(self) -> float:
-        return self.trajectory.duration_s
-
-
-@dataclass(frozen=True)
 class MissionPlan:
-    """A plan of the team for one target."""
+    """A plan of the team for one target: a :class:`VehiclePlan` per vehicle that flies.
+
+    ``unassigned`` holds the location indices of the target that no vehicle could reach
+    within its budget; ``idle_ids`` the vehicles with nothing to fly.
+    """
 
     mission: Mission
     target_id: str
     vehicles: tuple[VehiclePlan, ...]
-    unassigned_ids: tuple[str, ...]
+    unassigned: tuple[int, ...]
     planning_seconds: float
     team: TeamPlan
     stats: dict = field(default_factory=dict)
     idle_ids: tuple[str, ...] = ()
+
+    @property
+    def unassigned_ids(self) -> tuple[str, ...]:
+        """Display ids of the unassigned locations."""
+        from aerospline.mission.plan import location_id
+
+        return tuple(location_id(self.target_id, k) for k in self.unassigned)
+
+    def vehicle_plan(self, vehicle_id: str) -> VehiclePlan | None:
+        """The plan of one vehicle, or None when it has nothing to fly."""
+        return next((vp for vp in self.vehicles if vp.vehicle_id == vehicle_id), None)
 
 
 def mission_airspace(mission: Mission) -> Airspace:
@@ -89,15 +77,15 @@ def planning_radius_m(vehicle: Vehicle, mission: Mission) -> float:
 
 
 def target_sub_goals(mission: Mission, target_index: int, *,
-                     exclude: set[int] | None = None) -> list[SubGoal]:
-    """The probable locations of target ``target_index`` as sub-goals ``<target>.L<k>``."""
+                     exclude: set[int] | None = None) -> tuple[list[SubGoal], list[int]]:
+    """The probable locations of target ``target_index`` as sub-goals, and their indices."""
     if not 0 <= target_index < len(mission.targets):
         raise InputError(f"target_index: must be in [0, {len(mission.targets) - 1}], "
                          f"got {target_index!r}")
     t = mission.targets[target_index]
     exclude = exclude or set()
-    return [SubGoal(f"{t.id}.L{k + 1}", loc.path_ne_m) for k, loc in enumerate(t.locations)
-            if k not in exclude]
+    keep = [k for k in range(len(t.locations)) if k not in exclude]
+    return ([SubGoal(f"{t.id}.L{k + 1}", t.locations[k].path_ne_m) for k in keep], keep)
 
 
 def plan_mission(mission: Mission, *, target_index: int = 0, exclude_locations=None,
@@ -136,7 +124,8 @@ def plan_mission(mission: Mission, *, target_index: int = 0, exclude_locations=N
         team.append(TeamVehicle(vid, v.airframe, pose, float(budget), v.goal_ne_m,
                                 planning_radius_m(v, mission),
                                 mission.wind.speed_mps + mission.wind.gust_mps))
-    goals = target_sub_goals(mission, target_index, exclude=exclude_locations)
+    goals, loc_index = target_sub_goals(mission, target_index, exclude=exclude_locations)
+    target_id = mission.targets[target_index].id
     tp = plan_team(airspace, team, goals, time_limit_s=time_limit_s, seed=seed)
     t_plan = time.perf_counter() - t0
     plans = []
@@ -150,16 +139,18 @@ def plan_mission(mission: Mission, *, target_index: int = 0, exclude_locations=N
         fit, rep = fit_feasible(pts, v.airframe, breaks, fit_tolerance_m)
         traj = fit.trajectory
         pieces = _pieces_ending_at(fit.break_indices, breaks)
-        sg = (np.array([goals[j].exit for j in route.sub_goals]) if route.sub_goals
-              else np.empty((0, 2)))
-        plans.append(VehiclePlan(v, tuple(goals[j].id for j in route.sub_goals), sg,
-                                 _arrivals(traj, pieces), route.points_ne_m, traj, pieces,
-                                 fit.max_deviation_m, rep, tv.radius_m))
-    unassigned = tuple(goals[j].id for j in tp.unassigned)
+        ends = traj.piece_start_m[1:]
+        marks = [Mark(k, SubGoalVisit(target_id, loc_index[j], np.array(goals[j].exit, float),
+                                      float(ends[k] / traj.speed_mps)))
+                 for j, k in zip(route.sub_goals, pieces, strict=True)]
+        plans.append(VehiclePlan(
+            v.id, v.airframe, traj.with_marks(marks), float(tv.budget_s), v.goal_ne_m,
+            route.points_ne_m, PlanDiagnostics(fit.max_deviation_m, rep, tv.radius_m)))
+    unassigned = tuple(loc_index[j] for j in tp.unassigned)
     total = time.perf_counter() - t0
     stats = dict(tp.stats, route_s=t_plan, fit_and_check_s=total - t_plan)
-    return MissionPlan(mission, mission.targets[target_index].id, tuple(plans), unassigned,
-                       total, tp, stats, tuple(idle))
+    return MissionPlan(mission, target_id, tuple(plans), unassigned, total, tp, stats,
+                       tuple(idle))
 
 
 #: Spacing of the points handed to the fit, m. A 12-point piece between two sub-goals 200 m
@@ -200,8 +191,3 @@ def _pieces_ending_at(break_indices, point_indices) -> tuple[int, ...]:
             raise AssertionError(f"fit did not break at sub-goal point {p}")  # a bug if fired
         out.append(ends.index(p))
     return tuple(out)
-
-
-def _arrivals(traj: Trajectory, pieces) -> tuple[float, ...]:
-    ends = traj.piece_start_m[1:]
-    return tuple(float(ends[k] / traj.speed_mps) for k in pieces)

@@ -139,14 +139,28 @@ class SplinePiece:
 
 
 @dataclass(frozen=True)
+class Mark:
+    """A label on the END of piece ``piece_end`` of a trajectory (a sub-goal, a confirmation).
+
+    ``label`` is any hashable value the caller chooses; cuts (:meth:`Trajectory.between`) and
+    joins (:meth:`Trajectory.join`) keep a mark on the end of the same stretch of path.
+    """
+
+    piece_end: int
+    label: object
+
+
+@dataclass(frozen=True)
 class Trajectory:
     """Consecutive spline pieces flown at constant speed (one ends where the next begins).
 
     Evaluation by arc length s (m) along the whole trajectory, or by time t = s / V (s).
+    ``marks`` label piece ends (e.g. the sub-goals a route reaches), in increasing piece order.
     """
 
     pieces: tuple[SplinePiece, ...]
     speed_mps: float
+    marks: tuple[Mark, ...] = ()
 
     def __post_init__(self) -> None:
         if not self.pieces:
@@ -156,10 +170,48 @@ class Trajectory:
             raise InputError(f"speed_mps: must be a finite number > 0, got {v!r}")
         object.__setattr__(self, "pieces", tuple(self.pieces))
         object.__setattr__(self, "speed_mps", float(v))
+        marks = tuple(self.marks)
+        n = len(self.pieces)
+        last = -1
+        for k, m in enumerate(marks):
+            j = m.piece_end if isinstance(m, Mark) else None
+            if not (isinstance(j, (int, np.integer)) and last <= j < n):
+                raise InputError(f"marks[{k}]: must be a Mark on a piece end in "
+                                 f"[{max(last, 0)}, {n - 1}] (non-decreasing), got {m!r}")
+            last = int(j)
+        object.__setattr__(self, "marks", marks)
 
     @classmethod
-    def of(cls, pieces: Sequence[SplinePiece], speed_mps: float) -> Trajectory:
-        return cls(tuple(pieces), speed_mps)
+    def of(cls, pieces: Sequence[SplinePiece], speed_mps: float, marks=()) -> Trajectory:
+        return cls(tuple(pieces), speed_mps, tuple(marks))
+
+    @classmethod
+    def join(cls, parts: Sequence[Trajectory], speed_mps: float | None = None) -> Trajectory:
+        """The trajectory flying ``parts`` one after the other, their marks kept (speed: the
+        first part's unless given)."""
+        if not parts:
+            raise InputError("parts: must hold at least one trajectory, got none")
+        pieces, marks = [], []
+        for tr in parts:
+            marks.extend(Mark(m.piece_end + len(pieces), m.label) for m in tr.marks)
+            pieces.extend(tr.pieces)
+        return cls(tuple(pieces), parts[0].speed_mps if speed_mps is None else speed_mps,
+                   tuple(marks))
+
+    def between(self, s_a: float, s_b: float | None = None) -> Trajectory:
+        """The part between arc lengths ``s_a`` and ``s_b`` (default: the end), m, cut once from
+        the original pieces; marks inside the part are kept (:mod:`aerospline.spline.cut`)."""
+        from aerospline.spline.cut import trajectory_between
+
+        return trajectory_between(self, s_a, s_b)
+
+    def with_marks(self, marks) -> Trajectory:
+        """The same pieces and speed with ``marks`` instead."""
+        return Trajectory(self.pieces, self.speed_mps, tuple(marks))
+
+    def mark_length_m(self, mark: Mark) -> float:
+        """Arc length at the end of the piece a mark sits on, m."""
+        return float(self.piece_start_m[mark.piece_end + 1])
 
     @cached_property
     def piece_start_m(self) -> np.ndarray:

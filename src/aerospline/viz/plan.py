@@ -65,11 +65,11 @@ def plot_plan(plan, path, *, title: str | None = None) -> Path:
         col = VEHICLE_COLOURS[k % len(VEHICLE_COLOURS)]
         pts = vp.trajectory.sample(5.0)
         ax.plot(pts[:, 1], pts[:, 0], color=col, lw=1.6,
-                label=f"{vp.vehicle.id}: {vp.length_m / 1000:.1f} km, {vp.duration_s:.0f} s")
-        s = vp.vehicle.start_ne_m
+                label=f"{vp.vehicle_id}: {vp.length_m / 1000:.1f} km, {vp.duration_s:.0f} s")
+        s = vp.trajectory.pieces[0].start_ne_m
         ax.plot(s[1], s[0], "o", color=col, ms=7)
-        for sg in vp.sub_goals_ne_m:
-            ax.plot(sg[1], sg[0], "o", mfc="none", mec=col, ms=12, mew=1.5)
+        for sg in vp.visits:
+            ax.plot(sg.pos_ne_m[1], sg.pos_ne_m[0], "o", mfc="none", mec=col, ms=12, mew=1.5)
     _axes_en(ax)
     ax.legend(loc="best", fontsize=7)
     ax.set_title(title or f"{mission.name}: plan for {plan.target_id} "
