@@ -47,3 +47,56 @@ def test_coordination_and_path_following_figures_are_bounded(result):
     m = result.metrics
     assert m["arrival_spread_max_s"] <= 0.5
     assert m["cross_track_rms_m"] <= 3.0
+
+
+def test_a_loss_right_after_a_switch_is_acted_on():
+    """uav2 lost at 400 s, 11 s after the T1 detection's switch: the loss is reported, its
+    work goes to uav1, and every target is still confirmed (by uav1)."""
+    import dataclasses
+
+    from aerospline.mission.spec import Fault
+
+    m = dataclasses.replace(default_mission(), faults=(Fault("uav2", 400.0),))
+    res = run_mission(m, seed=0, config=ManagerConfig(adaptive_latency=False))
+    assert res.lost == {"uav2": 400.0}
+    lost = [e for e in res.events if e.kind is EventKind.VEHICLE_LOST]
+    assert [(e.vehicle, e.time_s) for e in lost] == [("uav2", 400.0)]
+    assert [t.status for t in res.targets] == [TargetStatus.CONFIRMED] * 3
+    assert {t.vehicle for t in res.targets[1:]} == {"uav1"}
+    assert res.tracks["uav2"].time_s[-1] <= 400.0 + 1e-9
+
+
+class _RecordingFleet:
+    """A fleet that passes everything to a SimulatedFleet and records the calls."""
+
+    def __init__(self, inner):
+        self.inner, self.calls = inner, []
+
+    def dispatch(self, orders):
+        self.calls.append(("dispatch", orders.start_s, orders.vehicle_ids))
+        self.inner.dispatch(orders)
+
+    def advance(self, until_s):
+        self.calls.append(("advance", until_s))
+        return self.inner.advance(until_s)
+
+
+def test_the_manager_reaches_the_aircraft_only_through_its_fleet():
+    """run_mission(fleet=...) flies through the given fleet: dispatches in time order, each
+    followed by advances to later and later times, and the same outcome as the default."""
+    from aerospline.mission.fleet import SimulatedFleet
+
+    m = default_mission()
+    fleet = _RecordingFleet(SimulatedFleet(m, seed=0, dt_s=0.05))
+    res = run_mission(m, seed=0, config=ManagerConfig(adaptive_latency=False), fleet=fleet)
+    starts = [c[1] for c in fleet.calls if c[0] == "dispatch"]
+    assert len(starts) == res.metrics["phases"] and starts == sorted(starts)
+    last, t_adv = -1.0, -1.0
+    for c in fleet.calls:
+        if c[0] == "dispatch":
+            assert c[1] >= t_adv - 25.0  # a switch never lies before the rows acted on
+            last, t_adv = c[1], c[1]
+        else:
+            assert c[1] > t_adv - 1e-9 and c[1] >= last
+            t_adv = c[1]
+    assert [t.status for t in res.targets] == [TargetStatus.CONFIRMED] * 3

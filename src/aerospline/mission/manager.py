@@ -20,6 +20,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from aerospline.mission.events import Event, EventKind
+from aerospline.mission.fleet import (
+    Fleet,
+    Orders,
+    SimulatedFleet,
+    phase_rows,
+    simulator_wind,
+)
 from aerospline.mission.plan import ConfirmMark, SubGoalVisit
 from aerospline.mission.results import (
     DENSE_POINT_BYTES,
@@ -38,7 +45,8 @@ from aerospline.mission.results import (
     Track,
     result_row,
 )
-from aerospline.mission.spec import Mission
+from aerospline.mission.sensing import footprint_looks, inside_footprint
+from aerospline.mission.spec import Fault, Mission
 from aerospline.spline.trajectory import Mark, Trajectory
 
 __all__ = [
@@ -103,7 +111,8 @@ def run_mission(mission: Mission, *, seed: int = 0, figures: bool = False,
                 progress: Callable[[float, str], None] | None = None,
                 capture_errors: bool = False,
                 config: ManagerConfig | None = None,
-                encoder: Callable[..., bytes] | None = None) -> MissionResult:
+                encoder: Callable[..., bytes] | None = None,
+                fleet: Fleet | None = None) -> MissionResult:
     """Fly ``mission`` to the end with discovery and re-tasking (Sec. 2).
 
     Parameters
@@ -124,6 +133,9 @@ def run_mission(mission: Mission, *, seed: int = 0, figures: bool = False,
         and kept in each :class:`Leg` (``aerospline run`` passes it; the mission layer cannot
         import io). Without it the link bytes are counted as :data:`PIECE_MESSAGE_BYTES` per
         piece and ``Leg.messages`` is empty.
+    fleet : Fleet, optional, keyword-only
+        The aircraft (:mod:`aerospline.mission.fleet`); default a :class:`SimulatedFleet` of
+        the mission, seeded with ``seed``.
 
     Returns
     -------
@@ -132,7 +144,7 @@ def run_mission(mission: Mission, *, seed: int = 0, figures: bool = False,
     t0 = time.perf_counter()
     try:
         flow = _Flow(mission, seed=int(seed), config=config or ManagerConfig(),
-                           keep_phases=figures, progress=progress, encoder=encoder)
+                     keep_phases=figures, progress=progress, encoder=encoder, fleet=fleet)
         flow.run()
         return flow.result(time.perf_counter() - t0)
     except Exception as exc:  # noqa: BLE001 - a failed campaign run is a row
@@ -191,18 +203,17 @@ class _Flow:
     """The manager's state machine: phases of coordinated flight between re-plans."""
 
     def __init__(self, mission: Mission, *, seed: int, config: ManagerConfig,
-                 keep_phases: bool, progress, encoder=None) -> None:
+                 keep_phases: bool, progress, encoder=None, fleet=None) -> None:
         from aerospline.mission.planner import mission_airspace, planning_radius_m
-        from aerospline.sim.simulate import WindModel
 
         self.m, self.seed, self.cfg, self.keep, self.progress = (
             mission, seed, config, keep_phases, progress)
         self.encoder = encoder
+        self.fleet = fleet if fleet is not None else SimulatedFleet(
+            mission, seed, config.dt_s, keep_records=keep_phases)
         self.rng = np.random.default_rng(seed)
         self.airspace = mission_airspace(mission)
-        w = mission.wind
-        vec = w.vector_ne_mps
-        self.wind = WindModel((float(vec[0]), float(vec[1])), w.gust_mps)
+        self.wind = simulator_wind(mission)
         self.r_plan = {v.id: planning_radius_m(v, mission) for v in mission.vehicles}
         self.vs = [_Veh(i, v) for i, v in enumerate(mission.vehicles)]
         self.by_id = {v.spec.id: v for v in self.vs}
@@ -227,7 +238,6 @@ class _Flow:
         self.latency_s = config.replan_latency_s
         self.metric_parts = {"xt": [], "coord": [], "spread": [], "sat": np.zeros(len(self.vs))}
         self.phase = 0
-        self.faults = sorted(mission.faults, key=lambda f: f.lost_at_s)
         self.link = {v.spec.id: [0, 0, 0] for v in self.vs}  # messages, bytes, dense points
 
     # -- bookkeeping -------------------------------------------------------------------------
@@ -370,12 +380,12 @@ class _Flow:
         self.check_abandon(target, t)
 
     def fly_phase(self) -> None:
-        from aerospline.coordination.consensus import TEAM_GAINS
-        from aerospline.coordination.network import LossyNetwork, RangeTopology
+        """Send the flying vehicles their coordinated pieces and follow them to the next switch:
+        the first trigger (a freed vehicle with work to plan, a detection, a confirmation, a
+        loss) plus the planner's look-ahead, or the end of the flight."""
         from aerospline.coordination.segments import segment_table
-        from aerospline.sim.simulate import SimConfig, simulate_team
 
-        cfg, m = self.cfg, self.m
+        cfg = self.cfg
         fl = [v for v in self.vs if v.path is not None and v.status in (_FLY, _ORBIT)]
         trajs = [v.path for v in fl]
         sgp = [[mk.piece_end for mk in v.path.marks] for v in fl]
@@ -383,30 +393,21 @@ class _Flow:
                               airframe=fl[0].spec.airframe, wind_ne_mps=self.wind.mean_ne_mps,
                               measure=False)
         tt = table.trajectories()
-        maps = table.coordination_maps()
         scale = np.array([a.length_m / b.length_m for a, b in zip(tt, trajs, strict=True)])
-        n = len(fl)
         t0 = self.t
-        horizon = self.t_max - t0
-        for f in self.faults:
-            if f.lost_at_s > t0 + 1e-9 and self.by_id[f.vehicle].status in (_FLY, _ORBIT):
-                horizon = min(horizon, f.lost_at_s - t0 + 2 * cfg.dt_s)
+        self.fleet.dispatch(Orders(t0, tuple(v.spec.id for v in fl), table, self.t_max))
+        rows = _PhaseRows(self.fleet, t0, cfg.dt_s)
+        scan = _Scan(self, fl, scale, t0)
+        while True:
+            rows.more(rows.last_s + ADVANCE_STEP_S)
+            trig = scan.process(rows.view)
+            if rows.complete or (trig is not None and rows.last_s >= trig["t_sw"] - 1e-9):
                 break
-        net_m = m.network
-        net = LossyNetwork(n, rate_hz=net_m.rate_hz, drop_probability=net_m.packet_loss,
-                           topology=RangeTopology(net_m.range_m) if net_m.range_m else None,
-                           rng=self.seed * 7919 + self.phase + 1)
-        scfg = SimConfig(dt_s=cfg.dt_s, seed=self.seed * 1000 + self.phase,
-                         consensus_gains=TEAM_GAINS,
-                         max_duration_s=max(horizon, 2 * cfg.dt_s))
-        states = np.array([v.state for v in fl])
-        res = simulate_team(tt, fl[0].spec.airframe, maps=maps, network=net, wind=self.wind,
-                            config=scfg, initial_states=states, initial_length_m=np.zeros(n),
-                            initial_speed_mps=np.array([v.speed for v in fl]))
-        trig = self.scan(fl, res, scale, t0)
-        T = res.time_s
+        trig = scan.finish(rows)
         decision, planned = None, None
         for _ in range(4):
+            res = rows.view
+            T = res.phase_time_s
             k_sw = trig["k_sw"]
             self.t = t0 + float(T[k_sw])
             s_sw = {v.spec.id: min(float(res.length_m[k_sw, i]) / scale[i], trajs[i].length_m)
@@ -417,13 +418,17 @@ class _Flow:
                 break
             planned = self.plan(decision["target"], decision["starts"], decision["budgets"])
             look_ahead = float(T[k_sw]) - trig["t_e"]
-            if planned[1] <= look_ahead + 1e-9 or k_sw == T.size - 1 or \
+            if planned[1] <= look_ahead + 1e-9 or (rows.complete and k_sw == T.size - 1) or \
                     not self.cfg.adaptive_latency:
                 break
             # the planner took longer than the look-ahead: plan again from further ahead
-            trig = self.trigger(trig["kind"], trig["i"], trig["t_e"], T,
-                                look_ahead_s=1.25 * planned[1], extra=trig)
-        self.record_phase(fl, res, table, tt, trajs, sgp, scale, t0, k_sw)
+            trig = dict(trig, t_sw=trig["t_e"] + 1.25 * planned[1])
+            rows.reach(trig["t_sw"])
+            trig = rows.snap(trig)
+        scan.remember_inside(rows.view, trig["k_sw"])
+        self.record_phase(fl, rows.view, table, tt, trajs, sgp, scale, t0, trig["k_sw"])
+        k_sw = trig["k_sw"]
+        res = rows.view
         for i, v in enumerate(fl):
             v.state = np.array([res.roll_rate_radps[k_sw, i], res.bank_rad[k_sw, i],
                                 res.heading_rad[k_sw, i], *res.pos_ne_m[k_sw, i]])
@@ -431,138 +436,9 @@ class _Flow:
         self.phase += 1
         self.commit(trig, fl, s_sw, ended, decision, planned)
 
-    # -- phase scan --------------------------------------------------------------------------
-    def scan(self, fl, res, scale, t0) -> dict:
-        """Walk the phase's events in time order up to the first trigger; returns the trigger."""
-        m, cfg = self.m, self.cfg
-        T = res.time_s
-        n_rows = T.size
-        queue = []  # (local time, order, kind, i, payload)
-        goals = {i: self.goals(v) for i, v in enumerate(fl)}
-        for i in range(len(fl)):
-            ell = res.length_m[:, i]
-            for g in goals[i]:
-                s_tab = g.s_m * scale[i]
-                hit = np.nonzero(ell >= s_tab - 0.5)[0]
-                if hit.size:
-                    queue.append((float(T[hit[0]]), 1, g.kind, i, g))
-            fin = res.finish_time_s[i]
-            if np.isfinite(fin):
-                queue.append((float(fin), 3, "path_end", i, None))
-        for f in self.faults:
-            if f.vehicle in [v.spec.id for v in fl] and t0 - 1e-9 < f.lost_at_s <= t0 + T[-1]:
-                i = [v.spec.id for v in fl].index(f.vehicle)
-                queue.append((f.lost_at_s - t0, 0, "fault", i, f))
-        # sensor looks
-        present = [j for j in self.unresolved() if m.targets[j].true_location_ne_m is not None]
-        for i, v in enumerate(fl):
-            act = res.active[:, i].copy()
-            act[0] = True
-            r_fp = v.spec.sensor.footprint_radius_m
-            for j in present:
-                d = np.linalg.norm(res.pos_ne_m[:, i] - m.targets[j].true_location_ne_m, axis=1)
-                inside = (d <= r_fp) & act
-                prev = np.r_[self.inside.get((v.idx, j), False), inside[:-1]]
-                if cfg.look_interval_s is None:
-                    ks = np.nonzero(inside & ~prev)[0]
-                else:
-                    ks = []
-                    nxt = self.next_look.get((v.idx, j), 0.0) - t0
-                    for k in np.nonzero(inside)[0]:
-                        if not prev[k]:
-                            nxt = T[k]
-                        if T[k] >= nxt - 1e-9:
-                            ks.append(k)
-                            nxt = T[k] + cfg.look_interval_s
-                for k in ks:
-                    queue.append((float(T[k]), 2, "look", i, (j, float(d[k]), int(k))))
-        queue.sort(key=lambda e: (e[0], e[1], e[3]))
-        sub_goal_left = {i: [g for g in goals[i] if g.kind == "sub_goal"]
-                         for i, v in enumerate(fl)}
-        trig = None
-        for tl, _, kind, i, pay in queue:
-            if trig is not None and tl > trig["t_sw"] + 1e-9:
-                break
-            v = fl[i]
-            if v.status in (_LOST, _DONE):
-                continue
-            t_abs = t0 + tl
-            if kind == "sub_goal":
-                sub_goal_left[i] = [g for g in sub_goal_left[i] if g is not pay]
-                if self.status[pay.target] is None:
-                    self.cover(pay.target, pay.loc, t_abs)
-                if trig is None and not sub_goal_left[i] and v.status == _FLY:
-                    self.log(t_abs, v.spec.id, EventKind.FREED, reason="route_complete")
-                    if self.freed_wants_replan(v, fl):
-                        trig = self.trigger("freed", i, tl, T)
-            elif kind == "orbit_entry":
-                o = self.orbits[v.orbit]
-                o["start_s"] = t_abs
-                self.log(t_abs, v.spec.id, EventKind.ORBIT_STARTED, target=o["target"],
-                         radius_m=o["radius_m"], center_north_m=float(o["center"][0]),
-                         center_east_m=float(o["center"][1]), orbit_s=o["duration_s"],
-                         entry_s=t_abs - o["switch_s"])
-            elif kind == "confirm" and self.status[pay.target] is not TargetStatus.CONFIRMED:
-                # A confirmation between an earlier trigger and its switch still counts (the
-                # orbit was flown); only the re-tasking it would start waits for that switch.
-                o = self.orbits[v.orbit]
-                o["end_s"] = t_abs
-                j = pay.target
-                self.status[j] = TargetStatus.CONFIRMED
-                self.confirmed[j] = t_abs
-                self.log(t_abs, v.spec.id, EventKind.CONFIRMED, target=m.targets[j].id,
-                         orbit_s=t_abs - o.get("start_s", t_abs))
-                self.log(t_abs, v.spec.id, EventKind.FREED, reason="orbit_complete")
-                if trig is None:
-                    trig = self.trigger("confirmed", i, tl, T)
-            elif kind == "fault" and trig is None:
-                trig = self.trigger("fault", i, tl, T)
-                trig["fault"] = pay
-            elif kind == "look" and trig is None:
-                j, rng_m, k = pay
-                if self.status[j] is not None:
-                    continue
-                p = v.spec.sensor.detection_probability
-                if self.rng.random() < p:
-                    tgt = m.targets[j]
-                    self.status[j] = TargetStatus.DETECTED
-                    self.detected[j] = (t_abs, v.spec.id)
-                    pos = res.pos_ne_m[k, i]
-                    self.detections.append(Detection(tgt.id, v.spec.id, t_abs, pos.copy(),
-                                                     tgt.true_location_ne_m.copy(), rng_m))
-                    self.log(t_abs, v.spec.id, EventKind.DETECTED, target=tgt.id,
-                             target_north_m=float(tgt.true_location_ne_m[0]),
-                             target_east_m=float(tgt.true_location_ne_m[1]), range_m=rng_m,
-                             look=self.cfg.look_interval_s or "pass")
-                    trig = self.trigger("detected", i, tl, T)
-                    trig["target"] = j
-            elif kind == "path_end":
-                if trig is not None and tl >= trig["t_sw"] - 1e-9:
-                    continue
-                if v.status == _FLY and (trig is None or tl < trig["t_e"]):
-                    v.state = np.array([0.0, 0.0, res.heading_rad[-1, i],
-                                        *res.finish_pos_ne_m[i]])
-                    self.finish(v, t_abs, "home" if v.home else "end_of_plan")
-        if trig is None:
-            trig = {"kind": "end", "k_sw": n_rows - 1, "t_e": float(T[-1]),
-                    "t_sw": float(T[-1]), "i": -1}
-        # remember who is inside a footprint at the switch, for the next phase's passes
-        k_sw = trig["k_sw"]
-        for i, v in enumerate(fl):
-            for j in present:
-                d = np.linalg.norm(res.pos_ne_m[k_sw, i] - m.targets[j].true_location_ne_m)
-                self.inside[(v.idx, j)] = bool(d <= v.spec.sensor.footprint_radius_m)
-        return trig
-
-    def trigger(self, kind: str, i: int, tl: float, T, *, look_ahead_s: float | None = None,
-                extra: dict | None = None) -> dict:
-        """The switch row for an event at local time tl: now + the planner's look-ahead."""
-        dt = self.cfg.dt_s
-        t_sw = tl + (self.latency_s if look_ahead_s is None else look_ahead_s)
-        k_sw = int(min(T.size - 1, math.ceil(t_sw / dt - 1e-9)))
-        out = dict(extra or {})
-        out.update(kind=kind, i=i, t_e=tl, t_sw=float(T[k_sw]), k_sw=k_sw)
-        return out
+    def trigger(self, kind: str, i: int, tl: float, **extra) -> dict:
+        """A trigger at phase time tl: it takes effect after the planner's look-ahead."""
+        return dict(extra, kind=kind, i=i, t_e=tl, t_sw=tl + self.latency_s)
 
     def freed_wants_replan(self, v: _Veh, fl) -> bool:
         """A vehicle whose route is complete is re-tasked when there is a target to plan."""
@@ -722,8 +598,9 @@ class _Flow:
     # -- records -----------------------------------------------------------------------------
     def record_phase(self, fl, res, table, tt, trajs, sgp, scale, t0, k_sw) -> None:
         """Tracks, legs with link messages, segment events and metric parts of a phase."""
-        T = res.time_s
-        last_phase_row = k_sw + 1 if k_sw == T.size - 1 else k_sw
+        T = res.phase_time_s
+        # the switch row opens the next phase, except at the end of the flight
+        last_phase_row = k_sw + 1 if res.complete and k_sw == T.size - 1 else k_sw
         ends = table.map_segment_ends()
         bounds = table.boundaries_s
         for i, v in enumerate(fl):
@@ -799,13 +676,13 @@ class _Flow:
                 arr = arr[np.isfinite(arr) & (arr <= t_sw)]
                 if arr.size >= 2:
                     self.metric_parts["spread"].append(float(arr.max() - arr.min()))
-        sat = res.metrics.saturation_s
+        sat = res.saturation_s  # over the rows reported: scaled to the rows up to the switch
         for i, v in enumerate(fl):
             self.metric_parts["sat"][v.idx] += float(sat[i]) * min(1.0, (k_sw + 1) / T.size)
         if self.keep:
             self.phases.append(Phase(self.phase, t0, t0 + float(T[k_sw]),
                                      tuple(v.spec.id for v in fl), tuple(trajs),
-                                     tuple(tuple(x) for x in sgp), table, res))
+                                     tuple(tuple(x) for x in sgp), table, res.record))
 
     def result(self, wall_s: float) -> MissionResult:
         m = self.m
@@ -849,3 +726,203 @@ class _Flow:
         return MissionResult(m, self.seed, events, tracks, tuple(self.legs), tuple(dets),
                              orbits, tuple(outs), link, tuple(self.replans), dict(self.lost),
                              metrics, tuple(self.phases), wall_s, None)
+
+
+#: Mission time by which the manager advances the fleet at a time, s. Events are acted on at
+#: their own times whatever the step; rows a step brings past a switch are dropped (a new
+#: dispatch starts the aircraft from their state at the switch).
+ADVANCE_STEP_S = 25.0
+
+
+class _PhaseRows:
+    """The rows a fleet reported since the current phase's dispatch (phase times)."""
+
+    def __init__(self, fleet, t0_s: float, dt_s: float) -> None:
+        self.fleet, self.t0, self.dt = fleet, t0_s, dt_s
+        self.updates: list = []
+        self.view = None
+        self.complete = False
+        self.last_s = 0.0
+
+    def more(self, until_local_s: float) -> None:
+        """Advance the fleet to phase time ``until_local_s``."""
+        if self.complete:
+            return
+        upd = self.fleet.advance(self.t0 + until_local_s)
+        self.updates.append(upd)
+        self.view = phase_rows(self.updates)
+        self.complete = bool(upd.complete)
+        if self.view.phase_time_s.size:
+            self.last_s = float(self.view.phase_time_s[-1])
+
+    def reach(self, t_local_s: float) -> None:
+        """Advance until the rows reach phase time ``t_local_s`` or the phase ends."""
+        while not self.complete and self.last_s < t_local_s - 1e-9:
+            self.more(max(t_local_s, self.last_s + self.dt))
+
+    def snap(self, trig: dict) -> dict:
+        """The trigger's switch on the first row at or after its time (the last row at most)."""
+        T = self.view.phase_time_s
+        k = int(math.ceil(trig["t_sw"] / self.dt - 1e-9))
+        if k < T.size:
+            return dict(trig, k_sw=k, t_sw=float(T[k]))
+        if self.complete:
+            return dict(trig, k_sw=T.size - 1, t_sw=float(T[-1]))
+        return dict(trig, k_sw=k, t_sw=k * self.dt)  # provisional: its row has not come yet
+
+
+class _Scan:
+    """Walks a phase's events in time order as the fleet reports them (mission logic).
+
+    Events: a vehicle reaching a mark of its path (sub-goal, orbit entry, confirmation), the
+    end of its path, a loss, and sensor looks. The first trigger (a freed vehicle with work to
+    plan, a confirmation, a loss, a detection) sets the switch; events up to the switch still
+    count (a sub-goal reached, a confirmation), later ones are not acted on in this phase.
+    """
+
+    def __init__(self, flow: _Flow, fl, scale, t0: float) -> None:
+        self.f, self.fl, self.scale, self.t0 = flow, fl, scale, t0
+        self.goals = {i: flow.goals(v) for i, v in enumerate(fl)}
+        self.sub_goal_left = {i: [g for g in self.goals[i] if g.kind == "sub_goal"]
+                              for i in range(len(fl))}
+        m = flow.m
+        self.present = [j for j in flow.unresolved()
+                        if m.targets[j].true_location_ne_m is not None]
+        self.trig: dict | None = None
+        self.done_s = -math.inf
+        self.closed = False
+        self.rows = None
+
+    def queue(self, res) -> list:
+        """Candidate events over the rows so far: (phase time, order, kind, vehicle, payload)."""
+        f, m, cfg = self.f, self.f.m, self.f.cfg
+        T = res.phase_time_s
+        out = []
+        ids = [v.spec.id for v in self.fl]
+        for i in range(len(self.fl)):
+            ell = res.length_m[:, i]
+            for g in self.goals[i]:
+                hit = np.nonzero(ell >= g.s_m * self.scale[i] - 0.5)[0]
+                if hit.size:
+                    out.append((float(T[hit[0]]), 1, g.kind, i, g))
+            fin = res.finish_time_s[i]
+            if np.isfinite(fin):
+                out.append((float(fin), 3, "path_end", i, None))
+        for vid, lost_at_s in res.lost:
+            out.append((min(lost_at_s - self.t0, float(T[-1])), 0, "fault", ids.index(vid),
+                        Fault(vid, lost_at_s)))
+        for i, v in enumerate(self.fl):
+            act = res.active[:, i].copy()
+            act[0] = True
+            for j in self.present:
+                d, inside = inside_footprint(res.pos_ne_m[:, i],
+                                             m.targets[j].true_location_ne_m,
+                                             v.spec.sensor.footprint_radius_m)
+                ks = footprint_looks(T, inside & act,
+                                     inside_before=f.inside.get((v.idx, j), False),
+                                     look_interval_s=cfg.look_interval_s,
+                                     next_look_s=f.next_look.get((v.idx, j), 0.0) - self.t0)
+                for k in ks:
+                    out.append((float(T[k]), 2, "look", i, (j, float(d[k]), int(k))))
+        return out
+
+    def process(self, res) -> dict | None:
+        """Act on the events of the rows that came since the last call; returns the trigger."""
+        self.rows = res
+        if self.closed or res is None or not res.phase_time_s.size:
+            return self.trig
+        t_hi = float(res.phase_time_s[-1])
+        new = [e for e in self.queue(res) if self.done_s < e[0] <= t_hi + 1e-12]
+        new.sort(key=lambda e: (e[0], e[1], e[3]))
+        self.done_s = t_hi
+        for ev in new:
+            if self.trig is not None and ev[0] > self.trig["t_sw"] + 1e-9:
+                self.closed = True
+                break
+            self.act(res, *ev)
+        return self.trig
+
+    def act(self, res, tl, _order, kind, i, pay) -> None:
+        f, m = self.f, self.f.m
+        v = self.fl[i]
+        if v.status in (_LOST, _DONE):
+            return
+        t_abs = self.t0 + tl
+        trig = self.trig
+        if kind == "sub_goal":
+            self.sub_goal_left[i] = [g for g in self.sub_goal_left[i] if g is not pay]
+            if f.status[pay.target] is None:
+                f.cover(pay.target, pay.loc, t_abs)
+            if trig is None and not self.sub_goal_left[i] and v.status == _FLY:
+                f.log(t_abs, v.spec.id, EventKind.FREED, reason="route_complete")
+                if f.freed_wants_replan(v, self.fl):
+                    self.set_trigger("freed", i, tl)
+        elif kind == "orbit_entry":
+            o = f.orbits[v.orbit]
+            o["start_s"] = t_abs
+            f.log(t_abs, v.spec.id, EventKind.ORBIT_STARTED, target=o["target"],
+                  radius_m=o["radius_m"], center_north_m=float(o["center"][0]),
+                  center_east_m=float(o["center"][1]), orbit_s=o["duration_s"],
+                  entry_s=t_abs - o["switch_s"])
+        elif kind == "confirm" and f.status[pay.target] is not TargetStatus.CONFIRMED:
+            # A confirmation between an earlier trigger and its switch still counts (the orbit
+            # was flown); only the re-tasking it would start waits for that switch.
+            o = f.orbits[v.orbit]
+            o["end_s"] = t_abs
+            j = pay.target
+            f.status[j] = TargetStatus.CONFIRMED
+            f.confirmed[j] = t_abs
+            f.log(t_abs, v.spec.id, EventKind.CONFIRMED, target=m.targets[j].id,
+                  orbit_s=t_abs - o.get("start_s", t_abs))
+            f.log(t_abs, v.spec.id, EventKind.FREED, reason="orbit_complete")
+            if trig is None:
+                self.set_trigger("confirmed", i, tl)
+        elif kind == "fault" and trig is None:
+            self.set_trigger("fault", i, tl, fault=pay)
+        elif kind == "look" and trig is None:
+            j, rng_m, k = pay
+            if f.status[j] is not None:
+                return
+            if f.rng.random() < v.spec.sensor.detection_probability:
+                tgt = m.targets[j]
+                f.status[j] = TargetStatus.DETECTED
+                f.detected[j] = (t_abs, v.spec.id)
+                pos = res.pos_ne_m[k, i]
+                f.detections.append(Detection(tgt.id, v.spec.id, t_abs, pos.copy(),
+                                              tgt.true_location_ne_m.copy(), rng_m))
+                f.log(t_abs, v.spec.id, EventKind.DETECTED, target=tgt.id,
+                      target_north_m=float(tgt.true_location_ne_m[0]),
+                      target_east_m=float(tgt.true_location_ne_m[1]), range_m=rng_m,
+                      look=f.cfg.look_interval_s or "pass")
+                self.set_trigger("detected", i, tl, target=j)
+        elif kind == "path_end":
+            if trig is not None and tl >= trig["t_sw"] - 1e-9:
+                return
+            if v.status == _FLY and (trig is None or tl < trig["t_e"]):
+                v.state = np.array([0.0, 0.0, res.heading_rad[-1, i], *res.finish_pos_ne_m[i]])
+                f.finish(v, t_abs, "home" if v.home else "end_of_plan")
+
+    def set_trigger(self, kind: str, i: int, tl: float, **extra) -> None:
+        self.trig = self._snap(self.f.trigger(kind, i, tl, **extra))
+
+    def _snap(self, trig: dict) -> dict:
+        T = self.rows.phase_time_s
+        dt = self.f.cfg.dt_s
+        k = int(math.ceil(trig["t_sw"] / dt - 1e-9))
+        return dict(trig, k_sw=k, t_sw=float(T[k]) if k < T.size else k * dt)
+
+    def finish(self, rows: _PhaseRows) -> dict:
+        """The phase's trigger on its switch row (the end of the flight when none)."""
+        T = rows.view.phase_time_s
+        if self.trig is None:
+            return {"kind": "end", "k_sw": T.size - 1, "t_e": float(T[-1]),
+                    "t_sw": float(T[-1]), "i": -1}
+        return rows.snap(self.trig)
+
+    def remember_inside(self, res, k_sw: int) -> None:
+        """Who is inside a footprint at the switch, for the next phase's passes."""
+        m = self.f.m
+        for v_i, v in enumerate(self.fl):
+            for j in self.present:
+                d = np.linalg.norm(res.pos_ne_m[k_sw, v_i] - m.targets[j].true_location_ne_m)
+                self.f.inside[(v.idx, j)] = bool(d <= v.spec.sensor.footprint_radius_m)
