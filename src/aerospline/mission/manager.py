@@ -762,13 +762,23 @@ class _PhaseRows:
 
     def snap(self, trig: dict) -> dict:
         """The trigger's switch on the first row at or after its time (the last row at most)."""
-        T = self.view.phase_time_s
-        k = int(math.ceil(trig["t_sw"] / self.dt - 1e-9))
-        if k < T.size:
-            return dict(trig, k_sw=k, t_sw=float(T[k]))
-        if self.complete:
-            return dict(trig, k_sw=T.size - 1, t_sw=float(T[-1]))
-        return dict(trig, k_sw=k, t_sw=k * self.dt)  # provisional: its row has not come yet
+        out = _snap_switch(trig, self.view.phase_time_s, self.dt)
+        if out["k_sw"] >= self.view.phase_time_s.size and self.complete:
+            T = self.view.phase_time_s
+            out = dict(trig, k_sw=T.size - 1, t_sw=float(T[-1]))
+        return out
+
+
+def _snap_switch(trig: dict, T: np.ndarray, dt_s: float) -> dict:
+    """The switch on the first row at or after the trigger's switch time; past the rows so
+    far, provisionally one step per ``dt_s`` after the last row (rows may come at any times)."""
+    t_sw = trig["t_sw"]
+    k = int(np.searchsorted(T, t_sw - 1e-9 * dt_s, side="left"))
+    if k < T.size:
+        return dict(trig, k_sw=k, t_sw=float(T[k]))
+    last = float(T[-1]) if T.size else 0.0
+    extra = int(math.ceil((t_sw - last) / dt_s - 1e-9))
+    return dict(trig, k_sw=T.size - 1 + max(extra, 1), t_sw=last + max(extra, 1) * dt_s)
 
 
 class _Scan:
@@ -906,10 +916,7 @@ class _Scan:
         self.trig = self._snap(self.f.trigger(kind, i, tl, **extra))
 
     def _snap(self, trig: dict) -> dict:
-        T = self.rows.phase_time_s
-        dt = self.f.cfg.dt_s
-        k = int(math.ceil(trig["t_sw"] / dt - 1e-9))
-        return dict(trig, k_sw=k, t_sw=float(T[k]) if k < T.size else k * dt)
+        return _snap_switch(trig, self.rows.phase_time_s, self.f.cfg.dt_s)
 
     def finish(self, rows: _PhaseRows) -> dict:
         """The phase's trigger on its switch row (the end of the flight when none)."""
