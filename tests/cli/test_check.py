@@ -122,3 +122,37 @@ def test_missing_file_and_bad_speed_exit_2(tmp_path, wide_turn, capsys):
     assert main(["check", str(wide_turn), "--speed", "0"]) == 2
     err = capsys.readouterr().err
     assert "nope.json" in err and "speed_mps" in err
+
+
+@pytest.fixture
+def orbit_turn(tmp_path):
+    """A 142.5 m half circle (north, east, south) at 22 m/s: 19.1 deg bank in still air."""
+    path = tmp_path / "orbit.json"
+    write_trajectory(Trajectory((_arc(142.5),), 22.0), path)
+    return path
+
+
+def test_wind_and_gust_make_a_calm_air_turn_infeasible(orbit_turn, capsys):
+    """From the west the wind is a tailwind heading east: tan(phi) = (V + W + gust)^2 / (g R)."""
+    assert main(["check", str(orbit_turn)]) == 0
+    capsys.readouterr()
+    assert main(["check", str(orbit_turn), "--wind", "6@270"]) == 0
+    capsys.readouterr()
+    assert main(["check", str(orbit_turn), "--wind", "6@270", "--gust", "1.5", "--json"]) == 1
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["max_bank_deg"] == pytest.approx(
+        math.degrees(math.atan(29.5**2 / (G_MPS2 * 142.5))), abs=0.05)
+    assert rep["gust_mps"] == 1.5
+    assert rep["wind_ne_mps"] == pytest.approx([0.0, 6.0], abs=1e-12)
+    assert rep["max_ground_speed_mps"] == pytest.approx(29.5, abs=0.01)
+    assert [v["kind"] for v in rep["violations"]] == ["bank"]
+    assert main(["check", str(orbit_turn), "--wind", "6@270", "--gust", "1.5"]) == 1
+    out = capsys.readouterr().out
+    assert "wind:       6.0 m/s from 270 deg, gust margin 1.5 m/s" in out
+
+
+@pytest.mark.parametrize("wind", ["6", "6@", "fast@45", "-3@10", "6@45@1"])
+def test_bad_wind_exits_2_with_one_line(orbit_turn, capsys, wind):
+    assert main(["check", str(orbit_turn), "--wind", wind]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--wind: must be SPEED@FROM_DEG" in err[0]

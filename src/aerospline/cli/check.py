@@ -1,7 +1,10 @@
 """``aerospline check TRAJ.json``: the feasibility report of a trajectory (Sec. 6.1).
 
 Exit code 0 when the trajectory is feasible for the airframe, 1 when it is not, 2 on bad input.
-Angles are printed in degrees (the I/O edge); everything inside is SI.
+Angles are printed in degrees (the I/O edge); everything inside is SI. ``--wind SPEED@FROM_DEG``
+checks the trajectory as a ground path flown at constant airspeed in that steady wind (blowing
+from FROM_DEG, clockwise from north) and ``--gust MPS`` adds the worst-case gust margin
+(docs/wind.md).
 """
 
 from __future__ import annotations
@@ -9,10 +12,11 @@ from __future__ import annotations
 import json
 import math
 
+from aerospline.errors import InputError
 from aerospline.io.trajectory_json import read_trajectory
 from aerospline.model.airframe import PRESETS, airframe_preset
 from aerospline.spline.feasibility import FeasibilityReport, LimitKind, check_feasibility
-from aerospline.units import rad_to_deg
+from aerospline.units import deg_to_rad, rad_to_deg, wind_vector
 
 #: Unit of each violation kind at the edge, and whether it converts from radians.
 _KIND_UNIT = {
@@ -20,6 +24,7 @@ _KIND_UNIT = {
     LimitKind.ROLL_RATE: ("deg/s", True),
     LimitKind.AILERON: ("deg/s", True),
     LimitKind.SPEED: ("m/s", False),
+    LimitKind.WIND: ("m/s", False),
     LimitKind.POSITION_JUMP: ("m", False),
     LimitKind.HEADING_JUMP: ("deg", True),
     LimitKind.BANK_JUMP: ("deg", True),
@@ -38,8 +43,34 @@ def register(subparsers) -> None:
                    help="airframe preset (default: rascal)")
     p.add_argument("--speed", type=float, default=None, metavar="MPS",
                    help="check at this speed, m/s (default: the trajectory's speed)")
+    p.add_argument("--wind", default=None, metavar="SPEED@FROM_DEG",
+                   help="steady wind, m/s blowing from FROM_DEG (e.g. 6@45): the trajectory is "
+                        "the ground path flown at constant airspeed (default: still air)")
+    p.add_argument("--gust", type=float, default=0.0, metavar="MPS",
+                   help="gust margin, m/s: worst case over gusts of this size in any direction "
+                        "(default 0)")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.set_defaults(func=run)
+
+
+def parse_wind(text: str | None) -> tuple[float, float]:
+    """``SPEED@FROM_DEG`` -> (speed m/s, from rad); None -> calm.
+
+    >>> s, f = parse_wind("6@45"); (s, round(f, 4))
+    (6.0, 0.7854)
+    """
+    if text is None:
+        return 0.0, 0.0
+    parts = str(text).split("@")
+    try:
+        speed, from_deg = float(parts[0]), float(parts[1])
+        ok = len(parts) == 2 and math.isfinite(speed) and speed >= 0 and math.isfinite(from_deg)
+    except (ValueError, IndexError):
+        ok = False
+    if not ok:
+        raise InputError(f"--wind: must be SPEED@FROM_DEG with SPEED >= 0 m/s (e.g. 6@45), "
+                         f"got {text!r}")
+    return speed, float(deg_to_rad(from_deg))
 
 
 def _deg(x: float) -> float:
@@ -90,6 +121,10 @@ def report_to_dict(rep: FeasibilityReport, *, airframe: str, path: str) -> dict:
             for j in rep.junctions
         ],
         "n_samples": rep.n_samples,
+        "wind_ne_mps": list(rep.wind_ne_mps),
+        "gust_mps": rep.gust_mps,
+        "min_ground_speed_mps": _finite(rep.min_ground_speed_mps),
+        "max_ground_speed_mps": _finite(rep.max_ground_speed_mps),
     }
 
 
@@ -116,6 +151,12 @@ def format_report(rep: FeasibilityReport, *, airframe: str, path: str, n_pieces:
         f"max curvature   {rep.max_curvature_per_m:9.5f} 1/m    (min turn radius "
         f"{rep.min_turn_radius_m:.1f} m)",
     ]
+    if any(rep.wind_ne_mps) or rep.gust_mps > 0:
+        wn, we = rep.wind_ne_mps
+        lines.insert(2, f"wind:       {math.hypot(wn, we):.1f} m/s from "
+                        f"{_deg(math.atan2(-we, -wn)) % 360:.0f} deg, gust margin "
+                        f"{rep.gust_mps:g} m/s; ground speed {rep.min_ground_speed_mps:.1f}-"
+                        f"{rep.max_ground_speed_mps:.1f} m/s at airspeed {rep.speed_mps:g} m/s")
     if rep.junctions:
         lines.append(
             f"junctions: {len(rep.junctions)}, largest jumps: "
@@ -139,8 +180,12 @@ def format_report(rep: FeasibilityReport, *, airframe: str, path: str, n_pieces:
 
 def run(args) -> int:
     airframe = airframe_preset(args.airframe)
+    speed, from_rad = parse_wind(args.wind)
+    if not (math.isfinite(args.gust) and args.gust >= 0):
+        raise InputError(f"--gust: must be a finite number >= 0 m/s, got {args.gust!r}")
     traj = read_trajectory(args.trajectory, speed_mps=args.speed)
-    rep = check_feasibility(traj, airframe)
+    wind = wind_vector(speed, from_rad) if speed > 0 else None
+    rep = check_feasibility(traj, airframe, wind_ne_mps=wind, gust_mps=float(args.gust))
     if args.json:
         print(json.dumps(report_to_dict(rep, airframe=args.airframe, path=args.trajectory),
                          indent=1))

@@ -80,7 +80,7 @@ class FlightQuantities(NamedTuple):
 
 
 def flight_quantities(derivs, speed_mps: float, *, roll_damping_per_s: float,
-                      roll_control_per_s: float) -> FlightQuantities:
+                      roll_control_per_s: float, wind_ne_mps=None) -> FlightQuantities:
     """Heading, curvature, bank, roll rate and aileron from parametric derivatives (Eqs. 9-13, 1).
 
     Parameters
@@ -92,6 +92,11 @@ def flight_quantities(derivs, speed_mps: float, *, roll_damping_per_s: float,
         Constant ground speed V, m/s (> 0).
     roll_damping_per_s, roll_control_per_s : float
         L_p (1/s, negative) and L_delta_a of Eq. 1.
+    wind_ne_mps : (2,), optional
+        Steady wind (north, east), m/s, the direction it blows TO. Then ``speed_mps`` is the
+        airspeed, the curve is the ground path, ``heading_rad`` is the air heading and bank,
+        roll rate and aileron follow from the wind triangle (:func:`wind_flight_quantities`).
+        None or (0, 0): still air, exactly the formulas below.
 
     Returns
     -------
@@ -126,6 +131,10 @@ def flight_quantities(derivs, speed_mps: float, *, roll_damping_per_s: float,
     >>> float(q.bank_rad[0]), float(q.roll_rate_radps[0]), float(q.heading_rad[0])
     (0.0, 0.0, 0.0)
     """
+    w = _wind(wind_ne_mps)
+    if w is not None:
+        return wind_flight_quantities(derivs, speed_mps, w, roll_damping_per_s=roll_damping_per_s,
+                                      roll_control_per_s=roll_control_per_s).still
     d = np.ascontiguousarray(derivs, dtype=float)
     if d.ndim != 3 or d.shape[1] < 5 or d.shape[2] != 2:
         raise InputError(f"derivs: must have shape (n, >= 5, 2), got {d.shape}")
@@ -133,6 +142,156 @@ def flight_quantities(derivs, speed_mps: float, *, roll_damping_per_s: float,
     _flight_kernel(d, float(speed_mps), float(roll_damping_per_s), float(roll_control_per_s),
                    G_MPS2, out)
     return FlightQuantities(*out)
+
+
+def _wind(wind_ne_mps) -> np.ndarray | None:
+    """The wind as a (2,) array, or None for still air (None or exactly zero)."""
+    if wind_ne_mps is None:
+        return None
+    w = _wind_array(wind_ne_mps)
+    return None if not w.any() else w
+
+
+def _wind_array(wind_ne_mps) -> np.ndarray:
+    try:
+        w = np.asarray(wind_ne_mps, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        w = np.array([np.nan])
+    if w.shape != (2,) or not np.all(np.isfinite(w)):
+        raise InputError(f"wind_ne_mps: must be two finite numbers (north, east) m/s, "
+                         f"got {wind_ne_mps!r}")
+    return w
+
+
+class WindFlightQuantities(NamedTuple):
+    """:class:`FlightQuantities` of a ground path flown in steady wind, with the wind triangle."""
+
+    still: FlightQuantities  #: heading_rad is the air heading; curvature is the ground path's
+    tan_bank: np.ndarray  #: tan(phi) = |a| / g, signed (> 0 right turn)
+    ground_speed_mps: np.ndarray  #: V_g along the path from the wind triangle
+
+
+def wind_flight_quantities(derivs, airspeed_mps: float, wind_ne_mps, *,
+                           roll_damping_per_s: float,
+                           roll_control_per_s: float) -> WindFlightQuantities:
+    """States and control along a ground path flown at constant airspeed in a steady wind.
+
+    Parameters
+    ----------
+    derivs : array (n, >= 5, 2)
+        The ground path r(tau) and its parametric derivatives (north, east), as for
+        :func:`flight_quantities`.
+    airspeed_mps : float
+        Constant airspeed V_a, m/s (> |W|).
+    wind_ne_mps : (2,)
+        Steady wind W (north, east), m/s, the direction it blows TO.
+    roll_damping_per_s, roll_control_per_s : float
+        L_p and L_delta_a of Eq. 1.
+
+    Returns
+    -------
+    WindFlightQuantities
+        Rows as in :func:`flight_quantities` (heading = air heading), tan(phi) and V_g. Where
+        the crosswind reaches the airspeed the path cannot be held: the values are not finite.
+
+    Notes
+    -----
+    Let theta be the track angle (Eq. 10 applied to the ground path), kappa = d theta / ds its
+    curvature (Eq. 11), w_a = W . T the along-track and w_c = W x T the cross-track wind. The
+    wind triangle gives the ground speed V_g = w_a + r, r = sqrt(V_a^2 - w_c^2). Since W is
+    constant the air-relative acceleration is the ground acceleration
+    a = V_g V_g' T + V_g^2 kappa N; it is perpendicular to the air velocity v_a = V_g T - W
+    (|v_a| = V_a is constant), and (v_a x a) / V_a^2 = V_g^2 kappa / r is the turn rate of the
+    air heading. A coordinated turn (Eq. 3, psi_dot = g tan(phi) / V_a) then needs
+
+        tan(phi) = A = V_a V_g^2 kappa / (g r) = (V_a / g) kappa G(theta),  G = V_g^2 / r.
+
+    With dw_a/dtheta = -w_c, dw_c/dtheta = w_a, d theta/ds = kappa and d/dt = V_g d/ds:
+
+        A_s  = (V_a / g) (kappa_s G + kappa^2 G_theta)
+        A_ss = (V_a / g) (kappa_ss G + 3 kappa kappa_s G_theta + kappa^3 G_theta_theta)
+        A_dot = V_g A_s,  A_ddot = V_g (kappa V_g,theta A_s + V_g A_ss)
+        phi = atan(A),  p = cos^2(phi) A_dot  (Eq. 13),
+        p_dot = cos^2(phi) A_ddot - 2 A cos^4(phi) A_dot^2,  delta_a = (p_dot - L_p p) / L_delta_a
+
+    At W = 0, G = V_a and G_theta = 0: these are the still-air formulas of
+    :func:`flight_quantities`.
+    """
+    d = np.ascontiguousarray(derivs, dtype=float)
+    if d.ndim != 3 or d.shape[1] < 5 or d.shape[2] != 2:
+        raise InputError(f"derivs: must have shape (n, >= 5, 2), got {d.shape}")
+    w = _wind_array(wind_ne_mps)
+    out = np.empty((9, d.shape[0]))
+    _wind_kernel(d, float(airspeed_mps), float(w[0]), float(w[1]), float(roll_damping_per_s),
+                 float(roll_control_per_s), G_MPS2, out)
+    return WindFlightQuantities(FlightQuantities(*out[:7]), out[7], out[8])
+
+
+@njit(cache=True)
+def _wind_kernel(d, va, wn, we, l_p, l_da, g, out):
+    """Row-wise formulas of :func:`wind_flight_quantities`; rows: FlightQuantities, tan, V_g."""
+    for i in range(d.shape[0]):
+        x1, y1 = d[i, 1, 0], d[i, 1, 1]
+        x2, y2 = d[i, 2, 0], d[i, 2, 1]
+        x3, y3 = d[i, 3, 0], d[i, 3, 1]
+        x4, y4 = d[i, 4, 0], d[i, 4, 1]
+        q = x1 * x1 + y1 * y1
+        theta = np.arctan2(y1, x1)
+        ct, st = np.cos(theta), np.sin(theta)
+        wa = wn * ct + we * st
+        wc = wn * st - we * ct
+        r2 = va * va - wc * wc
+        if q == 0.0 or r2 <= 0.0:  # cusp, or a crosswind the airspeed cannot hold
+            for k in range(9):
+                out[k, i] = np.nan
+            continue
+        r = np.sqrt(r2)
+        vg = wa + r
+        if vg <= 0.0:
+            for k in range(9):
+                out[k, i] = np.nan
+            continue
+        q1 = 2.0 * (x1 * x2 + y1 * y2)
+        q2 = 2.0 * (x2 * x2 + y2 * y2 + x1 * x3 + y1 * y3)
+        c = x1 * y2 - y1 * x2
+        c1 = x1 * y3 - y1 * x3
+        c2 = (x2 * y3 - y2 * x3) + (x1 * y4 - y1 * x4)
+        w = np.sqrt(q)
+        q32 = q * w
+        q52 = q32 * q
+        q72 = q52 * q
+        kappa = c / q32
+        k1 = c1 / q32 - 1.5 * c * q1 / q52
+        k2 = c2 / q32 - 3.0 * c1 * q1 / q52 - 1.5 * c * q2 / q52 + 3.75 * c * q1 * q1 / q72
+        k_s = k1 / w
+        k_ss = k2 / q - k1 * q1 / (2.0 * q * q)
+        # derivatives in theta of r, V_g and G = V_g^2 / r
+        r_t = -wc * wa / r
+        r_tt = -((wa * wa - wc * wc) / r + wc * wc * wa * wa / (r * r * r))
+        vg_t = -wc - wc * wa / r  # = -w_c V_g / r
+        vg_tt = -wa - (wa * wa - wc * wc) / r + wc * wa * r_t / (r * r)
+        gg = vg * vg / r
+        gg_t = 2.0 * vg * vg_t / r - vg * vg * r_t / (r * r)
+        gg_tt = (2.0 * (vg_t * vg_t + vg * vg_tt) / r - 4.0 * vg * vg_t * r_t / (r * r)
+                 - vg * vg * r_tt / (r * r) + 2.0 * vg * vg * r_t * r_t / (r * r * r))
+        s = va / g
+        a = s * kappa * gg
+        a_s = s * (k_s * gg + kappa * kappa * gg_t)
+        a_ss = s * (k_ss * gg + 3.0 * kappa * k_s * gg_t + kappa * kappa * kappa * gg_tt)
+        a_dot = vg * a_s
+        a_ddot = vg * (kappa * vg_t * a_s + vg * a_ss)
+        cos2 = 1.0 / (1.0 + a * a)
+        p = cos2 * a_dot
+        p_dot = cos2 * a_ddot - 2.0 * a * cos2 * cos2 * a_dot * a_dot
+        out[0, i] = np.arctan2(vg * st - we, vg * ct - wn)  # air heading
+        out[1, i] = kappa
+        out[2, i] = k_s
+        out[3, i] = np.arctan(a)
+        out[4, i] = p
+        out[5, i] = p_dot
+        out[6, i] = (p_dot - l_p * p) / l_da
+        out[7, i] = a
+        out[8, i] = vg
 
 
 @njit(cache=True)
@@ -183,6 +342,7 @@ class LimitKind(enum.Enum):
     ROLL_RATE = "roll_rate"  #: |p| > p_max, rad/s
     AILERON = "aileron"  #: |delta_a| > aileron authority, rad/s
     SPEED = "speed"  #: speed outside the airframe's band, m/s
+    WIND = "wind"  #: wind at or above the airspeed: the ground path cannot be held, m/s
     POSITION_JUMP = "position_jump"  #: gap between consecutive pieces, m
     HEADING_JUMP = "heading_jump"  #: heading step at a junction (infinite curvature), rad
     BANK_JUMP = "bank_jump"  #: bank step at a junction (infinite roll rate), rad
@@ -242,21 +402,40 @@ class FeasibilityReport:
     junctions: tuple[JunctionJump, ...]
     feasible: bool
     n_samples: int  #: grid samples evaluated (before refinement)
+    wind_ne_mps: tuple[float, float] = (0.0, 0.0)  #: steady wind checked in (north, east), m/s
+    gust_mps: float = 0.0  #: gust margin applied (worst case over the gust circle), m/s
+    min_ground_speed_mps: float = math.nan  #: least ground speed on the grid (V in still air)
+    max_ground_speed_mps: float = math.nan  #: largest ground speed (V in still air)
 
 
 # -- sampling and refinement ------------------------------------------------------------------
 
-_N_Q = 3  # refined quantities: |kappa|, |p|, |delta_a| (|phi| follows from |kappa|)
+_N_Q = 3  # refined quantities in still air: |kappa|, |p|, |delta_a| (|phi| follows from |kappa|)
 _ABS_ROWS = [1, 4, 6]  # their rows in the kernel's output
+#: In wind: |tan phi|, |p|, |delta_a|, |kappa|, V_g (bank is no longer monotone in |kappa|).
+_WIND_ROWS = [7, 4, 6, 1, 8]
 
 
-def _abs_quantities(piece: SplinePiece, tau: np.ndarray, v: float, lp: float,
-                    lda: float) -> np.ndarray:
-    """|kappa|, |p|, |delta_a| at ``tau``, shape (n, 3); non-finite values become +inf."""
+class _Model(NamedTuple):
+    speed_mps: float  # V (airspeed in wind)
+    lp: float
+    lda: float
+    wind: np.ndarray | None  # None: still air
+
+
+def _abs_quantities(piece: SplinePiece, tau: np.ndarray, m: _Model) -> np.ndarray:
+    """|kappa|, |p|, |delta_a| at ``tau``, shape (n, 3) (in wind the five ``_WIND_ROWS``);
+    non-finite values become +inf."""
     d = piece.derivatives(tau, 4)
-    rows = np.empty((7, d.shape[0]))
-    _flight_kernel(d, v, lp, lda, G_MPS2, rows)
-    out = np.abs(rows[_ABS_ROWS].T)
+    if m.wind is None:
+        rows = np.empty((7, d.shape[0]))
+        _flight_kernel(d, m.speed_mps, m.lp, m.lda, G_MPS2, rows)
+        out = np.abs(rows[_ABS_ROWS].T)
+    else:
+        rows = np.empty((9, d.shape[0]))
+        _wind_kernel(d, m.speed_mps, float(m.wind[0]), float(m.wind[1]), m.lp, m.lda, G_MPS2,
+                     rows)
+        out = np.abs(rows[_WIND_ROWS].T)
     out[~np.isfinite(out)] = np.inf
     return out
 
@@ -325,11 +504,11 @@ class _PieceScan:
     n_grid: int
 
 
-def _scan_piece(piece: SplinePiece, v: float, lp: float, lda: float, samples_per_span: int,
+def _scan_piece(piece: SplinePiece, m: _Model, samples_per_span: int,
                 max_spacing_m: float) -> _PieceScan:
     """Grid values plus refined local maxima of each quantity, merged and sorted by tau."""
     def fn(t):
-        return _abs_quantities(piece, t, v, lp, lda)
+        return _abs_quantities(piece, t, m)
 
     grids = _grid(piece, samples_per_span, max_spacing_m)
     extra_tau, extra_vals = [], []
@@ -338,7 +517,7 @@ def _scan_piece(piece: SplinePiece, v: float, lp: float, lda: float, samples_per
     for t in grids:
         f = fn(t)
         vals_by_span.append(f)
-        for j in range(_N_Q):
+        for j in range(f.shape[1]):
             g = f[:, j]
             left = np.concatenate([[-np.inf], g[:-1]])
             right = np.concatenate([g[1:], [-np.inf]])
@@ -358,15 +537,15 @@ def _scan_piece(piece: SplinePiece, v: float, lp: float, lda: float, samples_per
     return _PieceScan(tau[order], vals[order], sum(t.size for t in grids))
 
 
-def _intervals(piece: SplinePiece, scan: _PieceScan, thresholds: np.ndarray, v: float,
-               lp: float, lda: float) -> list[tuple[int, float, float, float]]:
+def _intervals(piece: SplinePiece, scan: _PieceScan, thresholds: np.ndarray,
+               m: _Model) -> list[tuple[int, float, float, float]]:
     """Runs (quantity, start_tau, end_tau, peak) above ``thresholds``, crossings bisected."""
     thr = thresholds * (1.0 + LIMIT_RTOL)
     above = ~(scan.vals <= thr)  # NaN-safe; inf (a cusp) counts as above
     runs = []  # (j, i0, i1) sample index ranges
     brackets = []  # (lo_tau, hi_tau, j) of each crossing, in the order the runs need them
     n = scan.tau.size
-    for j in range(_N_Q):
+    for j in range(scan.vals.shape[1]):
         ab = above[:, j]
         if not ab.any():
             continue
@@ -383,7 +562,7 @@ def _intervals(piece: SplinePiece, scan: _PieceScan, thresholds: np.ndarray, v: 
         return []
 
     def fn(t):
-        return _abs_quantities(piece, t, v, lp, lda)
+        return _abs_quantities(piece, t, m)
 
     br = np.array(brackets, dtype=float).reshape(-1, 3)
     col = br[:, 2].astype(int)
@@ -398,14 +577,17 @@ def _intervals(piece: SplinePiece, scan: _PieceScan, thresholds: np.ndarray, v: 
 
 # -- orchestration ----------------------------------------------------------------------------
 
-def _junctions(traj: Trajectory, v: float, lp: float, lda: float) -> list[JunctionJump]:
+def _junctions(traj: Trajectory, m: _Model) -> list[JunctionJump]:
+    v, lp, lda = m.speed_mps, m.lp, m.lda
     out = []
     for k in range(len(traj.pieces) - 1):
         a, b = traj.pieces[k], traj.pieces[k + 1]
         da = a.derivatives([a.tau_max], 4)
         db = b.derivatives([b.tau_min], 4)
-        qa = flight_quantities(da, v, roll_damping_per_s=lp, roll_control_per_s=lda)
-        qb = flight_quantities(db, v, roll_damping_per_s=lp, roll_control_per_s=lda)
+        qa = flight_quantities(da, v, roll_damping_per_s=lp, roll_control_per_s=lda,
+                               wind_ne_mps=m.wind)
+        qb = flight_quantities(db, v, roll_damping_per_s=lp, roll_control_per_s=lda,
+                               wind_ne_mps=m.wind)
         out.append(JunctionJump(
             index=k,
             at_m=float(traj.piece_start_m[k + 1]),
@@ -430,10 +612,14 @@ def _merge(vs: list[Violation], tol_m: float = 1e-6) -> list[Violation]:
     return out
 
 
+#: Gust directions on the gust circle checked besides the mean wind (the first along the wind).
+N_GUST_DIRECTIONS = 8
+
+
 def check_feasibility(traj_or_piece: Trajectory | SplinePiece, airframe: Airframe, *,
                       speed_mps: float | None = None, samples_per_span: int = 64,
-                      max_spacing_m: float = 1.0,
-                      strict_junctions: bool = False) -> FeasibilityReport:
+                      max_spacing_m: float = 1.0, strict_junctions: bool = False,
+                      wind_ne_mps=None, gust_mps: float = 0.0) -> FeasibilityReport:
     """Check a trajectory against the airframe's bank, roll-rate and aileron limits (Sec. 6.1).
 
     Parameters
@@ -445,12 +631,23 @@ def check_feasibility(traj_or_piece: Trajectory | SplinePiece, airframe: Airfram
         L_delta_a, and the speed band.
     speed_mps : float, optional
         Constant speed V, m/s; defaults to the trajectory's speed (the airframe's for a piece).
+        In wind it is the airspeed.
     samples_per_span : int
         Minimum grid samples per knot span (>= 2).
     max_spacing_m : float
         Largest arc length between grid samples, m (> 0; inf for ``samples_per_span`` alone).
     strict_junctions : bool
         Also count roll-rate steps at junctions above ``ROLL_RATE_JUMP_TOL_RADPS`` as violations.
+    wind_ne_mps : (2,), optional
+        Steady wind (north, east), m/s, the direction it blows TO
+        (:func:`aerospline.units.wind_vector`). The trajectory is then the ground path, flown
+        at constant airspeed V; bank, roll rate and aileron come from the wind triangle
+        (:func:`wind_flight_quantities`). None or (0, 0) is exactly the still-air check.
+    gust_mps : float
+        Gust margin, m/s (>= 0): the worst case over the mean wind and the steady winds
+        W + gust_mps u_k for ``N_GUST_DIRECTIONS`` unit vectors u_k evenly spaced from the wind's
+        direction (docs/wind.md). Maxima are the largest over these winds, violations their
+        union, and the report's ground speeds span all of them.
 
     Returns
     -------
@@ -472,36 +669,93 @@ def check_feasibility(traj_or_piece: Trajectory | SplinePiece, airframe: Airfram
         raise InputError(f"samples_per_span: must be an integer >= 2, got {samples_per_span!r}")
     if not max_spacing_m > 0:
         raise InputError(f"max_spacing_m: must be > 0, got {max_spacing_m!r}")
+    w = _wind(wind_ne_mps)
+    if not (isinstance(gust_mps, (int, float, np.floating)) and math.isfinite(gust_mps)
+            and gust_mps >= 0):
+        raise InputError(f"gust_mps: must be a finite number >= 0, got {gust_mps!r}")
+    if gust_mps == 0:
+        return _check(traj, airframe, w, samples_per_span, max_spacing_m, strict_junctions)
+    w0 = np.zeros(2) if w is None else w
+    base = math.atan2(w0[1], w0[0]) if w is not None else 0.0
+    winds = [w] + [w0 + gust_mps * np.array([math.cos(a), math.sin(a)])
+                   for a in base + 2 * math.pi * np.arange(N_GUST_DIRECTIONS)
+                   / N_GUST_DIRECTIONS]
+    reps = [_check(traj, airframe, wk, samples_per_span, max_spacing_m, strict_junctions)
+            for wk in winds]
+    return _worst(reps, w0, float(gust_mps))
+
+
+def _worst(reps: list[FeasibilityReport], wind: np.ndarray, gust_mps: float) -> FeasibilityReport:
+    """The element-wise worst of reports of one trajectory in several winds."""
+    def pick(attr):
+        vals = [getattr(r, attr) for r in reps]
+        k = max(range(len(vals)), key=lambda i: (not math.isfinite(vals[i]), vals[i]))
+        return reps[k]
+
+    rb, rp, ra, rk = (pick(a) for a in ("max_bank_rad", "max_roll_rate_radps",
+                                         "max_aileron_radps", "max_curvature_per_m"))
+    violations = sorted(_merge([x for r in reps for x in r.violations]),
+                        key=lambda z: (z.start_m, z.kind.value))
+    r0 = reps[0]
+    return FeasibilityReport(
+        speed_mps=r0.speed_mps, length_m=r0.length_m,
+        max_bank_rad=rb.max_bank_rad, max_bank_at_m=rb.max_bank_at_m,
+        max_roll_rate_radps=rp.max_roll_rate_radps, max_roll_rate_at_m=rp.max_roll_rate_at_m,
+        max_aileron_radps=ra.max_aileron_radps, max_aileron_at_m=ra.max_aileron_at_m,
+        max_curvature_per_m=rk.max_curvature_per_m, min_turn_radius_m=rk.min_turn_radius_m,
+        bank_limit_rad=r0.bank_limit_rad, roll_rate_limit_radps=r0.roll_rate_limit_radps,
+        aileron_limit_radps=r0.aileron_limit_radps, violations=tuple(violations),
+        junctions=r0.junctions, feasible=not violations,
+        n_samples=sum(r.n_samples for r in reps),
+        wind_ne_mps=(float(wind[0]), float(wind[1])), gust_mps=gust_mps,
+        min_ground_speed_mps=min(r.min_ground_speed_mps for r in reps),
+        max_ground_speed_mps=max(r.max_ground_speed_mps for r in reps))
+
+
+def _check(traj: Trajectory, airframe: Airframe, w: np.ndarray | None, samples_per_span: int,
+           max_spacing_m: float, strict_junctions: bool) -> FeasibilityReport:
+    """:func:`check_feasibility` in one steady wind (None: still air)."""
     v = traj.speed_mps
     lp, lda = airframe.roll_damping_per_s, airframe.roll_control_per_s
+    m = _Model(v, lp, lda, w)
     limits = (airframe.max_bank_rad, airframe.max_roll_rate_radps, airframe.max_aileron_radps)
-    # bank is monotone in |kappa|: compare |kappa| with the curvature at the bank limit
-    kappa_lim = G_MPS2 * math.tan(airframe.max_bank_rad) / v**2
     kinds = (LimitKind.BANK, LimitKind.ROLL_RATE, LimitKind.AILERON)
+    if w is None:
+        # bank is monotone in |kappa|: compare |kappa| with the curvature at the bank limit
+        kappa_lim = G_MPS2 * math.tan(airframe.max_bank_rad) / v**2
+        thresholds = np.array([kappa_lim, limits[1], limits[2]])
+        nq = _N_Q
+    else:
+        # |tan phi|, |p|, |delta_a|; |kappa| and V_g are tracked, not limited
+        thresholds = np.array([math.tan(airframe.max_bank_rad), limits[1], limits[2],
+                               math.inf, math.inf])
+        nq = len(_WIND_ROWS)
 
-    best = np.full(_N_Q, -1.0)
-    best_at = np.zeros(_N_Q)
+    best = np.full(nq, -1.0)
+    best_at = np.zeros(nq)
+    vg_min = math.inf
     violations: list[Violation] = []
     n_samples = 0
     for k, piece in enumerate(traj.pieces):
-        scan = _scan_piece(piece, v, lp, lda, samples_per_span, max_spacing_m)
+        scan = _scan_piece(piece, m, samples_per_span, max_spacing_m)
         n_samples += scan.n_grid
         s0 = float(traj.piece_start_m[k])
         i_max = np.argmax(scan.vals, axis=0)
-        for j in range(_N_Q):
+        for j in range(nq):
             if scan.vals[i_max[j], j] > best[j]:
                 best[j] = scan.vals[i_max[j], j]
                 best_at[j] = s0 + float(piece.length_at([scan.tau[i_max[j]]])[0])
-        thresholds = np.array([kappa_lim, limits[1], limits[2]])
-        for j, t0, t1, peak in _intervals(piece, scan, thresholds, v, lp, lda):
+        if w is not None:
+            vg_min = min(vg_min, float(np.min(scan.vals[:, 4])))
+        for j, t0, t1, peak in _intervals(piece, scan, thresholds, m):
             s = piece.length_at([t0, t1])
             if kinds[j] is LimitKind.BANK:
-                peak = math.atan(v * v * peak / G_MPS2)
+                peak = math.atan(v * v * peak / G_MPS2) if w is None else math.atan(peak)
             violations.append(Violation(kinds[j], s0 + float(s[0]), s0 + float(s[1]), peak,
                                         limits[j]))
     violations = sorted(_merge(violations), key=lambda z: (z.start_m, z.kind.value))
 
-    junctions = _junctions(traj, v, lp, lda)
+    junctions = _junctions(traj, m)
     for jj in junctions:
         checks = [(LimitKind.POSITION_JUMP, jj.gap_m, POSITION_JUMP_TOL_M),
                   (LimitKind.HEADING_JUMP, abs(jj.heading_jump_rad), HEADING_JUMP_TOL_RAD),
@@ -516,12 +770,24 @@ def check_feasibility(traj_or_piece: Trajectory | SplinePiece, airframe: Airfram
         bound = airframe.min_speed_mps if v < airframe.min_speed_mps else airframe.max_speed_mps
         violations.append(Violation(LimitKind.SPEED, 0.0, traj.length_m, v, bound))
 
-    max_kappa = float(best[0])
+    if w is None:
+        max_kappa = float(best[0])
+        max_bank = math.atan(v * v * max_kappa / G_MPS2)
+        bank_at = float(best_at[0])
+        wind, vg_lo, vg_hi = (0.0, 0.0), v, v
+    else:
+        max_kappa = float(best[3])
+        max_bank = math.atan(float(best[0]))
+        bank_at = float(best_at[0])
+        wind, vg_lo, vg_hi = (float(w[0]), float(w[1])), vg_min, float(best[4])
+        if not float(np.hypot(*w)) < v:
+            violations.append(Violation(LimitKind.WIND, 0.0, traj.length_m,
+                                        float(np.hypot(*w)), v))
     return FeasibilityReport(
         speed_mps=v,
         length_m=traj.length_m,
-        max_bank_rad=math.atan(v * v * max_kappa / G_MPS2),
-        max_bank_at_m=float(best_at[0]),
+        max_bank_rad=max_bank,
+        max_bank_at_m=bank_at,
         max_roll_rate_radps=float(best[1]),
         max_roll_rate_at_m=float(best_at[1]),
         max_aileron_radps=float(best[2]),
@@ -535,4 +801,7 @@ def check_feasibility(traj_or_piece: Trajectory | SplinePiece, airframe: Airfram
         junctions=tuple(junctions),
         feasible=not violations,
         n_samples=n_samples,
+        wind_ne_mps=wind,
+        min_ground_speed_mps=vg_lo,
+        max_ground_speed_mps=vg_hi,
     )
