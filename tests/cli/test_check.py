@@ -153,6 +153,6 @@ def test_wind_and_gust_make_a_calm_air_turn_infeasible(orbit_turn, capsys):
 
 @pytest.mark.parametrize("wind", ["6", "6@", "fast@45", "-3@10", "6@45@1"])
 def test_bad_wind_exits_2_with_one_line(orbit_turn, capsys, wind):
-    assert main(["check", str(orbit_turn), "--wind", wind]) == 2
+    assert main(["check", str(orbit_turn), f"--wind={wind}"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--wind: must be SPEED@FROM_DEG" in err[0]
