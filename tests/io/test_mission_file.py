@@ -326,3 +326,50 @@ def test_domain_objects_check_their_input():
     assert Vehicle("u", rascal, [0, 0], 3 * math.pi / 2, 10.0).start_heading_rad == \
         pytest.approx(-math.pi / 2)
     assert Location.point([1.0, 2.0]).end_ne_m.tolist() == [1.0, 2.0]
+
+
+# -- separation and per-vehicle altitude ------------------------------------------------------
+
+def _doc_with(**extra):
+    doc = yaml.safe_load(default_mission_text())
+    doc.update(extra)
+    return doc
+
+
+def test_separation_and_altitudes_default_to_documented_values():
+    m = parse_mission(_doc_with())
+    assert (m.separation.horizontal_m, m.separation.vertical_m) == (50.0, 15.0)
+    assert m.separation.altitude_layers is False
+    assert all(v.altitude_m is None for v in m.vehicles)
+    assert m.altitude_of("uav1") == m.altitude_m == 120.0
+
+
+def test_separation_and_vehicle_altitude_are_read():
+    doc = _doc_with(separation={"horizontal_m": 80, "vertical_m": 20, "altitude_layers": True})
+    doc["vehicles"][1]["altitude_m"] = 150
+    m = parse_mission(doc)
+    assert (m.separation.horizontal_m, m.separation.vertical_m) == (80.0, 20.0)
+    assert m.separation.altitude_layers is True
+    assert m.altitude_of("uav2") == 150.0 and m.altitude_of("uav1") == 120.0
+    schema = mission_json_schema()
+    text = json.dumps(schema)
+    assert "horizontal_m" in text and "altitude_layers" in text
+
+
+@pytest.mark.parametrize("patch,message", [
+    ({"separation": {"horizontal_m": 0}}, "separation.horizontal_m"),
+    ({"separation": {"vertical_m": -5}}, "separation.vertical_m"),
+    ({"separation": {"horizontal": 50}}, "separation.horizontal: unknown key"),
+])
+def test_bad_separation_names_its_key_path(patch, message):
+    with pytest.raises(MissionFileError) as info:
+        parse_mission(_doc_with(**patch))
+    assert message in str(info.value)
+
+
+def test_bad_vehicle_altitude_names_its_key_path():
+    doc = _doc_with()
+    doc["vehicles"][0]["altitude_m"] = 0
+    with pytest.raises(MissionFileError) as info:
+        parse_mission(doc)
+    assert "vehicles[0].altitude_m" in str(info.value)

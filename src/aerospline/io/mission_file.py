@@ -56,6 +56,7 @@ from aerospline.mission.spec import (
     Network,
     NoFlyZone,
     Sensor,
+    Separation,
     Target,
     Vehicle,
     Wind,
@@ -203,6 +204,14 @@ class NetworkModel(_Model):
     range_m: _Positive | None = None
 
 
+class SeparationModel(_Model):
+    """Separation minima between the team's aircraft (docs/separation.md)."""
+
+    horizontal_m: _Positive = 50.0
+    vertical_m: _Positive = 15.0
+    altitude_layers: bool = False
+
+
 class SensorModel(_Model):
     """Circular sensor footprint and per-pass detection probability."""
 
@@ -248,6 +257,7 @@ class VehicleModel(_Model):
     goal: PositionModel | None = None
     time_budget_s: _Positive
     sensor: SensorModel = SensorModel()
+    altitude_m: _Positive | None = None
 
 
 class TargetModel(_Model):
@@ -279,6 +289,7 @@ class MissionFile(_Model):
     no_fly_zones: list[ZoneModel] = []
     wind: WindModel = WindModel()
     network: NetworkModel = NetworkModel()
+    separation: SeparationModel = SeparationModel()
     vehicles: Annotated[list[VehicleModel], Field(min_length=1)]
     targets: Annotated[list[TargetModel], Field(min_length=1)]
     faults: list[FaultModel] = []
@@ -619,6 +630,7 @@ class _Builder:
                 start_heading_rad=math.radians(v.start.heading_deg),
                 time_budget_s=v.time_budget_s, goal_ne_m=goal,
                 sensor=Sensor(v.sensor.footprint_radius_m, v.sensor.detection_probability),
+                altitude_m=v.altitude_m,
             ))
 
         self.unique_ids(doc.targets, "targets")
@@ -665,6 +677,8 @@ class _Builder:
             faults=faults,
             altitude_m=doc.altitude_m,
             origin=self.origin,
+            separation=Separation(doc.separation.horizontal_m, doc.separation.vertical_m,
+                                  doc.separation.altitude_layers),
         )
 
 

@@ -35,6 +35,7 @@ __all__ = [
     "Network",
     "NoFlyZone",
     "Sensor",
+    "Separation",
     "Target",
     "Vehicle",
     "Wind",
@@ -223,6 +224,41 @@ class Sensor:
         _set(self, "detection_probability", p)
 
 
+#: Default horizontal separation minimum E for small fixed-wing teams, m (docs/separation.md).
+DEFAULT_HORIZONTAL_SEPARATION_M = 50.0
+#: Default vertical separation minimum, m (docs/separation.md).
+DEFAULT_VERTICAL_SEPARATION_M = 15.0
+
+
+@dataclass(frozen=True)
+class Separation:
+    """Separation minima between aircraft of the team (docs/separation.md).
+
+    Parameters
+    ----------
+    horizontal_m : float
+        E: least horizontal distance two aircraft may come at equal times, m (> 0).
+    vertical_m : float
+        Aircraft at least this far apart in altitude are clear whatever their horizontal
+        distance, m (> 0).
+    altitude_layers : bool
+        The plan may move a vehicle to another altitude layer (``vertical_m`` above the
+        highest in use) to resolve a conflict that timing does not.
+    """
+
+    horizontal_m: float = DEFAULT_HORIZONTAL_SEPARATION_M
+    vertical_m: float = DEFAULT_VERTICAL_SEPARATION_M
+    altitude_layers: bool = False
+
+    def __post_init__(self) -> None:
+        _set(self, "horizontal_m", _finite_number(self.horizontal_m, "separation.horizontal_m",
+                                                  positive=True))
+        _set(self, "vertical_m", _finite_number(self.vertical_m, "separation.vertical_m",
+                                                positive=True))
+        _check(isinstance(self.altitude_layers, bool), "separation.altitude_layers",
+               "must be true or false", self.altitude_layers)
+
+
 @dataclass(frozen=True, eq=False)
 class Vehicle:
     """One aircraft of the team with its start, optional goal and time budget (Sec. 4).
@@ -243,6 +279,9 @@ class Vehicle:
         Where the route must end (G_i); None: the route may end anywhere.
     sensor : Sensor
         The vehicle's sensor.
+    altitude_m : float or None
+        The vehicle's flight altitude, m (> 0); None: the mission's
+        (:meth:`Mission.altitude_of`).
     """
 
     id: str
@@ -252,6 +291,7 @@ class Vehicle:
     time_budget_s: float
     goal_ne_m: np.ndarray | None = None
     sensor: Sensor = field(default_factory=Sensor)
+    altitude_m: float | None = None
 
     def __post_init__(self) -> None:
         _check(isinstance(self.id, str) and self.id != "", "vehicle.id",
@@ -265,6 +305,10 @@ class Vehicle:
             self.time_budget_s, f"vehicle {self.id!r}.time_budget_s", positive=True))
         if self.goal_ne_m is not None:
             _set(self, "goal_ne_m", _point(self.goal_ne_m, f"vehicle {self.id!r}.goal_ne_m"))
+        if self.altitude_m is not None:
+            _set(self, "altitude_m", _finite_number(self.altitude_m,
+                                                    f"vehicle {self.id!r}.altitude_m",
+                                                    positive=True))
         _check(isinstance(self.sensor, Sensor), f"vehicle {self.id!r}.sensor",
                "must be a Sensor", type(self.sensor).__name__)
 
@@ -397,6 +441,8 @@ class Mission:
         Constant planning altitude above the origin, m (> 0).
     origin : GeoOrigin or None
         Geodetic anchor of the local frame, for exports; None for a purely local mission.
+    separation : Separation
+        Separation minima between the team's aircraft.
     """
 
     name: str
@@ -409,6 +455,7 @@ class Mission:
     faults: tuple[Fault, ...] = ()
     altitude_m: float = 120.0
     origin: GeoOrigin | None = None
+    separation: Separation = field(default_factory=Separation)
 
     def __post_init__(self) -> None:
         _check(isinstance(self.name, str) and self.name != "", "mission.name",
@@ -436,6 +483,13 @@ class Mission:
                self.network)
         _check(self.origin is None or isinstance(self.origin, GeoOrigin), "mission.origin",
                "must be a GeoOrigin or None", self.origin)
+        _check(isinstance(self.separation, Separation), "mission.separation",
+               "must be a Separation", self.separation)
+
+    def altitude_of(self, vehicle_id: str) -> float:
+        """The flight altitude of a vehicle, m: its own, else the mission's."""
+        v = self.vehicle(vehicle_id)
+        return float(self.altitude_m if v.altitude_m is None else v.altitude_m)
 
     @property
     def vehicle_ids(self) -> tuple[str, ...]:

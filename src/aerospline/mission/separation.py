@@ -1,0 +1,435 @@
+"""Separation between aircraft: plan-time check and resolution, and the in-flight monitor.
+
+Temporal deconfliction (Xargay et al. 2013, "Time-critical cooperative path following of
+multiple UAVs over time-varying networks"): two aircraft that fly their paths on a known timing
+are apart if, at every common time t, their positions p_i(t), p_j(t) are at least D apart
+horizontally, or their altitudes differ by at least ``vertical_m``. Planned timing is nominal
+(each trajectory flown at its speed from its start time); the flown timing differs from it by
+the path-following error (at most rho across the path) and the coordination error (at most delta
+seconds along it, i.e. v delta metres). So the plan is checked against
+
+    D = E + 2 rho + v delta                                               (docs/separation.md)
+
+with E the mission's ``separation.horizontal_m``; in flight the tracks are checked against E
+itself (a ``separation_loss`` when two aircraft at less than ``vertical_m`` apart in altitude are
+closer than E).
+
+Everything here is a pure function of arrays and trajectories; nothing is logged or stored.
+
+Plan time
+    :func:`plan_separation` -> :class:`SeparationReport` (least distance per pair, when, and the
+    conflict intervals); :func:`resolve_separation` -> :class:`Resolution` (start offsets and
+    altitude layers that clear every pair, each change with its cost in s and m).
+In flight
+    :func:`track_separation` over time-aligned tracks -> :class:`TrackSeparation` (least
+    separation per pair and the :class:`SeparationLoss` events: pair, time, distance).
+"""
+
+from __future__ import annotations
+
+import enum
+import itertools
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from aerospline.errors import InputError
+from aerospline.spline import Trajectory
+
+__all__ = [
+    "DEFAULT_PATH_ERROR_M", "DEFAULT_TIMING_ERROR_S", "PairSeparation", "Resolution",
+    "ResolutionAction", "ResolutionKind", "SeparationLoss", "SeparationReport",
+    "TrackSeparation", "plan_separation", "required_horizontal_m", "resolve_separation",
+    "track_separation",
+]
+
+#: rho: path-following error bound after capture the plan allows for, m (docs/separation.md).
+DEFAULT_PATH_ERROR_M = 10.0
+#: delta: coordination (timing) error bound the plan allows for, s (the arrival-spread bound).
+DEFAULT_TIMING_ERROR_S = 0.5
+#: Time step of the plan-time check, s. At 2 x 28 m/s closing speed 0.25 s is 14 m; the least
+#: distance between samples is then refined on the segment between them (linear motion).
+CHECK_STEP_S = 0.25
+#: Step of the start-offset search, s.
+OFFSET_STEP_S = 1.0
+
+
+def required_horizontal_m(horizontal_m: float, *, path_error_m: float = DEFAULT_PATH_ERROR_M,
+                          timing_error_s: float = DEFAULT_TIMING_ERROR_S,
+                          speed_mps: float) -> float:
+    """D = E + 2 rho + v delta, m: the planned distance that keeps E when flown.
+
+    >>> required_horizontal_m(50.0, path_error_m=10.0, timing_error_s=0.5, speed_mps=22.0)
+    81.0
+    """
+    for name, val in (("horizontal_m", horizontal_m), ("path_error_m", path_error_m),
+                      ("timing_error_s", timing_error_s), ("speed_mps", speed_mps)):
+        if not (isinstance(val, (int, float, np.floating)) and math.isfinite(val) and val >= 0):
+            raise InputError(f"{name}: must be a finite number >= 0, got {val!r}")
+    return float(horizontal_m + 2.0 * path_error_m + speed_mps * timing_error_s)
+
+
+@dataclass(frozen=True)
+class PairSeparation:
+    """Least horizontal distance of one pair at equal times."""
+
+    pair: tuple[str, str]
+    least_m: float  #: least horizontal distance at equal times, m (inf: never airborne together)
+    at_s: float  #: when, s (mission time; nan if never together)
+    vertical_m: float  #: altitude difference, m
+    required_m: float  #: the horizontal distance the pair must keep (D or E), m
+    clear: bool  #: least_m >= required_m, or vertical separation >= vertical_m
+    conflicts: tuple[tuple[float, float], ...]  #: time intervals closer than required_m, s
+
+
+@dataclass(frozen=True)
+class SeparationReport:
+    """Plan-time separation of a team."""
+
+    pairs: tuple[PairSeparation, ...]
+    horizontal_m: float  #: E
+    vertical_m: float
+    required_m: float  #: D = E + 2 rho + v delta
+
+    @property
+    def clear(self) -> bool:
+        return all(p.clear for p in self.pairs)
+
+    @property
+    def conflicts(self) -> tuple[PairSeparation, ...]:
+        return tuple(p for p in self.pairs if not p.clear)
+
+    def to_dict(self) -> dict:
+        """JSON-ready (plan.json / events): distances in m, times in s; inf/nan as None."""
+        def num(x):
+            return float(x) if math.isfinite(x) else None
+        return {"horizontal_m": self.horizontal_m, "vertical_m": self.vertical_m,
+                "required_m": self.required_m, "clear": self.clear,
+                "pairs": [{"pair": list(p.pair), "least_m": num(p.least_m), "at_s": num(p.at_s),
+                           "vertical_m": p.vertical_m, "clear": p.clear,
+                           "conflicts": [list(c) for c in p.conflicts]} for p in self.pairs]}
+
+
+def _positions(traj: Trajectory, t: np.ndarray, start_s: float):
+    """Positions at mission times ``t`` flying ``traj`` from ``start_s``; NaN when not flying."""
+    tau = t - start_s
+    flying = (tau >= 0) & (tau <= traj.duration_s)
+    s = np.clip(tau, 0.0, traj.duration_s) * traj.speed_mps
+    out = traj.position_at_length(np.minimum(s, traj.length_m))
+    out[~flying] = np.nan
+    return out
+
+
+def _least_on_segments(d0: np.ndarray, d1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Least |d| on each segment d0 -> d1 (relative motion linear between samples) and where
+    (fraction in [0, 1])."""
+    dd = d1 - d0
+    den = np.einsum("ij,ij->i", dd, dd)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        f = np.where(den > 0, -np.einsum("ij,ij->i", d0, dd) / den, 0.0)
+    f = np.clip(np.nan_to_num(f), 0.0, 1.0)
+    return np.hypot(*(d0 + f[:, None] * dd).T), f
+
+
+def _pair_distance(t, pa, pb, required_m):
+    """Least distance, its time and the conflict intervals of two sampled tracks."""
+    d = pb - pa
+    ok = np.all(np.isfinite(d), axis=1)
+    if not ok.any():
+        return math.inf, math.nan, ()
+    both = ok[:-1] & ok[1:]
+    dist = np.hypot(*d.T)
+    least, at = math.inf, math.nan
+    i_ok = np.flatnonzero(ok)
+    k = i_ok[np.argmin(dist[i_ok])]
+    least, at = float(dist[k]), float(t[k])
+    if both.any():
+        seg, f = _least_on_segments(d[:-1][both], d[1:][both])
+        j = int(np.argmin(seg))
+        if seg[j] < least:
+            i = np.flatnonzero(both)[j]
+            least, at = float(seg[j]), float(t[i] + f[j] * (t[i + 1] - t[i]))
+    close = ok & (dist < required_m)
+    intervals = []
+    if close.any():
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], close.astype(np.int8), [0]])))
+        for a, b in zip(edges[::2], edges[1::2], strict=True):
+            intervals.append((float(t[a]), float(t[b - 1])))
+    elif least < required_m:  # closer only between two samples
+        intervals.append((at, at))
+    return least, at, tuple(intervals)
+
+
+def _check_inputs(trajectories, altitudes_m, start_s):
+    if not isinstance(trajectories, Mapping) or not trajectories:
+        raise InputError(f"trajectories: must be a non-empty mapping id -> Trajectory, "
+                         f"got {type(trajectories).__name__}")
+    for vid, tr in trajectories.items():
+        if not isinstance(tr, Trajectory):
+            raise InputError(f"trajectories[{vid!r}]: must be a Trajectory, "
+                             f"got {type(tr).__name__}")
+    for name, m in (("altitudes_m", altitudes_m), ("start_s", start_s)):
+        missing = sorted(set(trajectories) - set(m))
+        if missing:
+            raise InputError(f"{name}: must give every vehicle, missing {missing}")
+        for vid in trajectories:
+            if not math.isfinite(float(m[vid])):
+                raise InputError(f"{name}[{vid!r}]: must be finite, got {m[vid]!r}")
+
+
+def plan_separation(trajectories: Mapping[str, Trajectory], altitudes_m: Mapping[str, float], *,
+                    horizontal_m: float, vertical_m: float,
+                    start_s: Mapping[str, float] | None = None,
+                    path_error_m: float = DEFAULT_PATH_ERROR_M,
+                    timing_error_s: float = DEFAULT_TIMING_ERROR_S,
+                    step_s: float = CHECK_STEP_S) -> SeparationReport:
+    """Least distance between each pair at equal times on the nominal timing (plan time).
+
+    Parameters
+    ----------
+    trajectories : mapping id -> Trajectory
+        Each flown at its speed from its start time, absent before and after.
+    altitudes_m : mapping id -> float
+        Flight altitude of each vehicle, m. A pair at least ``vertical_m`` apart is clear.
+    horizontal_m, vertical_m : float
+        The mission's separation minima E and the vertical one, m.
+    start_s : mapping id -> float, optional
+        Start time of each trajectory, s (default 0 for all).
+    path_error_m, timing_error_s : float
+        rho and delta of D = E + 2 rho + v delta (v the faster of the pair's speeds).
+    step_s : float
+        Sampling step, s; between samples the relative motion is taken as linear.
+    """
+    start_s = {v: 0.0 for v in trajectories} if start_s is None else start_s
+    _check_inputs(trajectories, altitudes_m, start_s)
+    if not (math.isfinite(step_s) and step_s > 0):
+        raise InputError(f"step_s: must be > 0, got {step_s!r}")
+    ids = list(trajectories)
+    t0 = min(float(start_s[v]) for v in ids)
+    t1 = max(float(start_s[v]) + trajectories[v].duration_s for v in ids)
+    t = np.arange(t0, t1 + step_s, step_s)
+    pos = {v: _positions(trajectories[v], t, float(start_s[v])) for v in ids}
+    v_max = max(tr.speed_mps for tr in trajectories.values())
+    d_req = required_horizontal_m(horizontal_m, path_error_m=path_error_m,
+                                  timing_error_s=timing_error_s, speed_mps=v_max)
+    pairs = []
+    for a, b in itertools.combinations(ids, 2):
+        dz = abs(float(altitudes_m[a]) - float(altitudes_m[b]))
+        least, at, conf = _pair_distance(t, pos[a], pos[b], d_req)
+        clear = dz >= vertical_m or least >= d_req
+        pairs.append(PairSeparation((a, b), least, at, dz, d_req, bool(clear),
+                                    () if dz >= vertical_m else conf))
+    return SeparationReport(tuple(pairs), float(horizontal_m), float(vertical_m), d_req)
+
+
+class ResolutionKind(enum.Enum):
+    """How a conflict was resolved."""
+
+    TIMING = "timing"  #: a later start of one vehicle (it loiters before its route)
+    ALTITUDE = "altitude"  #: one vehicle moved to another altitude layer
+    UNRESOLVED = "unresolved"  #: no offset within the limit nor layer clears it (re-route)
+
+
+@dataclass(frozen=True)
+class ResolutionAction:
+    """One change made to clear a pair, with its cost."""
+
+    kind: ResolutionKind
+    vehicle: str
+    pair: tuple[str, str]
+    start_offset_s: float  #: added start delay, s
+    altitude_change_m: float  #: climb (+) or descent (-), m
+    cost_s: float  #: added mission time of the vehicle, s
+    cost_m: float  #: added flight distance (loiter) or altitude change, m
+
+    def to_dict(self) -> dict:
+        return {"kind": self.kind.value, "vehicle": self.vehicle, "pair": list(self.pair),
+                "start_offset_s": self.start_offset_s,
+                "altitude_change_m": self.altitude_change_m, "cost_s": self.cost_s,
+                "cost_m": self.cost_m}
+
+
+@dataclass(frozen=True)
+class Resolution:
+    """Start times and altitudes that clear the team, what changed, and the checks."""
+
+    start_s: dict[str, float]
+    altitudes_m: dict[str, float]
+    actions: tuple[ResolutionAction, ...]
+    before: SeparationReport
+    after: SeparationReport
+
+    @property
+    def resolved(self) -> bool:
+        return self.after.clear
+
+    def to_dict(self) -> dict:
+        return {"resolved": self.resolved, "start_s": dict(self.start_s),
+                "altitudes_m": dict(self.altitudes_m),
+                "actions": [a.to_dict() for a in self.actions],
+                "before": self.before.to_dict(), "after": self.after.to_dict()}
+
+
+def resolve_separation(trajectories: Mapping[str, Trajectory], altitudes_m: Mapping[str, float],
+                       *, horizontal_m: float, vertical_m: float,
+                       start_s: Mapping[str, float] | None = None,
+                       allow_layers: bool = False, max_offset_s: float = 120.0,
+                       path_error_m: float = DEFAULT_PATH_ERROR_M,
+                       timing_error_s: float = DEFAULT_TIMING_ERROR_S,
+                       step_s: float = CHECK_STEP_S) -> Resolution:
+    """Clear every conflicting pair by timing, else by altitude layer (if allowed).
+
+    Pairs are taken in order of their first conflict. For a pair, each of its two vehicles is
+    tried with start delays of 1, 2, ... s up to ``max_offset_s``; the smallest delay that clears
+    this pair without making any other pair conflict is kept (the vehicle loiters that long
+    before its route: cost_s = delay, cost_m = V delay). The routes are unchanged, so every
+    sub-goal is still covered, later by the delay. When no delay works and ``allow_layers``,
+    the second vehicle of the pair climbs by ``vertical_m`` above the highest altitude in use
+    (cost_m = the climb). Otherwise the action is UNRESOLVED: the pair needs another route.
+
+    Parameters are those of :func:`plan_separation`, plus ``allow_layers`` (the mission lets
+    vehicles fly at other altitudes) and ``max_offset_s`` (largest start delay, s).
+    """
+    start = {v: 0.0 for v in trajectories} if start_s is None else dict(start_s)
+    alt = {v: float(altitudes_m[v]) for v in trajectories} if altitudes_m else {}
+    kw = dict(horizontal_m=horizontal_m, vertical_m=vertical_m, path_error_m=path_error_m,
+              timing_error_s=timing_error_s, step_s=step_s)
+    before = plan_separation(trajectories, alt, start_s=start, **kw)
+    rep = before
+    actions: list[ResolutionAction] = []
+    tried: set[tuple[str, str]] = set()
+    while True:
+        todo = sorted((p for p in rep.conflicts if p.pair not in tried),
+                      key=lambda p: p.conflicts[0][0] if p.conflicts else p.at_s)
+        if not todo:
+            break
+        pr = todo[0]
+        tried.add(pr.pair)
+        n_bad = len(rep.conflicts)
+        best = None  # (delay, vehicle, report)
+        for delay in np.arange(OFFSET_STEP_S, max_offset_s + 1e-9, OFFSET_STEP_S):
+            for vid in pr.pair:
+                trial = dict(start, **{vid: start[vid] + float(delay)})
+                r = plan_separation(trajectories, alt, start_s=trial, **kw)
+                ok = next(p for p in r.pairs if p.pair == pr.pair).clear
+                if ok and len(r.conflicts) < n_bad:
+                    best = (float(delay), vid, r)
+                    break
+            if best:
+                break
+        if best:
+            delay, vid, rep = best
+            start[vid] += delay
+            v = trajectories[vid].speed_mps
+            actions.append(ResolutionAction(ResolutionKind.TIMING, vid, pr.pair, delay, 0.0,
+                                            delay, v * delay))
+            continue
+        if allow_layers:
+            vid = pr.pair[1]
+            new_alt = max(alt.values()) + float(vertical_m)
+            climb = new_alt - alt[vid]
+            alt[vid] = new_alt
+            rep = plan_separation(trajectories, alt, start_s=start, **kw)
+            actions.append(ResolutionAction(ResolutionKind.ALTITUDE, vid, pr.pair, 0.0, climb,
+                                            0.0, abs(climb)))
+            continue
+        actions.append(ResolutionAction(ResolutionKind.UNRESOLVED, pr.pair[1], pr.pair, 0.0, 0.0,
+                                        0.0, 0.0))
+    return Resolution(start, alt, tuple(actions), before, rep)
+
+
+# -- in flight ------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class SeparationLoss:
+    """A time interval in which a pair was closer than E at less than ``vertical_m`` apart."""
+
+    pair: tuple[str, str]
+    start_s: float
+    end_s: float
+    time_s: float  #: when the distance was least, s
+    distance_m: float  #: that least horizontal distance, m
+
+    def to_dict(self) -> dict:
+        """The ``separation_loss`` event's data."""
+        return {"pair": list(self.pair), "start_s": self.start_s, "end_s": self.end_s,
+                "time_s": self.time_s, "distance_m": self.distance_m}
+
+
+@dataclass(frozen=True)
+class TrackSeparation:
+    """Least separation per pair over flown tracks, and the losses."""
+
+    least_m: dict[tuple[str, str], float]  #: least horizontal distance per pair, m
+    least_at_s: dict[tuple[str, str], float]
+    losses: tuple[SeparationLoss, ...]
+
+    def summary(self) -> dict:
+        """For summaries: ``min_separation_<a>_<b>_m`` per pair, the least, and the count."""
+        out = {f"min_separation_{a}_{b}_m": (float(d) if math.isfinite(d) else None)
+               for (a, b), d in self.least_m.items()}
+        finite = [d for d in self.least_m.values() if math.isfinite(d)]
+        out["min_separation_m"] = min(finite) if finite else None
+        out["separation_losses"] = len(self.losses)
+        return out
+
+
+def track_separation(time_s, positions_ne_m: Mapping[str, np.ndarray], *, horizontal_m: float,
+                     vertical_m: float,
+                     altitudes_m: Mapping[str, float] | None = None) -> TrackSeparation:
+    """Least horizontal separation per pair over time-aligned tracks, and the losses of E.
+
+    Parameters
+    ----------
+    time_s : array (n,)
+        Common sample times, s, increasing.
+    positions_ne_m : mapping id -> array (n, 2)
+        Each vehicle's (north, east) at those times; NaN rows where it is not flying (before
+        launch, after landing or loss).
+    horizontal_m, vertical_m : float
+        Separation minima E and the vertical one, m.
+    altitudes_m : mapping id -> float, optional
+        Altitude of each vehicle (default all equal). Pairs at least ``vertical_m`` apart
+        still get their least distance but never a loss.
+
+    Returns
+    -------
+    TrackSeparation
+        Least distance per pair (sampled; inf if never flying together) and the losses: one
+        :class:`SeparationLoss` per run of samples closer than E.
+    """
+    t = np.asarray(time_s, dtype=float).reshape(-1)
+    if t.size < 1 or not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
+        raise InputError(f"time_s: must be finite and increasing, got {t.size} samples")
+    if not isinstance(positions_ne_m, Mapping) or len(positions_ne_m) < 1:
+        raise InputError("positions_ne_m: must be a mapping id -> (n, 2) array, got "
+                         f"{type(positions_ne_m).__name__}")
+    pos = {}
+    for vid, p in positions_ne_m.items():
+        a = np.asarray(p, dtype=float)
+        if a.shape != (t.size, 2):
+            raise InputError(f"positions_ne_m[{vid!r}]: must have shape ({t.size}, 2), "
+                             f"got {a.shape}")
+        pos[vid] = a
+    alt = {v: 0.0 for v in pos} if altitudes_m is None else altitudes_m
+    least, least_at, losses = {}, {}, []
+    for a, b in itertools.combinations(pos, 2):
+        d = np.hypot(*(pos[b] - pos[a]).T)
+        ok = np.isfinite(d)
+        if not ok.any():
+            least[(a, b)], least_at[(a, b)] = math.inf, math.nan
+            continue
+        k = int(np.flatnonzero(ok)[np.argmin(d[ok])])
+        least[(a, b)], least_at[(a, b)] = float(d[k]), float(t[k])
+        if abs(float(alt[a]) - float(alt[b])) >= vertical_m:
+            continue
+        close = ok & (d < horizontal_m)
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], close.astype(np.int8), [0]])))
+        for i0, i1 in zip(edges[::2], edges[1::2], strict=True):
+            j = i0 + int(np.argmin(d[i0:i1]))
+            losses.append(SeparationLoss((a, b), float(t[i0]), float(t[i1 - 1]), float(t[j]),
+                                         float(d[j])))
+    losses.sort(key=lambda x: (x.start_s, x.pair))
+    return TrackSeparation(least, least_at, tuple(losses))
