@@ -71,3 +71,33 @@ def test_orbit_feasible_from_any_pose(psi, bearing, dist):
                     entry_radius_m=135.0)
     assert op.feasible
     assert op.radius_m >= RASCAL.min_turn_radius_m
+
+
+def test_orbit_in_wind_is_an_ellipse_inside_the_radius_needing_less_bank():
+    """In 6 m/s + 1.5 m/s gusts the orbit is the wind-aligned ellipse: it keeps within R of
+    the target (the footprint), and flown in that wind it needs less bank than the circle."""
+    from aerospline.mission.orbit import orbit_axes_m, orbit_tan_bank
+    from aerospline.units import wind_vector
+
+    r, v = 142.5, RASCAL.speed_mps
+    a, b = orbit_axes_m(r, v, 7.5)
+    assert a == r and 0.85 * r < b < 0.92 * r
+    circle, ellipse = orbit_tan_bank(r, r, v, 7.5), orbit_tan_bank(a, b, v, 7.5)
+    assert circle == pytest.approx((v + 7.5) ** 2 / (9.80665 * r), rel=1e-4)
+    assert math.degrees(math.atan(circle)) > 30.0 > math.degrees(math.atan(ellipse))
+    w = wind_vector(6.0, math.radians(45.0))
+    for pose in [(0.0, 0.0, 0.3), (-800.0, 300.0, -1.0)]:
+        op = plan_orbit(pose, CENTER, airframe=RASCAL, radius_m=r, orbit_s=60.0,
+                        entry_radius_m=170.8, wind_ne_mps=w, gust_mps=1.5)
+        calm = plan_orbit(pose, CENTER, airframe=RASCAL, radius_m=r, orbit_s=60.0,
+                          entry_radius_m=170.8)
+        assert op.feasibility.gust_mps == 1.5
+        assert op.feasibility.wind_ne_mps == pytest.approx(tuple(w))
+        s = np.linspace(op.entry_length_m + 30.0, op.trajectory.length_m, 400)
+        d = np.linalg.norm(op.trajectory.position_at_length(s) - CENTER, axis=1)
+        assert d.max() <= r + op.fit_tolerance_m + 0.1
+        assert d.min() >= b - op.fit_tolerance_m - 0.1
+        steady = check_feasibility(op.trajectory, RASCAL, wind_ne_mps=w)
+        steady_circle = check_feasibility(calm.trajectory, RASCAL, wind_ne_mps=w)
+        assert steady.feasible
+        assert steady.max_bank_rad < steady_circle.max_bank_rad

@@ -581,7 +581,8 @@ class _Flow:
                         orbit_s=tgt.confirm_orbit_s,
                         entry_radius_m=max(r, self.r_plan[v.spec.id]),
                         hold_s=max(30.0, 3 * self.latency_s),
-                        airspace=self.airspace)
+                        airspace=self.airspace, wind_ne_mps=self.m.wind.vector_ne_mps,
+                        gust_mps=self.m.wind.gust_mps)
         v.status = _ORBIT
         v.path = op.trajectory.with_marks([Mark(op.confirm_piece, ConfirmMark(tgt.id))])
         v.orbit_entry_s = op.entry_length_m

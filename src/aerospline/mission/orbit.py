@@ -36,12 +36,12 @@ from aerospline.model import Airframe
 from aerospline.planning.dubins import dubins_path
 from aerospline.planning.smoothing import max_curvature_rate, smooth_curvature
 from aerospline.planning.team import ROLL_RATE_SHARE
-from aerospline.spline.feasibility import FeasibilityReport
+from aerospline.spline.feasibility import FeasibilityReport, check_feasibility
 from aerospline.spline.flyable import fit_feasible
 from aerospline.spline.trajectory import Trajectory
 from aerospline.units import G_MPS2
 
-__all__ = ["OrbitPlan", "orbit_radius_m", "plan_orbit"]
+__all__ = ["OrbitPlan", "orbit_axes_m", "orbit_radius_m", "orbit_tan_bank", "plan_orbit"]
 
 #: Sample spacing of the dense entry and circle before the fit, m.
 SAMPLE_SPACING_M = 2.0
@@ -99,8 +99,90 @@ def _circle(center, radius, theta0, length, clockwise, spacing):
     return np.column_stack([center[0] + radius * np.cos(th), center[1] + radius * np.sin(th)])
 
 
+#: Crosswind semi-axis ratios b / a tried for the orbit in wind (1 = the circle).
+_AXIS_RATIOS = np.linspace(0.6, 1.0, 81)
+
+
+def orbit_tan_bank(a_m: float, b_m: float, airspeed_mps: float, wind_mps: float,
+                   n: int = 1440) -> float:
+    """Largest tan(phi) around an ellipse with semi-axis ``a_m`` along the wind, ``b_m`` across.
+
+    Closed form of the wind triangle (:func:`aerospline.spline.feasibility.
+    wind_flight_quantities`): tan(phi) = V_a V_g^2 kappa / (g sqrt(V_a^2 - w_c^2)), sampled at
+    ``n`` parameter values; the ellipse is symmetric, so the direction of travel does not
+    matter.
+
+    >>> round(orbit_tan_bank(142.5, 142.5, 22.0, 6.0), 4)   # circle: (V + W)^2 / (g R)
+    0.5608
+    """
+    t = np.linspace(0.0, 2 * math.pi, n, endpoint=False)
+    dx, dy = -a_m * np.sin(t), b_m * np.cos(t)  # x along the wind (downwind), y across
+    sp = np.hypot(dx, dy)
+    kappa = a_m * b_m / sp**3
+    wa, wc = wind_mps * dx / sp, wind_mps * dy / sp
+    r = np.sqrt(np.maximum(airspeed_mps**2 - wc**2, 1e-12))
+    vg = wa + r
+    return float(np.max(airspeed_mps * vg**2 * kappa / (G_MPS2 * r)))
+
+
+def orbit_axes_m(radius_m: float, airspeed_mps: float, wind_mps: float) -> tuple[float, float]:
+    """Semi-axes (along the wind, across it) of the orbit of size ``radius_m`` in a wind, m.
+
+    The along-wind semi-axis is ``radius_m`` (the orbit stays within it of the target); the
+    crosswind one is the b in [0.6, 1] ``radius_m`` whose ellipse needs the least bank in the
+    wind (docs/wind.md): 130 m for 142.5 m at 22 m/s in 6 m/s, 27.3 deg against the circle's
+    29.3 deg. In calm air it is the circle.
+
+    >>> orbit_axes_m(142.5, 22.0, 0.0)
+    (142.5, 142.5)
+    """
+    if not wind_mps > 0:
+        return float(radius_m), float(radius_m)
+    tans = [orbit_tan_bank(radius_m, q * radius_m, airspeed_mps, wind_mps) for q in _AXIS_RATIOS]
+    return float(radius_m), float(_AXIS_RATIOS[int(np.argmin(tans))] * radius_m)
+
+
+class _Ellipse:
+    """Arc-length sampling of the ellipse c + a cos(t) u + b sin(t) n (u downwind, n = u + 90)."""
+
+    def __init__(self, center, a, b, u):
+        self.c, self.a, self.b = np.asarray(center, float), float(a), float(b)
+        self.u = np.asarray(u, float) / np.hypot(*u)
+        self.n = np.array([-self.u[1], self.u[0]])
+        t = np.linspace(0.0, 2 * math.pi, 4097)
+        sp = np.hypot(self.a * np.sin(t), self.b * np.cos(t))
+        self.t = t
+        self.s = np.concatenate([[0.0], np.cumsum(0.5 * (sp[1:] + sp[:-1]) * np.diff(t))])
+        self.perimeter = float(self.s[-1])
+
+    def point(self, t):
+        t = np.asarray(t, float)
+        return (self.c + np.multiply.outer(self.a * np.cos(t), self.u)
+                + np.multiply.outer(self.b * np.sin(t), self.n))
+
+    def heading(self, t, clockwise):
+        d = -self.a * math.sin(t) * self.u + self.b * math.cos(t) * self.n
+        # +t runs from u towards n: clockwise in the north-east frame when u x n > 0
+        ccw_sign = 1.0 if (self.u[0] * self.n[1] - self.u[1] * self.n[0]) > 0 else -1.0
+        if (ccw_sign > 0) != clockwise:
+            d = -d
+        return math.atan2(d[1], d[0])
+
+    def arc(self, t0, length, clockwise, spacing):
+        """Points from parameter t0 along ``length`` m; returns (points, t_end)."""
+        sgn = 1.0 if (self.u[0] * self.n[1] - self.u[1] * self.n[0]) > 0 else -1.0
+        direction = sgn if clockwise else -sgn
+        s0 = float(np.interp(t0 % (2 * math.pi), self.t, self.s))
+        n = max(2, int(math.ceil(length / spacing)) + 1)
+        ss = s0 + direction * np.linspace(0.0, length, n)
+        turns = np.floor(ss / self.perimeter)
+        tt = np.interp(ss - turns * self.perimeter, self.s, self.t) + 2 * math.pi * turns
+        return self.point(tt), float(tt[-1])
+
+
 def plan_orbit(pose, center_ne_m, *, airframe: Airframe, radius_m: float, orbit_s: float,
-               entry_radius_m: float, hold_s: float = 30.0, airspace=None) -> OrbitPlan:
+               entry_radius_m: float, hold_s: float = 30.0, airspace=None,
+               wind_ne_mps=None, gust_mps: float = 0.0) -> OrbitPlan:
     """Plan the confirmation orbit from ``pose`` (north_m, east_m, psi_rad) about a point.
 
     Parameters
@@ -122,6 +204,12 @@ def plan_orbit(pose, center_ne_m, *, airframe: Airframe, radius_m: float, orbit_
     airspace : object with ``is_free(points)``, optional
         Entry candidates whose samples are not all free are skipped (all blocked: the shortest
         is kept and ``airspace_clear`` is False).
+    wind_ne_mps : (2,), optional
+        The mission's mean wind (north, east), m/s, blowing TO. In wind the orbit is the
+        ellipse of :func:`orbit_axes_m` (semi-axis ``radius_m`` along the wind) sized for the
+        wind plus ``gust_mps``, and the plan is checked in that wind with that gust margin.
+    gust_mps : float
+        Gust margin, m/s (>= 0).
     """
     r_min = airframe.min_turn_radius_m
     if not radius_m >= r_min * (1 - 1e-9):
@@ -139,6 +227,12 @@ def plan_orbit(pose, center_ne_m, *, airframe: Airframe, radius_m: float, orbit_
                             y + np.linspace(0.0, lead_m, n_lead) * math.sin(psi)])
     x, y = float(lead[-1, 0]), float(lead[-1, 1])
     c = np.asarray(center_ne_m, dtype=float).reshape(2)
+    w = (np.zeros(2) if wind_ne_mps is None
+         else np.asarray(wind_ne_mps, dtype=float).reshape(2))
+    w_mps = float(np.hypot(*w))
+    a_m, b_m = orbit_axes_m(radius_m, airframe.speed_mps, w_mps + float(gust_mps) if w_mps > 0
+                            else 0.0)
+    ell = _Ellipse(c, a_m, b_m, w if w_mps > 0 else np.array([1.0, 0.0]))
     rel = c - np.array([x, y])
     # right of heading: the cross product of heading and the line of sight is positive
     clockwise = bool(math.cos(psi) * rel[1] - math.sin(psi) * rel[0] >= 0.0)
@@ -146,8 +240,12 @@ def plan_orbit(pose, center_ne_m, *, airframe: Airframe, radius_m: float, orbit_
     v = airframe.speed_mps
     best = None  # (rank, length, theta, path, clear); rank 0 is best
     for th in np.linspace(0.0, 2 * math.pi, N_ENTRY_CANDIDATES, endpoint=False):
-        p = c + radius_m * np.array([math.cos(th), math.sin(th)])
-        heading = th + sgn * math.pi / 2
+        if b_m < a_m:
+            p = ell.point(th)
+            heading = ell.heading(th, clockwise)
+        else:
+            p = c + radius_m * np.array([math.cos(th), math.sin(th)])
+            heading = th + sgn * math.pi / 2
         dp = dubins_path((x, y, psi), (p[0], p[1], heading), entry_radius_m)
         clear = True
         if airspace is not None:
@@ -162,11 +260,16 @@ def plan_orbit(pose, center_ne_m, *, airframe: Airframe, radius_m: float, orbit_
     _, length, th, dp, clear = best
     entry = dp.sample(SAMPLE_SPACING_M)[:, :2] if length > 0.5 else np.array([[x, y]])
     entry = np.vstack([lead[:-1], entry])
-    circ_conf = _circle(c, radius_m, th, max(orbit_s * v, SAMPLE_SPACING_M), clockwise,
-                        SAMPLE_SPACING_M)
-    last = circ_conf[-1] - c
-    th_end = math.atan2(last[1], last[0])
-    hold = _circle(c, radius_m, th_end, hold_s * v, clockwise, SAMPLE_SPACING_M)
+    if b_m < a_m:
+        circ_conf, t_end = ell.arc(th, max(orbit_s * v, SAMPLE_SPACING_M), clockwise,
+                                   SAMPLE_SPACING_M)
+        hold, _ = ell.arc(t_end, hold_s * v, clockwise, SAMPLE_SPACING_M)
+    else:
+        circ_conf = _circle(c, radius_m, th, max(orbit_s * v, SAMPLE_SPACING_M), clockwise,
+                            SAMPLE_SPACING_M)
+        last = circ_conf[-1] - c
+        th_end = math.atan2(last[1], last[0])
+        hold = _circle(c, radius_m, th_end, hold_s * v, clockwise, SAMPLE_SPACING_M)
     pts = np.vstack([entry, circ_conf[1:], hold[1:]])
     i_entry = entry.shape[0] - 1
     i_conf = i_entry + circ_conf.shape[0] - 1
@@ -176,7 +279,7 @@ def plan_orbit(pose, center_ne_m, *, airframe: Airframe, radius_m: float, orbit_
     # the confirmation is a forced break: one at the circle entry would pin the fit to the
     # curvature there. Without the smoothing (it would cross a zone) the lead-in is its own
     # piece, so the fit's C2 junction ramps the curvature up from zero into the entry.
-    r_turn = min(float(radius_m), float(entry_radius_m))
+    r_turn = min(float(b_m * b_m / a_m), float(entry_radius_m))  # b^2/a: the ellipse's tightest
     bank = math.atan(v * v / (G_MPS2 * r_turn))
     rate = max_curvature_rate(v, ROLL_RATE_SHARE * airframe.max_roll_rate_radps, bank)
     smooth, rows = smooth_curvature(pts, rate, anchors=[i_entry, i_conf],
@@ -188,6 +291,8 @@ def plan_orbit(pose, center_ne_m, *, airframe: Airframe, radius_m: float, orbit_
         breaks = [i_conf]  # the ramp from level flight is in the path: no lead-in piece
     fit, rep = fit_feasible(pts, airframe, breaks)
     traj = fit.trajectory
+    if w_mps > 0 or gust_mps > 0:
+        rep = check_feasibility(traj, airframe, wind_ne_mps=w, gust_mps=float(gust_mps))
     c_piece = list(fit.break_indices[1:]).index(i_conf)
     s = traj.piece_start_m
     poly = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
