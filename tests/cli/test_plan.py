@@ -33,3 +33,21 @@ def test_plan_missing_file_exits_2(tmp_path, capsys):
     """A mission path that does not exist is named in the error."""
     assert main(["plan", str(tmp_path / "nope.yaml")]) == 2
     assert "nope.yaml" in capsys.readouterr().err
+
+
+def test_plan_writes_the_separation_check_and_resolves_the_default_crossing(tmp_path, capsys):
+    """The default mission's two routes cross near the start at one altitude: separation.json
+    holds the conflict, the start offset that clears it and its cost."""
+    out = tmp_path / "plan"
+    assert main(["plan", "-o", str(out), "--no-plot"]) == 0
+    text = capsys.readouterr().out
+    doc = json.loads((out / "separation.json").read_text())
+    assert doc["format"] == "aerospline.separation/1"
+    before, after = doc["before"], doc["after"]
+    assert before["required_m"] == 81.0  # 50 + 2 * 10 + 22 * 0.5
+    assert not before["clear"] and before["pairs"][0]["least_m"] < 81.0
+    assert doc["resolved"] and after["clear"] and after["pairs"][0]["least_m"] >= 81.0
+    (act,) = doc["actions"]
+    assert act["kind"] == "timing" and act["start_offset_s"] > 0
+    assert act["cost_s"] == act["start_offset_s"] and act["cost_m"] == 22.0 * act["cost_s"]
+    assert "separation: least" in text and "resolved" in text

@@ -54,6 +54,7 @@ def run(args) -> int:
     mp = plan_mission(mission, target_index=args.target, seed=args.seed,
                       time_limit_s=args.time_limit)
     out = write_plan_dir(args.output, plan_from_mission_plan(mp, mission_text=text))
+    sep = write_separation(out, mp, mission)
     if not args.no_plot:
         from aerospline.viz.plan import plot_plan
 
@@ -74,6 +75,8 @@ def run(args) -> int:
                   f"{'feasible' if rep.feasible else 'INFEASIBLE'}")
         for vid in mp.idle_ids:
             print(f"  {vid}: idle (nothing left to cover)")
+        if sep is not None:
+            print(f"  separation: {format_separation(sep)}")
         if mp.unassigned_ids:
             print(f"  not covered within the budgets: {', '.join(mp.unassigned_ids)}")
     read_plan_dir(out)  # what we wrote must read back
@@ -84,4 +87,40 @@ def run(args) -> int:
     return 0
 
 
-__all__ = ["register", "run", "load_mission_arg"]
+def write_separation(out: Path, mp, mission):
+    """Check the plan's separation at its nominal timing, resolve conflicts, write
+    ``DIR/separation.json`` (docs/plan-format.md). None when fewer than two vehicles fly."""
+    import json
+
+    from aerospline.mission.separation import resolve_separation
+
+    trajs = {vp.vehicle.id: vp.trajectory for vp in mp.vehicles}
+    if len(trajs) < 2:
+        return None
+    sp = mission.separation
+    res = resolve_separation(trajs, {vid: mission.altitude_of(vid) for vid in trajs},
+                             horizontal_m=sp.horizontal_m, vertical_m=sp.vertical_m,
+                             allow_layers=sp.altitude_layers)
+    doc = {"format": "aerospline.separation/1", **res.to_dict()}
+    (out / "separation.json").write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
+    return res
+
+
+def format_separation(res) -> str:
+    """One line: least distance before, the actions and their cost, the verdict."""
+    worst = min(res.before.pairs, key=lambda p: p.least_m)
+    head = (f"least {worst.least_m:.0f} m ({'-'.join(worst.pair)} at {worst.at_s:.0f} s) "
+            f"against {res.before.required_m:.0f} m")
+    if res.before.clear:
+        return head + ": clear"
+    acts = "; ".join(
+        f"{a.vehicle} starts {a.start_offset_s:.0f} s later ({a.cost_m:.0f} m)"
+        if a.kind.value == "timing" else
+        f"{a.vehicle} climbs {a.altitude_change_m:.0f} m" if a.kind.value == "altitude" else
+        f"{'-'.join(a.pair)} unresolved (needs another route)" for a in res.actions)
+    after = min(res.after.pairs, key=lambda p: p.least_m)
+    return (head + f": {acts} -> least {after.least_m:.0f} m, "
+            f"{'resolved' if res.resolved else 'NOT resolved'}")
+
+
+__all__ = ["register", "run", "load_mission_arg", "write_separation", "format_separation"]
