@@ -76,7 +76,7 @@ def test_orbit_feasible_from_any_pose(psi, bearing, dist):
 def test_orbit_in_wind_is_an_ellipse_inside_the_radius_needing_less_bank():
     """In 6 m/s + 1.5 m/s gusts the orbit is the wind-aligned ellipse: it keeps within R of
     the target (the footprint), and flown in that wind it needs less bank than the circle."""
-    from aerospline.mission.orbit import orbit_axes_m, orbit_tan_bank
+    from aerospline.mission.orbit import OrbitShape, orbit_axes_m, orbit_tan_bank
     from aerospline.units import wind_vector
 
     r, v = 142.5, RASCAL.speed_mps
@@ -89,8 +89,13 @@ def test_orbit_in_wind_is_an_ellipse_inside_the_radius_needing_less_bank():
     for pose in [(0.0, 0.0, 0.3), (-800.0, 300.0, -1.0)]:
         op = plan_orbit(pose, CENTER, airframe=RASCAL, radius_m=r, orbit_s=60.0,
                         entry_radius_m=170.8, wind_ne_mps=w, gust_mps=1.5)
-        calm = plan_orbit(pose, CENTER, airframe=RASCAL, radius_m=r, orbit_s=60.0,
-                          entry_radius_m=170.8)
+        circ = plan_orbit(pose, CENTER, airframe=RASCAL, radius_m=r, orbit_s=60.0,
+                          entry_radius_m=170.8, wind_ne_mps=w, gust_mps=1.5,
+                          shape=OrbitShape.CIRCLE)
+        assert circ.feasibility.gust_mps == 1.5
+        sc = np.linspace(circ.entry_length_m + 30.0, circ.trajectory.length_m, 400)
+        dc = np.linalg.norm(circ.trajectory.position_at_length(sc) - CENTER, axis=1)
+        assert np.max(np.abs(dc - r)) <= circ.fit_tolerance_m + 0.1
         assert op.feasibility.gust_mps == 1.5
         assert op.feasibility.wind_ne_mps == pytest.approx(tuple(w))
         s = np.linspace(op.entry_length_m + 30.0, op.trajectory.length_m, 400)
@@ -98,6 +103,6 @@ def test_orbit_in_wind_is_an_ellipse_inside_the_radius_needing_less_bank():
         assert d.max() <= r + op.fit_tolerance_m + 0.1
         assert d.min() >= b - op.fit_tolerance_m - 0.1
         steady = check_feasibility(op.trajectory, RASCAL, wind_ne_mps=w)
-        steady_circle = check_feasibility(calm.trajectory, RASCAL, wind_ne_mps=w)
+        steady_circle = check_feasibility(circ.trajectory, RASCAL, wind_ne_mps=w)
         assert steady.feasible
         assert steady.max_bank_rad < steady_circle.max_bank_rad

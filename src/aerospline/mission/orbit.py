@@ -18,6 +18,13 @@ wide enough to keep the target in view from it; otherwise the orbit shrinks to 9
 footprint radius, never below r_min / 0.7 (the vehicle may then reach its bank limit briefly at
 the downwind side of the circle in strong wind). R >= r_min always.
 
+Wind: given the mission's wind, the orbit is by default the wind-aligned ellipse of
+:func:`orbit_axes_m` (semi-axis R along the wind, so it stays within R of the target; the
+crosswind semi-axis that needs the least bank in the mean wind plus the gust margin) and the plan
+is checked in that wind with that margin (:func:`~aerospline.spline.feasibility.
+check_feasibility`). At 22 m/s in 6 + 1.5 m/s it needs 29.4 deg where the 142.5 m circle needs
+31.9 deg; docs/wind.md compares circle, ellipse and trochoid and gives the flown figures.
+
 Direction: the circle is flown clockwise (right turns) when the detected point lies to the right
 of the vehicle's heading, counter-clockwise otherwise; the entry point on the circle is the one
 with the shortest Dubins entry among 72 candidates whose samples are all free in the airspace.
@@ -25,6 +32,7 @@ with the shortest Dubins entry among 72 candidates whose samples are all free in
 
 from __future__ import annotations
 
+import enum
 import math
 from dataclasses import dataclass
 
@@ -41,7 +49,8 @@ from aerospline.spline.flyable import fit_feasible
 from aerospline.spline.trajectory import Trajectory
 from aerospline.units import G_MPS2
 
-__all__ = ["OrbitPlan", "orbit_axes_m", "orbit_radius_m", "orbit_tan_bank", "plan_orbit"]
+__all__ = ["OrbitPlan", "OrbitShape", "orbit_axes_m", "orbit_radius_m", "orbit_tan_bank",
+           "plan_orbit"]
 
 #: Sample spacing of the dense entry and circle before the fit, m.
 SAMPLE_SPACING_M = 2.0
@@ -97,6 +106,13 @@ def _circle(center, radius, theta0, length, clockwise, spacing):
     sgn = 1.0 if clockwise else -1.0
     th = theta0 + sgn * np.linspace(0.0, length / radius, n)
     return np.column_stack([center[0] + radius * np.cos(th), center[1] + radius * np.sin(th)])
+
+
+class OrbitShape(enum.Enum):
+    """Shape of the confirmation orbit in wind (docs/wind.md)."""
+
+    CIRCLE = "circle"  #: radius R about the target
+    ELLIPSE = "ellipse"  #: semi-axis R along the wind, the least-bank crosswind semi-axis
 
 
 #: Crosswind semi-axis ratios b / a tried for the orbit in wind (1 = the circle).
@@ -182,7 +198,8 @@ class _Ellipse:
 
 def plan_orbit(pose, center_ne_m, *, airframe: Airframe, radius_m: float, orbit_s: float,
                entry_radius_m: float, hold_s: float = 30.0, airspace=None,
-               wind_ne_mps=None, gust_mps: float = 0.0) -> OrbitPlan:
+               wind_ne_mps=None, gust_mps: float = 0.0,
+               shape: OrbitShape = OrbitShape.ELLIPSE) -> OrbitPlan:
     """Plan the confirmation orbit from ``pose`` (north_m, east_m, psi_rad) about a point.
 
     Parameters
@@ -210,7 +227,11 @@ def plan_orbit(pose, center_ne_m, *, airframe: Airframe, radius_m: float, orbit_
         wind plus ``gust_mps``, and the plan is checked in that wind with that gust margin.
     gust_mps : float
         Gust margin, m/s (>= 0).
+    shape : OrbitShape
+        ELLIPSE (default; the circle in calm air) or CIRCLE (radius ``radius_m`` in any wind).
     """
+    if not isinstance(shape, OrbitShape):
+        raise InputError(f"shape: must be an OrbitShape, got {shape!r}")
     r_min = airframe.min_turn_radius_m
     if not radius_m >= r_min * (1 - 1e-9):
         raise InputError(f"radius_m: must be >= the airframe's r_min {r_min:.1f} m, "
@@ -230,8 +251,9 @@ def plan_orbit(pose, center_ne_m, *, airframe: Airframe, radius_m: float, orbit_
     w = (np.zeros(2) if wind_ne_mps is None
          else np.asarray(wind_ne_mps, dtype=float).reshape(2))
     w_mps = float(np.hypot(*w))
-    a_m, b_m = orbit_axes_m(radius_m, airframe.speed_mps, w_mps + float(gust_mps) if w_mps > 0
-                            else 0.0)
+    a_m, b_m = orbit_axes_m(radius_m, airframe.speed_mps,
+                            w_mps + float(gust_mps)
+                            if w_mps > 0 and shape is OrbitShape.ELLIPSE else 0.0)
     ell = _Ellipse(c, a_m, b_m, w if w_mps > 0 else np.array([1.0, 0.0]))
     rel = c - np.array([x, y])
     # right of heading: the cross product of heading and the line of sight is positive
