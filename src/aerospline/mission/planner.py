@@ -69,7 +69,13 @@ def mission_airspace(mission: Mission) -> Airspace:
 
 
 def planning_radius_m(vehicle: Vehicle, mission: Mission) -> float:
-    """r_plan = max(r_min / 0.7, (V + W)^2 / (g tan phi_max) / 0.9), m (see module docs)."""
+    """r_plan = max(r_min / 0.7, (V + W)^2 / (g tan phi_max) / 0.9), m, W = wind + gust.
+
+    The turn's worst ground speed is V + W (tailwind); the radius keeps 10 % of tan(phi_max) at
+    the worst gust for path following. Measured on the test missions in docs/wind.md: the
+    planned routes pass :func:`~aerospline.spline.feasibility.check_feasibility` in the
+    mission's wind and gust margin wherever they keep to r_plan, at the planned speed.
+    """
     af = vehicle.airframe
     w = mission.wind.speed_mps + mission.wind.gust_mps
     r_wind = (af.speed_mps + w) ** 2 / (G_MPS2 * math.tan(af.max_bank_rad)) / 0.9
