@@ -35,22 +35,25 @@ def main(paths) -> None:
         print(f"== {path or 'default'}: wind {m.wind.speed_mps:g} m/s gust {g:g} m/s")
         plan = plan_mission(m, seed=0)
         for vp in plan.vehicles:
-            af = vp.vehicle.airframe
+            af = vp.airframe
+            veh = m.vehicle(vp.vehicle_id)
             calm = check_feasibility(vp.trajectory, af)
             steady = check_feasibility(vp.trajectory, af, wind_ne_mps=w)
             gusty = check_feasibility(vp.trajectory, af, wind_ne_mps=w, gust_mps=g)
-            print(f"  {vp.vehicle.id}: r_plan {planning_radius_m(vp.vehicle, m):6.1f} m  bank "
+            print(f"  {vp.vehicle_id}: r_plan {planning_radius_m(veh, m):6.1f} m  bank "
                   f"calm {deg(calm.max_bank_rad):5.1f}  wind {deg(steady.max_bank_rad):5.1f}  "
                   f"wind+gust {deg(gusty.max_bank_rad):5.1f} deg  (limit "
                   f"{deg(af.max_bank_rad):.0f})  feasible {steady.feasible}/{gusty.feasible}")
-            if not len(vp.sub_goals_ne_m):
+            if not vp.visit_marks:
                 continue
-            r_plan = planning_radius_m(vp.vehicle, m)
+            r_plan = planning_radius_m(veh, m)
             r = orbit_radius_m(af, planning_radius_m=r_plan,
-                               footprint_radius_m=vp.vehicle.sensor.footprint_radius_m)
+                               footprint_radius_m=veh.sensor.footprint_radius_m)
             p0 = vp.trajectory.position_at_length([0.0])[0]
             psi = float(np.arctan2(*(vp.trajectory.position_at_length([5.0])[0] - p0)[::-1]))
-            tgt = vp.sub_goals_ne_m[0] + np.array([40.0, 40.0])
+            tr = vp.trajectory
+            first = tr.position_at_length([tr.mark_length_m(vp.visit_marks[0])])[0]
+            tgt = first + np.array([40.0, 40.0])
             for label, kw in (("circle", {}), ("ellipse", dict(wind_ne_mps=w, gust_mps=g))):
                 op = plan_orbit((p0[0], p0[1], psi), tgt, airframe=af, radius_m=r, orbit_s=60.0,
                                 entry_radius_m=max(r, r_plan), **kw)

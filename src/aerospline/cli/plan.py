@@ -94,7 +94,7 @@ def write_separation(out: Path, mp, mission):
 
     from aerospline.mission.separation import resolve_separation
 
-    trajs = {vp.vehicle.id: vp.trajectory for vp in mp.vehicles}
+    trajs = {vp.vehicle_id: vp.trajectory for vp in mp.vehicles}
     if len(trajs) < 2:
         return None
     sp = mission.separation
