@@ -74,8 +74,8 @@ def test_orbit_feasible_from_any_pose(psi, bearing, dist):
 
 
 def test_orbit_in_wind_is_an_ellipse_inside_the_radius_needing_less_bank():
-    """In 6 m/s + 1.5 m/s gusts the orbit is the wind-aligned ellipse: it keeps within R of
-    the target (the footprint), and flown in that wind it needs less bank than the circle."""
+    """In 6 m/s + 1.5 m/s gusts the ellipse orbit keeps within R of the target (the footprint)
+    and needs less bank in that wind than the circle; both are checked in the wind."""
     from aerospline.mission.orbit import OrbitShape, orbit_axes_m, orbit_tan_bank
     from aerospline.units import wind_vector
 
@@ -88,10 +88,10 @@ def test_orbit_in_wind_is_an_ellipse_inside_the_radius_needing_less_bank():
     w = wind_vector(6.0, math.radians(45.0))
     for pose in [(0.0, 0.0, 0.3), (-800.0, 300.0, -1.0)]:
         op = plan_orbit(pose, CENTER, airframe=RASCAL, radius_m=r, orbit_s=60.0,
-                        entry_radius_m=170.8, wind_ne_mps=w, gust_mps=1.5)
+                        entry_radius_m=170.8, wind_ne_mps=w, gust_mps=1.5,
+                        shape=OrbitShape.ELLIPSE)
         circ = plan_orbit(pose, CENTER, airframe=RASCAL, radius_m=r, orbit_s=60.0,
-                          entry_radius_m=170.8, wind_ne_mps=w, gust_mps=1.5,
-                          shape=OrbitShape.CIRCLE)
+                          entry_radius_m=170.8, wind_ne_mps=w, gust_mps=1.5)  # the default
         assert circ.feasibility.gust_mps == 1.5
         sc = np.linspace(circ.entry_length_m + 30.0, circ.trajectory.length_m, 400)
         dc = np.linalg.norm(circ.trajectory.position_at_length(sc) - CENTER, axis=1)

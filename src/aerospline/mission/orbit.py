@@ -18,12 +18,13 @@ wide enough to keep the target in view from it; otherwise the orbit shrinks to 9
 footprint radius, never below r_min / 0.7 (the vehicle may then reach its bank limit briefly at
 the downwind side of the circle in strong wind). R >= r_min always.
 
-Wind: given the mission's wind, the orbit is by default the wind-aligned ellipse of
-:func:`orbit_axes_m` (semi-axis R along the wind, so it stays within R of the target; the
-crosswind semi-axis that needs the least bank in the mean wind plus the gust margin) and the plan
-is checked in that wind with that margin (:func:`~aerospline.spline.feasibility.
-check_feasibility`). At 22 m/s in 6 + 1.5 m/s it needs 29.4 deg where the 142.5 m circle needs
-31.9 deg; docs/wind.md compares circle, ellipse and trochoid and gives the flown figures.
+Wind: given the mission's wind, the plan is checked in that wind with the gust margin
+(:func:`~aerospline.spline.feasibility.check_feasibility`). ``shape=OrbitShape.ELLIPSE`` flies
+the wind-aligned ellipse of :func:`orbit_axes_m` instead of the circle (semi-axis R along the
+wind, so it stays within R of the target; the crosswind semi-axis that needs the least bank in
+the mean wind plus the gust). At 22 m/s in 6 + 1.5 m/s it needs 29.4 deg where the 142.5 m
+circle needs 31.9 deg, but flown in the simulator its orbits and the legs after them were worse
+(docs/wind.md), so the circle stays the default.
 
 Direction: the circle is flown clockwise (right turns) when the detected point lies to the right
 of the vehicle's heading, counter-clockwise otherwise; the entry point on the circle is the one
@@ -199,7 +200,7 @@ class _Ellipse:
 def plan_orbit(pose, center_ne_m, *, airframe: Airframe, radius_m: float, orbit_s: float,
                entry_radius_m: float, hold_s: float = 30.0, airspace=None,
                wind_ne_mps=None, gust_mps: float = 0.0,
-               shape: OrbitShape = OrbitShape.ELLIPSE) -> OrbitPlan:
+               shape: OrbitShape = OrbitShape.CIRCLE) -> OrbitPlan:
     """Plan the confirmation orbit from ``pose`` (north_m, east_m, psi_rad) about a point.
 
     Parameters
@@ -228,7 +229,9 @@ def plan_orbit(pose, center_ne_m, *, airframe: Airframe, radius_m: float, orbit_
     gust_mps : float
         Gust margin, m/s (>= 0).
     shape : OrbitShape
-        ELLIPSE (default; the circle in calm air) or CIRCLE (radius ``radius_m`` in any wind).
+        CIRCLE (default; radius ``radius_m``) or ELLIPSE (in wind the least-bank ellipse of
+        :func:`orbit_axes_m`; the circle in calm air). The ellipse needs less bank on paper but
+        was flown worse (docs/wind.md).
     """
     if not isinstance(shape, OrbitShape):
         raise InputError(f"shape: must be an OrbitShape, got {shape!r}")
