@@ -130,7 +130,7 @@ def orbit_tan_bank(a_m: float, b_m: float, airspeed_mps: float, wind_mps: float,
     matter.
 
     >>> round(orbit_tan_bank(142.5, 142.5, 22.0, 6.0), 4)   # circle: (V + W)^2 / (g R)
-    0.5608
+    0.561
     """
     t = np.linspace(0.0, 2 * math.pi, n, endpoint=False)
     dx, dy = -a_m * np.sin(t), b_m * np.cos(t)  # x along the wind (downwind), y across
