@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from aerospline.io.mission_file import default_mission
@@ -100,3 +101,39 @@ def test_the_manager_reaches_the_aircraft_only_through_its_fleet():
             assert c[1] > t_adv - 1e-9 and c[1] >= last
             t_adv = c[1]
     assert [t.status for t in res.targets] == [TargetStatus.CONFIRMED] * 3
+
+
+def test_separation_is_monitored_over_the_flown_tracks(result):
+    """The least distance between the two aircraft and every loss of the mission's horizontal
+    separation are reported: one separation_loss event per loss, each closer than E."""
+    row = result.row()
+    sep = result.mission.separation
+    losses = [e for e in result.events if e.kind is EventKind.SEPARATION_LOSS]
+    assert row["separation_losses"] == len(losses)
+    assert row["min_separation_m"] == row["min_separation_uav1_uav2_m"]
+    for e in losses:
+        assert e.data["pair"] == ["uav1", "uav2"]
+        assert e.data["start_s"] <= e.data["time_s"] <= e.data["end_s"]
+        assert e.data["distance_m"] < sep.horizontal_m
+        assert row["min_separation_m"] <= e.data["distance_m"]
+    # the least distance is the tracks' own: recompute it on the shared time grid
+    a, b = result.tracks["uav1"], result.tracks["uav2"]
+    common, ia, ib = np.intersect1d(np.rint(a.time_s / 0.05), np.rint(b.time_s / 0.05),
+                                    return_indices=True)
+    d = np.hypot(*(a.pos_ne_m[ia] - b.pos_ne_m[ib]).T)
+    assert abs(d.min() - row["min_separation_m"]) < 1e-6
+
+
+def test_aircraft_layered_in_altitude_lose_no_separation():
+    """The same flight with uav2 a vertical minimum higher: no loss, the same least distance."""
+    import dataclasses
+
+    m = default_mission()
+    up = m.altitude_m + m.separation.vertical_m
+    vs = tuple(dataclasses.replace(v, altitude_m=up) if v.id == "uav2" else v
+               for v in m.vehicles)
+    res = run_mission(dataclasses.replace(m, vehicles=vs), seed=0,
+                      config=ManagerConfig(adaptive_latency=False))
+    assert res.row()["separation_losses"] == 0
+    assert not [e for e in res.events if e.kind is EventKind.SEPARATION_LOSS]
+    assert res.row()["min_separation_m"] < m.separation.horizontal_m

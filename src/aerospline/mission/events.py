@@ -26,6 +26,10 @@ target_abandoned    ``target``, ``covered`` (the location ids), ``unreachable`` 
 finished            ``north_m``, ``east_m``, ``reason`` ("home", "end_of_plan",
                     "nothing_to_do", "mission_time_limit")
 vehicle_lost        ``north_m``, ``east_m``, ``released`` (its sub-goals not yet covered)
+separation_loss     ``pair`` (two vehicle ids), ``start_s``, ``end_s`` (the interval closer than
+                    the mission's horizontal separation at less than its vertical one),
+                    ``time_s`` and ``distance_m`` (the least distance in it); logged at
+                    ``start_s`` with vehicle None (docs/separation.md)
 ==================  ========================================================================
 """
 
@@ -52,6 +56,7 @@ class EventKind(enum.Enum):
     TARGET_ABANDONED = "target_abandoned"
     FINISHED = "finished"
     VEHICLE_LOST = "vehicle_lost"
+    SEPARATION_LOSS = "separation_loss"
 
 
 @dataclass(frozen=True)

@@ -685,6 +685,26 @@ class _Flow:
                                      tuple(v.spec.id for v in fl), tuple(trajs),
                                      tuple(tuple(x) for x in sgp), table, res.record))
 
+    def separation(self, tracks: dict):
+        """Least separation per pair over the flown tracks and the losses (mission.separation),
+        on the simulator's time grid (NaN where a vehicle is not flying)."""
+        from aerospline.mission.separation import track_separation
+
+        dt = self.cfg.dt_s
+        n = 1 + max((int(round(tr.time_s[-1] / dt)) for tr in tracks.values()
+                     if tr.time_s.size), default=0)
+        pos = {}
+        for vid, tr in tracks.items():
+            p = np.full((n, 2), np.nan)
+            if tr.time_s.size:
+                p[np.rint(tr.time_s / dt).astype(np.int64)] = tr.pos_ne_m
+            pos[vid] = p
+        sep = self.m.separation
+        return track_separation(np.arange(n) * dt, pos, horizontal_m=sep.horizontal_m,
+                                vertical_m=sep.vertical_m,
+                                altitudes_m={v.id: self.m.altitude_of(v.id)
+                                             for v in self.m.vehicles})
+
     def result(self, wall_s: float) -> MissionResult:
         m = self.m
         tracks = {}
@@ -723,6 +743,10 @@ class _Flow:
             "saturation_max_s": float(np.max(mp["sat"])) if mp["sat"].size else 0.0,
             "phases": self.phase,
         }
+        sep = self.separation(tracks)
+        metrics.update(sep.summary())
+        for loss in sep.losses:
+            self.log(loss.start_s, None, EventKind.SEPARATION_LOSS, **loss.to_dict())
         events = tuple(sorted(self.events, key=lambda e: e.time_s))
         return MissionResult(m, self.seed, events, tracks, tuple(self.legs), tuple(dets),
                              orbits, tuple(outs), link, tuple(self.replans), dict(self.lost),

@@ -249,7 +249,9 @@ def result_row(result: MissionResult) -> dict:
     ``first_detection_s``, ``last_confirmation_s``, ``mission_time_s``, ``distance_m`` (team),
     ``distance_<vehicle>_m``, ``budget_used_<vehicle>_s``; the coordination and path-following
     figures of :attr:`MissionResult.metrics` (``cross_track_rms_m``, ``cross_track_max_m``,
-    ``coordination_error_max_s``, ``arrival_spread_max_s``, ``saturation_max_s``); link figures
+    ``coordination_error_max_s``, ``arrival_spread_max_s``, ``saturation_max_s``); separation
+    ``min_separation_<a>_<b>_m`` per pair, ``min_separation_m`` and ``separation_losses``
+    (docs/separation.md); link figures
     ``link_messages``, ``link_bytes``, ``dense_bytes``, ``link_ratio``; ``replans``,
     ``replan_max_s``, ``replan_mean_s``; faults ``faults`` (count in the mission),
     ``vehicles_lost`` (comma-separated ids) and ``lost_at_s`` (earliest); ``wall_time_s``.
@@ -285,6 +287,10 @@ def result_row(result: MissionResult) -> dict:
               "arrival_spread_max_s", "saturation_max_s"):
         v = result.metrics.get(k)
         row[k] = None if v is None else _f(v)
+    for k, v in result.metrics.items():  # separation: least per pair, least, losses
+        if k.startswith("min_separation_"):
+            row[k] = None if v is None else _f(v)
+    row["separation_losses"] = result.metrics.get("separation_losses")
     msgs = sum(x.messages for x in result.link.values())
     nb = sum(x.bytes for x in result.link.values())
     dense = sum(x.dense_bytes for x in result.link.values())
