@@ -45,3 +45,14 @@ def planner_like_path(n_points: int = 400, *, seed: int = 0, length_m: float = 8
 def planner_path() -> np.ndarray:
     """400 points, 8 km, 150 m turns."""
     return planner_like_path()
+
+
+@pytest.fixture(scope="session")
+def default_run_dir(tmp_path_factory):
+    """The output folder of ``aerospline run`` on the embedded default mission (seed 0), made
+    once per test session."""
+    from aerospline.cli import main
+
+    out = tmp_path_factory.mktemp("default-run") / "run"
+    assert main(["run", "-o", str(out), "--no-plot"]) == 0
+    return out

@@ -13,6 +13,7 @@ from aerospline.cli import main
 from aerospline.errors import InputError
 from aerospline.io.trajectory_json import write_trajectory
 from aerospline.spline import SplinePiece, Trajectory, clamped_uniform_knots
+from tests._viewer import page_data
 
 pytest.importorskip("jsbsim")
 
@@ -56,6 +57,10 @@ def test_fly_plan_dir_json(plan_dir, tmp_path, capsys):
     assert {r["vehicle"] for r in rows} == {"uav1", "uav2"}
     assert "bank_deg" in rows[0] and "cross_track_m" in rows[0]
     assert json.loads((out / "fly.json").read_text())["vehicles"].keys() == {"uav1", "uav2"}
+    view = page_data(out / "viewer.html")  # the viewer (this plan folder has no mission)
+    assert view["kind"] == "fly" and view["vehicles"] == ["uav1", "uav2"]
+    assert view["mission"] is None
+    assert {g["vehicle"] for g in view["legs"]} == {"uav1", "uav2"}
 
 
 def test_fly_file_writes_figure(tmp_path, capsys):

@@ -6,6 +6,7 @@ import pytest
 
 from aerospline.cli import main
 from tests._plan_fixture import write_fixture_plan
+from tests._viewer import page_data
 
 
 @pytest.fixture(scope="module")
@@ -35,6 +36,14 @@ def test_json_metrics_and_outputs(plan_dir, tmp_path, capsys):
     for name in ("segments.png", "tracks.png", "progress.png", "coordination.png",
                  "simulate.json"):
         assert (out / name).stat().st_size > 1000
+    # the viewer: the plan's mission, the flown trajectories with their segment boundaries,
+    # and the coordination error from the logged coordination states
+    view = page_data(out / "viewer.html")
+    assert view["kind"] == "simulate" and view["mission"]["name"] == "fixture-two-uav"
+    assert {g["vehicle"] for g in view["legs"]} == {"uav1", "uav2"}
+    assert all(len(g["segments"]["t"]) >= 4 for g in view["legs"])
+    ce = [x for x in view["team"]["coordination_error_s"] if x is not None]
+    assert 0 < max(ce) <= d["coordination_error_max_s"] + 5.0
 
 
 def test_no_coordination_and_l1(plan_dir, tmp_path, capsys):

@@ -49,6 +49,7 @@ from pathlib import Path
 from typing import Any
 
 from aerospline.errors import InputError
+from aerospline.io.viewer import write_campaign_report
 from aerospline.mission.campaign import (
     Campaign,
     LossSpec,
@@ -572,6 +573,7 @@ def run(args) -> int:
         from aerospline.viz.campaign import plot_campaign
 
         figures = [str(p) for p in plot_campaign(rows, summary, out)]
+    figures += [str(write_campaign_report(out))] if rows else []
     report["figures"] = figures
     if args.json:
         print(json.dumps(report, indent=1))

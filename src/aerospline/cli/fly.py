@@ -27,6 +27,7 @@ from pathlib import Path
 
 from aerospline.errors import InputError
 from aerospline.io.trajectory_json import read_trajectory
+from aerospline.io.viewer import write_viewer
 from aerospline.model.airframe import PRESETS, airframe_preset
 from aerospline.sim.follower import FollowerKind
 from aerospline.sim.simulate import WindModel
@@ -207,6 +208,7 @@ def run(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     write_tracks_csv(report.records, out / "tracks.csv")
     (out / "fly.json").write_text(json.dumps(summary, indent=1) + "\n")
+    write_viewer(out, mission_file=args.mission or mission_path, trajectories=trajs)
     if not args.no_plot:
         from aerospline.viz.fly import plot_flight
 

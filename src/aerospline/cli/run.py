@@ -182,9 +182,10 @@ def run(args) -> int:
     from aerospline.cli.plan import load_mission_arg
     from aerospline.io.export import write_exports
     from aerospline.io.messages import encode_piece
+    from aerospline.io.viewer import write_viewer
     from aerospline.mission.manager import TargetStatus, run_mission
 
-    mission, _ = load_mission_arg(args.mission)
+    mission, mission_text = load_mission_arg(args.mission)
     result = run_mission(mission, seed=args.seed, figures=not args.no_plot, progress=_Bar(),
                          encoder=encode_piece)
     out = Path(args.output)
@@ -197,6 +198,7 @@ def run(args) -> int:
         print("aerospline run: note: the mission has no origin; GeoJSON, KML and "
               "QGroundControl exports need one and were not written", file=sys.stderr)
     (out / "summary.json").write_text(json.dumps(s, indent=1) + "\n")
+    write_viewer(out, mission_text=mission_text)
     if args.json:
         print(json.dumps(s, indent=1))
     else:

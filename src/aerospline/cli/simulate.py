@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from aerospline.errors import InputError
+from aerospline.io.viewer import write_viewer
 from aerospline.sim.follower import FollowerKind
 
 _FOLLOWERS = {"virtual-target": FollowerKind.VIRTUAL_TARGET, "l1": FollowerKind.L1}
@@ -249,6 +250,9 @@ def run(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     write_logs(res, names, out)
     (out / "simulate.json").write_text(json.dumps(summary, indent=1) + "\n")
+    write_viewer(out, mission_file=args.plan_dir, default_mission=args.plan_dir is None,
+                 trajectories=dict(zip(names, table.trajectories(), strict=True)),
+                 segment_start_s=maps.segment_start_s)
     if not args.no_plot:
         from aerospline.viz.coordination import (
             plot_coordination_error,
