@@ -276,6 +276,7 @@ def test_finished_campaign_reruns_without_a_cluster(tmp_path, capsys, document):
     report = json.loads(capsys.readouterr().out)
     assert report["runs_stored"] == 3 and report["execution"]["new_runs"] == 0
     assert json.loads((tmp_path / "summary.json").read_text())["summary"]["runs"] == 3
+    assert "3 runs, " in (tmp_path / "report.html").read_text()  # the report, also --no-plot
 
 
 SHORT_MISSION = """\

@@ -167,7 +167,7 @@ def test_state_after_seek_matches_the_logs(viewer, default_run_dir):
     page, _ = viewer
     logs = {v: read_log(default_run_dir / f"{v}.csv") for v in ("uav1", "uav2")}
     end = min(lg["time_s"][-1] for lg in logs.values())
-    for t in (0.0, 37.3, 251.55, 0.5 * end, 0.77 * end, end - 0.05):
+    for t in (0.0, 37.33, 251.5625, 0.5 * end + 0.013, 0.77 * end + 0.021, end - 0.01):
         st = page.evaluate(f"window.aerospline.seek({t}), window.aerospline.state()")
         assert st["time_s"] == pytest.approx(t, abs=1e-9)
         assert set(st["vehicles"]) == set(logs)
@@ -175,7 +175,9 @@ def test_state_after_seek_matches_the_logs(viewer, default_run_dir):
             v = st["vehicles"][vid]
             n = np.interp(t, lg["time_s"], lg["north_m"])
             e = np.interp(t, lg["time_s"], lg["east_m"])
-            assert np.hypot(v["north_m"] - n, v["east_m"] - e) < 1.0, (vid, t)
+            err = np.hypot(v["north_m"] - n, v["east_m"] - e)
+            assert err < 1.0, (vid, t)
+            assert err < 0.02, (vid, t)  # interpolated, not the nearest row (cm kept)
             k = int(np.argmin(np.abs(lg["time_s"] - t)))
             dh = (v["heading_deg"] - lg["heading_deg"][k] + 180.0) % 360.0 - 180.0
             assert abs(dh) < 3.0 and abs(v["bank_deg"] - lg["bank_deg"][k]) < 3.0, (vid, t)

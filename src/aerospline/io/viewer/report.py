@@ -156,9 +156,10 @@ def _varied_columns(rows: Sequence[Mapping], manifest: Mapping) -> list[str]:
              and k not in cols]
     if manifest.get("lose_vehicle"):
         cols.append("lost_at_s")
-    for k in ("wind_speed_mps", "packet_loss"):  # the flown conditions, when they vary
+    # the flown conditions, when they vary and no --vary key is the same quantity
+    for k, drawn in (("wind_speed_mps", "wind.speed_mps"), ("packet_loss", "network.packet_loss")):
         vals = {_num(r.get(k)) for r in rows} - {None}
-        if k not in cols and len(vals) > 1:
+        if k not in cols and drawn not in cols and len(vals) > 1:
             cols.append(k)
     return cols
 
