@@ -4,7 +4,8 @@ Runs ``aerospline run`` on the embedded default mission (unless a run folder is 
 its ``viewer.html`` again to time the build, then loads the page from disk ``--loads`` times in
 a fresh tab of the system Chromium (every non-``file:`` request aborted) and prints the medians
 of: first contentful paint (the browser's paint timing), the end of the page's script (map,
-charts and event list drawn, ``window.aerospline.readyMs``) and the first frame after it.
+charts and event list drawn, ``window.aerospline.readyMs``) and the first animation frame
+after it (``firstFrameMs``), all from the start of the navigation.
 Target (the issue): under 5 MB and first paint under 2 s.
 
 ``--screenshot PNG`` also saves a screenshot of the page at ``--at`` seconds, quantized to 256
@@ -66,8 +67,8 @@ def main() -> int:
                        else (aborted.append(r.request.url), r.abort()))
             page.goto(page_path.as_uri())
             page.wait_for_function("window.aerospline !== undefined")
-            t_frame = page.evaluate("new Promise(r => requestAnimationFrame(() => "
-                                    "requestAnimationFrame(() => r(performance.now()))))")
+            page.wait_for_function("window.aerospline.firstFrameMs !== null")
+            t_frame = page.evaluate("window.aerospline.firstFrameMs")
             paint = page.evaluate("(performance.getEntriesByName('first-contentful-paint')[0]"
                                   " || {startTime: null}).startTime")
             if k > 0:  # the first load warms the browser's process and disk caches
@@ -85,8 +86,9 @@ def main() -> int:
     fcp_ok = [x for x in fcp if x is not None]
     print(f"headless Chromium, {args.loads} loads from disk (median / max): first contentful "
           f"paint {statistics.median(fcp_ok):.0f} / {max(fcp_ok):.0f} ms; script done (map, "
-          f"charts, events drawn) {statistics.median(ready):.0f} / {max(ready):.0f} ms; next "
-          f"frame {statistics.median(frame):.0f} / {max(frame):.0f} ms (target < 2000 ms)")
+          f"charts, events drawn) {statistics.median(ready):.0f} / {max(ready):.0f} ms; first "
+          f"frame after it {statistics.median(frame):.0f} / {max(frame):.0f} ms (target < "
+          f"2000 ms)")
     print(f"requests aborted (not file:): {len(aborted)}")
     if args.screenshot:
         print(f"screenshot {args.screenshot}: {Path(args.screenshot).stat().st_size / 1e3:.0f} kB")

@@ -81,6 +81,15 @@ def test_view_bad_input_exits_2(tmp_path, capsys):
     assert "Traceback" not in "".join(err)
 
 
+def test_malformed_log_names_file_line_and_column(tmp_path, capsys):
+    """A cell that is not a number: exit 2, one line with the file, line and column."""
+    (tmp_path / "uav1.csv").write_text("time_s,north_m,east_m\n0,0,0\n1,ten,0\n")
+    assert main(["view", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "uav1.csv: line 3.north_m: must be a number, got 'ten'" in err
+    assert len(err.strip().splitlines()) == 1
+
+
 def test_page_escapes_script_breaking_text(tmp_path):
     """A '</script>' inside the data (an event's text) cannot end the data block early."""
     (tmp_path / "a.csv").write_text("time_s,north_m,east_m\n0,0,0\n1,10,0\n")

@@ -202,11 +202,19 @@ def _events(d: Path) -> list[dict]:
     return out
 
 
-def _float(text: str, where: str) -> float:
+def _column(rows: list, j: int, name: str) -> np.ndarray:
+    """Column ``j`` of CSV rows ``(file, line, row)`` as floats; InputError at a bad cell."""
+    cells = [r[j] for _f, _k, r in rows]
     try:
-        return float(text)
+        return np.array(cells, dtype=float)
     except ValueError:
-        raise InputError(f"{where}: must be a number, got {text!r}") from None
+        for fn, k, r in rows:
+            try:
+                float(r[j])
+            except ValueError:
+                raise InputError(f"{fn}: line {k}.{name}: must be a number, got {r[j]!r}") \
+                    from None
+        raise
 
 
 def _logs(d: Path) -> dict[str, dict[str, np.ndarray]]:
@@ -220,23 +228,28 @@ def _logs(d: Path) -> dict[str, dict[str, np.ndarray]]:
             header = next(reader, None)
             if not header or not {"time_s", "north_m", "east_m"} <= set(header):
                 continue
-            has_vehicle = "vehicle" in header
-            vcol = header.index("vehicle") if has_vehicle else None
+            vcol = header.index("vehicle") if "vehicle" in header else None
+            fname, stem = p.name, p.stem
             for k, row in enumerate(reader, 2):
-                if not row:
-                    continue
-                vid = row[vcol] if has_vehicle else p.stem
-                headers.setdefault(vid, header)
-                rows_by_vehicle.setdefault(vid, []).append((p.name, k, row))
+                if len(row) != len(header):
+                    if not row:
+                        continue
+                    raise InputError(f"{fname}: line {k}: must have {len(header)} cells, "
+                                     f"got {len(row)}")
+                vid = row[vcol] if vcol is not None else stem
+                if vid not in headers:
+                    headers[vid] = header
+                elif headers[vid] != header:
+                    raise InputError(f"{fname}: line {k}.vehicle: must be logged in one file, "
+                                     f"got {vid!r} in two with different columns")
+                rows_by_vehicle.setdefault(vid, []).append((fname, k, row))
     logs = {}
     for vid, rows in rows_by_vehicle.items():
         header = headers[vid]
         cols: dict[str, np.ndarray] = {}
         for name, key, _nd in _LOG_COLUMNS:
             if name in header and key not in cols:
-                j = header.index(name)
-                cols[key] = np.array([_float(r[j], f"{fn}: line {k}.{name}")
-                                      for fn, k, r in rows])
+                cols[key] = _column(rows, header.index(name), name)
         order = np.argsort(cols["t"], kind="stable")
         logs[vid] = {k: v[order] for k, v in cols.items()}
     return logs

@@ -334,6 +334,7 @@
       if (!isFinite(lo)) { lo = 0; hi = 1; }
       if (hi - lo < 1e-9) { hi += 1; lo -= 1; }
       var pad = 0.08 * (hi - lo); lo -= pad; hi += pad;
+      if (p.floor !== undefined) lo = Math.max(lo, p.floor);
       p.lo = lo; p.hi = hi; p.y0 = y0;
       var ty = function (v) { return y0 + PANEL_H - (v - lo) / (hi - lo) * PANEL_H; };
       ctx.strokeStyle = '#cfd8dc'; ctx.lineWidth = 1; ctx.strokeRect(LEFT, y0, W2 - LEFT - RIGHT, PANEL_H);
@@ -398,7 +399,7 @@
     if (panels.length) makeChart(title, panels);
   });
   if (D.team) {
-    var tp = [{label: 'separation m', series: [{t: D.team.t, y: D.team.separation_m, color: '#37474f'}], limits: []}];
+    var tp = [{label: 'separation m', series: [{t: D.team.t, y: D.team.separation_m, color: '#37474f'}], limits: [], floor: 0}];
     if (D.team.coordination_error_s) tp.push({label: 'max|\u03bei\u2212\u03bej| s', series: [{t: D.team.t, y: D.team.coordination_error_s, color: '#6a1b9a'}], limits: []});
     makeChart('team: least separation between aircraft' + (D.team.coordination_error_s ? ', coordination error' : ''), tp);
   }
@@ -500,6 +501,7 @@
     seek: seek, state: state, play: play, pause: pause,
     setSpeed: function (x) { speed = Number(x); $('speed').value = String(x); },
     time: function () { return cursor; }, range: [T0, T1], data: D,
-    readyMs: window.performance.now()
+    readyMs: window.performance.now(), firstFrameMs: null
   };
+  window.requestAnimationFrame(function () { window.aerospline.firstFrameMs = window.performance.now(); });
 })();
