@@ -52,8 +52,9 @@ def main() -> int:
     builds = []
     for _ in range(3):
         t0 = time.perf_counter()
-        build_viewer(run_dir)
+        text = build_viewer(run_dir)
         builds.append(time.perf_counter() - t0)
+    page_path.write_text(text, encoding="utf-8")
     size = page_path.stat().st_size
     fcp, ready, frame = [], [], []
     with sync_playwright() as pw:

@@ -225,4 +225,5 @@ def test_clicking_an_event_moves_the_cursor(viewer, default_run_dir):
     assert page.evaluate("window.aerospline.time()") == pytest.approx(events[k]["time_s"])
     assert float(page.locator("#slider").input_value()) == pytest.approx(
         events[k]["time_s"], abs=0.11)
-    assert "current" in (item.get_attribute("class") or "")
+    current = page.locator("#events li.current")  # the latest event shown at the cursor
+    assert float(current.get_attribute("data-t")) == pytest.approx(events[k]["time_s"])

@@ -420,14 +420,18 @@
       li.children[3].textContent = extra.join(', ');
       li.dataset.t = e.time_s; li.dataset.kind = e.kind;
       li.addEventListener('click', function () { pause(); seek(e.time_s); });
-      ol.appendChild(li); evItems.push({li: li, t: e.time_s});
+      ol.appendChild(li); evItems.push({li: li, t: e.time_s, seg: e.kind === 'segment_started'});
     });
+    var box = $('segstarts');
+    function filter() { evItems.forEach(function (it) { if (it.seg) it.li.hidden = !box.checked; }); }
+    box.addEventListener('change', filter);
+    filter();
   })();
   function updateEvents() {
     var cur = -1;
-    for (var k = 0; k < evItems.length; k++) if (evItems[k].t <= cursor + 1e-9) cur = k;
+    for (var k = 0; k < evItems.length; k++) if (evItems[k].t <= cursor + 1e-9 && !evItems[k].li.hidden) cur = k;
     for (k = 0; k < evItems.length; k++) {
-      evItems[k].li.className = k === cur ? 'current' : (k < cur ? 'past' : '');
+      evItems[k].li.className = (k === cur ? 'current' : (k < cur ? 'past' : '')) + (evItems[k].seg ? ' seg' : '');
     }
   }
   function updateState() {
