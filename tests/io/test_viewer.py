@@ -61,6 +61,29 @@ def test_sent_legs_start_where_the_vehicle_was(default_run_dir):
         assert np.hypot(g["n"][0] - n, g["e"][0] - e) < 60.0, g["phase"]
 
 
+def test_segment_boundaries_are_where_segments_started(default_run_dir):
+    """Each leg's segment boundaries (one per piece) carry the trajectory file's segment start
+    times, and lie where the vehicle was when its segment_started event was logged: within the
+    run's largest cross-track error plus one 20 Hz log step."""
+    d = page_data(default_run_dir / VIEWER_FILE)
+    summary = json.loads((default_run_dir / "summary.json").read_text())
+    legs = {(g["vehicle"], g["phase"]): g for g in d["legs"]}
+    for (vid, phase), g in legs.items():
+        raw = json.loads((default_run_dir / "trajectories" / f"{vid}_p{phase:02d}.json")
+                         .read_text())
+        assert len(g["segments"]["n"]) == len(raw["pieces"])
+        assert g["segments"]["t"] == pytest.approx(raw["segment_start_s"], abs=1e-3)
+    bound = summary["cross_track_max_m"] + 0.05 * 28.0
+    started = [e for e in d["events"] if e["kind"] == "segment_started"]
+    assert len(started) > 10
+    for e in started:
+        g, k = legs[(e["vehicle"], e["data"]["phase"])], e["data"]["segment"]
+        log = read_log(default_run_dir / f"{e['vehicle']}.csv")
+        n = np.interp(e["time_s"], log["time_s"], log["north_m"])
+        east = np.interp(e["time_s"], log["time_s"], log["east_m"])
+        assert np.hypot(g["segments"]["n"][k] - n, g["segments"]["e"][k] - east) < bound, e
+
+
 def test_view_rebuilds_the_same_bytes_from_a_copied_folder(default_run_dir, tmp_path, capsys):
     """aerospline view on a copy of the run folder writes the page run wrote, byte for byte."""
     copy = tmp_path / "elsewhere"

@@ -252,7 +252,7 @@ def run(args) -> int:
     (out / "simulate.json").write_text(json.dumps(summary, indent=1) + "\n")
     write_viewer(out, mission_file=args.plan_dir, default_mission=args.plan_dir is None,
                  trajectories=dict(zip(names, table.trajectories(), strict=True)),
-                 segment_start_s=maps.segment_start_s)
+                 segment_start_s=table.boundaries_s[:-1])
     if not args.no_plot:
         from aerospline.viz.coordination import (
             plot_coordination_error,

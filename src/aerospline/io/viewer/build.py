@@ -15,7 +15,8 @@ The data object (``viewer_data``) holds, in the mission's local frame (x north, 
 * ``logs``: each vehicle's flown log (time, position, heading, bank, speed, command,
   cross-track error, phase, coordination state), as in its CSV;
 * ``legs``: every trajectory sent (by phase), sampled every 20 m at most, with the positions
-  of its segment boundaries;
+  of its segment boundaries (a coordinated trajectory holds one piece per equal-duration
+  segment, so these are its pieces' starts) and their nominal mission times;
 * ``events``: ``events.jsonl`` as written; ``detections`` and ``orbits`` derived from it;
 * ``team``: least separation between aircraft over time and, when the logs carry the
   coordination states ξ, the coordination error max |ξ_i − ξ_j| (Sec. 6.3).
@@ -76,7 +77,8 @@ def write_run_context(out_dir, *, mission_text: str | None = None,
         The trajectory each vehicle flew, written as ``trajectories/<vehicle>_p00.json``
         unless the folder already has trajectories.
     segment_start_s : sequence of float, optional
-        Mission times of the segment boundaries shared by the team, stored with them.
+        Mission times at which the team's segments start (one piece of each trajectory per
+        segment), stored with them.
 
     Returns
     -------
@@ -271,9 +273,12 @@ def _legs(d: Path) -> list[dict]:
         dur = float(traj.duration_s)
         n = int(min(4000, max(2, math.ceil(traj.length_m / LEG_SPACING_M) + 1)))
         pts = traj.position_at_time(np.linspace(0.0, dur, n))
-        seg_t = [float(s) for s in raw.get("segment_start_s") or []
-                 if start - 1e-9 <= float(s) <= start + dur + 1e-9]
-        seg_pts = traj.position_at_time(np.array(seg_t) - start) if seg_t else np.zeros((0, 2))
+        # a coordinated trajectory holds one piece per segment: the boundaries are the
+        # pieces' starts (exact geometry; the segment times are nominal mission times)
+        k = len(traj.pieces)
+        seg_pts = traj.position_at_length(traj.piece_start_m[:k])
+        seg_all = [float(s) for s in raw.get("segment_start_s") or []]
+        seg_t = seg_all[:k] if len(seg_all) >= k else [None] * k
         end = raw.get("end_s")
         out.append({"vehicle": str(vid), "phase": int(raw.get("phase") or 0),
                     "kind": raw.get("kind"), "target": raw.get("target"),
@@ -282,7 +287,8 @@ def _legs(d: Path) -> list[dict]:
                     else round(float(end), 3),
                     "duration_s": round(dur, 3), "n": _round(pts[:, 0], 2),
                     "e": _round(pts[:, 1], 2), "segments": {
-                        "t": _round(seg_t, 3), "n": _round(seg_pts[:, 0], 2),
+                        "t": [None if x is None else round(x, 3) for x in seg_t],
+                        "n": _round(seg_pts[:, 0], 2),
                         "e": _round(seg_pts[:, 1], 2)}})
     return out
 
