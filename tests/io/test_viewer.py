@@ -250,3 +250,26 @@ def test_clicking_an_event_moves_the_cursor(viewer, default_run_dir):
         events[k]["time_s"], abs=0.11)
     current = page.locator("#events li.current")  # the latest event shown at the cursor
     assert float(current.get_attribute("data-t")) == pytest.approx(events[k]["time_s"])
+
+
+def test_hover_shows_latitude_and_longitude(viewer):
+    """Hovering the map shows north/east and the WGS-84 position pymap3d gives for it (within
+    the display's rounding: 1 m in north/east is about 1e-5 degree)."""
+    import re
+
+    from aerospline.io.geodesy import ne_to_geodetic
+    from aerospline.io.mission_file import default_mission
+
+    page, _ = viewer
+    box = page.locator("#map").bounding_box()
+    mission = default_mission()
+    for fx, fy in ((0.3, 0.3), (0.5, 0.6), (0.2, 0.8)):
+        page.mouse.move(box["x"] + fx * box["width"], box["y"] + fy * box["height"])
+        text = page.locator("#hover").text_content()
+        m = re.fullmatch(r"N (-?\d+) m, E (-?\d+) m \u00b7 (-?[\d.]+)\u00b0, (-?[\d.]+)\u00b0",
+                         text)
+        assert m, text
+        n, e, lat, lon = (float(x) for x in m.groups())
+        want_lat, want_lon = ne_to_geodetic(np.array([n, e]), mission.origin,
+                                            altitude_m=mission.altitude_m)
+        assert abs(lat - float(want_lat)) < 1e-5 and abs(lon - float(want_lon)) < 1.2e-5, text
