@@ -54,8 +54,9 @@ def test_run_writes_the_page_with_what_it_needs(default_run_dir):
 def test_sent_legs_start_where_the_vehicle_was(default_run_dir):
     """A sent trajectory, sampled for the map, starts at the logged position at its start."""
     d = page_data(default_run_dir / VIEWER_FILE)
+    logs = {v: read_log(default_run_dir / f"{v}.csv") for v in d["vehicles"]}
     for g in d["legs"]:
-        log = read_log(default_run_dir / f"{g['vehicle']}.csv")
+        log = logs[g["vehicle"]]
         n = np.interp(g["start_s"], log["time_s"], log["north_m"])
         e = np.interp(g["start_s"], log["time_s"], log["east_m"])
         assert np.hypot(g["n"][0] - n, g["e"][0] - e) < 60.0, g["phase"]
@@ -76,9 +77,10 @@ def test_segment_boundaries_are_where_segments_started(default_run_dir):
     bound = summary["cross_track_max_m"] + 0.05 * 28.0
     started = [e for e in d["events"] if e["kind"] == "segment_started"]
     assert len(started) > 10
+    logs = {v: read_log(default_run_dir / f"{v}.csv") for v in d["vehicles"]}
     for e in started:
         g, k = legs[(e["vehicle"], e["data"]["phase"])], e["data"]["segment"]
-        log = read_log(default_run_dir / f"{e['vehicle']}.csv")
+        log = logs[e["vehicle"]]
         n = np.interp(e["time_s"], log["time_s"], log["north_m"])
         east = np.interp(e["time_s"], log["time_s"], log["east_m"])
         assert np.hypot(g["segments"]["n"][k] - n, g["segments"]["e"][k] - east) < bound, e
