@@ -416,13 +416,12 @@ def viewer_data(run_dir) -> dict:
     ids = [v for v in ids if v in logs] + sorted(v for v in logs if v not in ids)
     nd = {key: n for _name, key, n in _LOG_COLUMNS}
     log_data = {vid: {k: _round(a, nd[k]) for k, a in logs[vid].items()} for vid in ids}
-    # map extent: area, tracks, sent trajectories
-    xs = [np.concatenate([logs[v]["n"] for v in ids]), np.concatenate([logs[v]["e"] for v in ids])]
-    n_all, e_all = list(xs[0]), list(xs[1])
+    # map extent: the flown tracks and the operating area
+    pts = [np.column_stack([logs[v]["n"], logs[v]["e"]]) for v in ids]
     if mission is not None:
-        n_all += list(mission.area_ne_m[:, 0])
-        e_all += list(mission.area_ne_m[:, 1])
-    bounds = (float(min(n_all)), float(max(n_all)), float(min(e_all)), float(max(e_all)))
+        pts.append(mission.area_ne_m)
+    lo, hi = np.vstack(pts).min(axis=0), np.vstack(pts).max(axis=0)
+    bounds = (float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1]))
     detections, orbits = [], []
     for e in events:
         data = e.get("data") or {}
