@@ -191,6 +191,10 @@ def test_page_makes_no_request_and_logs_no_error(viewer):
     page.locator("#play").click()
     page.wait_for_timeout(300)
     page.locator("#play").click()
+    page.set_viewport_size({"width": 900, "height": 700})  # a resize redraws everything
+    page.screenshot(full_page=True)
+    page.locator("#layers input").first.uncheck()
+    page.locator("#segstarts").check()
     assert seen["aborted"] == []
     assert all(u.startswith("file:") for u in seen["requests"]) and len(seen["requests"]) == 1
     assert seen["errors"] == []

@@ -159,6 +159,11 @@
         ctx.setLineDash(g.kind === 'orbit' ? [2, 3] : [6, 4]);
         line(ctx, g.n, g.e, 0, g.n.length); ctx.stroke();
         ctx.setLineDash([]); ctx.globalAlpha = 1;
+        if (g.phase > 0) {
+          var q0 = px(g.n[0], g.e[0]);
+          ctx.fillStyle = color(g.vehicle); ctx.font = '9px system-ui, sans-serif';
+          ctx.fillText('p' + g.phase, q0[0] + 4, q0[1] + 10); ctx.font = '11px system-ui, sans-serif';
+        }
         if (layers.segments) {
           ctx.fillStyle = color(g.vehicle);
           for (var k = 0; k < g.segments.n.length; k++) {
@@ -232,9 +237,20 @@
     ctx.globalAlpha = 1;
   }
   function drawMap() {
+    if (!base.width || !base.height) return;  // not laid out (yet): nothing to draw on
     mctx.setTransform(1, 0, 0, 1, 0, 0);
     mctx.drawImage(base, 0, 0);
     mctx.setTransform(DPR, 0, 0, DPR, 0, 0);
+    if (layers.sent) {  // the trajectory each vehicle is flying at the cursor
+      D.legs.forEach(function (g) {
+        var end = g.end_s === null ? g.start_s + g.duration_s : g.end_s;
+        if (cursor < g.start_s || cursor >= end) return;
+        mctx.strokeStyle = color(g.vehicle); mctx.lineWidth = 2; mctx.globalAlpha = 0.8;
+        mctx.setLineDash(g.kind === 'orbit' ? [2, 3] : [6, 4]);
+        line(mctx, g.n, g.e, 0, g.n.length); mctx.stroke();
+        mctx.setLineDash([]); mctx.globalAlpha = 1;
+      });
+    }
     IDS.forEach(function (id) {
       var L = D.logs[id], s = at(id, cursor);
       if (layers.trails) {
@@ -488,6 +504,7 @@
 
   function resize() {
     DPR = window.devicePixelRatio || 1;
+    if (!map.clientWidth || !map.clientHeight) return;
     var first = W === 0;
     W = map.clientWidth; H = map.clientHeight;
     map.width = Math.round(W * DPR); map.height = Math.round(H * DPR);
