@@ -18,7 +18,6 @@ targets after the capture window (cross-track RMS <= --max-rms, max <= --max-cro
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 import re
@@ -36,6 +35,8 @@ from aerospline.units import wind_vector
 
 _MISSION_NAMES = ("mission.yaml", "mission.yml", "mission.json")
 _SUFFIX = ".trajectory.json"
+#: The index file of a flight folder.
+INDEX = "fly.json"
 
 
 def register(subparsers) -> None:
@@ -166,22 +167,27 @@ def _wind_from_args(args, mission_path: Path | None) -> WindModel:
 
 def write_tracks_csv(records, path: Path) -> None:
     """All vehicles' samples in one CSV: vehicle, time_s, north_m, east_m, ... (degrees here)."""
+    import numpy as np
+
+    from aerospline.io.run_dir import write_track_csv
     from aerospline.sim.jsbsim_backend import SAMPLE_COLUMNS
 
-    header = ["vehicle"] + [c.replace("_rad", "_deg") for c in SAMPLE_COLUMNS]
-    deg = [c.endswith("_rad") for c in SAMPLE_COLUMNS]
-    with open(path, "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(header)
-        for name, rec in records.items():
-            for row in rec.samples:
-                w.writerow([name] + [f"{math.degrees(v) if d else v:.4f}"
-                                     for v, d in zip(row, deg, strict=True)])
+    k = len(SAMPLE_COLUMNS)
+    names = [np.full(len(rec.samples), name, dtype=object) for name, rec in records.items()]
+    rows = [np.asarray(rec.samples, dtype=float).reshape(-1, k) for rec in records.values()]
+    data = np.concatenate(rows) if rows else np.zeros((0, k))
+    columns = {"vehicle": np.concatenate(names) if names else np.zeros(0, dtype=object)}
+    for j, c in enumerate(SAMPLE_COLUMNS):
+        columns[c.replace("_rad", "_deg")] = np.degrees(data[:, j]) if c.endswith("_rad") \
+            else data[:, j]
+    write_track_csv(path, columns, decimals=4)
 
 
 def run(args) -> int:
+    from aerospline.io.run_dir import check_output_folder, staged_output
     from aerospline.sim.jsbsim_backend import aircraft_config, fly_trajectories
 
+    check_output_folder(args.output, index=INDEX)
     inputs = args.inputs or ["plan"]
     trajs, mission_path = collect_trajectories(inputs)
     wind = _wind_from_args(args, mission_path)
@@ -205,15 +211,15 @@ def run(args) -> int:
                              "gust_mps": wind.gust_std_mps},
                     "capture_s": args.capture, "within_targets": ok})
     out = Path(args.output)
-    out.mkdir(parents=True, exist_ok=True)
-    write_tracks_csv(report.records, out / "tracks.csv")
-    (out / "fly.json").write_text(json.dumps(summary, indent=1) + "\n")
-    write_viewer(out, mission_file=args.mission or mission_path, trajectories=trajs)
-    if not args.no_plot:
-        from aerospline.viz.fly import plot_flight
+    with staged_output(out, index=INDEX) as stage:
+        write_tracks_csv(report.records, stage / "tracks.csv")
+        if not args.no_plot:
+            from aerospline.viz.fly import plot_flight
 
-        plot_flight(trajs, report.records, out / "fly.png",
-                    title=f"{cfg.name}, {args.follower}, wind {speed:.1f} m/s")
+            plot_flight(trajs, report.records, stage / "fly.png",
+                        title=f"{cfg.name}, {args.follower}, wind {speed:.1f} m/s")
+        (stage / INDEX).write_text(json.dumps(summary, indent=1) + "\n")
+        write_viewer(stage, mission_file=args.mission or mission_path, trajectories=trajs)
     if args.json:
         print(json.dumps(summary, indent=1))
     else:

@@ -3,7 +3,9 @@
 Reads a mission file (``aerospline.mission/1``; the embedded default mission when none is
 given), plans with the team planner, fits 12-point quartic trajectories that break at every
 sub-goal, checks them against each airframe, and writes a plan directory
-(``docs/plan-format.md``) with a Fig. 3-like ``plan.png``.
+(``docs/plan-format.md``) with a Fig. 3-like ``plan.png``. The folder is written whole or not
+at all (:func:`aerospline.io.run_dir.staged_output`): it is read back before it replaces ``-o``,
+and planning into a previous plan's folder leaves none of its files.
 """
 
 from __future__ import annotations
@@ -47,20 +49,30 @@ def load_mission_arg(path: str | None):
 
 
 def run(args) -> int:
-    from aerospline.io.plan_dir import plan_from_mission_plan, read_plan_dir, write_plan_dir
+    from aerospline.io.plan_dir import (
+        INDEX,
+        plan_from_mission_plan,
+        read_plan_dir,
+        write_plan_dir,
+    )
+    from aerospline.io.run_dir import check_output_folder, staged_output
     from aerospline.mission.planner import plan_mission
 
+    check_output_folder(args.output, index=INDEX)
     mission, text = load_mission_arg(args.mission)
     mp = plan_mission(mission, target_index=args.target, seed=args.seed,
                       time_limit_s=args.time_limit)
-    out = write_plan_dir(args.output, plan_from_mission_plan(mp, mission_text=text))
-    sep = write_separation(out, mp, mission)
-    if not args.no_plot:
-        from aerospline.viz.plan import plot_plan
+    with staged_output(args.output, index=INDEX) as stage:
+        write_plan_dir(stage, plan_from_mission_plan(mp, mission_text=text))
+        sep = write_separation(stage, mp, mission)
+        if not args.no_plot:
+            from aerospline.viz.plan import plot_plan
 
-        plot_plan(mp, out / "plan.png")
+            plot_plan(mp, stage / "plan.png")
+        read_plan_dir(stage)  # what we wrote must read back
+    out = Path(args.output)
     if args.json:
-        print((out / "plan.json").read_text().strip())
+        print((out / INDEX).read_text().strip())
     else:
         print(f"plan for {mp.target_id} of {mission.name!r} in {mp.planning_seconds:.2f} s "
               f"-> {out}/")
@@ -79,7 +91,6 @@ def run(args) -> int:
             print(f"  separation: {format_separation(sep)}")
         if mp.unassigned_ids:
             print(f"  not covered within the budgets: {', '.join(mp.unassigned_ids)}")
-    read_plan_dir(out)  # what we wrote must read back
     if not all(vp.diagnostics.feasibility.feasible for vp in mp.vehicles):
         print("aerospline plan: some trajectories exceed the airframe limits (see above)",
               file=sys.stderr)

@@ -1,7 +1,9 @@
 """``aerospline run [MISSION]``: the main job — search, discover, confirm and re-task (Sec. 2).
 
 Runs :func:`aerospline.mission.manager.run_mission` on a mission file (default: the embedded
-default mission) and writes in ``-o DIR`` (default ``run``):
+default mission) and writes in ``-o DIR`` (default ``run``), through
+:mod:`aerospline.io.run_dir` (whole or not at all: a failed run leaves no folder, a run into a
+previous run's folder replaces it):
 
 * ``summary.json`` — what ``--json`` prints: targets (status, detection and confirmation
   times, who), distance flown, coordination and path-following figures, link bytes against the
@@ -26,13 +28,9 @@ Progress goes to stderr. Exit 0 when every present target is confirmed, 1 when o
 
 from __future__ import annotations
 
-import csv
 import json
-import math
 import sys
 from pathlib import Path
-
-import numpy as np
 
 
 def register(subparsers) -> None:
@@ -49,105 +47,6 @@ def register(subparsers) -> None:
     p.add_argument("--json", action="store_true", help="print summary.json instead of the table")
     p.add_argument("--no-plot", action="store_true", help="do not write the figures")
     p.set_defaults(func=run)
-
-
-class _Bar:
-    """A one-line progress bar on stderr (plain lines when stderr is not a terminal)."""
-
-    def __init__(self, stream=None) -> None:
-        self.stream = stream or sys.stderr
-        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
-        self.last = -1
-
-    def __call__(self, fraction: float, text: str) -> None:
-        pct = int(100 * max(0.0, min(1.0, fraction)))
-        if self.tty:
-            n = pct // 4
-            self.stream.write(f"\r[{'#' * n}{'.' * (25 - n)}] {pct:3d}% {text:24s}")
-            if pct >= 100:
-                self.stream.write("\n")
-            self.stream.flush()
-        elif pct // 10 != self.last // 10 or pct == 100:
-            self.stream.write(f"run: {pct:3d}% {text}\n")
-        self.last = pct
-
-
-def _num(x):
-    if x is None:
-        return None
-    x = float(x)
-    return x if math.isfinite(x) else None
-
-
-def summary_dict(result) -> dict:
-    """summary.json: the flat row plus per-target, per-vehicle and per-replan detail."""
-    row = result.row()
-    targets = [{"target": t.target, "status": t.status.value, "present": t.present,
-                "detected_s": _num(t.detected_s), "confirmed_s": _num(t.confirmed_s),
-                "vehicle": t.vehicle, "covered": [list(c) for c in t.covered]}
-               for t in result.targets]
-    vehicles = {}
-    for vid, tr in result.tracks.items():
-        lk = result.link[vid]
-        vehicles[vid] = {"distance_m": tr.distance_m,
-                         "flight_time_s": float(tr.time_s[-1]) if tr.time_s.size else 0.0,
-                         "budget_s": result.mission.vehicle(vid).time_budget_s,
-                         "lost_at_s": result.lost.get(vid),
-                         "link_messages": lk.messages, "link_bytes": lk.bytes,
-                         "dense_points": lk.dense_points, "dense_bytes": lk.dense_bytes}
-    replans = [{"time_s": r.time_s, "switch_s": r.switch_s, "trigger": r.trigger.value,
-                "target": r.target, "vehicles": list(r.vehicles), "planning_s": r.planning_s,
-                "look_ahead_s": r.latency_budget_s} for r in result.replans]
-    orbits = [{"vehicle": o.vehicle, "target": o.target, "radius_m": o.radius_m,
-               "start_s": _num(o.start_s), "end_s": _num(o.end_s), "feasible": o.feasible}
-              for o in result.orbits]
-    return {"mission": result.mission.name, **row, "targets": targets, "vehicles": vehicles,
-            "replans_detail": replans, "orbits": orbits, "phases": result.metrics.get("phases")}
-
-
-LOG_COLUMNS = ("time_s", "north_m", "east_m", "heading_deg", "bank_deg", "speed_mps",
-               "speed_command_mps", "cross_track_m", "phase")
-
-
-def write_outputs(result, out: Path, *, figures: bool = True) -> list[Path]:
-    """Everything ``aerospline run`` writes (module docs) except the exports."""
-    from aerospline.io.trajectory_json import write_trajectory
-    from aerospline.mission.events import event_line
-
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "trajectories").mkdir(exist_ok=True)
-    (out / "messages").mkdir(exist_ok=True)
-    paths = []
-    for leg in result.legs:
-        stem = f"{leg.vehicle}_p{leg.phase:02d}"
-        p = out / "trajectories" / f"{stem}.json"
-        write_trajectory(leg.trajectory, p, vehicle=leg.vehicle, phase=leg.phase,
-                         kind=leg.kind.value, target=leg.target, start_s=leg.start_s,
-                         end_s=leg.end_s, flown_length_m=leg.flown_length_m,
-                         sub_goals=list(leg.sub_goal_ids),
-                         segment_start_s=list(leg.segment_start_s))
-        q = out / "messages" / f"{stem}.bin"
-        q.write_bytes(b"".join(leg.messages))
-        paths += [p, q]
-    ev = out / "events.jsonl"
-    ev.write_text("".join(event_line(e) + "\n" for e in result.events))
-    paths.append(ev)
-    for vid, tr in result.tracks.items():
-        p = out / f"{vid}.csv"
-        with open(p, "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(LOG_COLUMNS)
-            cols = np.column_stack([tr.time_s, tr.pos_ne_m[:, 0], tr.pos_ne_m[:, 1],
-                                    np.degrees(tr.heading_rad) % 360.0, np.degrees(tr.bank_rad),
-                                    tr.speed_mps, tr.speed_command_mps, tr.cross_track_m])
-            for row, ph in zip(cols, tr.phase, strict=True):
-                w.writerow([f"{x:.3f}" for x in row] + [int(ph)])
-        paths.append(p)
-    if figures:
-        from aerospline.viz.mission import write_mission_figures
-
-        paths += write_mission_figures(result, out)
-    return paths
 
 
 def _table(s: dict, out: Path) -> str:
@@ -179,29 +78,29 @@ def _table(s: dict, out: Path) -> str:
 
 
 def run(args) -> int:
+    from aerospline.cli._progress import ProgressBar
     from aerospline.cli.plan import load_mission_arg
-    from aerospline.io.export import write_exports
     from aerospline.io.messages import encode_piece
+    from aerospline.io.run_dir import SUMMARY, check_output_folder, staged_output, write_run_dir
     from aerospline.io.viewer import write_viewer
-    from aerospline.mission.manager import TargetStatus, run_mission
+    from aerospline.mission.manager import run_mission
 
+    check_output_folder(args.output, index=SUMMARY)
     mission, mission_text = load_mission_arg(args.mission)
-    result = run_mission(mission, seed=args.seed, figures=not args.no_plot, progress=_Bar(),
-                         encoder=encode_piece)
+    result = run_mission(mission, seed=args.seed, figures=not args.no_plot,
+                         progress=ProgressBar("run"), encoder=encode_piece)
+    figures = None
+    if not args.no_plot:
+        from aerospline.viz.mission import write_mission_figures as figures
+    with staged_output(args.output, index=SUMMARY) as stage:
+        s = write_run_dir(result, stage, figures=figures)
+        write_viewer(stage, mission_text=mission_text)
     out = Path(args.output)
-    write_outputs(result, out, figures=not args.no_plot)
-    s = summary_dict(result)
-    if mission.origin is not None:
-        s["exports"] = [p.name for p in write_exports(out, mission, result)]
-    else:
-        s["exports"] = []
+    if mission.origin is None:
         print("aerospline run: note: the mission has no origin; GeoJSON, KML and "
               "QGroundControl exports need one and were not written", file=sys.stderr)
-    (out / "summary.json").write_text(json.dumps(s, indent=1) + "\n")
-    write_viewer(out, mission_text=mission_text)
     if args.json:
         print(json.dumps(s, indent=1))
     else:
         print(_table(s, out))
-    ok = all(t.status is TargetStatus.CONFIRMED for t in result.targets if t.present)
-    return 0 if ok else 1
+    return 0 if s["success"] else 1

@@ -24,7 +24,6 @@ one does not, 2 on bad input.
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 import sys
@@ -160,39 +159,39 @@ def _per_vehicle(res, names, trajs, table):
     return out
 
 
+#: The index file of a simulation folder.
+INDEX = "simulate.json"
 LOG_COLUMNS = ("time_s", "north_m", "east_m", "heading_deg", "bank_deg", "roll_rate_dps",
                "speed_command_mps", "speed_mps", "cross_track_m", "xi_s", "neighbours_heard")
 
 
 def write_logs(res, names, out: Path) -> list[Path]:
     """One CSV per vehicle (rows while it is active), degrees at this edge."""
+    from aerospline.io.run_dir import inside, write_track_csv
+
     paths = []
     for i, name in enumerate(names):
         act = res.active[:, i]
-        cols = [res.time_s[act], res.pos_ne_m[act, i, 0], res.pos_ne_m[act, i, 1],
+        cols = (res.time_s[act], res.pos_ne_m[act, i, 0], res.pos_ne_m[act, i, 1],
                 np.degrees(res.heading_rad[act, i]) % 360.0, np.degrees(res.bank_rad[act, i]),
                 np.degrees(res.roll_rate_radps[act, i]), res.speed_command_mps[act, i],
-                res.speed_mps[act, i], res.cross_track_m[act, i], res.xi_s[act, i]]
-        heard = res.neighbours[act, i]
-        p = out / f"{name}.csv"
-        with open(p, "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(LOG_COLUMNS)
-            data = np.column_stack(cols)
-            for row, h in zip(data, heard, strict=True):
-                w.writerow([f"{v:.4f}" for v in row] + [int(h)])
-        paths.append(p)
+                res.speed_mps[act, i], res.cross_track_m[act, i], res.xi_s[act, i],
+                np.asarray(res.neighbours[act, i]).astype(int))
+        p = inside(out, f"{name}.csv", field="vehicle id")
+        paths.append(write_track_csv(p, dict(zip(LOG_COLUMNS, cols, strict=True)), decimals=4))
     return paths
 
 
 def run(args) -> int:
     from aerospline.coordination.segments import segment_table
+    from aerospline.io.run_dir import check_output_folder, staged_output
     from aerospline.sim.simulate import SimConfig, simulate_team
 
     for name in ("duration", "min_segment"):
         v = getattr(args, name)
         if v is not None and not (math.isfinite(v) and v >= 0):
             raise InputError(f"--{name.replace('_', '-')}: must be a number >= 0, got {v!r}")
+    check_output_folder(args.output, index=INDEX)
     names, trajs, sgp, airframes, mission = load_team(args.plan_dir)
     if not trajs:
         raise InputError("plan: must hold at least one vehicle with a trajectory, got none")
@@ -247,24 +246,26 @@ def run(args) -> int:
         "notes": notes,
     }
     out = Path(args.output)
-    out.mkdir(parents=True, exist_ok=True)
-    write_logs(res, names, out)
-    (out / "simulate.json").write_text(json.dumps(summary, indent=1) + "\n")
-    write_viewer(out, mission_file=args.plan_dir, default_mission=args.plan_dir is None,
-                 trajectories=dict(zip(names, table.trajectories(), strict=True)),
-                 segment_start_s=table.boundaries_s[:-1])
-    if not args.no_plot:
-        from aerospline.viz.coordination import (
-            plot_coordination_error,
-            plot_progress,
-            plot_segments,
-            plot_tracks,
-        )
+    with staged_output(out, index=INDEX) as stage:
+        write_logs(res, names, stage)
+        if not args.no_plot:
+            from aerospline.viz.coordination import (
+                plot_coordination_error,
+                plot_progress,
+                plot_segments,
+                plot_tracks,
+            )
 
-        plot_segments(trajs, table, out / "segments.png", sub_goal_pieces=sgp, names=names)
-        plot_tracks(trajs, res, out / "tracks.png", names=names, wind_ne_mps=wind.mean_ne_mps)
-        plot_progress(res, out / "progress.png", names=names)
-        plot_coordination_error(res, out / "coordination.png")
+            plot_segments(trajs, table, stage / "segments.png", sub_goal_pieces=sgp,
+                          names=names)
+            plot_tracks(trajs, res, stage / "tracks.png", names=names,
+                        wind_ne_mps=wind.mean_ne_mps)
+            plot_progress(res, stage / "progress.png", names=names)
+            plot_coordination_error(res, stage / "coordination.png")
+        (stage / INDEX).write_text(json.dumps(summary, indent=1) + "\n")
+        write_viewer(stage, mission_file=args.plan_dir, default_mission=args.plan_dir is None,
+                     trajectories=dict(zip(names, table.trajectories(), strict=True)),
+                     segment_start_s=table.boundaries_s[:-1])
     finished = bool(np.all(np.isfinite(res.finish_time_s)))
     if args.json:
         print(json.dumps(summary, indent=1))

@@ -25,6 +25,7 @@ import numpy as np
 
 from aerospline.errors import InputError
 from aerospline.io.path_csv import read_path_csv, write_path_csv
+from aerospline.io.run_dir import inside
 from aerospline.io.trajectory_json import trajectory_from_dict, trajectory_to_dict
 from aerospline.mission.plan import SubGoalVisit, VehiclePlan
 from aerospline.model.airframe import Airframe, airframe_preset
@@ -186,7 +187,7 @@ def _vehicle(root: Path, vid: str, d, where: str, mission) -> VehiclePlan:
     rel = d.get("trajectory", f"{vid}/trajectory.json")
     if not isinstance(rel, str):
         raise InputError(f"{where}.trajectory: must be a relative file name, got {rel!r}")
-    tpath = root / rel
+    tpath = inside(root, rel, field=f"{where}.trajectory")
     td = _load_json(tpath)
     try:
         traj = trajectory_from_dict(td)
@@ -213,7 +214,7 @@ def _vehicle(root: Path, vid: str, d, where: str, mission) -> VehiclePlan:
                              f"{sg.id!r} (within {SUB_GOAL_TOL_M:g} m), got {gap:.1f} m away")
     path = None
     prel = d.get("path", f"{vid}/path.csv")
-    if isinstance(prel, str) and (root / prel).is_file():
+    if isinstance(prel, str) and inside(root, prel, field=f"{where}.path").is_file():
         try:
             path = read_path_csv(root / prel)
         except InputError as exc:
@@ -281,7 +282,7 @@ def write_plan_dir(path, plan: Plan) -> Path:
     index = {"format": FORMAT, "mission": plan.mission_name, "target": plan.target,
              "planning_seconds": plan.planning_seconds, "vehicles": {}}
     for vid, vp in plan.vehicles.items():
-        (root / vid).mkdir(exist_ok=True)
+        inside(root, vid, field="vehicle id").mkdir(exist_ok=True)
         tfile, pfile = f"{vid}/trajectory.json", f"{vid}/path.csv"
         td = trajectory_to_dict(vp.trajectory, sub_goal_pieces=[int(j) for j in
                                                                 vp.sub_goal_pieces],
