@@ -31,8 +31,8 @@ from pathlib import Path
 
 import yaml
 
+from aerospline.app.campaign import campaign_run, execute_campaign, open_client
 from aerospline.cli import main as cli_main
-from aerospline.cli.campaign import campaign_run, execute_campaign, open_client
 from aerospline.io.campaign_store import CampaignStore, read_runs
 from aerospline.io.mission_file import default_mission_text
 from aerospline.mission.campaign import Campaign, drop_edge, parse_vary, wilson_interval

@@ -16,14 +16,14 @@ import pyarrow.parquet as pq
 import pytest
 import yaml
 
-from aerospline.cli import main
-from aerospline.cli.campaign import (
+from aerospline.app.campaign import (
     CAMPAIGN_PLANNER_LIMIT_S,
     campaign_summary,
     execute_campaign,
     open_client,
-    summary_table,
 )
+from aerospline.cli import main
+from aerospline.cli.campaign import summary_table
 from aerospline.errors import InputError
 from aerospline.io.campaign_store import CampaignStore, read_runs, runs_path
 from aerospline.io.mission_file import default_mission_text
@@ -256,7 +256,8 @@ def test_bad_options_are_clear_errors(tmp_path, capsys, argv, names):
 
 def test_finished_campaign_reruns_without_a_cluster(tmp_path, capsys, document):
     """A rerun into a complete DIR starts no cluster and rewrites summary.json from the rows."""
-    from aerospline.cli.campaign import campaign_from_args, mission_document
+    from aerospline.app.campaign import mission_document
+    from aerospline.cli.campaign import campaign_from_args
     from aerospline.io.campaign_store import document_digest
 
     class Args:
@@ -314,7 +315,7 @@ WALL_CLOCK = {"run_s", "wall_time_s", "replan_max_s", "replan_mean_s"}
 
 def test_real_campaign_twenty_runs_two_workers_and_resume(tmp_path, capsys):
     """20 runs of a short mission through run_mission on 2 workers; a rerun adds only new seeds."""
-    from aerospline.cli.campaign import campaign_run
+    from aerospline.app.campaign import campaign_run
 
     mission = tmp_path / "short.yaml"
     mission.write_text(SHORT_MISSION, encoding="utf-8")

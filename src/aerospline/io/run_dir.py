@@ -90,7 +90,7 @@ def inside(root, relative: str, *, field: str = "file name") -> Path:
     return path
 
 
-def check_output_folder(text, *, index: str, option: str = "-o") -> Path:
+def check_output_folder(text, *, index: str, option: str = "-o", replace: bool = True) -> Path:
     """The target folder of a command's output, checked before any work is done.
 
     Parameters
@@ -102,17 +102,24 @@ def check_output_folder(text, *, index: str, option: str = "-o") -> Path:
         folder, an empty one or a new one may be replaced.
     option : str
         The option named in errors.
+    replace : bool
+        The folder will be replaced (:func:`staged_output`). False for a folder a command adds
+        to (a campaign's, which resumes): only the name and "not a file" are checked.
 
     Raises
     ------
     InputError
-        For an empty name, a NUL character, an existing file, the current folder or one above
-        it, and a folder holding files that this command did not write.
+        For an empty name, a NUL character and an existing file; when replacing also for the
+        current folder or one above it, and a folder holding files this command did not write.
     """
     raw = os.fspath(text) if text is not None else ""
     if not raw.strip() or "\0" in raw:
         raise InputError(f"{option}: must be a folder name, got {raw!r}")
     target = Path(raw)
+    if not replace:
+        if target.exists() and not target.is_dir():
+            raise InputError(f"{option}: must be a folder, got {raw!r}, which is a file")
+        return target
     real = Path(os.path.realpath(target))
     cwd = Path(os.path.realpath(os.getcwd()))
     if cwd.is_relative_to(real):
@@ -120,7 +127,8 @@ def check_output_folder(text, *, index: str, option: str = "-o") -> Path:
                          f"(the folder is replaced), got {raw!r}")
     if target.exists() or target.is_symlink():
         if not target.is_dir() or target.is_symlink():
-            raise InputError(f"{option}: must be a folder, got {raw!r}, which is a file")
+            raise InputError(f"{option}: must be a folder, got {raw!r}, which is a file or "
+                             f"a link")
         if any(target.iterdir()) and not (target / index).is_file():
             raise InputError(f"{option}: must be a new or empty folder, or one this command "
                              f"wrote (holding {index}), got {raw!r} holding other files")

@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 
 from aerospline.errors import InputError
+from aerospline.mission.results import run_succeeded
 
 __all__ = [
     "ALL",
@@ -449,17 +450,6 @@ def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float,
     centre = (p + z * z / (2 * n)) / den
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
     return (max(0.0, centre - half), min(1.0, centre + half))
-
-
-def run_succeeded(row: Mapping, *, present_key: str = "targets_present",
-                  confirmed_key: str = "targets_confirmed") -> bool:
-    """A run succeeded when it did not fail and every present target was confirmed."""
-    if row.get("error"):
-        return False
-    present, confirmed = row.get(present_key), row.get(confirmed_key)
-    if present is None or confirmed is None:
-        return False
-    return int(confirmed) >= int(present)
 
 
 def error_kind(error: str | None) -> str | None:

@@ -240,6 +240,21 @@ def _f(x) -> float | None:
     return x if math.isfinite(x) else None
 
 
+def run_succeeded(row) -> bool:
+    """A run succeeded when it did not fail and every present target was confirmed.
+
+    The one definition of success: :func:`result_row` writes it as the row's ``success``,
+    ``aerospline run`` exits 0 on it, and campaign summaries count it. ``row`` is a result row
+    (a mapping with ``error``, ``targets_present`` and ``targets_confirmed``).
+    """
+    if row.get("error"):
+        return False
+    present, confirmed = row.get("targets_present"), row.get("targets_confirmed")
+    if present is None or confirmed is None:
+        return False
+    return int(confirmed) >= int(present)
+
+
 def result_row(result: MissionResult) -> dict:
     """Flat metrics of a run (one campaign row); every value a number, string, bool or None.
 
@@ -264,8 +279,7 @@ def result_row(result: MissionResult) -> dict:
     row["targets_detected"] = sum(t.status in (TargetStatus.CONFIRMED, TargetStatus.DETECTED)
                                   for t in result.targets)
     row["targets_abandoned"] = sum(t.status is TargetStatus.ABANDONED for t in result.targets)
-    row["success"] = result.error is None and all(
-        t.status is TargetStatus.CONFIRMED for t in present)
+    row["success"] = run_succeeded(row)
     for t in result.targets:
         row[f"{t.target}_status"] = t.status.value
         row[f"{t.target}_detected_s"] = _f(t.detected_s)
