@@ -336,13 +336,21 @@ def test_real_campaign_twenty_runs_two_workers_and_resume(tmp_path, capsys):
     assert s["runs"] == 20
     assert s["succeeded"] == sum(bool(r.get("success")) for r in rows)
     assert s["failed"] == sum(bool(r["error"]) for r in rows)
+    # every run flew: a run that raised is a row with an error, and none may have one here
+    assert not [(r["seed"], r["error"]) for r in rows if r["error"]]
+    assert s["failed"] == 0 and s["failures"] == {}
     for r in rows:
         draws = sample_run(yaml.safe_load(SHORT_MISSION), _short_campaign(), r["seed"]).params
         assert r["wind.speed_mps"] == draws["wind.speed_mps"] == r["wind_speed_mps"]
         assert r["targets[0].true_location"] == draws["targets[0].true_location"]
-        if not r["error"]:
-            assert r["targets_present"] == int(draws["targets[0].true_location"] >= 0)
-            assert r["faults"] == int(draws["lost_vehicle"] is not None)
+        assert r["targets_present"] == int(draws["targets[0].true_location"] >= 0)
+        assert r["faults"] == int(draws["lost_vehicle"] is not None)
+        assert r["distance_m"] > 0 and r["mission_time_s"] > 0
+        assert r["success"] == (r["targets_confirmed"] == r["targets_present"])
+    # an absent target is a success at once; a present one is found in most runs
+    assert all(r["success"] for r in rows if r["targets_present"] == 0)
+    present = [r for r in rows if r["targets_present"]]
+    assert present and sum(r["success"] for r in present) >= len(present) // 2
     assert (out / "summary.json").exists()
     assert (out / "campaign_histograms.png").stat().st_size > 0
     assert (out / "campaign_success.png").stat().st_size > 0
