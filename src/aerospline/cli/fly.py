@@ -31,7 +31,6 @@ from aerospline.model.airframe import PRESETS, airframe_preset
 from aerospline.sim.follower import FollowerKind
 from aerospline.sim.simulate import WindModel
 from aerospline.spline.trajectory import Trajectory
-from aerospline.units import wind_vector
 
 _MISSION_NAMES = ("mission.yaml", "mission.yml", "mission.json")
 _SUFFIX = ".trajectory.json"
@@ -148,21 +147,32 @@ def collect_trajectories(inputs: list[str]) -> tuple[dict[str, Trajectory], Path
     return trajs, mission
 
 
-def _wind_from_args(args, mission_path: Path | None) -> WindModel:
-    gust = args.gust
-    if gust is not None and not (math.isfinite(gust) and gust >= 0):
-        raise InputError(f"--gust: must be a number >= 0 m/s, got {gust!r}")
-    if args.wind is not None:
-        speed, from_rad = parse_wind(args.wind)
-        return WindModel(tuple(float(x) for x in wind_vector(speed, from_rad)), gust or 0.0)
-    src = args.mission or mission_path
-    if src is None:
-        return WindModel((0.0, 0.0), gust or 0.0)
-    from aerospline.io.mission_file import load_mission
+def wind_from_options(wind_text: str | None, gust_mps: float | None, mission_wind=None):
+    """The simulator's wind of ``--wind`` / ``--gust`` over a mission's wind (None: calm).
 
-    w = load_mission(src).wind
-    return WindModel(tuple(float(x) for x in w.vector_ne_mps),
-                     w.gust_mps if gust is None else gust)
+    ``--wind SPEED@FROM_DEG`` replaces the mission's mean wind (and its gusts, unless
+    ``--gust`` is given); ``--gust`` replaces the gust amplitude.
+    """
+    from aerospline.mission.spec import Wind
+
+    if gust_mps is not None and not (math.isfinite(gust_mps) and gust_mps >= 0):
+        raise InputError(f"--gust: must be a number >= 0 m/s, got {gust_mps!r}")
+    if wind_text is not None:
+        speed, from_rad = parse_wind(wind_text)
+        base = Wind(speed, from_rad)
+    else:
+        base = mission_wind if mission_wind is not None else Wind()
+    return base.simulator_wind(gust_mps=gust_mps)
+
+
+def _wind_from_args(args, mission_path: Path | None) -> WindModel:
+    src = args.mission or mission_path
+    mission_wind = None
+    if args.wind is None and src is not None:
+        from aerospline.io.mission_file import load_mission
+
+        mission_wind = load_mission(src).wind
+    return wind_from_options(args.wind, args.gust, mission_wind)
 
 
 def write_tracks_csv(records, path: Path) -> None:

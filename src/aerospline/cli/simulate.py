@@ -102,22 +102,10 @@ def load_team(plan_dir: str | None):
 
 
 def _wind(args, mission):
-    from aerospline.cli.fly import parse_wind
-    from aerospline.sim.simulate import WindModel
-    from aerospline.units import wind_vector
+    from aerospline.cli.fly import wind_from_options
 
-    gust = args.gust
-    if gust is not None and not (math.isfinite(gust) and gust >= 0):
-        raise InputError(f"--gust: must be a number >= 0 m/s, got {gust!r}")
-    if args.wind is not None:
-        speed, from_rad = parse_wind(args.wind)
-        vec = wind_vector(speed, from_rad)
-        return WindModel((float(vec[0]), float(vec[1])), gust or 0.0)
-    if mission is None:
-        return WindModel((0.0, 0.0), gust or 0.0)
-    w = mission.wind
-    vec = w.vector_ne_mps
-    return WindModel((float(vec[0]), float(vec[1])), w.gust_mps if gust is None else gust)
+    return wind_from_options(args.wind, args.gust,
+                             mission.wind if mission is not None else None)
 
 
 def _network(args, mission, n: int):

@@ -113,12 +113,8 @@ class Fleet(Protocol):
 
 def simulator_wind(mission: Mission):
     """The mission's mean wind and gusts as the simulator's :class:`~aerospline.sim.simulate.
-    WindModel`."""
-    from aerospline.sim.simulate import WindModel
-
-    w = mission.wind
-    vec = w.vector_ne_mps
-    return WindModel((float(vec[0]), float(vec[1])), w.gust_mps)
+    WindModel` (:meth:`aerospline.mission.spec.Wind.simulator_wind`)."""
+    return mission.wind.simulator_wind()
 
 
 @dataclass

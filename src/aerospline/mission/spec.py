@@ -173,6 +173,20 @@ class Wind:
         """Mean wind velocity (north, east), m/s, shape (2,): where the air moves TO."""
         return wind_vector(self.speed_mps, self.from_rad)
 
+    def simulator_wind(self, *, gust_mps: float | None = None):
+        """The simulator's wind (:class:`aerospline.sim.simulate.WindModel`) of this wind.
+
+        The mean is :attr:`vector_ne_mps`; the gust standard deviation per component is
+        ``gust_mps`` when given (a command-line override), else :attr:`gust_mps`. The one
+        conversion from a mission's wind to the simulator's (mission manager, ``simulate``,
+        ``fly``).
+        """
+        from aerospline.sim.simulate import WindModel
+
+        vec = self.vector_ne_mps
+        return WindModel((float(vec[0]), float(vec[1])),
+                         self.gust_mps if gust_mps is None else float(gust_mps))
+
 
 @dataclass(frozen=True)
 class Network:
