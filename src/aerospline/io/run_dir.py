@@ -1,4 +1,4 @@
-"""Output folders of the commands, and the run folder of ``aerospline run``.
+"""Output folders of the commands (docs/output-folders.md), and the run folder of ``run``.
 
 Three rules hold for every folder a command writes (``plan``, ``run``, ``simulate``, ``fly``):
 
