@@ -169,3 +169,23 @@ def test_plan_folder_reads_only_inside(plan_dir, tmp_path, capsys):
         line = _one_line(capsys.readouterr().err)
         assert "vehicles.uav1.trajectory: must name a file inside" in line
         assert not (tmp_path / "s").exists()
+
+
+@pytest.mark.parametrize("value, needle", [("", "must be a file name, got ''"),
+                                           (".", "which is a folder")])
+def test_fit_output_must_be_a_file_name(value, needle, tmp_path, monkeypatch, capsys):
+    """fit -o '' used to print to stdout as if no -o had been given; -o . is a folder."""
+    monkeypatch.chdir(tmp_path)
+    assert main(["fit", "-o", value]) == 2
+    line = _one_line(capsys.readouterr().err)
+    assert "-o: must be a file name" in line and needle in line
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_fit_writes_its_file_whole(tmp_path, capsys):
+    """fit -o writes the trajectory and no partial file beside it."""
+    out = tmp_path / "t.json"
+    assert main(["fit", "-o", str(out)]) == 0
+    capsys.readouterr()
+    assert [p.name for p in tmp_path.iterdir()] == ["t.json"]
+    assert json.loads(out.read_text())["format"] == "aerospline.trajectory/1"

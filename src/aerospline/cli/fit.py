@@ -13,7 +13,7 @@ import warnings
 
 from aerospline.errors import FidelityWarning
 from aerospline.io.path_csv import EXAMPLE_PATH, read_example_path, read_path_csv
-from aerospline.io.trajectory_json import dumps_trajectory, write_trajectory
+from aerospline.io.trajectory_json import dumps_trajectory
 from aerospline.spline.fit import FitResult, fit_path
 from aerospline.spline.knots import DEFAULT_CONTROL_POINTS, DEFAULT_DEGREE
 
@@ -69,6 +69,10 @@ def summary(res: FitResult, *, source: str, n_points: int, load_s: float = 0.0) 
 
 
 def run(args) -> int:
+    from aerospline.io.run_dir import check_output_file, write_file_whole
+
+    if args.output is not None:
+        check_output_file(args.output)
     if args.path is None:
         points, source = read_example_path(), f"example path (aerospline/data/{EXAMPLE_PATH})"
     else:
@@ -80,13 +84,13 @@ def run(args) -> int:
                        n_control=args.control_points, speed_mps=args.speed)
     extra = {"max_deviation_m": res.max_deviation_m, "rms_deviation_m": res.rms_deviation_m,
              "tolerance_m": res.tolerance_m}
-    if args.output:
-        write_trajectory(res.trajectory, args.output, **extra)
+    if args.output is not None:
+        write_file_whole(args.output, dumps_trajectory(res.trajectory, **extra) + "\n")
     if args.json:
         print(dumps_trajectory(res.trajectory, **extra))
     else:
         print(summary(res, source=source, n_points=len(points), load_s=load_s))
-        if args.output:
+        if args.output is not None:
             print(f"wrote:     {args.output}")
     for w in caught:
         if issubclass(w.category, FidelityWarning):

@@ -40,11 +40,13 @@ from aerospline.errors import InputError
 __all__ = [
     "RUN_LOG_COLUMNS",
     "SUMMARY",
+    "check_output_file",
     "check_output_folder",
     "inside",
     "staged_output",
     "summary_dict",
     "write_run_dir",
+    "write_file_whole",
     "write_run_files",
     "write_track_csv",
 ]
@@ -133,6 +135,34 @@ def check_output_folder(text, *, index: str, option: str = "-o", replace: bool =
             raise InputError(f"{option}: must be a new or empty folder, or one this command "
                              f"wrote (holding {index}), got {raw!r} holding other files")
     return target
+
+
+def check_output_file(text, *, option: str = "-o") -> Path:
+    """The target file of a command's single output (``fit -o TRAJ.json``), checked first.
+
+    Refuses an empty name, a NUL character and an existing folder, naming ``option``.
+    """
+    raw = os.fspath(text) if text is not None else ""
+    if not raw.strip() or "\0" in raw:
+        raise InputError(f"{option}: must be a file name, got {raw!r}")
+    target = Path(raw)
+    if target.is_dir():
+        raise InputError(f"{option}: must be a file name, got {raw!r}, which is a folder")
+    return target
+
+
+def write_file_whole(path, text: str) -> Path:
+    """Write ``text`` to ``path`` whole or not at all: a hidden file beside it, then a rename."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{secrets.token_hex(4)}{_PARTIAL}")
+    try:
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
+    return path
 
 
 @contextlib.contextmanager
