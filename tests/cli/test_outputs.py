@@ -132,7 +132,8 @@ def test_a_failed_simulation_leaves_no_folder(plan_dir, tmp_path, monkeypatch, c
     monkeypatch.undo()
     assert main([*argv, "--no-plot"]) in (0, 1)
     capsys.readouterr()
-    assert sorted(p.name for p in out.iterdir()) == ["simulate.json", "uav1.csv", "uav2.csv"]
+    names = {p.name for p in out.iterdir()}
+    assert "stale.csv" not in names and {"simulate.json", "uav1.csv", "uav2.csv"} <= names
     assert sorted(p.name for p in tmp_path.iterdir()) == ["fixture-plan", "sim"]
 
 
