@@ -51,6 +51,45 @@ def build_mission(seed: int, n_vehicles: int = 4, n_locations: int = 20) -> Miss
                    tuple(zones), Wind(6.0, math.radians(45), 1.5))
 
 
+def large_mission_doc(seed: int, n_vehicles: int = 8, n_locations: int = 100,
+                      side_m: float = 20000.0) -> dict:
+    """A mission file (``aerospline.mission/1``, local frame) on a ``side_m`` square area.
+
+    The five nfz-10km zones scaled to the area, ``n_locations`` point locations of one target
+    drawn uniformly outside the buffered zones, ``n_vehicles`` rascals starting in a row in the
+    south-west corner with 1800 s each and returning home. ``aerospline plan`` reads it.
+    """
+    doc = json.loads(SCENARIO.read_text())
+    k = side_m / 10000.0
+    buffer_m = float(doc["buffer_m"])
+    zones, polys = [], []
+    for j, ob in enumerate(doc["obstacles"]):
+        v = np.asarray(ob["vertices"], dtype=float) * k
+        zones.append({"name": ob.get("name", f"zone{j}"), "buffer_m": buffer_m,
+                      "polygon": [{"north_m": float(a), "east_m": float(b)} for a, b in v]})
+        polys.append(Polygon(v).buffer(buffer_m + 60))
+    blocked = shapely.union_all(polys)
+    rng = np.random.default_rng(seed)
+    locs = []
+    while len(locs) < n_locations:
+        p = rng.uniform(0.06 * side_m, 0.94 * side_m, 2)
+        if not blocked.contains(shapely.Point(p)):
+            locs.append({"north_m": round(float(p[0]), 1), "east_m": round(float(p[1]), 1)})
+    vehicles = []
+    for i in range(n_vehicles):
+        start = {"north_m": 800.0 + 250.0 * (i % 16), "east_m": 800.0 + 250.0 * (i // 16)}
+        vehicles.append({"id": f"uav{i + 1}", "airframe": "rascal",
+                         "start": dict(start, heading_deg=45.0), "goal": dict(start),
+                         "time_budget_s": 1800.0})
+    area = [{"north_m": 0.0, "east_m": 0.0}, {"north_m": 0.0, "east_m": side_m},
+            {"north_m": side_m, "east_m": side_m}, {"north_m": side_m, "east_m": 0.0}]
+    return {"format": "aerospline.mission/1", "name": f"large-{n_vehicles}x{n_locations}-{seed}",
+            "area": area, "no_fly_zones": zones,
+            "wind": {"speed_mps": 6.0, "from_deg": 45.0, "gust_mps": 1.5},
+            "vehicles": vehicles,
+            "targets": [{"id": "T", "locations": locs, "true_location": locs[0]}]}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=5)

@@ -24,8 +24,9 @@ def register(subparsers) -> None:
     p.add_argument("--target", type=int, default=0,
                    help="index of the target in priority order (default 0: the first)")
     p.add_argument("--seed", type=int, default=0, help="seed of the team planner's search")
-    p.add_argument("--time-limit", type=float, default=0.3,
-                   help="team orienteering search limit, s (default 0.3)")
+    p.add_argument("--time-limit", type=float, default=None,
+                   help="team orienteering search limit, s (default: 0.3 s for 4 aircraft and "
+                        "20 locations, scaled by sqrt(aircraft x locations / 80), at most 1.5 s)")
     p.add_argument("--no-plot", action="store_true", help="do not draw plan.png")
     p.add_argument("--json", action="store_true", help="print the plan index as JSON")
     p.set_defaults(func=run)
@@ -75,7 +76,7 @@ def run(args) -> int:
         print((out / INDEX).read_text().strip())
     else:
         print(f"plan for {mp.target_id} of {mission.name!r} in {mp.planning_seconds:.2f} s "
-              f"-> {out}/")
+              f"(team search limit {mp.stats['search_limit_s']:.2f} s) -> {out}/")
         for vp in mp.vehicles:
             rep = vp.diagnostics.feasibility
             print(f"  {vp.vehicle_id}: {', '.join(vp.sub_goal_ids) or '(no sub-goal)'}; "

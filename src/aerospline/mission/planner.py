@@ -4,7 +4,8 @@ Composes the planning and trajectory layers: the mission's area and zones become
 :class:`~aerospline.planning.airspace.Airspace`, its vehicles and the probable locations of one
 target become the team planner's input (:func:`~aerospline.planning.team.plan_team`), and each
 vehicle's dense path is fitted to 12-point quartic pieces that break at every sub-goal
-(:func:`~aerospline.spline.flyable.fit_feasible`: fitted, checked, re-fitted until flyable).
+(:func:`~aerospline.spline.flyable.fit_feasible`: fitted leg by leg, checked, the legs that
+break a limit re-fitted; InfeasibleError names a leg no fit makes flyable).
 
 Planning radius: the planner turns no tighter than r_plan = max(r_min / 0.7, r_wind), where
 r_min / 0.7 leaves the path follower 30 % of the bank authority (algorithms.md §1.4 margin rule)
@@ -96,7 +97,7 @@ def target_sub_goals(mission: Mission, target_index: int, *,
 
 def plan_mission(mission: Mission, *, target_index: int = 0, exclude_locations=None,
                  start_poses: dict | None = None, budgets_s: dict | None = None,
-                 vehicle_ids=None, time_limit_s: float = 0.3, seed: int = 0,
+                 vehicle_ids=None, time_limit_s: float | None = None, seed: int = 0,
                  fit_tolerance_m: float = FIT_TOLERANCE_M) -> MissionPlan:
     """Plan the team through the probable locations of one target and fit the trajectories.
 
@@ -113,7 +114,9 @@ def plan_mission(mission: Mission, *, target_index: int = 0, exclude_locations=N
     vehicle_ids : iterable of str, optional
         Only these vehicles (default: all).
     time_limit_s, seed
-        Team orienteering search limit and seed (deterministic for a seed).
+        Team orienteering search limit, s (None: scaled to the problem,
+        :func:`~aerospline.planning.team.search_time_limit_s`; the limit used is
+        ``stats["search_limit_s"]``), and seed.
     fit_tolerance_m : float
         Position tolerance of the fitted pieces, m.
     """
@@ -142,7 +145,9 @@ def plan_mission(mission: Mission, *, target_index: int = 0, exclude_locations=N
             idle.append(tv.id)  # nothing to fly: free for the next target (Sec. 2)
             continue
         pts, breaks = decimate(route.points_ne_m, route.sub_goal_point_index)
-        fit, rep = fit_feasible(pts, v.airframe, breaks, fit_tolerance_m)
+        fit, rep = fit_feasible(pts, v.airframe, breaks, fit_tolerance_m, require=True,
+                                break_names=[goals[j].id for j in route.sub_goals],
+                                name=tv.id)
         traj = fit.trajectory
         pieces = _pieces_ending_at(fit.break_indices, breaks)
         ends = traj.piece_start_m[1:]

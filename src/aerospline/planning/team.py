@@ -22,7 +22,9 @@ removal saves the most time is dropped and the route flown again.
 from __future__ import annotations
 
 import math
+import threading
 import time
+from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -161,6 +163,70 @@ def _check(vehicles, sub_goals, airspace):
                              f"in {zone}")
 
 
+class LegCache:
+    """A bounded, thread-safe, least-recently-used map of flown legs (G_L) in this process.
+
+    Re-plans of one mission (the manager re-tasks the team from where it is) fly many legs
+    between the same sub-goals again; the key holds everything a leg depends on, so a hit
+    returns what flying it again would. Values are read-only arrays.
+    """
+
+    def __init__(self, size: int = 4096):
+        self.size = int(size)
+        self._d: OrderedDict = OrderedDict()
+        self._lock = threading.Lock()
+
+    def get(self, key):
+        with self._lock:
+            got = self._d.get(key)
+            if got is not None:
+                self._d.move_to_end(key)
+            return got
+
+    def put(self, key, value) -> None:
+        value[0].setflags(write=False)
+        with self._lock:
+            self._d[key] = value
+            self._d.move_to_end(key)
+            while len(self._d) > self.size:
+                self._d.popitem(last=False)
+
+    def clear(self) -> None:
+        with self._lock:
+            self._d.clear()
+
+
+#: The process's cache of flown legs.
+LEG_CACHE = LegCache()
+
+
+def airspace_signature(airspace: Airspace) -> tuple:
+    """Everything the flown legs depend on in an airspace, hashable (bounds, buffers, zones)."""
+    area = None if airspace.area_ne_m is None else np.asarray(airspace.area_ne_m).tobytes()
+    zones = tuple((z.name, np.asarray(z.vertices_ne_m, dtype=float).tobytes(),
+                   airspace.buffer_m if z.buffer_m is None else float(z.buffer_m))
+                  for z in airspace.zones)
+    return (tuple(airspace.bounds_m), float(airspace.buffer_m), area, zones)
+
+
+#: Team search time limit of a 4-vehicle, 20-sub-goal problem, s; larger problems scale it
+#: by sqrt(vehicles x sub-goals / 80) (see :func:`search_time_limit_s`).
+SEARCH_LIMIT_BASE_S = 0.3
+#: Largest scaled team search time limit, s.
+SEARCH_LIMIT_MAX_S = 1.5
+
+
+def search_time_limit_s(n_vehicles: int, n_sub_goals: int) -> float:
+    """The team search's time limit for a problem size, s.
+
+    0.3 s for 4 vehicles and 20 sub-goals (the ILS converges there well within it), scaled by
+    sqrt(vehicles x sub-goals / 80) and capped at 1.5 s: 0.95 s for 8 x 100, 1.5 s for
+    16 x 200. ``bench/plan_bench.py`` prints the score a ten times longer search reaches.
+    """
+    scale = math.sqrt(max(1.0, n_vehicles * n_sub_goals / 80.0))
+    return float(min(SEARCH_LIMIT_MAX_S, SEARCH_LIMIT_BASE_S * scale))
+
+
 class _LegFlyer:
     """Flies legs between poses (G_L), cheapest first.
 
@@ -172,14 +238,30 @@ class _LegFlyer:
 
     def __init__(self, airspace: Airspace):
         self.airspace = airspace
-        self.calls = {"dubins": 0, "corners": 0, "lattice": 0}
+        self.calls = {"dubins": 0, "corners": 0, "lattice": 0, "cached": 0}
+        self._signature = airspace_signature(airspace)
+
+    def fly(self, a, b, vehicle: TeamVehicle, corners=None, *, free_heading: bool = False
+            ) -> tuple[np.ndarray, str, float]:
+        """:meth:`_fly`, once per distinct leg: a leg flown before (same airspace, poses,
+        planning radius, airframe, corners) comes from :data:`LEG_CACHE`."""
+        key = (self._signature, tuple(float(x) for x in a), tuple(float(x) for x in b),
+               vehicle.radius_m, vehicle.airframe, None if corners is None
+               else np.asarray(corners, dtype=float).tobytes(), bool(free_heading))
+        got = LEG_CACHE.get(key)
+        if got is not None:
+            self.calls["cached"] += 1
+            return got
+        got = self._fly(a, b, vehicle, corners, free_heading=free_heading)
+        LEG_CACHE.put(key, got)
+        return got
 
     def _free(self, pts) -> bool:
         # samples PATH_STEP_M apart with a margin of half a step: the whole path is free
         return bool(self.airspace.is_free(pts, margin_m=LEG_CLEARANCE_M + PATH_STEP_M / 2).all())
 
-    def fly(self, a, b, vehicle: TeamVehicle, corners=None, *, free_heading: bool = False
-            ) -> tuple[np.ndarray, str, float]:
+    def _fly(self, a, b, vehicle: TeamVehicle, corners=None, *, free_heading: bool = False
+             ) -> tuple[np.ndarray, str, float]:
         """Dense points (n, 2) from pose a to pose b, how they were found, the final heading.
 
         With ``free_heading`` (a point sub-goal) other arrival headings are tried, 45 degrees
@@ -387,8 +469,11 @@ def balance_routes(cost, routes, budgets):
 
 
 def plan_team(airspace: Airspace, vehicles: list[TeamVehicle], sub_goals: list[SubGoal], *,
-              time_limit_s: float = 0.5, seed: int = 0) -> TeamPlan:
+              time_limit_s: float | None = None, seed: int = 0) -> TeamPlan:
     """Allocate ``sub_goals`` to ``vehicles`` within their budgets and fly the routes (Sec. 4).
+
+    ``time_limit_s`` limits the team search, s; None scales it to the problem
+    (:func:`search_time_limit_s`); the limit used is ``stats["search_limit_s"]``.
 
     Returns a :class:`TeamPlan`; raises InfeasibleError when a vehicle cannot reach its goal
     within its budget at all, InputError for points in zones or malformed input.
@@ -419,26 +504,25 @@ def plan_team(airspace: Airspace, vehicles: list[TeamVehicle], sub_goals: list[S
     n = 2 * m + k
     allowance = max(v.radius_m for v in vehicles)
     cost = np.full((n, n), _BIG)
+    # rows: where a vehicle leaves a node (its start, a sub-goal's exit); columns: where it
+    # arrives (a sub-goal's entry, a vehicle's goal)
+    src = np.array([qidx[("start", v.id)] for v in vehicles]
+                   + [qidx[("exit", j)] for j in range(k)], dtype=int)
+    rows = np.r_[np.arange(m), np.arange(2 * m, n)].astype(int)
+    if k:
+        entry = np.array([qidx[("entry", j)] for j in range(k)], dtype=int)
+        inner = np.array([g.inner_length_m for g in sub_goals])
+        dd = d[np.ix_(src, entry)]
+        cost[np.ix_(rows, np.arange(2 * m, n))] = np.where(np.isfinite(dd),
+                                                           dd + allowance + inner, _BIG)
+    for i, v in enumerate(vehicles):
+        if v.goal_ne_m is None:
+            cost[rows, m + i] = 0.0
+        else:
+            dd = d[src, qidx[("goal", v.id)]]
+            cost[rows, m + i] = np.where(np.isfinite(dd),
+                                         dd + np.where(dd > 0, allowance, 0.0), _BIG)
     np.fill_diagonal(cost, 0.0)
-
-    def exit_q(node):
-        return qidx[("start", vehicles[node].id)] if node < m else qidx[("exit", node - 2 * m)]
-
-    for u in list(range(m)) + list(range(2 * m, n)):
-        for w in range(2 * m, n):
-            if u == w:
-                continue
-            j = w - 2 * m
-            dd = d[exit_q(u), qidx[("entry", j)]]
-            if np.isfinite(dd):
-                cost[u, w] = dd + allowance + sub_goals[j].inner_length_m
-        for i, v in enumerate(vehicles):
-            if v.goal_ne_m is None:
-                cost[u, m + i] = 0.0
-            else:
-                dd = d[exit_q(u), qidx[("goal", v.id)]]
-                if np.isfinite(dd):
-                    cost[u, m + i] = dd + (allowance if dd > 0 else 0.0)
     budgets_m = np.array([v.budget_s * v.airframe.speed_mps * (1 - BUDGET_RESERVE)
                           for v in vehicles])
     for i, v in enumerate(vehicles):
@@ -448,6 +532,8 @@ def plan_team(airspace: Airspace, vehicles: list[TeamVehicle], sub_goals: list[S
                                   f"{v.id!r} from its start to its goal, which needs about "
                                   f"{need:.0f} s")
     scores = np.ones(n)
+    if time_limit_s is None:
+        time_limit_s = search_time_limit_s(m, k)
     t1 = time.perf_counter()
     # one search thread: a mission's plan is the same on every machine for a seed (the default
     # takes min(2, cores) threads), and Monte Carlo workers do not oversubscribe the cores
@@ -481,5 +567,5 @@ def plan_team(airspace: Airspace, vehicles: list[TeamVehicle], sub_goals: list[S
     unassigned = tuple(j for j in range(k) if j not in assigned)
     stats = {"graph_s": t_graph, "allocation_s": t_top, "legs": dict(flyer.calls),
              "dropped_after_flying": dropped, "visibility_nodes": int(vis.nodes_ne_m.shape[0]),
-             "top_score": sol.score}
+             "top_score": sol.score, "search_limit_s": float(time_limit_s)}
     return TeamPlan(tuple(routes), unassigned, time.perf_counter() - t0, stats)

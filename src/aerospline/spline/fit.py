@@ -477,6 +477,12 @@ def _c2_head(prev: SplinePiece, sub: np.ndarray, degree: int, n_control: int) ->
     return head
 
 
+def path_frame(q: np.ndarray, j: int, cum: np.ndarray | None = None):
+    """Unit tangent and signed curvature (1/m, > 0 right) of a trusted polyline at vertex j,
+    as :func:`fit_path` pins them at its breaks (the circle through points 10 m either side)."""
+    return _path_frame(q, j, cum=cum)
+
+
 def _path_frame(q: np.ndarray, j: int, reach_m: float = 10.0, cum: np.ndarray | None = None):
     """Unit tangent and signed curvature (1/m, > 0 right) of polyline ``q`` at vertex j.
 
@@ -558,7 +564,7 @@ def _fit_part(q: np.ndarray, i: int, j: int, prev, degree: int, n_control: int,
 def fit_path(points_ne_m, tolerance_m: float = 2.0, *, pieces: int | None = None,
              degree: int = DEFAULT_DEGREE, n_control: int = DEFAULT_CONTROL_POINTS,
              speed_mps: float = 22.0, breaks=(), lookahead: bool = True,
-             end_frames: bool = False) -> FitResult:
+             end_frames: bool = False, start_frame=None, end_frame=None) -> FitResult:
     """Fit a long point path with consecutive C2-joined pieces meeting a tolerance.
 
     The first piece is the paper's fit (:func:`fit_piece`); each later piece starts at the
@@ -598,6 +604,11 @@ def fit_path(points_ne_m, tolerance_m: float = 2.0, *, pieces: int | None = None
     lookahead : bool
         Try backed-off break points that let the next piece reach farther (fewer pieces, about
         five times the fits); False takes each piece's farthest reach (faster, for long paths).
+    start_frame, end_frame : (tangent (2,), curvature 1/m), optional
+        Heading and curvature the first piece starts with and the last one ends with (default:
+        the path's own at the start with ``end_frames``, else free; free at the end). A caller
+        that fits a long path leg by leg passes the frames of the whole path at the leg ends, so
+        that the legs join C2 (:func:`path_frame`).
 
     Returns
     -------
@@ -640,6 +651,10 @@ def fit_path(points_ne_m, tolerance_m: float = 2.0, *, pieces: int | None = None
 
     # with end_frames the first piece also starts on the path's own heading and curvature
     start0 = _path_frame(q, 0, cum=cum_q) if end_frames else None
+    if start_frame is not None:
+        start0 = (np.asarray(start_frame[0], dtype=float), float(start_frame[1]))
+    if end_frame is not None:
+        frames[n - 1] = (np.asarray(end_frame[0], dtype=float), float(end_frame[1]))
 
     def frame(j):
         if j in frames or not end_frames or j >= n - 1:
@@ -699,7 +714,8 @@ def fit_path(points_ne_m, tolerance_m: float = 2.0, *, pieces: int | None = None
     if pieces is None and not met:
         devs = [d if d <= tol else _fit_part(q, starts[k], starts[k + 1],
                                              out[k - 1] if k else None, degree, n_control,
-                                             spacing_m, np.inf, frames.get(starts[k + 1]))[1]
+                                             spacing_m, np.inf, frames.get(starts[k + 1]),
+                                             start0 if k == 0 else None)[1]
                 for k, d in enumerate(devs)]  # exact values where a bound was kept
         worst = int(np.argmax(devs))
         warnings.warn(FidelityWarning(

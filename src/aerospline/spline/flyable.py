@@ -4,19 +4,44 @@
 curvature and its derivatives, so a fit of a flyable path can still ask for more bank, roll rate
 or aileron than the airframe has (least squares wave between knots; a piece that reaches as far
 as its tolerance allows ends where its derivatives are at their worst). :func:`fit_feasible`
-closes the loop with :func:`~aerospline.spline.feasibility.check_feasibility`: it tries a short
-sequence of fits and returns the first one the airframe can fly.
+closes the loop with :func:`~aerospline.spline.feasibility.check_feasibility`, leg by leg.
+
+Legs
+----
+A path with break points (sub-goals) is fitted as independent legs: each leg runs from one
+break to the next, its first piece starts and its last piece ends on the heading and curvature
+of the whole path there (:func:`~aerospline.spline.fit.path_frame`), so consecutive legs join
+with position, heading and curvature continuous (C2), exactly as one fit of the whole path
+that breaks there would. Because a leg's fit depends on its own points alone, it is
+
+* computed once per distinct leg: a bounded in-process cache keyed on the leg's points, end
+  frames, speed, tolerance and airframe returns the fit of a leg seen before (re-plans of one
+  mission fly many of the same legs again), and
+* changed alone when it breaks a limit: the whole trajectory is checked once; only the legs
+  holding a violation are re-fitted through the sequence of :data:`FIT_ATTEMPTS` (a looser fit
+  smooths what is left of the planner's curvature steps, a tighter one moves the junctions),
+  each leg checked on its own, and the assembled trajectory is checked again.
+
+With ``require=True`` a trajectory that the independent check rejects is never returned: when
+no attempt makes a leg flyable, :class:`~aerospline.errors.InfeasibleError` names the leg.
 """
 
 from __future__ import annotations
 
+import threading
 import warnings
+from collections import Counter, OrderedDict
+from dataclasses import dataclass
 
-from aerospline.errors import FidelityWarning
-from aerospline.spline.feasibility import check_feasibility
-from aerospline.spline.fit import fit_path
+import numpy as np
 
-__all__ = ["FIT_TOLERANCE_ESCALATION", "FIT_TOLERANCE_M", "fit_feasible"]
+from aerospline.errors import FidelityWarning, InfeasibleError
+from aerospline.spline.feasibility import FeasibilityReport, check_feasibility
+from aerospline.spline.fit import FitResult, _as_path, _mapped_breaks, fit_path, path_frame
+from aerospline.spline.trajectory import Trajectory
+
+__all__ = ["FIT_ATTEMPTS", "FIT_TOLERANCE_ESCALATION", "FIT_TOLERANCE_M", "FitAttempt",
+           "fit_feasible", "fit_stats", "clear_fit_cache"]
 
 #: Position tolerance of the fitted trajectories, m.
 FIT_TOLERANCE_M = 2.0
@@ -24,30 +49,231 @@ FIT_TOLERANCE_M = 2.0
 #: smooths what is left of the planner's curvature steps, a tighter one moves the junctions
 #: (the 4th derivative of a quartic, and so the aileron, steps at every knot).
 FIT_TOLERANCE_ESCALATION = (1.0, 3.0, 5.0, 0.5, 8.0, 12.0)
+#: Fitted legs kept in the in-process cache (a leg is a few kilobytes of pieces).
+FIT_CACHE_SIZE = 4096
 
 
-def fit_feasible(points_ne_m, airframe, breaks=(), tolerance_m: float = FIT_TOLERANCE_M):
-    """Fit a path, changing the fit until ``airframe`` can fly it (Sec. 6.1); breaks are point
-    indices where pieces must end (sub-goals).
+@dataclass(frozen=True)
+class FitAttempt:
+    """One way of fitting a leg: the fast fit for smooth paths (every piece end on the path's
+    own heading and curvature, farthest reach) or the careful one (free interior junctions,
+    look-ahead over break points), at a tolerance that is ``tolerance_m`` (None: the caller's)."""
 
-    The fast fit for smooth paths (every piece end takes the path's own heading and curvature,
-    farthest reach) at ``tolerance_m`` and then each of :data:`FIT_TOLERANCE_ESCALATION`, then
-    the careful one for paths with curvature steps left (free ends, look-ahead over break
-    points) at the same tolerances. Returns the first
-    (FitResult, FeasibilityReport) that is feasible, else the first one tried (its report says
-    why it is not; callers decide). Sub-goal points stay exact: the pieces break there.
+    smooth_path: bool
+    tolerance_m: float | None
+
+    @property
+    def label(self) -> str:
+        tol = "asked" if self.tolerance_m is None else f"{self.tolerance_m:g} m"
+        return f"{'fast' if self.smooth_path else 'careful'} fit, {tol}"
+
+
+#: The attempts, in order: the fast fit at the asked tolerance and each of
+#: :data:`FIT_TOLERANCE_ESCALATION`, then the careful fit at the same tolerances.
+FIT_ATTEMPTS = tuple(FitAttempt(smooth, tol) for smooth in (True, False)
+                     for tol in (None,) + FIT_TOLERANCE_ESCALATION)
+
+_cache: OrderedDict = OrderedDict()
+_lock = threading.Lock()
+#: How often each attempt was the one a leg took (its label), and cache hits, this process.
+_stats: Counter = Counter()
+
+
+def fit_stats() -> dict:
+    """Counts since the process started (or :func:`clear_fit_cache`): legs by the attempt that
+    made them flyable (``FitAttempt.label``), ``"cache hits"``, ``"infeasible legs"``."""
+    return dict(_stats)
+
+
+def clear_fit_cache() -> None:
+    """Forget every cached leg fit and the counts of :func:`fit_stats`."""
+    with _lock:
+        _cache.clear()
+        _stats.clear()
+
+
+def _tolerances(tolerance_m: float) -> list[float | None]:
+    return [None] + [t for t in FIT_TOLERANCE_ESCALATION if t != tolerance_m]
+
+
+@dataclass(frozen=True)
+class _Leg:
+    """Points of one leg, the frames at its ends (None: free) and what is fitted to them."""
+
+    q: np.ndarray
+    start: tuple | None
+    end: tuple | None
+    key: tuple
+
+
+def _fit_leg(leg: _Leg, attempt: FitAttempt, tolerance_m: float, speed_mps: float) -> FitResult:
+    tol = tolerance_m if attempt.tolerance_m is None else attempt.tolerance_m
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FidelityWarning)
+        return fit_path(leg.q, tol, speed_mps=speed_mps, lookahead=not attempt.smooth_path,
+                        end_frames=attempt.smooth_path, start_frame=leg.start,
+                        end_frame=leg.end)
+
+
+def _frame_key(frame) -> tuple | None:
+    return None if frame is None else (float(frame[0][0]), float(frame[0][1]), float(frame[1]))
+
+
+def _legs(q: np.ndarray, must: list[int], start_frame: bool) -> list[_Leg]:
+    cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(q, axis=0).T))])
+    ends = [0] + sorted(set(must)) + [q.shape[0] - 1]
+    frames = {j: path_frame(q, j, cum=cum) for j in ends[1:-1]}
+    if start_frame:
+        frames[0] = path_frame(q, 0, cum=cum)
+    legs = []
+    for a, b in zip(ends[:-1], ends[1:], strict=True):
+        sub = np.ascontiguousarray(q[a:b + 1])
+        fa, fb = frames.get(a), frames.get(b)
+        legs.append(_Leg(sub, fa, fb, (sub.tobytes(), _frame_key(fa), _frame_key(fb))))
+    return legs
+
+
+def _legs_with_violations(report: FeasibilityReport, leg_ends_m: np.ndarray) -> set[int]:
+    """Legs (indices) whose arc-length range overlaps a violation (a junction: both sides)."""
+    bad = set()
+    n = leg_ends_m.size - 1
+    for v in report.violations:
+        lo = int(np.searchsorted(leg_ends_m, v.start_m, side="right")) - 1
+        hi = int(np.searchsorted(leg_ends_m, v.end_m, side="left")) - 1
+        for k in range(max(lo, 0), min(max(hi, lo), n - 1) + 1):
+            bad.add(k)
+        if v.start_m == v.end_m:  # a junction: the legs on both sides
+            k = int(np.searchsorted(leg_ends_m, v.start_m, side="left"))
+            bad.update(x for x in (k - 1, k) if 0 <= x < n)
+    return bad
+
+
+def fit_feasible(points_ne_m, airframe, breaks=(), tolerance_m: float = FIT_TOLERANCE_M, *,
+                 require: bool = False, break_names=None, name: str = "path"
+                 ) -> tuple[FitResult, FeasibilityReport]:
+    """Fit a path leg by leg until ``airframe`` can fly it (Sec. 6.1); breaks are point indices
+    where pieces must end (sub-goals), and where the legs meet.
+
+    Every leg is first fitted by the fast fit at ``tolerance_m``; the assembled trajectory is
+    checked (:func:`~aerospline.spline.feasibility.check_feasibility`); each leg holding a
+    violation goes through :data:`FIT_ATTEMPTS` until its own check passes, and the assembled
+    trajectory is checked again. Sub-goal points stay exact: the pieces break there.
+
+    Parameters
+    ----------
+    points_ne_m : (n, 2)
+        Dense path, m.
+    airframe : Airframe
+        Limits and speed.
+    breaks : sequence of int
+        Indices of points where pieces must end.
+    tolerance_m : float
+        Position tolerance of the first fit of every leg, m.
+    require : bool
+        Raise :class:`~aerospline.errors.InfeasibleError` (naming the leg) instead of returning
+        an infeasible fit.
+    break_names : sequence of str, optional
+        A name for each break point (sub-goal ids), used to name a leg in that error.
+    name : str
+        What the path is (a vehicle id), the start of that error's message.
+
+    Returns
+    -------
+    (FitResult, FeasibilityReport)
+        The feasible fit, or (``require=False``) the best tried and a report that says why
+        it is not. ``FitResult.piece_max_deviation_m`` holds each piece's deviation from its own
+        part of the path; ``max_deviation_m`` and ``rms_deviation_m`` are over the legs (each
+        leg measured against its own part of the path, an upper bound of the two-way deviation
+        of the whole).
     """
-    first = None
-    tolerances = (tolerance_m,) + tuple(t for t in FIT_TOLERANCE_ESCALATION if t != tolerance_m)
-    # the fast fit at every tolerance first (a quarter of the careful one's cost)
-    for smooth_path in (True, False):
-        for tol in tolerances:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", FidelityWarning)
-                fit = fit_path(points_ne_m, tol, speed_mps=airframe.speed_mps, breaks=breaks,
-                               lookahead=not smooth_path, end_frames=smooth_path)
-            rep = check_feasibility(fit.trajectory, airframe)
-            if rep.feasible:
-                return fit, rep
-            first = first or (fit, rep)
-    return first
+    q = _as_path(points_ne_m)
+    raw_n = np.shape(points_ne_m)[0]
+    must = _mapped_breaks(points_ne_m, breaks, raw_n, q.shape[0])
+    legs = _legs(q, must, start_frame=True)
+    speed = float(airframe.speed_mps)
+    tol = float(tolerance_m)
+    first = FIT_ATTEMPTS[0]
+    fits: list[FitResult] = []
+    for leg in legs:
+        key = (leg.key, speed, tol, airframe)
+        with _lock:
+            hit = _cache.get(key)
+            if hit is not None:
+                _cache.move_to_end(key)
+                _stats["cache hits"] += 1
+        fits.append(hit if hit is not None else _fit_leg(leg, first, tol, speed))
+        if hit is None:
+            _remember(key, fits[-1])
+    fit = _assemble(fits, speed, tol)
+    report = check_feasibility(fit.trajectory, airframe)
+    leg_ends = np.concatenate([[0.0], np.cumsum([f.trajectory.length_m for f in fits])])
+    bad = _legs_with_violations(report, leg_ends) if not report.feasible else set()
+    failed = []
+    for k in sorted(bad):
+        key = (legs[k].key, speed, tol, airframe)
+        for attempt in FIT_ATTEMPTS[1:]:
+            if attempt.tolerance_m == tol:
+                continue
+            cand = _fit_leg(legs[k], attempt, tol, speed)
+            if check_feasibility(cand.trajectory, airframe).feasible:
+                fits[k] = cand
+                _remember(key, cand)
+                _stats[attempt.label] += 1
+                break
+        else:
+            failed.append(k)
+            _stats["infeasible legs"] += 1
+    if bad:
+        fit = _assemble(fits, speed, tol)
+        report = check_feasibility(fit.trajectory, airframe)
+    _stats[first.label] += len(legs) - len(bad)
+    if require and not report.feasible:
+        ends = np.concatenate([[0.0], np.cumsum([f.trajectory.length_m for f in fits])])
+        k = failed[0] if failed else min(_legs_with_violations(report, ends) or {0})
+        stops = ["start"] + _kept_names(points_ne_m, breaks, break_names, q.shape[0]) + ["end"]
+        worst = next((v for v in report.violations if ends[k] <= v.start_m <= ends[k + 1]),
+                     report.violations[0])
+        raise InfeasibleError(
+            f"{name} leg {k} ({stops[k]} -> {stops[k + 1]}): must be flyable by airframe "
+            f"{getattr(airframe, 'name', '')!r} within {worst.kind.value} limit "
+            f"{worst.limit:.4g}, got {worst.peak:.4g} at every one of {len(FIT_ATTEMPTS)} fits")
+    return fit, report
+
+
+def _kept_names(points_ne_m, breaks, break_names, n: int) -> list[str]:
+    """Names of the breaks that split legs (in order), default "break k"."""
+    names = list(break_names) if break_names is not None else [f"break {k}" for k in
+                                                                range(len(breaks))]
+    q = np.asarray(points_ne_m, dtype=float)
+    keep = np.concatenate([[True], np.any(np.diff(q, axis=0) != 0.0, axis=1)])
+    new_index = np.cumsum(keep) - 1
+    pairs = sorted({int(new_index[b]): names[k] for k, b in enumerate(breaks)
+                    if 0 < new_index[b] < n - 1}.items())
+    return [nm for _, nm in pairs]
+
+
+def _remember(key, fit: FitResult) -> None:
+    with _lock:
+        _cache[key] = fit
+        _cache.move_to_end(key)
+        while len(_cache) > FIT_CACHE_SIZE:
+            _cache.popitem(last=False)
+
+
+def _assemble(fits: list[FitResult], speed_mps: float, tolerance_m: float) -> FitResult:
+    """One FitResult of consecutive leg fits (break indices into the whole path)."""
+    pieces, devs, starts = [], [], [0]
+    n_vertices, sq = 0, 0.0
+    for f in fits:
+        pieces.extend(f.trajectory.pieces)
+        devs.extend(f.piece_max_deviation_m)
+        off = starts[-1]
+        starts.extend(off + s for s in f.break_indices[1:])
+        n = f.break_indices[-1] + 1
+        n_vertices += n
+        sq += n * f.rms_deviation_m ** 2
+    return FitResult(Trajectory(tuple(pieces), speed_mps),
+                     max(f.max_deviation_m for f in fits),
+                     float(np.sqrt(sq / max(n_vertices, 1))), tuple(devs), tuple(starts),
+                     max([tolerance_m] + [f.tolerance_m for f in fits]),
+                     all(f.tolerance_met for f in fits), sum(f.seconds for f in fits))
