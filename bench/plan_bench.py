@@ -1,10 +1,14 @@
-"""Mission-planning benchmark (issue 3): 4 aircraft, 20 locations, a 10 km area, zones.
+"""Mission-planning benchmark: 4 aircraft, 20 locations, a 10 km area, zones; and large teams.
 
 Builds seeded random missions on the nfz-10km airspace (five buffered zones), plans them with
 ``plan_mission`` (G_H visibility graph, team orienteering, legs by Dubins or lattice A*, fit,
-feasibility) and prints the wall time of each stage; target: the whole plan in <= 2 s.
+feasibility) and prints the wall and process CPU time of each stage; target: the whole plan in
+<= 2 s. ``--large 8x100`` (or ``16x200``) plans :func:`large_mission_doc` missions on a 20 km
+area instead (targets 3 s and 8 s, medians of 5 seeds), prints the team score beside that of a
+search ten times longer (``--compare``), and how often the fit took each attempt.
 
     .venv/bin/python bench/plan_bench.py [--seeds 5] [--json]
+    .venv/bin/python bench/plan_bench.py --large 8x100 [--compare] [--write-mission m.json]
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
+from aerospline.errors import InfeasibleError
 from aerospline.mission.planner import plan_mission
 from aerospline.mission.spec import Location, Mission, NoFlyZone, Target, Vehicle, Wind
 from aerospline.model import airframe_preset
@@ -90,11 +95,66 @@ def large_mission_doc(seed: int, n_vehicles: int = 8, n_locations: int = 100,
             "targets": [{"id": "T", "locations": locs, "true_location": locs[0]}]}
 
 
+def _large(args) -> int:
+    from aerospline.io.mission_file import load_mission
+    from aerospline.spline import flyable
+
+    n_v, n_l = (int(x) for x in args.large.lower().split("x"))
+    if args.write_mission:
+        Path(args.write_mission).write_text(json.dumps(large_mission_doc(0, n_v, n_l), indent=1))
+        print(f"wrote {args.write_mission}")
+        return 0
+    plan_mission(load_mission(large_mission_doc(99, 4, 30)))  # warm: numba, primitive sets
+    flyable.clear_fit_cache()
+    rows = []
+    for seed in range(args.seeds):
+        m = load_mission(large_mission_doc(seed, n_v, n_l))
+        t0, c0 = time.perf_counter(), time.process_time()
+        try:
+            p = plan_mission(m, seed=seed)
+        except InfeasibleError as exc:
+            print(f"seed {seed}: no plan after {time.perf_counter() - t0:.2f} s wall: {exc}")
+            rows.append({"seed": seed, "wall_s": time.perf_counter() - t0,
+                         "cpu_s": time.process_time() - c0, "error": str(exc)})
+            continue
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        row = {"seed": seed, "wall_s": wall, "cpu_s": cpu, "score": p.stats["top_score"],
+               "limit_s": p.stats["search_limit_s"], "graph_s": p.stats["graph_s"],
+               "allocation_s": p.stats["allocation_s"], "route_s": p.stats["route_s"],
+               "fit_and_check_s": p.stats["fit_and_check_s"], "legs": p.stats["legs"],
+               "feasible": all(v.feasibility.feasible for v in p.vehicles)}
+        if args.compare:
+            long = plan_mission(m, seed=seed, time_limit_s=10 * p.stats["search_limit_s"])
+            row["score_10x"] = long.stats["top_score"]
+        rows.append(row)
+        print(f"seed {seed}: {wall:.2f} s wall, {cpu:.2f} s CPU (G_H {row['graph_s']:.2f}, "
+              f"team search {row['allocation_s']:.2f} of limit {row['limit_s']:.2f}, legs+G_H+"
+              f"search {row['route_s']:.2f}, fit+check {row['fit_and_check_s']:.2f}); score "
+              f"{row['score']:.0f}/{n_l}" + (f" (10x search: {row['score_10x']:.0f})"
+                                             if args.compare else "")
+              + f"; legs {row['legs']}; feasible {row['feasible']}")
+    med = statistics.median(r["wall_s"] for r in rows)
+    med_cpu = statistics.median(r["cpu_s"] for r in rows)
+    target = {"8x100": 3.0, "16x200": 8.0}.get(f"{n_v}x{n_l}")
+    print(f"{n_v} x {n_l}: median {med:.2f} s wall, {med_cpu:.2f} s CPU"
+          + (f" (target <= {target:g} s)" if target else ""))
+    print(f"fit attempts taken by the legs: {flyable.fit_stats()}")
+    if args.json:
+        print(json.dumps({"median_s": med, "median_cpu_s": med_cpu, "rows": rows}))
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--large", help="VEHICLESxLOCATIONS on a 20 km area, e.g. 8x100")
+    ap.add_argument("--compare", action="store_true",
+                    help="with --large: also plan with a 10x longer team search, print its score")
+    ap.add_argument("--write-mission", help="with --large: write seed 0's mission file, exit")
     args = ap.parse_args(argv)
+    if args.large:
+        return _large(args)
     # warm: numba caches, primitive sets (mission 91 takes every kind of leg, lattice A* included)
     plan_mission(build_mission(91))
     rows = []

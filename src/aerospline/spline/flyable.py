@@ -31,13 +31,22 @@ from __future__ import annotations
 import threading
 import warnings
 from collections import Counter, OrderedDict
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from aerospline.errors import FidelityWarning, InfeasibleError
 from aerospline.spline.feasibility import FeasibilityReport, check_feasibility
-from aerospline.spline.fit import FitResult, _as_path, _mapped_breaks, fit_path, path_frame
+from aerospline.spline.fit import (
+    DEVIATION_SPACING_M,
+    FitResult,
+    _as_path,
+    _distances_by_part,
+    _mapped_breaks,
+    _summary,
+    fit_path,
+    path_frame,
+)
 from aerospline.spline.trajectory import Trajectory
 
 __all__ = ["FIT_ATTEMPTS", "FIT_TOLERANCE_ESCALATION", "FIT_TOLERANCE_M", "FitAttempt",
@@ -61,17 +70,36 @@ class FitAttempt:
 
     smooth_path: bool
     tolerance_m: float | None
+    smoothing_passes: int = 0
 
     @property
     def label(self) -> str:
         tol = "asked" if self.tolerance_m is None else f"{self.tolerance_m:g} m"
-        return f"{'fast' if self.smooth_path else 'careful'} fit, {tol}"
+        kind = f"{'fast' if self.smooth_path else 'careful'} fit, {tol}"
+        return kind if not self.smoothing_passes else \
+            f"{kind}, path smoothed x{self.smoothing_passes}"
 
+
+#: Passes of the [1, 2, 1] / 4 filter of the last-resort attempts: the leg's points are
+#: smoothed (its end points kept), which spreads what is left of the planner's curvature
+#: steps over a longer arc (about 2 sqrt(passes / 2) points either side, 4 m apart), lowering
+#: the roll rate and aileron peaks; the turn itself tightens by a fraction of a metre.
+SMOOTHING_PASSES = (8, 32, 128)
 
 #: The attempts, in order: the fast fit at the asked tolerance and each of
-#: :data:`FIT_TOLERANCE_ESCALATION`, then the careful fit at the same tolerances.
+#: :data:`FIT_TOLERANCE_ESCALATION`, then the careful fit at the same tolerances, then the
+#: fast fit of the smoothed leg (:data:`SMOOTHING_PASSES`).
 FIT_ATTEMPTS = tuple(FitAttempt(smooth, tol) for smooth in (True, False)
-                     for tol in (None,) + FIT_TOLERANCE_ESCALATION)
+                     for tol in (None,) + FIT_TOLERANCE_ESCALATION) + tuple(
+    FitAttempt(True, None, k) for k in SMOOTHING_PASSES)
+
+
+def _smoothed(q: np.ndarray, passes: int) -> np.ndarray:
+    """``passes`` of the [1, 2, 1] / 4 filter over the interior points (ends kept)."""
+    q = q.copy()
+    for _ in range(passes):
+        q[1:-1] = 0.25 * q[:-2] + 0.5 * q[1:-1] + 0.25 * q[2:]
+    return q
 
 _cache: OrderedDict = OrderedDict()
 _lock = threading.Lock()
@@ -108,11 +136,20 @@ class _Leg:
 
 def _fit_leg(leg: _Leg, attempt: FitAttempt, tolerance_m: float, speed_mps: float) -> FitResult:
     tol = tolerance_m if attempt.tolerance_m is None else attempt.tolerance_m
+    q = leg.q if not attempt.smoothing_passes or leg.q.shape[0] < 5 else \
+        _smoothed(leg.q, attempt.smoothing_passes)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", FidelityWarning)
-        return fit_path(leg.q, tol, speed_mps=speed_mps, lookahead=not attempt.smooth_path,
-                        end_frames=attempt.smooth_path, start_frame=leg.start,
-                        end_frame=leg.end)
+        fit = fit_path(q, tol, speed_mps=speed_mps, lookahead=not attempt.smooth_path,
+                       end_frames=attempt.smooth_path, start_frame=leg.start,
+                       end_frame=leg.end)
+    if q is leg.q:
+        return fit
+    # the deviation that counts is from the planner's path, not from the smoothed one
+    dev_max, dev_rms = _summary(*_distances_by_part(fit.trajectory.pieces, leg.q,
+                                                    fit.break_indices, DEVIATION_SPACING_M))
+    return replace(fit, max_deviation_m=dev_max, rms_deviation_m=dev_rms,
+                   tolerance_met=fit.tolerance_met and dev_max <= tol)
 
 
 def _frame_key(frame) -> tuple | None:
