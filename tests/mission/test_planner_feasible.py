@@ -19,7 +19,7 @@ _SIDE_M = 3000.0
 def _airframes():
     rascal = airframe_preset("rascal")
     # a slow-rolling airframe: its limits bind, so the fit's fallback is exercised
-    sluggish = Airframe("sluggish", 18.0, 14.0, 24.0, math.radians(28), math.radians(18), 1.2)
+    sluggish = Airframe("sluggish", 18.0, 14.0, 24.0, math.radians(28), math.radians(18), 4.0)
     return [rascal, sluggish]
 
 
