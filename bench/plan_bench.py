@@ -122,7 +122,7 @@ def _large(args) -> int:
                "limit_s": p.stats["search_limit_s"], "graph_s": p.stats["graph_s"],
                "allocation_s": p.stats["allocation_s"], "route_s": p.stats["route_s"],
                "fit_and_check_s": p.stats["fit_and_check_s"], "legs": p.stats["legs"],
-               "feasible": all(v.feasibility.feasible for v in p.vehicles)}
+               "feasible": all(v.diagnostics.feasibility.feasible for v in p.vehicles)}
         if args.compare:
             long = plan_mission(m, seed=seed, time_limit_s=10 * p.stats["search_limit_s"])
             row["score_10x"] = long.stats["top_score"]

@@ -61,5 +61,5 @@ def test_every_planned_trajectory_passes_the_independent_check(mission, seed):
         assert str(exc)  # an honest refusal names what failed
         return
     for vp in plan.vehicles:
-        rep = check_feasibility(vp.trajectory, vp.vehicle.airframe)
-        assert rep.feasible, (vp.vehicle.id, rep.violations[:3])
+        rep = check_feasibility(vp.trajectory, vp.airframe)
+        assert rep.feasible, (vp.vehicle_id, rep.violations[:3])
