@@ -20,7 +20,9 @@ that breaks there would. Because a leg's fit depends on its own points alone, it
 * changed alone when it breaks a limit: the whole trajectory is checked once; only the legs
   holding a violation are re-fitted through the sequence of :data:`FIT_ATTEMPTS` (a looser fit
   smooths what is left of the planner's curvature steps, a tighter one moves the junctions),
-  each leg checked on its own, and the assembled trajectory is checked again.
+  each leg checked on its own, and the assembled trajectory is checked again. A leg that no
+  attempt makes flyable is fitted together with a neighbour, the sub-goal between them left a
+  free C2 junction (:func:`_fit_merged`).
 
 With ``require=True`` a trajectory that the independent check rejects is never returned: when
 no attempt makes a leg flyable, :class:`~aerospline.errors.InfeasibleError` names the leg.
@@ -260,12 +262,23 @@ def fit_feasible(points_ne_m, airframe, breaks=(), tolerance_m: float = FIT_TOLE
         else:
             failed.append(k)
             _stats["infeasible legs"] += 1
+    for k in list(failed):
+        for a in (k, k - 1):  # merge with the next leg, else with the previous one
+            if 0 <= a < len(legs) - 1 and fits[a] is not None and fits[a + 1] is not None:
+                cand = _fit_merged(legs[a], legs[a + 1], tol, speed, airframe)
+                if cand is not None:
+                    fits[a], fits[a + 1] = cand, None
+                    failed.remove(k)
+                    _stats["infeasible legs"] -= 1
+                    _stats["merged with a neighbour, careful fit"] += 1
+                    break
     if bad:
         fit = _assemble(fits, speed, tol)
         report = check_feasibility(fit.trajectory, airframe)
     _stats[first.label] += len(legs) - len(bad)
     if require and not report.feasible:
-        ends = np.concatenate([[0.0], np.cumsum([f.trajectory.length_m for f in fits])])
+        ends = np.concatenate([[0.0], np.cumsum([0.0 if f is None else f.trajectory.length_m
+                                                 for f in fits])])
         k = failed[0] if failed else min(_legs_with_violations(report, ends) or {0})
         stops = ["start"] + _kept_names(points_ne_m, breaks, break_names, q.shape[0]) + ["end"]
         worst = next((v for v in report.violations if ends[k] <= v.start_m <= ends[k + 1]),
@@ -275,6 +288,25 @@ def fit_feasible(points_ne_m, airframe, breaks=(), tolerance_m: float = FIT_TOLE
             f"{getattr(airframe, 'name', '')!r} within {worst.kind.value} limit "
             f"{worst.limit:.4g}, got {worst.peak:.4g} at every one of {len(FIT_ATTEMPTS)} fits")
     return fit, report
+
+
+def _fit_merged(leg_a: _Leg, leg_b: _Leg, tolerance_m: float, speed_mps: float, airframe):
+    """The last resort for a leg no attempt makes flyable: fit it together with a neighbour,
+    the sub-goal between them still a break but its heading and curvature left to the fit (C2
+    from the piece before, look-ahead over the break), at the asked tolerance, then at each of
+    :data:`FIT_TOLERANCE_ESCALATION`; the first fit of both legs that passes its check, else
+    None. This frees the junction's curvature, which the planner's path may give a value that
+    a short leg cannot reach within the aileron limit (an S-turn between close sub-goals)."""
+    q = np.vstack([leg_a.q, leg_b.q[1:]])
+    brk = [leg_a.q.shape[0] - 1]
+    for tol in [tolerance_m] + [t for t in FIT_TOLERANCE_ESCALATION if t != tolerance_m]:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", FidelityWarning)
+            fit = fit_path(q, tol, speed_mps=speed_mps, breaks=brk, lookahead=True,
+                           end_frames=False, start_frame=leg_a.start, end_frame=leg_b.end)
+        if check_feasibility(fit.trajectory, airframe).feasible:
+            return fit
+    return None
 
 
 def _kept_names(points_ne_m, breaks, break_names, n: int) -> list[str]:
@@ -301,6 +333,7 @@ def _assemble(fits: list[FitResult], speed_mps: float, tolerance_m: float) -> Fi
     """One FitResult of consecutive leg fits (break indices into the whole path)."""
     pieces, devs, starts = [], [], [0]
     n_vertices, sq = 0, 0.0
+    fits = [f for f in fits if f is not None]  # a leg merged into the one before it
     for f in fits:
         pieces.extend(f.trajectory.pieces)
         devs.extend(f.piece_max_deviation_m)
