@@ -1,13 +1,13 @@
-"""The first-use note: printed on a terminal when a command's numba kernels are not cached."""
+"""The first-use note and the warm-up registry (aerospline.warmup)."""
 
 from __future__ import annotations
 
 import importlib
 import io
-from types import SimpleNamespace
 
 import pytest
 
+from aerospline import warmup
 from aerospline.cli import COMMANDS, _first_use
 
 
@@ -16,45 +16,83 @@ class _Tty(io.StringIO):
         return True
 
 
-def _dispatcher(index, overloads=None):
-    """A stand-in with the attributes the check reads: compiled overloads and the index."""
-    cache_file = SimpleNamespace(_load_index=lambda: index)
-    return SimpleNamespace(overloads=overloads or {},
-                           _cache=SimpleNamespace(_cache_file=cache_file))
+@pytest.fixture
+def stamps(tmp_path, monkeypatch):
+    """An empty stamp directory and a process that has warmed nothing."""
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(warmup, "_warm", {})
+    return tmp_path / "aerospline"
 
 
-def test_is_cached_reads_the_overloads_then_the_index():
-    assert _first_use.is_cached(_dispatcher({}, overloads={"sig": object()}))
-    assert _first_use.is_cached(_dispatcher({"sig": "file"}))
-    assert not _first_use.is_cached(_dispatcher({}))  # no index, or a stale one (numba: {})
-    assert _first_use.is_cached(object())  # no cache API to read: no note
-
-
-def test_every_named_kernel_exists_and_is_a_cached_numba_dispatcher():
-    """The names are real entry kernels with cache=True (a renamed kernel fails here)."""
+def test_every_group_names_real_modules_and_warm_ups():
+    """Group modules exist and hold numba kernels with cache=True; warm-ups are callables;
+    every command's groups exist (a renamed module or function fails here)."""
     from numba.core.dispatcher import Dispatcher
 
-    for command, names in _first_use.KERNELS.items():
-        assert command in COMMANDS
-        for name in names:
-            module, func = name.split(":")
-            d = getattr(importlib.import_module(module), func)
-            assert isinstance(d, Dispatcher) and d._cache._cache_file is not None, name
+    for group in warmup.GROUPS.values():
+        for name in group.modules:
+            mod = importlib.import_module(name)
+            kernels = [v for v in vars(mod).values() if isinstance(v, Dispatcher)]
+            assert kernels and all(k._cache._cache_file is not None for k in kernels), name
+        if group.warm_up:
+            assert callable(warmup._call(group.warm_up))
+    for command, groups in warmup.COMMAND_GROUPS.items():
+        assert command in COMMANDS and set(groups) <= set(warmup.GROUPS)
 
 
-def test_note_on_a_terminal_only_when_a_kernel_is_cold(monkeypatch):
-    module = SimpleNamespace(k=_dispatcher({}))
-    monkeypatch.setitem(_first_use.KERNELS, "fit", ("fake_kernels:k",))
-    monkeypatch.setattr(_first_use.importlib, "import_module", lambda name: module)
+def test_a_group_is_cold_until_marked_and_cold_again_when_its_source_changes(stamps,
+                                                                           monkeypatch):
+    assert warmup.is_cold("route")
+    warmup.mark(["route"])
+    assert not warmup.is_cold("route")
+    assert any(p.name.startswith("route-") for p in stamps.iterdir())
+    # another source (as numba's own index: size and modification time) is another key
+    real_key = warmup._key
+    monkeypatch.setattr(warmup, "_key", lambda g: real_key(g) + "x")
+    assert warmup.is_cold("route")
+
+
+def test_warm_runs_once_per_process_and_stamps(stamps, monkeypatch):
+    calls = []
+    monkeypatch.setitem(warmup.GROUPS, "team", warmup.KernelGroup(
+        "team", warmup.GROUPS["team"].modules, "tests.cli.test_first_use:_count_call"))
+    monkeypatch.setattr(importlib.import_module("tests.cli.test_first_use"), "_CALLS", calls)
+    assert warmup.is_cold("team")
+    warmup.warm("team")
+    warmup.warm("team")
+    assert calls == [1]
+    monkeypatch.setattr(warmup, "_warm", {})  # a new process: the stamp says compiled
+    assert not warmup.is_cold("team")
+    with pytest.raises(ValueError, match="route"):
+        warmup.warm("route")  # compiled on use only
+
+
+_CALLS: list = []
+
+
+def _count_call():
+    _CALLS.append(1)
+
+
+def test_note_on_a_terminal_only_when_a_group_is_cold(stamps):
     tty = _Tty()
     assert _first_use.note_first_use("fit", tty)
     assert tty.getvalue().startswith("aerospline fit: first use on this machine: compiling")
     assert tty.getvalue().count("\n") == 1
     piped = io.StringIO()  # captured or redirected stderr: nothing
     assert not _first_use.note_first_use("fit", piped) and piped.getvalue() == ""
-    module.k = _dispatcher({"sig": "file"})  # cached: nothing
+    _first_use.mark_used("fit")  # the command ran: its groups are compiled
     quiet = _Tty()
     assert not _first_use.note_first_use("fit", quiet) and quiet.getvalue() == ""
+    assert _first_use.note_first_use("route", _Tty())  # another command's group is still cold
+
+
+def test_a_read_only_stamp_location_costs_only_the_note(tmp_path, monkeypatch):
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "file"))
+    (tmp_path / "file").write_text("not a directory")
+    monkeypatch.setattr(warmup, "_warm", {})
+    warmup.mark(["route"])  # no error
+    assert warmup.is_cold("route")
 
 
 @pytest.mark.parametrize("command", ["schema", "no-such-command"])

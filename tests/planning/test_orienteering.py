@@ -418,21 +418,21 @@ def test_time_limit_starts_after_the_kernels_load(monkeypatch):
     """The first ILS call of a process loads (or compiles) numba's kernels before the time
     limit's clock starts: a load that takes longer than the limit leaves the search whole,
     and the reported seconds include it."""
+    from aerospline import warmup
+
     clock = [0.0]
     monkeypatch.setattr(orienteering, "_clock", lambda: clock[0])
-    monkeypatch.setattr(orienteering, "_KERNELS_LOADED", False)
-    real_load = orienteering._load_kernels
+    monkeypatch.setattr(warmup, "_warm", {})  # this process has not warmed the team group
+    real_warm_up = orienteering.warm_up_kernels
 
-    def slow_load():
-        cold = not orienteering._KERNELS_LOADED  # (the warm-up solve calls it again)
-        real_load()
-        if cold:
-            clock[0] += 100.0  # a cold compile, longer than the limit below
+    def slow_warm_up():
+        real_warm_up()
+        clock[0] += 100.0  # a cold compile, longer than the limit below
 
-    monkeypatch.setattr(orienteering, "_load_kernels", slow_load)
+    monkeypatch.setattr(orienteering, "warm_up_kernels", slow_warm_up)
     cost, scores, starts, ends, budgets = _random_problem(3, 12, asymmetric=False)
     sol = solve_team_orienteering(cost, scores, starts, ends, budgets, time_limit_s=1.0,
                                   max_iterations=300, workers=1)
     assert sol.iterations == 300  # the frozen clock never reaches the deadline after the load
     assert sol.seconds == 100.0
-    assert orienteering._KERNELS_LOADED
+    assert "team" in warmup._warm

@@ -14,7 +14,7 @@ import os
 import sys
 
 from aerospline import __version__
-from aerospline.cli._first_use import note_first_use
+from aerospline.cli._first_use import mark_used, note_first_use
 from aerospline.errors import AerosplineError, InfeasibleError
 
 #: Subcommand modules, in the order ``--help`` lists them.
@@ -46,7 +46,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         note_first_use(args.command)
-        return int(args.func(args))
+        code = int(args.func(args))
+        mark_used(args.command)
+        return code
     except BrokenPipeError:  # the reader went away (``| head``): stop quietly
         _silence_stdout()
         return 1

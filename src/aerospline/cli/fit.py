@@ -8,9 +8,9 @@ bad input.
 from __future__ import annotations
 
 import sys
-import time
 import warnings
 
+from aerospline import warmup
 from aerospline.errors import FidelityWarning
 from aerospline.io.path_csv import EXAMPLE_PATH, read_example_path, read_path_csv
 from aerospline.io.trajectory_json import dumps_trajectory
@@ -46,13 +46,6 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def _warm_up() -> float:
-    """Load (or compile) the fit kernels once, so the fit time below is the fit's own; s."""
-    t0 = time.perf_counter()
-    fit_path([[0.0, 0.0], [50.0, 10.0], [100.0, 0.0]], 1.0)
-    return time.perf_counter() - t0
-
-
 def summary(res: FitResult, *, source: str, n_points: int, load_s: float = 0.0) -> str:
     """The human-readable summary of a fit."""
     traj = res.trajectory
@@ -77,7 +70,7 @@ def run(args) -> int:
         points, source = read_example_path(), f"example path (aerospline/data/{EXAMPLE_PATH})"
     else:
         points, source = read_path_csv(args.path), args.path
-    load_s = _warm_up()
+    load_s = warmup.warm("spline")  # so the fit time below is the fit's own
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", FidelityWarning)
         res = fit_path(points, args.tolerance, pieces=args.pieces, degree=args.degree,

@@ -41,6 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from aerospline import warmup
 from aerospline.errors import InfeasibleError, InputError
 
 __all__ = [
@@ -83,10 +84,9 @@ _PACK_MARGIN_S = 0.03
 #: The solver's clock, s (a module attribute, so tests can drive it).
 _clock = time.perf_counter
 
-#: Whether this process has run the ILS kernels yet: numba compiles them on their first call
-#: (about 30 s on a cold disk cache) or loads its cache (about 1 s), which
-#: :func:`_load_kernels` does before a time limit's clock starts.
-_KERNELS_LOADED = False
+# numba compiles the ILS kernels on their first call (about 30 s on a cold disk cache) or
+# loads its cache (about 1 s); the ``team`` group of aerospline.warmup does that (once per
+# process, :func:`warm_up_kernels`) before a time limit's clock starts.
 
 #: Bits of ``_TUNING["moves"]``: the inter-route segment moves the local search may use.
 _MOVES = {"two_opt_star": 1, "cross_exchange": 2, "eject_insert": 4}
@@ -1602,7 +1602,7 @@ def solve_team_orienteering(
     t_call = _clock()
     cost, scores, starts, ends, budgets = _check_problem(cost, scores, starts, ends, budgets)
     ok = _reachable(cost, starts, ends, budgets, skip_unreachable)
-    _load_kernels()
+    warmup.warm("team")  # once per process: compile or load the kernels before the clock
     t0 = _clock()  # the time limit's clock
     n = cost.shape[0]
     m = starts.size
@@ -1693,13 +1693,10 @@ def solve_team_orienteering(
     return sol
 
 
-def _load_kernels() -> None:
-    """Run the ILS once on a four-node, two-vehicle problem, once per process, so that numba's
-    compile or cache load of every kernel falls before a time limit's clock starts."""
-    global _KERNELS_LOADED
-    if _KERNELS_LOADED:
-        return
-    _KERNELS_LOADED = True
+def warm_up_kernels() -> None:
+    """Run the ILS once on a four-node, two-vehicle problem (the ``team`` group of
+    :mod:`aerospline.warmup`, which runs it once per process before a time limit's clock
+    starts), so that numba's compile or cache load of every kernel falls outside the limit."""
     pts = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
     cost = np.hypot(*(pts[:, None, :] - pts[None, :, :]).transpose(2, 0, 1))
     solve_team_orienteering(cost, np.ones(4), [0, 0], [3, 3], [3.0, 3.0], max_iterations=20,

@@ -840,3 +840,9 @@ def _bisect(fit, i: int, good: int, res, j_fail: int, prev, tol: float):
         else:
             j_fail = mid
     return good, res
+
+
+def warm_up_kernels() -> None:
+    """Call every fit kernel once on a tiny path (the ``spline`` group of
+    :mod:`aerospline.warmup`), so numba compiles or loads them now."""
+    fit_path([[0.0, 0.0], [50.0, 10.0], [100.0, 0.0]], 1.0)

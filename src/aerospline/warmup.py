@@ -1,0 +1,162 @@
+"""One registry of the numba kernel groups: warm each up once per process, know if it is cold.
+
+numba compiles a kernel on its first call and keeps the machine code in its disk cache
+(``cache=True``; where: ``docs/numba-cache.md``). Two things need to know about that:
+
+* a time-limited search must not spend its limit compiling or loading kernels, so it warms
+  its kernels up first (:func:`warm`, once per process and group);
+* a command may say on a terminal that its first use on this machine will compile for a while
+  (:func:`cold_groups`).
+
+Each :class:`KernelGroup` names the source modules of its kernels and, if something warms it
+up ahead of use, a warm-up function (``"module:function"``, run on a tiny input that calls
+every kernel of the group). After a warm-up, or after a command that used the group
+(:func:`mark`), a stamp file records the group's key — the numba and Python versions and the path,
+size and modification time of each source module, the inputs numba's own cache index is
+keyed on — so a later process knows the group was compiled for the sources it runs without
+reading numba's private cache objects. The stamps live in ``$NUMBA_CACHE_DIR/aerospline``
+when that is set, else in the user's cache directory (``$XDG_CACHE_HOME`` or ``~/.cache``,
+``aerospline/warm``). A stamp that cannot be written (read-only home) only costs the note.
+
+This module imports nothing of aerospline at import time: the groups name their functions by
+string, imported on use, so every layer may use it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+import importlib.util
+import os
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+__all__ = ["GROUPS", "COMMAND_GROUPS", "KernelGroup", "cold_groups", "is_cold", "mark",
+           "stamp_dir", "warm"]
+
+
+@dataclass(frozen=True)
+class KernelGroup:
+    """Kernels used together.
+
+    ``modules`` are the modules holding the group's kernels, whose source files key the
+    stamp; ``warm_up`` is ``"module:function"`` (no arguments) or None when the group is only
+    compiled on use.
+    """
+
+    name: str
+    modules: tuple[str, ...]
+    warm_up: str | None = None
+
+
+#: The kernel groups.
+GROUPS = {g.name: g for g in (
+    KernelGroup("spline", ("aerospline.spline._fit_kernels", "aerospline.spline._kernels"),
+                "aerospline.spline.fit:warm_up_kernels"),
+    KernelGroup("feasibility", ("aerospline.spline.feasibility",)),
+    KernelGroup("route", ("aerospline.planning.lattice", "aerospline.planning.dubins")),
+    KernelGroup("team", ("aerospline.planning.orienteering",),
+                "aerospline.planning.orienteering:warm_up_kernels"),
+    KernelGroup("flight", ("aerospline.sim._kernels", "aerospline.coordination._kernels")),
+)}
+
+#: Kernel groups each command calls (``schema`` has none).
+COMMAND_GROUPS = {
+    "fit": ("spline",),
+    "check": ("spline", "feasibility"),
+    "route": ("route",),
+    "top": ("team",),
+    "plan": ("spline", "feasibility", "route", "team"),
+    "simulate": ("spline", "flight"),
+    "fly": ("spline", "flight"),
+    "run": ("spline", "feasibility", "route", "team", "flight"),
+    "campaign": ("spline", "feasibility", "route", "team", "flight"),
+}
+
+_warm: dict[str, float] = {}
+_running: set[str] = set()  # a warm-up may call what asks for its own group: no recursion
+_lock = threading.RLock()  # other threads wait for a warm-up in progress
+
+
+def _call(target: str):
+    module, func = target.split(":")
+    return getattr(importlib.import_module(module), func)
+
+
+def stamp_dir() -> Path:
+    """Where the warm-up stamps are kept (see the module docs)."""
+    env = os.environ.get("NUMBA_CACHE_DIR")
+    if env:
+        return Path(env) / "aerospline"
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "aerospline" / "warm"
+
+
+def _key(group: KernelGroup) -> str:
+    import numba  # noqa: PLC0415 - only when a key is needed
+
+    h = hashlib.sha256(f"{numba.__version__} {sys.version}".encode())
+    for name in group.modules:
+        spec = importlib.util.find_spec(name)
+        origin = spec.origin if spec is not None else None
+        if origin is None:
+            h.update(f"{name} missing".encode())
+            continue
+        st = os.stat(origin)
+        h.update(f"{origin} {st.st_size} {st.st_mtime_ns}".encode())
+    return h.hexdigest()[:32]
+
+
+def _stamp(group: KernelGroup) -> Path:
+    return stamp_dir() / f"{group.name}-{_key(group)}"
+
+
+def warm(name: str) -> float:
+    """Run group ``name``'s warm-up once per process (compiling or loading its kernels) and
+    stamp it; returns the seconds this call spent (0 when already warm in this process)."""
+    group = GROUPS[name]
+    if group.warm_up is None:
+        raise ValueError(f"kernel group {name!r}: has no warm-up function, got a warm() call")
+    with _lock:
+        if name in _warm or name in _running:
+            return 0.0
+        _running.add(name)
+        try:
+            t0 = time.perf_counter()
+            _call(group.warm_up)()
+            _warm[name] = time.perf_counter() - t0
+        finally:
+            _running.discard(name)
+    mark((name,))
+    return _warm[name]
+
+
+def mark(names) -> None:
+    """Stamp groups ``names`` as compiled for their current sources (after they ran)."""
+    for name in names:
+        try:
+            path = _stamp(GROUPS[name])
+            if not path.exists():
+                path.parent.mkdir(parents=True, exist_ok=True)
+                path.touch()
+        except OSError:  # a read-only cache location: only the first-use note is affected
+            pass
+
+
+def is_cold(name: str) -> bool:
+    """True if group ``name`` has not been warmed up in this process and has no stamp for
+    its current sources (the next call will compile)."""
+    if name in _warm:
+        return False
+    try:
+        return not _stamp(GROUPS[name]).exists()
+    except OSError:
+        return False
+
+
+def cold_groups(command: str) -> list[str]:
+    """The kernel groups of ``command`` that are cold."""
+    return [g for g in COMMAND_GROUPS.get(command, ()) if is_cold(g)]
