@@ -1,0 +1,83 @@
+"""Cold start on a fresh clone: the first ``aerospline run``, its re-plan latencies, warm ``route``.
+
+Clones this checkout's current branch into a temporary directory, installs it as the README
+says (``python3 -m venv .venv && .venv/bin/pip install -e '.[dev]'``, packages from pip's
+cache where it has them), and with an empty numba cache (``NUMBA_CACHE_DIR`` set to a new
+directory, so nothing compiled before counts) times, as whole processes:
+
+1. the first ``aerospline run --no-plot`` (every kernel compiles), with the largest and mean
+   re-plan latency of that run (``summary.json``); targets <= 30 s wall and <= 2 s;
+2. a second ``aerospline run --no-plot`` (the kernels come from the disk cache);
+3. ``aerospline route tests/data/scenarios/nfz-10km.json``, once cold and then three times
+   warm (median); target <= 1 s wall for the warm process.
+
+    python bench/cold_start_bench.py [--keep] [--workdir DIR]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _sh(cmd, cwd, env=None) -> float:
+    t0 = time.perf_counter()
+    subprocess.run(cmd, cwd=cwd, env=env, check=True, stdout=subprocess.DEVNULL,
+                   stderr=subprocess.PIPE)
+    return time.perf_counter() - t0
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--keep", action="store_true", help="keep the clone")
+    ap.add_argument("--workdir", help="where to clone (default: a new temporary directory)")
+    args = ap.parse_args(argv)
+    branch = subprocess.run(["git", "rev-parse", "--abbrev-ref", "HEAD"], cwd=REPO, check=True,
+                            capture_output=True, text=True).stdout.strip()
+    work = Path(args.workdir or tempfile.mkdtemp(prefix="aerospline-cold-"))
+    clone = work / "aerospline"
+    try:
+        t_clone = _sh(["git", "clone", "-q", "--branch", branch, str(REPO), str(clone)], work)
+        t_install = _sh(["sh", "-c", "python3 -m venv .venv && .venv/bin/pip install -q -e "
+                         "'.[dev]'"], clone)
+        cache = work / "numba-cache"
+        cache.mkdir()
+        env = dict(os.environ, NUMBA_CACHE_DIR=str(cache))
+        exe = str(clone / ".venv" / "bin" / "aerospline")
+        print(f"clone {t_clone:.1f} s, install {t_install:.1f} s (branch {branch})")
+        rows = {}
+        for label in ("first run", "second run"):
+            out = work / label.replace(" ", "-")
+            rows[label] = _sh([exe, "run", "--no-plot", "-o", str(out)], clone, env)
+            summary = json.loads((out / "summary.json").read_text())
+            lat = [r["planning_s"] for r in summary["replans_detail"]]
+            print(f"{label}: {rows[label]:.1f} s wall; {len(lat)} re-plans, latency max "
+                  f"{max(lat):.2f} s, mean {statistics.mean(lat):.2f} s")
+        scen = str(clone / "tests" / "data" / "scenarios" / "nfz-10km.json")
+        cold_route = _sh([exe, "route", scen], clone, env)
+        warm = [_sh([exe, "route", scen], clone, env) for _ in range(3)]
+        print(f"route nfz-10km: {cold_route:.2f} s after the runs, warm median "
+              f"{statistics.median(warm):.2f} s ({', '.join(f'{w:.2f}' for w in warm)})")
+        print("targets: first run <= 30 s, its re-plans <= 2 s; warm route <= 1 s")
+    except subprocess.CalledProcessError as exc:
+        print(f"failed: {' '.join(map(str, exc.cmd))}: {exc.stderr.decode()[-2000:]}",
+              file=sys.stderr)
+        return 1
+    finally:
+        if not args.keep:
+            shutil.rmtree(work, ignore_errors=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
