@@ -58,8 +58,9 @@ GROUPS = {g.name: g for g in (
                 "aerospline.spline.fit:warm_up_kernels"),
     KernelGroup("feasibility", ("aerospline.spline.feasibility",)),
     KernelGroup("route", ("aerospline.planning.lattice", "aerospline.planning.dubins")),
-    KernelGroup("team", ("aerospline.planning.orienteering",),
-                "aerospline.planning.orienteering:warm_up_kernels"),
+    KernelGroup("team", tuple(f"aerospline.planning.orienteering.{m}"
+                              for m in ("greedy", "moves", "ils", "pool")),
+                "aerospline.planning.orienteering.solve:warm_up_kernels"),
     KernelGroup("flight", ("aerospline.sim._kernels", "aerospline.coordination._kernels")),
 )}
 

@@ -421,15 +421,15 @@ def test_time_limit_starts_after_the_kernels_load(monkeypatch):
     from aerospline import warmup
 
     clock = [0.0]
-    monkeypatch.setattr(orienteering, "_clock", lambda: clock[0])
+    monkeypatch.setattr(orienteering.problem, "_clock", lambda: clock[0])
     monkeypatch.setattr(warmup, "_warm", {})  # this process has not warmed the team group
-    real_warm_up = orienteering.warm_up_kernels
+    real_warm_up = orienteering.solve.warm_up_kernels
 
     def slow_warm_up():
         real_warm_up()
         clock[0] += 100.0  # a cold compile, longer than the limit below
 
-    monkeypatch.setattr(orienteering, "warm_up_kernels", slow_warm_up)
+    monkeypatch.setattr(orienteering.solve, "warm_up_kernels", slow_warm_up)
     cost, scores, starts, ends, budgets = _random_problem(3, 12, asymmetric=False)
     sol = solve_team_orienteering(cost, scores, starts, ends, budgets, time_limit_s=1.0,
                                   max_iterations=300, workers=1)
