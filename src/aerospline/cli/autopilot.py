@@ -1,0 +1,164 @@
+"""``aerospline autopilot [MISSION] --vehicle ID``: one simulated aircraft as a MAVLink autopilot.
+
+The aircraft of vehicle ID of the mission (default: the embedded one) flies the Eqs. 1-5 model in
+the mission's wind and gusts from its start position and heading, and behaves towards its
+companion computer as a fixed-wing autopilot in GUIDED mode (docs/flying-system.md): it accepts
+SET_ATTITUDE_TARGET (bank) and MAV_CMD_DO_CHANGE_SPEED (airspeed) on its signed link
+(``--listen``), loiters where it is without a fresh target for 1 mission second, and sends
+HEARTBEAT, GLOBAL_POSITION_INT, LOCAL_POSITION_NED, ATTITUDE and VFR_HUD to the companion and,
+plain, to ``--gcs`` (a ground-control program).
+
+Mission time = ``--time-scale`` x (wall time - ``--epoch``). Writes to ``-o DIR``:
+``<vehicle>_autopilot.csv`` (the flown state at every position report) and
+``<vehicle>_autopilot_link.json`` (the counters of its links); ``mission.key`` there when no
+``--key-file`` is given. Runs until ``--duration`` mission seconds or SIGTERM / Ctrl-C; exit 0.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+from aerospline.errors import InputError
+
+#: Default first port: the autopilot of the vehicle of index i listens on BASE + 10 i.
+DEFAULT_BASE_PORT = 14600
+
+
+def _number(text: str, field: str, *, lo: float | None = None, hi: float | None = None,
+            lo_open: bool = False) -> float:
+    try:
+        v = float(text)
+    except (TypeError, ValueError):
+        v = math.nan
+    ok = math.isfinite(v) and (lo is None or (v > lo if lo_open else v >= lo)) and \
+        (hi is None or v <= hi)
+    if not ok:
+        rng = f"{'(' if lo_open else '['}{lo}, {hi}]" if hi is not None else \
+            (f"> {lo}" if lo_open else f">= {lo}")
+        raise InputError(f"{field}: must be a number {rng}, got {text!r}")
+    return v
+
+
+def parse_outage(text: str) -> tuple[float, float]:
+    """``START-END`` mission seconds of an outage window."""
+    parts = text.split("-")
+    if len(parts) == 2:
+        try:
+            a, b = float(parts[0]), float(parts[1])
+            if math.isfinite(a) and math.isfinite(b) and 0 <= a < b:
+                return a, b
+        except ValueError:
+            pass
+    raise InputError(f"--outage: must be START-END mission seconds with 0 <= START < END, "
+                     f"got {text!r}")
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "autopilot", help="one simulated aircraft as a fixed-wing MAVLink autopilot (GUIDED)",
+        description="Fly one vehicle of the mission in the planar model as a fixed-wing "
+                    "autopilot in guided mode: bank and airspeed targets over signed MAVLink 2, "
+                    "loiter after 1 mission second without a target, telemetry to a "
+                    "companion and to a ground-control program.")
+    p.add_argument("mission", nargs="?", default=None, metavar="MISSION",
+                   help="mission file (default: the embedded default mission)")
+    p.add_argument("--vehicle", required=True, metavar="ID", help="vehicle id in the mission")
+    p.add_argument("--sysid", default=None, metavar="N",
+                   help="MAVLink system id (default: 1 + the vehicle's index in the mission)")
+    p.add_argument("--listen", default=None, metavar="udp:HOST:PORT",
+                   help=f"signed companion link, bound here (default udp:127.0.0.1:"
+                        f"{DEFAULT_BASE_PORT} + 10 x vehicle index)")
+    p.add_argument("--companion", default=None, metavar="udp:HOST:PORT",
+                   help="send telemetry there from the start (default: to whoever sends a "
+                        "validly signed message)")
+    p.add_argument("--gcs", default="udp:127.0.0.1:14550", metavar="udp:HOST:PORT",
+                   help="plain telemetry for a ground-control program (default "
+                        "udp:127.0.0.1:14550, QGroundControl's)")
+    p.add_argument("--no-gcs", action="store_true", help="send no ground-control telemetry")
+    p.add_argument("--time-scale", default="1", metavar="K",
+                   help="mission seconds per wall second (default 1)")
+    p.add_argument("--epoch", default=None, metavar="UNIX_S",
+                   help="wall-clock UNIX time of mission time 0 (default: now)")
+    p.add_argument("--key-file", default=None, metavar="FILE",
+                   help="32-byte mission key, 64 hex digits (default: OUTPUT/mission.key, "
+                        "written fresh with mode 0600 when missing)")
+    p.add_argument("-o", "--output", default="autopilot", metavar="DIR",
+                   help="output folder (default autopilot)")
+    p.add_argument("--seed", default="0", metavar="N", help="seed of the gusts (default 0)")
+    p.add_argument("--duration", default=None, metavar="S",
+                   help="stop at this mission time, s (default: run until stopped)")
+    p.add_argument("--loss", default="0", metavar="P",
+                   help="artificial packet loss on the companion link, in [0, 1]")
+    p.add_argument("--outage", action="append", default=[], metavar="START-END",
+                   help="companion link outage window, mission s (repeatable)")
+    p.add_argument("--aircraft", default="model", choices=["model"],
+                   help="flight model: the planar Eqs. 1-5 model")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.set_defaults(func=run)
+
+
+def build_setup(args):
+    """Check the arguments and load the mission: an AutopilotSetup."""
+    from aerospline.app.fleet.autopilot import AutopilotSetup, GustModel
+    from aerospline.app.fleet.clock import MissionClock
+    from aerospline.io.mavlink import mission_key, parse_udp_address
+    from aerospline.io.mission_file import default_mission, load_mission
+
+    mission = default_mission() if args.mission is None else load_mission(args.mission)
+    ids = [v.id for v in mission.vehicles]
+    if args.vehicle not in ids:
+        raise InputError(f"--vehicle: must be one of {ids}, got {args.vehicle!r}")
+    index = ids.index(args.vehicle)
+    vehicle = mission.vehicles[index]
+    if mission.origin is None:
+        raise InputError("MISSION.origin: must be given (the autopilot reports WGS-84 "
+                         "positions), got none")
+    sysid = index + 1 if args.sysid is None else _number(args.sysid, "--sysid", lo=1, hi=254)
+    if sysid != int(sysid):
+        raise InputError(f"--sysid: must be an integer in [1, 254], got {args.sysid!r}")
+    scale = _number(args.time_scale, "--time-scale", lo=0, hi=1000, lo_open=True)
+    epoch = time.time() if args.epoch is None else _number(args.epoch, "--epoch", lo=0)
+    seed = _number(args.seed, "--seed", lo=0)
+    if seed != int(seed):
+        raise InputError(f"--seed: must be an integer >= 0, got {args.seed!r}")
+    duration = None if args.duration is None else _number(args.duration, "--duration", lo=0,
+                                                           lo_open=True)
+    loss = _number(args.loss, "--loss", lo=0, hi=1)
+    listen = (("127.0.0.1", DEFAULT_BASE_PORT + 10 * index) if args.listen is None
+              else parse_udp_address(args.listen, "--listen"))
+    companion = None if args.companion is None else parse_udp_address(args.companion,
+                                                                      "--companion")
+    gcs = None if args.no_gcs else parse_udp_address(args.gcs, "--gcs")
+    outages = tuple(parse_outage(t) for t in args.outage)
+    out = Path(args.output)
+    key = mission_key(args.key_file, out)
+    w = mission.wind
+    vec = w.vector_ne_mps
+    return AutopilotSetup(
+        vehicle_id=vehicle.id, system_id=int(sysid), airframe=vehicle.airframe,
+        start_ne_m=(float(vehicle.start_ne_m[0]), float(vehicle.start_ne_m[1])),
+        start_heading_rad=float(vehicle.start_heading_rad), altitude_m=float(mission.altitude_m),
+        origin=mission.origin,
+        wind=GustModel((float(vec[0]), float(vec[1])), float(w.gust_mps)),
+        clock=MissionClock(float(epoch), float(scale)), key=key, listen=listen,
+        companion=companion, gcs=gcs, out_dir=out, seed=int(seed), duration_s=duration,
+        loss=float(loss), outages=outages)
+
+
+def run(args) -> int:
+    from aerospline.app.fleet.autopilot import AutopilotProgram, install_signal_handlers
+
+    setup = build_setup(args)
+    program = AutopilotProgram(setup)
+    install_signal_handlers(program)
+    print(f"aerospline autopilot: {setup.vehicle_id} (system {setup.system_id}) on "
+          f"udp:{setup.listen[0]}:{program.companion.local_address[1]}", file=sys.stderr,
+          flush=True)
+    summary = program.run()
+    if args.json:
+        print(json.dumps(summary))
+    return 0
