@@ -43,6 +43,14 @@ class Program:
                                      cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                      start_new_session=True)
 
+    def wait(self, timeout_s: float) -> int:
+        """Wait for the program to end by itself (at most ``timeout_s``), then :meth:`stop`."""
+        try:
+            self.proc.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            pass
+        return self.stop()
+
     def stop(self, grace_s: float = 10.0) -> int:
         if self.proc.stdout.closed:  # already stopped
             return self.proc.returncode

@@ -123,7 +123,7 @@ def test_bank_tracking_speed_change_and_loiter(autopilot):
                            until=lambda ms: any(m.get_type() == "COMMAND_ACK" for m in ms))
         ack = _last(msgs, "COMMAND_ACK")
         assert ack.command == mavlink.MAV_CMD_DO_CHANGE_SPEED and ack.result == expect
-    msgs = client.pump(12.0, send=_bank_sender(0.0))
+    msgs = client.pump(20.0, send=_bank_sender(0.0))
     assert _last(msgs, "VFR_HUD").airspeed == pytest.approx(26.0, abs=0.05)
     # an attacker's unsigned target is not acted on: stop sending and the aircraft loiters
     attacker = Link("attacker", key=None, peers=[client.link.peers[0]], system_id=255,

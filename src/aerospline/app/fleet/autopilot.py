@@ -110,7 +110,8 @@ class GuidedAircraft:
     airspeed_mps: float
     wind: GustModel = field(default_factory=GustModel)
     seed: int = 0
-    dt_s: float = 0.02
+    dt_s: float = 0.05
+    loiter_guidance_steps: int = 2  # loiter guidance every 2 steps (10 Hz), held between
     guided_timeout_s: float = 1.0
     speed_time_constant_s: float = 2.0
     max_accel_mps2: float = 1.5
@@ -132,6 +133,8 @@ class GuidedAircraft:
         self._decay = math.exp(-self.dt_s / self.wind.gust_time_constant_s)
         self._kick = self.wind.gust_std_mps * math.sqrt(1.0 - self._decay**2)
         self._phi_cmd_now = 0.0
+        self._loiter_phi = 0.0
+        self._loiter_fresh = False
 
     # -- commands ---------------------------------------------------------------------------
     def set_bank_target(self, bank_rad: float) -> None:
@@ -203,7 +206,14 @@ class GuidedAircraft:
         dt, af = self.dt_s, self.airframe
         if not self.loitering and self.time_s - self.last_target_s > self.guided_timeout_s:
             self._enter_loiter()
-        phi_c = self._loiter_bank() if self.loitering else self.bank_cmd_rad
+        if self.loitering:
+            if self.step_index % self.loiter_guidance_steps == 0 or not self._loiter_fresh:
+                self._loiter_phi = self._loiter_bank()
+                self._loiter_fresh = True
+            phi_c = self._loiter_phi
+        else:
+            self._loiter_fresh = False
+            phi_c = self.bank_cmd_rad
         self._phi_cmd_now = phi_c
         aileron = float(roll_loop(phi_c, self.state[1], self.state[0], af, self.roll_gains))
         w = self.wind_now_ne_mps

@@ -92,7 +92,7 @@
       <description>A vehicle's coordination state, broadcast to the other vehicles at the mission's network rate.</description>
       <field type="double" name="mission_time" units="s">Mission time at which xi was evaluated.</field>
       <field type="float" name="xi" units="s">Coordination state xi = eta(l) of the vehicle.</field>
-      <field type="float" name="xi_rate">Rate of xi, mission seconds per second (1 on schedule).</field>
+      <field type="float" name="xi_rate">Commanded rate of xi (the consensus output u), mission seconds per second (1 on schedule).</field>
       <field type="uint16_t" name="vehicle">Index of the vehicle.</field>
       <field type="uint16_t" name="phase">Phase the vehicle is flying.</field>
     </message>

@@ -17752,7 +17752,7 @@ class MAVLink(object):
 
         mission_time              : Mission time at which xi was evaluated. [s] (type:double)
         xi                        : Coordination state xi = eta(l) of the vehicle. [s] (type:float)
-        xi_rate                   : Rate of xi, mission seconds per second (1 on schedule). (type:float)
+        xi_rate                   : Commanded rate of xi (the consensus output u), mission seconds per second (1 on schedule). (type:float)
         vehicle                   : Index of the vehicle. (type:uint16_t)
         phase                     : Phase the vehicle is flying. (type:uint16_t)
 
@@ -17766,7 +17766,7 @@ class MAVLink(object):
 
         mission_time              : Mission time at which xi was evaluated. [s] (type:double)
         xi                        : Coordination state xi = eta(l) of the vehicle. [s] (type:float)
-        xi_rate                   : Rate of xi, mission seconds per second (1 on schedule). (type:float)
+        xi_rate                   : Commanded rate of xi (the consensus output u), mission seconds per second (1 on schedule). (type:float)
         vehicle                   : Index of the vehicle. (type:uint16_t)
         phase                     : Phase the vehicle is flying. (type:uint16_t)
 

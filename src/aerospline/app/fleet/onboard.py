@@ -1,0 +1,436 @@
+"""The on-board companion computer of one aircraft (``aerospline onboard --vehicle ID``).
+
+It holds the trajectory pieces the ground sends (AS_TRAJECTORY_PIECE, acknowledged one by one;
+AS_RETASK replaces the pieces from a time on), flies them with the virtual-target path follower
+of :mod:`aerospline.sim.follower` on its autopilot's telemetry (LOCAL_POSITION_NED, ATTITUDE,
+VFR_HUD), and keeps the team on schedule with the PI consensus of
+:mod:`aerospline.coordination.consensus`: every 1 / ``network.rate_hz`` mission seconds it
+evaluates its coordination state xi = t_0 + eta(l) (the coordination map of its pieces, each piece
+one segment of the team's equal-duration table), broadcasts it (AS_COORDINATION_STATE) and turns
+the disagreement with the states heard into an airspeed command. Neighbour estimates age at rate
+1 (xi_hat_j = xi_j + (t - t_j)) and are dropped after 2 s unheard, as in the team simulator.
+
+Commands to the autopilot are standard MAVLink: SET_ATTITUDE_TARGET (the bank of the follower)
+at every tick and MAV_CMD_DO_CHANGE_SPEED (the consensus airspeed) at every coordination tick.
+When the path ends, or no path is held, it stops commanding and the autopilot loiters.
+
+The loop runs at a fixed mission-time rate (``tick_hz``): a tick whose time has passed runs at
+once (late ticks are caught up, none is skipped), and the worst lateness is reported. At start it
+asks the ground for its pieces from the current time on (AS_PIECES_REQUEST, repeated every
+mission second until an AS_RETASK answers it), and takes its virtual target's position from the
+telemetry (the path point nearest the aircraft around the nominal progress), so a restarted
+companion rejoins where its aircraft is.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from aerospline.app.fleet.autopilot import quaternion_from_euler
+from aerospline.app.fleet.clock import MissionClock
+from aerospline.coordination.consensus import ConsensusGains, consensus_step
+from aerospline.coordination.maps import (
+    coordination_maps,
+    coordination_state,
+    desired_speed_at,
+    nominal_length_at,
+)
+from aerospline.errors import InputError
+from aerospline.io.mavlink import Link, WirePiece, coordination_message, piece_from_message
+from aerospline.io.mavlink import generated as mavlink
+from aerospline.model.airframe import Airframe
+from aerospline.sim.follower import (
+    VirtualTargetGains,
+    bank_command,
+    path_errors,
+    virtual_target_law,
+)
+from aerospline.sim.path import PathTable
+from aerospline.spline import Trajectory
+
+#: Component id of the companion (MAV_COMP_ID_ONBOARD_COMPUTER).
+COMPONENT_ID = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER
+_STALE_S = 2.0
+_TELEMETRY_STALE_S = 1.0
+
+
+@dataclass(frozen=True)
+class OnboardSetup:
+    """Everything ``aerospline onboard`` needs, already checked."""
+
+    vehicle_id: str
+    vehicle_index: int
+    n_vehicles: int
+    system_id: int
+    airframe: Airframe
+    wind_mean_ne_mps: tuple[float, float]
+    network_rate_hz: float
+    clock: MissionClock
+    key: bytes
+    autopilot: tuple[str, int]
+    ground_listen: tuple[str, int]
+    ground: tuple[str, int] | None
+    coord_listen: tuple[str, int]
+    coord_peers: tuple[tuple[str, int], ...]
+    out_dir: Path
+    leader_index: int = 0
+    tick_hz: float = 20.0
+    duration_s: float | None = None
+    loss: float = 0.0
+    outages: tuple[tuple[float, float], ...] = ()
+    seed: int = 0
+    vt_gains: VirtualTargetGains = field(default_factory=VirtualTargetGains)
+    consensus_gains: ConsensusGains = field(default_factory=ConsensusGains)
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.tick_hz) and 1 <= self.tick_hz <= 100):
+            raise InputError(f"--tick-rate: must be a number in [1, 100] Hz, got {self.tick_hz}")
+
+
+class FlightPlan:
+    """The pieces held for the current phase, as one path with its coordination map."""
+
+    def __init__(self) -> None:
+        self.phase = -1
+        self.pieces: dict[int, WirePiece] = {}
+        self.version = 0
+        self._built = -1
+        self.table: PathTable | None = None
+        self.maps = None
+        self.t0_s = 0.0
+        self.first_segment = 0
+
+    def add(self, wp: WirePiece) -> bool:
+        """Store a piece; False (stale) when it belongs to an older phase."""
+        if wp.phase < self.phase:
+            return False
+        if wp.phase > self.phase:
+            self.phase, self.pieces = wp.phase, {}
+        self.pieces[wp.segment_index] = wp
+        self.version += 1
+        return True
+
+    def retask(self, *, phase: int, from_time_s: float) -> None:
+        """Drop the pieces that start at or after ``from_time_s``; ``phase`` from now on."""
+        if phase != self.phase:
+            self.pieces = {k: replace(p, phase=phase) for k, p in self.pieces.items()
+                           if p.start_time_s < from_time_s}
+            self.phase = phase
+        else:
+            self.pieces = {k: p for k, p in self.pieces.items() if p.start_time_s < from_time_s}
+        self.version += 1
+
+    def build(self) -> bool:
+        """(Re)build the path of the contiguous pieces from the first one held; False: none."""
+        if self._built == self.version:
+            return self.table is not None
+        self._built = self.version
+        if not self.pieces:
+            self.table = None
+            return False
+        first = min(self.pieces)
+        chain = []
+        k = first
+        while k in self.pieces:
+            chain.append(self.pieces[k])
+            if chain[-1].last:
+                break
+            k += 1
+        traj = Trajectory.of([p.piece for p in chain], chain[0].speed_mps)
+        lengths = [p.piece.length_m for p in chain]
+        starts = [p.start_time_s for p in chain]
+        durs = [b - a for a, b in zip(starts[:-1], starts[1:], strict=True)]
+        durs.append(lengths[-1] / chain[-1].speed_mps)
+        if any(d <= 0 for d in durs):
+            raise InputError(f"pieces: start times must increase with the segment index, "
+                             f"got {starts}")
+        self.table = PathTable.from_trajectories([traj])
+        self.maps = coordination_maps([lengths], durs)
+        self.t0_s = starts[0]
+        self.first_segment = first
+        return True
+
+    @property
+    def length_m(self) -> float:
+        return float(self.table.length_m[0]) if self.table is not None else 0.0
+
+
+def _warm_up() -> None:
+    """Build a path once, so the compiled spline kernels are loaded (or compiled) before the
+    loop runs and before the signal handlers are installed: the compiler installs handlers of its
+    own for SIGTERM and SIGINT the first time it runs, which would replace ours."""
+    from aerospline.spline import SplinePiece, clamped_uniform_knots
+
+    cp = np.c_[np.linspace(0.0, 110.0, 12), np.zeros(12)]
+    plan = FlightPlan()
+    plan.add(WirePiece(0, 0, 0, 0.0, 20.0, "search", True,
+                       SplinePiece(4, clamped_uniform_knots(4, 12), cp)))
+    plan.build()
+    plan.table.evaluate(np.array([10.0]))
+
+
+class OnboardProgram:
+    """The companion process: ground link, autopilot link, coordination link, fixed-rate loop."""
+
+    def __init__(self, setup: OnboardSetup) -> None:
+        s = self.setup = setup
+        common = dict(key=s.key, system_id=s.system_id, component_id=COMPONENT_ID,
+                      loss=s.loss, outages=s.outages, clock=s.clock.now)
+        self.ap_link = Link(f"{s.vehicle_id}:companion->autopilot", peers=[s.autopilot],
+                            link_id=2, seed=s.seed + 201, **common)
+        self.ground_link = Link(f"{s.vehicle_id}:companion<-ground", local=s.ground_listen,
+                                peers=[s.ground] if s.ground else [], learn_peers=True,
+                                link_id=3, seed=s.seed + 202, **common)
+        self.coord_link = Link(f"{s.vehicle_id}:companion<->team", local=s.coord_listen,
+                               peers=list(s.coord_peers), link_id=4, seed=s.seed + 203,
+                               **common)
+        self.links = [self.ap_link, self.ground_link, self.coord_link]
+        self.plan = FlightPlan()
+        self.ell_m = None  # virtual target's arc length on the path
+        self.chi = 1.0
+        self.speed_cmd_mps = s.airframe.speed_mps
+        self.xi_s = math.nan
+        self.neighbours: dict[int, tuple[float, float]] = {}  # vehicle -> (xi, mission time)
+        self.telemetry: dict[str, object] = {}
+        self.telemetry_time_s = -math.inf
+        self.late_max_s = 0.0
+        self.late_ticks = 0
+        self.ticks = 0
+        self.finished = False
+        self._request_id = 0
+        self._answered = False
+        self._next_request_s = -math.inf
+        self._next_heartbeat = 0.0
+        self._stop = False
+        self.counts = {"pieces_accepted": 0, "pieces_stale": 0, "pieces_invalid": 0,
+                       "retasks": 0, "bank_commands": 0, "speed_commands": 0,
+                       "states_sent": 0, "states_heard": 0}
+        s.out_dir.mkdir(parents=True, exist_ok=True)
+        _warm_up()
+
+    # -- messages in ------------------------------------------------------------------------
+    def handle(self, msg, link: Link, t: float) -> None:
+        kind = msg.get_type()
+        s = self.setup
+        if link is self.ap_link:
+            if kind in ("LOCAL_POSITION_NED", "ATTITUDE", "VFR_HUD", "HEARTBEAT"):
+                self.telemetry[kind] = msg
+                if kind == "LOCAL_POSITION_NED":
+                    self.telemetry_time_s = t  # when it came, by this computer's clock
+        elif link is self.ground_link:
+            if kind == "AS_TRAJECTORY_PIECE" and msg.vehicle == s.vehicle_index:
+                try:
+                    wp = piece_from_message(msg)
+                    result = mavlink.AS_PIECE_RESULT_ACCEPTED if self.plan.add(wp) else \
+                        mavlink.AS_PIECE_RESULT_STALE
+                except InputError:
+                    result = mavlink.AS_PIECE_RESULT_INVALID
+                name = {mavlink.AS_PIECE_RESULT_ACCEPTED: "pieces_accepted",
+                        mavlink.AS_PIECE_RESULT_STALE: "pieces_stale"}.get(result,
+                                                                          "pieces_invalid")
+                self.counts[name] += 1
+                link.send(mavlink.MAVLink_as_piece_ack_message(
+                    msg.segment_index, s.vehicle_index, msg.phase, result))
+            elif kind == "AS_RETASK" and msg.vehicle == s.vehicle_index:
+                self.plan.retask(phase=msg.phase, from_time_s=msg.from_time)
+                self.counts["retasks"] += 1
+                self.finished = False
+                if msg.request_id == self._request_id:
+                    self._answered = True
+        elif link is self.coord_link:
+            if kind == "AS_COORDINATION_STATE" and msg.vehicle != s.vehicle_index and \
+                    0 <= msg.vehicle < s.n_vehicles and math.isfinite(msg.xi):
+                prev = self.neighbours.get(msg.vehicle)
+                if prev is None or msg.mission_time >= prev[1]:
+                    self.neighbours[msg.vehicle] = (float(msg.xi), float(msg.mission_time))
+                self.counts["states_heard"] += 1
+
+    def _poll(self, t: float) -> None:
+        for ln in self.links:
+            for m in ln.poll(0.0, max_datagrams=200):
+                self.handle(m, ln, t)
+
+    # -- the control tick -------------------------------------------------------------------
+    def _state(self):
+        pos = self.telemetry.get("LOCAL_POSITION_NED")
+        att = self.telemetry.get("ATTITUDE")
+        if pos is None or att is None:
+            return None
+        p = np.array([pos.x, pos.y])
+        v = np.array([pos.vx, pos.vy])
+        return p, v, float(att.yaw)
+
+    def _acquire(self, pos: np.ndarray, t: float) -> float:
+        """Arc length of the path point nearest ``pos`` within 500 m of the nominal progress."""
+        plan = self.plan
+        nominal = float(nominal_length_at(plan.maps, t - plan.t0_s)[0])
+        tab = plan.table
+        samples = tab.pos_ne_m[tab.offset[0]: tab.offset[0] + tab.count[0] + 1]
+        s = np.minimum(np.arange(samples.shape[0]) * tab.spacing_m, plan.length_m)
+        near = np.abs(s - nominal) <= 500.0
+        if not near.any():
+            near[:] = True
+        d = np.hypot(*(samples[near] - pos).T)
+        return float(s[near][int(np.argmin(d))])
+
+    def tick(self, t: float, dt: float, coordinate: bool) -> None:
+        s, plan = self.setup, self.plan
+        st = self._state()
+        if st is None or t - self.telemetry_time_s > _TELEMETRY_STALE_S or self.finished:
+            return
+        if not plan.build() or t < plan.t0_s - 1e-9:
+            return
+        pos, vel, heading = st
+        if self.ell_m is None or plan._built != getattr(self, "_ell_version", None):
+            self.ell_m = self._acquire(pos, t)
+            self._ell_version = plan._built
+        vg = float(np.hypot(*vel))
+        course = math.atan2(vel[1], vel[0]) if vg > 1.0 else heading
+        ref, psi_t, kappa = plan.table.evaluate(np.array([self.ell_m]))
+        x_f, y_f, psi_e = path_errors(pos[None, :], np.array([course]), ref, psi_t)
+        l_dot, r_c = virtual_target_law(x_f, y_f, psi_e, kappa, vg, s.vt_gains)
+        phi_c = float(bank_command(r_c, vg, course, heading, s.airframe.max_bank_rad)[0])
+        self._send_bank(t, phi_c)
+        if coordinate:
+            self._coordinate(t, float(x_f[0]), float(psi_e[0]), course)
+        self.ell_m = min(max(self.ell_m + float(l_dot[0]) * dt, 0.0), plan.length_m)
+        if self.ell_m >= plan.length_m - 1e-6:
+            self.finished = True  # stop commanding: the autopilot loiters at the end
+
+    def _send_bank(self, t: float, phi_c: float) -> None:
+        q = quaternion_from_euler(phi_c)
+        self.ap_link.send(mavlink.MAVLink_set_attitude_target_message(
+            int(t * 1000) & 0xFFFFFFFF, self.setup.system_id, mavlink.MAV_COMP_ID_AUTOPILOT1,
+            0b00000111, q, 0.0, 0.0, 0.0, 0.5))
+        self.counts["bank_commands"] += 1
+
+    def _coordinate(self, t: float, x_f: float, psi_e: float, course: float) -> None:
+        s, plan = self.setup, self.plan
+        i, n = s.vehicle_index, s.n_vehicles
+        xi_local = float(coordination_state(plan.maps, np.array([self.ell_m]))[0])
+        self.xi_s = plan.t0_s + xi_local
+        v_d = float(desired_speed_at(plan.maps, np.array([xi_local]))[0])
+        xi = np.full(n, self.xi_s)
+        est = np.full((n, n), np.nan)
+        for j, (xj, tj) in self.neighbours.items():
+            if t - tj <= _STALE_S:
+                est[i, j] = xj + (t - tj)
+        chi = np.full(n, self.chi)
+        leader = np.arange(n) == s.leader_index
+        af = s.airframe
+        step = consensus_step(xi, est, chi, leader, np.full(n, v_d), np.full(n, x_f),
+                              np.full(n, psi_e), np.full(n, course), 1.0 / s.network_rate_hz,
+                              s.consensus_gains, min_speed_mps=af.min_speed_mps,
+                              max_speed_mps=af.max_speed_mps, k_l_per_s=s.vt_gains.k_l_per_s,
+                              wind_ne_mps=np.asarray(s.wind_mean_ne_mps, dtype=float))
+        self.chi = float(step.chi[i])
+        self.u = float(step.u[i])
+        self.speed_cmd_mps = float(step.speed_command_mps[i])
+        self.ap_link.send(mavlink.MAVLink_command_long_message(
+            s.system_id, mavlink.MAV_COMP_ID_AUTOPILOT1, mavlink.MAV_CMD_DO_CHANGE_SPEED, 0,
+            0, self.speed_cmd_mps, -1, 0, 0, 0, 0))
+        self.counts["speed_commands"] += 1
+        self.coord_link.send(coordination_message(vehicle=i, phase=max(plan.phase, 0),
+                                                  mission_time_s=t, xi_s=self.xi_s,
+                                                  xi_rate=float(step.u[i])))
+        self.counts["states_sent"] += 1
+
+    def _heartbeat(self) -> None:
+        """HEARTBEAT (onboard controller) to the autopilot and the ground, 1 Hz wall clock:
+        an autopilot answers the companion it hears."""
+        now = time.monotonic()
+        if now < self._next_heartbeat:
+            return
+        self._next_heartbeat = now + 1.0
+        hb = mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
+                                               mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+                                               mavlink.MAV_STATE_ACTIVE, 3)
+        for ln in (self.ap_link, self.ground_link):
+            if ln.peers:
+                ln.send(hb)
+
+    def _request_pieces(self, t: float) -> None:
+        if self._answered or t < self._next_request_s or not self.ground_link.peers:
+            return
+        if self._request_id == 0:
+            self._request_id = 1 + int(time.time() * 1000) % 0xFFFE  # differs after a restart
+        self.ground_link.send(mavlink.MAVLink_as_pieces_request_message(
+            max(t, 0.0), self.setup.vehicle_index, self._request_id))
+        self._next_request_s = t + 1.0
+
+    # -- loop -------------------------------------------------------------------------------
+    def stop(self, *_args) -> None:
+        self._stop = True
+
+    def run(self) -> dict:
+        s = self.setup
+        clock = s.clock
+        dt = 1.0 / s.tick_hz
+        n_coord = max(1, int(round(s.tick_hz / s.network_rate_hz)))
+        k = max(0, math.ceil(clock.now() / dt))
+        self.first_tick_s = k * dt
+        max_ticks = None if s.duration_s is None else int(math.floor(s.duration_s / dt)) + 1
+        try:
+            while not self._stop and (max_ticks is None or k < max_ticks):
+                t_k = k * dt
+                wait = clock.wall_at(t_k) - time.time()
+                if wait > 0:
+                    self._wait(min(wait, 0.05), t_k)
+                    continue
+                late = clock.now() - t_k
+                if late > dt:
+                    self.late_ticks += 1
+                self.late_max_s = max(self.late_max_s, late)
+                self._poll(t_k)
+                self._heartbeat()
+                self._request_pieces(t_k)
+                self.tick(t_k, dt, coordinate=(k % n_coord == 0))
+                self.ticks += 1
+                k += 1
+        finally:
+            self.close()
+        return self.summary()
+
+    def _wait(self, timeout_s: float, t: float) -> None:
+        import select
+
+        ready, _, _ = select.select(self.links, [], [], max(timeout_s, 0.0))
+        for ln in ready:
+            for m in ln.poll(0.0, max_datagrams=200):
+                self.handle(m, ln, t)
+
+    def summary(self) -> dict:
+        return {"vehicle": self.setup.vehicle_id, "ticks": self.ticks,
+                "first_tick_s": round(getattr(self, "first_tick_s", 0.0), 4),
+                "last_tick_s": round(getattr(self, "first_tick_s", 0.0)
+                                     + (self.ticks - 1) / self.setup.tick_hz, 4),
+                "tick_hz": self.setup.tick_hz, "late_ticks": self.late_ticks,
+                "late_max_s": round(self.late_max_s, 4), "phase": self.plan.phase,
+                "pieces_held": len(self.plan.pieces), "finished": self.finished,
+                "xi_s": None if not math.isfinite(self.xi_s) else round(self.xi_s, 3),
+                "along_track_m": None if self.ell_m is None else round(self.ell_m, 2),
+                "speed_command_mps": round(self.speed_cmd_mps, 3), **self.counts,
+                "links": {ln.counters.name: ln.counters.as_dict() for ln in self.links}}
+
+    def close(self) -> None:
+        if getattr(self, "_closed", False):
+            return
+        self._closed = True
+        out = self.setup.out_dir
+        (out / f"{self.setup.vehicle_id}_onboard.json").write_text(
+            json.dumps(self.summary(), indent=2) + "\n", encoding="utf-8")
+        for ln in self.links:
+            ln.close()
+
+
+def install_signal_handlers(program: OnboardProgram) -> None:
+    """SIGTERM and SIGINT end the loop cleanly (the summary is written)."""
+    signal.signal(signal.SIGTERM, program.stop)
+    signal.signal(signal.SIGINT, program.stop)

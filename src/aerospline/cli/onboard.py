@@ -1,0 +1,124 @@
+"""``aerospline onboard [MISSION] --vehicle ID``: the on-board companion of one aircraft.
+
+Receives the vehicle's trajectory pieces from the ground over our signed MAVLink dialect,
+flies them with the virtual-target path follower on its autopilot's telemetry, runs the PI
+consensus on the coordination states it exchanges with the other companions at the mission's
+network rate, and commands bank (SET_ATTITUDE_TARGET) and airspeed (MAV_CMD_DO_CHANGE_SPEED)
+(docs/flying-system.md). Default ports, for the vehicle of index i and base port P = 14600:
+autopilot P + 10 i, this companion's ground link P + 10 i + 1 and team link P + 10 i + 2.
+
+Writes ``<vehicle>_onboard.json`` to ``-o DIR`` (ticks, late ticks and worst lateness, pieces,
+commands, link counters). Runs until ``--duration`` mission seconds or SIGTERM / Ctrl-C.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+from aerospline.cli.autopilot import DEFAULT_BASE_PORT, _number, parse_outage
+from aerospline.errors import InputError
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "onboard", help="the on-board companion of one aircraft (path following, consensus)",
+        description="Fly the pieces the ground sends with the virtual-target follower and the "
+                    "PI consensus, commanding the autopilot over signed MAVLink 2.")
+    p.add_argument("mission", nargs="?", default=None, metavar="MISSION",
+                   help="mission file (default: the embedded default mission)")
+    p.add_argument("--vehicle", required=True, metavar="ID", help="vehicle id in the mission")
+    p.add_argument("--autopilot", default=None, metavar="udp:HOST:PORT",
+                   help="the autopilot's companion port (default udp:127.0.0.1:P + 10 i)")
+    p.add_argument("--listen", default=None, metavar="udp:HOST:PORT",
+                   help="ground link, bound here (default udp:127.0.0.1:P + 10 i + 1)")
+    p.add_argument("--ground", default=None, metavar="udp:HOST:PORT",
+                   help="the ground station (default: whoever sends a signed message first)")
+    p.add_argument("--team", default=None, metavar="udp:HOST:PORT",
+                   help="team link (coordination states), bound here (default "
+                        "udp:127.0.0.1:P + 10 i + 2)")
+    p.add_argument("--peer", action="append", default=None, metavar="udp:HOST:PORT",
+                   help="another companion's team link (repeatable; default: the other "
+                        "vehicles' default team ports)")
+    p.add_argument("--base-port", default=str(DEFAULT_BASE_PORT), metavar="P",
+                   help=f"first port of the default layout (default {DEFAULT_BASE_PORT})")
+    p.add_argument("--time-scale", default="1", metavar="K",
+                   help="mission seconds per wall second (default 1)")
+    p.add_argument("--epoch", default=None, metavar="UNIX_S",
+                   help="wall-clock UNIX time of mission time 0 (default: now)")
+    p.add_argument("--key-file", default=None, metavar="FILE",
+                   help="32-byte mission key, 64 hex digits (default: OUTPUT/mission.key)")
+    p.add_argument("-o", "--output", default="onboard", metavar="DIR",
+                   help="output folder (default onboard)")
+    p.add_argument("--tick-rate", default="20", metavar="HZ",
+                   help="control loop rate, mission Hz (default 20)")
+    p.add_argument("--duration", default=None, metavar="S",
+                   help="stop at this mission time, s (default: run until stopped)")
+    p.add_argument("--loss", default="0", metavar="P",
+                   help="artificial packet loss on every link, in [0, 1]")
+    p.add_argument("--outage", action="append", default=[], metavar="START-END",
+                   help="outage window of every link, mission s (repeatable)")
+    p.add_argument("--seed", default="0", metavar="N", help="seed of the loss draws")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.set_defaults(func=run)
+
+
+def build_setup(args):
+    from aerospline.app.fleet.clock import MissionClock
+    from aerospline.app.fleet.onboard import OnboardSetup
+    from aerospline.io.mavlink import mission_key, parse_udp_address
+    from aerospline.io.mission_file import default_mission, load_mission
+
+    mission = default_mission() if args.mission is None else load_mission(args.mission)
+    ids = [v.id for v in mission.vehicles]
+    if args.vehicle not in ids:
+        raise InputError(f"--vehicle: must be one of {ids}, got {args.vehicle!r}")
+    i = ids.index(args.vehicle)
+    base = _number(args.base_port, "--base-port", lo=1024, hi=65535 - 10 * len(ids) - 3)
+    if base != int(base):
+        raise InputError(f"--base-port: must be an integer, got {args.base_port!r}")
+    base = int(base)
+    host = "127.0.0.1"
+    ap = (host, base + 10 * i) if args.autopilot is None else \
+        parse_udp_address(args.autopilot, "--autopilot")
+    listen = (host, base + 10 * i + 1) if args.listen is None else \
+        parse_udp_address(args.listen, "--listen")
+    ground = None if args.ground is None else parse_udp_address(args.ground, "--ground")
+    team = (host, base + 10 * i + 2) if args.team is None else \
+        parse_udp_address(args.team, "--team")
+    peers = tuple((host, base + 10 * j + 2) for j in range(len(ids)) if j != i) \
+        if args.peer is None else tuple(parse_udp_address(x, "--peer") for x in args.peer)
+    scale = _number(args.time_scale, "--time-scale", lo=0, hi=1000, lo_open=True)
+    epoch = time.time() if args.epoch is None else _number(args.epoch, "--epoch", lo=0)
+    tick = _number(args.tick_rate, "--tick-rate", lo=1, hi=100)
+    duration = None if args.duration is None else _number(args.duration, "--duration", lo=0,
+                                                           lo_open=True)
+    loss = _number(args.loss, "--loss", lo=0, hi=1)
+    seed = _number(args.seed, "--seed", lo=0)
+    out = Path(args.output)
+    vec = mission.wind.vector_ne_mps
+    return OnboardSetup(
+        vehicle_id=args.vehicle, vehicle_index=i, n_vehicles=len(ids), system_id=i + 1,
+        airframe=mission.vehicles[i].airframe, wind_mean_ne_mps=(float(vec[0]), float(vec[1])),
+        network_rate_hz=float(mission.network.rate_hz),
+        clock=MissionClock(float(epoch), float(scale)), key=mission_key(args.key_file, out),
+        autopilot=ap, ground_listen=listen, ground=ground, coord_listen=team,
+        coord_peers=peers, out_dir=out, tick_hz=float(tick), duration_s=duration,
+        loss=float(loss), outages=tuple(parse_outage(t) for t in args.outage), seed=int(seed))
+
+
+def run(args) -> int:
+    from aerospline.app.fleet.onboard import OnboardProgram, install_signal_handlers
+
+    setup = build_setup(args)
+    program = OnboardProgram(setup)
+    install_signal_handlers(program)
+    print(f"aerospline onboard: {setup.vehicle_id} ground link "
+          f"udp:{setup.ground_listen[0]}:{setup.ground_listen[1]}, autopilot "
+          f"udp:{setup.autopilot[0]}:{setup.autopilot[1]}", file=sys.stderr, flush=True)
+    summary = program.run()
+    if args.json:
+        print(json.dumps(summary))
+    return 0

@@ -1,0 +1,149 @@
+"""``aerospline onboard`` against ``aerospline autopilot``, with pieces sent by the test."""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pymavlink")
+
+from aerospline.app.fleet.clock import MissionClock  # noqa: E402
+from aerospline.io.mavlink import Link, coordination_message, piece_message  # noqa: E402
+from aerospline.io.mavlink import generated as mavlink  # noqa: E402
+from aerospline.io.mission_file import default_mission  # noqa: E402
+from aerospline.spline import SplinePiece, Trajectory, clamped_uniform_knots  # noqa: E402
+from tests.app._fleet import KEY, Program, free_port, read_track, write_key  # noqa: E402
+
+K = 10.0
+LEAD_S = 10.0  # the first piece starts this long (mission s) after the companion is up
+
+
+def _pieces(start, heading):
+    """Straight 440 m, a 60 deg right arc of radius 500 m, straight 440 m (12 points each)."""
+    u = np.array([math.cos(heading), math.sin(heading)])
+    a = np.asarray(start) + 300.0 * u
+    b = a + 800.0 * u
+    straight1 = a + np.linspace(0, 1, 12)[:, None] * (b - a)
+    right = np.array([math.cos(heading + math.pi / 2), math.sin(heading + math.pi / 2)])
+    c = b + 500.0 * right
+    ang = np.linspace(0, math.radians(60), 12)
+    arc = c - 500.0 * (np.cos(ang)[:, None] * right - np.sin(ang)[:, None] * u)
+    h2 = heading + math.radians(60)
+    u2 = np.array([math.cos(h2), math.sin(h2)])
+    straight2 = arc[-1] + np.linspace(0, 440.0, 12)[:, None] * u2
+    knots = clamped_uniform_knots(4, 12)
+    return [SplinePiece(4, knots, np.round(p, 2)) for p in (straight1, arc, straight2)]
+
+
+def test_companion_flies_the_pieces_and_coordinates(tmp_path):
+    mission = default_mission()
+    v = mission.vehicles[0]
+    pieces = _pieces(v.start_ne_m, v.start_heading_rad)
+    speed = v.airframe.speed_mps
+    offsets = np.concatenate([[0.0], np.cumsum([p.length_m for p in pieces])[:-1]]) / speed
+    path_s = sum(p.length_m for p in pieces) / speed
+    ap_port, gl_port, team_port = free_port(), free_port(), free_port()
+    ground_port, peer_port = free_port(), free_port()
+    key_file = write_key(tmp_path)
+    epoch = time.time() + 0.5
+    common = ["--time-scale", str(K), "--epoch", repr(epoch), "--key-file", str(key_file),
+              "-o", str(tmp_path), "--duration", "3000"]
+    calm = tmp_path / "calm.yaml"
+    from aerospline.io.mission_file import default_mission_text
+
+    calm.write_text(default_mission_text().replace("gust_mps: 1.5", "gust_mps: 0"))
+    clock = MissionClock(epoch, K)
+    ground = Link("ground", local=("127.0.0.1", ground_port), key=KEY,
+                  peers=[("127.0.0.1", gl_port)], system_id=255, component_id=190)
+    peer = Link("uav2-team", local=("127.0.0.1", peer_port), key=KEY,
+                peers=[("127.0.0.1", team_port)], system_id=2, component_id=191)
+    ap = Program(["autopilot", str(calm), "--vehicle", "uav1", "--listen",
+                  f"udp:127.0.0.1:{ap_port}", "--no-gcs", *common], cwd=tmp_path)
+    ob = Program(["onboard", str(calm), "--vehicle", "uav1", "--autopilot",
+                  f"udp:127.0.0.1:{ap_port}", "--listen", f"udp:127.0.0.1:{gl_port}",
+                  "--ground", f"udp:127.0.0.1:{ground_port}", "--team",
+                  f"udp:127.0.0.1:{team_port}", "--peer", f"udp:127.0.0.1:{peer_port}",
+                  *common], cwd=tmp_path)
+    acks, states, requests = [], [], []
+    T0 = starts = None
+    try:
+        wall_end = time.monotonic() + 120.0
+        next_peer = 0.0
+        sends = 0
+        while time.monotonic() < wall_end and sends < 5000 and \
+                (T0 is None or clock.now() < T0 + path_s + 45.0):
+            for m in ground.poll(0.01):
+                if m.get_type() == "AS_PIECES_REQUEST":
+                    requests.append(m)
+                    if T0 is None:  # the ground's answer: re-task, then the pieces
+                        T0 = clock.now() + LEAD_S
+                        starts = T0 + offsets
+                        ground.send(mavlink.MAVLink_as_retask_message(
+                            m.from_time, 0, 0, 1, len(pieces), m.request_id))
+                        for k, p in enumerate(pieces):
+                            ground.send(piece_message(
+                                p, vehicle=0, phase=1, segment_index=k,
+                                start_time_s=float(starts[k]), speed_mps=speed,
+                                last=k == len(pieces) - 1))
+                elif m.get_type() == "AS_PIECE_ACK":
+                    acks.append(m)
+            for m in peer.poll(0.0):
+                if m.get_type() == "AS_COORDINATION_STATE":
+                    states.append(m)
+            t = clock.now()
+            if T0 is not None and T0 + 20.0 <= t < T0 + 45.0 and t >= next_peer:
+                # uav2 reports 8 s ahead of schedule
+                peer.send(coordination_message(vehicle=1, phase=1, mission_time_s=t,
+                                               xi_s=t + 8.0, xi_rate=1.0))
+                next_peer = t + 0.2
+                sends += 1
+    finally:
+        ground.close()
+        peer.close()
+        rc_ob, rc_ap = ob.stop(), ap.stop()
+    assert rc_ob == 0 and rc_ap == 0, (ob.stderr, ap.stderr)
+    assert T0 is not None and clock.now() >= T0 + path_s + 45.0
+    assert requests[0].from_time < T0  # asked for its pieces at start
+    assert sorted(a.segment_index for a in acks) == [0, 1, 2]
+    assert all(a.result == mavlink.AS_PIECE_RESULT_ACCEPTED for a in acks)
+    summary = json.loads((tmp_path / "uav1_onboard.json").read_text())
+    # fixed-rate loop: every tick from the first to the end ran, none skipped
+    assert summary["ticks"] == round((summary["last_tick_s"] - summary["first_tick_s"]) * 20) + 1
+    assert summary["last_tick_s"] >= T0 + path_s
+    assert summary["late_max_s"] >= 0.0 and summary["finished"]
+    # flown: after capture the track lies on the path
+    path = Trajectory.of(pieces, speed)
+    from aerospline.sim.path import PathTable
+
+    dense = PathTable.from_trajectories([path], spacing_m=0.5).pos_ne_m
+    track = read_track(tmp_path / "uav1_autopilot.csv")
+    t_tr = np.array([float(r["time_s"]) for r in track])
+    p_tr = np.array([(float(r["north_m"]), float(r["east_m"])) for r in track])
+    end = starts[-1] + pieces[-1].length_m / speed
+    # coordination: the leader's commanded xi rate u = 1 - a E is 1 while it hears nobody and
+    # rises above 1 + 0.2 x 8 while uav2 reports 8 s ahead; its states reach the team link
+    assert len(states) > 50
+    u_alone = [s.xi_rate for s in states if s.mission_time < T0 + 19.0]
+    u_ahead = [s.xi_rate for s in states if T0 + 22.0 < s.mission_time < T0 + 44.0]
+    assert u_alone and all(u == pytest.approx(1.0) for u in u_alone)
+    assert u_ahead and min(u_ahead) > 1.0 + 0.2 * 8.0 - 0.05
+    assert all(s.vehicle == 0 and s.phase == 1 for s in states)
+    xi = np.array([s.xi for s in states])
+    assert np.all(np.diff(xi) >= -1e-3) and T0 - 1e-3 <= xi[0] and xi[-1] <= end + 1.0
+    on = (t_tr > T0) & (t_tr < end - 5.0) & np.array([r["mode"] == "guided" for r in track])
+    xtrack = np.array([np.min(np.hypot(*(dense - p).T)) for p in p_tr[on]])
+    captured = np.flatnonzero(xtrack < 5.0)
+    assert captured.size and t_tr[on][captured[0]] < starts[2]  # captured on the way
+    t_on = t_tr[on]
+    after = xtrack[t_on > t_on[captured[0]] + 10.0]  # settled: 10 s after the capture
+    assert after.size > 100
+    print(f"cross-track 10 s after capture: rms {np.sqrt(np.mean(after**2)):.2f} m, "
+          f"max {after.max():.2f} m; late ticks {summary['late_ticks']}, "
+          f"worst {summary['late_max_s']:.3f} s")
+    assert np.sqrt(np.mean(after**2)) < 3.0 and after.max() < 8.0
+    # after the path: the companion stops commanding and the autopilot loiters
+    assert track[-1]["mode"] == "loiter"
