@@ -432,6 +432,7 @@ class AutopilotProgram:
         a.step_index = max(0, math.floor(clock.now() / a.dt_s))
         max_steps = max(10, int(1.0 / a.dt_s))  # per pass: links are read in between
         wall_step = a.dt_s / clock.time_scale
+        caught_up = False
         try:
             while not self._stop:
                 now = clock.now()
@@ -446,8 +447,13 @@ class AutopilotProgram:
                     for ln in self.links:
                         for m in ln.poll(0.0, max_datagrams=50):
                             self.handle(m, ln)
-                # how far the aircraft trails the clock after catching up (0 when on time)
-                self.late_max_s = max(self.late_max_s, target - a.time_s - a.dt_s)
+                # how far the aircraft trails the clock after a pass, counted once it first
+                # caught up (the start-up before the first step is not lateness)
+                behind = target - a.time_s - a.dt_s
+                if behind <= 0:
+                    caught_up = True
+                if caught_up:
+                    self.late_max_s = max(self.late_max_s, behind)
                 timeout = max(0.0, clock.wall_at(a.time_s + a.dt_s) - time.time())
                 self._wait(min(timeout, wall_step, 0.05))
         finally:
