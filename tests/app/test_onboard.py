@@ -70,6 +70,12 @@ def test_companion_flies_the_pieces_and_coordinates(tmp_path):
                   *common], cwd=tmp_path)
     acks, states, requests = [], [], []
     T0 = starts = None
+    captured = []  # signed ground packets as sent, for the attacker's replays
+    attacker = Link("attacker", key=None, peers=[("127.0.0.1", gl_port)], system_id=255,
+                    component_id=190)
+    forger = Link("forger", key=bytes(32), peers=[("127.0.0.1", gl_port)], system_id=255,
+                  component_id=190)
+    attacked = False
     try:
         wall_end = time.monotonic() + 120.0
         next_peer = 0.0
@@ -82,19 +88,34 @@ def test_companion_flies_the_pieces_and_coordinates(tmp_path):
                     if T0 is None:  # the ground's answer: re-task, then the pieces
                         T0 = clock.now() + LEAD_S
                         starts = T0 + offsets
-                        ground.send(mavlink.MAVLink_as_retask_message(
+                        buf = ground.pack(mavlink.MAVLink_as_retask_message(
                             m.from_time, 0, 0, 1, len(pieces), m.request_id))
+                        ground.send_bytes(buf)
+                        captured.append(buf)
                         for k, p in enumerate(pieces):
-                            ground.send(piece_message(
+                            buf = ground.pack(piece_message(
                                 p, vehicle=0, phase=1, segment_index=k,
                                 start_time_s=float(starts[k]), speed_mps=speed,
                                 last=k == len(pieces) - 1))
+                            ground.send_bytes(buf)
+                            captured.append(buf)
                 elif m.get_type() == "AS_PIECE_ACK":
                     acks.append(m)
             for m in peer.poll(0.0):
                 if m.get_type() == "AS_COORDINATION_STATE":
                     states.append(m)
             t = clock.now()
+            if T0 is not None and not attacked and t >= T0 + 5.0:
+                # no key: unsigned and wrongly signed pieces of a newer phase (they would
+                # replace the plan if accepted), then replays of the captured signed packets
+                bogus = piece_message(pieces[0], vehicle=0, phase=7, segment_index=0,
+                                      start_time_s=t, speed_mps=speed, last=True)
+                for _ in range(3):
+                    attacker.send(bogus)
+                    forger.send(bogus)
+                for buf in captured:
+                    attacker.send_bytes(buf)
+                attacked = True
             if T0 is not None and T0 + 20.0 <= t < T0 + 45.0 and t >= next_peer:
                 # uav2 reports 8 s ahead of schedule
                 peer.send(coordination_message(vehicle=1, phase=1, mission_time_s=t,
@@ -102,8 +123,8 @@ def test_companion_flies_the_pieces_and_coordinates(tmp_path):
                 next_peer = t + 0.2
                 sends += 1
     finally:
-        ground.close()
-        peer.close()
+        for ln in (ground, peer, attacker, forger):
+            ln.close()
         rc_ob, rc_ap = ob.stop(), ap.stop()
     assert rc_ob == 0 and rc_ap == 0, (ob.stderr, ap.stderr)
     assert T0 is not None and clock.now() >= T0 + path_s + 45.0
@@ -115,6 +136,11 @@ def test_companion_flies_the_pieces_and_coordinates(tmp_path):
     assert summary["ticks"] == round((summary["last_tick_s"] - summary["first_tick_s"]) * 20) + 1
     assert summary["last_tick_s"] >= T0 + path_s
     assert summary["late_max_s"] >= 0.0 and summary["finished"]
+    # the attack was rejected, counted by reason, and not acted on
+    assert attacked and summary["phase"] == 1 and summary["pieces_accepted"] == 3
+    assert summary["retasks"] == 1 and summary["pieces_stale"] == 0
+    rej = summary["links"]["uav1:companion<-ground"]["rejected"]
+    assert rej["unsigned"] == 3 and rej["bad_signature"] == 3 and rej["replay"] == 4
     # flown: after capture the track lies on the path
     path = Trajectory.of(pieces, speed)
     from aerospline.sim.path import PathTable
