@@ -173,3 +173,99 @@ def test_companion_flies_the_pieces_and_coordinates(tmp_path):
     assert np.sqrt(np.mean(after**2)) < 3.0 and after.max() < 8.0
     # after the path: the companion stops commanding and the autopilot loiters
     assert track[-1]["mode"] == "loiter"
+
+
+def _long_pieces(start, heading, n=5):
+    """n straight 800 m pieces turning 20 deg right at each joint (12 points each)."""
+    out, p0, h = [], np.asarray(start, dtype=float) + 300.0 * np.array(
+        [math.cos(heading), math.sin(heading)]), heading
+    knots = clamped_uniform_knots(4, 12)
+    for _ in range(n):
+        u = np.array([math.cos(h), math.sin(h)])
+        pts = p0 + np.linspace(0.0, 800.0, 12)[:, None] * u
+        out.append(SplinePiece(4, knots, np.round(pts, 2)))
+        p0, h = pts[-1], h + math.radians(20)
+    return out
+
+
+def test_killed_companion_restarts_recovers_its_pieces_and_rejoins(tmp_path):
+    import signal
+
+    mission = default_mission()
+    v = mission.vehicles[0]
+    pieces = _long_pieces(v.start_ne_m, v.start_heading_rad)
+    speed = v.airframe.speed_mps
+    offsets = np.concatenate([[0.0], np.cumsum([p.length_m for p in pieces])[:-1]]) / speed
+    path_s = sum(p.length_m for p in pieces) / speed
+    ap_port, gl_port, ground_port = free_port(), free_port(), free_port()
+    key_file = write_key(tmp_path)
+    epoch = time.time() + 0.5
+    common = ["--time-scale", str(K), "--epoch", repr(epoch), "--key-file", str(key_file),
+              "-o", str(tmp_path), "--duration", "3000"]
+    clock = MissionClock(epoch, K)
+    ground = Link("ground", local=("127.0.0.1", ground_port), key=KEY,
+                  peers=[("127.0.0.1", gl_port)], system_id=255, component_id=190)
+    ap = Program(["autopilot", "--vehicle", "uav1", "--listen", f"udp:127.0.0.1:{ap_port}",
+                  "--no-gcs", *common], cwd=tmp_path)
+    onboard_args = ["onboard", "--vehicle", "uav1", "--autopilot", f"udp:127.0.0.1:{ap_port}",
+                    "--listen", f"udp:127.0.0.1:{gl_port}", "--ground",
+                    f"udp:127.0.0.1:{ground_port}", "--team", f"udp:127.0.0.1:{free_port()}",
+                    "--peer", f"udp:127.0.0.1:{free_port()}", *common]
+    obs = [Program(onboard_args, cwd=tmp_path)]
+    T0 = None
+    answers = []  # (mission time, from_time, pieces sent)
+    kill_t = None
+    try:
+        wall_end = time.monotonic() + 150.0
+        while time.monotonic() < wall_end and (T0 is None or clock.now() < T0 + path_s + 60):
+            for m in ground.poll(0.01):
+                if m.get_type() != "AS_PIECES_REQUEST":
+                    continue
+                if T0 is None:
+                    T0 = clock.now() + LEAD_S
+                if answers and answers[-1][3] == m.request_id:
+                    continue  # answered already (the request repeats until the answer lands)
+                starts = T0 + offsets
+                keep = [k for k in range(len(pieces))  # pieces that end after from_time
+                        if starts[k] + pieces[k].length_m / speed > m.from_time]
+                ground.send(mavlink.MAVLink_as_retask_message(
+                    m.from_time, keep[0], 0, 1, len(keep), m.request_id))
+                for k in keep:
+                    ground.send(piece_message(pieces[k], vehicle=0, phase=1, segment_index=k,
+                                              start_time_s=float(starts[k]), speed_mps=speed,
+                                              last=k == len(pieces) - 1))
+                answers.append((clock.now(), m.from_time, len(keep), m.request_id))
+            if T0 is not None and kill_t is None and clock.now() >= T0 + 50.0:
+                obs[0].proc.send_signal(signal.SIGKILL)  # the supervisor's job: restart it
+                obs[0].proc.wait(10)
+                kill_t = clock.now()
+                obs.append(Program(onboard_args, cwd=tmp_path))
+    finally:
+        ground.close()
+        rcs = [ob.stop() for ob in obs] + [ap.stop()]
+    assert rcs[0] == -signal.SIGKILL and rcs[1:] == [0, 0], obs[-1].stderr
+    assert kill_t is not None and len(answers) == 2
+    assert answers[1][1] >= kill_t and answers[1][2] < len(pieces)  # from now on, fewer pieces
+    track = read_track(tmp_path / "uav1_autopilot.csv")
+    t_tr = np.array([float(r["time_s"]) for r in track])
+    mode = np.array([r["mode"] for r in track])
+    # the autopilot loitered while no companion commanded it, then the new one took over
+    gap = np.flatnonzero((t_tr > kill_t) & (mode == "loiter"))
+    assert gap.size
+    assert t_tr[gap[0]] - kill_t < 1.0 + 0.2  # guided timeout (1 s) + one report period
+    back = np.flatnonzero((t_tr > t_tr[gap[0]]) & (mode == "guided"))
+    assert back.size
+    t_back = t_tr[back[0]]
+    print(f"restart gap: {t_back - kill_t:.1f} mission s, "
+          f"{(t_back - kill_t) / K:.1f} wall s (kill to the first new target)")
+    # rejoined: on the path again before its end
+    from aerospline.sim.path import PathTable
+
+    dense = PathTable.from_trajectories([Trajectory.of(pieces, speed)], spacing_m=0.5).pos_ne_m
+    p_tr = np.array([(float(r["north_m"]), float(r["east_m"])) for r in track])
+    late = (t_tr > t_back) & (mode == "guided")
+    xtrack = np.array([np.min(np.hypot(*(dense - p).T)) for p in p_tr[late]])
+    on = np.convolve(xtrack < 5.0, np.ones(50), "valid") == 50  # 5 s within 5 m
+    assert on.any()
+    summary = json.loads((tmp_path / "uav1_onboard.json").read_text())
+    assert summary["pieces_accepted"] == answers[1][2] and summary["retasks"] == 1
