@@ -830,7 +830,6 @@ class _Scan:
 
     def queue(self, res) -> list:
         """Candidate events over the rows so far: (phase time, order, kind, vehicle, payload)."""
-        f, m, cfg = self.f, self.f.m, self.f.cfg
         T = res.phase_time_s
         out = []
         ids = [v.spec.id for v in self.fl]
@@ -846,20 +845,25 @@ class _Scan:
         for vid, lost_at_s in res.lost:
             out.append((min(lost_at_s - self.t0, float(T[-1])), 0, "fault", ids.index(vid),
                         Fault(vid, lost_at_s)))
-        for i, v in enumerate(self.fl):
-            act = res.active[:, i].copy()
-            act[0] = True
+        for i in range(len(self.fl)):
             for j in self.present:
-                d, inside = inside_footprint(res.pos_ne_m[:, i],
-                                             m.targets[j].true_location_ne_m,
-                                             v.spec.sensor.footprint_radius_m)
-                ks = footprint_looks(T, inside & act,
-                                     inside_before=f.inside.get((v.idx, j), False),
-                                     look_interval_s=cfg.look_interval_s,
-                                     next_look_s=f.next_look.get((v.idx, j), 0.0) - self.t0)
+                d, ks = self.looks(res, i, j)
                 for k in ks:
                     out.append((float(T[k]), 2, "look", i, (j, float(d[k]), int(k))))
         return out
+
+    def looks(self, res, i: int, j: int) -> tuple[np.ndarray, np.ndarray]:
+        """Distances of vehicle ``i`` to target ``j`` over the rows, and the rows it looks at."""
+        f, v = self.f, self.fl[i]
+        act = res.active[:, i].copy()
+        act[0] = True
+        d, inside = inside_footprint(res.pos_ne_m[:, i], f.m.targets[j].true_location_ne_m,
+                                     v.spec.sensor.footprint_radius_m)
+        ks = footprint_looks(res.phase_time_s, inside & act,
+                             inside_before=f.inside.get((v.idx, j), False),
+                             look_interval_s=f.cfg.look_interval_s,
+                             next_look_s=f.next_look.get((v.idx, j), 0.0) - self.t0)
+        return d, ks
 
     def process(self, res) -> dict | None:
         """Act on the events of the rows that came since the last call; returns the trigger."""
@@ -952,9 +956,16 @@ class _Scan:
         return rows.snap(self.trig)
 
     def remember_inside(self, res, k_sw: int) -> None:
-        """Who is inside a footprint at the switch, for the next phase's passes."""
-        m = self.f.m
+        """Who is inside a footprint at the switch, and when periodic looks are next due, for
+        the next phase's passes (its first row is the switch row)."""
+        m, every_s = self.f.m, self.f.cfg.look_interval_s
         for v_i, v in enumerate(self.fl):
             for j in self.present:
+                if every_s is not None:
+                    ks = self.looks(res, v_i, j)[1]
+                    ks = ks[ks < k_sw]
+                    if ks.size:
+                        self.f.next_look[(v.idx, j)] = (
+                            self.t0 + float(res.phase_time_s[ks[-1]]) + every_s)
                 d = np.linalg.norm(res.pos_ne_m[k_sw, v_i] - m.targets[j].true_location_ne_m)
                 self.f.inside[(v.idx, j)] = bool(d <= v.spec.sensor.footprint_radius_m)
