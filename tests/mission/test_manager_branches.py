@@ -71,7 +71,8 @@ class _PlannerSpy:
         if seconds_per_plan is not None:
             # the manager measures planning time with its module's clock: a fake one that only
             # moves while the planner runs, by exactly seconds_per_plan a call
-            monkeypatch.setattr(manager, "time", SimpleNamespace(perf_counter=lambda: self.clock[0]))
+            fake = SimpleNamespace(perf_counter=lambda: self.clock[0])
+            monkeypatch.setattr(manager, "time", fake)
 
 
 # -- 1. the budget of a re-tasked vehicle ------------------------------------------------------
@@ -281,8 +282,9 @@ def _passes(times, gap_s):
 def test_periodic_looks_come_every_interval_and_never_see_with_probability_zero(small,
                                                                                  monkeypatch):
     """look_interval_s = 2 s, probability 0: uav2 looks at T1 on entering the footprint and
-    then exactly every 2 s while inside, also across a switch while inside (uav1 lost at
-    141 s), and never detects it; T1 ends abandoned."""
+    exactly every 2 s while inside, also across a switch while inside (uav1 lost at 141 s:
+    the looks go on on schedule, no extra look at the switch), and never detects it; T1 ends
+    abandoned."""
     spy = _LookSpy(monkeypatch)
     m = R(with_detection_probability(small, 0.0), faults=(Fault("uav1", 141.0),))
     res = run_mission(m, seed=0, config=ManagerConfig(adaptive_latency=False,
@@ -294,12 +296,13 @@ def test_periodic_looks_come_every_interval_and_never_see_with_probability_zero(
     assert len(t) >= 5 and t[0] < 141.0 < t[-1]  # looks before and after the switch
     (one_pass,) = _passes(t, 2.0 + 1e-6)
     np.testing.assert_allclose(np.diff(one_pass), 2.0, atol=1e-6)
-    # the looks span the pass through the footprint: first at entry, last within 2 s of exit
+    # the first look at entry into the footprint; looks go on until T1 is resolved (abandoned
+    # when uav2 covers T1.L2, its last location)
     tr = res.tracks["uav2"]
     inside = np.linalg.norm(tr.pos_ne_m - small.targets[0].true_location_ne_m, axis=1) <= 150.0
-    t_in = tr.time_s[inside]
-    assert t[0] == pytest.approx(t_in[0], abs=1e-6)
-    assert 0.0 <= t_in[-1] - t[-1] < 2.0
+    assert t[0] == pytest.approx(tr.time_s[inside][0], abs=1e-6)
+    (ab,) = [e for e in events(res, EventKind.TARGET_ABANDONED) if e.data["target"] == "T1"]
+    assert 0.0 <= ab.time_s - t[-1] < 2.0
 
 
 def test_periodic_looks_detect_at_a_look_and_later_looks_see_more(small, monkeypatch):
