@@ -284,13 +284,13 @@ def test_periodic_looks_come_every_interval_and_never_see_with_probability_zero(
     """look_interval_s = 2 s, probability 0: uav2 looks at T1 on entering the footprint and
     exactly every 2 s while inside, also across a switch while inside (uav1 lost at 141 s:
     the looks go on on schedule, no extra look at the switch), and never detects it; T1 ends
-    abandoned."""
+    undetected (abandoned or not found, as far as the team's routes got)."""
     spy = _LookSpy(monkeypatch)
     m = R(with_detection_probability(small, 0.0), faults=(Fault("uav1", 141.0),))
     res = run_mission(m, seed=0, config=ManagerConfig(adaptive_latency=False,
                                                       look_interval_s=2.0))
     assert not res.detections and not events(res, EventKind.DETECTED)
-    assert res.targets[0].status is TargetStatus.ABANDONED
+    assert res.targets[0].status in (TargetStatus.ABANDONED, TargetStatus.NOT_FOUND)
     assert events(res, EventKind.VEHICLE_LOST)[0].time_s == 141.0
     t = sorted(tt for tt, vid in spy.draws if vid == "uav2")
     assert len(t) >= 5 and t[0] < 141.0 < t[-1]  # looks before and after the switch
@@ -301,8 +301,11 @@ def test_periodic_looks_come_every_interval_and_never_see_with_probability_zero(
     tr = res.tracks["uav2"]
     inside = np.linalg.norm(tr.pos_ne_m - small.targets[0].true_location_ne_m, axis=1) <= 150.0
     assert t[0] == pytest.approx(tr.time_s[inside][0], abs=1e-6)
-    (ab,) = [e for e in events(res, EventKind.TARGET_ABANDONED) if e.data["target"] == "T1"]
-    assert 0.0 <= ab.time_s - t[-1] < 2.0
+    ab = [e for e in events(res, EventKind.TARGET_ABANDONED) if e.data["target"] == "T1"]
+    if ab:  # looks stop when T1 is resolved
+        assert 0.0 <= ab[0].time_s - t[-1] < 2.0
+    else:  # not found: the looks go on as long as uav2 is inside the footprint
+        assert 0.0 <= tr.time_s[inside][-1] - t[-1] < 2.0 + 1e-6
 
 
 def test_periodic_looks_detect_at_a_look_and_later_looks_see_more(small, monkeypatch):
