@@ -1,4 +1,4 @@
-"""``aerospline campaign [MISSION] --runs N``: Monte Carlo runs of a mission on Dask (issue 7).
+"""``aerospline campaign [MISSION] --runs N``: Monte Carlo runs of a mission on Dask.
 
 Run ``k`` of ``--runs N --seed S`` has the seed ``S + k``. Its parameters are drawn from that
 seed (``aerospline.mission.campaign``: ``--vary KEY=LO:HI``, ``--vary

@@ -1,4 +1,4 @@
-"""``aerospline fly [PLAN_DIR | TRAJ.json ...]``: fly planned trajectories in JSBSim (issue 6).
+"""``aerospline fly [PLAN_DIR | TRAJ.json ...]``: fly planned trajectories in JSBSim.
 
 What it accepts (each positional argument is a folder or a file; default ``plan``):
 

@@ -1,4 +1,4 @@
-"""``aerospline simulate [PLAN_DIR]``: fly a plan as a coordinated team in wind (issue 4).
+"""``aerospline simulate [PLAN_DIR]``: fly a plan as a coordinated team in wind.
 
 Reads a plan directory written by ``aerospline plan`` (docs/plan-format.md); without one it
 plans the embedded default mission first (``aerospline.mission.planner.plan_mission``). The

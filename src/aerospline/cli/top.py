@@ -1,6 +1,6 @@
 """``aerospline top INSTANCE.txt``: solve a Chao-Golden-Wasil team orienteering instance.
 
-Benchmark mode of the team planner (issue 3): Euclidean distances between the file's points,
+Benchmark mode of the team planner: Euclidean distances between the file's points,
 every vehicle from the first point to the last within ``tmax``. Prints the score and routes;
 ``--json`` prints ``{"instance", "score", "routes", "seconds"}`` where each route lists point
 indices in visiting order, start and end included. A vehicle whose end is out of reach (tmax

@@ -1,4 +1,4 @@
-"""Compiled twins of the coordination tick (Sec. 5; algorithms.md Sec. 2.2-2.5).
+"""Compiled twins of the coordination tick (Sec. 5; docs/background.md §2).
 
 The simulator runs one coordination tick every 0.2 s for the whole team; with a handful of
 vehicles, numpy's per-call overhead dominates the reference functions of

@@ -1,6 +1,6 @@
 """Proportional-integral consensus on coordination states, discrete time (Sec. 5).
 
-algorithms.md Sec. 2.2-2.5, after Xargay et al., JGCD 36(2), 2013 (the paper's Ref. 6/10):
+docs/background.md §2, after Xargay et al., JGCD 36(2), 2013 (the paper's Ref. 6/10):
 
     E_i   = sum_{j in N_i} (xi_i - xi_hat_j)                      disagreement, s
     leader:     u_1 = 1 - a E_1                                   (no integrator: pins the clock)
@@ -29,7 +29,7 @@ from aerospline.errors import InputError
 
 @dataclass(frozen=True)
 class ConsensusGains:
-    """Gains of the PI consensus law (algorithms.md Sec. 2.3).
+    """Gains of the PI consensus law (docs/background.md §2.2).
 
     Parameters
     ----------
@@ -93,7 +93,7 @@ def rate_command(chi, e_s, is_leader, gains: ConsensusGains) -> np.ndarray:
 def speed_command(u, desired_speed_mps, along_error_m, psi_e_rad, course_rad, *,
                   min_speed_mps: float, max_speed_mps: float, k_l_per_s: float,
                   gains: ConsensusGains, wind_ne_mps=(0.0, 0.0)):
-    """Airspeed command v_c from the rate command u (algorithms.md Sec. 2.2), saturated.
+    """Airspeed command v_c from the rate command u (docs/background.md §2.2), saturated.
 
     Parameters
     ----------
@@ -153,7 +153,7 @@ def consensus_step(xi_s, estimates_s, chi, is_leader, desired_speed_mps, along_e
                    psi_e_rad, course_rad, dt_s: float, gains: ConsensusGains, *,
                    min_speed_mps: float, max_speed_mps: float, k_l_per_s: float,
                    wind_ne_mps=(0.0, 0.0)) -> ConsensusStep:
-    """One coordination tick of algorithms.md Sec. 2.5, steps 3-5 (rate limit left to caller).
+    """One coordination tick of docs/background.md §2.4, steps 3-5 (rate limit left to caller).
 
     ``estimates_s`` (n, n) holds the latest neighbour estimates (NaN where unheard), e.g. from
     :meth:`aerospline.coordination.network.NeighbourEstimates.estimates`. A vehicle that hears

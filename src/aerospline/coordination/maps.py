@@ -1,6 +1,6 @@
 """Coordination maps eta_i and coordination states xi_i for equal-duration segments (Sec. 5).
 
-Keller's segmentation (Sec. 2, 6.3; algorithms.md Sec. 2.1): every vehicle's path is cut into
+Keller's segmentation (Sec. 2, 6.3; docs/background.md §2.1): every vehicle's path is cut into
 segments k = 0..K-1 that share one nominal duration ``T_k`` across the team. The desired speed
 of vehicle i is then piecewise constant, ``v_d,i,k = L_i,k / T_k``, its nominal progress
 ``l_d,i(t_d)`` is piecewise linear, and the coordination map is its inverse

@@ -1,4 +1,4 @@
-"""The inter-vehicle network that carries coordination states (Sec. 5; algorithms.md Sec. 2.4-2.5).
+"""The inter-vehicle network that carries coordination states (Sec. 5; docs/background.md §2.3-2.4).
 
 Each vehicle broadcasts (i, xi_i, t_stamp) at a fixed rate (default 5 Hz). Every directed link
 j -> i that the topology allows at that instant delivers the packet with probability 1 - p

@@ -1,6 +1,6 @@
 """The mission file ``aerospline.mission/1`` (YAML or JSON): schema, loader and default mission.
 
-The contract is ``shared/design/mission-format.md``. Loading runs in two passes:
+The contract is docs/mission-format.md. Loading runs in two passes:
 
 1. pydantic checks shape: required and unknown keys, types, NaN and infinity, ranges of single
    numbers (latitudes, probabilities, positive speeds, ...). Every failure is reported, each with

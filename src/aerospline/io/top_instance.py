@@ -1,6 +1,6 @@
 """Reader of the Chao, Golden & Wasil (1996) team orienteering instance files.
 
-Format (``../shared/benchmarks/top/SOURCE.md``)::
+Format (docs/background.md §6)::
 
     n N          number of points
     m P          number of vehicles

@@ -1,4 +1,4 @@
-"""Monte Carlo campaigns (issue 7): what varies from run to run, sampled from the run's seed.
+"""Monte Carlo campaigns: what varies from run to run, sampled from the run's seed.
 
 A campaign runs one mission many times. Run ``k`` of a campaign seeded ``S`` has the seed
 ``S + k``; everything that differs between runs is a pure function of that seed:

@@ -8,9 +8,9 @@ vehicle's dense path is fitted to 12-point quartic pieces that break at every su
 break a limit re-fitted; InfeasibleError names a leg no fit makes flyable).
 
 Planning radius: the planner turns no tighter than r_plan = max(r_min / 0.7, r_wind), where
-r_min / 0.7 leaves the path follower 30 % of the bank authority (algorithms.md §1.4 margin rule)
-and r_wind = (V + W)^2 / (g tan phi_max) / 0.9 is the radius the aircraft can still hold over the
-ground with a tailwind W of the mission's mean wind plus gusts.
+r_min / 0.7 leaves the path follower 30 % of the bank authority (the margin rule of
+docs/background.md §1.4) and r_wind = (V + W)^2 / (g tan phi_max) / 0.9 is the radius the
+aircraft can still hold over the ground with a tailwind W of the mission's mean wind plus gusts.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ from aerospline.spline.flyable import FIT_TOLERANCE_M, fit_feasible
 from aerospline.spline.trajectory import Mark
 from aerospline.units import G_MPS2
 
-#: Share of the bank authority the planned path may use (algorithms.md §1.4).
+#: Share of the bank authority the planned path may use (docs/background.md §1.4).
 BANK_MARGIN = 0.7
 
 

@@ -116,7 +116,7 @@ def _rascal() -> Airframe:
 def _j3cub() -> Airframe:
     """JSBSim's J3Cub (the model shipped in the jsbsim wheel), for missions flown in JSBSim.
 
-    Identified from JSBSim 1.3.3 runs by ``tools/identify_j3cub.py`` (issue 6), flying the
+    Identified from JSBSim 1.3.3 runs by ``tools/identify_j3cub.py``, flying the
     model with aerospline's own loops (sim/autopilot.py) at 30 m/s, 300 m:
 
     - speed band: the slowest and fastest true airspeeds (of 20, 22.5, 25, 30, ..., 50 m/s) at
@@ -145,7 +145,7 @@ def _j3cub() -> Airframe:
 
 
 #: Preset airframes by name. ``rascal``: a Rascal-class 110-inch fixed wing (Sec. 7).
-#: ``j3cub``: JSBSim's J3Cub, for missions flown in JSBSim (``aerospline fly``, issue 6).
+#: ``j3cub``: JSBSim's J3Cub, for missions flown in JSBSim (``aerospline fly``).
 PRESETS: dict[str, Airframe] = {"rascal": _rascal(), "j3cub": _j3cub()}
 
 

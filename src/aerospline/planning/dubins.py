@@ -1,4 +1,4 @@
-"""Dubins shortest paths between poses (algorithms.md Sec. 5; Dubins 1957).
+"""Dubins shortest paths between poses (docs/background.md §5; Dubins 1957).
 
 Frame (``aerospline.units``): x north, y east, heading psi clockwise from north, so the
 kinematics read x' = cos psi, y' = sin psi, psi' = sigma / rho per metre of arc. A turn with
@@ -7,7 +7,7 @@ is a left turn. Word names below are physical (R = right = psi increasing), so t
 textbook's counter-clockwise "LSL" on (x, y, theta) is our ``RSR``.
 
 The six words are those of Shkel & Lumelsky (2001); their segment lengths (t, p, q) are
-the closed forms of algorithms.md Sec. 5, in units of the radius rho.
+the closed forms of docs/background.md §5, in units of the radius rho.
 
 Kernels are numba-compiled scalar loops with thin numpy wrappers; they are used as the A*
 heuristic (:mod:`aerospline.planning.lattice`) and for path shortcutting.

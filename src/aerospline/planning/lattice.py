@@ -1,6 +1,6 @@
 """Low-level planner G_L: A* over the motion-primitive lattice among no-fly zones (Sec. 4).
 
-The search (algorithms.md Sec. 3.3-3.4) runs on (north, east, heading) lattice states whose edges
+The search (docs/background.md §3.2) runs on (north, east, heading) lattice states whose edges
 are the primitives of a :class:`~aerospline.planning.primitives.PrimitiveSet`; edge cost is flight
 time and the heuristic is the Dubins length to the goal pose divided by the speed, which is
 admissible and consistent because every primitive is a curve of curvature <= 1 / r_min. The goal is

@@ -1,6 +1,6 @@
 """State-lattice motion primitives generated from the airframe's own roll dynamics (Sec. 4, Fig. 2).
 
-Lattice (algorithms.md Sec. 3.1): states (north, east, heading) on a square grid of step
+Lattice (docs/background.md §3.1): states (north, east, heading) on a square grid of step
 ``resolution_m`` with 16 headings whose straight moves end on grid points, i.e. the directions
 (1, 0), (2, 1), (1, 1), (1, 2) per quadrant (0, 26.57, 45, 63.43 deg, ...).
 
@@ -56,7 +56,7 @@ class LatticeSpec:
     Parameters
     ----------
     resolution_m : float
-        Grid step, m (> 0); about r_min / 4 to r_min / 2 (algorithms.md Sec. 3.1).
+        Grid step, m (> 0); about r_min / 4 to r_min / 2 (docs/background.md §3.1).
     straight_steps : tuple of int
         Straight primitives, in multiples of each heading's grid direction.
     turn_bins : tuple of int
@@ -66,7 +66,7 @@ class LatticeSpec:
     limit_fraction : float
         Fraction in (0, 1] of the bank limit and of the aileron authority (hence of p_max) the
         turns use. Below 1 it leaves the margin that a spline fitted to a chain of primitives
-        needs to stay feasible (algorithms.md Sec. 1.4 suggests planning at ~0.7-0.8 of the
+        needs to stay feasible (docs/background.md §1.4 suggests planning at ~0.7-0.8 of the
         limits).
     """
 

@@ -1,7 +1,7 @@
 """Curvature smoothing of planner paths: bounded roll rate before the spline fit (Sec. 3, 6.1).
 
 Dubins legs and lattice shortcuts join straights and arcs with a step in curvature, which asks
-for an infinite roll rate (p = V^3 cos^2(phi) dkappa/ds / g, algorithms.md notation). A spline
+for an infinite roll rate (p = V^3 cos^2(phi) dkappa/ds / g, docs/background.md notation). A spline
 fitted tightly to such a path overshoots in bank and roll rate. This kernel rebuilds the path
 from its curvature profile with every step turned into an S-shaped ramp (two passes of a box
 filter: piecewise-quadratic curvature) whose slope keeps the roll rate, and whose curvature

@@ -1,4 +1,4 @@
-"""Autopilot loops and path guidance for a 6-DOF aircraft (the JSBSim flight check, issue 6).
+"""Autopilot loops and path guidance for a 6-DOF aircraft (the JSBSim flight check).
 
 The loops follow the usual successive-loop-closure block diagram (Beard & McLain 2012, ch. 6):
 

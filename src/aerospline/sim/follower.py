@@ -7,9 +7,9 @@ tangent T and the normal N = T turned +90 deg, i.e. to the right of the path):
     psi_e = wrap(chi - psi_T(l))              course error, rad
 
 In wind, guidance runs on the ground velocity: speed V_g and course chi replace V and psi
-(algorithms.md Sec. 1.4). Because l is a state driven by the law below and not a closest-point
+(docs/background.md §1.4). Because l is a state driven by the law below and not a closest-point
 projection, the error kinematics have no singularity at the centre of curvature (Soetanto,
-Lapierre & Pascoal 2003; Lapierre et al. 2006; algorithms.md Sec. 1.2-1.3):
+Lapierre & Pascoal 2003; Lapierre et al. 2006; docs/background.md §1.2-1.3):
 
     l_dot = V_g cos psi_e + K_l x_F
     r_c   = kappa l_dot + delta_dot - k_psi e - gamma V_g y_F (sin psi_e - sin delta) / e,
@@ -42,7 +42,7 @@ class FollowerKind(enum.Enum):
 
 
 class ApproachKind(enum.Enum):
-    """Shape of the approach angle delta(y_F) (algorithms.md Sec. 1.4)."""
+    """Shape of the approach angle delta(y_F) (docs/background.md §1.4)."""
 
     TANH = "tanh"  # delta = -theta_a tanh(k_delta y_F)
     LOOK_AHEAD = "look-ahead"  # delta = -asin(y_F / sqrt(y_F^2 + d^2)) = -atan(y_F / d)
@@ -50,7 +50,7 @@ class ApproachKind(enum.Enum):
 
 @dataclass(frozen=True)
 class VirtualTargetGains:
-    """Gains of the virtual-target law; defaults of algorithms.md Sec. 1.5 [D].
+    """Gains of the virtual-target law; defaults of docs/background.md §1.5.
 
     Parameters
     ----------
@@ -109,7 +109,8 @@ class L1Gains:
 
 @dataclass(frozen=True)
 class RollLoopGains:
-    """Second-order roll loop phi'' + 2 zeta w phi' + w^2 phi = w^2 phi_c (algorithms.md 1.4)."""
+    """Second-order roll loop phi'' + 2 zeta w phi' + w^2 phi = w^2 phi_c (docs/background.md
+    §1.4)."""
 
     omega_radps: float = 4.0
     zeta: float = 0.8
@@ -152,7 +153,7 @@ def virtual_target_law(x_f_m, y_f_m, psi_e_rad, kappa_per_m, ground_speed_mps,
                        gains: VirtualTargetGains):
     """Virtual-target rate l_dot (m/s) and course-rate command r_c (rad/s), each (n,).
 
-    algorithms.md Sec. 1.3-1.4; the ratio (sin psi_e - sin delta)/e falls back to cos psi_e as
+    docs/background.md §1.3-1.4; the ratio (sin psi_e - sin delta)/e falls back to cos psi_e as
     e -> 0.
     """
     v = ground_speed_mps
@@ -169,7 +170,7 @@ def virtual_target_law(x_f_m, y_f_m, psi_e_rad, kappa_per_m, ground_speed_mps,
 
 
 def lyapunov(x_f_m, y_f_m, psi_e_rad, gains: VirtualTargetGains):
-    """W = (x_F^2 + y_F^2)/2 + (psi_e - delta)^2 / (2 gamma), m^2 (algorithms.md Sec. 1.4)."""
+    """W = (x_F^2 + y_F^2)/2 + (psi_e - delta)^2 / (2 gamma), m^2 (docs/background.md §1.4)."""
     delta, _ = approach_angle(y_f_m, gains)
     e = np.asarray(psi_e_rad) - delta
     return 0.5 * (np.square(x_f_m) + np.square(y_f_m)) + e * e / (2 * gains.gamma_per_m2)
@@ -210,7 +211,7 @@ def l1_distance(ground_speed_mps, gains: L1Gains):
 def roll_loop(phi_c_rad, phi_rad, p_radps, airframe: Airframe, gains: RollLoopGains):
     """Aileron delta_a (Eq. 1 units) that makes the bank track phi_c, clipped to the authority.
 
-    delta_a = [w^2 (phi_c - phi) - (2 zeta w + L_p) p] / L_delta_a (algorithms.md Sec. 1.4),
+    delta_a = [w^2 (phi_c - phi) - (2 zeta w + L_p) p] / L_delta_a (docs/background.md §1.4),
     clipped to +-(-L_p p_max / L_delta_a) so the roll rate stays within p_max.
     """
     w, z = gains.omega_radps, gains.zeta

@@ -1,4 +1,4 @@
-"""Independent flight check: fly aerospline trajectories in JSBSim's 6-DOF model (issue 6).
+"""Independent flight check: fly aerospline trajectories in JSBSim's 6-DOF model.
 
 Only this module imports :mod:`jsbsim` (inside functions), so the rest of the package imports
 without it. The loops and guidance are aerospline's own (:mod:`aerospline.sim.autopilot`);
@@ -68,7 +68,7 @@ _E2 = 6.69437999014e-3
 _R_NORTH_M = _A_M * (1 - _E2)
 _R_EAST_M = _A_M
 
-#: Capture window excluded from the cross-track statistics, s (issue 6).
+#: Capture window excluded from the cross-track statistics, s.
 CAPTURE_S = 20.0
 
 #: Guidance gains tuned for the J3Cub in JSBSim (bench/jsbsim_bench.py layout, 5 m/s wind):

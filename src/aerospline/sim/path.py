@@ -1,6 +1,6 @@
 """Path adapter for the followers: position, tangent heading and signed curvature by arc length.
 
-algorithms.md Sec. 1.1: a follower needs P(l), the tangent heading psi_T(l) (clockwise from north)
+docs/background.md §1.1: a follower needs P(l), the tangent heading psi_T(l) (clockwise from north)
 and the signed curvature kappa(l) = d psi_T / d l = (x'y'' - y'x'') / |r'|^3 (positive: the path
 turns right). The exact values come from :meth:`Trajectory.derivatives_at_length`; for the
 simulator's inner loop :class:`PathTable` samples them once on a uniform arc-length grid and

@@ -130,7 +130,7 @@ class SimConfig:
 
 @dataclass(frozen=True)
 class SimMetrics:
-    """Figures of a run (issue 4 "Metrics"); times in s, lengths in m.
+    """Figures of a run; times in s, lengths in m.
 
     cross_track_* count each vehicle from its capture on; coordination_error_max_s from the time
     all vehicles are captured; arrival spreads are per segment end (NaN where fewer than two

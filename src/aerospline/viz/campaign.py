@@ -1,4 +1,4 @@
-"""Figures of a Monte Carlo campaign (issue 7): histograms and success against conditions.
+"""Figures of a Monte Carlo campaign: histograms and success against conditions.
 
 ``plot_campaign(rows, summary, out_dir)`` writes
 

@@ -1,4 +1,4 @@
-"""Figures of coordinated execution (issue 4): Figs. 1, 11, 12 of the paper, coordination error.
+"""Figures of coordinated execution: Figs. 1, 11, 12 of the paper, coordination error.
 
 * :func:`plot_segments` — Fig. 1: above, the planned paths with their sub-goals; below, the
   equal-duration segments in alternating colours, numbered.

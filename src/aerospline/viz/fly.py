@@ -1,4 +1,4 @@
-"""Planned-against-flown figure of a JSBSim flight check (``aerospline fly``, issue 6)."""
+"""Planned-against-flown figure of a JSBSim flight check (``aerospline fly``)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Figures of a whole mission run (issue 5): overview map and the Fig. 1/11/12-like views.
+"""Figures of a whole mission run: overview map and the Fig. 1/11/12-like views.
 
 * :func:`plot_overview` — area, no-fly zones, every target's probable and true locations, the
   flown tracks, detections, confirmation orbits and lost vehicles.

@@ -1,4 +1,4 @@
-"""Team orienteering (algorithms.md §4): the paper's greedy multi-agent search and an ILS.
+"""Team orienteering (docs/background.md §4): the paper's greedy multi-agent search and an ILS.
 
 The solver is independent of geometry. It takes a travel-cost matrix over nodes (seconds or
 metres, possibly asymmetric), a score per node, and per vehicle a start node, an end node and
@@ -15,7 +15,7 @@ Two methods:
 * :attr:`Method.GREEDY` -- the paper's baseline ("a greedy search which runs a series of graph
   searches for each agent", Sec. 4): agent after agent, extend the agent's path with the
   unvisited waypoint of best score / added cost that still lets it reach its goal in budget.
-* :attr:`Method.ILS` -- iterated local search (algorithms.md §4.3): best-ratio insertion,
+* :attr:`Method.ILS` -- iterated local search (docs/background.md §4): best-ratio insertion,
   cost-reducing local search (2-opt, or-opt, relocate and swap between vehicles), replace,
   and a perturbation (shake, ruin-and-recreate, or an exchange of two routes' tails) with
   annealing-style acceptance and restarts from the best. Its hot loops are numba kernels,

@@ -101,7 +101,7 @@ def _commit_improving(cost, budgets, R, L, rc, k, saved, saved_len):
 
 @njit(cache=True, nogil=True)
 def _insert_greedy(cost, scores, budgets, wps, allowed, R, L, rc, wh, noise, power, rng):
-    """Best-ratio insertion until nothing fits (algorithms.md §4.3, move 1).
+    """Best-ratio insertion until nothing fits (docs/background.md §4, move 1).
 
     Ratio ``scores[u]**power / delta``, multiplied by ``1 + noise * U(0, 1)`` per candidate.
     Only waypoints with ``allowed`` set are considered. Returns the number inserted.
@@ -765,7 +765,7 @@ def _exchange_tails(R, L, wh, k1, k2, i, j):
 
 @njit(cache=True, nogil=True)
 def _perturb(cost, scores, wps, R, L, rc, wh, removed, rng, shake_pos, shake_len, frac):
-    """Ruin part of the solution (algorithms.md §4.3 move 4, with random, related and worst
+    """Ruin part of the solution (docs/background.md §4 move 4, with random, related and worst
     removal variants), or exchange the tails of two routes (a random 2-opt*: a team that
     differs in how the routes split the area, which no single removal reaches).
 

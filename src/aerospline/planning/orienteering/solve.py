@@ -52,7 +52,7 @@ def solve_team_orienteering(
     skip_unreachable: bool = False,
     workers: int | None = None,
 ) -> TeamOrienteeringSolution:
-    """Solve a team orienteering problem (algorithms.md §4) with the greedy or the ILS.
+    """Solve a team orienteering problem (docs/background.md §4) with the greedy or the ILS.
 
     Parameters
     ----------
