@@ -161,13 +161,7 @@ _WORKER_SEED_STEP = 0x632BE59BD9B4E019
 #: at most about one call.
 _CHUNK_TARGET_S = 0.01
 
-# Parallel workers, measured on the five search misses below Chao (p4.2.o, p4.3.o, p4.4.n,
-# p4.4.s, p7.2.q) with per-worker iteration budgets of a 5 s one-worker run, 8 seeds: one
-# worker reaches Chao in 9/40 runs, two independent workers in 16/40. Tried and dropped:
-# the worse worker restarting from the better one's best every 1000-5000 iterations (16-20/40;
-# 36 against 32/80 over 16 seeds, within the noise), worker 1 with the ejection insert
-# (17/40; kept once the route pool came, see ``moves_odd`` in _TUNING) and both workers from
-# the better start (13/40).
+# Parallel workers: independent searches; the variants measured are in bench/README.md.
 
 #: Stall count that never ends a search (``stall_iterations=None``).
 _NO_STALL = 2**62

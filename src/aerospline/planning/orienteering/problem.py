@@ -12,23 +12,12 @@ import numpy as np
 from aerospline.errors import InfeasibleError, InputError
 
 #: Search tunables (module level so the benchmark can study them; not part of the API).
-#: ``moves`` 0: none of the inter-route segment moves below. Measured on all 387 Chao instances
-#: at 5 s: with ejection insert (4) 12 below Chao's reference and 25/27 best-knowns against 11
-#: and 26/27 without (8 seeds of the 5 search misses: 11 against 9 of 40 reach Chao): within the
-#: seed-to-seed noise, so the cheaper search stays the default (``bench/top_bench.py --moves``).
-#: Route pool (see :func:`_recombine`): routes of solutions scoring at least ``pool_frac`` of
-#: the worker's best are pooled (at most ``pool_size`` distinct ones per worker); every
-#: ``pool_every`` iterations of each worker and at the end, the best team of pooled routes is
-#: sought, with ``pack_share`` of the time limit for the final set packing (rounds: a third
-#: of that each). ``moves_odd``: the move bits of the odd workers. Measured on the six search
-#: misses below Chao (p4.2.o, p4.3.o, p4.3.r, p4.4.n, p4.4.s, p7.2.q), 7 seeds at 5 s, runs
-#: reaching Chao: 23/42 with the pool packed at the end only, 25/42 with rounds adopted by every
-#: worker, 27/42 adopted by the worse one, 28/42 with the ejection insert (4) on worker 1 (p7.2.q
-#: 3/7 against 1/7); p4.4.n stays at 976 (977). The perturbation's tail exchange (see
-#: :func:`_perturb`), one of its five variants: p7.2.q reaches 1044 in 12 of 16 seeds at 5 s
-#: against 5 of 16 without it (its 1043 team is a deep local optimum: the 1044 one splits the
-#: area between the two routes differently); all 387 at seed 0: 6 below Chao against 7, 27/27
-#: best-knowns either way.
+#: ``moves``: bits of :data:`_MOVES`, the inter-route segment moves of the local search (0:
+#: none); ``moves_odd`` the same for the odd workers. Route pool (see ``_recombine``): routes
+#: of solutions scoring at least ``pool_frac`` of the worker's best are pooled (at most
+#: ``pool_size`` distinct ones per worker); every ``pool_every`` iterations of each worker and
+#: at the end the best team of pooled routes is sought, with ``pack_share`` of the time limit
+#: for the final set packing. How each value was chosen: bench/README.md.
 _TUNING = {"temperature": 2.0, "restart_factor": 10.0, "removal_frac": 0.35, "moves": 0,
            "pool_frac": 0.97, "pool_size": 20000, "pool_every": 2000, "pack_share": 0.1,
            "moves_odd": 4}
