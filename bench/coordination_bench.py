@@ -2,7 +2,7 @@
 
 Two Rascal-class vehicles fly the default mission's plan for target T1 (cut into the
 equal-duration segment table) in 8 m/s wind from the north-east with 1.5 m/s gusts and 30 %
-packet loss, over 10 seeds. Each seed also sets an initial along-track offset of 0-3 s per
+packet loss, over 20 seeds. Each seed also sets an initial along-track offset of 0-3 s per
 vehicle, so coordination has something to remove. Printed side by side, median and worst over
 the seeds: cross-track RMS and max after capture, arrival spread at the segment ends
 (sub-goals), coordination error, time at the bank / roll-rate limits and at the speed limits,
@@ -18,14 +18,18 @@ it is missing) a stand-in made here: lattice routes (``planning.lattice.solve_ro
 start through T1's locations (uav1: L1 then L3, uav2: L2) back to the goal, at the planner's
 wind-aware radius, each leg fitted with ``fit_path`` (2 m), so pieces end at sub-goals.
 
-Consensus gains default to a = 0.5 /s, b = 0.0625 /s^2 (zeta = 2, omega_n = 0.25 rad/s): with
-the library default 0.2, 0.01 the 10-seed worst spread was 0.78 s (median 0.53 s).
+Consensus gains default to the team gains a = 0.8 /s, b = 0.0625 /s^2 and rate damping 1.5
+(``coordination.consensus.TEAM_GAINS``). The arrival spread's distribution
+over the seeds of the coordinated runs is printed too (sorted, worst seed named): the bound holds
+on every seed or not at all. Measured before: the library default 0.2, 0.01
+left 0.53 s median / 0.78 s worst over 10 seeds; a = 0.5 reached 0.40 / 0.50 s over 20 seeds
+(virtual target) and 0.40 / 0.55 s (L1).
 
 ``--wind MPS`` changes the wind speed (e.g. 6 to compare against the feasible case, see the
 wind note printed at the end).
 
 Usage: ``python bench/coordination_bench.py [--plan DIR] [--fallback-planner] [--seeds N]
-[--wind MPS] [--quick]``.
+[--wind MPS] [--quick] [--gains A,B]``.
 """
 
 from __future__ import annotations
@@ -145,21 +149,24 @@ def main() -> int:
     ap.add_argument("--plan", default=None, help="plan directory to fly")
     ap.add_argument("--fallback-planner", action="store_true",
                     help="use the bench's stand-in planner even if plan_mission exists")
-    ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--wind", type=float, default=8.0, help="mean wind speed, m/s (from NE)")
     ap.add_argument("--quick", action="store_true", help="3 seeds")
     ap.add_argument("--ground-speed-plan", action="store_true",
                     help="nominal timing at constant ground speed (the plan's), not wind-aware")
-    ap.add_argument("--gains", default="0.5,0.0625", metavar="A,B",
-                    help="consensus gains a (1/s), b (1/s^2) (default 0.5,0.0625: zeta 2, "
-                         "omega_n 0.25 rad/s; ConsensusGains() is 0.2,0.01)")
+    ap.add_argument("--gains", default=None, metavar="A,B[,C]",
+                    help="consensus gains a (1/s), b (1/s^2) and rate damping c (default: "
+                         "TEAM_GAINS, 0.8,0.0625,1.5; ConsensusGains() is 0.2,0.01,0)")
     args = ap.parse_args()
     global GAINS
-    if args.gains:
-        from aerospline.coordination.consensus import ConsensusGains
+    from aerospline.coordination.consensus import TEAM_GAINS, ConsensusGains
 
-        a, b = (float(x) for x in args.gains.split(","))
-        GAINS = ConsensusGains(a_per_s=a, b_per_s2=b)
+    GAINS = TEAM_GAINS
+    if args.gains:
+        a, b, *c = (float(x) for x in args.gains.split(","))
+        GAINS = ConsensusGains(a_per_s=a, b_per_s2=b, rate_damping=c[0] if c else 0.0)
+    print(f"consensus gains a = {GAINS.a_per_s:g} /s, b = {GAINS.b_per_s2:g} /s^2, rate "
+          f"damping {GAINS.rate_damping:g}")
     seeds = range(3 if args.quick else args.seeds)
     mission = default_mission()
     rascal = airframe_preset("rascal")
@@ -169,7 +176,7 @@ def main() -> int:
     vec = wind_vector(args.wind, math.radians(FROM_DEG))
     wind = WindModel((float(vec[0]), float(vec[1])), GUST_MPS)
     t0 = time.perf_counter()
-    table = segment_table(trajs, sgps, airframe=rascal,
+    table = segment_table(trajs, sgps, airframes=rascal,
                           wind_ne_mps=None if args.ground_speed_plan else wind.mean_ne_mps)
     t_table = time.perf_counter() - t0
     print(f"plan: {source}, {t_plan:.1f} s; vehicles {names}")
@@ -208,6 +215,13 @@ def main() -> int:
             cells.append(f"{np.nanmedian(v):9.2f} | {np.nanmax(v):9.2f}   ")
         tgt = f"  (target <= {target:g})" if target is not None else ""
         print(f"{label:22s}" + "".join(f"{c:>24s}" for c in cells) + tgt)
+    for fol in ("virtual-target", "l1"):
+        sp = np.array([o["spread"] for o in rows[fol, True]])
+        order = np.argsort(sp)
+        print(f"{fol}/coord arrival spread over {sp.size} seeds: median {np.median(sp):.3f} s, "
+              f"90th percentile {np.percentile(sp, 90):.3f} s, worst {sp.max():.3f} s (seed "
+              f"{int(order[-1])}); {int(np.sum(sp > 0.5))} seeds above 0.5 s; sorted "
+              f"{np.round(sp[order], 2).tolist()}")
     vt = rows["virtual-target", True]
     sp = np.array([o["spreads"] for o in vt])
     per_seg = [float(np.nanmax(c)) if np.any(np.isfinite(c)) else math.nan for c in sp.T]

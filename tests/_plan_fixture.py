@@ -107,3 +107,58 @@ def two_vehicle_plan(*, scale: float = 1.0) -> Plan:
 def write_fixture_plan(path, **kw) -> Path:
     """Write :func:`two_vehicle_plan` to ``path``; returns the directory."""
     return write_plan_dir(path, two_vehicle_plan(**kw))
+
+
+MIXED_MISSION_TEXT = """\
+format: aerospline.mission/1
+name: fixture-mixed-team
+altitude_m: 300
+area:
+  - {north_m: -3000, east_m: -3000}
+  - {north_m: -3000, east_m: 4000}
+  - {north_m: 4000, east_m: 4000}
+  - {north_m: 4000, east_m: -3000}
+wind: {speed_mps: 4, from_deg: 120, gust_mps: 0.5}
+network: {rate_hz: 5, packet_loss: 0.2, range_m: null}
+vehicles:
+  - id: rascal1
+    airframe: rascal
+    start: {north_m: 0, east_m: 0, heading_deg: 0}
+    time_budget_s: 900
+  - id: cub1
+    airframe: j3cub
+    start: {north_m: 0, east_m: 400, heading_deg: 0}
+    time_budget_s: 900
+  - id: slow1
+    airframe: {name: slow, speed_mps: 21, min_speed_mps: 16, max_speed_mps: 26,
+               max_bank_deg: 28, max_roll_rate_dps: 35, roll_time_constant_s: 0.5}
+    start: {north_m: 0, east_m: 800, heading_deg: 0}
+    time_budget_s: 900
+targets:
+  - id: T1
+    locations:
+      - {north_m: 1200, east_m: 0}
+"""
+
+
+def mixed_team_plan() -> Plan:
+    """Three airframes of different speeds, bank and roll limits (the mission's vehicles): a
+    Rascal (22 m/s, 30 deg, 1 s roll), a J3Cub (30 m/s, 30 deg, 0.09 s) and a slower airframe
+    (21 m/s, 16-26 m/s band, 28 deg, 0.5 s). Each flies a straight, a right and a left turn at
+    1.5 times its own least turn radius and a straight (one sub-goal at mid-route); route
+    lengths scale with speed so the nominal durations stay close (about 90-100 s)."""
+    from aerospline.io.mission_file import load_mission
+
+    mission = load_mission(MIXED_MISSION_TEXT)
+    vehicles = {}
+    for k, v in enumerate(mission.vehicles):
+        af = v.airframe
+        r, sc = 1.5 * af.min_turn_radius_m, af.speed_mps / 22.0
+        pts = turn_path((0.0, 400.0 * k), 0.0, [("S", 500 * sc), ("T", r, np.pi / 2),
+                                                 ("S", 600 * sc), ("T", r, -np.pi / 2),
+                                                 ("S", 500 * sc)])
+        traj, sgp, sg_pts = fit_legs(pts, [len(pts) // 2], af.speed_mps)
+        ends = traj.piece_start_m[[j + 1 for j in sgp]] / af.speed_mps
+        marks = [Mark(sgp[0], SubGoalVisit("T1", 0, sg_pts[0], float(ends[0])))]
+        vehicles[v.id] = VehiclePlan(v.id, af, traj.with_marks(marks), 900.0, None, pts)
+    return Plan("fixture-mixed-team", "T1", vehicles, 0.1, MIXED_MISSION_TEXT)

@@ -10,14 +10,11 @@ import numpy as np
 import pytest
 
 from aerospline.cli import main
+from aerospline.cli.fly import collect_trajectories, parse_wind
 from aerospline.errors import InputError
 from aerospline.io.trajectory_json import write_trajectory
 from aerospline.spline import SplinePiece, Trajectory, clamped_uniform_knots
 from tests._viewer import page_data
-
-pytest.importorskip("jsbsim")
-
-from aerospline.cli.fly import collect_trajectories, parse_wind  # noqa: E402
 
 KEYS = {"cross_track_rms_m", "cross_track_max_m", "max_bank_deg", "altitude_error_max_m",
         "speed_error_max_mps", "realtime_factor", "vehicles"}
@@ -149,3 +146,38 @@ def test_mission_wind_in_plan_dir_and_user_aircraft(plan_dir, tmp_path, capsys):
     assert summary["wind"] == {"speed_mps": pytest.approx(4.0), "from_deg": pytest.approx(90.0),
                                "gust_mps": pytest.approx(1.0)}
     assert summary["vehicles"]["uav1"]["flown_s"] == pytest.approx(10.0, abs=0.1)
+
+
+def test_mixed_team_flies_each_airframe(tmp_path, capsys):
+    """Vehicles the mission names fly their own airframes: the J3Cub preset in JSBSim's J3Cub,
+    the Rascal and a custom airframe (no JSBSim model) in the J3Cub with their own limits; the
+    guidance bank limit is each airframe's (plus the 10 deg margin of the JSBSim loops) and the
+    flown bank stays within it."""
+    from tests._plan_fixture import MIXED_MISSION_TEXT
+
+    d = tmp_path / "plan"
+    d.mkdir()
+    (d / "mission.yaml").write_text(MIXED_MISSION_TEXT)
+    speeds = {"rascal1": 22.0, "cub1": 30.0, "slow1": 21.0}
+    for k, (vid, v) in enumerate(speeds.items()):
+        n = np.linspace(0.0, 600.0, 12)
+        e = 60.0 * np.sin(np.linspace(0.0, np.pi, 12)) + 300.0 * k
+        tr = Trajectory.of([SplinePiece(4, clamped_uniform_knots(4, 12), np.c_[n, e])], v)
+        write_trajectory(tr, d / f"{vid}.trajectory.json")
+    rc = main(["fly", str(d), "--duration", "12", "--capture", "4", "-o", str(tmp_path / "o"),
+               "--json", "--no-plot"])
+    summary = json.loads(capsys.readouterr().out)
+    assert rc in (0, 1)
+    veh = summary["vehicles"]
+    assert {k: v["airframe"] for k, v in veh.items()} == {"rascal1": "rascal", "cub1": "j3cub",
+                                                          "slow1": "slow"}
+    assert all(v["aircraft"] == "J3Cub" for v in veh.values())
+    assert veh["slow1"]["guidance_max_bank_deg"] == pytest.approx(38.0)
+    assert veh["rascal1"]["guidance_max_bank_deg"] == pytest.approx(40.0)
+    for v in veh.values():
+        assert v["max_bank_deg"] <= v["guidance_max_bank_deg"] + 0.1
+    # --airframe still sets one airframe for all
+    main(["fly", str(d), "--duration", "2", "--capture", "1", "--airframe", "rascal", "-o",
+          str(tmp_path / "o2"), "--json", "--no-plot"])
+    veh = json.loads(capsys.readouterr().out)["vehicles"]
+    assert {v["airframe"] for v in veh.values()} == {"rascal"}

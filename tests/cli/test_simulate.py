@@ -1,6 +1,7 @@
 """Tests of ``aerospline simulate`` (short runs on the fixture plan)."""
 
 import json
+import math
 
 import pytest
 
@@ -71,3 +72,32 @@ def test_missing_plan_dir_exits_2(tmp_path, capsys):
     """A folder without plan.json exits 2 naming it."""
     assert main(["simulate", str(tmp_path), "--no-plot"]) == 2
     assert "plan.json" in capsys.readouterr().err
+
+
+def test_mixed_team_flies_each_airframe(tmp_path, capsys):
+    """A plan of three airframes (different speeds, bank and roll limits): every vehicle flies
+    its own, within its bank limit + 0.1 deg and its speed band; arrival spread <= 0.5 s; no
+    note about a shared airframe any more."""
+    from aerospline.io.plan_dir import write_plan_dir
+    from tests._plan_fixture import mixed_team_plan
+
+    plan = mixed_team_plan()
+    d = write_plan_dir(tmp_path / "plan", plan)
+    rc = main(["simulate", str(d), "--seed", "2", "-o", str(tmp_path / "sim"), "--json",
+               "--no-plot"])
+    out = json.loads(capsys.readouterr().out)
+    assert rc == 0
+    assert "notes" not in out
+    afs = {vid: af for vid, af in zip(plan.vehicles, plan.airframes(), strict=True)}
+    assert {v["airframe"] for v in out["vehicles"].values()} == {"rascal", "j3cub", "slow"}
+    for vid, v in out["vehicles"].items():
+        af = afs[vid]
+        assert v["airframe"] == af.name
+        assert v["bank_max_deg"] <= math.degrees(af.max_bank_rad) + 0.1
+        assert af.min_speed_mps <= v["speed_min_mps"] <= v["speed_max_mps"] <= af.max_speed_mps
+        assert (af.min_speed_mps <= v["speed_command_min_mps"]
+                <= v["speed_command_max_mps"] <= af.max_speed_mps)
+        assert v["finish_time_s"] is not None
+    # the J3Cub flies faster than the Rascal's band allows
+    assert out["vehicles"]["cub1"]["speed_min_mps"] > 28.0
+    assert out["arrival_spread_max_s"] <= 0.5

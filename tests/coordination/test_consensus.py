@@ -154,3 +154,26 @@ def test_gains_validate():
     """Non-positive a is rejected with the field named."""
     with pytest.raises(InputError, match="a_per_s"):
         ConsensusGains(a_per_s=0.0)
+
+
+def test_ground_speed_cap_and_rate_damping():
+    """The ground-speed demand is capped for the turn ahead before it becomes an airspeed;
+    the rate damping takes c (r - 1) off the rate command."""
+    from aerospline.coordination.consensus import rate_command, speed_command
+
+    g = ConsensusGains(a_per_s=0.8, b_per_s2=0.0625, rate_damping=1.5)
+    kw = dict(min_speed_mps=np.array([17.0, 17.0]), max_speed_mps=np.array([28.0, 40.0]),
+              k_l_per_s=0.0, gains=g)
+    u, vd, z = np.array([1.2, 1.2]), np.array([22.0, 22.0]), np.zeros(2)
+    free, _ = speed_command(u, vd, z, z, z, **kw)
+    capped, sat = speed_command(u, vd, z, z, z, ground_speed_max_mps=np.array([np.inf, 24.0]),
+                                **kw)
+    np.testing.assert_allclose(free, [26.4, 26.4])
+    np.testing.assert_allclose(capped, [26.4, 24.0])
+    assert sat.tolist() == [0, 0]
+    e = np.array([0.5, -0.5])
+    u0 = rate_command(np.ones(2), e, np.array([True, False]), g)
+    u1 = rate_command(np.ones(2), e, np.array([True, False]), g, np.array([1.1, 0.9]))
+    np.testing.assert_allclose(u1 - u0, [-0.15, 0.15])
+    with pytest.raises(InputError, match="consensus.rate_damping"):
+        ConsensusGains(rate_damping=-1.0)

@@ -46,14 +46,19 @@ def test_consensus_tick_matches_consensus_step(seed):
     psi_e = rng.uniform(-1.5, 1.5, n)
     course = rng.uniform(-np.pi, np.pi, n)
     wind = rng.normal(0.0, 5.0, 2)
-    gains = ConsensusGains(a_per_s=0.5, b_per_s2=0.0625)
+    gains = ConsensusGains(a_per_s=0.5, b_per_s2=0.0625, rate_damping=1.0)
+    rate = rng.uniform(0.8, 1.2, n)
+    # each vehicle its own speed band
+    lo = rng.uniform(15.0, 19.0, n)
+    hi = lo + rng.uniform(8.0, 12.0, n)
+    g_max = np.where(rng.random(n) < 0.5, np.inf, rng.uniform(15.0, 30.0, n))
     ref = consensus_step(xi, est, chi, leader, v_d, x_f, psi_e, course, 0.2, gains,
-                         min_speed_mps=17.0, max_speed_mps=28.0, k_l_per_s=0.1,
-                         wind_ne_mps=wind)
+                         min_speed_mps=lo, max_speed_mps=hi, k_l_per_s=0.1,
+                         wind_ne_mps=wind, ground_speed_max_mps=g_max, rate=rate)
     v, c, h = np.empty(n), np.empty(n), np.empty(n, np.int64)
     ck.consensus_tick(xi, est, chi, leader, v_d, x_f, psi_e, course, 0.2, gains.a_per_s,
-                      gains.b_per_s2, gains.acquisition_angle_rad, 17.0, 28.0, 0.1, wind[0],
-                      wind[1], v, c, h)
+                      gains.b_per_s2, gains.acquisition_angle_rad, lo, hi, 0.1, wind[0],
+                      wind[1], g_max, rate, gains.rate_damping, v, c, h)
     np.testing.assert_allclose(v, ref.speed_command_mps, rtol=1e-13)
     np.testing.assert_allclose(c, ref.chi, rtol=1e-13)
     np.testing.assert_array_equal(h, ref.neighbours)

@@ -94,7 +94,7 @@ def test_table_holds_one_piece_per_vehicle_per_segment(plan):
     every sub-goal cut is still a boundary and no segment is shorter than 10 s."""
     base = segment_table(plan.trajectories(), plan.sub_goal_pieces(), one_piece=False)
     t = segment_table(plan.trajectories(), plan.sub_goal_pieces(),
-                      airframe=airframe_preset("rascal"))
+                      airframes=airframe_preset("rascal"))
     active = t.pieces_per_segment[t.pieces_per_segment > 0]
     assert np.all(active == 1)
     assert len(t.split_s) >= 1
@@ -245,3 +245,50 @@ def test_cut_near_a_piece_start_leaves_no_gap_at_its_end():
         assert len(parts) == 2
         assert np.hypot(*(parts[0].end_ne_m - parts[1].start_ne_m)) < 1e-9
         assert s_b == pytest.approx(tr.piece_start_m[j + 2])
+
+
+def _tight_team(seed: int):
+    """Two Rascals on S-turns at 1.0-1.15 times the least turn radius, fitted per leg (two
+    sub-goals each): merges of such parts often bank harder than the parts."""
+    from tests._plan_fixture import fit_legs, turn_path
+
+    rascal = airframe_preset("rascal")
+    rng = np.random.default_rng(seed)
+    trajs, sgps = [], []
+    for k in range(2):
+        moves = [("S", rng.uniform(150, 400))]
+        for _ in range(3):
+            moves.append(("T", rng.uniform(1.0, 1.15) * rascal.min_turn_radius_m,
+                          rng.choice([-1, 1]) * rng.uniform(0.5, 2.5)))
+            moves.append(("S", rng.uniform(20, 300)))
+        pts = turn_path((0.0, 500.0 * k), 0.0, moves)
+        split = sorted(rng.choice(np.arange(20, len(pts) - 20), 2, replace=False))
+        tr, sg, _ = fit_legs(pts, split, 22.0, tolerance_m=float(rng.uniform(0.5, 2.0)))
+        trajs.append(tr)
+        sgps.append(sg)
+    return trajs, sgps, float(rng.uniform(1.0, 2.0)), rascal
+
+
+@pytest.mark.parametrize("seed", [8, 11])
+def test_merged_pieces_pass_the_feasibility_check(seed):
+    """Where a vehicle's parts of a segment are flyable (check_feasibility: bank, roll rate,
+    aileron), the piece the merge puts in their place is flyable too: a merge that banks
+    harder than its parts and fails the check is refused (these seeds hold such a merge)."""
+    from aerospline.spline.feasibility import check_feasibility
+
+    trajs, sgps, tol, rascal = _tight_team(seed)
+    kw = dict(airframes=rascal, merge_tolerance_m=tol, one_piece=False, measure=False)
+    parts = segment_table(trajs, sgps, merge=False, **kw)
+    merged = segment_table(trajs, sgps, **kw)
+    np.testing.assert_allclose(merged.boundaries_s, parts.boundaries_s)
+
+    def flyable(pieces):
+        return all(check_feasibility(p, rascal, speed_mps=22.0).feasible for p in pieces)
+
+    checked = 0
+    for i in range(2):
+        for k, seg in enumerate(parts.pieces[i]):
+            if len(seg) > 1 and flyable(seg):
+                checked += 1
+                assert flyable(merged.pieces[i][k]), (i, k)
+    assert checked >= 1

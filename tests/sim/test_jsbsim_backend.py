@@ -8,29 +8,10 @@ import sys
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 from aerospline.errors import InfeasibleError, InputError
-from aerospline.sim.autopilot import (
-    ScalarPath,
-    l1_accel_scalar,
-    vt_law_scalar,
-)
-from aerospline.sim.follower import (
-    ApproachKind,
-    L1Gains,
-    VirtualTargetGains,
-    l1_lateral_accel,
-    virtual_target_law,
-)
-from aerospline.sim.path import PathTable
-from aerospline.spline import SplinePiece, Trajectory, clamped_uniform_knots
-from aerospline.units import wind_vector
-
-jsbsim = pytest.importorskip("jsbsim")
-
-from aerospline.sim.jsbsim_backend import (  # noqa: E402
+from aerospline.sim.autopilot import ScalarPath
+from aerospline.sim.jsbsim_backend import (
     FT_M,
     FollowerKind,
     JSBSimAircraft,
@@ -38,6 +19,9 @@ from aerospline.sim.jsbsim_backend import (  # noqa: E402
     closest_on_curve,
     fly_trajectory,
 )
+from aerospline.sim.path import PathTable
+from aerospline.spline import SplinePiece, Trajectory, clamped_uniform_knots
+from aerospline.units import wind_vector
 
 
 def gentle_curve(speed_mps: float = 30.0, length_scale: float = 1.0) -> Trajectory:
@@ -83,7 +67,8 @@ def test_wind_is_set_after_run_ic_and_ground_velocity_includes_it():
 
 def test_position_map_matches_pymap3d():
     """The (north, east) map of JSBSim's geodetic position agrees with pymap3d's NED to 2 cm."""
-    pymap3d = pytest.importorskip("pymap3d")
+    import pymap3d  # a required dependency: a missing one fails, not skips
+
     ac = JSBSimAircraft(aircraft_config("j3cub"))
     ac.reset(pos_ne_m=(1500.0, -2000.0), altitude_m=300.0, heading_rad=1.0, airspeed_mps=30.0,
              pitch_rad=0.03)
@@ -93,33 +78,6 @@ def test_position_map_matches_pymap3d():
     np.testing.assert_allclose(s.pos_ne_m, [n, e], atol=0.02)
     np.testing.assert_allclose(s.pos_ne_m, [1500.0, -2000.0], atol=1e-6)
     ac.close()
-
-
-@settings(deadline=None, max_examples=25)
-@given(st.floats(-40, 40), st.floats(-40, 40), st.floats(-1.5, 1.5), st.floats(-0.01, 0.01),
-       st.floats(15, 40), st.sampled_from([ApproachKind.TANH, ApproachKind.LOOK_AHEAD]))
-def test_scalar_vt_law_equals_follower_kernel(x, y, psi_e, kappa, vg, approach):
-    """The scalar virtual-target law equals follower.virtual_target_law."""
-    g = VirtualTargetGains(approach=approach)
-    l_dot, r_c = vt_law_scalar(x, y, psi_e, kappa, vg, g)
-    ref_l, ref_r = virtual_target_law(np.array([x]), np.array([y]), np.array([psi_e]),
-                                      np.array([kappa]), vg, g)
-    assert l_dot == pytest.approx(float(ref_l[0]), abs=1e-12)
-    assert r_c == pytest.approx(float(ref_r[0]), abs=1e-12)
-
-
-@settings(deadline=None, max_examples=25)
-@given(st.floats(-100, 100), st.floats(-100, 100), st.floats(-math.pi, math.pi),
-       st.floats(15, 40), st.floats(-80, 80), st.floats(-math.pi / 2, math.pi / 2))
-def test_scalar_l1_equals_follower_kernel(pn, pe, chi, vg, y_f, psi_e):
-    """The scalar L1 lateral acceleration equals follower.l1_lateral_accel."""
-    g = L1Gains(period_s=10.0, damping=0.75)
-    vn, ve = vg * math.cos(chi), vg * math.sin(chi)
-    rn, re = pn + 50.0, pe + 20.0
-    a = l1_accel_scalar(pn, pe, vn, ve, rn, re, y_f, psi_e, g)
-    ref = l1_lateral_accel(np.array([[pn, pe]]), np.array([[vn, ve]]), np.array([[rn, re]]),
-                           np.array([y_f]), np.array([psi_e]), np.array([0.0]), g)
-    assert a == pytest.approx(float(ref[0]), abs=1e-9)
 
 
 def test_scalar_path_equals_path_table(curve):

@@ -10,7 +10,10 @@ What it accepts (each positional argument is a folder or a file; default ``plan`
   without ``.json`` (and without ``.trajectory``).
 
 Each vehicle flies alone in its own JSBSim run (no coordination) at its trajectory's speed and
-``--altitude``. Writes ``tracks.csv`` (all vehicles, degrees at this edge), ``fly.json`` and
+``--altitude``, with its own airframe (the mission's, when the mission names the vehicle) and
+the JSBSim model of that airframe (``--airframe`` and ``--aircraft`` set them for every
+vehicle). Writes
+``tracks.csv`` (all vehicles, degrees at this edge), ``fly.json`` and
 ``fly.png`` (planned against flown) to ``-o DIR``. Exit 0 when every vehicle holds the issue-6
 targets after the capture window (cross-track RMS <= --max-rms, max <= --max-cross-track),
 1 when one misses them, 2 on bad input.
@@ -29,7 +32,6 @@ from aerospline.io.trajectory_json import read_trajectory
 from aerospline.io.viewer import write_viewer
 from aerospline.model.airframe import PRESETS, airframe_preset
 from aerospline.sim.follower import FollowerKind
-from aerospline.sim.simulate import WindModel
 from aerospline.spline.trajectory import Trajectory
 
 _MISSION_NAMES = ("mission.yaml", "mission.yml", "mission.json")
@@ -47,12 +49,14 @@ def register(subparsers) -> None:
                     "directly. Exit 0 within targets, 1 outside, 2 bad input.")
     p.add_argument("inputs", nargs="*", metavar="PLAN_DIR", default=None,
                    help="plan folder(s) or trajectory JSON file(s) (default: plan)")
-    p.add_argument("--aircraft", default="j3cub", metavar="NAME",
-                   help="JSBSim aircraft (default j3cub, the model shipped with jsbsim)")
+    p.add_argument("--aircraft", default=None, metavar="NAME",
+                   help="JSBSim aircraft for every vehicle (default: per vehicle, the model of "
+                        "its airframe preset, else j3cub, the model shipped with jsbsim)")
     p.add_argument("--jsbsim-root", default=None, metavar="DIR",
                    help="JSBSim root with aircraft/NAME/NAME.xml for your own model")
     p.add_argument("--airframe", default=None, choices=sorted(PRESETS),
-                   help="airframe preset whose bank limit the guidance uses (default j3cub)")
+                   help="airframe preset of every vehicle, whose bank limit the guidance uses "
+                        "(default: each vehicle's airframe in the mission, else j3cub)")
     p.add_argument("--follower", default="l1", choices=[k.value for k in FollowerKind],
                    help="guidance law (default l1)")
     p.add_argument("--wind", default=None, metavar="SPEED@FROM_DEG",
@@ -165,14 +169,28 @@ def wind_from_options(wind_text: str | None, gust_mps: float | None, mission_win
     return base.simulator_wind(gust_mps=gust_mps)
 
 
-def _wind_from_args(args, mission_path: Path | None) -> WindModel:
-    src = args.mission or mission_path
-    mission_wind = None
-    if args.wind is None and src is not None:
-        from aerospline.io.mission_file import load_mission
+def aircraft_per_vehicle(trajs: dict[str, Trajectory], mission, *, airframe: str | None,
+                         aircraft: str | None, root_dir: str | None) -> dict:
+    """Each vehicle's JSBSim aircraft configuration, flown with that vehicle's own airframe.
 
-        mission_wind = load_mission(src).wind
-    return wind_from_options(args.wind, args.gust, mission_wind)
+    The airframe: ``--airframe`` for every vehicle when given, else the mission's airframe of a
+    vehicle the mission names, else the ``j3cub`` preset. The JSBSim model: ``--aircraft`` for
+    every vehicle when given, else the model of the vehicle's airframe preset
+    (:data:`aerospline.sim.jsbsim_backend.JSBSIM_MODELS`), else the shipped J3Cub.
+    """
+    from aerospline.sim.jsbsim_backend import aircraft_config, jsbsim_model_for
+
+    out = {}
+    for name in trajs:
+        if airframe is not None:
+            af = airframe_preset(airframe)
+        elif mission is not None and name in mission.vehicle_ids:
+            af = mission.vehicle(name).airframe
+        else:
+            af = airframe_preset("j3cub")
+        model = aircraft if aircraft is not None else jsbsim_model_for(af)
+        out[name] = aircraft_config(model, root_dir=root_dir, airframe=af)
+    return out
 
 
 def write_tracks_csv(records, path: Path) -> None:
@@ -195,19 +213,26 @@ def write_tracks_csv(records, path: Path) -> None:
 
 def run(args) -> int:
     from aerospline.io.run_dir import check_output_folder, staged_output
-    from aerospline.sim.jsbsim_backend import aircraft_config, fly_trajectories
+    from aerospline.sim.jsbsim_backend import fly_trajectories
 
     check_output_folder(args.output, index=INDEX)
     inputs = args.inputs or ["plan"]
     trajs, mission_path = collect_trajectories(inputs)
-    wind = _wind_from_args(args, mission_path)
-    airframe = airframe_preset(args.airframe) if args.airframe else None
-    cfg = aircraft_config(args.aircraft, root_dir=args.jsbsim_root, airframe=airframe)
+    src = args.mission or mission_path
+    mission = None
+    if src is not None:
+        from aerospline.io.mission_file import load_mission
+
+        mission = load_mission(src)
+    wind = wind_from_options(args.wind, args.gust,
+                             mission.wind if mission is not None else None)
+    configs = aircraft_per_vehicle(trajs, mission, airframe=args.airframe,
+                                   aircraft=args.aircraft, root_dir=args.jsbsim_root)
     for name in ("capture", "max_rms", "max_cross_track", "altitude"):
         v = getattr(args, name)
         if not (math.isfinite(v) and v >= 0):
             raise InputError(f"--{name.replace('_', '-')}: must be a number >= 0, got {v!r}")
-    report = fly_trajectories(trajs, config=cfg, follower=FollowerKind(args.follower),
+    report = fly_trajectories(trajs, config=configs, follower=FollowerKind(args.follower),
                               wind=wind, turbulence_severity=args.turbulence, seed=args.seed,
                               altitude_m=args.altitude, duration_s=args.duration,
                               capture_s=args.capture)
@@ -216,7 +241,13 @@ def run(args) -> int:
           and summary["cross_track_max_m"] <= args.max_cross_track)
     speed = math.hypot(*wind.mean_ne_mps)
     frm = math.degrees(math.atan2(-wind.mean_ne_mps[1], -wind.mean_ne_mps[0])) % 360.0
-    summary.update({"aircraft": cfg.name, "follower": args.follower,
+    models = sorted({c.name for c in configs.values()})
+    for name, c in configs.items():
+        summary["vehicles"][name].update({
+            "aircraft": c.name, "airframe": c.airframe.name,
+            "guidance_max_bank_deg": math.degrees(c.bank_limit_rad)})
+    summary.update({"aircraft": models[0] if len(models) == 1 else models,
+                    "follower": args.follower,
                     "wind": {"speed_mps": speed, "from_deg": frm if speed else 0.0,
                              "gust_mps": wind.gust_std_mps},
                     "capture_s": args.capture, "within_targets": ok})
@@ -227,13 +258,13 @@ def run(args) -> int:
             from aerospline.viz.fly import plot_flight
 
             plot_flight(trajs, report.records, stage / "fly.png",
-                        title=f"{cfg.name}, {args.follower}, wind {speed:.1f} m/s")
+                        title=f"{', '.join(models)}, {args.follower}, wind {speed:.1f} m/s")
         (stage / INDEX).write_text(json.dumps(summary, indent=1) + "\n")
         write_viewer(stage, mission_file=args.mission or mission_path, trajectories=trajs)
     if args.json:
         print(json.dumps(summary, indent=1))
     else:
-        print(f"aircraft {cfg.name}, follower {args.follower}, wind {speed:.1f} m/s from "
+        print(f"aircraft {', '.join(models)}, follower {args.follower}, wind {speed:.1f} m/s from "
               f"{frm if speed else 0.0:.0f} deg; scored after {args.capture:g} s")
         for name, v in summary["vehicles"].items():
             print(f"  {name:12s} cross-track rms {v['cross_track_rms_m']:6.2f} m  max "

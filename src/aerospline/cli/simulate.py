@@ -17,7 +17,9 @@ this edge), ``simulate.json`` (the metrics) and the figures ``segments.png`` (Fi
 vehicles), ``coordination_error_max_s`` (max |xi_i - xi_j| once all are captured),
 ``arrival_spread_max_s`` (over every segment end reached by two or more vehicles),
 ``saturation_s`` (the largest per-vehicle time at the bank or roll-rate limit),
-``realtime_factor`` (simulated / wall seconds), ``vehicles`` (the same per vehicle) and
+``realtime_factor`` (simulated / wall seconds), ``vehicles`` (the same per vehicle, with its
+airframe, its largest flown bank ``bank_max_deg`` and flown speed range; every vehicle flies its
+own airframe) and
 ``segments`` (the segment table's figures). Exit 0 when every vehicle reaches its end, 1 when
 one does not, 2 on bad input.
 """
@@ -123,7 +125,7 @@ def _network(args, mission, n: int):
                         rng=args.seed + 1000003), loss
 
 
-def _per_vehicle(res, names, trajs, table):
+def _per_vehicle(res, names, airframes, table):
     m = res.metrics
     out = {}
     for i, name in enumerate(names):
@@ -143,6 +145,12 @@ def _per_vehicle(res, names, trajs, table):
             "segments": int(table.vehicle_segments[i]),
             "speed_command_min_mps": float(np.min(res.speed_command_mps[res.active[:, i], i])),
             "speed_command_max_mps": float(np.max(res.speed_command_mps[res.active[:, i], i])),
+            "speed_min_mps": float(np.min(res.speed_mps[res.active[:, i], i])),
+            "speed_max_mps": float(np.max(res.speed_mps[res.active[:, i], i])),
+            "bank_max_deg": float(np.degrees(np.max(np.abs(res.bank_rad[res.active[:, i], i])))),
+            "airframe": airframes[i].name,
+            "airframe_max_bank_deg": math.degrees(airframes[i].max_bank_rad),
+            "airframe_speed_band_mps": [airframes[i].min_speed_mps, airframes[i].max_speed_mps],
         }
     return out
 
@@ -184,12 +192,8 @@ def run(args) -> int:
     if not trajs:
         raise InputError("plan: must hold at least one vehicle with a trajectory, got none")
     wind = _wind(args, mission)
-    airframe = airframes[0]
-    table = segment_table(trajs, sgp, min_duration_s=args.min_segment, airframe=airframe,
+    table = segment_table(trajs, sgp, min_duration_s=args.min_segment, airframes=airframes,
                           wind_ne_mps=None if args.ground_speed_timing else wind.mean_ne_mps)
-    notes = []
-    if any(a.name != airframe.name for a in airframes):
-        notes.append(f"the simulator shares one airframe: all vehicles fly {airframe.name!r}")
     maps = table.coordination_maps()
     net, loss = _network(args, mission, len(trajs))
     from aerospline.coordination.consensus import TEAM_GAINS
@@ -197,7 +201,7 @@ def run(args) -> int:
     cfg = SimConfig(follower=_FOLLOWERS[args.follower], coordinate=not args.no_coordination,
                     seed=args.seed, max_duration_s=args.duration or None,
                     consensus_gains=TEAM_GAINS)
-    res = simulate_team(table.trajectories(), airframe, maps=maps, network=net, wind=wind,
+    res = simulate_team(table.trajectories(), airframes, maps=maps, network=net, wind=wind,
                         config=cfg)
     m = res.metrics
     md = m.as_dict()
@@ -208,7 +212,7 @@ def run(args) -> int:
         a = a[np.isfinite(a)]
         spreads.append(float(a.max() - a.min()) if a.size >= 2 else None)
     known = [x for x in spreads if x is not None]
-    vehicles = _per_vehicle(res, names, trajs, table)
+    vehicles = _per_vehicle(res, names, airframes, table)
     summary = {
         "cross_track_rms_m": md["cross_track_rms_m"],
         "cross_track_max_m": md["cross_track_max_m"],
@@ -230,8 +234,7 @@ def run(args) -> int:
                  "gust_mps": wind.gust_std_mps},
         "packet_loss": loss,
         "packets": {"sent": int(net.sent.sum()), "delivered": int(net.delivered.sum())},
-        "airframe": airframe.name,
-        "notes": notes,
+        "airframes": {name: a.name for name, a in zip(names, airframes, strict=True)},
     }
     out = Path(args.output)
     with staged_output(out, index=INDEX) as stage:
@@ -273,6 +276,4 @@ def run(args) -> int:
               f"{f(summary['coordination_error_max_s'], 's')}; arrival spread max "
               f"{f(summary['arrival_spread_max_s'], 's')}; x{m.realtime_factor:.0f} real time; "
               f"wrote {out}", file=sys.stdout)
-        for note in notes:
-            print(f"  note: {note}")
     return 0 if finished else 1

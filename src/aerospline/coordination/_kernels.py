@@ -51,10 +51,12 @@ def desired_speed(start_s, speed_filled, n_seg, xi_s, out_mps):
 @njit(cache=True)
 def consensus_tick(xi_s, est_s, chi, is_leader, v_d, x_f_m, psi_e_rad, course_rad, dt_s,
                    a_per_s, b_per_s2, acquisition_rad, v_min, v_max, k_l_per_s, wind_n,
-                   wind_e, out_v, out_chi, out_heard):
+                   wind_e, ground_max, rate, rate_damping, out_v, out_chi, out_heard):
     """One consensus tick (consensus.consensus_step): speed command, new chi, neighbours heard.
 
-    est_s (n, n): receiver i's estimate of xi_j, NaN where unheard. Outputs (n,) each.
+    est_s (n, n): receiver i's estimate of xi_j, NaN where unheard; v_min, v_max (n,): each
+    vehicle's speed band; ground_max (n,): the ground-speed cap of the path ahead (inf: none).
+    rate (n,): own measured xi rates, damped with ``rate_damping``. Outputs (n,) each.
     """
     n = xi_s.size
     for i in range(n):
@@ -65,18 +67,19 @@ def consensus_tick(xi_s, est_s, chi, is_leader, v_d, x_f_m, psi_e_rad, course_ra
                 e += xi_s[i] - est_s[i, j]
                 count += 1
         base = 1.0 if is_leader[i] else chi[i]
-        u = base - a_per_s * e
+        u = base - a_per_s * e - rate_damping * (rate[i] - 1.0)
         # speed_command
         if abs(psi_e_rad[i]) > acquisition_rad:
             ground = u * v_d[i]
         else:
             ground = (u * v_d[i] - k_l_per_s * x_f_m[i]) / math.cos(psi_e_rad[i])
-        ground = max(ground, 0.0)
+        ground = min(max(ground, 0.0), ground_max[i])
         an = ground * math.cos(course_rad[i]) - wind_n
         ae = ground * math.sin(course_rad[i]) - wind_e
         air = math.hypot(an, ae)
-        sat = 1 if air > v_max else (-1 if air < v_min else 0)
-        out_v[i] = min(max(air, v_min), v_max)
+        lo, hi = v_min[i], v_max[i]
+        sat = 1 if air > hi else (-1 if air < lo else 0)
+        out_v[i] = min(max(air, lo), hi)
         # integrate, with anti-windup
         if is_leader[i]:
             out_chi[i] = 1.0
@@ -84,7 +87,7 @@ def consensus_tick(xi_s, est_s, chi, is_leader, v_d, x_f_m, psi_e_rad, course_ra
             d = -b_per_s2 * dt_s * e
             frozen = (sat > 0 and d > 0) or (sat < 0 and d < 0)
             new = chi[i] if frozen else chi[i] + d
-            out_chi[i] = min(max(new, v_min / v_d[i]), v_max / v_d[i])
+            out_chi[i] = min(max(new, lo / v_d[i]), hi / v_d[i])
         out_heard[i] = count
 
 

@@ -39,6 +39,12 @@ class ConsensusGains:
         Integral gain b, 1/s^2 (>= 0; 0 disables the followers' integrators).
     acquisition_angle_rad : float
         Above this |psi_e| the 1/cos(psi_e) compensation is skipped, rad, in (0, pi/2).
+    rate_damping : float
+        Damping c (dimensionless, >= 0) on the vehicle's own measured xi rate r_i:
+        u_i -= c (r_i - 1). The speed loop lags the command (first order, time constant tau),
+        so two vehicles' disagreement obeys tau e'' + (1 + c) e' + 2 a e = 0: without c a fast
+        a rings (zeta = 1 / (2 sqrt(2 a tau)), 0.28 at a = 0.8 /s, tau = 2 s); c also
+        opposes the rate changes gusts cause. 0 (default) leaves the law as above.
 
     For two vehicles on one link e = xi_1 - xi_2 obeys e'' + 2a e' + b e = 0 (unsaturated), so
     omega_n = sqrt(b) and zeta = a / sqrt(b); the defaults give zeta = 2, omega_n = 0.1 rad/s.
@@ -47,12 +53,16 @@ class ConsensusGains:
     a_per_s: float = 0.2
     b_per_s2: float = 0.01
     acquisition_angle_rad: float = math.radians(60.0)
+    rate_damping: float = 0.0
 
     def __post_init__(self) -> None:
         if not self.a_per_s > 0:
             raise InputError(f"consensus.a_per_s: must be > 0, got {self.a_per_s!r}")
         if not self.b_per_s2 >= 0:
             raise InputError(f"consensus.b_per_s2: must be >= 0, got {self.b_per_s2!r}")
+        if not (self.rate_damping >= 0 and math.isfinite(self.rate_damping)):
+            raise InputError(f"consensus.rate_damping: must be a finite number >= 0, "
+                             f"got {self.rate_damping!r}")
         if not 0 < self.acquisition_angle_rad < math.pi / 2:
             raise InputError("consensus.acquisition_angle_rad: must be in (0, pi/2), "
                              f"got {self.acquisition_angle_rad!r}")
@@ -84,15 +94,19 @@ def disagreement(xi_s, estimates_s) -> tuple[np.ndarray, np.ndarray]:
     return diff.sum(axis=1), heard.sum(axis=1)
 
 
-def rate_command(chi, e_s, is_leader, gains: ConsensusGains) -> np.ndarray:
-    """u_i: 1 - a E for the leader, chi - a E for followers, shape (n,)."""
+def rate_command(chi, e_s, is_leader, gains: ConsensusGains, rate=None) -> np.ndarray:
+    """u_i: 1 - a E for the leader, chi - a E for followers, less c (r_i - 1) given the own
+    measured xi rates r_i (``rate``, ConsensusGains.rate_damping), shape (n,)."""
     base = np.where(is_leader, 1.0, chi)
-    return base - gains.a_per_s * np.asarray(e_s, dtype=float)
+    u = base - gains.a_per_s * np.asarray(e_s, dtype=float)
+    if rate is not None:
+        u = u - gains.rate_damping * (np.asarray(rate, dtype=float) - 1.0)
+    return u
 
 
 def speed_command(u, desired_speed_mps, along_error_m, psi_e_rad, course_rad, *,
-                  min_speed_mps: float, max_speed_mps: float, k_l_per_s: float,
-                  gains: ConsensusGains, wind_ne_mps=(0.0, 0.0)):
+                  min_speed_mps, max_speed_mps, k_l_per_s: float,
+                  gains: ConsensusGains, wind_ne_mps=(0.0, 0.0), ground_speed_max_mps=None):
     """Airspeed command v_c from the rate command u (docs/background.md §2.2), saturated.
 
     Parameters
@@ -105,8 +119,14 @@ def speed_command(u, desired_speed_mps, along_error_m, psi_e_rad, course_rad, *,
         Path-following along-track error x_F (m), course error psi_e (rad) and ground course (rad).
     k_l_per_s : float
         Virtual-target gain K_l of the follower (0 for a projection-based follower).
+    min_speed_mps, max_speed_mps : float or array (n,)
+        Each vehicle's speed band, m/s.
     wind_ne_mps : (2,) or arrays
         Known mean wind (north, east), m/s, used to turn the ground-speed demand into airspeed.
+    ground_speed_max_mps : array (n,), optional
+        Largest ground speed the path ahead can be flown at (its turns within the bank
+        limit), m/s: the ground-speed demand is capped there before it becomes an airspeed, so
+        that catching up never widens a turn beyond what the bank can hold.
 
     Returns
     -------
@@ -118,6 +138,8 @@ def speed_command(u, desired_speed_mps, along_error_m, psi_e_rad, course_rad, *,
                       (u * desired_speed_mps - k_l_per_s * along_error_m)
                       / np.where(acquiring, 1.0, cos_e))
     ground = np.maximum(ground, 0.0)
+    if ground_speed_max_mps is not None:
+        ground = np.minimum(ground, ground_speed_max_mps)
     # Airspeed vector = ground velocity along the course minus the wind.
     an = ground * np.cos(course_rad) - wind_ne_mps[0]
     ae = ground * np.sin(course_rad) - wind_ne_mps[1]
@@ -151,8 +173,9 @@ class ConsensusStep:
 
 def consensus_step(xi_s, estimates_s, chi, is_leader, desired_speed_mps, along_error_m,
                    psi_e_rad, course_rad, dt_s: float, gains: ConsensusGains, *,
-                   min_speed_mps: float, max_speed_mps: float, k_l_per_s: float,
-                   wind_ne_mps=(0.0, 0.0)) -> ConsensusStep:
+                   min_speed_mps, max_speed_mps, k_l_per_s: float,
+                   wind_ne_mps=(0.0, 0.0), ground_speed_max_mps=None,
+                   rate=None) -> ConsensusStep:
     """One coordination tick of docs/background.md §2.4, steps 3-5 (rate limit left to caller).
 
     ``estimates_s`` (n, n) holds the latest neighbour estimates (NaN where unheard), e.g. from
@@ -160,17 +183,23 @@ def consensus_step(xi_s, estimates_s, chi, is_leader, desired_speed_mps, along_e
     nobody flies u = chi (leader: u = 1).
     """
     e, count = disagreement(xi_s, estimates_s)
-    u = rate_command(chi, e, is_leader, gains)
+    u = rate_command(chi, e, is_leader, gains, rate)
     v_c, sat = speed_command(u, desired_speed_mps, along_error_m, psi_e_rad, course_rad,
                              min_speed_mps=min_speed_mps, max_speed_mps=max_speed_mps,
-                             k_l_per_s=k_l_per_s, gains=gains, wind_ne_mps=wind_ne_mps)
+                             k_l_per_s=k_l_per_s, gains=gains, wind_ne_mps=wind_ne_mps,
+                             ground_speed_max_mps=ground_speed_max_mps)
     chi_new = integrate(chi, e, is_leader, sat, desired_speed_mps, dt_s, gains,
                         min_speed_mps=min_speed_mps, max_speed_mps=max_speed_mps)
     return ConsensusStep(v_c, chi_new, u, e, count, sat)
 
 
-#: Gains that bench/coordination_bench.py validated for team missions: zeta = 2, omega_n = 0.25
-#: rad/s; arrival spread 0.30 s median, 0.43 s worst over 10 seeds in 8 m/s wind with 1.5 m/s
-#: gusts and 30 % packet loss (the class defaults, omega_n = 0.1 rad/s, left 0.53 / 0.78 s).
+#: Gains that bench/coordination_bench.py validated for team missions: a = 0.8 /s, b = 0.0625 /s^2,
+#: rate damping c = 1.5 (with the simulator's 2 s speed loop: zeta about 0.7 instead of 0.28).
+#: In 8 m/s wind with 1.5 m/s gusts and 30 % packet loss the arrival spread stayed within 0.5 s on
+#: each of 40 seeds (virtual target: median 0.18 / 0.21 s, worst 0.36 / 0.31 s on seeds 0-19 /
+#: 20-39; L1 seeds 0-19: 0.18 / 0.37 s), and the worst cross-track fell from 11.5 to 5.1 m. Before:
+#: a = 0.5 without damping left 0.50 s (virtual target) and 0.55 s (L1) worst over 20 seeds;
+#: a = 0.8 without damping rang (speed swinging across the band) and one seed left the path by
+#: 36 m in a downwind turn; the class defaults gave 0.53 / 0.78 s median / worst over 10 seeds.
 #: ``aerospline simulate`` and ``aerospline run`` fly with these.
-TEAM_GAINS = ConsensusGains(a_per_s=0.5, b_per_s2=0.0625)
+TEAM_GAINS = ConsensusGains(a_per_s=0.8, b_per_s2=0.0625, rate_damping=1.5)

@@ -274,6 +274,25 @@ class SegmentTable:
         }
 
 
+def team_airframes(airframes, n: int, *, field: str = "airframes") -> tuple[Airframe, ...]:
+    """One Airframe per vehicle: a sequence of n, or one Airframe shared by a homogeneous team.
+
+    Raises InputError naming ``field`` for anything else.
+    """
+    if isinstance(airframes, Airframe):
+        return (airframes,) * n
+    try:
+        afs = tuple(airframes)
+    except TypeError:
+        raise InputError(f"{field}: must be an Airframe or one Airframe per vehicle ({n}), "
+                         f"got {type(airframes).__name__}") from None
+    if len(afs) != n or not all(isinstance(a, Airframe) for a in afs):
+        raise InputError(f"{field}: must be an Airframe or one Airframe per vehicle ({n}), "
+                         f"got {len(afs)} items of types "
+                         f"{sorted({type(a).__name__ for a in afs})}")
+    return afs
+
+
 def _or_none(x: float) -> float | None:
     return None if math.isnan(x) else float(x)
 
@@ -493,7 +512,8 @@ def nominal_timing(traj: Trajectory, wind_ne_mps=None, *, spacing_m: float = 2.0
 def segment_table(trajectories: Sequence[Trajectory], sub_goal_pieces: Sequence[Sequence[int]],
                   *, min_duration_s: float = MIN_SEGMENT_S, merge: bool = True,
                   merge_tolerance_m: float = 1.0, one_piece: bool = True,
-                  airframe: Airframe | None = None, measure: bool = True,
+                  airframes: Airframe | Sequence[Airframe] | None = None,
+                  measure: bool = True,
                   mode: SubdivisionMode = SubdivisionMode.SMOOTH,
                   wind_ne_mps=None) -> SegmentTable:
     """Cut the team's trajectories into segments of equal duration (Sec. 6.3, Fig. 1).
@@ -519,10 +539,14 @@ def segment_table(trajectories: Sequence[Trajectory], sub_goal_pieces: Sequence[
         the segment in time (at one of that vehicle's piece junctions near the middle, both
         halves >= ``min_duration_s``) until every vehicle holds one piece per segment or the
         segment cannot be split further (module notes).
-    airframe : Airframe, optional, keyword-only
-        The team's airframe. Given, a merged piece whose peak curvature exceeds the original's
-        by more than 5 % is still kept when the trajectory core's feasibility check passes it
-        at the vehicle's speed (bank, roll rate, aileron).
+    airframes : sequence of n Airframe, or one Airframe, optional, keyword-only
+        Each vehicle's airframe (one Airframe: shared by the team). Given, a merged piece whose
+        peak curvature exceeds the original's by more than 5 % is still kept when the
+        trajectory core's feasibility check passes it at the vehicle's speed for that
+        vehicle's airframe (bank, roll rate, aileron). Segment durations do not depend on it:
+        they come from each vehicle's own speed (``Trajectory.speed_mps``) and the wind
+        triangle, so vehicles of different speeds share equal-duration segments with lengths
+        in the ratio of their ground speeds (Sec. 6.3: S2(tau_cut) = S1 V2 / V1).
     measure : bool, keyword-only
         Measure every cut's error (``subdivision_error_m``, ``max_deviation_m``; about 7 ms a
         cut). False leaves both NaN, for callers that only fly the table.
@@ -556,6 +580,7 @@ def segment_table(trajectories: Sequence[Trajectory], sub_goal_pieces: Sequence[
         raise InputError(f"min_duration_s: must be a number >= 0, got {min_duration_s!r}")
     if not merge_tolerance_m > 0:
         raise InputError(f"merge_tolerance_m: must be > 0, got {merge_tolerance_m!r}")
+    afs = (None,) * n if airframes is None else team_airframes(airframes, n)
     speeds = np.array([t.speed_mps for t in trajs])
     wind = None if wind_ne_mps is None else (float(wind_ne_mps[0]), float(wind_ne_mps[1]))
     timing = tuple(nominal_timing(t, wind) for t in trajs)
@@ -597,7 +622,7 @@ def segment_table(trajectories: Sequence[Trajectory], sub_goal_pieces: Sequence[
                 # neighbours where their (snapped) pieces end
                 one = merge_part(tr, s_a, s_b, parts[0])
                 dev_one = _part_deviation([one], tr, s_a, s_b, reject_above_m=merge_tolerance_m)
-                if dev_one <= merge_tolerance_m and _flyable(one, parts, airframe, speeds[i]):
+                if dev_one <= merge_tolerance_m and _flyable(one, parts, afs[i], speeds[i]):
                     parts, merged, dev = [one], True, dev_one
             if len(parts) > 1:
                 several.append(i)

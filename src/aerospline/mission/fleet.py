@@ -191,9 +191,9 @@ class SimulatedFleet:
                          consensus_gains=self.consensus_gains or TEAM_GAINS,
                          max_duration_s=max(horizon, 2 * self.dt_s))
         table = orders.table
-        airframe = self.mission.vehicle(ids[0]).airframe
+        airframes = [self.mission.vehicle(vid).airframe for vid in ids]
         ac = [self._aircraft[vid] for vid in ids]
-        self._res = simulate_team(table.trajectories(), airframe,
+        self._res = simulate_team(table.trajectories(), airframes,
                                   maps=table.coordination_maps(), network=net, wind=self.wind,
                                   config=scfg, initial_states=np.array([a.state for a in ac]),
                                   initial_length_m=np.zeros(n),

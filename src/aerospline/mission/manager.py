@@ -390,7 +390,8 @@ class _Flow:
         trajs = [v.path for v in fl]
         sgp = [[mk.piece_end for mk in v.path.marks] for v in fl]
         table = segment_table(trajs, sgp, min_duration_s=cfg.min_segment_s,
-                              airframe=fl[0].spec.airframe, wind_ne_mps=self.wind.mean_ne_mps,
+                              airframes=[v.spec.airframe for v in fl],
+                              wind_ne_mps=self.wind.mean_ne_mps,
                               measure=False)
         tt = table.trajectories()
         scale = np.array([a.length_m / b.length_m for a, b in zip(tt, trajs, strict=True)])

@@ -1,9 +1,15 @@
-"""Compiled inner loop of the simulator: guidance, roll loop and Eqs. 1-5 between ticks.
+"""Compiled guidance and roll laws, and the simulator's inner loop (Eqs. 1-5 between ticks).
 
-This is the scalar twin of the numpy kernels in :mod:`aerospline.sim.follower`,
-:mod:`aerospline.sim.path` and :func:`aerospline.model.dynamics.rk4_step` (which numba cannot
-compile as written). ``tests/sim/test_simulate.py`` checks that the compiled engine and the numpy
-reference engine (which calls ``rk4_step``) produce the same trajectories.
+The guidance and roll laws are written once, here, as compiled scalar functions (plain floats
+in and out: angles in rad, lengths in m, speeds in m/s): the inner loop calls them, the numpy
+reference engine through the vectorized wrappers of :mod:`aerospline.sim.follower` (whose notes
+derive them), and the JSBSim guidance of :mod:`aerospline.sim.autopilot` directly. They live in
+this module and not in one of their own because numba's disk cache of ``fly_chunk`` is keyed on
+this file only: a law edited in another module would leave a stale compiled loop. Path lookup
+and Eqs. 1-5 are the scalar twins of :mod:`aerospline.sim.path` and
+:func:`aerospline.model.dynamics.rk4_step` (which numba cannot compile as written). Airframe
+parameters are per vehicle. ``tests/sim/test_simulate.py`` checks that the compiled engine and
+the numpy reference engine (which calls ``rk4_step``) produce the same trajectories.
 """
 
 from __future__ import annotations
@@ -17,10 +23,128 @@ from aerospline.units import G_MPS2
 
 G = G_MPS2
 
+# -- the guidance and roll laws ---------------------------------------------------------------
+
+#: ``approach`` codes of :func:`vt_law` (follower.ApproachKind).
+APPROACH_TANH = 0.0
+APPROACH_LOOK_AHEAD = 1.0
+
 
 @njit(cache=True)
-def _wrap(a):
+def wrap(a):
+    """Angle wrapped to [-pi, pi), rad."""
     return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@njit(cache=True)
+def approach(y_f, theta_a, k_delta, approach_kind, look_ahead):
+    """Approach angle delta(y_F) (rad) and its slope d delta / d y_F (rad/m)."""
+    if approach_kind == APPROACH_TANH:
+        th = math.tanh(k_delta * y_f)
+        return -theta_a * th, -theta_a * k_delta * (1.0 - th * th)
+    return -math.atan(y_f / look_ahead), -look_ahead / (y_f * y_f + look_ahead * look_ahead)
+
+
+@njit(cache=True)
+def vt_law(x_f, y_f, psi_e, kappa, vg, k_l, theta_a, k_delta, k_psi, gamma, approach_kind,
+           look_ahead):
+    """Virtual-target law: (l_dot m/s, r_c rad/s) (follower module notes).
+
+    l_dot = V_g cos psi_e + K_l x_F;
+    r_c = kappa l_dot + delta' y_F_dot - k_psi e - gamma V_g y_F (sin psi_e - sin delta) / e,
+    e = psi_e - delta; the ratio falls back to cos psi_e as e -> 0.
+    """
+    l_dot = vg * math.cos(psi_e) + k_l * x_f
+    delta, slope = approach(y_f, theta_a, k_delta, approach_kind, look_ahead)
+    y_dot = vg * math.sin(psi_e) - kappa * l_dot * x_f
+    e = psi_e - delta
+    if abs(e) < 1e-6:
+        ratio = math.cos(psi_e)
+    else:
+        ratio = (math.sin(psi_e) - math.sin(delta)) / e
+    r_c = kappa * l_dot + slope * y_dot - k_psi * e - gamma * vg * y_f * ratio
+    return l_dot, r_c
+
+
+@njit(cache=True)
+def l1_length(vg, period, damping):
+    """L1 = zeta T V_g / pi, m (AP_L1_Control), V_g floored at 1 m/s."""
+    return damping * period * max(vg, 1.0) / math.pi
+
+
+@njit(cache=True)
+def l1_far(y_f, l1):
+    """Whether the vehicle is beyond the capture distance L1 / sqrt(2) of the path."""
+    return abs(y_f) > l1 * math.sqrt(0.5)
+
+
+@njit(cache=True)
+def l1_accel(vg, chi, y_f, psi_e, line_of_sight, l1, damping):
+    """ArduPlane L1 lateral acceleration a = 4 zeta^2 V_g^2 / L1 sin(eta), m/s^2 (> 0 right).
+
+    ``line_of_sight`` is the bearing (rad) from the vehicle to the path point L1 ahead; it is
+    not used beyond the capture distance (:func:`l1_far`), where the vehicle approaches at
+    45 deg to the local tangent. eta is limited to +-90 deg as in the original.
+    """
+    if l1_far(y_f, l1):
+        eta = wrap(-math.copysign(math.pi / 4, y_f) - psi_e)
+    else:
+        eta = wrap(line_of_sight - chi)
+    eta = min(max(eta, -math.pi / 2), math.pi / 2)
+    return 4.0 * damping * damping * vg * vg / l1 * math.sin(eta)
+
+
+@njit(cache=True)
+def bank_from_course_rate(r_c, vg, chi, psi, max_bank):
+    """phi_c = atan(V_g r_c / (g cos(chi - psi))), clipped to +-max_bank, rad."""
+    crab = max(math.cos(chi - psi), 0.2)
+    phi_c = math.atan(vg * r_c / (G * crab))
+    return min(max(phi_c, -max_bank), max_bank)
+
+
+def envelope_rates(roll_time_constant_s: float, max_roll_rate_radps: float,
+                   omega_radps: float) -> tuple[float, float]:
+    """Braking D (rad/s^2) and rate mu (1/s) of the bank envelope of :func:`roll_aileron`.
+
+    Full opposite aileron (the authority that holds p_max against the damping) decelerates the
+    roll by (p + p_max) / tau >= p_max / tau in Eq. 1; the envelope brakes at
+    D = 0.7 p_max / tau, keeping the rest in reserve for the discrete step, and mu = 2 omega
+    lets the loop approach the envelope's edge quickly.
+    """
+    return 0.7 * max_roll_rate_radps / roll_time_constant_s, 2.0 * omega_radps
+
+
+@njit(cache=True)
+def _brake_cap(gap, q, brake, mu):
+    """Largest acceleration towards a limit ``gap`` rad away at rate q (> 0 towards it) that
+    keeps h = 2 D gap - q^2 >= 0 with h_dot >= -mu h; +inf when not moving towards it."""
+    if q <= 1e-9:
+        return math.inf
+    return mu * (2.0 * brake * gap - q * q) / (2.0 * q) - brake
+
+
+@njit(cache=True)
+def roll_aileron(phi_c, phi, p, omega, zeta, l_p, l_da, aileron_limit, max_bank, brake, mu):
+    """Aileron delta_a (Eq. 1 units) that makes the bank track phi_c without passing +-max_bank.
+
+    The loop asks for the roll acceleration p_dot = w^2 (phi_c - phi) - 2 zeta w p (a second
+    order loop, 1.5 % overshoot at zeta = 0.8). A bank envelope then caps it: moving towards
+    +phi_max at p > 0, h = 2 D (phi_max - phi) - p^2 (the roll rate from which braking at D
+    stops the bank exactly at the limit) must stay >= 0, and a control barrier h_dot >= -mu h
+    gives p_dot <= mu h / (2 p) - D; the mirror image holds at -phi_max. On the envelope's edge
+    that asks for a braking of D, which the aileron authority always has
+    (:func:`envelope_rates`), so the bank never passes its limit. The aileron
+    delta_a = (p_dot - L_p p) / L_delta_a is clipped to the authority (which holds the roll rate
+    within p_max).
+    """
+    acc = omega * omega * (phi_c - phi) - 2.0 * zeta * omega * p
+    acc = min(acc, _brake_cap(max_bank - phi, p, brake, mu))
+    acc = max(acc, -_brake_cap(max_bank + phi, -p, brake, mu))
+    da = (acc - l_p * p) / l_da
+    return min(max(da, -aileron_limit), aileron_limit)
+
+
+# -- the inner loop ----------------------------------------------------------------------------
 
 
 @njit(cache=True)
@@ -55,7 +179,8 @@ def guide(i, state, speed, ell, wn, we, follower, vt, l1p, roll, air, spacing, l
     """Guidance of vehicle i: returns x_F, y_F, psi_e, course, l_dot, ell, phi_c, aileron.
 
     vt = (K_l, theta_a, k_delta, k_psi, gamma, approach 0 tanh / 1 look-ahead, d);
-    l1p = (period, damping); roll = (omega, zeta); air = (L_p, L_da, aileron limit, phi_max).
+    l1p = (period, damping); roll = (omega, zeta); air[i] = (L_p, L_da, aileron limit,
+    phi_max, envelope braking D, envelope mu) of vehicle i.
     """
     p, phi, psi, xn, xe = state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4]
     vn = speed[i] * math.cos(psi) + wn
@@ -71,31 +196,15 @@ def guide(i, state, speed, ell, wn, we, follower, vt, l1p, roll, air, spacing, l
     c, s = math.cos(pt), math.sin(pt)
     xf = c * (xn - rn) + s * (xe - re_)
     yf = -s * (xn - rn) + c * (xe - re_)
-    pe = _wrap(chi - pt)
+    pe = wrap(chi - pt)
     if follower == 0:
-        kl, tha, kd, kpsi, gam, appr, dla = vt[0], vt[1], vt[2], vt[3], vt[4], vt[5], vt[6]
-        l_dot = vg * math.cos(pe) + kl * xf
-        if appr == 0.0:
-            th = math.tanh(kd * yf)
-            delta = -tha * th
-            slope = -tha * kd * (1 - th * th)
-        else:
-            delta = -math.atan(yf / dla)
-            slope = -dla / (yf * yf + dla * dla)
-        y_dot = vg * math.sin(pe) - kap * l_dot * xf
-        e = pe - delta
-        if abs(e) < 1e-6:
-            ratio = math.cos(pe)
-        else:
-            ratio = (math.sin(pe) - math.sin(delta)) / e
-        r_c = kap * l_dot + slope * y_dot - kpsi * e - gam * vg * yf * ratio
+        l_dot, r_c = vt_law(xf, yf, pe, kap, vg, vt[0], vt[1], vt[2], vt[3], vt[4], vt[5],
+                                 vt[6])
     else:
         l_dot = 0.0
-        zeta = l1p[1]
-        l1 = zeta * l1p[0] * max(vg, 1.0) / math.pi
-        if abs(yf) > l1 * math.sqrt(0.5):
-            eta = _wrap(-math.copysign(math.pi / 4, yf) - pe)
-        else:
+        l1 = l1_length(vg, l1p[0], l1p[1])
+        los = 0.0
+        if not l1_far(yf, l1):
             s_ref = e_ell + math.sqrt(max(l1 * l1 - yf * yf, 0.0))
             for _ in range(2):
                 qn, qe, qp, _k = path_eval(i, s_ref, spacing, length, offset, count, tpos,
@@ -108,17 +217,12 @@ def guide(i, state, speed, ell, wn, we, follower, vt, l1p, roll, air, spacing, l
                 s_ref = min(max(s_ref - f / fp, e_ell), length[i])
             qn, qe, qp, _k = path_eval(i, s_ref, spacing, length, offset, count, tpos, tpsi,
                                        tkap)
-            eta = _wrap(math.atan2(qe - xe, qn - xn) - chi)
-        eta = min(max(eta, -math.pi / 2), math.pi / 2)
-        acc = 4 * zeta * zeta * vg * vg / l1 * math.sin(eta)
+            los = math.atan2(qe - xe, qn - xn)
+        acc = l1_accel(vg, chi, yf, pe, los, l1, l1p[1])
         r_c = acc / max(vg, 1.0)
-    crab = max(math.cos(chi - psi), 0.2)
-    phi_c = math.atan(vg * r_c / (G * crab))
-    phi_max = air[3]
-    phi_c = min(max(phi_c, -phi_max), phi_max)
-    w, z = roll[0], roll[1]
-    da = (w * w * (phi_c - phi) - (2 * z * w + air[0]) * p) / air[1]
-    da = min(max(da, -air[2]), air[2])
+    phi_c = bank_from_course_rate(r_c, vg, chi, psi, air[i, 3])
+    da = roll_aileron(phi_c, phi, p, roll[0], roll[1], air[i, 0], air[i, 1], air[i, 2],
+                           air[i, 3], air[i, 4], air[i, 5])
     return xf, yf, pe, chi, l_dot, e_ell, phi_c, da
 
 
@@ -163,7 +267,6 @@ def fly_chunk(k0, k1, dt, state, speed, v_cmd, ell, active, gust, noise, decay, 
     (logged as its last row), or -1.
     """
     n = state.shape[0]
-    lp, lda = air[0], air[1]
     tau_v, amax = speed_loop[0], speed_loop[1]
     for k in range(k0, k1):
         t = k * dt
@@ -193,10 +296,10 @@ def fly_chunk(k0, k1, dt, state, speed, v_cmd, ell, active, gust, noise, decay, 
             n_active += 1
             if follower == 1 and k > 0:
                 _crossings(i, cum, n_seg, next_b, arrival, ell_prev, ell[i], t - dt, dt)
-            if abs(phi_c) >= air[3] * (1 - 1e-9) or abs(da) >= air[2]:
+            if abs(phi_c) >= air[i, 3] * (1 - 1e-9) or abs(da) >= air[i, 2]:
                 sat_time[i] += dt
             dv = min(max((v_cmd[i] - speed[i]) / tau_v, -amax), amax)
-            rk4(state, i, da, speed[i], lp, lda, wn, we, dt)
+            rk4(state, i, da, speed[i], air[i, 0], air[i, 1], wn, we, dt)
             speed[i] += dv * dt
             if follower == 0:
                 # Interpolate crossings on the unclipped step so the end time is exact.

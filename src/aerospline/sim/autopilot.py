@@ -7,9 +7,10 @@ The loops follow the usual successive-loop-closure block diagram (Beard & McLain
     bank      -> aileron              PD (+ small I) on bank with roll-rate damping
     sideslip  -> rudder               PI on sideslip (turn coordination) + yaw-rate washout
 
-and the guidance laws of :mod:`aerospline.sim.follower` (virtual target, ArduPlane L1) feed the
-bank command. Nothing here imports JSBSim: the loops see an :class:`AircraftState` and return
-:class:`Controls` in normalised surface units, so they can be unit-tested without a simulator.
+and the guidance laws of :mod:`aerospline.sim._kernels` (virtual target, ArduPlane L1; the same
+functions the planar simulator flies) feed the bank command. Nothing here imports JSBSim: the
+loops see an :class:`AircraftState` and return :class:`Controls` in normalised surface units,
+so they can be unit-tested without a simulator.
 
 Sign conventions of the controls are JSBSim's: positive aileron rolls right, positive elevator
 pitches the nose down, positive rudder yaws the nose left; sideslip beta > 0 when the relative
@@ -24,11 +25,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from aerospline.errors import InputError
+from aerospline.sim import _kernels as laws
 from aerospline.sim.follower import (
-    ApproachKind,
     FollowerKind,
     L1Gains,
     VirtualTargetGains,
+    vt_gains_args,
 )
 from aerospline.sim.path import PathTable
 from aerospline.units import G_MPS2
@@ -213,54 +215,11 @@ class ScalarPath:
         return n, e, psi, kappa
 
 
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
-
-
 def _errors(pn: float, pe: float, chi: float, rn: float, re: float, psi_t: float):
     """Scalar follower.path_errors: x_F, y_F (m), psi_e (rad)."""
     c, s = math.cos(psi_t), math.sin(psi_t)
     dn, de = pn - rn, pe - re
-    return c * dn + s * de, -s * dn + c * de, _wrap(chi - psi_t)
-
-
-def vt_law_scalar(x_f: float, y_f: float, psi_e: float, kappa: float, vg: float,
-                  g: VirtualTargetGains) -> tuple[float, float]:
-    """Scalar follower.virtual_target_law: (l_dot m/s, r_c rad/s); equal to it (tests)."""
-    l_dot = vg * math.cos(psi_e) + g.k_l_per_s * x_f
-    if g.approach is ApproachKind.TANH:
-        th = math.tanh(g.k_delta_per_m * y_f)
-        delta, slope = -g.theta_a_rad * th, -g.theta_a_rad * g.k_delta_per_m * (1 - th * th)
-    else:
-        d = g.look_ahead_m
-        delta, slope = -math.atan(y_f / d), -d / (y_f * y_f + d * d)
-    y_dot = vg * math.sin(psi_e) - kappa * l_dot * x_f
-    e = psi_e - delta
-    ratio = math.cos(psi_e) if abs(e) < 1e-6 else (math.sin(psi_e) - math.sin(delta)) / e
-    r_c = (kappa * l_dot + slope * y_dot - g.k_psi_per_s * e
-           - g.gamma_per_m2 * vg * y_f * ratio)
-    return l_dot, r_c
-
-
-def bank_from_course_rate(r_c: float, vg: float, chi: float, psi: float,
-                          max_bank_rad: float) -> float:
-    """Scalar follower.bank_command: atan(V_g r_c / (g cos(chi - psi))), clipped, rad."""
-    crab = max(math.cos(chi - psi), 0.2)
-    return _clip(math.atan(vg * r_c / (G_MPS2 * crab)), -max_bank_rad, max_bank_rad)
-
-
-def l1_accel_scalar(pn: float, pe: float, vn: float, ve: float, rn: float, re: float,
-                    y_f: float, psi_e: float, g: L1Gains) -> float:
-    """Scalar follower.l1_lateral_accel (m/s^2, > 0 right); equal to it (tests)."""
-    vg = math.hypot(vn, ve)
-    l1 = g.damping * g.period_s * max(vg, 1.0) / math.pi
-    chi = math.atan2(ve, vn)
-    if abs(y_f) > l1 * math.sqrt(0.5):
-        eta = _wrap(-math.copysign(1.0, y_f) * math.pi / 4 - psi_e) if y_f else _wrap(-psi_e)
-    else:
-        eta = _wrap(math.atan2(re - pe, rn - pn) - chi)
-    eta = _clip(eta, -math.pi / 2, math.pi / 2)
-    return 4 * g.damping**2 * vg * vg / l1 * math.sin(eta)
+    return c * dn + s * de, -s * dn + c * de, laws.wrap(chi - psi_t)
 
 
 class Guidance:
@@ -301,6 +260,7 @@ class VirtualTargetGuidance(Guidance):
                  gains: VirtualTargetGains | None = None) -> None:
         super().__init__(table, max_bank_rad)
         self.gains = gains or VirtualTargetGains()
+        self._gains = vt_gains_args(self.gains)
 
     def bank(self, s: AircraftState, dt_s: float) -> float:
         if self.s_m is None:
@@ -310,9 +270,9 @@ class VirtualTargetGuidance(Guidance):
         vg = math.hypot(vn, ve)
         chi = math.atan2(ve, vn)
         x_f, y_f, psi_e = _errors(float(s.pos_ne_m[0]), float(s.pos_ne_m[1]), chi, rn, re, psi_t)
-        l_dot, r_c = vt_law_scalar(x_f, y_f, psi_e, kappa, vg, self.gains)
+        l_dot, r_c = laws.vt_law(x_f, y_f, psi_e, kappa, vg, *self._gains)
         self.s_m = min(self.s_m + max(l_dot, 0.0) * dt_s, self.length_m)
-        return bank_from_course_rate(r_c, vg, chi, s.psi_rad, self.max_bank_rad)
+        return laws.bank_from_course_rate(r_c, vg, chi, s.psi_rad, self.max_bank_rad)
 
 
 class L1Guidance(Guidance):
@@ -343,7 +303,7 @@ class L1Guidance(Guidance):
         vg = math.hypot(vn, ve)
         chi = math.atan2(ve, vn)
         _x, y_f, psi_e = _errors(pn, pe, chi, qn, qe, psi_t)
-        l1 = self.gains.damping * self.gains.period_s * max(vg, 1.0) / math.pi
+        l1 = laws.l1_length(vg, self.gains.period_s, self.gains.damping)
         s_ref = self.s_m + math.sqrt(max(l1 * l1 - y_f * y_f, 0.0))
         for _ in range(2):
             rn, re, psi_r, _k = self.path.evaluate(s_ref)
@@ -353,7 +313,8 @@ class L1Guidance(Guidance):
         rn, re, psi_r, _k = self.path.evaluate(s_ref)
         over = max(s_ref - self.length_m, 0.0)
         rn, re = rn + over * math.cos(psi_r), re + over * math.sin(psi_r)
-        a = l1_accel_scalar(pn, pe, vn, ve, rn, re, y_f, psi_e, self.gains)
+        a = laws.l1_accel(vg, chi, y_f, psi_e, math.atan2(re - pe, rn - pn), l1,
+                          self.gains.damping)
         return _clip(math.atan(a / G_MPS2), -self.max_bank_rad, self.max_bank_rad)
 
 

@@ -31,7 +31,8 @@ import numpy as np
 
 from aerospline.errors import InputError
 from aerospline.model.airframe import Airframe
-from aerospline.units import G_MPS2, wrap_pi
+from aerospline.sim import _kernels as laws
+from aerospline.units import wrap_pi
 
 
 class FollowerKind(enum.Enum):
@@ -139,34 +140,42 @@ def path_errors(pos_ne_m, course_rad, ref_ne_m, psi_t_rad):
     return x_f, y_f, wrap_pi(np.asarray(course_rad) - psi_t_rad)
 
 
+def vt_gains_args(gains: VirtualTargetGains) -> tuple[float, ...]:
+    """The virtual-target gains in the order :func:`aerospline.sim._kernels.vt_law` takes them."""
+    return (gains.k_l_per_s, gains.theta_a_rad, gains.k_delta_per_m, gains.k_psi_per_s,
+            gains.gamma_per_m2,
+            laws.APPROACH_TANH if gains.approach is ApproachKind.TANH
+            else laws.APPROACH_LOOK_AHEAD, gains.look_ahead_m)
+
+
+def _each(fn, *arrays):
+    """Apply a scalar law to broadcast arrays element by element; a tuple of float arrays."""
+    b = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in arrays))
+    out = [fn(*(float(x) for x in row)) for row in zip(*(a.ravel() for a in b), strict=True)]
+    shape = b[0].shape
+    if out and isinstance(out[0], tuple):
+        return tuple(np.array(col, dtype=float).reshape(shape) for col in zip(*out, strict=True))
+    return np.array(out, dtype=float).reshape(shape)
+
+
 def approach_angle(y_f_m, gains: VirtualTargetGains):
     """delta(y_F) (rad) and its slope d delta / d y_F (rad/m), each shaped like y_F."""
-    y = np.asarray(y_f_m, dtype=float)
-    if gains.approach is ApproachKind.TANH:
-        th = np.tanh(gains.k_delta_per_m * y)
-        return -gains.theta_a_rad * th, -gains.theta_a_rad * gains.k_delta_per_m * (1 - th * th)
-    d = gains.look_ahead_m
-    return -np.arctan(y / d), -d / (y * y + d * d)
+    g = vt_gains_args(gains)
+    if np.ndim(y_f_m) == 0:
+        return laws.approach(float(y_f_m), g[1], g[2], g[5], g[6])
+    return _each(lambda y: laws.approach(y, g[1], g[2], g[5], g[6]), y_f_m)
 
 
 def virtual_target_law(x_f_m, y_f_m, psi_e_rad, kappa_per_m, ground_speed_mps,
                        gains: VirtualTargetGains):
     """Virtual-target rate l_dot (m/s) and course-rate command r_c (rad/s), each (n,).
 
-    docs/background.md §1.3-1.4; the ratio (sin psi_e - sin delta)/e falls back to cos psi_e as
-    e -> 0.
+    :func:`aerospline.sim._kernels.vt_law` element by element (docs/background.md §1.3-1.4;
+    module notes).
     """
-    v = ground_speed_mps
-    l_dot = v * np.cos(psi_e_rad) + gains.k_l_per_s * x_f_m
-    delta, slope = approach_angle(y_f_m, gains)
-    y_dot = v * np.sin(psi_e_rad) - kappa_per_m * l_dot * x_f_m
-    e = psi_e_rad - delta
-    small = np.abs(e) < 1e-6
-    ratio = np.where(small, np.cos(psi_e_rad),
-                     (np.sin(psi_e_rad) - np.sin(delta)) / np.where(small, 1.0, e))
-    r_c = (kappa_per_m * l_dot + slope * y_dot - gains.k_psi_per_s * e
-           - gains.gamma_per_m2 * v * y_f_m * ratio)
-    return l_dot, r_c
+    g = vt_gains_args(gains)
+    return _each(lambda x, y, e, k, v: laws.vt_law(x, y, e, k, v, *g), x_f_m, y_f_m, psi_e_rad,
+                 kappa_per_m, ground_speed_mps)
 
 
 def lyapunov(x_f_m, y_f_m, psi_e_rad, gains: VirtualTargetGains):
@@ -177,10 +186,12 @@ def lyapunov(x_f_m, y_f_m, psi_e_rad, gains: VirtualTargetGains):
 
 
 def bank_command(course_rate_radps, ground_speed_mps, course_rad, heading_rad, max_bank_rad):
-    """phi_c = atan(V_g chi_dot / (g cos(chi - psi))), clipped to +-phi_max, rad (n,)."""
-    crab = np.maximum(np.cos(np.asarray(course_rad) - heading_rad), 0.2)
-    phi = np.arctan(ground_speed_mps * np.asarray(course_rate_radps) / (G_MPS2 * crab))
-    return np.clip(phi, -max_bank_rad, max_bank_rad)
+    """phi_c = atan(V_g chi_dot / (g cos(chi - psi))), clipped to +-phi_max, rad (n,).
+
+    ``max_bank_rad`` is one limit or one per element.
+    """
+    return _each(laws.bank_from_course_rate, course_rate_radps, ground_speed_mps, course_rad,
+                 heading_rad, max_bank_rad)
 
 
 def l1_lateral_accel(pos_ne_m, ground_vel_ne_mps, ref_ne_m, y_f_m, psi_e_rad, psi_t_rad,
@@ -189,33 +200,38 @@ def l1_lateral_accel(pos_ne_m, ground_vel_ne_mps, ref_ne_m, y_f_m, psi_e_rad, ps
 
     ``ref_ne_m`` is the point on the path L1 ahead of the vehicle (forward intersection of the
     radius-L1 circle with the path) where it exists; where |y_F| > L1 / sqrt(2) the capture
-    limit of AP_L1_Control applies instead (approach at 45 deg to the local tangent). eta is
-    limited to +-90 deg as in the original.
+    limit of AP_L1_Control applies instead (:func:`aerospline.sim._kernels.l1_accel`).
+    ``psi_t_rad`` is not needed by the law (kept for the callers' symmetry).
     """
-    vg = np.hypot(ground_vel_ne_mps[:, 0], ground_vel_ne_mps[:, 1])
+    vel = np.asarray(ground_vel_ne_mps, dtype=float)
+    pos, ref = np.asarray(pos_ne_m, dtype=float), np.asarray(ref_ne_m, dtype=float)
+    vg = np.hypot(vel[:, 0], vel[:, 1])
+    chi = np.arctan2(vel[:, 1], vel[:, 0])
+    los = np.arctan2(ref[:, 1] - pos[:, 1], ref[:, 0] - pos[:, 0])
     l1 = l1_distance(vg, gains)
-    chi = np.arctan2(ground_vel_ne_mps[:, 1], ground_vel_ne_mps[:, 0])
-    los = np.arctan2(ref_ne_m[:, 1] - pos_ne_m[:, 1], ref_ne_m[:, 0] - pos_ne_m[:, 0])
-    eta_near = wrap_pi(los - chi)
-    eta_far = wrap_pi(-np.sign(y_f_m) * np.pi / 4 - psi_e_rad)
-    far = np.abs(y_f_m) > l1 * math.sqrt(0.5)
-    eta = np.clip(np.where(far, eta_far, eta_near), -np.pi / 2, np.pi / 2)
-    return 4 * gains.damping**2 * vg * vg / l1 * np.sin(eta)
+    return _each(lambda v, c, y, e, s, d: laws.l1_accel(v, c, y, e, s, d, gains.damping),
+                 vg, chi, y_f_m, psi_e_rad, los, l1)
 
 
 def l1_distance(ground_speed_mps, gains: L1Gains):
     """L1 = zeta T V_g / pi, m (AP_L1_Control)."""
-    return gains.damping * gains.period_s * np.maximum(ground_speed_mps, 1.0) / np.pi
+    return _each(lambda v: laws.l1_length(v, gains.period_s, gains.damping), ground_speed_mps)
 
 
-def roll_loop(phi_c_rad, phi_rad, p_radps, airframe: Airframe, gains: RollLoopGains):
-    """Aileron delta_a (Eq. 1 units) that makes the bank track phi_c, clipped to the authority.
+def roll_loop(phi_c_rad, phi_rad, p_radps, airframe, gains: RollLoopGains):
+    """Aileron delta_a (Eq. 1 units) that makes the bank track phi_c within +-phi_max.
 
-    delta_a = [w^2 (phi_c - phi) - (2 zeta w + L_p) p] / L_delta_a (docs/background.md §1.4),
-    clipped to +-(-L_p p_max / L_delta_a) so the roll rate stays within p_max.
+    :func:`aerospline.sim._kernels.roll_aileron`: the second-order loop
+    delta_a = [w^2 (phi_c - phi) - (2 zeta w + L_p) p] / L_delta_a with the bank envelope that
+    keeps |phi| <= phi_max, clipped to +-(-L_p p_max / L_delta_a) so the roll rate stays within
+    p_max (docs/background.md §1.4). ``airframe`` is one Airframe or one per element.
     """
+    afs = [airframe] if isinstance(airframe, Airframe) else list(airframe)
+    cols = np.array([[a.roll_damping_per_s, a.roll_control_per_s, a.max_aileron_radps,
+                      a.max_bank_rad,
+                      *laws.envelope_rates(a.roll_time_constant_s, a.max_roll_rate_radps,
+                                           gains.omega_radps)] for a in afs])
     w, z = gains.omega_radps, gains.zeta
-    lp, lda = airframe.roll_damping_per_s, airframe.roll_control_per_s
-    da = (w * w * (np.asarray(phi_c_rad) - phi_rad) - (2 * z * w + lp) * p_radps) / lda
-    lim = airframe.max_aileron_radps
-    return np.clip(da, -lim, lim)
+    return _each(lambda c, f, p, lp, lda, lim, b, brake, mu:
+                 laws.roll_aileron(c, f, p, w, z, lp, lda, lim, b, brake, mu),
+                 phi_c_rad, phi_rad, p_radps, *cols.T)

@@ -116,6 +116,16 @@ class AircraftConfig:
         return min(self.airframe.max_bank_rad + math.radians(10.0), math.radians(60.0))
 
 
+#: JSBSim model of each airframe preset that has one (the models shipped in the jsbsim wheel);
+#: a vehicle with another airframe flies the J3Cub with its own airframe's limits.
+JSBSIM_MODELS: dict[str, str] = {"j3cub": "j3cub"}
+
+
+def jsbsim_model_for(airframe: Airframe) -> str:
+    """The JSBSim model name for ``airframe``: its preset's model, else ``j3cub``."""
+    return JSBSIM_MODELS.get(airframe.name, "j3cub")
+
+
 def aircraft_config(name: str = "j3cub", *, root_dir: str | None = None,
                     airframe: Airframe | None = None) -> AircraftConfig:
     """The configuration for ``name``: ``j3cub`` (shipped model) or a user's JSBSim model.
@@ -558,14 +568,32 @@ class FlightReport:
         }
 
 
-def fly_trajectories(trajectories: dict[str, Trajectory] | Sequence[Trajectory], **kw
-                     ) -> FlightReport:
-    """Fly each vehicle's trajectory in its own JSBSim run (keywords as fly_trajectory)."""
-    items = (trajectories.items() if isinstance(trajectories, dict)
-             else ((f"uav{i}", t) for i, t in enumerate(trajectories)))
+def fly_trajectories(trajectories: dict[str, Trajectory] | Sequence[Trajectory], *,
+                     config: AircraftConfig | dict[str, AircraftConfig]
+                     | Sequence[AircraftConfig] | None = None, **kw) -> FlightReport:
+    """Fly each vehicle's trajectory in its own JSBSim run (keywords as fly_trajectory).
+
+    ``config`` is one AircraftConfig for every vehicle, or one per vehicle (a dict by vehicle
+    name, or a sequence in vehicle order): each aircraft flies with its own airframe.
+    """
+    items = list(trajectories.items() if isinstance(trajectories, dict)
+                 else ((f"uav{i}", t) for i, t in enumerate(trajectories)))
+    if config is None or isinstance(config, AircraftConfig):
+        configs = {name: config for name, _ in items}
+    elif isinstance(config, dict):
+        missing = [name for name, _ in items if name not in config]
+        if missing:
+            raise InputError(f"config: must name every vehicle, got none for {missing}")
+        configs = dict(config)
+    else:
+        cl = list(config)
+        if len(cl) != len(items):
+            raise InputError(f"config: must hold one AircraftConfig per vehicle "
+                             f"({len(items)}), got {len(cl)}")
+        configs = {name: c for (name, _), c in zip(items, cl, strict=True)}
     recs = {}
     for name, tr in items:
-        recs[name] = fly_trajectory(tr, name=name, **kw)
+        recs[name] = fly_trajectory(tr, name=name, config=configs[name], **kw)
     if not recs:
         raise InputError("trajectories: must hold at least one trajectory, got none")
     return FlightReport(recs)

@@ -5,9 +5,13 @@ Each vehicle flies Eqs. 1-5 (:func:`aerospline.model.dynamics.rk4_step`, with wi
 (virtual target or L1) gives a bank command, the roll loop the aileron; every
 ``coordination_dt_s`` each vehicle computes xi_i = eta_i(l_i), broadcasts it over the network model
 and the PI consensus law sets its airspeed command; a first-order, rate-limited speed loop tracks
-it. Wind is a constant mean plus optional first-order Gauss-Markov gusts (independent per vehicle
-and component, seeded). Everything is vectorized over vehicles; a vehicle whose virtual target
-reaches the end of its path finishes and stops.
+it. Each vehicle flies its own airframe: its roll dynamics, its bank limit phi_max (never
+exceeded: the roll loop's bank envelope, :func:`aerospline.sim._kernels.roll_aileron`) and its speed
+band. Wind is a constant mean plus optional first-order Gauss-Markov gusts (independent per
+vehicle and component, seeded; ``mission.spec.Wind.simulator_wind`` makes it from a mission's
+wind).
+Everything is vectorized over vehicles; a vehicle whose virtual target reaches the end of its
+path finishes and stops.
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ from aerospline.coordination.maps import (
     desired_speed_at,
 )
 from aerospline.coordination.network import NeighbourEstimates, PerfectNetwork
+from aerospline.coordination.segments import team_airframes
 from aerospline.errors import InputError
 from aerospline.model.airframe import Airframe
 from aerospline.model.dynamics import rk4_step
@@ -48,6 +53,7 @@ from aerospline.sim.follower import (
 )
 from aerospline.sim.path import PathTable
 from aerospline.spline.trajectory import Trajectory
+from aerospline.units import G_MPS2
 
 
 @dataclass(frozen=True)
@@ -96,6 +102,12 @@ class SimConfig:
         First-order speed loop and its acceleration limit.
     capture_threshold_m : float
         A vehicle is captured once |y_F| falls below this, m; metrics count from then.
+    turn_bank_fraction : float or None
+        The speed command never asks for a ground speed above sqrt(g tan(f phi_max) / kappa)
+        for the largest path curvature kappa of the next ``turn_look_ahead_s`` (at v_max), so
+        that catching up never widens a turn beyond the bank limit; f in (0, 1], None: no cap.
+    turn_look_ahead_s : float
+        How far ahead that curvature is taken, s of flight at the vehicle's v_max.
     max_duration_s : float or None
         Stop time; default 1.5 x the last nominal end time + 120 s.
     seed : int
@@ -114,6 +126,8 @@ class SimConfig:
     speed_time_constant_s: float = 2.0
     max_accel_mps2: float = 1.5
     capture_threshold_m: float = 5.0
+    turn_bank_fraction: float | None = 0.8
+    turn_look_ahead_s: float = 3.0
     max_duration_s: float | None = None
     seed: int = 0
 
@@ -126,6 +140,12 @@ class SimConfig:
         for name in ("speed_time_constant_s", "max_accel_mps2", "capture_threshold_m"):
             if not getattr(self, name) > 0:
                 raise InputError(f"sim.{name}: must be > 0, got {getattr(self, name)!r}")
+        f = self.turn_bank_fraction
+        if f is not None and not 0 < f <= 1:
+            raise InputError(f"sim.turn_bank_fraction: must be in (0, 1] or None, got {f!r}")
+        if not self.turn_look_ahead_s >= 0:
+            raise InputError(f"sim.turn_look_ahead_s: must be >= 0 s, "
+                             f"got {self.turn_look_ahead_s!r}")
 
 
 @dataclass(frozen=True)
@@ -221,7 +241,8 @@ class Engine(enum.Enum):
     NUMPY = "numpy"
 
 
-def simulate_team(trajectories: Sequence[Trajectory], airframe: Airframe, *,
+def simulate_team(trajectories: Sequence[Trajectory], airframes: Airframe | Sequence[Airframe],
+                  *,
                   maps: CoordinationMaps | None = None,
                   network: NeighbourEstimates | None = None,
                   wind: WindModel | None = None,
@@ -235,8 +256,10 @@ def simulate_team(trajectories: Sequence[Trajectory], airframe: Airframe, *,
     Parameters
     ----------
     trajectories : sequence of n Trajectory
-    airframe : Airframe
-        Shared by the team (its speed band bounds the speed commands).
+    airframes : sequence of n Airframe, or one Airframe
+        Each vehicle's airframe (one Airframe: shared by a homogeneous team). Vehicle i flies
+        Eqs. 1-5 with its own roll dynamics, its bank stays within its own phi_max and its
+        speed commands within its own band.
     maps : CoordinationMaps, optional
         Coordination maps; by default :func:`maps_from_pieces`.
     network : NeighbourEstimates, optional
@@ -274,7 +297,8 @@ def simulate_team(trajectories: Sequence[Trajectory], airframe: Airframe, *,
         raise InputError(f"maps: segment lengths must add up to the trajectory lengths "
                          f"{np.round(table.length_m, 1).tolist()} m, got "
                          f"{np.round(maps.total_length_m, 1).tolist()} m")
-    run = _Run(cfg, wind, airframe, maps, table, n, compiled_tick=engine is Engine.COMPILED)
+    afs = team_airframes(airframes, n)
+    run = _Run(cfg, wind, afs, maps, table, n, compiled_tick=engine is Engine.COMPILED)
     run.init_state(initial_states, initial_length_m, initial_speed_mps)
     net = network if network is not None else PerfectNetwork(n)
     wall0 = time.perf_counter()
@@ -289,11 +313,16 @@ def simulate_team(trajectories: Sequence[Trajectory], airframe: Airframe, *,
 class _Run:
     """Mutable state and logs of one simulation (shared by both engines)."""
 
-    def __init__(self, cfg: SimConfig, wind: WindModel, airframe: Airframe,
+    def __init__(self, cfg: SimConfig, wind: WindModel, airframes: tuple[Airframe, ...],
                  maps: CoordinationMaps, table: PathTable, n: int, *,
                  compiled_tick: bool = False) -> None:
-        self.cfg, self.wind, self.airframe, self.maps, self.table, self.n = (
-            cfg, wind, airframe, maps, table, n)
+        self.cfg, self.wind, self.airframes, self.maps, self.table, self.n = (
+            cfg, wind, airframes, maps, table, n)
+        # per-vehicle limits
+        self.v_min = np.array([a.min_speed_mps for a in airframes])
+        self.v_max = np.array([a.max_speed_mps for a in airframes])
+        self.max_bank = np.array([a.max_bank_rad for a in airframes])
+        self.aileron_limit = np.array([a.max_aileron_radps for a in airframes])
         # the compiled twins of the coordination functions (coordination._kernels) for the
         # compiled engine; the numpy engine keeps the reference functions
         self.map_args = _ck.as_map_args(maps) if compiled_tick else None
@@ -320,9 +349,10 @@ class _Run:
         self.chi = np.ones(n)
         self.gust = np.zeros((n, 2))
         self.heard = np.zeros(n, dtype=np.int64)
+        self.xi_prev: np.ndarray | None = None
 
     def init_state(self, initial_states, initial_length_m, initial_speed_mps) -> None:
-        n, table, maps, af = self.n, self.table, self.maps, self.airframe
+        n, table, maps = self.n, self.table, self.maps
         if initial_length_m is None:
             ell = np.zeros(n)
         else:
@@ -344,7 +374,7 @@ class _Run:
         v0 = v_d if initial_speed_mps is None else np.asarray(initial_speed_mps, float) * np.ones(n)
         self.state = np.ascontiguousarray(state)
         self.ell = np.clip(ell, 0.0, table.length_m)
-        self.speed = np.clip(v0, af.min_speed_mps, af.max_speed_mps)
+        self.speed = np.clip(v0, self.v_min, self.v_max)
         self.v_cmd = self.speed.copy()
         self.active = self.ell < table.length_m - 1e-6
         cum, n_seg = maps.cumulative_length_m, maps.n_segments
@@ -353,7 +383,7 @@ class _Run:
 
     def tick(self, k: int, net: NeighbourEstimates, x_f, psi_e, course) -> None:
         """Coordination tick at step k: broadcast, consensus, speed command."""
-        cfg, maps, af = self.cfg, self.maps, self.airframe
+        cfg, maps = self.cfg, self.maps
         t = k * self.dt
         if self.map_args is not None:
             cum, start, speed, n_seg = self.map_args
@@ -364,6 +394,11 @@ class _Run:
             xi = coordination_state(maps, self.ell)
             v_d = desired_speed_at(maps, xi)
         net.broadcast(t, xi, self.state[:, 3:5], self.active)
+        g_max = self.ground_speed_cap()
+        # own xi rates over the last tick (1 before the first): the consensus damps them
+        rate = np.ones(self.n) if self.xi_prev is None else (xi - self.xi_prev) / (
+            self.n_coord * self.dt)
+        self.xi_prev = xi.copy()
         if cfg.coordinate:
             act = self.active
             est = np.where(act[None, :] & act[:, None], net.estimates(t), np.nan)
@@ -373,25 +408,45 @@ class _Run:
                 heard = np.empty(self.n, np.int64)
                 _ck.consensus_tick(xi, np.ascontiguousarray(est), self.chi, self.is_leader, v_d,
                                    x_f, psi_e, course, self.n_coord * self.dt, g.a_per_s,
-                                   g.b_per_s2, g.acquisition_angle_rad, af.min_speed_mps,
-                                   af.max_speed_mps, self.k_l, self.wind_mean[0],
-                                   self.wind_mean[1], v_c, chi, heard)
+                                   g.b_per_s2, g.acquisition_angle_rad, self.v_min,
+                                   self.v_max, self.k_l, self.wind_mean[0],
+                                   self.wind_mean[1], g_max, rate, g.rate_damping, v_c, chi,
+                                   heard)
             else:
                 step = consensus_step(xi, est, self.chi, self.is_leader, v_d, x_f, psi_e,
                                       course, self.n_coord * self.dt, cfg.consensus_gains,
-                                      min_speed_mps=af.min_speed_mps,
-                                      max_speed_mps=af.max_speed_mps,
-                                      k_l_per_s=self.k_l, wind_ne_mps=self.wind_mean)
+                                      min_speed_mps=self.v_min, max_speed_mps=self.v_max,
+                                      k_l_per_s=self.k_l, wind_ne_mps=self.wind_mean,
+                                      ground_speed_max_mps=g_max, rate=rate)
                 v_c, chi, heard = step.speed_command_mps, step.chi, step.neighbours
             self.v_cmd = np.where(act, v_c, self.v_cmd)
             self.chi = np.where(act, chi, self.chi)
             self.heard = heard
         else:
             v_c, _ = speed_command(np.ones(self.n), v_d, x_f, psi_e, course,
-                                   min_speed_mps=af.min_speed_mps,
-                                   max_speed_mps=af.max_speed_mps, k_l_per_s=self.k_l,
-                                   gains=cfg.consensus_gains, wind_ne_mps=self.wind_mean)
+                                   min_speed_mps=self.v_min,
+                                   max_speed_mps=self.v_max, k_l_per_s=self.k_l,
+                                   gains=cfg.consensus_gains, wind_ne_mps=self.wind_mean,
+                                   ground_speed_max_mps=g_max)
             self.v_cmd = np.where(self.active, v_c, self.v_cmd)
+
+    def ground_speed_cap(self) -> np.ndarray:
+        """Each vehicle's largest ground speed for the turns just ahead, m/s (SimConfig)."""
+        cap = np.full(self.n, np.inf)
+        frac = self.cfg.turn_bank_fraction
+        if frac is None:
+            return cap
+        tb = self.table
+        h = tb.spacing_m
+        ahead = self.cfg.turn_look_ahead_s * self.v_max
+        for i in range(self.n):
+            j0 = int(self.ell[i] / h)
+            j1 = min(int((self.ell[i] + ahead[i]) / h) + 1, int(tb.count[i]))
+            off = int(tb.offset[i])
+            k = float(np.max(np.abs(tb.kappa_per_m[off + min(j0, j1): off + j1 + 1])))
+            if k > 1e-9:
+                cap[i] = math.sqrt(G_MPS2 * math.tan(frac * self.max_bank[i]) / k)
+        return cap
 
     def noise(self, k0: int, k1: int) -> np.ndarray:
         return self.rng.standard_normal((k1 - k0, self.n, 2))
@@ -412,14 +467,17 @@ class _Run:
 
 
 def _param_arrays(run: _Run):
-    cfg, af = run.cfg, run.airframe
+    cfg = run.cfg
     g = cfg.vt_gains
     vt = np.array([g.k_l_per_s, g.theta_a_rad, g.k_delta_per_m, g.k_psi_per_s, g.gamma_per_m2,
                    0.0 if g.approach is ApproachKind.TANH else 1.0, g.look_ahead_m])
     l1p = np.array([cfg.l1_gains.period_s, cfg.l1_gains.damping])
     roll = np.array([cfg.roll_gains.omega_radps, cfg.roll_gains.zeta])
-    air = np.array([af.roll_damping_per_s, af.roll_control_per_s, af.max_aileron_radps,
-                    af.max_bank_rad])
+    omega = cfg.roll_gains.omega_radps
+    air = np.array([[a.roll_damping_per_s, a.roll_control_per_s, a.max_aileron_radps,
+                     a.max_bank_rad, *_k.envelope_rates(a.roll_time_constant_s,
+                                           a.max_roll_rate_radps, omega)]
+                    for a in run.airframes])
     sl = np.array([cfg.speed_time_constant_s, cfg.max_accel_mps2])
     return vt, l1p, roll, air, sl
 
@@ -455,7 +513,7 @@ def _loop_compiled(run: _Run, net: NeighbourEstimates) -> int:
 
 def _loop_numpy(run: _Run, net: NeighbourEstimates) -> int:
     """Reference engine: the numpy kernels of sim.follower and model.rk4_step, step by step."""
-    cfg, af, table = run.cfg, run.airframe, run.table
+    cfg, afs, table = run.cfg, run.airframes, run.table
     vt, l1g = cfg.vt_gains, cfg.l1_gains
     n, dt = run.n, run.dt
     path_len = table.length_m
@@ -494,8 +552,8 @@ def _loop_numpy(run: _Run, net: NeighbourEstimates) -> int:
             acc = l1_lateral_accel(pos, vel, p_ref, y_f, psi_e, psi_t, l1g)
             r_c = acc / np.maximum(vg, 1.0)
             l_dot = np.zeros(n)
-        phi_c = bank_command(r_c, vg, course, psi, af.max_bank_rad)
-        aileron = roll_loop(phi_c, state[:, 1], state[:, 0], af, cfg.roll_gains)
+        phi_c = bank_command(r_c, vg, course, psi, run.max_bank)
+        aileron = roll_loop(phi_c, state[:, 1], state[:, 0], afs, cfg.roll_gains)
         if k % run.n_coord == 0:
             run.tick(k, net, x_f, psi_e, course)
             noise = run.noise(k, min(k + run.n_coord, run.n_steps + 1))
@@ -509,13 +567,15 @@ def _loop_numpy(run: _Run, net: NeighbourEstimates) -> int:
             return k
         if not run.use_vt and k > 0:
             _record_crossings(run, ell_prev, run.ell, t - dt)
-        at_limit = (np.abs(phi_c) >= af.max_bank_rad * (1 - 1e-9)) | (
-            np.abs(aileron) >= af.max_aileron_radps)
+        at_limit = (np.abs(phi_c) >= run.max_bank * (1 - 1e-9)) | (
+            np.abs(aileron) >= run.aileron_limit)
         run.sat_time += np.where(act & at_limit, dt, 0.0)
         dv = np.clip((run.v_cmd - run.speed) / cfg.speed_time_constant_s,
                      -cfg.max_accel_mps2, cfg.max_accel_mps2)
-        new_state = rk4_step(state, aileron, dt, af, speed_mps=run.speed,
-                             wind_ne_mps=(wind_now[:, 0], wind_now[:, 1]))
+        new_state = np.vstack([
+            rk4_step(state[i:i + 1], aileron[i:i + 1], dt, afs[i], speed_mps=run.speed[i:i + 1],
+                     wind_ne_mps=(wind_now[i:i + 1, 0], wind_now[i:i + 1, 1]))
+            for i in range(n)])
         run.state = np.where(act[:, None], new_state, state)
         run.speed = np.where(act, run.speed + dv * dt, run.speed)
         if run.use_vt:
