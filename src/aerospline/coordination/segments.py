@@ -59,22 +59,22 @@ import numpy as np
 from aerospline.coordination.maps import CoordinationMaps, coordination_maps
 from aerospline.errors import InputError
 from aerospline.model.airframe import Airframe
+from aerospline.spline.cut import EXTRACT_SAMPLES, extract_part, frame_at, part_pieces
 from aerospline.spline.feasibility import check_feasibility
 from aerospline.spline.fit import deviation
 from aerospline.spline.subdivision import (
     SubdivisionMode,
     subdivide,
     subdivision_error,
-    subdivision_operator,
 )
 from aerospline.spline.trajectory import SplinePiece, Trajectory
 
 #: Minimum segment duration of Sec. 2, footnote b, s.
 MIN_SEGMENT_S = 10.0
-#: A cut closer than this to a piece's end is moved onto it (no sliver pieces), m.
-SNAP_M = 0.05
-#: Interior samples of the merge fit (the SMOOTH operator's least-squares part).
-MERGE_SAMPLES = 48
+#: A cut closer than this to a piece's end is moved onto it (no sliver pieces), m
+#: (:data:`aerospline.spline.cut.SNAP_M`); the merge fit's interior samples (the SMOOTH
+#: operator's least-squares part).
+MERGE_SAMPLES = EXTRACT_SAMPLES
 #: Times closer than this are one event, s.
 _TIME_EPS_S = 1e-6
 #: Shortest half a one-piece split may leave when ``min_duration_s`` is smaller, s.
@@ -374,59 +374,26 @@ class _Slicer:
         self.n_cuts += 1
         return parts
 
+    def _extract(self, s0: float, s1: float, piece: SplinePiece) -> SplinePiece:
+        # both ends inside one piece: one extraction from the original, not two chained cuts
+        # (the second would cut an approximation, and its end would miss the point where the
+        # next part, cut from the original, starts)
+        cur = extract_part(self.traj, s0, s1, piece)
+        if self.measure:
+            self.cut_errors.append(_part_deviation([cur], self.traj, s0, s1))
+        self.n_cuts += 2
+        return cur
+
     def part_span(self, s_a: float, s_b: float) -> tuple[list[SplinePiece], float, float]:
-        """The pieces of [s_a, s_b] and the arc lengths where they really start and end.
+        """The pieces of [s_a, s_b] and the arc lengths where they really start and end
+        (:func:`aerospline.spline.cut.part_pieces`, with this slicer's measured cuts).
 
         A boundary within SNAP_M of a piece junction snaps to the junction (no sliver piece),
         so the pieces may start or end up to SNAP_M away from s_a, s_b.
         """
-        out = []
-        eff_a, eff_b = None, None
-        for j, piece in enumerate(self.traj.pieces):
-            p0, p1 = self.starts[j], self.starts[j + 1]
-            if p1 <= s_a + SNAP_M or p0 >= s_b - SNAP_M:
-                continue
-            a, b = max(s_a - p0, 0.0), min(s_b - p0, p1 - p0)
-            cur = piece
-            start = p0
-            # decide on the original piece: a cut part's length differs from its nominal share
-            # by the subdivision error, so testing it again could cut a sliver off its end
-            cut_end = b < (p1 - p0) - SNAP_M
-            end = p1
-            if a > SNAP_M and cut_end:
-                # both ends inside one piece: one extraction from the original, not two chained
-                # cuts (the second would cut an approximation, and its end would miss the
-                # point where the next part, cut from the original, starts)
-                start, end = p0 + a, p0 + b
-                cur = merge_part(self.traj, start, end, piece)
-                if self.measure:
-                    self.cut_errors.append(_part_deviation([cur], self.traj, start, end))
-                self.n_cuts += 2
-            elif a > SNAP_M:
-                cur = self._cut(cur, a)[1]
-                start = p0 + a
-            elif cut_end:
-                cur = self._cut(cur, b)[0]
-                end = start + b
-            if eff_a is None:
-                eff_a = start
-            eff_b = end
-            out.append(cur)
-        return out, (s_a if eff_a is None else eff_a), (s_b if eff_b is None else eff_b)
-
-
-def _frame_at(traj: Trajectory, s: float, *, end: bool) -> tuple[np.ndarray, np.ndarray, float]:
-    """Position, unit tangent and signed curvature of ``traj`` at arc length s (one side)."""
-    idx, local = traj.locate([s])
-    j, loc = int(idx[0]), float(local[0])
-    if end and j > 0 and loc < 1e-9:  # s on a junction: take the piece that ends there
-        j, loc = j - 1, traj.pieces[j - 1].length_m
-    p = traj.pieces[j]
-    d = p.derivatives(p.param_at_length([loc]), 2)[0]
-    sp = math.hypot(*d[1])
-    t = d[1] / sp
-    kappa = (d[1][0] * d[2][1] - d[1][1] * d[2][0]) / sp ** 3
-    return d[0], t, kappa
+        out, eff_a, eff_b, _ = part_pieces(self.traj, s_a, s_b, cut=self._cut,
+                                           extract=self._extract)
+        return out, eff_a, eff_b
 
 
 def _max_curvature(pieces: Sequence[SplinePiece], n: int = 200) -> float:
@@ -451,24 +418,9 @@ def _flyable(one: SplinePiece, parts: Sequence[SplinePiece], airframe: Airframe 
 
 
 def merge_part(traj: Trajectory, s_a: float, s_b: float, template: SplinePiece) -> SplinePiece:
-    """One piece on ``template``'s knots for ``traj`` between arc lengths s_a and s_b.
-
-    The SMOOTH subdivision operator (spline.subdivision) with :data:`MERGE_SAMPLES` interior
-    samples equally spaced in arc length: position, heading and curvature of the original at
-    both ends (so the table stays C2 at every segment boundary), the interior by least squares.
-    """
-    op = subdivision_operator(template.knots, template.degree, SubdivisionMode.SMOOTH,
-                              MERGE_SAMPLES)
-    length = s_b - s_a
-    h = length / op.u_range  # the new parameter runs proportional to arc length
-    samples = traj.position_at_length(s_a + length * op.frac)
-    data = [samples]
-    for s, end in ((s_a, False), (s_b, True)):
-        pos, t, kappa = _frame_at(traj, s, end=end)
-        normal = np.array([-t[1], t[0]])  # +90 deg of the tangent in (north, east)
-        data.append(np.vstack([pos, t * h, kappa * normal * h * h]))
-    ctrl = op.matrix @ np.vstack(data)
-    return SplinePiece._trusted(template.degree, template.knots, np.ascontiguousarray(ctrl))
+    """One piece on ``template``'s knots for ``traj`` between arc lengths s_a and s_b
+    (:func:`aerospline.spline.cut.extract_part`, :data:`MERGE_SAMPLES` interior samples)."""
+    return extract_part(traj, s_a, s_b, template)
 
 
 def _part_deviation(pieces: Sequence[SplinePiece], traj: Trajectory, s_a: float,
@@ -655,7 +607,7 @@ def segment_table(trajectories: Sequence[Trajectory], sub_goal_pieces: Sequence[
         n_cuts += slicers[i].n_cuts
         cut_err = max([cut_err, *slicers[i].cut_errors])
         all_pieces.append(tuple(segs))
-        pos, t_end, _ = _frame_at(tr, tr.length_m, end=True)
+        pos, t_end, _ = frame_at(tr, tr.length_m, end=True)
         free.append(FreeVehicle(i, float(ends[i]), pos.copy(), math.atan2(t_end[1], t_end[0])))
     free.sort(key=lambda f: (f.time_s, f.vehicle))
     if not measure:

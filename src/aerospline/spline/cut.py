@@ -23,7 +23,8 @@ from aerospline.errors import InputError
 from aerospline.spline.subdivision import SubdivisionMode, subdivide, subdivision_operator
 from aerospline.spline.trajectory import Mark, SplinePiece, Trajectory
 
-__all__ = ["EXTRACT_SAMPLES", "SNAP_M", "extract_part", "frame_at", "trajectory_between"]
+__all__ = ["EXTRACT_SAMPLES", "SNAP_M", "extract_part", "frame_at", "part_pieces",
+           "trajectory_between"]
 
 #: A boundary this close to a piece junction (m) is moved onto the junction.
 SNAP_M = 0.05
@@ -68,6 +69,50 @@ def extract_part(traj: Trajectory, s_a: float, s_b: float, template: SplinePiece
     return SplinePiece._trusted(template.degree, template.knots, np.ascontiguousarray(ctrl))
 
 
+def part_pieces(traj: Trajectory, s_a: float, s_b: float, *, cut=None, extract=None
+                ) -> tuple[list[SplinePiece], float, float, dict[int, int]]:
+    """The pieces of ``traj`` between arc lengths s_a and s_b, m, cut once from the original.
+
+    Returns the pieces, the arc lengths where they really start and end (a boundary within
+    :data:`SNAP_M` of a junction snaps to it), and for each original piece whose END is kept,
+    its index among the returned pieces. ``cut(piece, at_m) -> (first, second)`` cuts one
+    boundary (default :func:`~aerospline.spline.subdivision.subdivide`) and
+    ``extract(s0_m, s1_m, piece) -> piece`` takes both out of one piece (default
+    :func:`extract_part`); callers that measure their cuts pass their own.
+    """
+    cut = cut if cut is not None else subdivide
+    if extract is None:
+        def extract(s0, s1, piece):
+            return extract_part(traj, s0, s1, piece)
+    starts = traj.piece_start_m
+    out: list[SplinePiece] = []
+    index: dict[int, int] = {}
+    eff_a = eff_b = None
+    for j, piece in enumerate(traj.pieces):
+        p0, p1 = starts[j], starts[j + 1]
+        if p1 <= s_a + SNAP_M or p0 >= s_b - SNAP_M:
+            continue
+        a, b = max(s_a - p0, 0.0), min(s_b - p0, p1 - p0)
+        # decide on the original piece: a cut part's length differs from its nominal share by
+        # the subdivision error, so testing the part again could cut a sliver off its end
+        cut_start, cut_end = a > SNAP_M, b < (p1 - p0) - SNAP_M
+        start, end = (p0 + a if cut_start else p0), (p0 + b if cut_end else p1)
+        if cut_start and cut_end:
+            cur = extract(start, end, piece)
+        elif cut_start:
+            cur = cut(piece, a)[1]
+        elif cut_end:
+            cur = cut(piece, b)[0]
+        else:
+            cur = piece
+        if not cut_end:
+            index[j] = len(out)
+        eff_a = start if eff_a is None else eff_a
+        eff_b = end
+        out.append(cur)
+    return out, (s_a if eff_a is None else eff_a), (s_b if eff_b is None else eff_b), index
+
+
 def trajectory_between(traj: Trajectory, s_a: float, s_b: float | None = None) -> Trajectory:
     """The part of ``traj`` between arc lengths ``s_a`` and ``s_b`` (default: its end), m.
 
@@ -82,27 +127,6 @@ def trajectory_between(traj: Trajectory, s_a: float, s_b: float | None = None) -
     if not s_b - s_a > SNAP_M:
         raise InputError(f"s_a, s_b: must bound a part longer than {SNAP_M} m of the "
                          f"{total:.2f} m trajectory, got [{s_a!r}, {s_b!r}]")
-    starts = traj.piece_start_m
-    out: list[SplinePiece] = []
-    index: dict[int, int] = {}  # original piece -> new piece, for the pieces whose END is kept
-    for j, piece in enumerate(traj.pieces):
-        p0, p1 = starts[j], starts[j + 1]
-        if p1 <= s_a + SNAP_M or p0 >= s_b - SNAP_M:
-            continue
-        a, b = max(s_a - p0, 0.0), min(s_b - p0, p1 - p0)
-        # decide on the original piece: a cut part's length differs from its nominal share by
-        # the subdivision error, so testing the part again could cut a sliver off its end
-        cut_start, cut_end = a > SNAP_M, b < (p1 - p0) - SNAP_M
-        if cut_start and cut_end:
-            cur = extract_part(traj, p0 + a, p0 + b, piece)
-        elif cut_start:
-            cur = subdivide(piece, a)[1]
-        elif cut_end:
-            cur = subdivide(piece, b)[0]
-        else:
-            cur = piece
-        if not cut_end:
-            index[j] = len(out)
-        out.append(cur)
+    out, _, _, index = part_pieces(traj, s_a, s_b)
     marks = tuple(Mark(index[m.piece_end], m.label) for m in traj.marks if m.piece_end in index)
     return Trajectory(tuple(out), traj.speed_mps, marks)
