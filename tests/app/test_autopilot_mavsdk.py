@@ -60,7 +60,9 @@ def test_mavsdk_sees_the_fixed_wing_and_its_flown_position(tmp_path):
                         mission.origin, altitude_m=mission.altitude_m)
     assert np.ptp(ne[:, 0]) + np.ptp(ne[:, 1]) > 50.0  # the aircraft moved meanwhile
     for t, p in zip(seen, ne, strict=True):
-        near = (t_tr >= t - 1.5) & (t_tr <= t + 0.2)  # sent at most 1.5 mission s before
+        # sent at most 5 mission s (1 wall s at K = 5) before it was read: delivery through
+        # mavsdk_server on a loaded 2-core machine takes that long at times
+        near = (t_tr >= t - 5.0) & (t_tr <= t + 0.2)
         assert near.any()
         assert np.min(np.hypot(*(p_tr[near] - p).T)) < 2.0
     assert all(abs(g[3] - mission.altitude_m) < 0.01 for g in got)

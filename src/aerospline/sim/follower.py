@@ -226,12 +226,15 @@ def roll_loop(phi_c_rad, phi_rad, p_radps, airframe, gains: RollLoopGains):
     keeps |phi| <= phi_max, clipped to +-(-L_p p_max / L_delta_a) so the roll rate stays within
     p_max (docs/background.md §1.4). ``airframe`` is one Airframe or one per element.
     """
-    afs = [airframe] if isinstance(airframe, Airframe) else list(airframe)
+    one = isinstance(airframe, Airframe)
+    afs = [airframe] if one else list(airframe)
     cols = np.array([[a.roll_damping_per_s, a.roll_control_per_s, a.max_aileron_radps,
                       a.max_bank_rad,
                       *laws.envelope_rates(a.roll_time_constant_s, a.max_roll_rate_radps,
                                            gains.omega_radps)] for a in afs])
     w, z = gains.omega_radps, gains.zeta
+    # one airframe: its parameters as scalars, so scalar inputs give a scalar aileron
+    params = cols[0] if one else cols.T
     return _each(lambda c, f, p, lp, lda, lim, b, brake, mu:
                  laws.roll_aileron(c, f, p, w, z, lp, lda, lim, b, brake, mu),
-                 phi_c_rad, phi_rad, p_radps, *cols.T)
+                 phi_c_rad, phi_rad, p_radps, *params)
