@@ -113,6 +113,10 @@ class FlightPlan:
             return False
         if wp.phase > self.phase:
             self.phase, self.pieces = wp.phase, {}
+        held = self.pieces.get(wp.segment_index)
+        if held is not None and held.start_time_s == wp.start_time_s and \
+                np.array_equal(held.piece.control_points_ne_m, wp.piece.control_points_ne_m):
+            return True  # the same piece again (a resend): nothing changes
         self.pieces[wp.segment_index] = wp
         self.version += 1
         return True
@@ -288,9 +292,15 @@ class OnboardProgram:
         if not plan.build() or t < plan.t0_s - 1e-9:
             return
         pos, vel, heading = st
-        if self.ell_m is None or plan._built != getattr(self, "_ell_version", None):
-            self.ell_m = self._acquire(pos, t)
-            self._ell_version = plan._built
+        # a new path (phase, first piece or start time changed): take the virtual target from
+        # the aircraft's position; the same path again (a piece sent twice, a request answered)
+        # keeps it, so an orbit's laps, which pass the same points, are not confused
+        key = (plan.phase, plan.first_segment, round(plan.t0_s, 6), round(plan.length_m, 3))
+        if self.ell_m is None or key != getattr(self, "_ell_key", None):
+            same = getattr(self, "_ell_key", (None,))[:3] == key[:3]
+            if self.ell_m is None or not same:
+                self.ell_m = self._acquire(pos, t)
+            self._ell_key = key
         vg = float(np.hypot(*vel))
         course = math.atan2(vel[1], vel[0]) if vg > 1.0 else heading
         ref, psi_t, kappa = plan.table.evaluate(np.array([self.ell_m]))

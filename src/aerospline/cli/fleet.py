@@ -1,0 +1,137 @@
+"""``aerospline fleet [MISSION]``: fly a mission as the distributed system it is.
+
+Starts, per aircraft, an autopilot and an on-board companion as separate processes on this
+machine (loopback UDP, signed MAVLink 2, ports from ``--base-port``), runs the ground station
+(the mission logic of ``aerospline run`` over :class:`aerospline.app.fleet.ground.LinkFleet`),
+supervises the children to the mission's end (``--kill VEHICLE@T`` kills a companion with
+SIGKILL at mission time T and starts it again) and writes the folder of ``aerospline run``
+(``summary.json`` with a ``fleet`` section, ``events.jsonl``, per-vehicle CSV from telemetry,
+``trajectories/``, ``messages/`` as sent on the wire) plus ``link.json`` (every link's packets,
+bytes, losses and rejections by reason), the mission key (``mission.key``, mode 0600, unless
+``--key-file``) and ``processes/`` (the children's logs and summaries).
+Ports and the set-up on separate machines: docs/flying-system.md.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+from aerospline.errors import InputError
+
+
+def register(subparsers) -> None:
+    from aerospline.cli.autopilot import DEFAULT_BASE_PORT
+
+    p = subparsers.add_parser(
+        "fleet", help="fly a mission with ground station, companions and autopilots as "
+                      "separate processes over MAVLink",
+        description="Start an autopilot and a companion per aircraft, run the ground station, "
+                    "supervise to the mission's end and write the outputs of 'run' plus "
+                    "link.json.")
+    p.add_argument("mission", nargs="?", default=None, metavar="MISSION",
+                   help="mission file (default: the embedded default mission)")
+    p.add_argument("-o", "--output", default="fleet", metavar="DIR",
+                   help="output folder (default fleet)")
+    p.add_argument("--time-scale", default="20", metavar="K",
+                   help="mission seconds per wall second (default 20)")
+    p.add_argument("--seed", default="0", metavar="N", help="seed (default 0)")
+    p.add_argument("--base-port", default=str(DEFAULT_BASE_PORT), metavar="P",
+                   help=f"first UDP port of the layout (default {DEFAULT_BASE_PORT})")
+    p.add_argument("--gcs", default="udp:127.0.0.1:14550", metavar="udp:HOST:PORT",
+                   help="plain telemetry of every autopilot for a ground-control program "
+                        "(default QGroundControl's udp:127.0.0.1:14550)")
+    p.add_argument("--no-gcs", action="store_true", help="send no ground-control telemetry")
+    p.add_argument("--loss", default="0", metavar="P",
+                   help="artificial packet loss on every link, in [0, 1) (on top of the "
+                        "mission's network loss)")
+    p.add_argument("--kill", action="append", default=[], metavar="VEHICLE@T",
+                   help="kill that vehicle's companion with SIGKILL at mission time T, s, and "
+                        "start it again (repeatable)")
+    p.add_argument("--aircraft", default="model", choices=["model"],
+                   help="the aircraft model of the autopilots (default model: Eqs. 1-5)")
+    p.add_argument("--key-file", default=None, metavar="FILE",
+                   help="32-byte mission key, 64 hex digits (default: a fresh OUTPUT/mission.key)")
+    p.add_argument("--startup", default="12", metavar="S",
+                   help="wall seconds from the start to mission time 0 (default 12)")
+    p.add_argument("--json", action="store_true", help="print summary.json")
+    p.set_defaults(func=run)
+
+
+def parse_kill(text: str, ids) -> tuple[str, float]:
+    """``VEHICLE@T``."""
+    import math
+
+    vid, _, t = text.partition("@")
+    try:
+        tv = float(t)
+    except ValueError:
+        tv = math.nan
+    if vid not in ids or not (math.isfinite(tv) and tv > 0):
+        raise InputError(f"--kill: must be VEHICLE@T with VEHICLE one of {list(ids)} and T > 0 "
+                         f"mission s, got {text!r}")
+    return vid, tv
+
+
+def build_setup(args, out: Path):
+    from aerospline.app.fleet.supervisor import FleetSetup
+    from aerospline.cli.autopilot import _number
+    from aerospline.cli.plan import load_mission_arg
+    from aerospline.io.mavlink import KEY_FILE_NAME, mission_key, parse_udp_address
+
+    scale = _number(args.time_scale, "--time-scale", lo=0, hi=1000, lo_open=True)
+    seed = _number(args.seed, "--seed", lo=0)
+    if seed != int(seed):
+        raise InputError(f"--seed: must be an integer >= 0, got {args.seed!r}")
+    loss = _number(args.loss, "--loss", lo=0, hi=0.95)
+    startup = _number(args.startup, "--startup", lo=1, hi=300)
+    mission, _text = load_mission_arg(args.mission)
+    ids = [v.id for v in mission.vehicles]
+    base = _number(args.base_port, "--base-port", lo=1024, hi=65535 - 10 * len(ids) - 5)
+    if base != int(base):
+        raise InputError(f"--base-port: must be an integer, got {args.base_port!r}")
+    if mission.origin is None:
+        raise InputError("MISSION.origin: must be given (the autopilots report WGS-84 "
+                         "positions), got none")
+    gcs = None if args.no_gcs else parse_udp_address(args.gcs, "--gcs")
+    kills = tuple(parse_kill(k, ids) for k in args.kill)
+    if args.key_file is None:
+        mission_key(None, out)
+        key_file = out / KEY_FILE_NAME
+    else:
+        mission_key(args.key_file, out)  # checks it
+        key_file = Path(args.key_file).resolve()
+    return FleetSetup(mission=mission, mission_path=None if args.mission is None else
+                      str(Path(args.mission).resolve()), out_dir=out.resolve(),
+                      key_file=key_file.resolve(), time_scale=float(scale), seed=int(seed),
+                      base_port=int(base), gcs=gcs, loss=float(loss), kills=kills,
+                      aircraft=args.aircraft, startup_s=float(startup))
+
+
+def run(args) -> int:
+    from aerospline.app.fleet.supervisor import run_fleet
+    from aerospline.cli.run import _table
+    from aerospline.io.run_dir import SUMMARY, check_output_folder, staged_output
+
+    check_output_folder(args.output, index=SUMMARY)
+    try:
+        with staged_output(args.output, index=SUMMARY) as stage:
+            setup = build_setup(args, stage)
+            print(f"aerospline fleet: {len(setup.mission.vehicles)} aircraft, ports "
+                  f"{setup.base_port}..{setup.base_port + 10 * len(setup.mission.vehicles)}, "
+                  f"K = {setup.time_scale:g}, mission time 0 in {setup.startup_s:g} s",
+                  file=sys.stderr, flush=True)
+            s = run_fleet(setup)
+    except KeyboardInterrupt:
+        print("aerospline fleet: interrupted; every child ended", file=sys.stderr)
+        return 130
+    out = Path(args.output)
+    if args.json:
+        print(json.dumps(s, indent=1))
+    else:
+        print(_table(s, out))
+        for g in s["fleet"]["restarts"]:
+            print(f"  restart of {g['vehicle']} killed at {g['killed_s']:.0f} s: guided again "
+                  f"after {g['gap_mission_s']} mission s = {g['gap_wall_s']} wall s")
+    return 0 if s["success"] else 1
