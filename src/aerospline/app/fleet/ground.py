@@ -5,38 +5,39 @@ the in-process :class:`~aerospline.mission.fleet.SimulatedFleet` (the mission lo
 code). The two calls of the seam become messages:
 
 ``dispatch(orders)``
-    Each vehicle of the orders gets ``AS_RETASK`` (from ``orders.start_s``, the new phase and
-    its number of pieces), then one ``AS_TRAJECTORY_PIECE`` per piece of its part of the
-    segment table, each with its own start time: the segment's start time plus the segment's
-    duration times the fraction of the segment's length before the piece (the start times of
-    the messages ``aerospline run`` writes). Pieces are numbered from 0 in every phase; a piece
-    not acknowledged (``AS_PIECE_ACK``) is sent again (bounded: every 0.3 wall s, at most 30
-    times). An ``AS_PIECES_REQUEST`` of a (re)started companion is answered with an
-    ``AS_RETASK`` carrying its request id and the pieces that end after the requested time.
+    Each vehicle of the orders gets ``AS_RETASK`` (from mission time 0, so the new phase
+    replaces every piece held; with the phase and its number of pieces), then one
+    ``AS_TRAJECTORY_PIECE`` per piece of its part of the segment table, each with its own start
+    time: the segment's start time plus the segment's duration times the fraction of the
+    segment's length before the piece (the start times of the messages ``aerospline run``
+    writes). Pieces are numbered from 0 in every phase; a piece not acknowledged
+    (``AS_PIECE_ACK``) is sent again (every 0.3 wall s, at most 30 times). An
+    ``AS_PIECES_REQUEST`` of a (re)started companion is answered with an ``AS_RETASK`` carrying
+    its request id and the pieces that end after the requested time.
 ``advance(until_s)``
-    Blocks while mission time (the shared :class:`~aerospline.app.fleet.clock.MissionClock`)
+    Waits while mission time (the shared :class:`~aerospline.app.fleet.clock.MissionClock`)
     runs, listening to every autopilot's telemetry directly (the ground sends each autopilot a
     signed HEARTBEAT every wall second on its companion port, and the autopilot answers every
     signed peer it hears) and to the companions' coordination states (the ground's team port is
     one of every companion's peers). Rows are resampled on a fixed grid of ``dt_s`` from the
-    phase start by linear interpolation of the telemetry (positions, heading, bank, roll rate,
-    airspeed, all stamped with their mission time). Progress ``length_m`` is the projection of
-    the position onto the vehicle's pieces (searched forward from the last row), cross-track the
-    signed distance from the path there (Eq. 6's y_F), xi the last state the vehicle broadcast
-    for this phase aged at rate 1 (or t_0 + eta(l) of the projection before one is heard).
-    A call returns once rows reach ``until_s`` or after at most ``max_block_s`` wall seconds
-    with the rows so far (the manager asks again), so events are acted on soon after they
-    happen.
+    phase start by linear interpolation of the telemetry (position, heading, bank, roll rate,
+    airspeed, stamped with their mission time). Progress ``length_m`` is the companion's own:
+    its last broadcast xi of this phase (at most 2 s old) advanced at its commanded rate and
+    mapped back through the map the companion builds of its pieces; before one is heard (a
+    re-task not yet taken up) it is the projection of the position on the pieces. Cross-track
+    is y_F of the position in the path frame there (Eq. 6). A call returns once rows reach
+    ``until_s`` or after at most ``max_block_s`` wall seconds with the rows so far (the manager
+    asks again), so events are acted on soon after they happen.
 
-A vehicle's path ends when its projection reaches the end of its pieces (1 m); it is lost when
-its autopilot has been silent for ``lost_after_s`` mission seconds (a companion killed and
-restarted does not silence the autopilot, so it is not a loss). Sensing stays on the ground:
-the manager's footprint looks run on the reported positions, as in ``aerospline run``; the
-companions send no target reports.
+A vehicle's path ends when its progress reaches the end of its pieces (1 m); it is lost when its
+autopilot has been silent for ``lost_after_s`` mission seconds (never heard: 60 s more). A
+companion killed and restarted does not silence the autopilot, so it is not a loss. Sensing
+stays on the ground: the manager's footprint looks run on the reported positions, as in
+``aerospline run``; the companions send no target reports.
 
 A real fleet cannot fly ahead of the clock: the manager plans after the rows reach the switch,
 so a re-task reaches the aircraft late by the planning time (K x wall seconds at time scale K)
-and the remainder of one advance. The rows after ``orders.start_s`` already returned are then
+plus up to one ``max_block_s``. The rows after ``orders.start_s`` already returned are then
 recomputed against the new pieces (the telemetry is kept), and the companion joins the new
 path at the point nearest its aircraft around the nominal progress.
 """
@@ -67,6 +68,7 @@ GROUND_SYSTEM_ID = 255
 _RESEND_WALL_S = 0.3
 _MAX_SENDS = 30
 _END_TOLERANCE_M = 1.0
+_NEVER_HEARD_S = 60.0  # a vehicle never heard is lost this long after mission time 0
 
 
 @dataclass
@@ -186,7 +188,9 @@ class LinkFleet:
         for i, vid in enumerate(orders.vehicle_ids):
             pieces = self._pieces(i)
             self._wire[vid].append((self.phase, []))
-            self._send_pieces(vid, i, pieces, 0, orders.start_s, request_id=0, record=True)
+            # from time 0: the new phase replaces every piece held (its pieces are numbered
+            # from 0 and start at the switch, so no piece of the old phase may stay in the chain)
+            self._send_pieces(vid, i, pieces, 0, 0.0, request_id=0, record=True)
 
     def _send_pieces(self, vid, i, pieces, first, from_s, *, request_id, record=False) -> None:
         ln = self.to_companion[vid]
@@ -387,7 +391,8 @@ class LinkFleet:
             tl = self.tel[vid]
             if vid in self.lost:
                 continue
-            if now - max(tl.heard_s, 0.0) > self.lost_after_s and now > self.lost_after_s:
+            silent = now - tl.heard_s if tl.pos_t else now - _NEVER_HEARD_S
+            if silent > self.lost_after_s:
                 self.lost[vid] = max(tl.last_s(), 0.0)
                 continue
             t = min(t, tl.last_s())

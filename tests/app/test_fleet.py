@@ -1,0 +1,220 @@
+"""``aerospline fleet``: the ground station, companions and autopilots as separate processes.
+
+One short mission (tests/data/missions/small_search.yaml, 2 aircraft, about 370 mission s) at
+K = 20: once clean with an attacker on the companions' ports, once with 30 % loss on every link
+and a companion killed with SIGKILL; then Ctrl-C and SIGKILL of the supervisor itself, and bad
+input. Every run is checked for orphans: no process left with the run's ports on its command
+line, and every port of the layout free again.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import signal
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("pymavlink")
+
+from aerospline.app.fleet.supervisor import check_ports_free, ports  # noqa: E402
+from aerospline.errors import InputError  # noqa: E402
+from aerospline.io.mavlink import Link, piece_message, signing_timestamp_now  # noqa: E402
+from aerospline.io.mavlink import generated as mavlink  # noqa: E402
+from aerospline.spline import SplinePiece, clamped_uniform_knots  # noqa: E402
+from tests.app._fleet import KEY, Program, write_key  # noqa: E402
+
+MISSION = Path(__file__).resolve().parents[1] / "data" / "missions" / "small_search.yaml"
+K = 20
+STARTUP_S = 10.0
+N_VEHICLES = 2
+
+
+def _free_base() -> int:
+    rng = random.Random(os.getpid() ^ int(time.time()))
+    for _ in range(50):
+        base = rng.randrange(20000, 60000, 100)
+        try:
+            check_ports_free(base, N_VEHICLES)
+            return base
+        except InputError:
+            continue
+    raise RuntimeError("no free port range")
+
+
+def _processes_of(base: int) -> list[int]:
+    """Pids of processes whose command line names a port of the layout at ``base``."""
+    tag = f"udp:127.0.0.1:{base}"
+    out = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            cmd = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        except OSError:
+            continue
+        if tag in cmd:
+            out.append(int(d.name))
+    return out
+
+
+def _assert_no_orphans(base: int) -> None:
+    deadline = time.monotonic() + 10
+    while _processes_of(base) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert _processes_of(base) == []
+    check_ports_free(base, N_VEHICLES)  # raises when a port is still held
+
+
+def _fleet(tmp_path: Path, name: str, *extra: str) -> tuple[Program, int, Path]:
+    base = _free_base()
+    out = tmp_path / name
+    prog = Program(["fleet", str(MISSION), "-o", str(out), "--time-scale", str(K),
+                    "--base-port", str(base), "--no-gcs", "--seed", "0", "--startup",
+                    str(STARTUP_S), "--key-file", str(write_key(tmp_path)), "--json", *extra],
+                   cwd=tmp_path)
+    return prog, base, out
+
+
+def _attack(base: int, t_wall: float, counts: dict) -> None:
+    """Without the key, inject into uav1's companion: unsigned and wrongly signed pieces of a
+    newer phase (which would replace its plan), and 'captured' ground packets replayed (the
+    ground's stream, an old timestamp); bounded: 3 of each, then it stops."""
+    time.sleep(max(0.0, t_wall - time.time()))
+    target = ("127.0.0.1", ports(base, 0)["companion_ground"])
+    knots = clamped_uniform_knots(4, 12)
+    cp = [[1000.0 + 50 * k, 1000.0] for k in range(12)]
+    msg = piece_message(SplinePiece(4, knots, __import__("numpy").array(cp)), vehicle=0,
+                        phase=200, segment_index=0, start_time_s=0.0, speed_mps=20.0,
+                        last=True)
+    plain = Link("attacker-plain", peers=[target], key=None, system_id=255, component_id=190)
+    wrong = Link("attacker-wrong", peers=[target], key=bytes(32), system_id=255,
+                 component_id=190, link_id=10)
+    replay = Link("attacker-replay", peers=[target], key=KEY, system_id=255, component_id=190,
+                  link_id=10)
+    try:
+        for _ in range(3):
+            plain.send(msg)
+            wrong.send(msg)
+            replay.mav.signing.timestamp = signing_timestamp_now() - 100 * 1_000_000  # 100 s old
+            replay.send_bytes(bytes(msg.pack(replay.mav)))
+            time.sleep(0.05)
+        counts["sent"] = 9
+    finally:
+        for ln in (plain, wrong, replay):
+            ln.close()
+
+
+def _summary(prog: Program) -> dict:
+    assert prog.proc.returncode in (0, 1), prog.stderr[-3000:]
+    return json.loads(prog.stdout)
+
+
+@pytest.fixture(scope="module")
+def reference():
+    """``aerospline run``'s result for the same mission and seed (the in-process fleet)."""
+    from aerospline.io.mission_file import load_mission
+    from aerospline.mission.manager import run_mission
+
+    return run_mission(load_mission(MISSION), seed=0)
+
+
+def test_fleet_flies_the_mission_as_run_does_and_rejects_an_attacker(tmp_path, reference):
+    prog, base, out = _fleet(tmp_path, "clean")
+    counts = {}
+    attacker = threading.Thread(target=_attack, args=(base, time.time() + STARTUP_S + 2.5,
+                                                      counts), daemon=True)
+    attacker.start()
+    code = prog.wait(240)
+    attacker.join(10)
+    s = _summary(prog)
+    assert code == 0 and s["success"]
+    ref = {t.target: t.status.value for t in reference.targets}
+    assert {t["target"]: t["status"] for t in s["targets"]} == ref
+    assert s["cross_track_rms_m"] is not None and s["arrival_spread_max_s"] is not None
+    print(f"\nfleet: cross-track rms {s['cross_track_rms_m']:.2f} m (run "
+          f"{reference.metrics['cross_track_rms_m']:.2f}), arrival spread "
+          f"{s['arrival_spread_max_s']:.2f} s (run {reference.metrics['arrival_spread_max_s']:.2f})"
+          f", wire {s['link_bytes']} B against dense {s['dense_bytes']} B; dispatches "
+          f"{s['fleet']['dispatches']}; companion late ticks "
+          f"{[c['late_ticks'] for c in s['fleet']['companions'].values()]}")
+    # the run folder of aerospline run, plus link.json
+    for name in ("summary.json", "events.jsonl", "uav1.csv", "uav2.csv", "link.json"):
+        assert (out / name).is_file(), name
+    assert list((out / "trajectories").glob("uav1_p*.json"))
+    wire = (out / "messages" / "uav1_p00.bin").read_bytes()
+    parser = mavlink.MAVLink(None)
+    parser.robust_parsing = True
+    sent = parser.parse_buffer(wire)  # signed MAVLink 2 pieces, as sent
+    assert sent and all(m.get_type() == "AS_TRAJECTORY_PIECE" for m in sent)
+    assert wire[0] == 0xFD and wire[2] & mavlink.MAVLINK_IFLAG_SIGNED
+    assert s["link_bytes"] < s["dense_bytes"] / 10
+    # the attacker: every packet rejected by reason, never acted on
+    assert counts.get("sent") == 9
+    link = json.loads((out / "link.json").read_text())
+    rej = link["uav1:companion<-ground"]["rejected"]
+    assert rej["unsigned"] >= 3 and rej["bad_signature"] >= 3 and rej["replay"] >= 3, rej
+    onboard = json.loads((out / "processes" / "uav1_onboard.json").read_text())
+    assert onboard["phase"] < 200 and onboard["pieces_stale"] == 0
+    _assert_no_orphans(base)
+
+
+def test_fleet_survives_loss_and_a_killed_companion(tmp_path, reference):
+    prog, base, out = _fleet(tmp_path, "faults", "--loss", "0.3", "--kill", "uav2@260")
+    code = prog.wait(300)
+    s = _summary(prog)
+    f = s["fleet"]
+    print(f"\nfaults: {json.dumps(f['restarts'])}; cross-track rms {s['cross_track_rms_m']}, "
+          f"arrival spread {s['arrival_spread_max_s']}; ground {f['ground']}")
+    assert code == 0 and s["success"]
+    ref = {t.target: t.status.value for t in reference.targets}
+    assert {t["target"]: t["status"] for t in s["targets"]} == ref
+    assert f["lost"] == {}  # a restarted companion is not a lost aircraft
+    (gap,) = f["restarts"]
+    assert gap["vehicle"] == "uav2" and gap["autopilot_loitered"]
+    assert gap["gap_mission_s"] is not None and gap["gap_mission_s"] > 0
+    assert gap["pieces_requested_s"] is not None  # the new companion asked the ground
+    link = json.loads((out / "link.json").read_text())
+    assert link["ground<->uav2:companion"]["dropped"]["loss"] > 0
+    assert f["ground"]["pieces_resent"] > 0
+    _assert_no_orphans(base)
+
+
+@pytest.mark.parametrize("how", ["sigint", "sigkill"])
+def test_no_orphans_when_the_supervisor_is_interrupted_or_killed(tmp_path, how):
+    prog, base, _out = _fleet(tmp_path, how)
+    deadline = time.monotonic() + 60
+    while len(_processes_of(base)) < 2 * N_VEHICLES and time.monotonic() < deadline:
+        time.sleep(0.2)
+    time.sleep(1.0)
+    assert len(_processes_of(base)) >= 2 * N_VEHICLES
+    if how == "sigint":
+        prog.proc.send_signal(signal.SIGINT)
+        prog.proc.wait(30)
+        assert prog.proc.returncode == 130
+    else:
+        prog.proc.send_signal(signal.SIGKILL)
+        prog.proc.wait(30)
+    prog.stop()
+    _assert_no_orphans(base)
+
+
+@pytest.mark.parametrize(("args", "field"), [
+    (["--time-scale", "0"], "--time-scale"),
+    (["--kill", "uav9@10"], "--kill"),
+    (["--kill", "uav1@soon"], "--kill"),
+    (["--loss", "2"], "--loss"),
+    (["--base-port", "80"], "--base-port"),
+    (["--gcs", "tcp:1.2.3.4"], "--gcs"),
+])
+def test_bad_input_is_one_line_and_exit_2(tmp_path, args, field):
+    prog = Program(["fleet", str(MISSION), "-o", str(tmp_path / "o"), *args], cwd=tmp_path)
+    code = prog.wait(60)
+    assert code == 2
+    lines = prog.stderr.strip().splitlines()
+    assert len(lines) == 1 and field in lines[0], prog.stderr
+    assert not (tmp_path / "o").exists()
