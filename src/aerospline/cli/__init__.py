@@ -19,7 +19,7 @@ from aerospline.errors import AerosplineError, InfeasibleError
 
 #: Subcommand modules, in the order ``--help`` lists them.
 COMMANDS = ("run", "plan", "fit", "check", "simulate", "fly", "route", "top", "schema",
-            "campaign", "view", "autopilot", "onboard", "fleet")
+            "campaign", "view", "autopilot", "onboard", "ground", "fleet")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -151,7 +151,7 @@ class LinkFleet:
         self.lost: dict[str, float] = {}
         self.phase = -1
         self.orders: Orders | None = None
-        self._pending: dict[tuple[str, int, int], list] = {}  # (vid, phase, k) -> [bytes,..]
+        self._pending: dict[tuple[str, int, int], list] = {}  # (vid, phase, k) -> [msg,..]
         self._wire: dict[str, list] = {vid: [] for vid in self.ids}  # (piece, bytes) sent
         self._next_hb = 0.0
         self.counts = {"pieces_sent": 0, "pieces_resent": 0, "pieces_acked": 0,
@@ -199,14 +199,16 @@ class LinkFleet:
                                                   len(pieces) - first, request_id))
         for k in range(first, len(pieces)):
             pc, start, speed = pieces[k]
-            buf = ln.pack(piece_message(pc, vehicle=vi, phase=self.phase, segment_index=k,
-                                        start_time_s=float(start), speed_mps=speed,
-                                        last=k == len(pieces) - 1))
+            msg = piece_message(pc, vehicle=vi, phase=self.phase, segment_index=k,
+                                start_time_s=float(start), speed_mps=speed,
+                                last=k == len(pieces) - 1)
+            buf = ln.pack(msg)
             ln.send_bytes(buf)
             self.counts["pieces_sent"] += 1
             if record:
                 self._wire[vid][-1][1].append((pc, buf))
-            self._pending[(vid, self.phase, k)] = [buf, time.monotonic() + _RESEND_WALL_S, 1]
+            # a resend is packed again: the same bytes twice are a replay to the receiver
+            self._pending[(vid, self.phase, k)] = [msg, time.monotonic() + _RESEND_WALL_S, 1]
 
     def wire_bytes(self, piece, *, vehicle_id: int, **_kw) -> bytes:
         """The signed bytes first sent for ``piece`` (an ``encoder`` for ``run_mission``: the
@@ -420,7 +422,7 @@ class LinkFleet:
                 if ent[2] >= _MAX_SENDS or key[1] != self.phase:
                     del self._pending[key]
                     continue
-                self.to_companion[key[0]].send_bytes(ent[0])
+                self.to_companion[key[0]].send(ent[0])
                 ent[1], ent[2] = now + _RESEND_WALL_S, ent[2] + 1
                 self.counts["pieces_resent"] += 1
         if self.idle is not None:
@@ -486,3 +488,42 @@ class LinkFleet:
         self.closed = True
         for ln in self.links:
             ln.close()
+
+
+def default_vehicle_links(n: int, base_port: int, host: str = "127.0.0.1") -> list:
+    """The :class:`VehicleLinks` of the default port layout (docs/flying-system.md)."""
+    out = []
+    for i in range(n):
+        b = base_port + 10 * i
+        out.append(VehicleLinks((host, b + 1), (host, b), (host, b + 3), (host, b + 4)))
+    return out
+
+
+def fly(mission, fleet: LinkFleet, *, seed: int, dt_s: float, progress=None):
+    """The mission logic of ``aerospline run`` over ``fleet``: a MissionResult whose
+    ``messages/`` are the pieces as sent on the wire."""
+    from aerospline.mission.manager import ManagerConfig, run_mission
+
+    return run_mission(mission, seed=seed, config=ManagerConfig(dt_s=dt_s), fleet=fleet,
+                       encoder=fleet.wire_bytes, progress=progress)
+
+
+def write_ground_outputs(result, fleet: LinkFleet, out_dir, *, more_links=None) -> dict:
+    """The run folder of ``aerospline run`` plus ``link.json`` (the ground's links and
+    ``more_links``, {name: counters}); returns the summary (written again by callers that add
+    to it)."""
+    import json
+    from pathlib import Path
+
+    from aerospline.io.run_dir import write_run_dir
+
+    out = Path(out_dir)
+    summary = write_run_dir(result, out)
+    links = {ln.counters.name: ln.counters.as_dict() for ln in fleet.links}
+    links.update(more_links or {})
+    (out / "link.json").write_text(json.dumps(links, indent=1, sort_keys=True) + "\n")
+    summary["ground"] = {"counts": dict(fleet.counts), "dispatches": fleet.dispatches,
+                         "requests": [{k: v for k, v in r.items() if k != "wall_unix_s"}
+                                      for r in fleet.requests],
+                         "lost": {k: round(v, 2) for k, v in fleet.lost.items()}}
+    return summary

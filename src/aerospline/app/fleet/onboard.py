@@ -106,6 +106,7 @@ class FlightPlan:
         self.maps = None
         self.t0_s = 0.0
         self.first_segment = 0
+        self.complete = False
 
     def add(self, wp: WirePiece) -> bool:
         """Store a piece; False (stale) when it belongs to an older phase."""
@@ -147,6 +148,7 @@ class FlightPlan:
             if chain[-1].last:
                 break
             k += 1
+        self.complete = chain[-1].last  # False: a piece is missing (lost, still to come)
         traj = Trajectory.of([p.piece for p in chain], chain[0].speed_mps)
         lengths = [p.piece.length_m for p in chain]
         starts = [p.start_time_s for p in chain]
@@ -291,6 +293,8 @@ class OnboardProgram:
             return
         if not plan.build() or t < plan.t0_s - 1e-9:
             return
+        if self.ell_m is not None and self.ell_m >= plan.length_m - 1e-6 and not plan.complete:
+            return  # at the end of the pieces held, the next one not yet here: hold
         pos, vel, heading = st
         # a new path (phase, first piece or start time changed): take the virtual target from
         # the aircraft's position; the same path again (a piece sent twice, a request answered)
@@ -311,7 +315,7 @@ class OnboardProgram:
         if coordinate:
             self._coordinate(t, float(x_f[0]), float(psi_e[0]), course)
         self.ell_m = min(max(self.ell_m + float(l_dot[0]) * dt, 0.0), plan.length_m)
-        if self.ell_m >= plan.length_m - 1e-6:
+        if self.ell_m >= plan.length_m - 1e-6 and plan.complete:
             self.finished = True  # stop commanding: the autopilot loiters at the end
 
     def _send_bank(self, t: float, phi_c: float) -> None:

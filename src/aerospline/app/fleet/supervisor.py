@@ -250,10 +250,13 @@ def children_reports(out_dir: Path, ids) -> dict:
 def run_fleet(setup: FleetSetup, *, progress=None) -> dict:
     """Fly the mission with the ground station in this process and the aircraft's programs as
     children; writes the run folder's files into ``setup.out_dir``; returns the summary."""
-    from aerospline.app.fleet.ground import LinkFleet, VehicleLinks
+    from aerospline.app.fleet.ground import (
+        LinkFleet,
+        default_vehicle_links,
+        fly,
+        write_ground_outputs,
+    )
     from aerospline.io.mavlink import load_key
-    from aerospline.io.run_dir import write_run_dir
-    from aerospline.mission.manager import ManagerConfig, run_mission
 
     s = setup
     ids = [v.id for v in s.mission.vehicles]
@@ -279,19 +282,13 @@ def run_fleet(setup: FleetSetup, *, progress=None) -> dict:
     try:
         _own_handlers()
         clock = sup.start()
-        vehicles = {}
-        for i, vid in enumerate(ids):
-            pp = ports(s.base_port, i)
-            vehicles[vid] = VehicleLinks((HOST, pp["companion_ground"]),
-                                         (HOST, pp["autopilot"]),
-                                         (HOST, pp["ground_companion"]),
-                                         (HOST, pp["ground_autopilot"]))
+        vehicles = dict(zip(ids, default_vehicle_links(len(ids), s.base_port, HOST),
+                            strict=True))
         fleet = LinkFleet(s.mission, clock=clock, key=key, vehicles=vehicles,
                           team_listen=(HOST, s.base_port + 10 * len(ids)), dt_s=s.dt_s,
                           loss=s.loss, seed=s.seed, idle=idle)
         wall0 = time.time()
-        result = run_mission(s.mission, seed=s.seed, config=ManagerConfig(dt_s=s.dt_s),
-                             fleet=fleet, encoder=fleet.wire_bytes, progress=progress)
+        result = fly(s.mission, fleet, seed=s.seed, dt_s=s.dt_s, progress=progress)
         mission_end_s = clock.now()
         wall_s = time.time() - wall0
     finally:
@@ -301,17 +298,17 @@ def run_fleet(setup: FleetSetup, *, progress=None) -> dict:
         for sig, h in handlers.items():
             with contextlib.suppress(Exception):
                 signal.signal(sig, h)
-    summary = write_run_dir(result, s.out_dir)
     reports = children_reports(s.out_dir, ids)
-    links = {ln.counters.name: ln.counters.as_dict() for ln in fleet.links}
+    links = {}
     for r in reports.values():
         if r["autopilot_links"]:
             links.update(r["autopilot_links"])
         if r["onboard"]:
             links.update(r["onboard"]["links"])
-    (s.out_dir / "link.json").write_text(json.dumps(links, indent=1, sort_keys=True) + "\n")
+    summary = write_ground_outputs(result, fleet, s.out_dir, more_links=links)
     gaps = restart_gaps(s.out_dir, sup.kills_done, clock, fleet.requests)
     onboard = {vid: r["onboard"] for vid, r in reports.items()}
+    link_all = json.loads((s.out_dir / "link.json").read_text())
     summary["fleet"] = {
         "time_scale": s.time_scale, "base_port": s.base_port, "loss": s.loss,
         "mission_end_s": round(mission_end_s, 2), "wall_s": round(wall_s, 2),
@@ -321,7 +318,7 @@ def run_fleet(setup: FleetSetup, *, progress=None) -> dict:
                        {k: o[k] for k in ("ticks", "late_ticks", "late_max_s", "tick_hz",
                                           "pieces_accepted", "retasks", "states_heard")}
                        for vid, o in onboard.items()},
-        "rejected": {name: c.get("rejected", {}) for name, c in links.items()},
+        "rejected": {name: c.get("rejected", {}) for name, c in link_all.items()},
     }
     (s.out_dir / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
     return summary

@@ -1,0 +1,128 @@
+"""``aerospline ground [MISSION]``: the ground station alone, against companions elsewhere.
+
+Runs the mission logic of ``aerospline run`` over :class:`aerospline.app.fleet.ground.LinkFleet`:
+plans, sends each aircraft's companion its pieces over signed MAVLink 2, listens to every
+autopilot's telemetry and the companions' coordination states, re-tasks to the mission's end,
+and writes the folder of ``aerospline run`` plus ``link.json`` (the ground's links). The
+aircraft's programs (``aerospline autopilot``, ``aerospline onboard``) run elsewhere with the same
+``--epoch``, ``--time-scale`` and key; addresses default to the layout of docs/flying-system.md
+on 127.0.0.1 and are given per vehicle otherwise (``--companion uav1=udp:10.0.0.2:14601``).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+from aerospline.errors import InputError
+
+
+def register(subparsers) -> None:
+    from aerospline.cli.autopilot import DEFAULT_BASE_PORT
+
+    p = subparsers.add_parser(
+        "ground", help="the ground station: plan, send the pieces, re-task over MAVLink",
+        description="The mission logic of 'run' over the signed link to companions and "
+                    "autopilots running elsewhere.")
+    p.add_argument("mission", nargs="?", default=None, metavar="MISSION",
+                   help="mission file (default: the embedded default mission)")
+    p.add_argument("-o", "--output", default="ground", metavar="DIR",
+                   help="output folder (default ground)")
+    p.add_argument("--epoch", default=None, metavar="UNIX_S",
+                   help="wall-clock UNIX time of mission time 0 (default: 10 s from now, "
+                        "printed)")
+    p.add_argument("--time-scale", default="1", metavar="K",
+                   help="mission seconds per wall second (default 1)")
+    p.add_argument("--key-file", required=True, metavar="FILE",
+                   help="32-byte mission key shared with the aircraft, 64 hex digits")
+    p.add_argument("--base-port", default=str(DEFAULT_BASE_PORT), metavar="P",
+                   help=f"port layout of the defaults (default {DEFAULT_BASE_PORT})")
+    p.add_argument("--host", default="127.0.0.1", metavar="HOST",
+                   help="the address the ground binds (default 127.0.0.1)")
+    p.add_argument("--companion", action="append", default=[], metavar="ID=udp:HOST:PORT",
+                   help="a companion's ground link (repeatable; default 127.0.0.1:P + 10 i + 1)")
+    p.add_argument("--autopilot", action="append", default=[], metavar="ID=udp:HOST:PORT",
+                   help="an autopilot's companion port (repeatable; default 127.0.0.1:P + 10 i)")
+    p.add_argument("--seed", default="0", metavar="N", help="seed (default 0)")
+    p.add_argument("--loss", default="0", metavar="P",
+                   help="artificial packet loss on the ground's links, in [0, 1)")
+    p.add_argument("--json", action="store_true", help="print summary.json")
+    p.set_defaults(func=run)
+
+
+def _per_vehicle(items, ids, option):
+    from aerospline.io.mavlink import parse_udp_address
+
+    out = {}
+    for text in items:
+        vid, eq, addr = text.partition("=")
+        if not eq or vid not in ids:
+            raise InputError(f"{option}: must be ID=udp:HOST:PORT with ID one of {list(ids)}, "
+                             f"got {text!r}")
+        out[vid] = parse_udp_address(addr, option)
+    return out
+
+
+def run(args) -> int:
+    from aerospline.app.fleet.clock import MissionClock
+    from aerospline.app.fleet.ground import (
+        LinkFleet,
+        VehicleLinks,
+        default_vehicle_links,
+        fly,
+        write_ground_outputs,
+    )
+    from aerospline.cli.autopilot import _number
+    from aerospline.cli.plan import load_mission_arg
+    from aerospline.io.mavlink import load_key
+    from aerospline.io.run_dir import SUMMARY, check_output_folder, staged_output
+
+    check_output_folder(args.output, index=SUMMARY)
+    mission, _text = load_mission_arg(args.mission)
+    ids = [v.id for v in mission.vehicles]
+    scale = _number(args.time_scale, "--time-scale", lo=0, hi=1000, lo_open=True)
+    epoch = time.time() + 10.0 if args.epoch is None else _number(args.epoch, "--epoch", lo=0)
+    base = _number(args.base_port, "--base-port", lo=1024, hi=65535 - 10 * len(ids) - 5)
+    if base != int(base):
+        raise InputError(f"--base-port: must be an integer, got {args.base_port!r}")
+    seed = _number(args.seed, "--seed", lo=0)
+    if seed != int(seed):
+        raise InputError(f"--seed: must be an integer >= 0, got {args.seed!r}")
+    loss = _number(args.loss, "--loss", lo=0, hi=0.95)
+    key = load_key(args.key_file)
+    comp = _per_vehicle(args.companion, ids, "--companion")
+    ap = _per_vehicle(args.autopilot, ids, "--autopilot")
+    base = int(base)
+    layout = default_vehicle_links(len(ids), base)
+    vehicles = {}
+    for i, vid in enumerate(ids):
+        d = layout[i]
+        vehicles[vid] = VehicleLinks(comp.get(vid, d.companion), ap.get(vid, d.autopilot),
+                                     (args.host, d.ground_companion[1]),
+                                     (args.host, d.ground_autopilot[1]))
+    clock = MissionClock(float(epoch), float(scale))
+    print(f"aerospline ground: epoch {clock.epoch_unix_s:.3f} (give it to every aircraft "
+          f"program), K = {scale:g}; team port udp:{args.host}:{base + 10 * len(ids)}",
+          file=sys.stderr, flush=True)
+    fleet = LinkFleet(mission, clock=clock, key=key, vehicles=vehicles,
+                      team_listen=(args.host, base + 10 * len(ids)), loss=float(loss),
+                      seed=int(seed))
+    try:
+        result = fly(mission, fleet, seed=int(seed), dt_s=fleet.dt)
+    except KeyboardInterrupt:
+        print("aerospline ground: interrupted", file=sys.stderr)
+        return 130
+    finally:
+        fleet.close()
+    with staged_output(args.output, index=SUMMARY) as stage:
+        s = write_ground_outputs(result, fleet, stage)
+        (stage / SUMMARY).write_text(json.dumps(s, indent=1) + "\n")
+    if args.json:
+        print(json.dumps(s, indent=1))
+    else:
+        from aerospline.cli.run import _table
+
+        print(_table(s, Path(args.output)))
+    return 0 if s["success"] else 1
