@@ -47,8 +47,9 @@ def _free_base() -> int:
 
 
 def _processes_of(base: int) -> list[int]:
-    """Pids of processes whose command line names a port of the layout at ``base``."""
-    tag = f"udp:127.0.0.1:{base}"
+    """Pids of the aircraft programs of the layout at ``base``: command lines naming a port
+    of it (autopilot and companion of every vehicle)."""
+    tags = [f"udp:127.0.0.1:{p}" for i in range(N_VEHICLES) for p in ports(base, i).values()]
     out = []
     for d in Path("/proc").iterdir():
         if not d.name.isdigit():
@@ -57,7 +58,7 @@ def _processes_of(base: int) -> list[int]:
             cmd = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
         except OSError:
             continue
-        if tag in cmd:
+        if "--vehicle" in cmd and any(t in cmd for t in tags):
             out.append(int(d.name))
     return out
 
