@@ -298,6 +298,9 @@ def run_fleet(setup: FleetSetup, *, progress=None) -> dict:
         for sig, h in handlers.items():
             with contextlib.suppress(Exception):
                 signal.signal(sig, h)
+    import resource
+
+    cpu = resource.getrusage(resource.RUSAGE_CHILDREN)  # every child, all ended and waited for
     reports = children_reports(s.out_dir, ids)
     links = {}
     for r in reports.values():
@@ -312,6 +315,7 @@ def run_fleet(setup: FleetSetup, *, progress=None) -> dict:
     summary["fleet"] = {
         "time_scale": s.time_scale, "base_port": s.base_port, "loss": s.loss,
         "mission_end_s": round(mission_end_s, 2), "wall_s": round(wall_s, 2),
+        "children_cpu_s": round(cpu.ru_utime + cpu.ru_stime, 2),
         "restarts": gaps, "ground": dict(fleet.counts), "dispatches": fleet.dispatches,
         "lost": {k: round(v, 2) for k, v in fleet.lost.items()},
         "companions": {vid: None if o is None else
