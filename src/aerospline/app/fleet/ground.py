@@ -348,10 +348,9 @@ class LinkFleet:
                 s = s_m
                 if abs(bank[r]) >= bank_max[i] - 1e-3:
                     self.sat_s[i] += self.dt
-                if True:
-                    for kk in range(int(nseg[i])):
-                        if np.isnan(self.arrival[i, kk]) and s >= cum[i, kk + 1] - 0.5:
-                            self.arrival[i, kk] = T[r]
+                for kk in range(int(nseg[i])):  # segment ends crossed (map intervals)
+                    if np.isnan(self.arrival[i, kk]) and s >= cum[i, kk + 1] - 0.5:
+                        self.arrival[i, kk] = T[r]
                 if s >= L - _END_TOLERANCE_M:
                     self.finish_t[i] = T[r]
                     self.finish_p[i] = p[r]
