@@ -47,6 +47,7 @@ from shapely.geometry import LineString, Point, Polygon
 from shapely.validation import explain_validity
 
 from aerospline.errors import InputError
+from aerospline.io import limits
 from aerospline.io.geodesy import geodetic_to_ne, origin_from_deg
 from aerospline.mission.spec import (
     Fault,
@@ -130,14 +131,44 @@ def _number(lo: float | None = None, hi: float | None = None, *, lo_open: bool =
                      Field(json_schema_extra=extra or None, description=description)]
 
 
+def _ranged(name: str, description: str | None = None) -> Any:
+    """A finite float type with the range ``limits.RANGES[name]`` (the one input policy)."""
+    r = limits.RANGES[name]
+    return _number(r.lo, r.hi, lo_open=r.lo_open, hi_open=r.hi_open,
+                   description=description or r.reason)
+
+
+def _as_id(v: str) -> str:
+    if limits.ID_PATTERN.fullmatch(v) is None:
+        raise PydanticCustomError(
+            "value_id", "must be an id of 1-32 letters, digits, '_' or '-' starting with a "
+            "letter or digit")
+    return v
+
+
+def _as_label(v: str) -> str:
+    if not v.strip() or len(v) > limits.LABEL_MAX_CHARS or not v.isprintable():
+        raise PydanticCustomError(
+            "value_label", f"must be a printable, non-blank name of at most "
+            f"{limits.LABEL_MAX_CHARS} characters")
+    return v
+
+
+def _listed(item: Any, most: int, least: int = 0) -> Any:
+    return Annotated[list[item], Field(min_length=least, max_length=most)]
+
+
 _Lat = _number(-90.0, 90.0, description="WGS-84 latitude, degrees")
 _Lon = _number(-180.0, 180.0, description="WGS-84 longitude, degrees")
-_Positive = _number(0.0, lo_open=True)
-_NonNegative = _number(0.0)
-_Probability = _number(0.0, 1.0)
-_Finite = _number()
-_Id = Annotated[str, Field(min_length=1)]
-
+_Coord = _ranged("coordinate_m", "local coordinate, m, within 1,000 km of the origin")
+_Heading = _ranged("heading_deg")
+_Airspeed = _ranged("airspeed_mps")
+_Probability = _ranged("probability")
+_Radius = _ranged("radius_m")
+_Id = Annotated[str, AfterValidator(_as_id), Field(json_schema_extra={
+    "pattern": f"^{limits.ID_PATTERN.pattern}$", "minLength": 1, "maxLength": 32})]
+_Label = Annotated[str, AfterValidator(_as_label), Field(json_schema_extra={
+    "minLength": 1, "maxLength": limits.LABEL_MAX_CHARS})]
 _CONFIG = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
 _POSITION_ONE_OF = [{"required": ["lat_deg", "lon_deg"]}, {"required": ["north_m", "east_m"]}]
 
@@ -153,14 +184,14 @@ class PositionModel(_Model):
 
     lat_deg: _Lat | None = None
     lon_deg: _Lon | None = None
-    north_m: _Finite | None = None
-    east_m: _Finite | None = None
+    north_m: _Coord | None = None
+    east_m: _Coord | None = None
 
 
 class StartModel(PositionModel):
     """A start pose: a position and the heading, degrees clockwise from north."""
 
-    heading_deg: _Finite
+    heading_deg: _Heading
 
 
 class LocationModel(PositionModel):
@@ -169,7 +200,8 @@ class LocationModel(PositionModel):
     model_config = ConfigDict(**_CONFIG, json_schema_extra={
         "anyOf": _POSITION_ONE_OF + [{"required": ["path"]}]})
 
-    path: Annotated[list[PositionModel], Field(min_length=2)] | None = None
+    path: Annotated[list[PositionModel], Field(min_length=2,
+                    max_length=limits.MAX_POLYGON_POINTS)] | None = None
 
 
 class OriginModel(_Model):
@@ -177,59 +209,60 @@ class OriginModel(_Model):
 
     lat_deg: _Lat
     lon_deg: _Lon
-    height_m: _Finite = 0.0
+    height_m: _ranged("height_m") = 0.0
 
 
 class ZoneModel(_Model):
     """A no-fly zone: a simple open polygon kept clear by ``buffer_m``."""
 
-    name: _Id
-    polygon: Annotated[list[PositionModel], Field(min_length=3)]
-    buffer_m: _NonNegative = 0.0
+    name: _Label
+    polygon: Annotated[list[PositionModel], Field(
+        min_length=3, max_length=limits.MAX_POLYGON_POINTS)]
+    buffer_m: _ranged("buffer_m") = 0.0
 
 
 class WindModel(_Model):
     """Steady wind; ``from_deg`` is where it blows FROM, clockwise from north."""
 
-    speed_mps: _NonNegative = 0.0
-    from_deg: _Finite = 0.0
-    gust_mps: _NonNegative = 0.0
+    speed_mps: _ranged("wind_mps") = 0.0
+    from_deg: _Heading = 0.0
+    gust_mps: _ranged("gust_mps") = 0.0
 
 
 class NetworkModel(_Model):
     """Link model; ``range_m: null`` is unlimited."""
 
-    rate_hz: _Positive = 5.0
+    rate_hz: _ranged("rate_hz") = 5.0
     packet_loss: _Probability = 0.1
-    range_m: _Positive | None = None
+    range_m: _Radius | None = None
 
 
 class SeparationModel(_Model):
     """Separation minima between the team's aircraft (docs/separation.md)."""
 
-    horizontal_m: _Positive = 50.0
-    vertical_m: _Positive = 15.0
+    horizontal_m: _Radius = 50.0
+    vertical_m: _Radius = 15.0
     altitude_layers: bool = False
 
 
 class SensorModel(_Model):
     """Circular sensor footprint and per-pass detection probability."""
 
-    footprint_radius_m: _Positive = 150.0
+    footprint_radius_m: _Radius = 150.0
     detection_probability: _Probability = 0.9
 
 
 class AirframeModel(_Model):
     """Airframe parameters (Sec. 3); ``roll_control_derivative`` is derived when absent."""
 
-    name: _Id | None = None
-    speed_mps: _Positive
-    min_speed_mps: _Positive
-    max_speed_mps: _Positive
-    max_bank_deg: _number(0.0, 80.0, lo_open=True, hi_open=True)
-    max_roll_rate_dps: _Positive
-    roll_time_constant_s: _Positive
-    roll_control_derivative: _Positive | None = None
+    name: _Label | None = None
+    speed_mps: _Airspeed
+    min_speed_mps: _Airspeed
+    max_speed_mps: _Airspeed
+    max_bank_deg: _ranged("bank_deg")
+    max_roll_rate_dps: _ranged("roll_rate_dps")
+    roll_time_constant_s: _ranged("roll_time_constant_s")
+    roll_control_derivative: _ranged("roll_control_derivative") | None = None
 
 
 def _airframe_tag(v: Any) -> str | None:
@@ -255,25 +288,25 @@ class VehicleModel(_Model):
     airframe: _AirframeField = "rascal"
     start: StartModel
     goal: PositionModel | None = None
-    time_budget_s: _Positive
+    time_budget_s: _ranged("budget_s")
     sensor: SensorModel = SensorModel()
-    altitude_m: _Positive | None = None
+    altitude_m: _ranged("altitude_m") | None = None
 
 
 class TargetModel(_Model):
     """A target: probable locations, simulation truth and the confirmation orbit time."""
 
     id: _Id
-    locations: Annotated[list[LocationModel], Field(min_length=1)]
+    locations: _listed(LocationModel, limits.MAX_LOCATIONS, 1)
     true_location: PositionModel | None = None
-    confirm_orbit_s: _NonNegative = 60.0
+    confirm_orbit_s: _ranged("orbit_s") = 60.0
 
 
 class FaultModel(_Model):
     """A simulated vehicle loss."""
 
     vehicle: _Id
-    lost_at_s: _NonNegative
+    lost_at_s: _ranged("time_s")
 
 
 class MissionFile(_Model):
@@ -282,17 +315,18 @@ class MissionFile(_Model):
     model_config = ConfigDict(**_CONFIG, title="aerospline mission")
 
     format: Literal["aerospline.mission/1"]
-    name: _Id
+    name: _Label
     origin: OriginModel | None = None
-    altitude_m: _Positive = 120.0
-    area: Annotated[list[PositionModel], Field(min_length=3)]
-    no_fly_zones: list[ZoneModel] = []
+    altitude_m: _ranged("altitude_m") = 120.0
+    area: Annotated[list[PositionModel], Field(min_length=3,
+                    max_length=limits.MAX_POLYGON_POINTS)]
+    no_fly_zones: _listed(ZoneModel, limits.MAX_ZONES) = []
     wind: WindModel = WindModel()
     network: NetworkModel = NetworkModel()
     separation: SeparationModel = SeparationModel()
-    vehicles: Annotated[list[VehicleModel], Field(min_length=1)]
-    targets: Annotated[list[TargetModel], Field(min_length=1)]
-    faults: list[FaultModel] = []
+    vehicles: _listed(VehicleModel, limits.MAX_VEHICLES, 1)
+    targets: _listed(TargetModel, limits.MAX_TARGETS, 1)
+    faults: _listed(FaultModel, limits.MAX_VEHICLES) = []
 
 
 def mission_json_schema() -> dict:
@@ -327,8 +361,9 @@ def _key_path(loc: tuple) -> str:
 
 
 def _got(value: Any) -> str:
-    text = repr(value)
-    return text if len(text) <= 80 else text[:77] + "..."
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) >= 10**80:
+        return f"an integer of {len(str(abs(value)))} digits"
+    return limits.got(value, 80)
 
 
 def _model_at(loc: tuple) -> type[BaseModel] | None:
@@ -376,8 +411,11 @@ def _format_error(err: Mapping[str, Any]) -> str:
         close = difflib.get_close_matches(str(loc[-1]), allowed, n=1)
         hint = f" (did you mean {close[0]!r}?)" if close else ""
         return f"{path}: unknown key{hint}; allowed keys are {', '.join(allowed)}"
-    if kind == "value_range":
+    if kind in ("value_range", "value_id", "value_label"):
         return f"{path}: {err['msg']}, got {_got(value)}"
+    if kind == "too_long":
+        return (f"{path}: must hold at most {ctx.get('max_length')} items, got "
+                f"{ctx.get('actual_length')}")
     if kind in ("finite_number",):
         return f"{path}: must be a finite number, got {_got(value)}"
     if kind in ("float_type", "float_parsing", "int_type"):
@@ -406,8 +444,9 @@ def _format_error(err: Mapping[str, Any]) -> str:
 # Reading text
 # --------------------------------------------------------------------------------------------
 
-class _Loader(yaml.SafeLoader):
-    """Safe YAML that rejects duplicate keys and reads ``1e3`` as a float (as JSON does)."""
+class _Loader(limits.BoundedComposer, yaml.SafeLoader):
+    """Safe YAML that rejects duplicate keys, aliases and deep nesting, and reads ``1e3`` as a
+    float (as JSON does)."""
 
 
 def _construct_mapping(loader: _Loader, node: yaml.MappingNode) -> dict:
@@ -434,8 +473,30 @@ _Loader.add_implicit_resolver(
 
 
 def _parse_text(text: str, source: str) -> Any:
+    """Parse mission text under the input policy: size, NUL, depth, no YAML aliases."""
+    n_bytes = len(text.encode("utf-8", "surrogatepass"))
+    if n_bytes > limits.MAX_BYTES["mission"]:
+        raise MissionFileError([f"{source}: must be at most {limits.MAX_BYTES['mission']} "
+                                f"bytes, got {n_bytes}"])
+    try:
+        limits.decode_text(text.encode("utf-8", "surrogatepass"), source)
+    except InputError as exc:
+        raise MissionFileError([str(exc)]) from None
+    doc = _parse_json_or_yaml(text, source)
+    try:
+        limits.check_tree(doc, source)
+    except InputError as exc:
+        raise MissionFileError([str(exc)]) from None
+    return doc
+
+
+def _parse_json_or_yaml(text: str, source: str) -> Any:
     stripped = text.lstrip()
     if stripped.startswith("{") or stripped.startswith("["):
+        try:
+            limits.check_depth_json(text, source)
+        except InputError as exc:
+            raise MissionFileError([str(exc)]) from None
         try:
             return json.loads(text)
         except json.JSONDecodeError as exc:
@@ -452,7 +513,8 @@ def _parse_text(text: str, source: str) -> Any:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise MissionFileError([f"{source}: must be valid YAML, got {problem}{where}"]) from None
+        raise MissionFileError([f"{source}: must be valid YAML, got "
+                                f"{' '.join(str(problem).split())}{where}"]) from None
 
 
 def _read(source: str | os.PathLike | Mapping) -> tuple[Any, str]:
@@ -463,13 +525,9 @@ def _read(source: str | os.PathLike | Mapping) -> tuple[Any, str]:
     ):
         path = Path(source)
         try:
-            text = path.read_text(encoding="utf-8")
-        except FileNotFoundError:
-            raise MissionFileError([f"mission: must be an existing file, got {str(path)!r}"]
-                                   ) from None
-        except (OSError, UnicodeDecodeError) as exc:
-            raise MissionFileError([f"mission: must be a readable UTF-8 file, got {exc}"]
-                                   ) from None
+            text = limits.read_text(path, "mission", "mission")
+        except InputError as exc:
+            raise MissionFileError([str(exc)]) from None
         return _parse_text(text, path.name), path.name
     if isinstance(source, str):
         return _parse_text(source, "mission"), "mission"
@@ -517,8 +575,12 @@ class _Builder:
             if self.origin is None:
                 _fail(path, "geographic positions need a top-level 'origin' "
                       "{lat_deg, lon_deg}", "no origin")
-            return geodetic_to_ne(p.lat_deg, p.lon_deg, self.origin,
-                                  altitude_m=self.doc.altitude_m)
+            ne = geodetic_to_ne(p.lat_deg, p.lon_deg, self.origin,
+                                altitude_m=self.doc.altitude_m)
+            if not np.all(np.abs(ne) <= limits.COORD_LIMIT_M):
+                _fail(path, f"must lie within {limits.COORD_LIMIT_M:g} m of the origin (the "
+                      "local frame's validity)", f"north_m={ne[0]:.0f}, east_m={ne[1]:.0f}")
+            return ne
         for key, other in (("north_m", "east_m"), ("east_m", "north_m")):
             if key not in local:
                 _fail(f"{path}.{key}", f"is required with {other}", "nothing")
@@ -593,6 +655,23 @@ class _Builder:
         except InputError as exc:  # Airframe names its fields "airframe.<field>"
             raise MissionFileError([f"{path.rsplit('.', 1)[0]}.{exc}"]) from None
 
+    def reachable(self, v: VehicleModel, airframe: Airframe, start: np.ndarray,
+                  goal: np.ndarray | None, vp: str) -> None:
+        """The wind must leave the aircraft a ground speed, and the budget reach the goal."""
+        wind = self.doc.wind.speed_mps
+        if not wind < airframe.speed_mps:
+            _fail("wind.speed_mps", f"must be below the airspeed of {v.id} "
+                  f"({_fmt(airframe.speed_mps)} m/s): a wind at or above the airspeed leaves "
+                  "no ground speed upwind", _fmt(wind))
+        if goal is not None:
+            straight_m = float(np.hypot(*(goal - start)))
+            need_s = straight_m / (airframe.max_speed_mps + wind)
+            if not v.time_budget_s >= need_s:
+                _fail(f"{vp}.time_budget_s", f"must be >= {need_s:.1f} s (the straight "
+                      f"{straight_m:.0f} m from start to goal at the top speed "
+                      f"{_fmt(airframe.max_speed_mps)} m/s with the wind behind)",
+                      _fmt(v.time_budget_s))
+
     @staticmethod
     def unique_ids(items: list, key: str, attr: str = "id") -> None:
         seen: dict[str, int] = {}
@@ -625,6 +704,7 @@ class _Builder:
             if v.goal is not None:
                 goal = self.position(v.goal, f"{vp}.goal")
                 self.require_free(goal, f"{vp}.goal")
+            self.reachable(v, airframe, start, goal, vp)
             vehicles.append(Vehicle(
                 id=v.id, airframe=airframe, start_ne_m=start,
                 start_heading_rad=math.radians(v.start.heading_deg),
@@ -701,6 +781,10 @@ def parse_mission(data: Any) -> Mission:
         raise MissionFileError([f"format: is required but missing (must be {FORMAT!r})"])
     if data["format"] != FORMAT:
         raise MissionFileError([f"format: must be {FORMAT!r}, got {_got(data['format'])}"])
+    try:
+        limits.check_tree(dict(data), "mission")
+    except InputError as exc:
+        raise MissionFileError([str(exc)]) from None
     try:
         doc = MissionFile.model_validate(dict(data))
     except ValidationError as exc:
