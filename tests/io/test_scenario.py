@@ -41,5 +41,5 @@ def test_bad_files_name_the_field(name, field):
 
 def test_missing_file():
     """A missing file is an InputError naming the path, not an OSError traceback."""
-    with pytest.raises(InputError, match="readable file"):
+    with pytest.raises(InputError, match="existing file"):
         load_scenario(DATA / "nope.json")

@@ -95,6 +95,8 @@ RANGES: dict[str, Range] = {
     "wind_mps": Range(0.0, 100.0, "m/s", "above hurricane force; also below the airspeed"),
     "gust_mps": Range(0.0, 50.0, "m/s", "standard deviation of a gust component"),
     "heading_deg": Range(-360.0, 360.0, "deg", "one turn either way; wrapped inside"),
+    "heading_rad": Range(-2 * math.pi, 2 * math.pi, "rad", "one turn either way; wrapped "
+                         "inside"),
     "bank_deg": Range(0.0, 80.0, "deg", "tan(80 deg) = 5.7 g already", lo_open=True,
                       hi_open=True),
     "roll_rate_dps": Range(1.0, 720.0, "deg/s",

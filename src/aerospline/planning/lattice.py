@@ -623,6 +623,10 @@ def airframe_for_radius(speed_mps: float, turning_radius_m: float, *,
                     roll_time_constant_s)
 
 
+#: Largest turning radius in lattice cells for :func:`solve_route`'s default lattice (the
+#: lattice is built for a resolution of r_min / 4 to r_min / 2); a wider radius coarsens it.
+MAX_RADIUS_CELLS = 4.0
+
 #: Relative radius margin of planned turns over the requested limit, so that samples of an arc
 #: flown exactly at the limit never read as tighter in floating point.
 RADIUS_MARGIN = 1e-6
@@ -635,5 +639,11 @@ def solve_route(airspace: AirspaceLike, start, goal, *, speed_mps: float, turnin
     Keyword arguments go to :func:`plan_route`.
     """
     rho = float(turning_radius_m) * (1.0 + RADIUS_MARGIN)
+    if spec is None and rho > MAX_RADIUS_CELLS * LatticeSpec.resolution_m:
+        # bounded work: a turn spans rho / resolution cells, and the primitive generation and
+        # every expansion grow with it; wide turns get a lattice as coarse as the turn
+        scale = rho / (MAX_RADIUS_CELLS * LatticeSpec.resolution_m)
+        spec = LatticeSpec(resolution_m=rho / MAX_RADIUS_CELLS,
+                           sample_dt_s=min(0.5, LatticeSpec.sample_dt_s * scale))
     prims = primitive_set(airframe_for_radius(speed_mps, rho), spec)
     return plan_route(airspace, start, goal, prims, turning_radius_m=rho, **kwargs)
