@@ -54,7 +54,7 @@ def test_bad_files_name_line_and_field(file, message):
     [
         ("", r":1: n: must be a 'n <value>' line, got EOF"),
         ("n 2.5\n", r":1: n: must be an integer"),
-        ("n 2\nm 0\n", r":2: m: must be >= 1, got 0"),
+        ("n 2\nm 0\n", r":2: m: must be in \[1, 64\], got 0"),
         ("n 2\nm 1\ntmax -1\n", r":3: tmax: must be >= 0"),
         ("n 2\nm 1\ntmax nan\n", r":3: tmax: must be finite"),
         ("n 2\nm 1\ntmax 1\n0 0 0\n1 1\n", r":5: point 1: must be 'x y score'"),

@@ -250,22 +250,23 @@ def read_text(path: str | os.PathLike, field: str, kind: str) -> str:
     """Text of a UTF-8 file of at most ``MAX_BYTES[kind]`` bytes, without NUL characters."""
     p = Path(path)
     limit_bytes = MAX_BYTES[kind]
+    named = "" if str(p) == field else f" ({str(p)!r})"
     try:
         size = p.stat().st_size
         if not p.is_file():
-            raise InputError(f"{field}: must be a regular file, got {str(p)!r}")
+            raise InputError(f"{field}: must be a regular file, got a directory or device"
+                             f"{named}")
         if size > limit_bytes:
-            raise InputError(f"{field}: must be at most {limit_bytes} bytes, got {size} "
-                             f"({str(p)!r})")
+            raise InputError(f"{field}: must be at most {limit_bytes} bytes, got {size}{named}")
         with open(p, "rb") as fh:
             data = fh.read(limit_bytes + 1)
     except FileNotFoundError:
-        raise InputError(f"{field}: must be an existing file, got {str(p)!r}") from None
+        raise InputError(f"{field}: must be an existing file, got no such file{named}") from None
     except OSError as exc:
-        raise InputError(f"{field}: must be a readable file, got {str(p)!r} "
-                         f"({exc.strerror or exc})") from None
+        raise InputError(f"{field}: must be a readable file, got {exc.strerror or exc}{named}"
+                         ) from None
     if len(data) > limit_bytes:
-        raise InputError(f"{field}: must be at most {limit_bytes} bytes, got more ({str(p)!r})")
+        raise InputError(f"{field}: must be at most {limit_bytes} bytes, got more{named}")
     return decode_text(data, field)
 
 

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from aerospline.errors import InputError
+from aerospline.io import limits
 
 COLUMNS = ("x_north_m", "y_east_m")
 #: The example planner path shipped with the package (about 8 km, 150 m turns).
@@ -28,6 +29,8 @@ def parse_path_csv(text: str, *, source: str = "path") -> np.ndarray:
     if not rows:
         raise InputError(f"{source}: must hold a header line {','.join(COLUMNS)}, got an "
                          f"empty file")
+    limits.check_count(len(rows) - 1, f"{source}: points", limits.MAX_PATH_POINTS,
+                       what="points")
     header_line, header = rows[0]
     names = [h.strip() for h in next(csv.reader([header]))]
     cols = []
@@ -48,10 +51,13 @@ def parse_path_csv(text: str, *, source: str = "path") -> np.ndarray:
                 v = float(raw)
             except ValueError:
                 raise InputError(f"{source} line {line_no}, column {name}: must be a number, "
-                                 f"got {raw!r}") from None
+                                 f"got {limits.got(raw)}") from None
             if not math.isfinite(v):
                 raise InputError(f"{source} line {line_no}, column {name}: must be finite, "
-                                 f"got {raw!r}")
+                                 f"got {limits.got(raw)}")
+            if not abs(v) <= limits.COORD_LIMIT_M:
+                raise InputError(f"{source} line {line_no}, column {name}: "
+                                 f"{limits.RANGES['coordinate_m'].must()}, got {limits.got(raw)}")
             out[k, c] = v
     if out.shape[0] < 2:
         raise InputError(f"{source}: must hold at least two points, got {out.shape[0]}")
@@ -60,14 +66,7 @@ def parse_path_csv(text: str, *, source: str = "path") -> np.ndarray:
 
 def read_path_csv(path) -> np.ndarray:
     """Points (n, 2), m, from a CSV file with columns ``x_north_m,y_east_m``."""
-    p = Path(path)
-    if not p.is_file():
-        raise InputError(f"{path}: must be an existing CSV file, got no such file")
-    try:
-        text = p.read_text()
-    except UnicodeDecodeError:
-        raise InputError(f"{path}: must be a UTF-8 text CSV file, got binary data") from None
-    return parse_path_csv(text, source=str(path))
+    return parse_path_csv(limits.read_text(path, str(path), "path"), source=str(path))
 
 
 def format_path_csv(points_ne_m) -> str:

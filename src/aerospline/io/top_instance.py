@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from aerospline.errors import InputError
+from aerospline.io import limits
 
 __all__ = ["TopInstance", "load_top_instance", "parse_top_instance"]
 
@@ -80,9 +81,11 @@ def _number(text: str, field: str, *, integer: bool = False) -> float:
         value = int(text) if integer else float(text)
     except ValueError:
         kind = "an integer" if integer else "a number"
-        raise InputError(f"{field}: must be {kind}, got {text!r}") from None
+        raise InputError(f"{field}: must be {kind}, got {limits.got(text)}") from None
     if not math.isfinite(value):
-        raise InputError(f"{field}: must be finite, got {text!r}")
+        raise InputError(f"{field}: must be finite, got {limits.got(text)}")
+    if not integer:
+        limits.check_number(value, field, "top_value")
     return value
 
 
@@ -107,11 +110,12 @@ def parse_top_instance(text: str, *, name: str = "instance") -> TopInstance:
         lines.pop()
     where = name
     n = int(_number(_header(lines, 0, "n", where), f"{where}:1: n", integer=True))
-    if n < 2:
-        raise InputError(f"{where}:1: n: must be >= 2 (a start and an end), got {n}")
+    if not 2 <= n <= limits.MAX_TOP_POINTS:
+        raise InputError(f"{where}:1: n: must be in [2, {limits.MAX_TOP_POINTS}] (a start, an "
+                         f"end, and an N x N distance matrix that fits in memory), got {n}")
     m = int(_number(_header(lines, 1, "m", where), f"{where}:2: m", integer=True))
-    if m < 1:
-        raise InputError(f"{where}:2: m: must be >= 1, got {m}")
+    if not 1 <= m <= limits.MAX_TOP_VEHICLES:
+        raise InputError(f"{where}:2: m: must be in [1, {limits.MAX_TOP_VEHICLES}], got {m}")
     tmax = _number(_header(lines, 2, "tmax", where), f"{where}:3: tmax")
     if tmax < 0.0:
         raise InputError(f"{where}:3: tmax: must be >= 0, got {tmax}")
@@ -141,8 +145,4 @@ def load_top_instance(path: str | Path) -> TopInstance:
     """Read a Chao-Golden-Wasil instance file; the name is the file name without ``.txt``."""
     path = Path(path)
     name = path.name[:-4] if path.name.endswith(".txt") else path.name
-    try:
-        text = path.read_text()
-    except UnicodeDecodeError as exc:
-        raise InputError(f"{path}: must be a text file, got undecodable bytes ({exc})") from None
-    return parse_top_instance(text, name=name)
+    return parse_top_instance(limits.read_text(path, str(path), "top"), name=name)
