@@ -1,4 +1,4 @@
-"""The input policy: one table of limits, and the checks every reader uses (``docs/input-limits.md``).
+"""The input policy: one table of limits and the checks every reader uses (docs/input-limits.md).
 
 Every reader (mission file, scenario, trajectory JSON, path CSV, TOP instance, link message)
 and every command-line option takes its ranges from here, so a quantity has one allowed range

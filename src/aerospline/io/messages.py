@@ -13,8 +13,8 @@ offset  format     field
 3       ``B``      flags, reserved, must be 0
 4       ``H``      vehicle id, 0..65535
 6       ``I``      segment index, 0..2**32-1
-10      ``d``      start time, s (mission time, finite, >= 0)
-18      ``f``      speed, m/s (finite, > 0; float32)
+10      ``d``      start time, s (mission time, in [0, 1e7])
+18      ``f``      speed, m/s (an airspeed in [1, 300]; float32)
 22      ``24i``    control points (north, east) x 12, int32 centimetres from the mission
                    origin (the local frame's origin), |value| <= 2**31 - 1
 118     ``I``      CRC-32 (``zlib.crc32``) of bytes 0..117
@@ -26,7 +26,6 @@ convex combination of its control points, so the curve moves by at most 0.71 cm.
 
 from __future__ import annotations
 
-import math
 import struct
 import zlib
 from dataclasses import dataclass
@@ -34,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from aerospline.errors import InputError
+from aerospline.io import limits
 from aerospline.spline import SplinePiece, clamped_uniform_knots
 
 MAGIC = b"AS"
@@ -62,6 +62,23 @@ class PieceMessage:
     start_time_s: float
     speed_mps: float
     piece: SplinePiece
+
+
+#: Ranges both ends of the link enforce (:mod:`aerospline.io.limits`).
+_START = limits.RANGES["time_s"]
+_SPEED = limits.RANGES["airspeed_mps"]
+#: Largest |coordinate| a mission can contain, cm (the input policy's bound).
+_MISSION_LIMIT_CM = int(round(limits.COORD_LIMIT_M * _CM_PER_M))
+
+
+def _check_cm(cm: np.ndarray, metres: np.ndarray) -> None:
+    bad = np.abs(cm) > min(COORD_LIMIT_CM, _MISSION_LIMIT_CM)
+    if bad.any():
+        row, col = np.argwhere(bad)[0]
+        raise InputError(f"control_points[{row}, {col}]: must be within +-"
+                         f"{limits.COORD_LIMIT_M:g} m of the mission origin "
+                         f"({_MISSION_LIMIT_CM} cm; int32 allows +-{COORD_LIMIT_CM} cm), got "
+                         f"{float(metres[row, col])!r} m")
 
 
 def _check_int(value, field: str, hi: int) -> int:
@@ -109,20 +126,14 @@ def encode_piece(piece: SplinePiece, *, vehicle_id: int, segment_index: int,
                          f"got {piece.knots.tolist()}")
     vid = _check_int(vehicle_id, "vehicle_id", 0xFFFF)
     seg = _check_int(segment_index, "segment_index", 0xFFFFFFFF)
-    if not (isinstance(start_time_s, (int, float, np.floating, np.integer))
-            and math.isfinite(start_time_s) and start_time_s >= 0):
-        raise InputError(f"start_time_s: must be a finite number >= 0, got {start_time_s!r}")
-    if not (isinstance(speed_mps, (int, float, np.floating, np.integer))
-            and _F32_TINY <= speed_mps <= _F32_MAX):
-        raise InputError(f"speed_mps: must be a finite number > 0 (float32), got {speed_mps!r}")
+    start = limits.check_number(start_time_s, "start_time_s", _START)
+    if not _F32_TINY <= limits.check_number(speed_mps, "speed_mps") <= _F32_MAX:
+        raise InputError(f"speed_mps: must be a normal float32, {_SPEED.must()[5:]}, got "
+                         f"{speed_mps!r}")
+    limits.check_number(speed_mps, "speed_mps", _SPEED)
     cm = np.rint(piece.control_points_ne_m * _CM_PER_M)
-    bad = np.abs(cm) > COORD_LIMIT_CM
-    if bad.any():
-        row, col = np.argwhere(bad)[0]
-        raise InputError(f"control_points[{row}, {col}]: must be within +-{COORD_LIMIT_CM} cm "
-                         f"(int32) of the mission origin, got "
-                         f"{piece.control_points_ne_m[row, col]!r} m")
-    body = _BODY.pack(MAGIC, VERSION, 0, vid, seg, float(start_time_s), float(speed_mps),
+    _check_cm(cm, piece.control_points_ne_m)
+    body = _BODY.pack(MAGIC, VERSION, 0, vid, seg, start, float(speed_mps),
                       *cm.astype(np.int64).ravel().tolist())
     return body + _CRC.pack(zlib.crc32(body))
 
@@ -151,16 +162,11 @@ def decode_piece(data) -> PieceMessage:
         raise InputError(f"crc32: must match the message body ({actual:#010x}), got {crc:#010x}")
     if flags != 0:
         raise InputError(f"flags: must be 0 (reserved), got {flags}")
-    if not (math.isfinite(start) and start >= 0):
-        raise InputError(f"start_time_s: must be a finite number >= 0, got {start!r}")
-    if not (math.isfinite(speed) and speed > 0):
-        raise InputError(f"speed_mps: must be a finite number > 0, got {speed!r}")
+    # the encoder's rules, and what no mission can contain
+    start = limits.check_number(start, "start_time_s", _START)
+    speed = limits.check_number(speed, "speed_mps", _SPEED)
     cm = np.array(fields[7:], dtype=np.int64).reshape(N_CONTROL, 2)
-    bad = np.abs(cm) > COORD_LIMIT_CM
-    if bad.any():
-        row, col = np.argwhere(bad)[0]
-        raise InputError(f"control_points[{row}, {col}]: must be within +-{COORD_LIMIT_CM} cm, "
-                         f"got {cm[row, col]}")
+    _check_cm(cm, cm / _CM_PER_M)
     piece = SplinePiece._trusted(DEGREE, clamped_uniform_knots(DEGREE, N_CONTROL),
                                  cm / _CM_PER_M)
     return PieceMessage(int(vid), int(seg), float(start), float(speed), piece)
