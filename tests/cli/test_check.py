@@ -121,7 +121,7 @@ def test_missing_file_and_bad_speed_exit_2(tmp_path, wide_turn, capsys):
     assert main(["check", str(tmp_path / "nope.json")]) == 2
     assert main(["check", str(wide_turn), "--speed", "0"]) == 2
     err = capsys.readouterr().err
-    assert "nope.json" in err and "speed_mps" in err
+    assert "nope.json" in err and "--speed: must be in [1, 300] m/s" in err
 
 
 @pytest.fixture

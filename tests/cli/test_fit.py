@@ -59,14 +59,14 @@ def test_pieces_one_is_the_paper_fit(small_csv, capsys):
 
 def test_unreachable_tolerance_exits_1(small_csv, capsys):
     """A tolerance no segment can meet is a negative verdict: exit 1 with a warning line."""
-    assert main(["fit", str(small_csv), "--tolerance", "1e-7"]) == 1
+    assert main(["fit", str(small_csv), "--tolerance", "0.01"]) == 1
     captured = capsys.readouterr()
     assert "NOT met" in captured.out and "warning: tolerance_m" in captured.err
 
 
 @pytest.mark.parametrize("argv,message", [
     (["fit", "/no/such/path.csv"], "no such file"),
-    (["fit", "--tolerance", "0"], "tolerance_m"),
+    (["fit", "--tolerance", "0"], "--tolerance: must be in [0.01, 10000] m"),
     (["fit", "--pieces", "0"], "pieces"),
     (["fit", "--control-points", "3"], "n_control"),
 ])

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from aerospline.cli import top
+from aerospline.cli import main, top
 from aerospline.errors import InputError
 
 BAD = Path(__file__).resolve().parents[1] / "data" / "bad"
@@ -76,7 +76,10 @@ def test_bad_file_is_input_error():
         _run([str(BAD / "top_score_not_number.txt")])
 
 
-def test_bad_time_limit(tiny):
-    """A non-positive --time-limit is rejected."""
-    with pytest.raises(InputError, match="--time-limit"):
-        _run([str(tiny), "--time-limit", "0"])
+def test_bad_time_limit(tiny, capsys):
+    """A non-positive or a 1e-9 s --time-limit is rejected with one line, exit 2."""
+    for bad in ("0", "1e-9", "1e308"):
+        assert main(["top", str(tiny), "--time-limit", bad]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert err == [f"aerospline top: error: --time-limit: must be in [0.001, 86400] s, "
+                       f"got '{bad}'"]

@@ -8,13 +8,13 @@ adds its parser and sets ``func(args) -> int``. Exit codes: 0 success, 1 a negat
 
 from __future__ import annotations
 
-import argparse
 import importlib
 import os
 import sys
 
 from aerospline import __version__
 from aerospline.cli._first_use import mark_used, note_first_use
+from aerospline.cli._options import OneLineParser
 from aerospline.errors import AerosplineError, InfeasibleError
 
 #: Subcommand modules, in the order ``--help`` lists them.
@@ -22,8 +22,8 @@ COMMANDS = ("run", "plan", "fit", "check", "simulate", "fly", "route", "top", "s
             "campaign", "view", "autopilot", "onboard")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+def build_parser() -> OneLineParser:
+    parser = OneLineParser(
         prog="aerospline",
         description="Trajectory management for coordinated fixed-wing UAV teams.",
     )
@@ -56,7 +56,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"aerospline {args.command}: infeasible: {exc}", file=sys.stderr)
         return 1
     except (AerosplineError, OSError, ValueError) as exc:
-        print(f"aerospline {args.command}: error: {exc}", file=sys.stderr)
+        print(f"aerospline {args.command}: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
 
 

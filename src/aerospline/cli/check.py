@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import math
 
+from aerospline.cli import _options
 from aerospline.errors import InputError
 from aerospline.io.trajectory_json import read_trajectory
 from aerospline.model.airframe import PRESETS, airframe_preset
@@ -41,12 +42,12 @@ def register(subparsers) -> None:
     p.add_argument("trajectory", metavar="TRAJ.json", help="trajectory JSON file")
     p.add_argument("--airframe", default="rascal", choices=sorted(PRESETS),
                    help="airframe preset (default: rascal)")
-    p.add_argument("--speed", type=float, default=None, metavar="MPS",
+    p.add_argument("--speed", type=_options.number("airspeed_mps"), default=None, metavar="MPS",
                    help="check at this speed, m/s (default: the trajectory's speed)")
-    p.add_argument("--wind", default=None, metavar="SPEED@FROM_DEG",
+    p.add_argument("--wind", type=_options.wind, default=None, metavar="SPEED@FROM_DEG",
                    help="steady wind, m/s blowing from FROM_DEG (e.g. 6@45): the trajectory is "
                         "the ground path flown at constant airspeed (default: still air)")
-    p.add_argument("--gust", type=float, default=0.0, metavar="MPS",
+    p.add_argument("--gust", type=_options.number("gust_mps"), default=0.0, metavar="MPS",
                    help="gust margin, m/s: worst case over gusts of this size in any direction "
                         "(default 0)")
     p.add_argument("--json", action="store_true", help="print the report as JSON")

@@ -11,6 +11,7 @@ import sys
 import warnings
 
 from aerospline import warmup
+from aerospline.cli import _options
 from aerospline.errors import FidelityWarning
 from aerospline.io.path_csv import EXAMPLE_PATH, read_example_path, read_path_csv
 from aerospline.io.trajectory_json import dumps_trajectory
@@ -30,16 +31,17 @@ def register(subparsers) -> None:
                         "packaged example path)")
     p.add_argument("-o", "--output", default=None, metavar="TRAJ.json",
                    help="write the trajectory JSON (aerospline.trajectory/1) here")
-    p.add_argument("--tolerance", type=float, default=2.0, metavar="M",
+    p.add_argument("--tolerance", type=_options.number("tolerance_m"), default=2.0, metavar="M",
                    help="largest deviation from the path per piece, m (default 2)")
-    p.add_argument("--pieces", type=int, default=None, metavar="N",
+    p.add_argument("--pieces", type=_options.count(1, 10_000), default=None, metavar="N",
                    help="force N pieces (1: the paper's single fit); the tolerance is then "
                         "only reported")
-    p.add_argument("--control-points", type=int, default=DEFAULT_CONTROL_POINTS, metavar="K",
+    p.add_argument("--control-points", type=_options.count(2, 64),
+                   default=DEFAULT_CONTROL_POINTS, metavar="K",
                    help=f"control points per piece (default {DEFAULT_CONTROL_POINTS})")
-    p.add_argument("--degree", type=int, default=DEFAULT_DEGREE, metavar="D",
+    p.add_argument("--degree", type=_options.count(1, 7), default=DEFAULT_DEGREE, metavar="D",
                    help=f"spline degree (default {DEFAULT_DEGREE})")
-    p.add_argument("--speed", type=float, default=22.0, metavar="MPS",
+    p.add_argument("--speed", type=_options.number("airspeed_mps"), default=22.0, metavar="MPS",
                    help="trajectory speed, m/s (default 22)")
     p.add_argument("--json", action="store_true",
                    help="print the trajectory JSON to stdout instead of the summary")

@@ -27,6 +27,7 @@ import re
 import sys
 from pathlib import Path
 
+from aerospline.cli import _options
 from aerospline.errors import InputError
 from aerospline.io.trajectory_json import read_trajectory
 from aerospline.io.viewer import write_viewer
@@ -59,17 +60,18 @@ def register(subparsers) -> None:
                         "(default: each vehicle's airframe in the mission, else j3cub)")
     p.add_argument("--follower", default="l1", choices=[k.value for k in FollowerKind],
                    help="guidance law (default l1)")
-    p.add_argument("--wind", default=None, metavar="SPEED@FROM_DEG",
+    p.add_argument("--wind", type=_options.wind, default=None, metavar="SPEED@FROM_DEG",
                    help="constant wind, m/s from a direction in degrees (e.g. 5@270)")
-    p.add_argument("--gust", type=float, default=None, metavar="MPS",
+    p.add_argument("--gust", type=_options.number("gust_mps"), default=None, metavar="MPS",
                    help="gust standard deviation per component, m/s (default: the mission's)")
     p.add_argument("--turbulence", type=int, default=0, metavar="0-7",
                    help="JSBSim MIL-spec turbulence severity on top (default 0)")
     p.add_argument("--mission", default=None, metavar="FILE",
                    help="mission file whose wind is used (when --wind is not given)")
-    p.add_argument("--altitude", type=float, default=300.0, metavar="M",
+    p.add_argument("--altitude", type=_options.number("altitude_m"), default=300.0, metavar="M",
                    help="flight altitude above the (flat) terrain, m (default 300)")
-    p.add_argument("--duration", type=float, default=None, metavar="S",
+    p.add_argument("--duration", type=_options.number("time_s", lo_open=True),
+                   default=None, metavar="S",
                    help="stop each flight after this simulated time, s (default: path end)")
     p.add_argument("--capture", type=float, default=20.0, metavar="S",
                    help="capture window left out of the figures, s (default 20)")
@@ -77,7 +79,7 @@ def register(subparsers) -> None:
                    help="cross-track RMS target, m (default 1)")
     p.add_argument("--max-cross-track", type=float, default=3.0, metavar="M",
                    help="cross-track maximum target, m (default 3)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the gusts")
+    p.add_argument("--seed", type=_options.seed, default=0, help="seed of the gusts")
     p.add_argument("-o", "--output", default="flight", metavar="DIR",
                    help="output folder for tracks.csv, fly.json and fly.png (default flight)")
     p.add_argument("--no-plot", action="store_true", help="do not write the figure")

@@ -15,16 +15,19 @@ from pathlib import Path
 
 import numpy as np
 
+from aerospline.cli import _options
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("plan", help="plan the team for the highest-priority target",
                               description=__doc__.splitlines()[0])
     p.add_argument("mission", nargs="?", help="mission file (YAML or JSON); default: embedded")
     p.add_argument("-o", "--output", default="plan", help="plan directory to write (default: plan)")
-    p.add_argument("--target", type=int, default=0,
+    p.add_argument("--target", type=_options.count(0, 255), default=0,
                    help="index of the target in priority order (default 0: the first)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the team planner's search")
-    p.add_argument("--time-limit", type=float, default=None,
+    p.add_argument("--seed", type=_options.seed, default=0,
+                   help="seed of the team planner's search")
+    p.add_argument("--time-limit", type=_options.number("time_limit_s"), default=None,
                    help="team orienteering search limit, s (default: 0.3 s for 4 aircraft and "
                         "20 locations, scaled by sqrt(aircraft x locations / 80), at most 1.5 s)")
     p.add_argument("--no-plot", action="store_true", help="do not draw plan.png")

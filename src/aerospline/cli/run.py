@@ -32,6 +32,8 @@ import json
 import sys
 from pathlib import Path
 
+from aerospline.cli import _options
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -43,7 +45,8 @@ def register(subparsers) -> None:
                    help="mission file (YAML or JSON, aerospline.mission/1; default: embedded)")
     p.add_argument("-o", "--output", default="run", metavar="DIR",
                    help="output folder (default: run)")
-    p.add_argument("--seed", type=int, default=0, help="seed of detections, gusts, packet loss")
+    p.add_argument("--seed", type=_options.seed,
+                   default=0, help="seed of detections, gusts, packet loss")
     p.add_argument("--json", action="store_true", help="print summary.json instead of the table")
     p.add_argument("--no-plot", action="store_true", help="do not write the figures")
     p.set_defaults(func=run)

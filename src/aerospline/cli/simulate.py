@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from aerospline.cli import _options
 from aerospline.errors import InputError
 from aerospline.io.viewer import write_viewer
 from aerospline.sim.follower import FollowerKind
@@ -49,21 +50,22 @@ def register(subparsers) -> None:
     p.add_argument("plan_dir", nargs="?", default=None, metavar="PLAN_DIR",
                    help="plan directory written by 'aerospline plan' (default: plan the "
                         "default mission)")
-    p.add_argument("--wind", default=None, metavar="SPEED@FROM_DEG",
+    p.add_argument("--wind", type=_options.wind, default=None, metavar="SPEED@FROM_DEG",
                    help="mean wind, m/s from a direction in degrees (default: the mission's)")
-    p.add_argument("--gust", type=float, default=None, metavar="MPS",
+    p.add_argument("--gust", type=_options.number("gust_mps"), default=None, metavar="MPS",
                    help="gust standard deviation per component, m/s (default: the mission's)")
-    p.add_argument("--packet-loss", type=float, default=None, metavar="P",
+    p.add_argument("--packet-loss", type=_options.number("probability"), default=None, metavar="P",
                    help="probability a coordination packet is lost on a link (default: the "
                         "mission's)")
-    p.add_argument("--seed", type=int, default=0, help="seed of gusts and packet drops")
+    p.add_argument("--seed", type=_options.seed, default=0, help="seed of gusts and packet drops")
     p.add_argument("--no-coordination", action="store_true",
                    help="fly the nominal speed profiles without consensus")
     p.add_argument("--follower", default="virtual-target", choices=sorted(_FOLLOWERS),
                    help="path-following law (default virtual-target)")
-    p.add_argument("--duration", type=float, default=None, metavar="S",
+    p.add_argument("--duration", type=_options.number("time_s", lo_open=True),
+                   default=None, metavar="S",
                    help="stop after this simulated time, s (default: until all finish)")
-    p.add_argument("--min-segment", type=float, default=10.0, metavar="S",
+    p.add_argument("--min-segment", type=_options.number("segment_s"), default=10.0, metavar="S",
                    help="minimum segment duration, s (default 10, Sec. 2 footnote b)")
     p.add_argument("--ground-speed-timing", action="store_true",
                    help="schedule at the plan's constant ground speed instead of the default "
@@ -192,6 +194,7 @@ def run(args) -> int:
     if not trajs:
         raise InputError("plan: must hold at least one vehicle with a trajectory, got none")
     wind = _wind(args, mission)
+    _options.below_airspeed(math.hypot(*wind.mean_ne_mps), min(a.speed_mps for a in airframes))
     table = segment_table(trajs, sgp, min_duration_s=args.min_segment, airframes=airframes,
                           wind_ne_mps=None if args.ground_speed_timing else wind.mean_ne_mps)
     maps = table.coordination_maps()

@@ -13,6 +13,7 @@ import json
 import math
 import time
 
+from aerospline.cli import _options
 from aerospline.errors import InputError
 from aerospline.io.top_instance import load_top_instance
 from aerospline.planning.orienteering import Method, solve_team_orienteering
@@ -30,16 +31,17 @@ def register(subparsers) -> None:
         description=__doc__.splitlines()[0],
     )
     p.add_argument("instance", help="instance file (n N / m P / tmax T / x y score lines)")
-    p.add_argument("--time-limit", type=float, default=5.0, metavar="S",
+    p.add_argument("--time-limit", type=_options.number("time_limit_s"), default=5.0, metavar="S",
                    help="wall-clock limit of the search, s (default 5)")
-    p.add_argument("--seed", type=int, default=0, metavar="N", help="random seed (default 0)")
-    p.add_argument("--iterations", type=int, default=None, metavar="N",
+    p.add_argument("--seed", type=_options.seed,
+                   default=0, metavar="N", help="random seed (default 0)")
+    p.add_argument("--iterations", type=_options.count(0, 10**9), default=None, metavar="N",
                    help="ILS iteration budget of each worker (default: none, the time limit "
                         "or --stall ends the search; give one for a result that does not "
                         "depend on speed)")
-    p.add_argument("--stall", type=int, default=BENCH_STALL, metavar="N",
+    p.add_argument("--stall", type=_options.count(1, 10**9), default=BENCH_STALL, metavar="N",
                    help=f"stop after N iterations without a better score (default {BENCH_STALL})")
-    p.add_argument("--workers", type=int, default=None, metavar="N",
+    p.add_argument("--workers", type=_options.count(1, 64), default=None, metavar="N",
                    help="parallel ILS searches (threads; default: min(2, CPU count))")
     p.add_argument("--greedy", action="store_true", help="run only the paper's greedy baseline")
     p.add_argument("--json", action="store_true", help="print one JSON object")
