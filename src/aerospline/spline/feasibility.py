@@ -497,6 +497,37 @@ def _bisect_crossing(fn, a: np.ndarray, b: np.ndarray, col: np.ndarray,
     return 0.5 * (a + b)
 
 
+#: Heading change between neighbouring grid samples above which a sample pair is examined as a
+#: possible cusp, rad. A feasible curve turns at most ~1 m / r_min between samples 1 m apart.
+CUSP_HEADING_RAD = math.pi / 4
+
+
+def _mark_cusps(piece: SplinePiece, tau: np.ndarray, vals: np.ndarray) -> None:
+    """Set |kappa|, |p|, |delta_a| to inf on both sides of a cusp the grid steps over.
+
+    Along a planar curve the heading change between two points is the integral of kappa ds, so
+    max |kappa| >= |d psi| / d s on every sub-interval. Where the parametric speed |r'| passes
+    through zero (a reversal in place: the curve stops and flies back along itself) the formula
+    of Eq. 11 is 0/0 only at one parameter that the grid misses, and the samples beside it read
+    kappa = 0 while the heading flips by pi. Such a pair (heading change above
+    ``CUSP_HEADING_RAD`` and |d psi| / d s above both sampled curvatures) is a turn in place:
+    infinite bank and roll rate.
+    """
+    if tau.size < 2:
+        return
+    d = piece.derivatives(tau, 1)
+    psi = np.arctan2(d[:, 1, 1], d[:, 1, 0])
+    dpsi = np.abs(wrap_pi(np.diff(psi)))
+    ds = np.diff(piece.length_at(tau))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        bound = np.where(ds > 0, dpsi / ds, np.inf)
+    cusp = (dpsi > CUSP_HEADING_RAD) & (bound > vals[:-1, 0]) & (bound > vals[1:, 0])
+    if cusp.any():
+        idx = np.flatnonzero(cusp)
+        vals[idx] = np.inf
+        vals[idx + 1] = np.inf
+
+
 @dataclass
 class _PieceScan:
     tau: np.ndarray  # sorted sample parameters (grid and refined peaks)
@@ -516,6 +547,7 @@ def _scan_piece(piece: SplinePiece, m: _Model, samples_per_span: int,
     vals_by_span = []
     for t in grids:
         f = fn(t)
+        _mark_cusps(piece, t, f)
         vals_by_span.append(f)
         for j in range(f.shape[1]):
             g = f[:, j]
