@@ -69,7 +69,7 @@ BAD_FILES = {
     "duplicate_vehicle_id": "vehicles[1].id: must be unique, got 'uav1'",
     "duplicate_target_id": "targets[1].id: must be unique, got 'T1'",
     "speed_not_positive": "vehicles[0].airframe.speed_mps: must be in [1, 300], got 0",
-    "budget_not_positive": "vehicles[0].time_budget_s: must be in (0, 1e+06], got -5",
+    "budget_not_positive": "vehicles[0].time_budget_s: must be in [1, 1e+06], got -5",
     "radius_not_positive": "vehicles[0].sensor.footprint_radius_m: must be in (0, 100000], got 0",
     "buffer_negative": "no_fly_zones[0].buffer_m: must be in [0, 100000], got -10",
     "range_not_positive": "network.range_m: must be in (0, 100000], got 0",

@@ -38,6 +38,7 @@ def register(subparsers) -> None:
 def load_mission_arg(path: str | None):
     """(Mission, its source text) for a MISSION argument (None: the embedded default)."""
     from aerospline.errors import InputError
+    from aerospline.io import limits
     from aerospline.io.mission_file import default_mission, default_mission_text, load_mission
 
     if path is None:
@@ -45,7 +46,7 @@ def load_mission_arg(path: str | None):
     p = Path(path)
     if not p.is_file():
         raise InputError(f"{path}: must be an existing mission file, got no such file")
-    text = p.read_text(encoding="utf-8")
+    text = limits.read_text(p, path, "mission")
     try:
         return load_mission(p), text
     except InputError as exc:

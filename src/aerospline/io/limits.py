@@ -107,7 +107,7 @@ RANGES: dict[str, Range] = {
     "time_s": Range(0.0, 1.0e7, "s",
                     "115 days: longer than any sortie, and small enough that a time plus a "
                     "step is still a different float at millisecond resolution"),
-    "budget_s": Range(0.0, 1.0e6, "s", "11.6 days of flight", lo_open=True),
+    "budget_s": Range(1.0, 1.0e6, "s", "one second to 11.6 days of flight"),
     "orbit_s": Range(0.0, 86400.0, "s", "one day of confirmation orbit"),
     "altitude_m": Range(0.0, 20000.0, "m", "the geodetic conversion is done at this height",
                         lo_open=True),
