@@ -129,7 +129,8 @@ def scenario_from_dict(doc: dict) -> RouteScenario:
         if v is None or v.ndim != 2 or v.shape[1] != 2 or v.shape[0] < 3 or not np.isfinite(
                 v).all():
             raise InputError(f"obstacles[{i}].vertices: must be >= 3 finite [north, east] pairs, "
-                             f"got {verts!r}")
+                             f"got {limits.got(verts)}")
+        limits.check_coordinates(v, f"obstacles[{i}].vertices")
         zones.append(NoFlyZone(name, v))
     buffer_m = _num(doc, "buffer_m", "buffer_m", rng="buffer_m") if "buffer_m" in doc else 0.0
     radius = _num(doc, "turning_radius_m", "turning_radius_m", positive=True, rng="radius_m")
