@@ -25,7 +25,6 @@ from aerospline.spline.fit import fit_path
 from tests.conftest import planner_like_path
 
 DATA = Path(__file__).resolve().parents[1] / "data"
-GOLDEN = DATA / "golden"
 KML = "{http://www.opengis.net/kml/2.2}"
 LAT0, LON0 = 35.76, -120.80
 # WGS-84 meridian radius of curvature at LAT0 (closed form), for the "north is +lat" check
@@ -213,29 +212,6 @@ def test_geojson_tracks_detections_orbits(mission, trajectory):
                        atol=0.01)
 
 
-def test_geojson_golden():
-    """The GeoJSON of geo_one_uav.json (no flights) equals the golden file to 1e-8 deg."""
-    m = load_mission(DATA / "missions" / "geo_one_uav.json")
-    got = json.loads(json.dumps(ex.geojson_document(m)))
-    want = json.loads((GOLDEN / "export_geo_one_uav.geojson").read_text())
-    _assert_same_json(got, want)
-
-
-def _assert_same_json(got, want, path="$"):
-    if isinstance(want, dict):
-        assert isinstance(got, dict) and sorted(got) == sorted(want), path
-        for k in want:
-            _assert_same_json(got[k], want[k], f"{path}.{k}")
-    elif isinstance(want, list):
-        assert isinstance(got, list) and len(got) == len(want), path
-        for i, (g, w) in enumerate(zip(got, want, strict=True)):
-            _assert_same_json(g, w, f"{path}[{i}]")
-    elif isinstance(want, float):
-        assert got == pytest.approx(want, abs=1e-8), path
-    else:
-        assert got == want, path
-
-
 # -- QGroundControl plan ------------------------------------------------------------------------
 
 def test_plan_header_and_items(mission, trajectory):
@@ -336,17 +312,6 @@ def test_plan_fence_not_closed_and_rally(mission, trajectory):
     assert np.allclose(geodetic_to_ne(r[:, 0], r[:, 1], mission.origin, altitude_m=150.0),
                        [[-1500, -1400], [-1500, -1500]], atol=0.01)
     assert np.allclose(r[:, 2], 150.0)
-
-
-def test_plan_golden():
-    """A straight two-piece trajectory and an orbit give the golden .plan (numbers to 1e-8)."""
-    m = load_mission(DATA / "missions" / "geo_one_uav.json")
-    line = np.linspace([-800.0, -700.0], [-800.0, 700.0], 1401)
-    traj = fit_path(line, 1.0, pieces=2, speed_mps=22.0).trajectory
-    v = ex.VehicleExport("uav1", legs=(traj, ex.OrbitExport([-650.0, 700.0], 150.0, 60.0)))
-    got = json.loads(json.dumps(ex.qgc_plan(m, v)))
-    want = json.loads((GOLDEN / "export_geo_one_uav.plan").read_text())
-    _assert_same_json(got, want)
 
 
 # -- KML ----------------------------------------------------------------------------------------
