@@ -79,6 +79,8 @@ def test_id_pattern_is_documented():
     """The pattern in the policy is the one docs/input-limits.md states."""
     doc = (Path(__file__).resolve().parents[2] / "docs" / "input-limits.md").read_text()
     assert limits.ID_PATTERN.pattern in doc
+    for name in limits.RANGES:
+        assert f"`{name}`" in doc, name
 
 
 # -- class 2: tracebacks on nesting and overflow ----------------------------------------------
