@@ -84,13 +84,15 @@ def broken(draw, valid, *, json_only: bool = True, max_changes: int = 3):
         if op == "delete":
             del parent[key]
         elif op == "grow" and isinstance(value, list) and value:
-            parent[key] = value * draw(st.sampled_from([2, 50, 3000]))
+            parent[key] = copy.deepcopy(value) * draw(st.sampled_from([2, 50, 3000]))
         elif op == "wrap":
+            value = copy.deepcopy(value)
             parent[key] = [value] if draw(st.booleans()) else {"x": value}
         elif op == "key" and isinstance(parent, dict):
-            parent[draw(st.sampled_from(["bogus", "Name", "id ", "speed", "\x00"]))] = value
+            parent[draw(st.sampled_from(["bogus", "Name", "id ", "speed", "\x00"]))] = \
+                copy.deepcopy(value)
         else:
-            parent[key] = draw(st.sampled_from(pool))
+            parent[key] = copy.deepcopy(draw(st.sampled_from(pool)))
     return doc
 
 

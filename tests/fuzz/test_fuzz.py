@@ -219,18 +219,18 @@ def root(tmp_path_factory):
 def test_plan_command_on_refused_missions(root, doc):
     """``plan`` on a mission the reader refuses: exit 2, one line with the reader's field, no
     file outside -o (and none inside either)."""
+    src = root / "m.json"
+    src.write_text(json.dumps(doc))
     try:
-        load_mission(doc)
+        load_mission(src)
     except InputError as exc:
-        field = str(exc).split(": ", 1)[0]
+        message = str(exc)
     else:
         assume(False)
     COUNT["inputs"] += 1
-    src = root / "m.json"
-    src.write_text(json.dumps(doc))
     out = root / "out" / "plan"
     code, lines, outside = run_cli(["plan", src, "-o", out, "--no-plot"], root, out)
-    assert_refused(code, lines, outside, field[:60])
+    assert_refused(code, lines, outside, message[:80])
     assert not out.exists()
 
 

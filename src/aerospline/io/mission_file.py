@@ -777,14 +777,14 @@ def parse_mission(data: Any) -> Mission:
     """
     if not isinstance(data, Mapping):
         raise MissionFileError([f"mission: must be a mapping of keys, got {_got(data)}"])
-    if "format" not in data:
-        raise MissionFileError([f"format: is required but missing (must be {FORMAT!r})"])
-    if data["format"] != FORMAT:
-        raise MissionFileError([f"format: must be {FORMAT!r}, got {_got(data['format'])}"])
     try:
         limits.check_tree(dict(data), "mission")
     except InputError as exc:
         raise MissionFileError([str(exc)]) from None
+    if "format" not in data:
+        raise MissionFileError([f"format: is required but missing (must be {FORMAT!r})"])
+    if data["format"] != FORMAT:
+        raise MissionFileError([f"format: must be {FORMAT!r}, got {_got(data['format'])}"])
     try:
         doc = MissionFile.model_validate(dict(data))
     except ValidationError as exc:

@@ -82,11 +82,14 @@ def _number(text: str, field: str, *, integer: bool = False) -> float:
     except ValueError:
         kind = "an integer" if integer else "a number"
         raise InputError(f"{field}: must be {kind}, got {limits.got(text)}") from None
+    if integer:
+        if abs(value) > 10**15:
+            raise InputError(f"{field}: must be an integer below 1e15, got an integer of "
+                             f"{len(str(abs(value)))} digits")
+        return value
     if not math.isfinite(value):
         raise InputError(f"{field}: must be finite, got {limits.got(text)}")
-    if not integer:
-        limits.check_number(value, field, "top_value")
-    return value
+    return limits.check_number(value, field, "top_value")
 
 
 def parse_top_instance(text: str, *, name: str = "instance") -> TopInstance:
