@@ -94,6 +94,9 @@ def wind(text: str) -> str:
     try:
         limits.check_number(_float(m.group(1)), "SPEED", "wind_mps")
         limits.check_number(_float(m.group(2)), "FROM_DEG", "heading_deg")
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(f"must be SPEED@FROM_DEG with two numbers (e.g. 5@270), "
+                                         f"got {limits.got(text)}") from None
     except InputError as exc:
         raise argparse.ArgumentTypeError(f"must be SPEED@FROM_DEG with {exc}") from None
     return text
