@@ -153,7 +153,9 @@ def scenario_from_dict(doc: dict) -> RouteScenario:
     try:
         airspace = Airspace(bounds, zones, buffer_m)
     except InputError as exc:
-        raise InputError(f"obstacles: {exc}") from None
+        text = str(exc)
+        raise InputError(f"obstacles: {text if len(text) <= 200 else text[:197] + '...'}"
+                         ) from None
     name = limits.check_label(doc.get("name", "scenario"), "name")
     return RouteScenario(str(name), airspace, _pose(doc, "start"), _pose(doc, "goal"), radius,
                          speed)
