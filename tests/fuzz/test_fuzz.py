@@ -5,10 +5,11 @@ line ``<field>: ...`` (never another exception); a command exits 2 with exactly 
 that names the field, prints no traceback and writes no file outside its output folder; the
 link decoder accepts exactly what the encoder would send.
 
-Profiles (``tests/fuzz/conftest.py``): the default is a fixed, derandomized profile for CI;
-``AEROSPLINE_FUZZ_EXAMPLES=N`` runs N examples per test with fresh randomness, e.g.::
+Profiles (:func:`fuzz_settings`): the default is a fixed, derandomized profile for CI;
+``AEROSPLINE_FUZZ_EXAMPLES=N`` runs N examples per test and weight with fresh randomness (28 N
+inputs in all; docs/input-limits.md gives the 100,000-input command)::
 
-    AEROSPLINE_FUZZ_EXAMPLES=12500 .venv/bin/python -m pytest tests/fuzz -q -p no:cacheprovider
+    AEROSPLINE_FUZZ_EXAMPLES=1300 .venv/bin/python -m pytest tests/fuzz -q -p no:cacheprovider
 """
 
 from __future__ import annotations
