@@ -38,6 +38,8 @@ from aerospline.io.top_instance import parse_top_instance
 from aerospline.io.trajectory_json import loads_trajectory, trajectory_from_dict
 from tests.fuzz import strategies as S
 
+#: Overflow and invalid-value warnings are failures here: a number no reader should let through.
+pytestmark = pytest.mark.filterwarnings("error::RuntimeWarning")
 FIELD_LINE = r"^[^\n]+: [^\n]+$"
 #: Counter of generated inputs (the long run reports it).
 COUNT = {"inputs": 0}

@@ -54,6 +54,8 @@ def write_trajectory(traj: Trajectory, path, **extra) -> None:
 
 #: Keys of one piece (anything else is refused: a typo would otherwise be ignored silently).
 PIECE_KEYS = ("degree", "knots", "control_points", "length_m")
+#: Smallest non-zero gap between consecutive knots, relative to the knot range.
+KNOT_GAP_RTOL = 1e-9
 #: Relative disagreement allowed between a stated length or duration and the control points'
 #: (the writer's own arithmetic agrees to rounding, about 1e-15).
 STATED_RTOL = 1e-6
@@ -120,6 +122,14 @@ def trajectory_from_dict(d, *, speed_mps: float | None = None) -> Trajectory:
         if kn.ndim == 1 and not np.all(np.abs(kn) <= 1e6):
             raise InputError(f"pieces[{i}].knots: must be finite numbers within +-1e6, got "
                              f"{limits.got(p['knots'])}")
+        if kn.ndim == 1 and kn.size >= 2:
+            gaps = np.diff(kn)
+            width = float(kn[-1] - kn[0])
+            tiny = gaps[(gaps != 0) & (np.abs(gaps) < KNOT_GAP_RTOL * abs(width))]
+            if tiny.size:
+                raise InputError(f"pieces[{i}].knots: must be equal or at least "
+                                 f"{KNOT_GAP_RTOL:g} of the knot range apart (the span "
+                                 f"polynomials overflow otherwise), got a gap of {tiny[0]!r}")
         try:
             piece = SplinePiece(deg, kn, cp)
         except InputError as exc:
