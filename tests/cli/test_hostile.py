@@ -408,3 +408,13 @@ def test_yaml_alias_bomb_is_refused_before_expanding(tmp_path, capsys):
     p = tmp_path / "bomb.yaml"
     p.write_text("format: aerospline.mission/1\n" + "\n".join(lines) + "\n")
     refused(["plan", p, "-o", tmp_path / "o"], capsys, "aliases")
+
+
+def test_knots_too_close_together_are_refused(tmp_path, capsys):
+    """A knot gap of 1e-308 (span polynomials overflow) is refused naming the knots."""
+    doc = trajectory_to_dict(Trajectory((straight_piece(),), 22.0))
+    doc["pieces"][0]["knots"][5] = 1e-308
+    for k in ("length_m", "duration_s"):
+        del doc[k]
+    del doc["pieces"][0]["length_m"]
+    refused(["check", traj_file(tmp_path, doc)], capsys, "pieces[0].knots")
