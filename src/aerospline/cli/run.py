@@ -29,6 +29,7 @@ Progress goes to stderr. Exit 0 when every present target is confirmed, 1 when o
 from __future__ import annotations
 
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -75,6 +76,12 @@ def _table(s: dict, out: Path) -> str:
                  f"{f(s['cross_track_max_m'], 'm', 2)}; coordination error max "
                  f"{f(s['coordination_error_max_s'], 's', 2)}, arrival spread max "
                  f"{f(s['arrival_spread_max_s'], 's', 2)}")
+    if s.get("min_separation_m") is not None:
+        pairs = {k[len("min_separation_"):-2].replace("_", "-"): v for k, v in s.items()
+                 if k.startswith("min_separation_") and k != "min_separation_m"}
+        least = min(pairs, key=lambda k: pairs[k] if pairs[k] is not None else math.inf)
+        lines.append(f"  separation: least {f(s['min_separation_m'], 'm', 1)} ({least}), "
+                     f"{s['separation_losses']} loss(es) below the mission's minimum")
     lines.append(f"  re-plans {s['replans']}: latency max {f(s['replan_max_s'], 's', 2)}, mean "
                  f"{f(s['replan_mean_s'], 's', 2)}; wall {s['wall_time_s']:.1f} s; wrote {out}")
     return "\n".join(lines)
