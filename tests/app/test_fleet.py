@@ -144,7 +144,8 @@ def test_fleet_flies_the_mission_as_run_does_and_rejects_an_attacker(tmp_path, r
           f"{s['fleet']['dispatches']}; companion late ticks "
           f"{[c['late_ticks'] for c in s['fleet']['companions'].values()]}")
     # the run folder of aerospline run, plus link.json
-    for name in ("summary.json", "events.jsonl", "uav1.csv", "uav2.csv", "link.json"):
+    for name in ("summary.json", "events.jsonl", "uav1.csv", "uav2.csv", "link.json",
+                 "viewer.html"):
         assert (out / name).is_file(), name
     assert list((out / "trajectories").glob("uav1_p*.json"))
     wire = (out / "messages" / "uav1_p00.bin").read_bytes()

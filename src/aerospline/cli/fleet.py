@@ -123,6 +123,10 @@ def run(args) -> int:
                   f"K = {setup.time_scale:g}, mission time 0 in {setup.startup_s:g} s",
                   file=sys.stderr, flush=True)
             s = run_fleet(setup)
+            from aerospline.cli.plan import load_mission_arg
+            from aerospline.io.viewer import write_viewer
+
+            write_viewer(stage, mission_text=load_mission_arg(args.mission)[1])
     except KeyboardInterrupt:
         print("aerospline fleet: interrupted; every child ended", file=sys.stderr)
         return 130
