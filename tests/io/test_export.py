@@ -169,7 +169,7 @@ def test_geojson_polygons_round_trip(mission):
     for f in _features(doc, "area") + _features(doc, "no_fly_zone"):
         ring = _lonlat_to_ne(mission, f["geometry"]["coordinates"][0][:-1])
         src = (mission.area_ne_m if f["properties"]["kind"] == "area"
-               else next(z.polygon_ne_m for z in mission.zones
+               else next(z.vertices_ne_m for z in mission.zones
                          if z.name == f["properties"]["name"]))
         assert len(ring) == len(src)
         for p in src:
@@ -181,7 +181,7 @@ def test_geojson_buffer_is_the_shapely_buffer(mission):
     doc = ex.geojson_document(mission)
     (f,) = _features(doc, "no_fly_buffer")
     ring = _lonlat_to_ne(mission, f["geometry"]["coordinates"][0])
-    ref = shapely.Polygon(mission.zones[0].polygon_ne_m).buffer(40.0, quad_segs=32).area
+    ref = shapely.Polygon(mission.zones[0].vertices_ne_m).buffer(40.0, quad_segs=32).area
     assert shapely.Polygon(ring).area == pytest.approx(ref, rel=5e-3)
     assert not _features(ex.geojson_document(mission, buffers=False), "no_fly_buffer")
 
@@ -299,7 +299,7 @@ def test_plan_fence_not_closed_and_rally(mission, trajectory):
     assert fence["version"] == 2 and fence["circles"] == []
     polys = fence["polygons"]
     assert [p["inclusion"] for p in polys] == [True, False, False]
-    srcs = [mission.area_ne_m] + [z.polygon_ne_m for z in mission.zones]
+    srcs = [mission.area_ne_m] + [z.vertices_ne_m for z in mission.zones]
     for p, src in zip(polys, srcs, strict=True):
         ll = np.array(p["polygon"])
         assert len(ll) == len(src) and list(ll[0]) != list(ll[-1])

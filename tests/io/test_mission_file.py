@@ -210,7 +210,7 @@ def test_geographic_mission_converts_at_altitude():
     expected = geodetic_to_ne(35.752, -120.808, origin, altitude_m=120.0)
     assert np.allclose(m.vehicles[0].start_ne_m, expected, atol=1e-9)
     assert m.vehicles[0].start_ne_m[0] < -800 and m.vehicles[0].start_ne_m[1] < -700
-    assert m.zones[0].polygon_ne_m[0].tolist() == [-100, -100]  # local positions mix in
+    assert m.zones[0].vertices_ne_m[0].tolist() == [-100, -100]  # local positions mix in
     assert m.wind.gust_mps == 0 and m.network.range_m is None and m.faults == ()
 
 
@@ -271,7 +271,7 @@ def test_default_mission_is_clear_of_the_zone_and_truth_is_findable():
     """Independently of the loader: locations clear of the buffered zone; truth within footprint."""
     m = default_mission()
     area = Polygon(m.area_ne_m)
-    zone = Polygon(m.zones[0].polygon_ne_m).buffer(m.zones[0].buffer_m)
+    zone = Polygon(m.zones[0].vertices_ne_m).buffer(m.zones[0].buffer_m)
     for t in m.targets:
         for loc in t.locations:
             geom = Point(loc.path_ne_m[0]) if len(loc.path_ne_m) == 1 else LineString(

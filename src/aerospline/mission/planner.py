@@ -24,7 +24,7 @@ import numpy as np
 from aerospline.errors import InputError
 from aerospline.mission.plan import PlanDiagnostics, SubGoalVisit, VehiclePlan
 from aerospline.mission.spec import Mission, Vehicle
-from aerospline.planning.airspace import Airspace, NoFlyZone
+from aerospline.planning.airspace import Airspace
 from aerospline.planning.team import SubGoal, TeamPlan, TeamVehicle, plan_team
 from aerospline.spline.flyable import FIT_TOLERANCE_M, fit_feasible
 from aerospline.spline.trajectory import Mark
@@ -65,8 +65,7 @@ class MissionPlan:
 
 def mission_airspace(mission: Mission) -> Airspace:
     """The mission's area polygon and zones, each with its own buffer."""
-    zones = [NoFlyZone(z.name, z.polygon_ne_m, z.buffer_m) for z in mission.zones]
-    return Airspace.from_polygon(mission.area_ne_m, zones)
+    return Airspace.from_polygon(mission.area_ne_m, list(mission.zones))
 
 
 def planning_radius_m(vehicle: Vehicle, mission: Mission) -> float:

@@ -24,6 +24,7 @@ import numpy as np
 
 from aerospline.errors import InputError
 from aerospline.model import Airframe
+from aerospline.planning.airspace import NoFlyZone
 from aerospline.units import wind_vector
 
 __all__ = [
@@ -114,33 +115,6 @@ class GeoOrigin:
         _set(self, "lat_rad", lat)
         _set(self, "lon_rad", lon)
         _set(self, "height_m", _finite_number(self.height_m, "origin.height_m"))
-
-
-@dataclass(frozen=True, eq=False)
-class NoFlyZone:
-    """A stationary obstacle: an open simple polygon kept clear by ``buffer_m``.
-
-    Parameters
-    ----------
-    name : str
-        Label used in messages and figures.
-    polygon_ne_m : array (n, 2), n >= 3
-        Vertices (north_m, east_m), first vertex not repeated.
-    buffer_m : float
-        Clearance every path must keep from the polygon, m (>= 0).
-    """
-
-    name: str
-    polygon_ne_m: np.ndarray
-    buffer_m: float = 0.0
-
-    def __post_init__(self) -> None:
-        _check(isinstance(self.name, str) and self.name != "", "zone.name",
-               "must be a non-empty string", self.name)
-        _set(self, "polygon_ne_m", _points(self.polygon_ne_m, f"zone {self.name!r}.polygon_ne_m",
-                                           min_points=3))
-        _set(self, "buffer_m", _finite_number(self.buffer_m, f"zone {self.name!r}.buffer_m",
-                                              non_negative=True))
 
 
 @dataclass(frozen=True)

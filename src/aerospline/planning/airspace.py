@@ -35,11 +35,12 @@ class AirspaceLike(Protocol):
     def bounds_m(self) -> tuple[float, float, float, float]: ...
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class NoFlyZone:
     """A named no-fly polygon, vertices (n, 2) in (north_m, east_m), before buffering.
 
-    ``buffer_m`` is the zone's own safety buffer, m; None takes the airspace's.
+    ``buffer_m`` is the zone's own safety buffer, m; None takes the airspace's. The mission's
+    zones are this type too (:class:`aerospline.mission.spec.Mission`).
     """
 
     name: str
@@ -47,6 +48,8 @@ class NoFlyZone:
     buffer_m: float | None = None
 
     def __post_init__(self) -> None:
+        if not (isinstance(self.name, str) and self.name != ""):
+            raise InputError(f"zone.name: must be a non-empty string, got {self.name!r}")
         v = np.asarray(self.vertices_ne_m, dtype=float)
         if v.ndim != 2 or v.shape[1] != 2 or v.shape[0] < 3:
             raise InputError(f"zone {self.name!r}.vertices: must be >= 3 points (north_m, east_m), "

@@ -25,14 +25,14 @@ def draw_mission(ax, mission, *, target_index: int | None = 0, buffers=None) -> 
     area = np.vstack([mission.area_ne_m, mission.area_ne_m[:1]])
     ax.plot(area[:, 1], area[:, 0], color="k", lw=1.2, label="operating area")
     for k, z in enumerate(mission.zones):
-        p = np.vstack([z.polygon_ne_m, z.polygon_ne_m[:1]])
+        p = np.vstack([z.vertices_ne_m, z.vertices_ne_m[:1]])
         ax.fill(p[:, 1], p[:, 0], color="0.35", alpha=0.6,
                 label="no-fly zone" if k == 0 else None)
         if buffers is not None:
             b = np.asarray(buffers[k].exterior.coords)
             ax.plot(b[:, 1], b[:, 0], color="0.35", ls="--", lw=0.8,
                     label="buffer" if k == 0 else None)
-        c = z.polygon_ne_m.mean(axis=0)
+        c = z.vertices_ne_m.mean(axis=0)
         ax.annotate(z.name, (c[1], c[0]), ha="center", va="center", fontsize=7, color="w")
     markers = ("*", "D", "s", "^", "v")
     for ti, t in enumerate(mission.targets):

@@ -65,8 +65,8 @@ def geojson_document(mission: Mission, vehicles: Sequence[VehicleExport] = (),
 
     polygon(mission.area_ne_m, kind="area", name=mission.name)
     for z in mission.zones:
-        polygon(z.polygon_ne_m, kind="no_fly_zone", name=z.name, buffer_m=z.buffer_m)
-        grown = _buffered_ne_m(z.polygon_ne_m, z.buffer_m) if buffers else None
+        polygon(z.vertices_ne_m, kind="no_fly_zone", name=z.name, buffer_m=z.buffer_m)
+        grown = _buffered_ne_m(z.vertices_ne_m, z.buffer_m) if buffers else None
         if grown is not None:
             polygon(grown, kind="no_fly_buffer", name=z.name, buffer_m=z.buffer_m)
     for v in mission.vehicles:

@@ -133,8 +133,8 @@ def kml_document(mission: Mission, vehicles: Sequence[VehicleExport] = (),
     sub(air, "name", "Airspace")
     polygon(air, "area", "area", mission.area_ne_m, mission.name)
     for z in mission.zones:
-        polygon(air, z.name, "zone", z.polygon_ne_m, f"no-fly zone, buffer {z.buffer_m:g} m")
-        grown = _buffered_ne_m(z.polygon_ne_m, z.buffer_m)
+        polygon(air, z.name, "zone", z.vertices_ne_m, f"no-fly zone, buffer {z.buffer_m:g} m")
+        grown = _buffered_ne_m(z.vertices_ne_m, z.buffer_m)
         if grown is not None:
             polygon(air, f"{z.name} (buffer)", "zone-buffer", grown)
     tg = sub(doc, "Folder")

@@ -120,7 +120,7 @@ def qgc_plan(mission: Mission, vehicle: VehicleExport, *,
 
     lat0, lon0 = origin_to_deg(geo.origin)
     fence = [{"inclusion": True, "polygon": geo.latlon_list(mission.area_ne_m), "version": 1}]
-    fence += [{"inclusion": False, "polygon": geo.latlon_list(z.polygon_ne_m), "version": 1}
+    fence += [{"inclusion": False, "polygon": geo.latlon_list(z.vertices_ne_m), "version": 1}
               for z in mission.zones]
     rally_ne = [mv.goal_ne_m] if mv.goal_ne_m is not None else []
     rally_ne.append(mv.start_ne_m)

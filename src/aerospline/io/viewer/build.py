@@ -326,11 +326,11 @@ def _mission_data(mission) -> dict | None:
 
     zones = []
     for z in mission.zones:
-        poly = Polygon(z.polygon_ne_m)
+        poly = Polygon(z.vertices_ne_m)
         buf = poly.buffer(z.buffer_m, quad_segs=QUAD_SEGS) if z.buffer_m > 0 else poly
         ring = np.asarray(buf.exterior.coords)
         zones.append({"name": z.name, "buffer_m": z.buffer_m,
-                      "polygon": [_pt(p) for p in z.polygon_ne_m],
+                      "polygon": [_pt(p) for p in z.vertices_ne_m],
                       "buffered": [_pt(p) for p in ring]})
     targets = [{"id": t.id, "locations": [[_pt(p) for p in loc.path_ne_m] for loc in t.locations],
                 "true": None if t.true_location_ne_m is None else _pt(t.true_location_ne_m),
