@@ -185,13 +185,25 @@ def mavsdk_importer():
         mavsdk.ComponentType.AUTOPILOT))
     gcs.add_any_connection("raw://")
     ap.add_any_connection("raw://")
-    gcs.subscribe_raw_bytes_to_be_sent(ap.pass_received_raw_bytes)
-    ap.subscribe_raw_bytes_to_be_sent(gcs.pass_received_raw_bytes)
-    ap.server_component()
-    system = gcs.first_autopilot(10.0)
-    if system is None:
-        pytest.skip("MAVSDK found no in-process autopilot")
-    yield MissionRaw(system)
+    to_ap = gcs.subscribe_raw_bytes_to_be_sent(ap.pass_received_raw_bytes)
+    to_gcs = ap.subscribe_raw_bytes_to_be_sent(gcs.pass_received_raw_bytes)
+    server = ap.server_component()
+    plugin = None
+    try:
+        system = gcs.first_autopilot(10.0)
+        assert system is not None, "MAVSDK found no in-process autopilot"
+        plugin = MissionRaw(system)
+        yield plugin
+    finally:
+        # stop the byte relay between the two instances before anything is destroyed: a
+        # plugin destroyed while each side still feeds the other deadlocks in MAVSDK
+        gcs.unsubscribe_raw_bytes_to_be_sent(to_ap)
+        ap.unsubscribe_raw_bytes_to_be_sent(to_gcs)
+        if plugin is not None:
+            plugin.destroy()
+        del server
+        gcs.destroy()
+        ap.destroy()
 
 
 def test_qgc_plan_imported_by_mavsdk(tmp_path, mission, flight, mavsdk_importer):
