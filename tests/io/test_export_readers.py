@@ -9,6 +9,8 @@ connections whose bytes are passed between them (no socket, no network).
 from __future__ import annotations
 
 import json
+import queue
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -185,8 +187,30 @@ def mavsdk_importer():
         mavsdk.ComponentType.AUTOPILOT))
     gcs.add_any_connection("raw://")
     ap.add_any_connection("raw://")
-    to_ap = gcs.subscribe_raw_bytes_to_be_sent(ap.pass_received_raw_bytes)
-    to_gcs = ap.subscribe_raw_bytes_to_be_sent(gcs.pass_received_raw_bytes)
+    # The two instances exchange bytes through a queue and a relay thread, never inside each
+    # other's callbacks: feeding one instance from the other's callback nests their locks, and
+    # unsubscribing or destroying then deadlocks (it waits for a callback that never ends).
+    relay_q: queue.Queue = queue.Queue()
+    stop = threading.Event()
+
+    def relay() -> None:
+        while not stop.is_set():
+            try:
+                dest, data = relay_q.get(timeout=0.05)
+            except queue.Empty:
+                continue
+            dest.pass_received_raw_bytes(data)
+
+    def to_ap_cb(data):
+        relay_q.put((ap, data))
+
+    def to_gcs_cb(data):
+        relay_q.put((gcs, data))
+
+    thread = threading.Thread(target=relay, name="mavsdk-relay", daemon=True)
+    thread.start()
+    to_ap = gcs.subscribe_raw_bytes_to_be_sent(to_ap_cb)
+    to_gcs = ap.subscribe_raw_bytes_to_be_sent(to_gcs_cb)
     server = ap.server_component()
     plugin = None
     try:
@@ -195,8 +219,8 @@ def mavsdk_importer():
         plugin = MissionRaw(system)
         yield plugin
     finally:
-        # stop the byte relay between the two instances before anything is destroyed: a
-        # plugin destroyed while each side still feeds the other deadlocks in MAVSDK
+        stop.set()
+        thread.join(timeout=5.0)
         gcs.unsubscribe_raw_bytes_to_be_sent(to_ap)
         ap.unsubscribe_raw_bytes_to_be_sent(to_gcs)
         if plugin is not None:
