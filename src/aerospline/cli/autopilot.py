@@ -101,18 +101,25 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def build_setup(args):
-    """Check the arguments and load the mission: an AutopilotSetup."""
-    from aerospline.app.fleet.autopilot import AutopilotSetup, GustModel
-    from aerospline.app.fleet.clock import MissionClock
-    from aerospline.io.mavlink import mission_key, parse_udp_address
+def mission_vehicle(args):
+    """The mission of ``args.mission`` (default: embedded), its vehicle ids and the index of
+    ``args.vehicle`` among them (InputError naming --vehicle when it is not one)."""
     from aerospline.io.mission_file import default_mission, load_mission
 
     mission = default_mission() if args.mission is None else load_mission(args.mission)
     ids = [v.id for v in mission.vehicles]
     if args.vehicle not in ids:
         raise InputError(f"--vehicle: must be one of {ids}, got {args.vehicle!r}")
-    index = ids.index(args.vehicle)
+    return mission, ids, ids.index(args.vehicle)
+
+
+def build_setup(args):
+    """Check the arguments and load the mission: an AutopilotSetup."""
+    from aerospline.app.fleet.autopilot import AutopilotSetup, GustModel
+    from aerospline.app.fleet.clock import MissionClock
+    from aerospline.io.mavlink import mission_key, parse_udp_address
+
+    mission, ids, index = mission_vehicle(args)
     vehicle = mission.vehicles[index]
     if mission.origin is None:
         raise InputError("MISSION.origin: must be given (the autopilot reports WGS-84 "

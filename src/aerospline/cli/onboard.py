@@ -18,7 +18,7 @@ import sys
 import time
 from pathlib import Path
 
-from aerospline.cli.autopilot import DEFAULT_BASE_PORT, _number, parse_outage
+from aerospline.cli.autopilot import DEFAULT_BASE_PORT, _number, mission_vehicle, parse_outage
 from aerospline.errors import InputError
 
 
@@ -69,13 +69,8 @@ def build_setup(args):
     from aerospline.app.fleet.clock import MissionClock
     from aerospline.app.fleet.onboard import OnboardSetup
     from aerospline.io.mavlink import mission_key, parse_udp_address
-    from aerospline.io.mission_file import default_mission, load_mission
 
-    mission = default_mission() if args.mission is None else load_mission(args.mission)
-    ids = [v.id for v in mission.vehicles]
-    if args.vehicle not in ids:
-        raise InputError(f"--vehicle: must be one of {ids}, got {args.vehicle!r}")
-    i = ids.index(args.vehicle)
+    mission, ids, i = mission_vehicle(args)
     base = _number(args.base_port, "--base-port", lo=1024, hi=65535 - 10 * len(ids) - 3)
     if base != int(base):
         raise InputError(f"--base-port: must be an integer, got {args.base_port!r}")
