@@ -12,6 +12,7 @@ holds) live in :mod:`aerospline.mission.results`; they are re-exported here.
 
 from __future__ import annotations
 
+import enum
 import math
 import time
 from collections.abc import Callable
@@ -156,8 +157,60 @@ def run_mission(mission: Mission, *, seed: int = 0, figures: bool = False,
 
 
 # -- the flow ----------------------------------------------------------------------------------
-# Vehicle status inside the flow.
-_FLY, _ORBIT, _DONE, _LOST = "fly", "orbit", "done", "lost"
+class VehicleStatus(enum.Enum):
+    """Where a vehicle is in the mission flow."""
+
+    FLY = "fly"  # flying a search or homing path
+    ORBIT = "orbit"  # flying a confirmation orbit
+    DONE = "done"  # finished (home or end of its plan)
+    LOST = "lost"
+
+
+class TriggerKind(enum.Enum):
+    """What ends a phase and starts a re-plan at its switch."""
+
+    FREED = "freed"  # a vehicle's route is complete and there is work left
+    CONFIRMED = "confirmed"  # an orbit confirmed its target
+    FAULT = "fault"  # a vehicle was lost
+    DETECTED = "detected"  # a sensor look found a target
+    END = "end"  # no trigger: the phase flies to its end
+
+
+class PassKind(enum.Enum):
+    """What a vehicle passes along its reported rows; the first three are marks of its path."""
+
+    SUB_GOAL = "sub_goal"
+    ORBIT_ENTRY = "orbit_entry"
+    CONFIRM = "confirm"
+    PATH_END = "path_end"
+    FAULT = "fault"
+    LOOK = "look"
+
+
+class ReplanStart(enum.Enum):
+    """Where a re-tasked vehicle's new path starts (Sec. 6.1)."""
+
+    CURRENT = "current"  # its pose at the switch (it had nothing left to fly)
+    FUTURE_POINT = "future_point"  # a point ahead on its unfolding path
+    TERMINAL_POINT = "terminal_point"  # the end of the route it is still flying
+
+
+class FinishReason(enum.Enum):
+    """Why a vehicle's flight ended (or why it was freed, for the last two)."""
+
+    HOME = "home"
+    END_OF_PLAN = "end_of_plan"
+    NOTHING_TO_DO = "nothing_to_do"
+    MISSION_TIME_LIMIT = "mission_time_limit"
+    ROUTE_COMPLETE = "route_complete"
+    ORBIT_COMPLETE = "orbit_complete"
+
+
+_FLYING = (VehicleStatus.FLY, VehicleStatus.ORBIT)
+_RETASKING = (TriggerKind.FREED, TriggerKind.CONFIRMED)  # the trigger vehicle is re-tasked
+_TRIGGER_EVENT = {TriggerKind.FREED: EventKind.FREED, TriggerKind.CONFIRMED: EventKind.CONFIRMED,
+                  TriggerKind.FAULT: EventKind.VEHICLE_LOST,
+                  TriggerKind.DETECTED: EventKind.DETECTED}
 _SNAP_M = 0.05  # a cut this close to a piece end is made at the end
 
 
@@ -170,14 +223,14 @@ class _Goal:
     target: int
     loc: int  # location index; -1 for orbit marks
     s_m: float
-    kind: str = "sub_goal"  # or "orbit_entry", "confirm"
+    kind: PassKind = PassKind.SUB_GOAL  # or ORBIT_ENTRY, CONFIRM
 
 
 @dataclass
 class _Veh:
     idx: int
     spec: object
-    status: str = _FLY
+    status: VehicleStatus = VehicleStatus.FLY
     path: Trajectory | None = None
     orbit_entry_s: float | None = None  # arc length of the orbit circle's start on ``path``
     kind: LegKind = LegKind.SEARCH
@@ -187,6 +240,11 @@ class _Veh:
     orbit: int | None = None  # index into flow.orbits while orbiting
     home: bool = False  # current path ends at the vehicle's goal
     seg_counter: int = 0
+
+
+def _end_reason(v: _Veh) -> FinishReason:
+    """Why a vehicle that flew to the end of its path finished."""
+    return FinishReason.HOME if v.home else FinishReason.END_OF_PLAN
 
 
 def _heading_at(traj: Trajectory, s: float) -> float:
@@ -263,11 +321,11 @@ class _Flow:
                 out.append(_Goal(lab.id, ids.index(lab.target_id), lab.location_index, s_m))
             elif isinstance(lab, ConfirmMark):
                 out.append(_Goal(f"{lab.target_id}.confirm", ids.index(lab.target_id), -1,
-                                 s_m, "confirm"))
+                                 s_m, PassKind.CONFIRM))
         if v.orbit_entry_s is not None:
             j = out[-1].target if out else -1
             out.append(_Goal(f"{self.target_id(j)}.orbit", j, -1, v.orbit_entry_s,
-                             "orbit_entry"))
+                             PassKind.ORBIT_ENTRY))
             out.sort(key=lambda g: g.s_m)
         return out
 
@@ -327,16 +385,16 @@ class _Flow:
         v.target = target if new_ids else (goals[0].target if goals else None)
         v.home = v.spec.goal_ne_m is not None
         if v.path is None:
-            self.finish(v, self.t, "nothing_to_do")
+            self.finish(v, self.t, FinishReason.NOTHING_TO_DO)
         return new_ids
 
-    def finish(self, v: _Veh, t: float, reason: str) -> None:
-        if v.status in (_DONE, _LOST):
+    def finish(self, v: _Veh, t: float, reason: FinishReason) -> None:
+        if v.status in (VehicleStatus.DONE, VehicleStatus.LOST):
             return
-        v.status = _DONE
+        v.status = VehicleStatus.DONE
         pos = v.state[3:5] if v.state is not None else v.spec.start_ne_m
         self.log(t, v.spec.id, EventKind.FINISHED, north_m=float(pos[0]), east_m=float(pos[1]),
-                 reason=reason)
+                 reason=reason.value)
         v.path = None
 
     # -- the main loop -----------------------------------------------------------------------
@@ -359,14 +417,14 @@ class _Flow:
         self.replans.append(Replan(0.0, 0.0, EventKind.PLANNED, self.target_id(first),
                                    tuple(mp.mission.vehicle_ids), secs, 0.0))
         while self.t < self.t_max - 1e-9:
-            if not any(v.path is not None and v.status in (_FLY, _ORBIT) for v in self.vs):
+            if not any(v.path is not None and v.status in _FLYING for v in self.vs):
                 break
             self.fly_phase()
             if self.progress is not None:
                 self.progress(min(1.0, self.t / self.t_max), f"t={self.t:.0f} s")
         for v in self.vs:
-            if v.status in (_FLY, _ORBIT):
-                self.finish(v, self.t, "mission_time_limit")
+            if v.status in _FLYING:
+                self.finish(v, self.t, FinishReason.MISSION_TIME_LIMIT)
         for j, st in enumerate(self.status):
             if st is None:
                 self.status[j] = TargetStatus.NOT_FOUND
@@ -386,7 +444,7 @@ class _Flow:
         from aerospline.coordination.segments import segment_table
 
         cfg = self.cfg
-        fl = [v for v in self.vs if v.path is not None and v.status in (_FLY, _ORBIT)]
+        fl = [v for v in self.vs if v.path is not None and v.status in _FLYING]
         trajs = [v.path for v in fl]
         sgp = [[mk.piece_end for mk in v.path.marks] for v in fl]
         table = segment_table(trajs, sgp, min_duration_s=cfg.min_segment_s,
@@ -437,7 +495,7 @@ class _Flow:
         self.phase += 1
         self.commit(trig, fl, s_sw, ended, decision, planned)
 
-    def trigger(self, kind: str, i: int, tl: float, **extra) -> dict:
+    def trigger(self, kind: TriggerKind, i: int, tl: float, **extra) -> dict:
         """A trigger at phase time tl: it takes effect after the planner's look-ahead."""
         return dict(extra, kind=kind, i=i, t_e=tl, t_sw=tl + self.latency_s)
 
@@ -455,19 +513,19 @@ class _Flow:
         """Who is re-planned for which target, from which poses, with which budgets (no change
         of state: the caller may ask again for a later switch)."""
         kind = trig["kind"]
-        if kind == "end":
+        if kind is TriggerKind.END:
             return None
         trig_v = fl[trig["i"]]
-        skip = {trig_v.spec.id} if kind in ("fault", "detected") else set()
-        team = [v for v in fl if v.status == _FLY and v.spec.id not in skip]
-        if kind == "confirmed" and trig_v not in team:
+        skip = {trig_v.spec.id} if kind in (TriggerKind.FAULT, TriggerKind.DETECTED) else set()
+        team = [v for v in fl if v.status is VehicleStatus.FLY and v.spec.id not in skip]
+        if kind is TriggerKind.CONFIRMED and trig_v not in team:
             team.append(trig_v)
         c = self.next_target()
         target, starts, budgets, prefix = c, {}, {}, {}
         busy = []
-        if kind in ("freed", "confirmed") and c is not None:
+        if kind in _RETASKING and c is not None:
             busy = [v for v in team if v is not trig_v and any(
-                g.kind == "sub_goal" and g.target == c and g.s_m > s_sw[v.spec.id]
+                g.kind is PassKind.SUB_GOAL and g.target == c and g.s_m > s_sw[v.spec.id]
                 for g in self.goals(v))]
             if busy:
                 later = [j for j in self.unresolved() if j > c]
@@ -477,13 +535,13 @@ class _Flow:
         if target is None:
             # nothing left to search: only a vehicle off its way home needs a plan (one that
             # has finished an orbit, or still holds sub-goals of targets now resolved)
-            team = [v for v in team if (v is trig_v and kind == "confirmed") or any(
-                g.kind == "sub_goal" and g.s_m > s_sw[v.spec.id] for g in self.goals(v))]
+            team = [v for v in team if (v is trig_v and kind is TriggerKind.CONFIRMED) or any(
+                g.kind is PassKind.SUB_GOAL and g.s_m > s_sw[v.spec.id] for g in self.goals(v))]
         for v in team:
             vid = v.spec.id
             if v in busy:
                 last = max(g.s_m for g in self.goals(v)
-                           if g.kind == "sub_goal" and g.target == c)
+                           if g.kind is PassKind.SUB_GOAL and g.target == c)
                 pre = v.path.between(s_sw[vid], last)
                 prefix[vid] = pre
                 # the new plan starts where the cut prefix really ends (a subdivided piece's
@@ -502,11 +560,11 @@ class _Flow:
         kind = trig["kind"]
         t_e = self.t - (trig["t_sw"] - trig["t_e"])
         trig_v = fl[trig["i"]] if trig["i"] >= 0 else None
-        if kind == "fault":
+        if kind is TriggerKind.FAULT:
             f = trig["fault"]
-            released = [g.id for g in self.goals(trig_v) if g.kind == "sub_goal"
+            released = [g.id for g in self.goals(trig_v) if g.kind is PassKind.SUB_GOAL
                         and g.s_m > s_sw[trig_v.spec.id]]
-            trig_v.status = _LOST
+            trig_v.status = VehicleStatus.LOST
             self.lost[trig_v.spec.id] = f.lost_at_s
             last = self.rows[trig_v.spec.id][-1]  # this phase's rows: keep those up to the loss
             keep = last[0] <= f.lost_at_s + 1e-9
@@ -517,15 +575,15 @@ class _Flow:
             if trig_v.orbit is not None:
                 self.orbits[trig_v.orbit]["end_s"] = math.nan
             trig_v.path = None
-        if kind == "confirmed":
-            trig_v.status = _FLY
+        if kind is TriggerKind.CONFIRMED:
+            trig_v.status = VehicleStatus.FLY
             trig_v.orbit = None
         team = decision["team"] if decision else []
-        detect_v = trig_v if kind == "detected" else None
+        detect_v = trig_v if kind is TriggerKind.DETECTED else None
         for v in fl:
-            if v.status in (_FLY, _ORBIT) and v not in team and v is not detect_v:
+            if v.status in _FLYING and v not in team and v is not detect_v:
                 if ended[v.spec.id]:
-                    self.finish(v, self.t, "home" if v.home else "end_of_plan")
+                    self.finish(v, self.t, _end_reason(v))
                     continue
                 self.continue_path(v, s_sw[v.spec.id])
         if detect_v is not None:
@@ -536,9 +594,7 @@ class _Flow:
         if self.cfg.adaptive_latency:
             self.latency_s = max(self.cfg.replan_latency_s, 1.25 * secs)
         self.mark_unassigned(mp, target, self.t)
-        trigger_kind = {"freed": EventKind.FREED, "confirmed": EventKind.CONFIRMED,
-                        "fault": EventKind.VEHICLE_LOST,
-                        "detected": EventKind.DETECTED}[kind]
+        trigger_kind = _TRIGGER_EVENT[kind]
         look_ahead = trig["t_sw"] - trig["t_e"]
         self.replans.append(Replan(t_e, self.t, trigger_kind, self.target_id(target),
                                    tuple(decision["starts"]), secs, look_ahead))
@@ -546,25 +602,25 @@ class _Flow:
         for v in team:
             vid = v.spec.id
             for g in self.goals(v):  # sub-goals passed while the planner ran
-                if g.kind == "sub_goal" and g.s_m <= s_sw[vid] + 1e-6 and \
+                if g.kind is PassKind.SUB_GOAL and g.s_m <= s_sw[vid] + 1e-6 and \
                         self.status[g.target] is None:
                     self.cover(g.target, g.loc, self.t)
             pre = prefix.get(vid)
             if pre is not None:
-                frm = "terminal_point"
+                frm = ReplanStart.TERMINAL_POINT
             else:
-                frm = "current" if v is trig_v and kind in ("freed", "confirmed") \
-                    else "future_point"
+                frm = ReplanStart.CURRENT if v is trig_v and kind in _RETASKING \
+                    else ReplanStart.FUTURE_POINT
             ids = self.assign(v, mp, target, pre)
             self.log(self.t, vid, EventKind.RETASKED, target=self.target_id(target),
-                     trigger=trigger_kind.value, **{"from": frm}, sub_goals=ids,
+                     trigger=trigger_kind.value, **{"from": frm.value}, sub_goals=ids,
                      planning_s=secs, switch_s=self.t, budget_s=decision["budgets"][vid],
                      look_ahead_s=look_ahead, late=bool(secs > look_ahead + 1e-9))
 
     def continue_path(self, v: _Veh, s0: float) -> None:
         """v keeps its path from arc length s0 on (re-cut for the next phase's table)."""
         for g in self.goals(v):
-            if g.kind == "sub_goal" and g.s_m <= s0 + 1e-6 and self.status[g.target] is None:
+            if g.kind is PassKind.SUB_GOAL and g.s_m <= s0 + 1e-6 and self.status[g.target] is None:
                 self.cover(g.target, g.loc, self.t)
         v.path = v.path.between(s0)
         if v.orbit_entry_s is not None:
@@ -584,7 +640,7 @@ class _Flow:
                         hold_s=max(30.0, 3 * self.latency_s),
                         airspace=self.airspace, wind_ne_mps=self.m.wind.vector_ne_mps,
                         gust_mps=self.m.wind.gust_mps)
-        v.status = _ORBIT
+        v.status = VehicleStatus.ORBIT
         v.path = op.trajectory.with_marks([Mark(op.confirm_piece, ConfirmMark(tgt.id))])
         v.orbit_entry_s = op.entry_length_m
         v.kind = LegKind.ORBIT
@@ -649,7 +705,7 @@ class _Flow:
             lk[2] += int(math.ceil(tt[i].length_m / DENSE_SPACING_M)) + 1
             flown = min(float(res.length_m[k_sw, i]), tt[i].length_m)
             self.legs.append(Leg(vid, self.phase, v.kind, self.target_id(v.target),
-                                 tuple(g.id for g in self.goals(v) if g.kind == "sub_goal"),
+                                 tuple(g.id for g in self.goals(v) if g.kind is PassKind.SUB_GOAL),
                                  tt[i],
                                  t0, t0 + t_sw, flown, tuple(msgs), tuple(seg_t)))
             # path following: after capture (|y| < 5 m) within this phase, up to the switch
@@ -819,7 +875,7 @@ class _Scan:
     def __init__(self, flow: _Flow, fl, scale, t0: float) -> None:
         self.f, self.fl, self.scale, self.t0 = flow, fl, scale, t0
         self.goals = {i: flow.goals(v) for i, v in enumerate(fl)}
-        self.sub_goal_left = {i: [g for g in self.goals[i] if g.kind == "sub_goal"]
+        self.sub_goal_left = {i: [g for g in self.goals[i] if g.kind is PassKind.SUB_GOAL]
                               for i in range(len(fl))}
         m = flow.m
         self.present = [j for j in flow.unresolved()
@@ -842,15 +898,15 @@ class _Scan:
                     out.append((float(T[hit[0]]), 1, g.kind, i, g))
             fin = res.finish_time_s[i]
             if np.isfinite(fin):
-                out.append((float(fin), 3, "path_end", i, None))
+                out.append((float(fin), 3, PassKind.PATH_END, i, None))
         for vid, lost_at_s in res.lost:
-            out.append((min(lost_at_s - self.t0, float(T[-1])), 0, "fault", ids.index(vid),
+            out.append((min(lost_at_s - self.t0, float(T[-1])), 0, PassKind.FAULT, ids.index(vid),
                         Fault(vid, lost_at_s)))
         for i in range(len(self.fl)):
             for j in self.present:
                 d, ks = self.looks(res, i, j)
                 for k in ks:
-                    out.append((float(T[k]), 2, "look", i, (j, float(d[k]), int(k))))
+                    out.append((float(T[k]), 2, PassKind.LOOK, i, (j, float(d[k]), int(k))))
         return out
 
     def looks(self, res, i: int, j: int) -> tuple[np.ndarray, np.ndarray]:
@@ -885,26 +941,26 @@ class _Scan:
     def act(self, res, tl, _order, kind, i, pay) -> None:
         f, m = self.f, self.f.m
         v = self.fl[i]
-        if v.status in (_LOST, _DONE):
+        if v.status in (VehicleStatus.LOST, VehicleStatus.DONE):
             return
         t_abs = self.t0 + tl
         trig = self.trig
-        if kind == "sub_goal":
+        if kind is PassKind.SUB_GOAL:
             self.sub_goal_left[i] = [g for g in self.sub_goal_left[i] if g is not pay]
             if f.status[pay.target] is None:
                 f.cover(pay.target, pay.loc, t_abs)
-            if trig is None and not self.sub_goal_left[i] and v.status == _FLY:
-                f.log(t_abs, v.spec.id, EventKind.FREED, reason="route_complete")
+            if trig is None and not self.sub_goal_left[i] and v.status is VehicleStatus.FLY:
+                f.log(t_abs, v.spec.id, EventKind.FREED, reason=FinishReason.ROUTE_COMPLETE.value)
                 if f.freed_wants_replan(v, self.fl):
-                    self.set_trigger("freed", i, tl)
-        elif kind == "orbit_entry":
+                    self.set_trigger(TriggerKind.FREED, i, tl)
+        elif kind is PassKind.ORBIT_ENTRY:
             o = f.orbits[v.orbit]
             o["start_s"] = t_abs
             f.log(t_abs, v.spec.id, EventKind.ORBIT_STARTED, target=o["target"],
                   radius_m=o["radius_m"], center_north_m=float(o["center"][0]),
                   center_east_m=float(o["center"][1]), orbit_s=o["duration_s"],
                   entry_s=t_abs - o["switch_s"])
-        elif kind == "confirm" and f.status[pay.target] is not TargetStatus.CONFIRMED:
+        elif kind is PassKind.CONFIRM and f.status[pay.target] is not TargetStatus.CONFIRMED:
             # A confirmation between an earlier trigger and its switch still counts (the orbit
             # was flown); only the re-tasking it would start waits for that switch.
             o = f.orbits[v.orbit]
@@ -914,12 +970,12 @@ class _Scan:
             f.confirmed[j] = t_abs
             f.log(t_abs, v.spec.id, EventKind.CONFIRMED, target=m.targets[j].id,
                   orbit_s=t_abs - o.get("start_s", t_abs))
-            f.log(t_abs, v.spec.id, EventKind.FREED, reason="orbit_complete")
+            f.log(t_abs, v.spec.id, EventKind.FREED, reason=FinishReason.ORBIT_COMPLETE.value)
             if trig is None:
-                self.set_trigger("confirmed", i, tl)
-        elif kind == "fault" and trig is None:
-            self.set_trigger("fault", i, tl, fault=pay)
-        elif kind == "look" and trig is None:
+                self.set_trigger(TriggerKind.CONFIRMED, i, tl)
+        elif kind is PassKind.FAULT and trig is None:
+            self.set_trigger(TriggerKind.FAULT, i, tl, fault=pay)
+        elif kind is PassKind.LOOK and trig is None:
             j, rng_m, k = pay
             if f.status[j] is not None:
                 return
@@ -934,15 +990,15 @@ class _Scan:
                       target_north_m=float(tgt.true_location_ne_m[0]),
                       target_east_m=float(tgt.true_location_ne_m[1]), range_m=rng_m,
                       look=f.cfg.look_interval_s or "pass")
-                self.set_trigger("detected", i, tl, target=j)
-        elif kind == "path_end":
+                self.set_trigger(TriggerKind.DETECTED, i, tl, target=j)
+        elif kind is PassKind.PATH_END:
             if trig is not None and tl >= trig["t_sw"] - 1e-9:
                 return
-            if v.status == _FLY and (trig is None or tl < trig["t_e"]):
+            if v.status is VehicleStatus.FLY and (trig is None or tl < trig["t_e"]):
                 v.state = np.array([0.0, 0.0, res.heading_rad[-1, i], *res.finish_pos_ne_m[i]])
-                f.finish(v, t_abs, "home" if v.home else "end_of_plan")
+                f.finish(v, t_abs, _end_reason(v))
 
-    def set_trigger(self, kind: str, i: int, tl: float, **extra) -> None:
+    def set_trigger(self, kind: TriggerKind, i: int, tl: float, **extra) -> None:
         self.trig = self._snap(self.f.trigger(kind, i, tl, **extra))
 
     def _snap(self, trig: dict) -> dict:
@@ -952,7 +1008,7 @@ class _Scan:
         """The phase's trigger on its switch row (the end of the flight when none)."""
         T = rows.view.phase_time_s
         if self.trig is None:
-            return {"kind": "end", "k_sw": T.size - 1, "t_e": float(T[-1]),
+            return {"kind": TriggerKind.END, "k_sw": T.size - 1, "t_e": float(T[-1]),
                     "t_sw": float(T[-1]), "i": -1}
         return rows.snap(self.trig)
 
