@@ -59,7 +59,7 @@ GROUPS = {g.name: g for g in (
     KernelGroup("feasibility", ("aerospline.spline.feasibility",)),
     KernelGroup("route", ("aerospline.planning.lattice", "aerospline.planning.dubins")),
     KernelGroup("team", tuple(f"aerospline.planning.orienteering.{m}"
-                              for m in ("greedy", "moves", "ils", "pool")),
+                              for m in ("problem", "greedy", "moves", "ils", "pool")),
                 "aerospline.planning.orienteering.solve:warm_up_kernels"),
     KernelGroup("flight", ("aerospline.sim._kernels", "aerospline.coordination._kernels")),
 )}

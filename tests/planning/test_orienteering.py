@@ -1,6 +1,8 @@
-"""Team orienteering: greedy baseline and ILS (algorithms.md §4.4)."""
+"""Team orienteering: greedy baseline and ILS (docs/background.md §4)."""
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import pytest
@@ -12,6 +14,8 @@ from aerospline.planning import orienteering
 from aerospline.planning.orienteering import (
     DEFAULT_ITERATIONS,
     Method,
+    StoppingCriterion,
+    StopReason,
     greedy_team_orienteering,
     route_cost,
     solve_team_orienteering,
@@ -421,7 +425,6 @@ def test_time_limit_starts_after_the_kernels_load(monkeypatch):
     from aerospline import warmup
 
     clock = [0.0]
-    monkeypatch.setattr(orienteering.problem, "_clock", lambda: clock[0])
     monkeypatch.setattr(warmup, "_warm", {})  # this process has not warmed the team group
     real_warm_up = orienteering.solve.warm_up_kernels
 
@@ -431,8 +434,74 @@ def test_time_limit_starts_after_the_kernels_load(monkeypatch):
 
     monkeypatch.setattr(orienteering.solve, "warm_up_kernels", slow_warm_up)
     cost, scores, starts, ends, budgets = _random_problem(3, 12, asymmetric=False)
-    sol = solve_team_orienteering(cost, scores, starts, ends, budgets, time_limit_s=1.0,
-                                  max_iterations=300, workers=1)
+    stop = StoppingCriterion(time_limit_s=1.0, max_iterations=300, clock=lambda: clock[0])
+    sol = solve_team_orienteering(cost, scores, starts, ends, budgets, stop=stop, workers=1)
     assert sol.iterations == 300  # the frozen clock never reaches the deadline after the load
+    assert sol.stop_reason is StopReason.ITERATIONS
     assert sol.seconds == 100.0
     assert "team" in warmup._warm
+
+
+def test_stopping_criterion_names_the_limit_that_ends_the_search():
+    """Each of the three limits ends the search and is named as its reason; a clock that
+    passes the limit during the search ends it before the iteration budget."""
+    cost, scores, starts, ends, budgets = _random_problem(3, 14, asymmetric=True)
+    by_iterations = solve_team_orienteering(cost, scores, starts, ends, budgets,
+                                            max_iterations=50, time_limit_s=60.0, workers=1)
+    assert by_iterations.stop_reason is StopReason.ITERATIONS
+    assert by_iterations.iterations == 50
+    by_stall = solve_team_orienteering(cost, scores, starts, ends, budgets, workers=1,
+                                       max_iterations=10**6, stall_iterations=5,
+                                       time_limit_s=60.0)
+    assert by_stall.stop_reason is StopReason.NO_IMPROVEMENT
+    assert by_stall.iterations < 10**6
+    clock = [0.0]
+
+    def ticking():  # every reading of the clock is 0.1 s later
+        clock[0] += 0.1
+        return clock[0]
+
+    stop = StoppingCriterion(time_limit_s=2.0, max_iterations=10**6, clock=ticking)
+    by_time = solve_team_orienteering(cost, scores, starts, ends, budgets, stop=stop, workers=1)
+    assert by_time.stop_reason is StopReason.TIME
+    assert by_time.iterations < 10**6
+    assert stop.elapsed_s() >= 2.0 * (1.0 - orienteering._TUNING["pack_share"])
+
+
+@pytest.mark.parametrize(("kwargs", "field"), [
+    ({"time_limit_s": 0.0}, "time_limit_s"),
+    ({"time_limit_s": math.nan}, "time_limit_s"),
+    ({"max_iterations": -1}, "max_iterations"),
+    ({"max_iterations": 1.5}, "max_iterations"),
+    ({"no_improvement_iterations": 0}, "stall_iterations"),
+])
+def test_stopping_criterion_checks_its_limits(kwargs, field):
+    """A bad limit names its field once, at construction."""
+    with pytest.raises(InputError, match=f"^{field}: "):
+        StoppingCriterion(**kwargs)
+
+
+def test_stop_and_limits_together_are_refused():
+    """A criterion and loose limits in the same call would contradict each other."""
+    cost, scores, starts, ends, budgets = _random_problem(2, 6, asymmetric=False)
+    with pytest.raises(InputError, match="^stop: .*max_iterations"):
+        solve_team_orienteering(cost, scores, starts, ends, budgets, max_iterations=5,
+                                stop=StoppingCriterion())
+
+
+def test_route_cost_is_the_kernels_route_cost():
+    """The public route cost and the kernels' exact cost of a route are one function."""
+    from aerospline.planning.orienteering import moves
+
+    rng = np.random.default_rng(3)
+    cost = rng.uniform(0.0, 1e5, (9, 9))
+    route = [0, 4, 2, 7, 1, 8]
+    R = np.zeros((2, 12), dtype=np.int64)
+    R[1, :6] = route
+    L = np.array([0, 6], dtype=np.int64)
+    want = 0.0
+    for a, b in zip(route[:-1], route[1:], strict=True):
+        want += cost[a, b]
+    assert orienteering.route_cost(cost, route) == want
+    assert moves._exact_cost(cost, R, L, 1) == want
+    assert moves._exact_cost(cost, R, L, 0) == 0.0

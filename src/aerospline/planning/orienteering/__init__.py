@@ -28,14 +28,14 @@ Two methods:
   seed and number of workers as long as the iteration budget or the stall count, not the
   wall-clock limit, ends the search.
 
-Modules: :mod:`.problem` (input checks, the solution type, route cost, tunables),
+Modules: :mod:`.problem` (input checks, the solution type, the one route cost, tunables),
+:mod:`.stop` (the stopping criterion: time, iteration and no-improvement limits),
 :mod:`.greedy`, :mod:`.moves` (the numba kernels of the local search and perturbation),
 :mod:`.ils` (the compiled search loop and the workers that drive it), :mod:`.pool` (route pool
 and set packing), :mod:`.solve` (the entry point).
 """
 
 from aerospline.planning.orienteering.greedy import greedy_team_orienteering
-from aerospline.planning.orienteering.ils import DEFAULT_ITERATIONS
 from aerospline.planning.orienteering.moves import (
     _cross_exchange,
     _eject_insert,
@@ -50,10 +50,17 @@ from aerospline.planning.orienteering.problem import (
     route_cost,
 )
 from aerospline.planning.orienteering.solve import solve_team_orienteering, warm_up_kernels
+from aerospline.planning.orienteering.stop import (
+    DEFAULT_ITERATIONS,
+    StoppingCriterion,
+    StopReason,
+)
 
 __all__ = [
     "DEFAULT_ITERATIONS",
     "Method",
+    "StopReason",
+    "StoppingCriterion",
     "TeamOrienteeringSolution",
     "greedy_team_orienteering",
     "route_cost",

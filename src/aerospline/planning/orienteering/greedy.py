@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 from numba import njit
 
-from aerospline.planning.orienteering import problem as _problem
 from aerospline.planning.orienteering.problem import (
     Method,
     TeamOrienteeringSolution,
@@ -56,7 +57,7 @@ def greedy_team_orienteering(
     InfeasibleError
         A vehicle cannot reach its end within its budget (unless ``skip_unreachable``).
     """
-    t0 = _problem._clock()
+    t0 = time.perf_counter()
     cost, scores, starts, ends, budgets = _check_problem(cost, scores, starts, ends, budgets)
     ok = _reachable(cost, starts, ends, budgets, skip_unreachable)
     wps = _waypoints(cost.shape[0], starts, ends, scores)
@@ -68,7 +69,7 @@ def greedy_team_orienteering(
             continue
         route = _greedy_path(cost, scores, wps, visited, starts[k], ends[k], budgets[k])
         routes.append(list(route))
-    return _solution(cost, scores, routes, Method.GREEDY, 0, _problem._clock() - t0)
+    return _solution(cost, scores, routes, Method.GREEDY, 0, time.perf_counter() - t0)
 
 
 @njit(cache=True, nogil=True)
@@ -99,8 +100,3 @@ def _greedy_path(cost, scores, wps, visited, start, end, budget):
     path.append(end)
     return np.array(path, dtype=np.int64)
 
-
-# --------------------------------------------------------------------------------------------
-# ILS kernels. State: R (m, cap) node indices per route (start ... end), L (m,) route lengths in
-# nodes (0 for an idle vehicle), rc (m,) exact route costs, wh (n,) route holding each node or -1.
-# --------------------------------------------------------------------------------------------

@@ -9,18 +9,47 @@ import numpy as np
 from numba import njit
 
 from aerospline.errors import InputError
-from aerospline.planning.orienteering import problem as _problem
 from aerospline.planning.orienteering.moves import (
+    _copy_state,
     _insert_greedy,
     _local_opt,
     _perturb,
     _rand,
     _refresh_costs,
     _score,
+    _scratch,
     _total,
 )
 from aerospline.planning.orienteering.pool import _pool_add
 from aerospline.planning.orienteering.problem import _TUNING
+from aerospline.planning.orienteering.stop import StoppingCriterion, StopReason
+
+# Slots of the loop-state array ``ctl`` (float64) that :func:`_ils_run` keeps across calls.
+#: Iterations run so far.
+CTL_ITERATION = 0
+#: Iterations since the best solution last improved (score, or cost at equal score); a
+#: restart from the best follows after ``restart factor x waypoints`` of them.
+CTL_IDLE = 1
+#: Shake position and length of the next shake (docs/background.md §4).
+CTL_SHAKE_POS = 2
+CTL_SHAKE_LEN = 3
+#: Score of the current and of the best solution.
+CTL_CURRENT = 4
+CTL_BEST = 5
+#: Annealing temperature scale (score units).
+CTL_TEMPERATURE = 6
+#: Restart factor (idle iterations per waypoint before a restart).
+CTL_RESTART = 7
+#: Largest fraction of the visits a removal takes out.
+CTL_REMOVAL = 8
+#: Length of one annealing cycle, iterations.
+CTL_CYCLE = 9
+#: Iteration of the last rise of the best score (the no-improvement limit counts from it).
+CTL_LAST_RISE = 10
+#: Bits of the inter-route segment moves the local search uses (see ``problem._MOVES``).
+CTL_MOVES = 11
+#: Number of slots.
+CTL_SIZE = 12
 
 
 @njit(cache=True, nogil=True)
@@ -52,17 +81,11 @@ def _ils_run(
 
     Stops early, before an iteration, once the best score has not risen for ``stall``
     iterations; returns the number of iterations run. The result does not depend on how a
-    search is split into calls. ``ctl`` holds the loop state across calls: [iteration,
-    no-improvement count, shake position, shake length, current score, best score,
-    temperature scale, restart factor, removal fraction, annealing cycle length, iteration
-    of the last best-score rise, move bits].
+    search is split into calls. ``ctl`` holds the loop state across calls, its slots named by
+    the ``CTL_*`` constants of this module.
     """
     n = cost.shape[0]
-    cap = R.shape[1]
-    fw = np.empty(cap + 1)
-    bw = np.empty(cap + 1)
-    s1 = np.empty(cap, dtype=np.int64)
-    s2 = np.empty(cap, dtype=np.int64)
+    fw, bw, s1, s2 = _scratch(R.shape[1])
     allowed_all = np.ones(n, dtype=np.bool_)
     removed = np.zeros(n, dtype=np.bool_)
     notremoved = np.ones(n, dtype=np.bool_)
@@ -71,86 +94,67 @@ def _ils_run(
     rcc = rc.copy()
     whc = wh.copy()
     n_wps = wps.shape[0]
-    restart_after = max(200, int(ctl[7] * n_wps))
-    cycle = max(1.0, ctl[9])
+    restart_after = max(200, int(ctl[CTL_RESTART] * n_wps))
+    cycle = max(1.0, ctl[CTL_CYCLE])
     done = 0
     for _ in range(n_iter):
-        if ctl[0] - ctl[10] >= stall:
+        if ctl[CTL_ITERATION] - ctl[CTL_LAST_RISE] >= stall:
             break
-        it = int(ctl[0])
+        it = int(ctl[CTL_ITERATION])
         if it > 0 and it % int(cycle) == 0:
             # a new annealing cycle starts from the best solution
-            R[:, :] = Rb
-            L[:] = Lb
-            rc[:] = rcb
-            wh[:] = whb
-            ctl[4] = ctl[5]
-            ctl[1] = 0
-        Rc[:, :] = R
-        Lc[:] = L
-        rcc[:] = rc
-        whc[:] = wh
-        _perturb(
-            cost, scores, wps, Rc, Lc, rcc, whc, removed, rng, int(ctl[2]), int(ctl[3]), ctl[8]
-        )
+            _copy_state(Rb, Lb, rcb, whb, R, L, rc, wh)
+            ctl[CTL_CURRENT] = ctl[CTL_BEST]
+            ctl[CTL_IDLE] = 0
+        _copy_state(R, L, rc, wh, Rc, Lc, rcc, whc)
+        _perturb(cost, scores, wps, Rc, Lc, rcc, whc, removed, rng, int(ctl[CTL_SHAKE_POS]),
+                 int(ctl[CTL_SHAKE_LEN]), ctl[CTL_REMOVAL])
         _refresh_costs(cost, budgets, Rc, Lc, rcc, whc)
         for i in range(n):
             notremoved[i] = not removed[i]
         noise = 0.5 * _rand(rng)
         power = 1.0 if _rand(rng) < 0.5 else 2.0
         _insert_greedy(cost, scores, budgets, wps, notremoved, Rc, Lc, rcc, whc, noise, power, rng)
-        _local_opt(
-            cost, scores, budgets, wps, allowed_all, Rc, Lc, rcc, whc, fw, bw, s1, s2, int(ctl[11])
-        )
+        _local_opt(cost, scores, budgets, wps, allowed_all, Rc, Lc, rcc, whc, fw, bw, s1, s2,
+                   int(ctl[CTL_MOVES]))
         sc = _score(scores, Rc, Lc)
-        if sc >= pool_frac * ctl[5]:
+        if sc >= pool_frac * ctl[CTL_BEST]:
             for k in range(Rc.shape[0]):
                 if Lc[k] > 2:
                     _pool_add(pool, pool_cost, hashes, keys, vclass, Rc, Lc, rcc, k)
-        cur = ctl[4]
-        # annealing cycles of ctl[9] iterations (one cycle spans the whole default budget)
+        cur = ctl[CTL_CURRENT]
+        # annealing cycles of ctl[CTL_CYCLE] iterations (one spans the whole default budget)
         frac = (it % cycle) / cycle
-        temp = ctl[6] * max(0.0, 1.0 - frac)
+        temp = ctl[CTL_TEMPERATURE] * max(0.0, 1.0 - frac)
         accept = sc >= cur
         if not accept and temp > 0.0:
             accept = _rand(rng) < np.exp((sc - cur) / temp)
         if accept:
-            R[:, :] = Rc
-            L[:] = Lc
-            rc[:] = rcc
-            wh[:] = whc
-            ctl[4] = sc
+            _copy_state(Rc, Lc, rcc, whc, R, L, rc, wh)
+            ctl[CTL_CURRENT] = sc
         # shake schedule (§4.3): R <- R + S, S <- S + 1, reset S when large
-        ctl[2] += ctl[3]
-        ctl[3] += 1
-        if ctl[3] > max(2.0, n_wps / (3.0 * R.shape[0])):
-            ctl[3] = 1
-        better = sc > ctl[5] or (sc == ctl[5] and _total(rcc, Lc) < _total(rcb, Lb) - 1e-9)
+        ctl[CTL_SHAKE_POS] += ctl[CTL_SHAKE_LEN]
+        ctl[CTL_SHAKE_LEN] += 1
+        if ctl[CTL_SHAKE_LEN] > max(2.0, n_wps / (3.0 * R.shape[0])):
+            ctl[CTL_SHAKE_LEN] = 1
+        better = sc > ctl[CTL_BEST] or (
+            sc == ctl[CTL_BEST] and _total(rcc, Lc) < _total(rcb, Lb) - 1e-9)
         if better:
-            if sc > ctl[5]:
-                ctl[1] = 0
-                ctl[10] = it
-            Rb[:, :] = Rc
-            Lb[:] = Lc
-            rcb[:] = rcc
-            whb[:] = whc
-            ctl[5] = sc
+            if sc > ctl[CTL_BEST]:
+                ctl[CTL_IDLE] = 0
+                ctl[CTL_LAST_RISE] = it
+            _copy_state(Rc, Lc, rcc, whc, Rb, Lb, rcb, whb)
+            ctl[CTL_BEST] = sc
         else:
-            ctl[1] += 1
-        if ctl[1] >= restart_after:
-            R[:, :] = Rb
-            L[:] = Lb
-            rc[:] = rcb
-            wh[:] = whb
-            ctl[4] = ctl[5]
-            ctl[1] = 0
-        ctl[0] += 1
+            ctl[CTL_IDLE] += 1
+        if ctl[CTL_IDLE] >= restart_after:
+            _copy_state(Rb, Lb, rcb, whb, R, L, rc, wh)
+            ctl[CTL_CURRENT] = ctl[CTL_BEST]
+            ctl[CTL_IDLE] = 0
+        ctl[CTL_ITERATION] += 1
         done += 1
     return done
 
-
-#: Default ILS iteration budget of each worker; about 3 s on the largest Chao instances.
-DEFAULT_ITERATIONS = 5000
 
 #: Worker j draws from the random stream of ``seed + j * _WORKER_SEED_STEP``: worker 0 keeps
 #: the stream of ``seed``, and as the step is odd the workers' seeds differ modulo 2**64.
@@ -163,14 +167,11 @@ _CHUNK_TARGET_S = 0.01
 
 # Parallel workers: independent searches; the variants measured are in bench/README.md.
 
-#: Stall count that never ends a search (``stall_iterations=None``).
-_NO_STALL = 2**62
-
 
 @dataclass
 class _Search:
     """One ILS worker: current state (R, L, rc, wh), best state (Rb, ...), loop state ``ctl``
-    (see :func:`_ils_run`), random state ``rng`` and the iterations it has run."""
+    (slots ``CTL_*``), random state ``rng``, the iterations it has run and why it stopped."""
 
     R: np.ndarray
     L: np.ndarray
@@ -186,6 +187,7 @@ class _Search:
     pool_cost: np.ndarray
     hashes: np.ndarray
     iterations: int = 0
+    stopped: StopReason | None = None
 
     def pooled(self):
         """The filled part of the route pool (layout: :func:`_pool_add`): rows, their costs
@@ -194,6 +196,10 @@ class _Search:
         H = self.hashes.size - P - 1
         k = int(self.hashes[H + P])
         return self.pool[:k], self.pool_cost[:k], self.hashes[H:H + k]
+
+    def since_improvement(self) -> int:
+        """Iterations since the best score last rose."""
+        return int(self.ctl[CTL_ITERATION] - self.ctl[CTL_LAST_RISE])
 
 
 def _rng_state(seed: int) -> np.ndarray:
@@ -211,34 +217,49 @@ def _new_search(scores, wps, state, seed: int, cycle: float, moves: int,
     hashes = np.zeros(H + pool_size + 1, dtype=np.uint64)
     sc0 = float(_score(scores, R, L))
     mean_score = float(scores[wps].mean()) if wps.size else 0.0
-    ctl = np.array([0.0, 0.0, 0.0, 1.0, sc0, sc0, _TUNING["temperature"] * mean_score,
-                    _TUNING["restart_factor"], _TUNING["removal_frac"], cycle, 0.0,
-                    float(moves)])
+    ctl = np.zeros(CTL_SIZE)
+    ctl[CTL_SHAKE_LEN] = 1.0
+    ctl[CTL_CURRENT] = ctl[CTL_BEST] = sc0
+    ctl[CTL_TEMPERATURE] = _TUNING["temperature"] * mean_score
+    ctl[CTL_RESTART] = _TUNING["restart_factor"]
+    ctl[CTL_REMOVAL] = _TUNING["removal_frac"]
+    ctl[CTL_CYCLE] = cycle
+    ctl[CTL_MOVES] = float(moves)
     return _Search(R, L, rc, wh, R.copy(), L.copy(), rc.copy(), wh.copy(), ctl,
                    _rng_state(seed), pool, pool_cost, hashes)
 
 
-def _run_search(cost, scores, budgets, wps, keys, vclass, s: _Search, until: int, total: int,
-                stall: int, deadline: float) -> bool:
-    """Advance one worker to ``until`` iterations unless it stalls (``stall`` iterations
-    without a better score) or the wall-clock ``deadline`` passes; compiled calls of about
-    :data:`_CHUNK_TARGET_S`. Returns True once the worker is finished: ``total`` iterations,
-    stalled or out of time."""
+def _run_search(cost, scores, budgets, wps, keys, vclass, s: _Search, until: int,
+                stop: StoppingCriterion, share: float) -> bool:
+    """Advance one worker to ``until`` iterations unless ``stop`` ends it first (``share`` of
+    its time limit is the workers'); compiled calls of about :data:`_CHUNK_TARGET_S`. Returns
+    True once the worker is finished, with the reason in ``s.stopped``."""
     chunk = 10
     while s.iterations < until:
+        s.stopped = stop.reason(iterations=s.iterations,
+                                since_improvement=s.since_improvement(), share=share)
+        if s.stopped is not None:
+            return True
         step = min(chunk, until - s.iterations)
-        t = _problem._clock()
+        t = stop.clock()
         got = _ils_run(cost, scores, budgets, wps, s.R, s.L, s.rc, s.wh, s.Rb, s.Lb, s.rcb,
-                       s.whb, s.ctl, s.rng, step, stall, s.pool, s.pool_cost, s.hashes, keys,
-                       vclass, _TUNING["pool_frac"])
-        now = _problem._clock()
+                       s.whb, s.ctl, s.rng, step, stop.stall, s.pool, s.pool_cost, s.hashes,
+                       keys, vclass, _TUNING["pool_frac"])
+        now = stop.clock()
         s.iterations += got
-        if got < step or now >= deadline:
+        if got < step:  # the compiled loop's own no-improvement stop
+            s.stopped = StopReason.NO_IMPROVEMENT
+            return True
+        if stop.time_up(share=share):
+            s.stopped = StopReason.TIME
             return True
         per_iter = max((now - t) / got, 1e-7)
-        fit = min(_CHUNK_TARGET_S, deadline - now) / per_iter
+        fit = min(_CHUNK_TARGET_S, share * stop.time_limit_s - stop.elapsed_s()) / per_iter
         chunk = max(1, min(2 * chunk, int(fit)))
-    return s.iterations >= total
+    if s.iterations >= stop.iterations:
+        s.stopped = StopReason.ITERATIONS
+        return True
+    return False
 
 
 def _adopt(s: _Search, state, score: float) -> None:
@@ -247,9 +268,9 @@ def _adopt(s: _Search, state, score: float) -> None:
         dst[...] = src
     for dst, src in zip((s.Rb, s.Lb, s.rcb, s.whb), state, strict=True):
         dst[...] = src
-    s.ctl[4] = s.ctl[5] = score
-    s.ctl[1] = 0.0
-    s.ctl[10] = s.ctl[0]
+    s.ctl[CTL_CURRENT] = s.ctl[CTL_BEST] = score
+    s.ctl[CTL_IDLE] = 0.0
+    s.ctl[CTL_LAST_RISE] = s.ctl[CTL_ITERATION]
 
 
 def _check_workers(workers) -> int:

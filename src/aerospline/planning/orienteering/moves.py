@@ -1,11 +1,17 @@
-"""numba kernels of the ILS: random numbers, route edits, local-search moves, perturbation."""
+"""numba kernels of the ILS: random numbers, route edits, local-search moves, perturbation.
+
+A search state is four arrays: ``R`` (m, cap) the node indices of each route (start ... end),
+``L`` (m,) each route's length in nodes (0 for an idle vehicle), ``rc`` (m,) each route's
+exact cost (:func:`~aerospline.planning.orienteering.problem.path_cost`) and ``wh`` (n,) the
+route holding each node, or -1.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 from numba import njit
 
-from aerospline.planning.orienteering.problem import _IMPROVE_EPS
+from aerospline.planning.orienteering.problem import _IMPROVE_EPS, path_cost
 
 
 @njit(cache=True, nogil=True)
@@ -29,10 +35,66 @@ def _randint(rng, n):
 
 @njit(cache=True, nogil=True)
 def _exact_cost(cost, R, L, k):
-    s = 0.0
-    for i in range(L[k] - 1):
-        s += cost[R[k, i], R[k, i + 1]]
-    return s
+    """Exact cost of route k (:func:`path_cost` of its nodes)."""
+    return path_cost(cost, R[k, : L[k]])
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _detour(cost, a, u, b):
+    """Cost added by visiting u between a and b (saved by leaving it out)."""
+    return cost[a, u] + cost[u, b] - cost[a, b]
+
+
+@njit(cache=True, nogil=True)
+def _scratch(cap):
+    """Work arrays of the local search for routes of ``cap`` nodes: two prefix-sum arrays
+    and two saved-route arrays."""
+    return (np.empty(cap + 1), np.empty(cap + 1), np.empty(cap, dtype=np.int64),
+            np.empty(cap, dtype=np.int64))
+
+
+@njit(cache=True, nogil=True)
+def _copy_state(R, L, rc, wh, R2, L2, rc2, wh2):
+    """Copy the state (R, L, rc, wh) into (R2, L2, rc2, wh2)."""
+    R2[:, :] = R
+    L2[:] = L
+    rc2[:] = rc
+    wh2[:] = wh
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _save(R, L, k, saved):
+    """Copy route k into ``saved``; returns its length."""
+    n = L[k]
+    saved[:n] = R[k, :n]
+    return n
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _restore(R, L, k, saved, n):
+    """Put back route k from ``saved`` (``n`` nodes, as :func:`_save` gave)."""
+    R[k, :n] = saved[:n]
+    L[k] = n
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _splice(R, k, w, src, lo, hi):
+    """Write src[lo:hi] into route k from position w on; returns the position after it."""
+    for q in range(lo, hi):
+        R[k, w] = src[q]
+        w += 1
+    return w
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _reverse(R, k, lo, hi):
+    """Reverse R[k, lo..hi] (both included) in place."""
+    while lo < hi:
+        t = R[k, lo]
+        R[k, lo] = R[k, hi]
+        R[k, hi] = t
+        lo += 1
+        hi -= 1
 
 
 @njit(cache=True, nogil=True)
@@ -69,33 +131,19 @@ def _total(rc, L):
 
 
 @njit(cache=True, nogil=True)
-def _commit(cost, budgets, R, L, rc, k, saved, saved_len):
-    """Recompute route k exactly; undo the change (restore ``saved``) if it breaks the budget."""
-    c = _exact_cost(cost, R, L, k)
-    if c <= budgets[k]:
-        rc[k] = c
-        return True
-    for i in range(saved_len):
-        R[k, i] = saved[i]
-    L[k] = saved_len
-    return False
-
-
-@njit(cache=True, nogil=True)
-def _commit_improving(cost, budgets, R, L, rc, k, saved, saved_len):
-    """As :func:`_commit`, but also undo unless the exact cost really drops.
+def _commit(cost, budgets, R, L, rc, k, saved, saved_len, improving):
+    """Recompute route k exactly; undo the change (restore ``saved``) if it breaks the budget
+    or, if ``improving``, unless the exact cost really drops.
 
     Cost-reducing moves estimate their gain from prefix sums; with large arc costs those carry
     rounding errors above ``_IMPROVE_EPS``, and a move of zero true gain accepted on such an
     estimate can cycle with its inverse forever.
     """
     c = _exact_cost(cost, R, L, k)
-    if c <= budgets[k] and c < rc[k] - _IMPROVE_EPS:
+    if c <= budgets[k] and (not improving or c < rc[k] - _IMPROVE_EPS):
         rc[k] = c
         return True
-    for i in range(saved_len):
-        R[k, i] = saved[i]
-    L[k] = saved_len
+    _restore(R, L, k, saved, saved_len)
     return False
 
 
@@ -124,24 +172,19 @@ def _insert_greedy(cost, scores, budgets, wps, allowed, R, L, rc, wh, noise, pow
                     continue
                 slack = budgets[k] - rc[k]
                 for p in range(1, L[k]):
-                    a = R[k, p - 1]
-                    b = R[k, p]
-                    d = cost[a, u] + cost[u, b] - cost[a, b]
+                    d = _detour(cost, R[k, p - 1], u, R[k, p])
                     if d <= slack:
                         r = su / (d + 1e-9)
                         if noise > 0.0:
                             r *= 1.0 + noise * _rand(rng)
                         if r > best_r:
                             best_r = r
-                            bu = u
-                            bk = k
-                            bp = p
+                            bu, bk, bp = u, k, p
         if bu < 0:
             return count
-        n_saved = L[bk]
-        saved[:n_saved] = R[bk, :n_saved]
+        n_saved = _save(R, L, bk, saved)
         _insert_at(R, L, bk, bp, bu)
-        if _commit(cost, budgets, R, L, rc, bk, saved, n_saved):
+        if _commit(cost, budgets, R, L, rc, bk, saved, n_saved, False):
             wh[bu] = bk
             count += 1
         else:
@@ -149,90 +192,79 @@ def _insert_greedy(cost, scores, budgets, wps, allowed, R, L, rc, wh, noise, pow
 
 
 @njit(cache=True, nogil=True)
+def _two_opt_step(cost, budgets, R, L, rc, k, fw, bw, saved):
+    """Apply the first improving 2-opt move of route k (segment reversal costed in both
+    directions, so asymmetric costs are safe); returns True if one was applied."""
+    n = L[k]
+    if n < 4:
+        return False
+    fw[0] = 0.0
+    bw[0] = 0.0
+    for i in range(n - 1):
+        fw[i + 1] = fw[i] + cost[R[k, i], R[k, i + 1]]
+        bw[i + 1] = bw[i] + cost[R[k, i + 1], R[k, i]]
+    for i in range(1, n - 2):
+        a = R[k, i - 1]
+        ri = R[k, i]
+        for j in range(i + 1, n - 1):
+            rj = R[k, j]
+            b = R[k, j + 1]
+            old = cost[a, ri] + (fw[j] - fw[i]) + cost[rj, b]
+            new = cost[a, rj] + (bw[j] - bw[i]) + cost[ri, b]
+            if new < old - _IMPROVE_EPS:
+                _save(R, L, k, saved)
+                _reverse(R, k, i, j)
+                if _commit(cost, budgets, R, L, rc, k, saved, n, True):
+                    return True
+    return False
+
+
+@njit(cache=True, nogil=True)
 def _two_opt(cost, budgets, R, L, rc, k, fw, bw, saved):
-    """Intra-route 2-opt with segment reversal costed in both directions (asymmetric-safe)."""
+    """Intra-route 2-opt, first improvement, until no move improves route k."""
     improved = False
-    again = True
-    while again:
-        again = False
-        n = L[k]
-        if n < 4:
-            return improved
-        fw[0] = 0.0
-        bw[0] = 0.0
-        for i in range(n - 1):
-            fw[i + 1] = fw[i] + cost[R[k, i], R[k, i + 1]]
-            bw[i + 1] = bw[i] + cost[R[k, i + 1], R[k, i]]
-        for i in range(1, n - 2):
-            a = R[k, i - 1]
-            ri = R[k, i]
-            for j in range(i + 1, n - 1):
-                rj = R[k, j]
-                b = R[k, j + 1]
-                old = cost[a, ri] + (fw[j] - fw[i]) + cost[rj, b]
-                new = cost[a, rj] + (bw[j] - bw[i]) + cost[ri, b]
-                if new < old - _IMPROVE_EPS:
-                    saved[:n] = R[k, :n]
-                    lo = i
-                    hi = j
-                    while lo < hi:
-                        t = R[k, lo]
-                        R[k, lo] = R[k, hi]
-                        R[k, hi] = t
-                        lo += 1
-                        hi -= 1
-                    if _commit_improving(cost, budgets, R, L, rc, k, saved, n):
-                        improved = True
-                        again = True
-                        break
-            if again:
-                break
+    while _two_opt_step(cost, budgets, R, L, rc, k, fw, bw, saved):
+        improved = True
     return improved
 
 
 @njit(cache=True, nogil=True)
+def _or_opt_step(cost, budgets, R, L, rc, k, saved):
+    """Apply the first improving relocation of a chain of 1-3 consecutive waypoints within
+    route k; returns True if one was applied."""
+    n = L[k]
+    for s in range(1, 4):
+        for i in range(1, n - s):
+            # chain R[i .. i+s-1], between prev = R[i-1] and nxt = R[i+s]
+            first = R[k, i]
+            last = R[k, i + s - 1]
+            prev = R[k, i - 1]
+            nxt = R[k, i + s]
+            gain = cost[prev, first] + cost[last, nxt] - cost[prev, nxt]
+            for p in range(1, n):
+                # insert between R[p-1] and R[p], outside the chain and its boundary edges
+                if p >= i and p <= i + s:
+                    continue
+                a = R[k, p - 1]
+                b = R[k, p]
+                add = cost[a, first] + cost[last, b] - cost[a, b]
+                if add < gain - _IMPROVE_EPS:
+                    _save(R, L, k, saved)
+                    if p < i:  # saved[:p] + chain + saved[p:i] + saved[i+s:]
+                        _splice(R, k, _splice(R, k, p, saved, i, i + s), saved, p, i)
+                    else:  # saved[:i] + saved[i+s:p] + chain + saved[p:]
+                        _splice(R, k, _splice(R, k, i, saved, i + s, p), saved, i, i + s)
+                    if _commit(cost, budgets, R, L, rc, k, saved, n, True):
+                        return True
+    return False
+
+
+@njit(cache=True, nogil=True)
 def _or_opt(cost, budgets, R, L, rc, k, saved):
-    """Intra-route relocation of chains of 1-3 consecutive waypoints (or-opt)."""
+    """Intra-route or-opt, first improvement, until no chain relocation improves route k."""
     improved = False
-    again = True
-    while again:
-        again = False
-        n = L[k]
-        for s in range(1, 4):
-            if again:
-                break
-            for i in range(1, n - s):
-                # chain R[i .. i+s-1], between prev = R[i-1] and nxt = R[i+s]
-                first = R[k, i]
-                last = R[k, i + s - 1]
-                prev = R[k, i - 1]
-                nxt = R[k, i + s]
-                gain = cost[prev, first] + cost[last, nxt] - cost[prev, nxt]
-                for p in range(1, n):
-                    # insert between R[p-1] and R[p], outside the chain and its boundary edges
-                    if p >= i and p <= i + s:
-                        continue
-                    a = R[k, p - 1]
-                    b = R[k, p]
-                    add = cost[a, first] + cost[last, b] - cost[a, b]
-                    if add < gain - _IMPROVE_EPS:
-                        saved[:n] = R[k, :n]
-                        w = 0
-                        for q in range(n):
-                            if q == p:
-                                for c in range(s):
-                                    R[k, w] = saved[i + c]
-                                    w += 1
-                            if q >= i and q < i + s:
-                                continue
-                            R[k, w] = saved[q]
-                            w += 1
-                        if _commit_improving(cost, budgets, R, L, rc, k, saved, n):
-                            improved = True
-                            again = True
-                            break
-                if again:
-                    break
+    while _or_opt_step(cost, budgets, R, L, rc, k, saved):
+        improved = True
     return improved
 
 
@@ -252,33 +284,20 @@ def _inter_route(cost, budgets, R, L, rc, wh, saved1, saved2):
                 u = R[k1, i]
                 p1 = R[k1, i - 1]
                 n1 = R[k1, i + 1]
-                gain = cost[p1, u] + cost[u, n1] - cost[p1, n1]
+                gain = _detour(cost, p1, u, n1)
                 done = False
                 # relocate u from k1 to k2
                 slack2 = budgets[k2] - rc[k2]
                 for p in range(1, L[k2]):
-                    a = R[k2, p - 1]
-                    b = R[k2, p]
-                    add = cost[a, u] + cost[u, b] - cost[a, b]
+                    add = _detour(cost, R[k2, p - 1], u, R[k2, p])
                     if add <= slack2 and add < gain - _IMPROVE_EPS:
-                        l1 = L[k1]
-                        l2 = L[k2]
-                        saved1[:l1] = R[k1, :l1]
-                        saved2[:l2] = R[k2, :l2]
+                        l1 = _save(R, L, k1, saved1)
+                        l2 = _save(R, L, k2, saved2)
                         _remove_at(R, L, k1, i)
                         _insert_at(R, L, k2, p, u)
                         # without the triangle inequality a removal can lengthen k1
-                        if _commit(cost, budgets, R, L, rc, k1, saved1, l1):
-                            if _commit(cost, budgets, R, L, rc, k2, saved2, l2):
-                                wh[u] = k2
-                                done = True
-                            else:
-                                R[k1, :l1] = saved1[:l1]
-                                L[k1] = l1
-                                rc[k1] = _exact_cost(cost, R, L, k1)
-                        else:
-                            R[k2, :l2] = saved2[:l2]
-                            L[k2] = l2
+                        done = _commit_pair(cost, budgets, R, L, rc, wh, k1, k2, saved1, l1,
+                                            saved2, l2, False)
                         break
                 if done:
                     improved = True
@@ -295,22 +314,12 @@ def _inter_route(cost, budgets, R, L, rc, wh, saved1, saved2):
                         and rc[k1] + d1 <= budgets[k1]
                         and rc[k2] + d2 <= budgets[k2]
                     ):
-                        l1 = L[k1]
-                        l2 = L[k2]
-                        saved1[:l1] = R[k1, :l1]
-                        saved2[:l2] = R[k2, :l2]
+                        l1 = _save(R, L, k1, saved1)
+                        l2 = _save(R, L, k2, saved2)
                         R[k1, i] = v
                         R[k2, j] = u
-                        if _commit(cost, budgets, R, L, rc, k1, saved1, l1):
-                            if _commit(cost, budgets, R, L, rc, k2, saved2, l2):
-                                wh[u] = k2
-                                wh[v] = k1
-                                done = True
-                            else:
-                                R[k1, :l1] = saved1[:l1]
-                                rc[k1] = _exact_cost(cost, R, L, k1)
-                        else:
-                            R[k2, :l2] = saved2[:l2]
+                        done = _commit_pair(cost, budgets, R, L, rc, wh, k1, k2, saved1, l1,
+                                            saved2, l2, False)
                         break
                 if done:
                     improved = True
@@ -339,29 +348,14 @@ def _commit_pair(cost, budgets, R, L, rc, wh, k1, k2, s1, l1, s2, l2, improving)
     if ok:
         rc[k1] = c1
         rc[k2] = c2
-        for i in range(1, L[k1] - 1):
-            wh[R[k1, i]] = k1
-        for i in range(1, L[k2] - 1):
-            wh[R[k2, i]] = k2
-        return True
-    R[k1, :l1] = s1[:l1]
-    L[k1] = l1
-    R[k2, :l2] = s2[:l2]
-    L[k2] = l2
-    for i in range(1, l1 - 1):
-        wh[s1[i]] = k1
-    for i in range(1, l2 - 1):
-        wh[s2[i]] = k2
-    return False
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _splice(R, k, w, src, lo, hi):
-    """Write src[lo:hi] into route k from position w on; returns the position after it."""
-    for q in range(lo, hi):
-        R[k, w] = src[q]
-        w += 1
-    return w
+    else:
+        _restore(R, L, k1, s1, l1)
+        _restore(R, L, k2, s2, l2)
+    for i in range(1, L[k1] - 1):
+        wh[R[k1, i]] = k1
+    for i in range(1, L[k2] - 1):
+        wh[R[k2, i]] = k2
+    return ok
 
 
 @njit(cache=True, nogil=True)
@@ -409,16 +403,24 @@ def _two_opt_star(cost, budgets, R, L, rc, wh, f1, f2, s1, s2):
                     if c2 > budgets[k2] or c1 + c2 >= best:
                         continue
                     best = c1 + c2
-                    bi = i
-                    bj = j
+                    bi, bj = i, j
             if bi < 0:
                 continue
-            s1[:n1] = R[k1, :n1]
-            s2[:n2] = R[k2, :n2]
+            _save(R, L, k1, s1)
+            _save(R, L, k2, s2)
             _exchange_tails(R, L, wh, k1, k2, bi + 1, bj + 1)
             if _commit_pair(cost, budgets, R, L, rc, wh, k1, k2, s1, n1, s2, n2, True):
                 improved = True
     return improved
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _through(cost, R, f, k, i, a, p, q):
+    """Cost of p -> R[k, i .. i+a-1] -> q (p -> q when a = 0), the chain's own arcs from the
+    prefix sums ``f`` of route k."""
+    if a == 0:
+        return cost[p, q]
+    return cost[p, R[k, i]] + (f[i + a - 1] - f[i]) + cost[R[k, i + a - 1], q]
 
 
 @njit(cache=True, nogil=True)
@@ -440,10 +442,7 @@ def _cross_exchange(cost, budgets, R, L, rc, wh, f1, f2, s1, s2, max_seg):
             slack1 = budgets[k1] - rc[k1]
             slack2 = budgets[k2] - rc[k2]
             best = -_IMPROVE_EPS
-            ba = -1
-            bb = -1
-            bi = -1
-            bj = -1
+            ba = bb = bi = bj = -1
             for a in range(max_seg + 1):
                 for b in range(max_seg + 1):
                     if a <= 1 and b <= 1:
@@ -452,38 +451,21 @@ def _cross_exchange(cost, budgets, R, L, rc, wh, f1, f2, s1, s2, max_seg):
                     for i in range(1, n1 - a):
                         p1 = R[k1, i - 1]
                         q1 = R[k1, i + a]
-                        if a > 0:
-                            ca = f1[i + a - 1] - f1[i]
-                            out1 = cost[p1, R[k1, i]] + ca + cost[R[k1, i + a - 1], q1]
-                        else:
-                            out1 = cost[p1, q1]
-                            ca = 0.0
+                        out1 = _through(cost, R, f1, k1, i, a, p1, q1)
                         for j in range(1, n2 - b):
+                            # chain B = R2[j .. j+b-1] between p2 = R2[j-1] and q2 = R2[j+b]
                             p2 = R[k2, j - 1]
                             q2 = R[k2, j + b]
-                            if b > 0:
-                                cb = f2[j + b - 1] - f2[j]
-                                out2 = cost[p2, R[k2, j]] + cb + cost[R[k2, j + b - 1], q2]
-                                in1 = cost[p1, R[k2, j]] + cb + cost[R[k2, j + b - 1], q1]
-                            else:
-                                out2 = cost[p2, q2]
-                                in1 = cost[p1, q1]
-                            if a > 0:
-                                in2 = cost[p2, R[k1, i]] + ca + cost[R[k1, i + a - 1], q2]
-                            else:
-                                in2 = cost[p2, q2]
-                            d1 = in1 - out1
-                            d2 = in2 - out2
+                            d1 = _through(cost, R, f2, k2, j, b, p1, q1) - out1
+                            d2 = (_through(cost, R, f1, k1, i, a, p2, q2)
+                                  - _through(cost, R, f2, k2, j, b, p2, q2))
                             if d1 + d2 < best and d1 <= slack1 and d2 <= slack2:
                                 best = d1 + d2
-                                ba = a
-                                bb = b
-                                bi = i
-                                bj = j
+                                ba, bb, bi, bj = a, b, i, j
             if ba < 0:
                 continue
-            s1[:n1] = R[k1, :n1]
-            s2[:n2] = R[k2, :n2]
+            _save(R, L, k1, s1)
+            _save(R, L, k2, s2)
             L[k1] = _splice(R, k1, _splice(R, k1, bi, s2, bj, bj + bb), s1, bi + ba, n1)
             L[k2] = _splice(R, k2, _splice(R, k2, bj, s1, bi, bi + ba), s2, bj + bb, n2)
             if _commit_pair(cost, budgets, R, L, rc, wh, k1, k2, s1, n1, s2, n2, True):
@@ -502,9 +484,7 @@ def _cheapest_edges(cost, R, k, n, u):
     e2 = -1
     e3 = -1
     for e in range(1, n):
-        a = R[k, e - 1]
-        b = R[k, e]
-        d = cost[a, u] + cost[u, b] - cost[a, b]
+        d = _detour(cost, R[k, e - 1], u, R[k, e])
         if d < c1:
             c3, e3 = c2, e2
             c2, e2 = c1, e1
@@ -523,7 +503,7 @@ def _insert_instead(cost, p, nx, u, j, edges):
     removed: into that gap, or into the cheapest of ``edges`` not touching it (edges j and
     j + 1 do); returns (added cost, insertion index after the removal)."""
     c1, e1, c2, e2, c3, e3 = edges
-    add = cost[p, u] + cost[u, nx] - cost[p, nx]
+    add = _detour(cost, p, u, nx)
     pos = j
     for c, e in ((c1, e1), (c2, e2), (c3, e3)):
         if e < 0 or e == j or e == j + 1:
@@ -533,6 +513,17 @@ def _insert_instead(cost, p, nx, u, j, edges):
             pos = e if e < j else e - 1
         break
     return add, pos
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _swap_cost(cost, R, rc, k, j, u, edges):
+    """Route k with its visit j replaced by u at u's cheapest place (:func:`_insert_instead`):
+    (cost of the route without visit j, cost u adds, u's index after the removal)."""
+    p = R[k, j - 1]
+    nx = R[k, j + 1]
+    base = rc[k] - _detour(cost, p, R[k, j], nx)
+    add, pos = _insert_instead(cost, p, nx, u, j, edges)
+    return base, add, pos
 
 
 @njit(cache=True, nogil=True)
@@ -559,9 +550,7 @@ def _eject_insert(cost, scores, budgets, wps, R, L, rc, wh, s1, s2):
                     continue
                 slack = budgets[k2] - rc[k2]
                 for p in range(1, L[k2]):
-                    a = R[k2, p - 1]
-                    b = R[k2, p]
-                    d = cost[a, v] + cost[v, b] - cost[a, b]
+                    d = _detour(cost, R[k2, p - 1], v, R[k2, p])
                     if d <= slack and d < vc[v]:
                         vc[v] = d
                         vk[v] = k2
@@ -571,44 +560,31 @@ def _eject_insert(cost, scores, budgets, wps, R, L, rc, wh, s1, s2):
         return False
     best_s = 0.0
     best_c = np.inf
-    bu = -1
-    bk = -1
-    bj = -1
-    bp = -1
+    bu = bk = bj = bp = -1
     for u in wps:
         if wh[u] >= 0 or scores[u] < best_s:
             continue
         for k in range(m):
-            nk = L[k]
-            if nk < 3:
+            if L[k] < 3:
                 continue
-            edges = _cheapest_edges(cost, R, k, nk, u)
-            for j in range(1, nk - 1):
+            edges = _cheapest_edges(cost, R, k, L[k], u)
+            for j in range(1, L[k] - 1):
                 v = R[k, j]
                 if vk[v] < 0:
                     continue
-                p = R[k, j - 1]
-                nx = R[k, j + 1]
-                base = rc[k] - (cost[p, v] + cost[v, nx] - cost[p, nx])
-                add, pos = _insert_instead(cost, p, nx, u, j, edges)
+                base, add, pos = _swap_cost(cost, R, rc, k, j, u, edges)
                 if base + add > budgets[k]:
                     continue
                 tot = add + vc[v] - (rc[k] - base)
                 if scores[u] > best_s or tot < best_c:
-                    best_s = scores[u]
-                    best_c = tot
-                    bu = u
-                    bk = k
-                    bj = j
-                    bp = pos
+                    best_s, best_c = scores[u], tot
+                    bu, bk, bj, bp = u, k, j, pos
     if bu < 0:
         return False
     v = R[bk, bj]
     k2 = vk[v]
-    l1 = L[bk]
-    l2 = L[k2]
-    s1[:l1] = R[bk, :l1]
-    s2[:l2] = R[k2, :l2]
+    l1 = _save(R, L, bk, s1)
+    l2 = _save(R, L, k2, s2)
     _remove_at(R, L, bk, bj)
     _insert_at(R, L, bk, bp, bu)
     _insert_at(R, L, k2, vp[v], v)
@@ -627,10 +603,7 @@ def _replace(cost, scores, budgets, wps, R, L, rc, wh, saved):
     m = R.shape[0]
     best_gain = 0.0
     best_cost = np.inf
-    bu = -1
-    bk = -1
-    bj = -1
-    bp = -1
+    bu = bk = bj = bp = -1
     for u in wps:
         if wh[u] >= 0:
             continue
@@ -641,33 +614,24 @@ def _replace(cost, scores, budgets, wps, R, L, rc, wh, saved):
                 continue
             edges = _cheapest_edges(cost, R, k, n, u)
             for j in range(1, n - 1):
-                v = R[k, j]
-                gain = su - scores[v]
+                gain = su - scores[R[k, j]]
                 if gain < best_gain:
                     continue
-                p = R[k, j - 1]
-                nx = R[k, j + 1]
-                base = rc[k] - (cost[p, v] + cost[v, nx] - cost[p, nx])
-                add, pos = _insert_instead(cost, p, nx, u, j, edges)
+                base, add, pos = _swap_cost(cost, R, rc, k, j, u, edges)
                 newc = base + add
                 if newc <= budgets[k] and (
                     gain > best_gain or (gain == best_gain and gain > 0.0 and newc < best_cost)
                 ):
                     if gain > 0.0:
-                        best_gain = gain
-                        best_cost = newc
-                        bu = u
-                        bk = k
-                        bj = j
-                        bp = pos
+                        best_gain, best_cost = gain, newc
+                        bu, bk, bj, bp = u, k, j, pos
     if bu < 0:
         return False
-    n = L[bk]
-    saved[:n] = R[bk, :n]
+    n = _save(R, L, bk, saved)
     v = R[bk, bj]
     _remove_at(R, L, bk, bj)
     _insert_at(R, L, bk, bp, bu)
-    if _commit(cost, budgets, R, L, rc, bk, saved, n):
+    if _commit(cost, budgets, R, L, rc, bk, saved, n, False):
         wh[v] = -1
         wh[bu] = bk
         return True
@@ -728,13 +692,46 @@ def _local_opt(cost, scores, budgets, wps, allowed_all, R, L, rc, wh, fw, bw, s1
 
 
 @njit(cache=True, nogil=True)
-def _remove_node(cost, R, L, rc, wh, u):
+def _remove_node(R, L, wh, u):
     k = wh[u]
     for i in range(1, L[k] - 1):
         if R[k, i] == u:
             _remove_at(R, L, k, i)
             break
     wh[u] = -1
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _take(R, L, wh, removed, k, pos):
+    """Remove the visit at ``pos`` of route k and mark it in ``removed``."""
+    u = R[k, pos]
+    removed[u] = True
+    wh[u] = -1
+    _remove_at(R, L, k, pos)
+
+
+@njit(cache=True, nogil=True)
+def _visit_at(L, t):
+    """(route, position) of the t-th visit of the team, routes in order (0 <= t < visits)."""
+    for k in range(L.shape[0]):
+        n = L[k] - 2 if L[k] > 2 else 0
+        if t < n:
+            return k, 1 + t
+        t -= n
+    return -1, -1
+
+
+@njit(cache=True, nogil=True)
+def _remove_lowest(R, L, wh, removed, vis, val, q):
+    """Remove the ``q`` visits ``vis`` of lowest ``val`` (all if fewer), marking them in
+    ``removed``; returns how many."""
+    order = np.argsort(val)
+    count = min(q, vis.size)
+    for i in range(count):
+        u = vis[order[i]]
+        removed[u] = True
+        _remove_node(R, L, wh, u)
+    return count
 
 
 @njit(cache=True, nogil=True)
@@ -794,10 +791,7 @@ def _perturb(cost, scores, wps, R, L, rc, wh, removed, rng, shake_pos, shake_len
             start = 1 + (shake_pos % n)
             s = min(shake_len, n - start + 1)
             for _ in range(s):
-                u = R[k, start]
-                removed[u] = True
-                wh[u] = -1
-                _remove_at(R, L, k, start)
+                _take(R, L, wh, removed, k, start)
                 count += 1
     elif op == 1:
         # random removal of q visits
@@ -808,27 +802,13 @@ def _perturb(cost, scores, wps, R, L, rc, wh, removed, rng, shake_pos, shake_len
                     tot += L[k] - 2
             if tot == 0:
                 break
-            t = _randint(rng, tot)
-            for k in range(m):
-                n = L[k] - 2 if L[k] > 2 else 0
-                if t < n:
-                    u = R[k, 1 + t]
-                    removed[u] = True
-                    wh[u] = -1
-                    _remove_at(R, L, k, 1 + t)
-                    count += 1
-                    break
-                t -= n
+            k, pos = _visit_at(L, _randint(rng, tot))
+            _take(R, L, wh, removed, k, pos)
+            count += 1
     elif op == 2:
         # related removal: a random visit and its q-1 nearest visited neighbours
-        t = _randint(rng, nvis)
-        seed = -1
-        for k in range(m):
-            n = L[k] - 2 if L[k] > 2 else 0
-            if t < n:
-                seed = R[k, 1 + t]
-                break
-            t -= n
+        k, pos = _visit_at(L, _randint(rng, nvis))
+        seed = R[k, pos]
         vis = np.empty(nvis, dtype=np.int64)
         dist = np.empty(nvis, dtype=np.float64)
         w = 0
@@ -837,12 +817,7 @@ def _perturb(cost, scores, wps, R, L, rc, wh, removed, rng, shake_pos, shake_len
                 vis[w] = R[k, i]
                 dist[w] = cost[seed, R[k, i]] + cost[R[k, i], seed]
                 w += 1
-        order = np.argsort(dist)
-        for i in range(min(q, nvis)):
-            u = vis[order[i]]
-            removed[u] = True
-            _remove_node(cost, R, L, rc, wh, u)
-            count += 1
+        count = _remove_lowest(R, L, wh, removed, vis, dist, q)
     elif op == 4:
         # cross: exchange the tails of two routes, their ends staying (a random 2-opt*); the
         # budget repair and the reinsertion that follow rebuild both
@@ -862,16 +837,11 @@ def _perturb(cost, scores, wps, R, L, rc, wh, removed, rng, shake_pos, shake_len
         for k in range(m):
             for i in range(1, L[k] - 1):
                 u = R[k, i]
-                sv = cost[R[k, i - 1], u] + cost[u, R[k, i + 1]] - cost[R[k, i - 1], R[k, i + 1]]
+                sv = _detour(cost, R[k, i - 1], u, R[k, i + 1])
                 vis[w] = u
                 val[w] = scores[u] / (sv + 1e-9) * (0.5 + _rand(rng))
                 w += 1
-        order = np.argsort(val)
-        for i in range(min(q, nvis)):
-            u = vis[order[i]]
-            removed[u] = True
-            _remove_node(cost, R, L, rc, wh, u)
-            count += 1
+        count = _remove_lowest(R, L, wh, removed, vis, val, q)
     return count
 
 
@@ -890,10 +860,7 @@ def _refresh_costs(cost, budgets, R, L, rc, wh):
             best = -np.inf
             bi = 1
             for i in range(1, L[k] - 1):
-                a = R[k, i - 1]
-                u = R[k, i]
-                b = R[k, i + 1]
-                sv = cost[a, u] + cost[u, b] - cost[a, b]
+                sv = _detour(cost, R[k, i - 1], R[k, i], R[k, i + 1])
                 if sv > best:
                     best = sv
                     bi = i
@@ -905,13 +872,8 @@ def _refresh_costs(cost, budgets, R, L, rc, wh):
 @njit(cache=True, nogil=True)
 def _ils_init(cost, scores, budgets, wps, R, L, rc, wh, insert, moves):
     """Starting solution: best-ratio insertion (if ``insert``) then the local optimisation."""
-    n = cost.shape[0]
-    cap = R.shape[1]
-    fw = np.empty(cap + 1)
-    bw = np.empty(cap + 1)
-    s1 = np.empty(cap, dtype=np.int64)
-    s2 = np.empty(cap, dtype=np.int64)
-    allowed = np.ones(n, dtype=np.bool_)
+    fw, bw, s1, s2 = _scratch(R.shape[1])
+    allowed = np.ones(cost.shape[0], dtype=np.bool_)
     rng = np.zeros(1, dtype=np.uint64)
     if insert:
         _insert_greedy(cost, scores, budgets, wps, allowed, R, L, rc, wh, 0.0, 2.0, rng)

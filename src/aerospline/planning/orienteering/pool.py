@@ -6,7 +6,7 @@ import numpy as np
 from numba import njit
 
 from aerospline.planning.orienteering.moves import _ils_init, _score
-from aerospline.planning.orienteering.problem import _IMPROVE_EPS, _TUNING
+from aerospline.planning.orienteering.problem import _IMPROVE_EPS, _TUNING, path_cost
 
 
 @njit(cache=True, nogil=True)
@@ -46,7 +46,6 @@ def _pool_add(pool, pool_cost, hashes, keys, vclass, R, L, rc, k):
     pool[j, 1] = L[k]
     pool[j, 2 : 2 + L[k]] = R[k, : L[k]]
     pool_cost[j] = rc[k]
-
 
 
 @njit(cache=True, nogil=True)
@@ -202,7 +201,7 @@ def _recombine(cost, scores, starts, ends, budgets, wps, vclass, searches, max_c
     for k in range(m):
         L[k] = 2
         R[k, 0], R[k, 1] = starts[k], ends[k]
-        rc[k] = cost[starts[k], ends[k]]
+        rc[k] = path_cost(cost, R[k, :2])
     for col in chosen:
         j, c = col_route[col], col_cls[col]
         k = free[c].pop()

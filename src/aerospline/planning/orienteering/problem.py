@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import enum
 import math
-import time
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from aerospline.errors import InfeasibleError, InputError
+from aerospline.planning.orienteering.stop import StopReason
 
 #: Search tunables (module level so the benchmark can study them; not part of the API).
 #: ``moves``: bits of :data:`_MOVES`, the inter-route segment moves of the local search (0:
@@ -28,9 +29,6 @@ _TUNING = {"temperature": 2.0, "restart_factor": 10.0, "removal_frac": 0.35, "mo
 _PACK_CHECKS_PER_S = 1.6e8
 #: Time kept back from the final packing for the polish after it, s.
 _PACK_MARGIN_S = 0.03
-
-#: The solver's clock, s (a module attribute, so tests can drive it).
-_clock = time.perf_counter
 
 # numba compiles the ILS kernels on their first call (about 30 s on a cold disk cache) or
 # loads its cache (about 1 s); the ``team`` group of aerospline.warmup does that (once per
@@ -71,6 +69,11 @@ class TeamOrienteeringSolution:
     seconds
         Wall-clock time of the solve, s (with the first call's kernel load, see
         :func:`solve_team_orienteering`).
+    stop_reason
+        Why the ILS stopped (None for the greedy, or when there was nothing to search): the
+        time limit if it ended any worker, else the iteration limit if it ended any, else
+        the no-improvement limit. Only a search that the time limit did not end is
+        reproducible.
     """
 
     routes: list[list[int]]
@@ -79,20 +82,32 @@ class TeamOrienteeringSolution:
     method: Method
     iterations: int = 0
     seconds: float = 0.0
+    stop_reason: StopReason | None = None
+
+
+@njit(cache=True, nogil=True)
+def path_cost(cost, nodes):
+    """Cost of the node sequence ``nodes`` (1-D int array): its arcs' costs summed left to
+    right in visiting order. The one route cost of the package: the greedy, the local-search
+    moves, the ILS and the route pool all cost routes with it, so that a budget check gives
+    the same answer wherever it is made."""
+    total = 0.0
+    for i in range(nodes.shape[0] - 1):
+        total += cost[nodes[i], nodes[i + 1]]
+    return total
 
 
 def route_cost(cost: np.ndarray, route: list[int] | np.ndarray) -> float:
-    """Cost of a route: its arcs' costs summed left to right in visiting order.
+    """Cost of a route: its arcs' costs summed left to right in visiting order
+    (:func:`path_cost`).
 
     >>> route_cost(np.array([[0.0, 1.0], [2.0, 0.0]]), [0, 1, 0])
     3.0
     >>> route_cost(np.zeros((2, 2)), [])
     0.0
     """
-    total = 0.0
-    for a, b in zip(route[:-1], route[1:], strict=True):
-        total += float(cost[a, b])
-    return total
+    return float(path_cost(np.asarray(cost, dtype=np.float64),
+                           np.asarray(route, dtype=np.int64)))
 
 
 # --------------------------------------------------------------------------------------------
@@ -164,7 +179,7 @@ def _waypoints(n, starts, ends, scores):
     return np.flatnonzero(~is_depot & (scores > 0.0)).astype(np.int64)
 
 
-def _solution(cost, scores, routes, method, iterations, seconds):
+def _solution(cost, scores, routes, method, iterations, seconds, stop_reason=None):
     routes = [[int(v) for v in r] for r in routes]
     visited = [v for r in routes for v in r[1:-1]]
     return TeamOrienteeringSolution(
@@ -174,13 +189,8 @@ def _solution(cost, scores, routes, method, iterations, seconds):
         method=method,
         iterations=iterations,
         seconds=seconds,
+        stop_reason=stop_reason,
     )
-
-
-# --------------------------------------------------------------------------------------------
-# The greedy baseline (Sec. 4 of the paper)
-# --------------------------------------------------------------------------------------------
-
 
 
 def _assert_feasible(sol: TeamOrienteeringSolution, budgets) -> None:

@@ -2,19 +2,15 @@
 
 from __future__ import annotations
 
-import math
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
 from aerospline import warmup
 from aerospline.errors import InputError
-from aerospline.planning.orienteering import problem as _problem
 from aerospline.planning.orienteering.greedy import greedy_team_orienteering
 from aerospline.planning.orienteering.ils import (
-    _NO_STALL,
     _WORKER_SEED_STEP,
-    DEFAULT_ITERATIONS,
     _adopt,
     _check_workers,
     _new_search,
@@ -35,6 +31,11 @@ from aerospline.planning.orienteering.problem import (
     _waypoints,
     route_cost,
 )
+from aerospline.planning.orienteering.stop import (
+    DEFAULT_ITERATIONS,
+    StoppingCriterion,
+    StopReason,
+)
 
 
 def solve_team_orienteering(
@@ -45,9 +46,10 @@ def solve_team_orienteering(
     budgets,
     *,
     method: Method = Method.ILS,
-    time_limit_s: float = 5.0,
+    time_limit_s: float | None = None,
     max_iterations: int | None = None,
     stall_iterations: int | None = None,
+    stop: StoppingCriterion | None = None,
     seed: int = 0,
     skip_unreachable: bool = False,
     workers: int | None = None,
@@ -68,9 +70,9 @@ def solve_team_orienteering(
     method
         :attr:`Method.ILS` (default) or :attr:`Method.GREEDY`.
     time_limit_s
-        Wall-clock limit of the search, s (> 0); the ILS workers check it about every
-        10 ms. The first call in a process first loads numba's compiled kernels (about 1 s;
-        about 30 s once per machine, when it compiles them), before this clock starts.
+        Wall-clock limit of the search, s (> 0; None: 5 s); the ILS workers check it about
+        every 10 ms. The first call in a process first loads numba's compiled kernels (about
+        1 s; about 30 s once per machine, when it compiles them), before this clock starts.
     max_iterations
         ILS iterations of each worker (perturbation + repair + local search); None picks a
         default. The result is deterministic for a seed when this budget, not the time limit,
@@ -80,6 +82,11 @@ def solve_team_orienteering(
     stall_iterations
         If given (>= 1), a worker also stops once its best score has not risen for this many
         iterations (deterministic, like the iteration budget).
+    stop
+        The three limits above as one :class:`StoppingCriterion` (with its own clock); when
+        given, ``time_limit_s``, ``max_iterations`` and ``stall_iterations`` stay None.
+        ``time_limit_s=T, max_iterations=N, stall_iterations=S`` is short for
+        ``stop=StoppingCriterion(T, N, S)``.
     seed
         Seed of the ILS's random generators (any int); worker j uses its own stream derived
         from it.
@@ -98,7 +105,8 @@ def solve_team_orienteering(
     -------
     TeamOrienteeringSolution
         Routes whose cost, summed in visiting order, is <= the vehicle's budget;
-        ``iterations`` is summed over the workers.
+        ``iterations`` is summed over the workers, ``stop_reason`` says which limit ended
+        the search.
 
     Raises
     ------
@@ -113,18 +121,13 @@ def solve_team_orienteering(
         )
     if not isinstance(method, Method):
         raise InputError(f"method: must be a Method, got {method!r}")
-    if not (time_limit_s > 0.0 and math.isfinite(time_limit_s)):
-        raise InputError(f"time_limit_s: must be finite and > 0, got {time_limit_s}")
-    if max_iterations is not None and not (int(max_iterations) == max_iterations >= 0):
-        raise InputError(f"max_iterations: must be an integer >= 0, got {max_iterations}")
-    if stall_iterations is not None and not (int(stall_iterations) == stall_iterations >= 1):
-        raise InputError(f"stall_iterations: must be an integer >= 1, got {stall_iterations}")
+    stop = _stopping_criterion(stop, time_limit_s, max_iterations, stall_iterations)
     n_workers = _check_workers(workers)
-    t_call = _problem._clock()
+    t_call = stop.clock()
     cost, scores, starts, ends, budgets = _check_problem(cost, scores, starts, ends, budgets)
     ok = _reachable(cost, starts, ends, budgets, skip_unreachable)
     warmup.warm("team")  # once per process: compile or load the kernels before the clock
-    t0 = _problem._clock()  # the time limit's clock
+    stop.start()
     n = cost.shape[0]
     m = starts.size
     wps = _waypoints(n, starts, ends, scores)
@@ -153,7 +156,7 @@ def solve_team_orienteering(
         states.append((float(_score(scores, R, L)), -float(_total(rc, L)), from_greedy,
                        (R, L, rc, wh)))
     states.sort(key=lambda s: s[:3], reverse=True)
-    total_iter = DEFAULT_ITERATIONS if max_iterations is None else int(max_iterations)
+    total_iter = stop.iterations
     cycle = float(max(1, min(total_iter, DEFAULT_ITERATIONS)))
     pool_size = int(_TUNING["pool_size"])
     searches = [
@@ -165,9 +168,8 @@ def solve_team_orienteering(
     vclass = _vehicle_classes(starts, ends, budgets)
     keys = np.random.default_rng(seed).integers(0, 2**63, n, dtype=np.int64).astype(np.uint64)
     keys = keys * np.uint64(2) + np.uint64(1)
-    stall = _NO_STALL if stall_iterations is None else int(stall_iterations)
-    pack_checks = int(_TUNING["pack_share"] * time_limit_s * _PACK_CHECKS_PER_S)
-    deadline = t0 + time_limit_s * (1.0 - (_TUNING["pack_share"] if pool_size > 0 else 0.0))
+    pack_checks = int(_TUNING["pack_share"] * stop.time_limit_s * _PACK_CHECKS_PER_S)
+    share = 1.0 - (_TUNING["pack_share"] if pool_size > 0 else 0.0)  # the workers' time
     every = int(_TUNING["pool_every"]) if pool_size > 0 else 0
     if wps.size > 0 and total_iter > 0:
         args = (cost, scores, budgets, wps, keys, vclass)
@@ -180,11 +182,11 @@ def solve_team_orienteering(
                     if finished[j]:
                         continue
                     until = total_iter if every <= 0 else min(total_iter, s.iterations + every)
-                    job = (*args, s, until, total_iter, stall, deadline)
+                    job = (*args, s, until, stop, share)
                     jobs.append((j, executor.submit(_run_search, *job) if executor else job))
                 for j, job in jobs:
                     finished[j] = job.result() if executor else _run_search(*job)
-                if all(finished) or _problem._clock() >= deadline:
+                if all(finished) or stop.time_up(share=share):
                     break
                 rec = _recombine(cost, scores, starts, ends, budgets, wps, vclass, searches,
                                  pack_checks // 3)
@@ -201,7 +203,7 @@ def solve_team_orienteering(
     if pool_size > 0 and wps.size > 0:
         # what is left of the time limit caps the final packing (only when the limit, not
         # the iteration budget or the stall count, ended the search)
-        left_s = t0 + time_limit_s - _problem._clock() - _PACK_MARGIN_S
+        left_s = stop.remaining_s() - _PACK_MARGIN_S
         final_checks = int(min(pack_checks, max(0.0, left_s) * _PACK_CHECKS_PER_S))
         rec = _recombine(cost, scores, starts, ends, budgets, wps, vclass, searches,
                          final_checks)
@@ -209,7 +211,15 @@ def solve_team_orienteering(
             R, L = rec[1][:2]
             routes = [list(R[k, : L[k]]) for k in range(m)]
     iterations = sum(s.iterations for s in searches)
-    sol = _solution(cost, scores, routes, Method.ILS, iterations, _problem._clock() - t_call)
+    reason = None
+    if wps.size > 0 and total_iter == 0:
+        reason = StopReason.ITERATIONS
+    elif wps.size > 0:
+        # a worker left unfinished was cut off by the time limit between pool rounds
+        reasons = {StopReason.TIME if s.stopped is None else s.stopped for s in searches}
+        reason = next(r for r in (StopReason.TIME, StopReason.ITERATIONS,
+                                  StopReason.NO_IMPROVEMENT) if r in reasons)
+    sol = _solution(cost, scores, routes, Method.ILS, iterations, stop.clock() - t_call, reason)
     _assert_feasible(sol, budgets)
     return sol
 
@@ -222,3 +232,19 @@ def warm_up_kernels() -> None:
     cost = np.hypot(*(pts[:, None, :] - pts[None, :, :]).transpose(2, 0, 1))
     solve_team_orienteering(cost, np.ones(4), [0, 0], [3, 3], [3.0, 3.0], max_iterations=20,
                             workers=1)
+
+
+def _stopping_criterion(stop, time_limit_s, max_iterations, stall_iterations):
+    """The criterion of a solve: ``stop``, or one built from the three limits."""
+    if stop is None:
+        return StoppingCriterion(5.0 if time_limit_s is None else time_limit_s,
+                                 max_iterations, stall_iterations)
+    if not isinstance(stop, StoppingCriterion):
+        raise InputError(f"stop: must be a StoppingCriterion, got {stop!r}")
+    given = [name for name, v in (("time_limit_s", time_limit_s),
+                                  ("max_iterations", max_iterations),
+                                  ("stall_iterations", stall_iterations)) if v is not None]
+    if given:
+        raise InputError(f"stop: must be given without {', '.join(given)} (it holds them), "
+                         f"got both")
+    return stop
