@@ -45,14 +45,7 @@ def find_span(breaks, tau):
         return 0
     if tau >= bn:
         return n - 1
-    s = int((tau - b0) * (n / (bn - b0)))
-    if s > n - 1:
-        s = n - 1
-    while s > 0 and tau < breaks[s]:
-        s -= 1
-    while s < n - 1 and tau >= breaks[s + 1]:
-        s += 1
-    return s
+    return _span_guess(breaks, tau, b0, n / (bn - b0), n, False)
 
 
 @njit(cache=True, inline="always")
@@ -78,6 +71,27 @@ def _span_guess(breaks, tau, b0, scale, n, uniform):
     while s < n - 1 and tau >= breaks[s + 1]:
         s += 1
     return s
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _span_finder(breaks):
+    """(b0, scale, n, uniform): what :func:`_span_guess` needs, hoisted out of a loop over
+    parameters."""
+    n = breaks.size - 1
+    b0 = breaks[0]
+    return b0, n / (breaks[n] - b0), n, _is_uniform(breaks)
+
+
+@njit(cache=True, inline="always")
+def horner_xy(coeffs, s, u):
+    """Position (x, y) on span ``s`` at local parameter ``u`` (Horner)."""
+    deg = coeffs.shape[1] - 1
+    x = coeffs[s, deg, 0]
+    y = coeffs[s, deg, 1]
+    for p in range(deg - 1, -1, -1):
+        x = x * u + coeffs[s, p, 0]
+        y = y * u + coeffs[s, p, 1]
+    return x, y
 
 
 @njit(cache=True, inline="always")
@@ -108,10 +122,7 @@ def eval2_at(coeffs, breaks, tau):
 def eval_pp(coeffs, breaks, tau, nu_max, out):
     """out[l, k, :] = k-th derivative of the curve at tau[l], k = 0..nu_max (Horner)."""
     deg = coeffs.shape[1] - 1
-    n = breaks.size - 1
-    b0 = breaks[0]
-    scale = n / (breaks[n] - b0)
-    uniform = _is_uniform(breaks)
+    b0, scale, n, uniform = _span_finder(breaks)
     for iq in range(tau.size):
         s = _span_guess(breaks, tau[iq], b0, scale, n, uniform)
         u = tau[iq] - breaks[s]
@@ -145,10 +156,7 @@ def eval_pp(coeffs, breaks, tau, nu_max, out):
 def eval_pos(coeffs, breaks, tau, out):
     """out[l, :] = position at tau[l] (Horner)."""
     deg = coeffs.shape[1] - 1
-    n = breaks.size - 1
-    b0 = breaks[0]
-    scale = n / (breaks[n] - b0)
-    uniform = _is_uniform(breaks)
+    b0, scale, n, uniform = _span_finder(breaks)
     for iq in range(tau.size):
         s = _span_guess(breaks, tau[iq], b0, scale, n, uniform)
         u = tau[iq] - breaks[s]
@@ -158,11 +166,7 @@ def eval_pos(coeffs, breaks, tau, out):
             out[iq, 1] = (((coeffs[s, 4, 1] * u + coeffs[s, 3, 1]) * u + coeffs[s, 2, 1]) * u
                           + coeffs[s, 1, 1]) * u + coeffs[s, 0, 1]
             continue
-        x = coeffs[s, deg, 0]
-        y = coeffs[s, deg, 1]
-        for p in range(deg - 1, -1, -1):
-            x = x * u + coeffs[s, p, 0]
-            y = y * u + coeffs[s, p, 1]
+        x, y = horner_xy(coeffs, s, u)
         out[iq, 0] = x
         out[iq, 1] = y
 

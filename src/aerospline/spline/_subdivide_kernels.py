@@ -20,21 +20,15 @@ from aerospline.spline._kernels import (
     eval2_at,
     find_span,
     fine_param_at_length,
+    horner_xy,
 )
 
 
 @njit(cache=True, inline="always")
 def _position(coeffs, breaks, tau):
     """Curve position (x, y) at one parameter (Horner)."""
-    deg = coeffs.shape[1] - 1
     s = find_span(breaks, tau)
-    u = tau - breaks[s]
-    x = coeffs[s, deg, 0]
-    y = coeffs[s, deg, 1]
-    for p in range(deg - 1, -1, -1):
-        x = x * u + coeffs[s, p, 0]
-        y = y * u + coeffs[s, p, 1]
-    return x, y
+    return horner_xy(coeffs, s, tau - breaks[s])
 
 
 #: Position and first two derivatives at one parameter: the core kernel.

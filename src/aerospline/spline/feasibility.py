@@ -227,15 +227,54 @@ def wind_flight_quantities(derivs, airspeed_mps: float, wind_ne_mps, *,
     return WindFlightQuantities(FlightQuantities(*out[:7]), out[7], out[8])
 
 
+@njit(cache=True, inline="always")
+def _curvature_rates(d, i):
+    """Curvature of the path at row ``i`` of ``d`` (r and its parametric derivatives) and its
+    first two arc-length derivatives (Eq. 11 and its rates), as (q, kappa, kappa_s,
+    kappa_ss) with q = |r'|^2; at a cusp (q = 0) the three rates are NaN."""
+    x1, y1 = d[i, 1, 0], d[i, 1, 1]
+    x2, y2 = d[i, 2, 0], d[i, 2, 1]
+    x3, y3 = d[i, 3, 0], d[i, 3, 1]
+    x4, y4 = d[i, 4, 0], d[i, 4, 1]
+    q = x1 * x1 + y1 * y1
+    if q == 0.0:
+        return q, np.nan, np.nan, np.nan
+    q1 = 2.0 * (x1 * x2 + y1 * y2)
+    q2 = 2.0 * (x2 * x2 + y2 * y2 + x1 * x3 + y1 * y3)
+    c = x1 * y2 - y1 * x2
+    c1 = x1 * y3 - y1 * x3
+    c2 = (x2 * y3 - y2 * x3) + (x1 * y4 - y1 * x4)
+    w = np.sqrt(q)
+    q32 = q * w
+    q52 = q32 * q
+    q72 = q52 * q
+    kappa = c / q32
+    k1 = c1 / q32 - 1.5 * c * q1 / q52
+    k2 = c2 / q32 - 3.0 * c1 * q1 / q52 - 1.5 * c * q2 / q52 + 3.75 * c * q1 * q1 / q72
+    k_s = k1 / w
+    k_ss = k2 / q - k1 * q1 / (2.0 * q * q)
+    return q, kappa, k_s, k_ss
+
+
+@njit(cache=True, inline="always")
+def _store_bank_rows(out, i, kappa, k_s, tan_bank, p, p_dot, l_p, l_da):
+    """Rows 1-6 of column ``i`` in FlightQuantities order: kappa, kappa_s, phi = atan(tan_bank)
+    (Eq. 12), p (Eq. 13), p_dot and the aileron control delta_a = (p_dot - L_p p) / L_da
+    (Eq. 1)."""
+    out[1, i] = kappa
+    out[2, i] = k_s
+    out[3, i] = np.arctan(tan_bank)
+    out[4, i] = p
+    out[5, i] = p_dot
+    out[6, i] = (p_dot - l_p * p) / l_da
+
+
 @njit(cache=True)
 def _wind_kernel(d, va, wn, we, l_p, l_da, g, out):
     """Row-wise formulas of :func:`wind_flight_quantities`; rows: FlightQuantities, tan, V_g."""
     for i in range(d.shape[0]):
         x1, y1 = d[i, 1, 0], d[i, 1, 1]
-        x2, y2 = d[i, 2, 0], d[i, 2, 1]
-        x3, y3 = d[i, 3, 0], d[i, 3, 1]
-        x4, y4 = d[i, 4, 0], d[i, 4, 1]
-        q = x1 * x1 + y1 * y1
+        q, kappa, k_s, k_ss = _curvature_rates(d, i)
         theta = np.arctan2(y1, x1)
         ct, st = np.cos(theta), np.sin(theta)
         wa = wn * ct + we * st
@@ -251,20 +290,6 @@ def _wind_kernel(d, va, wn, we, l_p, l_da, g, out):
             for k in range(9):
                 out[k, i] = np.nan
             continue
-        q1 = 2.0 * (x1 * x2 + y1 * y2)
-        q2 = 2.0 * (x2 * x2 + y2 * y2 + x1 * x3 + y1 * y3)
-        c = x1 * y2 - y1 * x2
-        c1 = x1 * y3 - y1 * x3
-        c2 = (x2 * y3 - y2 * x3) + (x1 * y4 - y1 * x4)
-        w = np.sqrt(q)
-        q32 = q * w
-        q52 = q32 * q
-        q72 = q52 * q
-        kappa = c / q32
-        k1 = c1 / q32 - 1.5 * c * q1 / q52
-        k2 = c2 / q32 - 3.0 * c1 * q1 / q52 - 1.5 * c * q2 / q52 + 3.75 * c * q1 * q1 / q72
-        k_s = k1 / w
-        k_ss = k2 / q - k1 * q1 / (2.0 * q * q)
         # derivatives in theta of r, V_g and G = V_g^2 / r
         r_t = -wc * wa / r
         r_tt = -((wa * wa - wc * wc) / r + wc * wc * wa * wa / (r * r * r))
@@ -284,12 +309,7 @@ def _wind_kernel(d, va, wn, we, l_p, l_da, g, out):
         p = cos2 * a_dot
         p_dot = cos2 * a_ddot - 2.0 * a * cos2 * cos2 * a_dot * a_dot
         out[0, i] = np.arctan2(vg * st - we, vg * ct - wn)  # air heading
-        out[1, i] = kappa
-        out[2, i] = k_s
-        out[3, i] = np.arctan(a)
-        out[4, i] = p
-        out[5, i] = p_dot
-        out[6, i] = (p_dot - l_p * p) / l_da
+        _store_bank_rows(out, i, kappa, k_s, a, p, p_dot, l_p, l_da)
         out[7, i] = a
         out[8, i] = vg
 
@@ -298,41 +318,18 @@ def _wind_kernel(d, va, wn, we, l_p, l_da, g, out):
 def _flight_kernel(d, v, l_p, l_da, g, out):
     """Row-wise formulas of :func:`flight_quantities`; out rows in FlightQuantities order."""
     for i in range(d.shape[0]):
-        x1, y1 = d[i, 1, 0], d[i, 1, 1]
-        x2, y2 = d[i, 2, 0], d[i, 2, 1]
-        x3, y3 = d[i, 3, 0], d[i, 3, 1]
-        x4, y4 = d[i, 4, 0], d[i, 4, 1]
-        q = x1 * x1 + y1 * y1
-        q1 = 2.0 * (x1 * x2 + y1 * y2)
-        q2 = 2.0 * (x2 * x2 + y2 * y2 + x1 * x3 + y1 * y3)
-        c = x1 * y2 - y1 * x2
-        c1 = x1 * y3 - y1 * x3
-        c2 = (x2 * y3 - y2 * x3) + (x1 * y4 - y1 * x4)
-        out[0, i] = np.arctan2(y1, x1)
+        out[0, i] = np.arctan2(d[i, 1, 1], d[i, 1, 0])
+        q, kappa, k_s, k_ss = _curvature_rates(d, i)
         if q == 0.0:  # cusp: curvature and its rates undefined
             for k in range(1, 7):
                 out[k, i] = np.nan
             continue
-        w = np.sqrt(q)
-        q32 = q * w
-        q52 = q32 * q
-        q72 = q52 * q
-        kappa = c / q32
-        k1 = c1 / q32 - 1.5 * c * q1 / q52
-        k2 = c2 / q32 - 3.0 * c1 * q1 / q52 - 1.5 * c * q2 / q52 + 3.75 * c * q1 * q1 / q72
-        k_s = k1 / w
-        k_ss = k2 / q - k1 * q1 / (2.0 * q * q)
         a = v * v * kappa / g
         cos2 = 1.0 / (1.0 + a * a)
         a_dot = v * v * v * k_s / g  # d/dt of V^2 kappa / g
         p = cos2 * a_dot
         p_dot = cos2 * v * v * v * v * k_ss / g - 2.0 * a * cos2 * cos2 * a_dot * a_dot
-        out[1, i] = kappa
-        out[2, i] = k_s
-        out[3, i] = np.arctan(a)
-        out[4, i] = p
-        out[5, i] = p_dot
-        out[6, i] = (p_dot - l_p * p) / l_da
+        _store_bank_rows(out, i, kappa, k_s, a, p, p_dot, l_p, l_da)
 
 
 class LimitKind(enum.Enum):
