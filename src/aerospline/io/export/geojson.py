@@ -7,17 +7,15 @@ import math
 from collections.abc import Sequence
 from pathlib import Path
 
-from aerospline.errors import InputError
 from aerospline.io.export.geometry import (
     _buffered_ne_m,
     _ccw_ring,
-    _check_vehicles,
+    _checked_inputs,
     _colour,
-    _Geo,
     _light,
     _line_of,
 )
-from aerospline.io.export.inputs import DetectionExport, VehicleExport, _finite
+from aerospline.io.export.inputs import DetectionExport, VehicleExport
 from aerospline.io.geodesy import origin_to_deg
 from aerospline.mission.spec import LocationKind, Mission
 
@@ -40,15 +38,11 @@ def geojson_document(mission: Mission, vehicles: Sequence[VehicleExport] = (),
     LineString), ``detection`` (Point with ``time_s``, ``vehicle``, ``target``).
 
     Lines are thinned by Douglas–Peucker to ``line_tolerance_m`` (0 keeps every sample).
-
-    Raises
-    ------
-    InputError
-        The mission has no ``origin``, a vehicle id is unknown.
+    Raises InputError where the input is not what the exports take (the mission has no
+    ``origin``, a vehicle id is unknown).
     """
-    geo = _Geo(mission)
-    vehicles = _check_vehicles(mission, vehicles)
-    tol = _finite(line_tolerance_m, "line_tolerance_m", non_negative=True)
+    geo, vehicles, detections, tol = _checked_inputs(mission, vehicles, detections,
+                                                     line_tolerance_m)
     feats: list[dict] = []
 
     def polygon(ne, **props):
@@ -96,10 +90,7 @@ def geojson_document(mission: Mission, vehicles: Sequence[VehicleExport] = (),
             line(o.circle_ne_m(), kind="orbit", vehicle=v.vehicle_id, target=o.target_id,
                  radius_m=o.radius_m, duration_s=o.duration_s, start_s=o.start_s,
                  clockwise=o.clockwise, stroke=stroke)
-    for k, d in enumerate(detections):
-        if not isinstance(d, DetectionExport):
-            raise InputError(f"detections[{k}]: must be a DetectionExport, "
-                             f"got {type(d).__name__}")
+    for d in detections:
         point(d.pos_ne_m, kind="detection", time_s=d.time_s, vehicle=d.vehicle_id,
               target=d.target_id, range_m=d.range_m, confirmed_s=d.confirmed_s)
     lat0, lon0 = origin_to_deg(geo.origin)

@@ -13,6 +13,7 @@ from aerospline.io.export.inputs import (
     COORD_DECIMALS,
     SAMPLE_SPACING_M,
     WAYPOINT_TOLERANCE_M,
+    DetectionExport,
     TrajectorySpan,
     VehicleExport,
     _finite,
@@ -202,6 +203,23 @@ def _check_vehicles(mission: Mission, vehicles: Sequence[VehicleExport]) -> list
         mission.vehicle(v.vehicle_id)
         out.append(v)
     return out
+
+
+def _checked_inputs(mission: Mission, vehicles: Sequence[VehicleExport],
+                    detections: Sequence[DetectionExport], line_tolerance_m: float):
+    """The common set-up of the map exports: (geodetic frame, vehicles, detections,
+    line tolerance m), each checked. InputError when the mission has no origin, a vehicle is
+    not a VehicleExport or names a vehicle the mission lacks, a detection is not a
+    DetectionExport, or the tolerance is not a finite number >= 0."""
+    geo = _Geo(mission)
+    vehicles = _check_vehicles(mission, vehicles)
+    tol = _finite(line_tolerance_m, "line_tolerance_m", non_negative=True)
+    detections = list(detections)
+    for k, d in enumerate(detections):
+        if not isinstance(d, DetectionExport):
+            raise InputError(f"detections[{k}]: must be a DetectionExport, "
+                             f"got {type(d).__name__}")
+    return geo, vehicles, detections, tol
 
 
 def _colour(mission: Mission, vehicle_id: str) -> str:

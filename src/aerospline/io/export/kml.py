@@ -6,17 +6,15 @@ import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from pathlib import Path
 
-from aerospline.errors import InputError
 from aerospline.io.export.geometry import (
     _buffered_ne_m,
     _ccw_ring,
-    _check_vehicles,
+    _checked_inputs,
     _colour,
-    _Geo,
     _light,
     _line_of,
 )
-from aerospline.io.export.inputs import COORD_DECIMALS, DetectionExport, VehicleExport, _finite
+from aerospline.io.export.inputs import COORD_DECIMALS, DetectionExport, VehicleExport
 from aerospline.mission.spec import LocationKind, Mission
 
 KML_NS = "http://www.opengis.net/kml/2.2"
@@ -37,16 +35,11 @@ def kml_document(mission: Mission, vehicles: Sequence[VehicleExport] = (),
     Folders: the airspace (area and zones with closed, counter-clockwise outer rings, clamped
     to the ground), the targets' probable locations, and one folder per vehicle with its planned
     trajectories and flown track (``relativeToGround`` at ``Mission.altitude_m``), its orbits
-    and detections. One style per vehicle.
-
-    Raises
-    ------
-    InputError
-        The mission has no ``origin``, a vehicle id is unknown.
+    and detections. One style per vehicle. InputError as for
+    :func:`~aerospline.io.export.geojson.geojson_document`.
     """
-    geo = _Geo(mission)
-    vehicles = _check_vehicles(mission, vehicles)
-    tol = _finite(line_tolerance_m, "line_tolerance_m", non_negative=True)
+    geo, vehicles, detections, tol = _checked_inputs(mission, vehicles, detections,
+                                                     line_tolerance_m)
     alt = mission.altitude_m
     ET.register_namespace("", KML_NS)
 
@@ -151,10 +144,7 @@ def kml_document(mission: Mission, vehicles: Sequence[VehicleExport] = (),
             point(tg, f"{t.id} (truth)", "truth", t.true_location_ne_m)
     by_vehicle = {v.vehicle_id: v for v in vehicles}
     dets: dict[str, list[DetectionExport]] = {}
-    for k, d in enumerate(detections):
-        if not isinstance(d, DetectionExport):
-            raise InputError(f"detections[{k}]: must be a DetectionExport, "
-                             f"got {type(d).__name__}")
+    for d in detections:
         mission.vehicle(d.vehicle_id)
         dets.setdefault(d.vehicle_id, []).append(d)
     for mv in mission.vehicles:
