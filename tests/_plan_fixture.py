@@ -16,31 +16,26 @@ from aerospline.model import airframe_preset
 from aerospline.spline import Mark, Trajectory
 from aerospline.spline.fit import fit_path
 
-MISSION_TEXT = """\
-format: aerospline.mission/1
-name: fixture-two-uav
-altitude_m: 100
-area:
-  - {north_m: -3000, east_m: -3000}
-  - {north_m: -3000, east_m: 3000}
-  - {north_m: 3000, east_m: 3000}
-  - {north_m: 3000, east_m: -3000}
-wind: {speed_mps: 5, from_deg: 45, gust_mps: 0.5}
-network: {rate_hz: 5, packet_loss: 0.1, range_m: null}
-vehicles:
-  - id: uav1
-    airframe: rascal
-    start: {north_m: 0, east_m: 0, heading_deg: 0}
-    time_budget_s: 900
-  - id: uav2
-    airframe: rascal
-    start: {north_m: 0, east_m: 400, heading_deg: 0}
-    time_budget_s: 900
-targets:
-  - id: T1
-    locations:
-      - {north_m: 1200, east_m: 0}
-"""
+
+def _mission_text(name: str, altitude_m: int, corners_m: tuple[int, int], wind: str,
+                  network: str, vehicles: list[tuple[str, str, int]]) -> str:
+    """A mission file: a square area from corner (lo, lo) to (hi, hi), the vehicles (id,
+    airframe, start east m) side by side heading north with 900 s each, and one target T1 at
+    1200 m north."""
+    lo, hi = corners_m
+    area = "".join(f"  - {{north_m: {n}, east_m: {e}}}\n"
+                   for n, e in ((lo, lo), (lo, hi), (hi, hi), (hi, lo)))
+    fleet = "".join(f"  - id: {vid}\n    airframe: {af}\n    start: {{north_m: 0, east_m: {e}, "
+                    f"heading_deg: 0}}\n    time_budget_s: 900\n" for vid, af, e in vehicles)
+    return (f"format: aerospline.mission/1\nname: {name}\naltitude_m: {altitude_m}\narea:\n"
+            f"{area}wind: {wind}\nnetwork: {network}\nvehicles:\n{fleet}targets:\n"
+            f"  - id: T1\n    locations:\n      - {{north_m: 1200, east_m: 0}}\n")
+
+
+MISSION_TEXT = _mission_text(
+    "fixture-two-uav", 100, (-3000, 3000), "{speed_mps: 5, from_deg: 45, gust_mps: 0.5}",
+    "{rate_hz: 5, packet_loss: 0.1, range_m: null}",
+    [("uav1", "rascal", 0), ("uav2", "rascal", 400)])
 
 
 def turn_path(start_ne_m, psi0_rad: float, moves, step_m: float = 5.0) -> np.ndarray:
@@ -80,6 +75,16 @@ def fit_legs(points_ne_m, split_rows, speed_mps: float, *, tolerance_m: float = 
     return Trajectory.of(pieces, speed_mps), tuple(ends[:-1]), points_ne_m[list(split_rows)]
 
 
+def _vehicle_plan(vid: str, airframe, pts, split_rows, speed_mps: float) -> VehiclePlan:
+    """The fitted legs of ``pts`` split at ``split_rows``, one visit of target T1 (location k
+    for the k-th split) where each leg ends, a 900 s budget."""
+    traj, sgp, sg_pts = fit_legs(pts, split_rows, speed_mps)
+    ends = traj.piece_start_m[[j + 1 for j in sgp]] / speed_mps
+    marks = [Mark(j, SubGoalVisit("T1", k, sg_pts[k], float(ends[k])))
+             for k, j in enumerate(sgp)]
+    return VehiclePlan(vid, airframe, traj.with_marks(marks), 900.0, None, pts)
+
+
 def two_vehicle_plan(*, scale: float = 1.0) -> Plan:
     """Two Rascals on racetrack-like routes with two sub-goals each (about 3.3 and 3.0 km)."""
     specs = {
@@ -94,13 +99,8 @@ def two_vehicle_plan(*, scale: float = 1.0) -> Plan:
     for vid, (start, psi0, moves, v) in specs.items():
         pts = turn_path(start, psi0, moves)
         n = len(pts)
-        split = [int(n * 0.35), int(n * 0.7)]
-        traj, sgp, sg_pts = fit_legs(pts, split, v)
-        ends = traj.piece_start_m[[j + 1 for j in sgp]] / v
-        marks = [Mark(j, SubGoalVisit("T1", k, sg_pts[k], float(ends[k])))
-                 for k, j in enumerate(sgp)]
-        vehicles[vid] = VehiclePlan(vid, airframe_preset("rascal"), traj.with_marks(marks),
-                                    900.0, None, pts)
+        vehicles[vid] = _vehicle_plan(vid, airframe_preset("rascal"), pts,
+                                      [int(n * 0.35), int(n * 0.7)], v)
     return Plan("fixture-two-uav", "T1", vehicles, 0.1, MISSION_TEXT)
 
 
@@ -109,36 +109,13 @@ def write_fixture_plan(path, **kw) -> Path:
     return write_plan_dir(path, two_vehicle_plan(**kw))
 
 
-MIXED_MISSION_TEXT = """\
-format: aerospline.mission/1
-name: fixture-mixed-team
-altitude_m: 300
-area:
-  - {north_m: -3000, east_m: -3000}
-  - {north_m: -3000, east_m: 4000}
-  - {north_m: 4000, east_m: 4000}
-  - {north_m: 4000, east_m: -3000}
-wind: {speed_mps: 4, from_deg: 120, gust_mps: 0.5}
-network: {rate_hz: 5, packet_loss: 0.2, range_m: null}
-vehicles:
-  - id: rascal1
-    airframe: rascal
-    start: {north_m: 0, east_m: 0, heading_deg: 0}
-    time_budget_s: 900
-  - id: cub1
-    airframe: j3cub
-    start: {north_m: 0, east_m: 400, heading_deg: 0}
-    time_budget_s: 900
-  - id: slow1
-    airframe: {name: slow, speed_mps: 21, min_speed_mps: 16, max_speed_mps: 26,
-               max_bank_deg: 28, max_roll_rate_dps: 35, roll_time_constant_s: 0.5}
-    start: {north_m: 0, east_m: 800, heading_deg: 0}
-    time_budget_s: 900
-targets:
-  - id: T1
-    locations:
-      - {north_m: 1200, east_m: 0}
-"""
+MIXED_MISSION_TEXT = _mission_text(
+    "fixture-mixed-team", 300, (-3000, 4000), "{speed_mps: 4, from_deg: 120, gust_mps: 0.5}",
+    "{rate_hz: 5, packet_loss: 0.2, range_m: null}",
+    [("rascal1", "rascal", 0), ("cub1", "j3cub", 400),
+     ("slow1", "{name: slow, speed_mps: 21, min_speed_mps: 16, max_speed_mps: 26,\n"
+               "               max_bank_deg: 28, max_roll_rate_dps: 35, "
+               "roll_time_constant_s: 0.5}", 800)])
 
 
 def mixed_team_plan() -> Plan:
@@ -157,8 +134,5 @@ def mixed_team_plan() -> Plan:
         pts = turn_path((0.0, 400.0 * k), 0.0, [("S", 500 * sc), ("T", r, np.pi / 2),
                                                  ("S", 600 * sc), ("T", r, -np.pi / 2),
                                                  ("S", 500 * sc)])
-        traj, sgp, sg_pts = fit_legs(pts, [len(pts) // 2], af.speed_mps)
-        ends = traj.piece_start_m[[j + 1 for j in sgp]] / af.speed_mps
-        marks = [Mark(sgp[0], SubGoalVisit("T1", 0, sg_pts[0], float(ends[0])))]
-        vehicles[v.id] = VehiclePlan(v.id, af, traj.with_marks(marks), 900.0, None, pts)
+        vehicles[v.id] = _vehicle_plan(v.id, af, pts, [len(pts) // 2], af.speed_mps)
     return Plan("fixture-mixed-team", "T1", vehicles, 0.1, MIXED_MISSION_TEXT)
