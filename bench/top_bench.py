@@ -33,8 +33,7 @@ BENCH_STALL = 20_000
 
 def _solve(task):
     path, time_limit_s, seed, iterations, stall, moves, workers = task
-    from aerospline.cli.top import euclidean_route_length
-    from aerospline.io.top_instance import load_top_instance
+    from aerospline.io.top_instance import euclidean_route_length, load_top_instance
     from aerospline.planning import orienteering
     from aerospline.planning.orienteering import (
         greedy_team_orienteering,

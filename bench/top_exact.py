@@ -200,7 +200,7 @@ def main(argv: list[str] | None = None) -> int:
         bound = getattr(res, "mip_dual_bound", None)
         # witness: give each covered point to the first chosen set holding it, order each
         # vehicle's points optimally and measure it as the benchmark does (math.hypot legs)
-        from aerospline.cli.top import euclidean_route_length
+        from aerospline.io.top_instance import euclidean_route_length
 
         taken: set[int] = set()
         routes, lengths = [], []

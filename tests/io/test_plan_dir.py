@@ -99,3 +99,20 @@ def test_sub_goal_count_must_match(plan_dir):
     _edit(plan_dir, lambda d: d.update(sub_goal_pieces=[0]), "uav1/trajectory.json")
     with pytest.raises(InputError, match="one index per sub-goal"):
         read_plan_dir(plan_dir)
+
+
+def test_separation_file_is_the_resolution(tmp_path, plan):
+    """write_separation writes the resolution of the plan's conflicts as separation.json, and
+    nothing for a single vehicle (no pair to separate)."""
+    from aerospline.io.plan_dir import SEPARATION, SEPARATION_FORMAT, write_separation
+
+    mission = plan.mission()
+    res = write_separation(tmp_path, plan.vehicles.values(), mission)
+    doc = json.loads((tmp_path / SEPARATION).read_text())
+    assert doc["format"] == SEPARATION_FORMAT
+    assert doc == json.loads(json.dumps({"format": SEPARATION_FORMAT, **res.to_dict()}))
+    assert {p.pair for p in res.before.pairs} == {("uav1", "uav2")}
+    alone = tmp_path / "alone"
+    alone.mkdir()
+    assert write_separation(alone, [plan.vehicles["uav1"]], mission) is None
+    assert not (alone / SEPARATION).exists()

@@ -29,6 +29,7 @@ from pathlib import Path
 
 from aerospline.cli import _options
 from aerospline.errors import InputError
+from aerospline.io.run_dir import FLIGHT_INDEX
 from aerospline.io.trajectory_json import read_trajectory
 from aerospline.io.viewer import write_viewer
 from aerospline.model.airframe import PRESETS, airframe_preset
@@ -37,8 +38,6 @@ from aerospline.spline.trajectory import Trajectory
 
 _MISSION_NAMES = ("mission.yaml", "mission.yml", "mission.json")
 _SUFFIX = ".trajectory.json"
-#: The index file of a flight folder.
-INDEX = "fly.json"
 
 
 def register(subparsers) -> None:
@@ -195,29 +194,17 @@ def aircraft_per_vehicle(trajs: dict[str, Trajectory], mission, *, airframe: str
     return out
 
 
-def write_tracks_csv(records, path: Path) -> None:
-    """All vehicles' samples in one CSV: vehicle, time_s, north_m, east_m, ... (degrees here)."""
-    import numpy as np
-
-    from aerospline.io.run_dir import write_track_csv
-    from aerospline.sim.jsbsim_backend import SAMPLE_COLUMNS
-
-    k = len(SAMPLE_COLUMNS)
-    names = [np.full(len(rec.samples), name, dtype=object) for name, rec in records.items()]
-    rows = [np.asarray(rec.samples, dtype=float).reshape(-1, k) for rec in records.values()]
-    data = np.concatenate(rows) if rows else np.zeros((0, k))
-    columns = {"vehicle": np.concatenate(names) if names else np.zeros(0, dtype=object)}
-    for j, c in enumerate(SAMPLE_COLUMNS):
-        columns[c.replace("_rad", "_deg")] = np.degrees(data[:, j]) if c.endswith("_rad") \
-            else data[:, j]
-    write_track_csv(path, columns, decimals=4)
-
-
 def run(args) -> int:
-    from aerospline.io.run_dir import check_output_folder, staged_output
+    from aerospline.io.run_dir import (
+        check_output_folder,
+        flight_summary,
+        staged_output,
+        write_flight_tracks,
+        write_json,
+    )
     from aerospline.sim.jsbsim_backend import fly_trajectories
 
-    check_output_folder(args.output, index=INDEX)
+    check_output_folder(args.output, index=FLIGHT_INDEX)
     inputs = args.inputs or ["plan"]
     trajs, mission_path = collect_trajectories(inputs)
     src = args.mission or mission_path
@@ -238,30 +225,21 @@ def run(args) -> int:
                               wind=wind, turbulence_severity=args.turbulence, seed=args.seed,
                               altitude_m=args.altitude, duration_s=args.duration,
                               capture_s=args.capture)
-    summary = report.summary()
-    ok = (summary["cross_track_rms_m"] <= args.max_rms
-          and summary["cross_track_max_m"] <= args.max_cross_track)
-    speed = math.hypot(*wind.mean_ne_mps)
-    frm = math.degrees(math.atan2(-wind.mean_ne_mps[1], -wind.mean_ne_mps[0])) % 360.0
+    summary = flight_summary(report, configs, wind=wind, follower=args.follower,
+                             capture_s=args.capture, max_rms_m=args.max_rms,
+                             max_cross_track_m=args.max_cross_track)
+    ok = summary["within_targets"]
+    speed, frm = summary["wind"]["speed_mps"], summary["wind"]["from_deg"]
     models = sorted({c.name for c in configs.values()})
-    for name, c in configs.items():
-        summary["vehicles"][name].update({
-            "aircraft": c.name, "airframe": c.airframe.name,
-            "guidance_max_bank_deg": math.degrees(c.bank_limit_rad)})
-    summary.update({"aircraft": models[0] if len(models) == 1 else models,
-                    "follower": args.follower,
-                    "wind": {"speed_mps": speed, "from_deg": frm if speed else 0.0,
-                             "gust_mps": wind.gust_std_mps},
-                    "capture_s": args.capture, "within_targets": ok})
     out = Path(args.output)
-    with staged_output(out, index=INDEX) as stage:
-        write_tracks_csv(report.records, stage / "tracks.csv")
+    with staged_output(out, index=FLIGHT_INDEX) as stage:
+        write_flight_tracks(report.records, stage / "tracks.csv")
         if not args.no_plot:
             from aerospline.viz.fly import plot_flight
 
             plot_flight(trajs, report.records, stage / "fly.png",
                         title=f"{', '.join(models)}, {args.follower}, wind {speed:.1f} m/s")
-        (stage / INDEX).write_text(json.dumps(summary, indent=1) + "\n")
+        write_json(stage / FLIGHT_INDEX, summary)
         write_viewer(stage, mission_file=args.mission or mission_path, trajectories=trajs)
     if args.json:
         print(json.dumps(summary, indent=1))

@@ -59,6 +59,7 @@ def run(args) -> int:
         plan_from_mission_plan,
         read_plan_dir,
         write_plan_dir,
+        write_separation,
     )
     from aerospline.io.run_dir import check_output_folder, staged_output
     from aerospline.mission.planner import plan_mission
@@ -69,7 +70,7 @@ def run(args) -> int:
                       time_limit_s=args.time_limit)
     with staged_output(args.output, index=INDEX) as stage:
         write_plan_dir(stage, plan_from_mission_plan(mp, mission_text=text))
-        sep = write_separation(stage, mp, mission)
+        sep = write_separation(stage, mp.vehicles, mission)
         if not args.no_plot:
             from aerospline.viz.plan import plot_plan
 
@@ -103,25 +104,6 @@ def run(args) -> int:
     return 0
 
 
-def write_separation(out: Path, mp, mission):
-    """Check the plan's separation at its nominal timing, resolve conflicts, write
-    ``DIR/separation.json`` (docs/plan-format.md). None when fewer than two vehicles fly."""
-    import json
-
-    from aerospline.mission.separation import resolve_separation
-
-    trajs = {vp.vehicle_id: vp.trajectory for vp in mp.vehicles}
-    if len(trajs) < 2:
-        return None
-    sp = mission.separation
-    res = resolve_separation(trajs, {vid: mission.altitude_of(vid) for vid in trajs},
-                             horizontal_m=sp.horizontal_m, vertical_m=sp.vertical_m,
-                             allow_layers=sp.altitude_layers)
-    doc = {"format": "aerospline.separation/1", **res.to_dict()}
-    (out / "separation.json").write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
-    return res
-
-
 def format_separation(res) -> str:
     """One line: least distance before, the actions and their cost, the verdict."""
     worst = min(res.before.pairs, key=lambda p: p.least_m)
@@ -139,4 +121,4 @@ def format_separation(res) -> str:
             f"{'resolved' if res.resolved else 'NOT resolved'}")
 
 
-__all__ = ["register", "run", "load_mission_arg", "write_separation", "format_separation"]
+__all__ = ["register", "run", "load_mission_arg", "format_separation"]

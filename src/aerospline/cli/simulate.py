@@ -35,6 +35,12 @@ import numpy as np
 
 from aerospline.cli import _options
 from aerospline.errors import InputError
+from aerospline.io.run_dir import (
+    SIMULATION_INDEX,
+    simulation_summary,
+    write_json,
+    write_simulation_logs,
+)
 from aerospline.io.viewer import write_viewer
 from aerospline.sim.follower import FollowerKind
 
@@ -127,59 +133,6 @@ def _network(args, mission, n: int):
                         rng=args.seed + 1000003), loss
 
 
-def _per_vehicle(res, names, airframes, table):
-    m = res.metrics
-    out = {}
-    for i, name in enumerate(names):
-        cap = m.capture_time_s[i]
-        sel = res.active[:, i] & (res.time_s >= cap if np.isfinite(cap) else False)
-        y = res.cross_track_m[sel, i]
-        fin = res.finish_time_s[i]
-        out[name] = {
-            "cross_track_rms_m": float(np.sqrt(np.mean(y * y))) if y.size else None,
-            "cross_track_max_m": float(np.max(np.abs(y))) if y.size else None,
-            "capture_time_s": float(cap) if np.isfinite(cap) else None,
-            "saturation_s": float(m.saturation_s[i]),
-            "planned_duration_s": float(table.timing[i][1][-1]),
-            "finish_time_s": float(fin) if np.isfinite(fin) else None,
-            "finish_north_m": float(res.finish_pos_ne_m[i, 0]) if np.isfinite(fin) else None,
-            "finish_east_m": float(res.finish_pos_ne_m[i, 1]) if np.isfinite(fin) else None,
-            "segments": int(table.vehicle_segments[i]),
-            "speed_command_min_mps": float(np.min(res.speed_command_mps[res.active[:, i], i])),
-            "speed_command_max_mps": float(np.max(res.speed_command_mps[res.active[:, i], i])),
-            "speed_min_mps": float(np.min(res.speed_mps[res.active[:, i], i])),
-            "speed_max_mps": float(np.max(res.speed_mps[res.active[:, i], i])),
-            "bank_max_deg": float(np.degrees(np.max(np.abs(res.bank_rad[res.active[:, i], i])))),
-            "airframe": airframes[i].name,
-            "airframe_max_bank_deg": math.degrees(airframes[i].max_bank_rad),
-            "airframe_speed_band_mps": [airframes[i].min_speed_mps, airframes[i].max_speed_mps],
-        }
-    return out
-
-
-#: The index file of a simulation folder.
-INDEX = "simulate.json"
-LOG_COLUMNS = ("time_s", "north_m", "east_m", "heading_deg", "bank_deg", "roll_rate_dps",
-               "speed_command_mps", "speed_mps", "cross_track_m", "xi_s", "neighbours_heard")
-
-
-def write_logs(res, names, out: Path) -> list[Path]:
-    """One CSV per vehicle (rows while it is active), degrees at this edge."""
-    from aerospline.io.run_dir import inside, write_track_csv
-
-    paths = []
-    for i, name in enumerate(names):
-        act = res.active[:, i]
-        cols = (res.time_s[act], res.pos_ne_m[act, i, 0], res.pos_ne_m[act, i, 1],
-                np.degrees(res.heading_rad[act, i]) % 360.0, np.degrees(res.bank_rad[act, i]),
-                np.degrees(res.roll_rate_radps[act, i]), res.speed_command_mps[act, i],
-                res.speed_mps[act, i], res.cross_track_m[act, i], res.xi_s[act, i],
-                np.asarray(res.neighbours[act, i]).astype(int))
-        p = inside(out, f"{name}.csv", field="vehicle id")
-        paths.append(write_track_csv(p, dict(zip(LOG_COLUMNS, cols, strict=True)), decimals=4))
-    return paths
-
-
 def run(args) -> int:
     from aerospline.coordination.segments import segment_table
     from aerospline.io.run_dir import check_output_folder, staged_output
@@ -189,7 +142,7 @@ def run(args) -> int:
         v = getattr(args, name)
         if v is not None and not (math.isfinite(v) and v >= 0):
             raise InputError(f"--{name.replace('_', '-')}: must be a number >= 0, got {v!r}")
-    check_output_folder(args.output, index=INDEX)
+    check_output_folder(args.output, index=SIMULATION_INDEX)
     names, trajs, sgp, airframes, mission = load_team(args.plan_dir)
     if not trajs:
         raise InputError("plan: must hold at least one vehicle with a trajectory, got none")
@@ -206,42 +159,14 @@ def run(args) -> int:
                     consensus_gains=TEAM_GAINS)
     res = simulate_team(table.trajectories(), airframes, maps=maps, network=net, wind=wind,
                         config=cfg)
-    m = res.metrics
-    md = m.as_dict()
-    # Arrival spread at the table's segment ends (sub-goal cuts); the maps may be finer.
-    spreads = []
-    for k, col in enumerate(table.map_segment_ends()):
-        a = res.segment_arrival_s[table.vehicle_segments > k, col]
-        a = a[np.isfinite(a)]
-        spreads.append(float(a.max() - a.min()) if a.size >= 2 else None)
-    known = [x for x in spreads if x is not None]
-    vehicles = _per_vehicle(res, names, airframes, table)
-    summary = {
-        "cross_track_rms_m": md["cross_track_rms_m"],
-        "cross_track_max_m": md["cross_track_max_m"],
-        "coordination_error_max_s": md["coordination_error_max_s"],
-        "arrival_spread_max_s": max(known) if known else None,
-        "saturation_s": float(np.max(m.saturation_s)),
-        "realtime_factor": md["realtime_factor"],
-        "vehicles": vehicles,
-        "arrival_spread_s": spreads,
-        "arrival_spread_map_intervals_max_s": md["arrival_spread_max_s"],
-        "timing": "ground-speed" if args.ground_speed_timing else "wind-aware",
-        "coordination_error_final_s": md["coordination_error_final_s"],
-        "wall_time_s": md["wall_time_s"],
-        "simulated_s": float(res.time_s[-1]),
-        "segments": {k: v for k, v in table.summary().items() if k != "free"},
-        "follower": args.follower,
-        "coordination": not args.no_coordination,
-        "wind": {"north_mps": wind.mean_ne_mps[0], "east_mps": wind.mean_ne_mps[1],
-                 "gust_mps": wind.gust_std_mps},
-        "packet_loss": loss,
-        "packets": {"sent": int(net.sent.sum()), "delivered": int(net.delivered.sum())},
-        "airframes": {name: a.name for name, a in zip(names, airframes, strict=True)},
-    }
+    summary = simulation_summary(res, table, names=names, airframes=airframes, wind=wind,
+                                 network=net, packet_loss=loss, follower=args.follower,
+                                 coordinate=not args.no_coordination,
+                                 ground_speed_timing=args.ground_speed_timing)
+    vehicles = summary["vehicles"]
     out = Path(args.output)
-    with staged_output(out, index=INDEX) as stage:
-        write_logs(res, names, stage)
+    with staged_output(out, index=SIMULATION_INDEX) as stage:
+        write_simulation_logs(res, names, stage)
         if not args.no_plot:
             from aerospline.viz.coordination import (
                 plot_coordination_error,
@@ -256,7 +181,7 @@ def run(args) -> int:
                         wind_ne_mps=wind.mean_ne_mps)
             plot_progress(res, stage / "progress.png", names=names)
             plot_coordination_error(res, stage / "coordination.png")
-        (stage / INDEX).write_text(json.dumps(summary, indent=1) + "\n")
+        write_json(stage / SIMULATION_INDEX, summary)
         write_viewer(stage, mission_file=args.plan_dir, default_mission=args.plan_dir is None,
                      trajectories=dict(zip(names, table.trajectories(), strict=True)),
                      segment_start_s=table.boundaries_s[:-1])
@@ -277,6 +202,7 @@ def run(args) -> int:
         print(f"  all        cross-track rms {f(summary['cross_track_rms_m'], 'm')}, max "
               f"{f(summary['cross_track_max_m'], 'm')}; coordination error max "
               f"{f(summary['coordination_error_max_s'], 's')}; arrival spread max "
-              f"{f(summary['arrival_spread_max_s'], 's')}; x{m.realtime_factor:.0f} real time; "
+              f"{f(summary['arrival_spread_max_s'], 's')}; "
+              f"x{summary['realtime_factor']:.0f} real time; "
               f"wrote {out}", file=sys.stdout)
     return 0 if finished else 1

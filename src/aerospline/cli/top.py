@@ -48,14 +48,6 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def euclidean_route_length(points, route) -> float:
-    """Route length: ``math.hypot`` of each leg, summed left to right in visiting order."""
-    total = 0.0
-    for a, b in zip(route[:-1], route[1:], strict=True):
-        total += math.hypot(points[b][0] - points[a][0], points[b][1] - points[a][1])
-    return total
-
-
 def run(args) -> int:
     if not (args.time_limit > 0.0 and math.isfinite(args.time_limit)):
         raise InputError(f"--time-limit: must be finite and > 0, got {args.time_limit}")
@@ -82,16 +74,7 @@ def run(args) -> int:
         skip_unreachable=True,
         workers=args.workers,
     )
-    pts = inst.points.tolist()
-    routes = [list(r) for r in sol.routes]
-    # The solver checks np.hypot legs; re-check with math.hypot so a reader's own sum agrees,
-    # dropping the cheapest-to-lose visits of a route if the two ever disagree at the last ulp.
-    for r in routes:
-        while r and len(r) > 2 and not euclidean_route_length(pts, r) <= inst.tmax:
-            worst = min(range(1, len(r) - 1), key=lambda i: inst.scores[r[i]])
-            del r[worst]
-        if r and not euclidean_route_length(pts, r) <= inst.tmax:
-            r.clear()
+    routes = inst.within_tmax(sol.routes)
     score = float(sum(inst.scores[v] for r in routes for v in r[1:-1]))
     seconds = time.perf_counter() - t0
     if args.json:
@@ -102,7 +85,7 @@ def run(args) -> int:
               f"({sol.method.value}, {sol.iterations} iterations, {seconds:.2f} s)")
         for k, r in enumerate(routes):
             if r:
-                length = euclidean_route_length(pts, r)
+                length = inst.route_length(r)
                 print(f"  vehicle {k}: length {length:.4f}: " + " ".join(str(v) for v in r))
             else:
                 print(f"  vehicle {k}: idle (end out of reach)")

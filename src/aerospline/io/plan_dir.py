@@ -10,14 +10,15 @@ mission's local frame (x north, y east, m); all errors name the file and the fie
 :class:`~aerospline.mission.plan.VehiclePlan` (the sub-goals are marks on the trajectory);
 :func:`write_plan_dir` writes one. Each vehicle's airframe is the mission file's when
 ``mission.yaml`` names the vehicle, else the parameters stored in ``plan.json``, else the
-preset of that name.
+preset of that name. :func:`write_separation` writes ``DIR/separation.json``, the plan's
+separation at its nominal timing.
 """
 
 from __future__ import annotations
 
 import json
 import math
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -25,18 +26,21 @@ import numpy as np
 
 from aerospline.errors import InputError
 from aerospline.io.path_csv import read_path_csv, write_path_csv
-from aerospline.io.run_dir import inside
+from aerospline.io.run_dir import inside, write_json
 from aerospline.io.trajectory_json import trajectory_from_dict, trajectory_to_dict
 from aerospline.mission.plan import SubGoalVisit, VehiclePlan
 from aerospline.model.airframe import Airframe, airframe_preset
 from aerospline.spline.trajectory import Mark, Trajectory
 
 __all__ = ["FORMAT", "Plan", "VehiclePlan", "plan_from_mission_plan", "read_plan_dir",
-           "write_plan_dir"]
+           "write_plan_dir", "write_separation"]
 
 FORMAT = "aerospline.plan/1"
 INDEX = "plan.json"
 MISSION = "mission.yaml"
+#: The plan's separation check and resolution (written by :func:`write_separation`).
+SEPARATION = "separation.json"
+SEPARATION_FORMAT = "aerospline.separation/1"
 #: Largest distance between a sub-goal and the end of the piece said to end at it, m.
 SUB_GOAL_TOL_M = 25.0
 
@@ -305,10 +309,29 @@ def write_plan_dir(path, plan: Plan) -> Path:
             "path": pfile if vp.path_ne_m is not None else None,
         }
     index.update(plan.extra)
-    (root / INDEX).write_text(json.dumps(index, indent=1) + "\n")
+    write_json(root / INDEX, index)
     if plan.mission_text is not None:
         (root / MISSION).write_text(plan.mission_text, encoding="utf-8")
     return root
+
+
+def write_separation(path, vehicles: Iterable[VehiclePlan], mission):
+    """Check the separation of the vehicles' plans at their nominal timing, resolve the
+    conflicts (:func:`aerospline.mission.separation.resolve_separation`, with the mission's
+    minima and altitudes) and write ``path/separation.json`` (docs/plan-format.md). Returns
+    the resolution, or None (nothing written) when fewer than two vehicles fly."""
+    from aerospline.mission.separation import resolve_separation
+
+    trajs = {vp.vehicle_id: vp.trajectory for vp in vehicles}
+    if len(trajs) < 2:
+        return None
+    sp = mission.separation
+    res = resolve_separation(trajs, {vid: mission.altitude_of(vid) for vid in trajs},
+                             horizontal_m=sp.horizontal_m, vertical_m=sp.vertical_m,
+                             allow_layers=sp.altitude_layers)
+    doc = {"format": SEPARATION_FORMAT, **res.to_dict()}
+    write_json(Path(path) / SEPARATION, doc)
+    return res
 
 
 def _visit_dict(v: SubGoalVisit, arrival_s: float) -> dict:

@@ -19,6 +19,12 @@ The run folder (:func:`write_run_dir`): ``summary.json``, ``events.jsonl``,
 ``trajectories/<vehicle>_p<phase>.json``, ``messages/<vehicle>_p<phase>.bin``,
 ``<vehicle>.csv`` (:func:`write_track_csv`), the figures (drawn by a function the caller
 passes in: io does not draw) and the geographic exports of :mod:`aerospline.io.export`.
+
+The simulation folder of ``simulate`` (:func:`simulation_summary`, :func:`write_simulation_logs`)
+and the flight folder of ``fly`` (:func:`flight_summary`, :func:`write_flight_tracks`) use the
+run summary's names where a figure means the same (``cross_track_rms_m``,
+``cross_track_max_m``, ``coordination_error_max_s``, ``arrival_spread_max_s``,
+``realtime_factor``, ``wall_time_s``, ``vehicles``).
 """
 
 from __future__ import annotations
@@ -38,16 +44,24 @@ import numpy as np
 from aerospline.errors import InputError
 
 __all__ = [
+    "FLIGHT_INDEX",
     "RUN_LOG_COLUMNS",
+    "SIMULATION_INDEX",
+    "SIMULATION_LOG_COLUMNS",
     "SUMMARY",
     "check_output_file",
     "check_output_folder",
+    "flight_summary",
     "inside",
+    "simulation_summary",
     "staged_output",
     "summary_dict",
-    "write_run_dir",
     "write_file_whole",
+    "write_flight_tracks",
+    "write_json",
+    "write_run_dir",
     "write_run_files",
+    "write_simulation_logs",
     "write_track_csv",
 ]
 
@@ -56,6 +70,14 @@ SUMMARY = "summary.json"
 #: Columns of a run folder's ``<vehicle>.csv`` (degrees at this edge).
 RUN_LOG_COLUMNS = ("time_s", "north_m", "east_m", "heading_deg", "bank_deg", "speed_mps",
                    "speed_command_mps", "cross_track_m", "phase")
+#: The index file of a simulation folder (``simulate``).
+SIMULATION_INDEX = "simulate.json"
+#: Columns of a simulation folder's ``<vehicle>.csv`` (degrees at this edge).
+SIMULATION_LOG_COLUMNS = ("time_s", "north_m", "east_m", "heading_deg", "bank_deg",
+                          "roll_rate_dps", "speed_command_mps", "speed_mps", "cross_track_m",
+                          "xi_s", "neighbours_heard")
+#: The index file of a flight folder (``fly``).
+FLIGHT_INDEX = "fly.json"
 _PARTIAL = ".partial"
 
 
@@ -223,7 +245,15 @@ def _replace(stage: Path, target: Path) -> None:
     shutil.rmtree(aside, ignore_errors=True)
 
 
-# -- CSV tracks --------------------------------------------------------------------------------
+# -- index files and CSV tracks ---------------------------------------------------------------
+
+def write_json(path, doc) -> Path:
+    """Write ``doc`` as indented JSON (one space) with a final newline; returns ``path``. The
+    index files of every output folder are written this way."""
+    path = Path(path)
+    path.write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
+    return path
+
 
 def write_track_csv(path, columns: Mapping[str, np.ndarray], *, decimals: int = 4) -> Path:
     """Write equal-length columns as a CSV with a header row; returns ``path``.
@@ -346,5 +376,140 @@ def write_run_dir(result, out, *,
     mission = result.mission
     s["exports"] = ([p.name for p in write_exports(out, mission, result)]
                     if mission.origin is not None else [])
-    (out / SUMMARY).write_text(json.dumps(s, indent=1) + "\n")
+    write_json(out / SUMMARY, s)
     return s
+
+
+# -- the simulation folder (``simulate``) -----------------------------------------------------
+
+def write_simulation_logs(res, names, out: Path) -> list[Path]:
+    """One CSV per vehicle of a :class:`~aerospline.sim.simulate.SimResult` (rows while it is
+    active; :data:`SIMULATION_LOG_COLUMNS`, degrees at this edge); the paths written."""
+    paths = []
+    for i, name in enumerate(names):
+        act = res.active[:, i]
+        cols = (res.time_s[act], res.pos_ne_m[act, i, 0], res.pos_ne_m[act, i, 1],
+                np.degrees(res.heading_rad[act, i]) % 360.0, np.degrees(res.bank_rad[act, i]),
+                np.degrees(res.roll_rate_radps[act, i]), res.speed_command_mps[act, i],
+                res.speed_mps[act, i], res.cross_track_m[act, i], res.xi_s[act, i],
+                np.asarray(res.neighbours[act, i]).astype(int))
+        p = inside(out, f"{name}.csv", field="vehicle id")
+        paths.append(write_track_csv(p, dict(zip(SIMULATION_LOG_COLUMNS, cols, strict=True)),
+                                     decimals=4))
+    return paths
+
+
+def _simulated_vehicles(res, names, airframes, table) -> dict:
+    m = res.metrics
+    out = {}
+    for i, name in enumerate(names):
+        cap = m.capture_time_s[i]
+        sel = res.active[:, i] & (res.time_s >= cap if np.isfinite(cap) else False)
+        y = res.cross_track_m[sel, i]
+        fin = res.finish_time_s[i]
+        act = res.active[:, i]
+        out[name] = {
+            "cross_track_rms_m": float(np.sqrt(np.mean(y * y))) if y.size else None,
+            "cross_track_max_m": float(np.max(np.abs(y))) if y.size else None,
+            "capture_time_s": float(cap) if np.isfinite(cap) else None,
+            "saturation_s": float(m.saturation_s[i]),
+            "planned_duration_s": float(table.timing[i][1][-1]),
+            "finish_time_s": float(fin) if np.isfinite(fin) else None,
+            "finish_north_m": float(res.finish_pos_ne_m[i, 0]) if np.isfinite(fin) else None,
+            "finish_east_m": float(res.finish_pos_ne_m[i, 1]) if np.isfinite(fin) else None,
+            "segments": int(table.vehicle_segments[i]),
+            "speed_command_min_mps": float(np.min(res.speed_command_mps[act, i])),
+            "speed_command_max_mps": float(np.max(res.speed_command_mps[act, i])),
+            "speed_min_mps": float(np.min(res.speed_mps[act, i])),
+            "speed_max_mps": float(np.max(res.speed_mps[act, i])),
+            "bank_max_deg": float(np.degrees(np.max(np.abs(res.bank_rad[act, i])))),
+            "airframe": airframes[i].name,
+            "airframe_max_bank_deg": math.degrees(airframes[i].max_bank_rad),
+            "airframe_speed_band_mps": [airframes[i].min_speed_mps, airframes[i].max_speed_mps],
+        }
+    return out
+
+
+def simulation_summary(res, table, *, names, airframes, wind, network, packet_loss: float,
+                       follower: str, coordinate: bool, ground_speed_timing: bool) -> dict:
+    """``simulate.json``: the figures of a team flight in the planar simulator.
+
+    ``res`` is the :class:`~aerospline.sim.simulate.SimResult`, ``table`` the segment table
+    it flew, ``network`` the lossy network (its packet counts), ``wind`` the simulator's
+    wind. The arrival spread is taken at the table's segment ends (the sub-goal cuts), over
+    every end reached by two or more vehicles; the maps' finer intervals give
+    ``arrival_spread_map_intervals_max_s``.
+    """
+    m = res.metrics
+    md = m.as_dict()
+    spreads = []
+    for k, col in enumerate(table.map_segment_ends()):
+        a = res.segment_arrival_s[table.vehicle_segments > k, col]
+        a = a[np.isfinite(a)]
+        spreads.append(float(a.max() - a.min()) if a.size >= 2 else None)
+    known = [x for x in spreads if x is not None]
+    return {
+        "cross_track_rms_m": md["cross_track_rms_m"],
+        "cross_track_max_m": md["cross_track_max_m"],
+        "coordination_error_max_s": md["coordination_error_max_s"],
+        "arrival_spread_max_s": max(known) if known else None,
+        "saturation_s": float(np.max(m.saturation_s)),
+        "realtime_factor": md["realtime_factor"],
+        "vehicles": _simulated_vehicles(res, names, airframes, table),
+        "arrival_spread_s": spreads,
+        "arrival_spread_map_intervals_max_s": md["arrival_spread_max_s"],
+        "timing": "ground-speed" if ground_speed_timing else "wind-aware",
+        "coordination_error_final_s": md["coordination_error_final_s"],
+        "wall_time_s": md["wall_time_s"],
+        "simulated_s": float(res.time_s[-1]),
+        "segments": {k: v for k, v in table.summary().items() if k != "free"},
+        "follower": follower,
+        "coordination": coordinate,
+        "wind": {"north_mps": wind.mean_ne_mps[0], "east_mps": wind.mean_ne_mps[1],
+                 "gust_mps": wind.gust_std_mps},
+        "packet_loss": packet_loss,
+        "packets": {"sent": int(network.sent.sum()), "delivered": int(network.delivered.sum())},
+        "airframes": {name: a.name for name, a in zip(names, airframes, strict=True)},
+    }
+
+
+# -- the flight folder (``fly``) --------------------------------------------------------------
+
+def write_flight_tracks(records, path) -> Path:
+    """All vehicles' JSBSim samples in one CSV: vehicle, time_s, north_m, east_m, ...
+    (:data:`aerospline.sim.jsbsim_backend.SAMPLE_COLUMNS`, angles in degrees here)."""
+    from aerospline.sim.jsbsim_backend import SAMPLE_COLUMNS
+
+    k = len(SAMPLE_COLUMNS)
+    names = [np.full(len(rec.samples), name, dtype=object) for name, rec in records.items()]
+    rows = [np.asarray(rec.samples, dtype=float).reshape(-1, k) for rec in records.values()]
+    data = np.concatenate(rows) if rows else np.zeros((0, k))
+    columns = {"vehicle": np.concatenate(names) if names else np.zeros(0, dtype=object)}
+    for j, c in enumerate(SAMPLE_COLUMNS):
+        columns[c.replace("_rad", "_deg")] = np.degrees(data[:, j]) if c.endswith("_rad") \
+            else data[:, j]
+    return write_track_csv(path, columns, decimals=4)
+
+
+def flight_summary(report, configs, *, wind, follower: str, capture_s: float,
+                   max_rms_m: float, max_cross_track_m: float) -> dict:
+    """``fly.json``: the figures of a JSBSim flight (``report.summary()``), each vehicle's
+    aircraft, airframe and guidance bank limit (``configs``), the wind (speed and the
+    direction it blows from, degrees here) and ``within_targets`` (cross-track RMS <=
+    ``max_rms_m`` and max <= ``max_cross_track_m``)."""
+    summary = report.summary()
+    ok = (summary["cross_track_rms_m"] <= max_rms_m
+          and summary["cross_track_max_m"] <= max_cross_track_m)
+    speed = math.hypot(*wind.mean_ne_mps)
+    frm = math.degrees(math.atan2(-wind.mean_ne_mps[1], -wind.mean_ne_mps[0])) % 360.0
+    models = sorted({c.name for c in configs.values()})
+    for name, c in configs.items():
+        summary["vehicles"][name].update({
+            "aircraft": c.name, "airframe": c.airframe.name,
+            "guidance_max_bank_deg": math.degrees(c.bank_limit_rad)})
+    summary.update({"aircraft": models[0] if len(models) == 1 else models,
+                    "follower": follower,
+                    "wind": {"speed_mps": speed, "from_deg": frm if speed else 0.0,
+                             "gust_mps": wind.gust_std_mps},
+                    "capture_s": capture_s, "within_targets": ok})
+    return summary

@@ -22,7 +22,7 @@ import numpy as np
 from aerospline.errors import InputError
 from aerospline.io import limits
 
-__all__ = ["TopInstance", "load_top_instance", "parse_top_instance"]
+__all__ = ["TopInstance", "euclidean_route_length", "load_top_instance", "parse_top_instance"]
 
 
 @dataclass(frozen=True)
@@ -63,6 +63,37 @@ class TopInstance:
         """(N, N) Euclidean distances, ``np.hypot`` of the coordinate differences."""
         d = self.points[:, None, :] - self.points[None, :, :]
         return np.hypot(d[..., 0], d[..., 1])
+
+    def route_length(self, route) -> float:
+        """Length of a route of point indices: ``math.hypot`` of each leg, summed left to right
+        in visiting order (what a reader of the file would compute)."""
+        return euclidean_route_length(self.points.tolist(), route)
+
+    def within_tmax(self, routes) -> list[list[int]]:
+        """Copies of ``routes`` whose :meth:`route_length` is <= ``tmax``.
+
+        A solver checks ``np.hypot`` legs; should a route's ``math.hypot`` sum exceed ``tmax``
+        at the last ulp, its lowest-score visits are dropped until it fits (a route that cannot
+        fit even without visits becomes empty).
+        """
+        out = []
+        for r in routes:
+            r = [int(v) for v in r]
+            while len(r) > 2 and not self.route_length(r) <= self.tmax:
+                del r[min(range(1, len(r) - 1), key=lambda i: self.scores[r[i]])]
+            if r and not self.route_length(r) <= self.tmax:
+                r = []
+            out.append(r)
+        return out
+
+
+def euclidean_route_length(points, route) -> float:
+    """Route length over ``points`` (a list of (x, y)): ``math.hypot`` of each leg, summed left
+    to right in visiting order."""
+    total = 0.0
+    for a, b in zip(route[:-1], route[1:], strict=True):
+        total += math.hypot(points[b][0] - points[a][0], points[b][1] - points[a][1])
+    return total
 
 
 def _header(lines: list[str], index: int, key: str, where: str) -> str:

@@ -25,3 +25,11 @@ def save(fig, path, title: str = "") -> Path:
     fig.savefig(out, dpi=110)
     pyplot().close(fig)
     return out
+
+
+def map_axes(ax) -> None:
+    """A plan-view map: equal scale, east along x and north along y (m), a light grid."""
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("east (m)")
+    ax.set_ylabel("north (m)")
+    ax.grid(True, lw=0.3)

@@ -21,7 +21,7 @@ import numpy as np
 from aerospline.coordination.segments import SegmentTable
 from aerospline.sim.simulate import SimResult
 from aerospline.spline.trajectory import Trajectory
-from aerospline.viz._figure import pyplot, save
+from aerospline.viz._figure import map_axes, pyplot, save
 
 
 def _names(names, n):
@@ -73,10 +73,7 @@ def plot_segments(planned: Sequence[Trajectory], table: SegmentTable, path, *,
                      f"{table.shortest_s:.1f} s, subdivision error "
                      f"{table.subdivision_error_m * 100:.1f} cm)")
     for ax in (top, bottom):
-        ax.set_aspect("equal", adjustable="datalim")
-        ax.set_ylabel("north (m)")
-        ax.set_xlabel("east (m)")
-        ax.grid(True, lw=0.3)
+        map_axes(ax)
     top.legend(fontsize=8)
     return save(fig, path, title)
 
@@ -106,10 +103,7 @@ def plot_tracks(planned: Sequence[Trajectory], result: SimResult, path, *, names
     m = result.metrics
     ax.set_title(f"cross-track after capture: rms {m.cross_track_rms_m:.2f} m, "
                  f"max {m.cross_track_max_m:.2f} m")
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.set_xlabel("east (m)")
-    ax.set_ylabel("north (m)")
-    ax.grid(True, lw=0.3)
+    map_axes(ax)
     ax.legend(fontsize=8)
     return save(fig, path, title)
 

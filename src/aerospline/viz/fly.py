@@ -9,7 +9,7 @@ import numpy as np
 
 from aerospline.sim.jsbsim_backend import FlightRecord
 from aerospline.spline.trajectory import Trajectory
-from aerospline.viz._figure import pyplot, save
+from aerospline.viz._figure import map_axes, pyplot, save
 
 
 def plot_flight(planned: Mapping[str, Trajectory], flown: Mapping[str, FlightRecord], path, *,
@@ -48,10 +48,7 @@ def plot_flight(planned: Mapping[str, Trajectory], flown: Mapping[str, FlightRec
     for ax in (ax_ct, ax_bank):
         ax.axvspan(0.0, cap, color="0.9", zorder=0)
         ax.grid(True, lw=0.3)
-    ax_map.set_aspect("equal", adjustable="datalim")
-    ax_map.set_xlabel("east (m)")
-    ax_map.set_ylabel("north (m)")
-    ax_map.grid(True, lw=0.3)
+    map_axes(ax_map)
     ax_map.legend(fontsize=7, loc="best")
     ax_ct.set_ylabel("cross-track (m, > 0 right)")
     ax_ct.legend(fontsize=7, loc="best")
