@@ -461,10 +461,10 @@ def test_stopping_criterion_names_the_limit_that_ends_the_search():
         clock[0] += 0.1
         return clock[0]
 
-    stop = StoppingCriterion(time_limit_s=2.0, max_iterations=10**6, clock=ticking)
+    stop = StoppingCriterion(time_limit_s=2.0, max_iterations=5000, clock=ticking)
     by_time = solve_team_orienteering(cost, scores, starts, ends, budgets, stop=stop, workers=1)
     assert by_time.stop_reason is StopReason.TIME
-    assert by_time.iterations < 10**6
+    assert by_time.iterations < 5000
     assert stop.elapsed_s() >= 2.0 * (1.0 - orienteering._TUNING["pack_share"])
 
 
