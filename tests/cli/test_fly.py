@@ -43,6 +43,7 @@ def test_fly_plan_dir_json(plan_dir, tmp_path, capsys):
     summary = json.loads(capsys.readouterr().out)
     assert rc in (0, 1)
     assert KEYS <= set(summary)
+    assert summary["success"] is summary["within_targets"] is (rc == 0)
     assert set(summary["vehicles"]) == {"uav1", "uav2"}
     assert summary["wind"]["speed_mps"] == pytest.approx(5.0)
     assert summary["wind"]["from_deg"] == pytest.approx(90.0)

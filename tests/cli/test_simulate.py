@@ -27,6 +27,7 @@ def test_json_metrics_and_outputs(plan_dir, tmp_path, capsys):
                 "arrival_spread_max_s", "saturation_s", "realtime_factor", "vehicles"):
         assert key in d
     assert set(d["vehicles"]) == {"uav1", "uav2"}
+    assert d["success"] is True  # every vehicle reached its end: exit 0
     assert d["cross_track_max_m"] < 15.0
     seg = d["segments"]  # 4 sub-goal cuts, split until each vehicle holds one piece
     assert seg["n_segments"] == 4 + len(seg["split_s"])
@@ -54,6 +55,7 @@ def test_no_coordination_and_l1(plan_dir, tmp_path, capsys):
     text = capsys.readouterr().out
     assert rc == 1  # stopped at 40 s: nobody finished
     assert "follower l1" in text and "coordination off" in text
+    assert json.loads((tmp_path / "s" / "simulate.json").read_text())["success"] is False
 
 
 @pytest.mark.parametrize("argv, field", [

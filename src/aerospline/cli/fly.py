@@ -14,9 +14,10 @@ Each vehicle flies alone in its own JSBSim run (no coordination) at its trajecto
 the JSBSim model of that airframe (``--airframe`` and ``--aircraft`` set them for every
 vehicle). Writes
 ``tracks.csv`` (all vehicles, degrees at this edge), ``fly.json`` and
-``fly.png`` (planned against flown) to ``-o DIR``. Exit 0 when every vehicle holds the issue-6
-targets after the capture window (cross-track RMS <= --max-rms, max <= --max-cross-track),
-1 when one misses them, 2 on bad input.
+``fly.png`` (planned against flown) to ``-o DIR``. Exit 0 when every vehicle holds the
+cross-track targets after the capture window (RMS <= --max-rms, max <= --max-cross-track;
+``success`` in ``fly.json``, built by :func:`aerospline.io.run_dir.flight_summary`), 1 when
+one misses them, 2 on bad input.
 """
 
 from __future__ import annotations
@@ -255,4 +256,4 @@ def run(args) -> int:
               f"{summary['cross_track_max_m']:6.2f} m  realtime x{summary['realtime_factor']:.0f}"
               f"  -> {'within' if ok else 'OUTSIDE'} targets (rms <= {args.max_rms:g} m, max <= "
               f"{args.max_cross_track:g} m); wrote {out}", file=sys.stdout)
-    return 0 if ok else 1
+    return 0 if summary["success"] else 1

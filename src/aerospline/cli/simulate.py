@@ -20,8 +20,9 @@ vehicles), ``coordination_error_max_s`` (max |xi_i - xi_j| once all are captured
 ``realtime_factor`` (simulated / wall seconds), ``vehicles`` (the same per vehicle, with its
 airframe, its largest flown bank ``bank_max_deg`` and flown speed range; every vehicle flies its
 own airframe) and
-``segments`` (the segment table's figures). Exit 0 when every vehicle reaches its end, 1 when
-one does not, 2 on bad input.
+``segments`` (the segment table's figures), and ``success``: True when every vehicle reaches
+its end (exit 0), False when one does not (exit 1); exit 2 on bad input. The summary is built
+by :func:`aerospline.io.run_dir.simulation_summary`.
 """
 
 from __future__ import annotations
@@ -30,8 +31,6 @@ import json
 import math
 import sys
 from pathlib import Path
-
-import numpy as np
 
 from aerospline.cli import _options
 from aerospline.errors import InputError
@@ -185,7 +184,6 @@ def run(args) -> int:
         write_viewer(stage, mission_file=args.plan_dir, default_mission=args.plan_dir is None,
                      trajectories=dict(zip(names, table.trajectories(), strict=True)),
                      segment_start_s=table.boundaries_s[:-1])
-    finished = bool(np.all(np.isfinite(res.finish_time_s)))
     if args.json:
         print(json.dumps(summary, indent=1))
     else:
@@ -205,4 +203,4 @@ def run(args) -> int:
               f"{f(summary['arrival_spread_max_s'], 's')}; "
               f"x{summary['realtime_factor']:.0f} real time; "
               f"wrote {out}", file=sys.stdout)
-    return 0 if finished else 1
+    return 0 if summary["success"] else 1

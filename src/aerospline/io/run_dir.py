@@ -24,7 +24,10 @@ The simulation folder of ``simulate`` (:func:`simulation_summary`, :func:`write_
 and the flight folder of ``fly`` (:func:`flight_summary`, :func:`write_flight_tracks`) use the
 run summary's names where a figure means the same (``cross_track_rms_m``,
 ``cross_track_max_m``, ``coordination_error_max_s``, ``arrival_spread_max_s``,
-``realtime_factor``, ``wall_time_s``, ``vehicles``).
+``realtime_factor``, ``wall_time_s``, ``vehicles``), and like it end with ``success``, the
+verdict behind the command's exit code (0 when True, 1 when False): for ``run`` every present
+target confirmed, for ``simulate`` every vehicle at the end of its trajectory, for ``fly``
+every vehicle within the cross-track targets.
 """
 
 from __future__ import annotations
@@ -470,6 +473,7 @@ def simulation_summary(res, table, *, names, airframes, wind, network, packet_lo
         "packet_loss": packet_loss,
         "packets": {"sent": int(network.sent.sum()), "delivered": int(network.delivered.sum())},
         "airframes": {name: a.name for name, a in zip(names, airframes, strict=True)},
+        "success": bool(np.all(np.isfinite(res.finish_time_s))),
     }
 
 
@@ -496,7 +500,7 @@ def flight_summary(report, configs, *, wind, follower: str, capture_s: float,
     """``fly.json``: the figures of a JSBSim flight (``report.summary()``), each vehicle's
     aircraft, airframe and guidance bank limit (``configs``), the wind (speed and the
     direction it blows from, degrees here) and ``within_targets`` (cross-track RMS <=
-    ``max_rms_m`` and max <= ``max_cross_track_m``)."""
+    ``max_rms_m`` and max <= ``max_cross_track_m``; ``success`` says the same)."""
     summary = report.summary()
     ok = (summary["cross_track_rms_m"] <= max_rms_m
           and summary["cross_track_max_m"] <= max_cross_track_m)
@@ -511,5 +515,5 @@ def flight_summary(report, configs, *, wind, follower: str, capture_s: float,
                     "follower": follower,
                     "wind": {"speed_mps": speed, "from_deg": frm if speed else 0.0,
                              "gust_mps": wind.gust_std_mps},
-                    "capture_s": capture_s, "within_targets": ok})
+                    "capture_s": capture_s, "within_targets": ok, "success": ok})
     return summary
