@@ -1,9 +1,12 @@
-"""What every figure module shares: pyplot on the Agg backend, imported on first use, and the
-save epilogue (optional suptitle, tight layout, PNG at 110 dpi, figure closed)."""
+"""What every figure module shares: pyplot on the Agg backend, imported on first use, the
+save epilogue (optional suptitle, tight layout, PNG at 110 dpi, figure closed), and the
+plan-view map's axes and wind arrow."""
 
 from __future__ import annotations
 
 from pathlib import Path
+
+import numpy as np
 
 
 def pyplot():
@@ -33,3 +36,13 @@ def map_axes(ax) -> None:
     ax.set_xlabel("east (m)")
     ax.set_ylabel("north (m)")
     ax.grid(True, lw=0.3)
+
+
+def wind_arrow(ax, corner_ne_m, wind_ne_mps, *, scale_s: float = 40.0) -> None:
+    """The wind as an arrow from ``corner_ne_m`` (north, east, m) over ``scale_s`` seconds of
+    drift, labelled with its speed."""
+    lo = corner_ne_m
+    w = wind_ne_mps
+    ax.annotate("", xy=(lo[1] + scale_s * w[1], lo[0] + scale_s * w[0]), xytext=(lo[1], lo[0]),
+                arrowprops=dict(arrowstyle="->", lw=2, color="k"))
+    ax.text(lo[1], lo[0], f"  wind {np.hypot(*w):.1f} m/s", fontsize=8, va="top")

@@ -21,7 +21,7 @@ import numpy as np
 from aerospline.coordination.segments import SegmentTable
 from aerospline.sim.simulate import SimResult
 from aerospline.spline.trajectory import Trajectory
-from aerospline.viz._figure import map_axes, pyplot, save
+from aerospline.viz._figure import map_axes, pyplot, save, wind_arrow
 
 
 def _names(names, n):
@@ -94,12 +94,8 @@ def plot_tracks(planned: Sequence[Trajectory], result: SimResult, path, *, names
         ax.plot(flown[:, 1], flown[:, 0], "-", color=c, lw=1.6, alpha=0.7,
                 label=f"{names[i]} flown")
     if wind_ne_mps is not None and np.hypot(*wind_ne_mps) > 0:
-        lo = np.nanmin(result.pos_ne_m.reshape(-1, 2), axis=0)
-        w = np.asarray(wind_ne_mps, float)
-        scale = 40.0
-        ax.annotate("", xy=(lo[1] + scale * w[1], lo[0] + scale * w[0]), xytext=(lo[1], lo[0]),
-                    arrowprops=dict(arrowstyle="->", lw=2, color="k"))
-        ax.text(lo[1], lo[0], f"  wind {np.hypot(*w):.1f} m/s", fontsize=8, va="top")
+        wind_arrow(ax, np.nanmin(result.pos_ne_m.reshape(-1, 2), axis=0),
+                   np.asarray(wind_ne_mps, float))
     m = result.metrics
     ax.set_title(f"cross-track after capture: rms {m.cross_track_rms_m:.2f} m, "
                  f"max {m.cross_track_max_m:.2f} m")

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from aerospline.viz._figure import pyplot, save
+from aerospline.viz._figure import pyplot, save, wind_arrow
 from aerospline.viz.plan import VEHICLE_COLOURS, _axes_en, draw_mission
 
 
@@ -85,10 +85,7 @@ def plot_flown(result, path, *, title: str = "") -> Path:
     w = result.mission.wind.vector_ne_mps
     if np.hypot(*w) > 0:
         allp = np.vstack([t.pos_ne_m for t in result.tracks.values() if t.pos_ne_m.size])
-        lo = allp.min(axis=0)
-        ax.annotate("", xy=(lo[1] + 40 * w[1], lo[0] + 40 * w[0]), xytext=(lo[1], lo[0]),
-                    arrowprops=dict(arrowstyle="->", lw=2, color="k"))
-        ax.text(lo[1], lo[0], f"  wind {np.hypot(*w):.1f} m/s", fontsize=8, va="top")
+        wind_arrow(ax, allp.min(axis=0), w)
     mt = result.metrics
     ax.set_title(f"cross-track after capture: rms {mt['cross_track_rms_m']:.2f} m, "
                  f"max {mt['cross_track_max_m']:.2f} m")
