@@ -147,6 +147,7 @@ class SegmentTable:
     timing: tuple = ()
     wind_ne_mps: tuple[float, float] | None = None
     split_s: tuple[float, ...] = ()
+    timed: bool = False  #: the timing is not constant speed (wind or own): maps in <= 5 s steps
 
     @property
     def durations_s(self) -> np.ndarray:
@@ -235,7 +236,7 @@ class SegmentTable:
                                  max_speed_mps=max_speed_mps, rtol=1e-3)
 
     def _map_intervals(self, resolution_s):
-        if resolution_s is None and self.wind_ne_mps is None:
+        if resolution_s is None and self.wind_ne_mps is None and not self.timed:
             return None
         res = 5.0 if resolution_s is None else float(resolution_s)
         if not res > 0:
@@ -467,7 +468,7 @@ def segment_table(trajectories: Sequence[Trajectory], sub_goal_pieces: Sequence[
                   airframes: Airframe | Sequence[Airframe] | None = None,
                   measure: bool = True,
                   mode: SubdivisionMode = SubdivisionMode.SMOOTH,
-                  wind_ne_mps=None) -> SegmentTable:
+                  wind_ne_mps=None, timing=None) -> SegmentTable:
     """Cut the team's trajectories into segments of equal duration (Sec. 6.3, Fig. 1).
 
     Parameters
@@ -508,6 +509,12 @@ def segment_table(trajectories: Sequence[Trajectory], sub_goal_pieces: Sequence[
         Known mean wind, m/s. Given, each vehicle's nominal timing is wind-aware
         (:func:`nominal_timing`: airspeed V_i, ground speed from the wind triangle) instead of
         constant ground speed V_i; sub-goal times, cuts and durations follow from it.
+    timing : sequence of n (s_m, t_s) array pairs or None, optional, keyword-only
+        A vehicle's own timing (time since the start at arc length, increasing, ending at its
+        trajectory's length) in place of :func:`nominal_timing`, e.g. a speed profile that
+        makes it later somewhere (a separation resolution); None entries keep the nominal one.
+        The coordination maps follow it (their intervals are at most 5 s long whenever a
+        timing is given).
 
     Returns
     -------
@@ -535,7 +542,12 @@ def segment_table(trajectories: Sequence[Trajectory], sub_goal_pieces: Sequence[
     afs = (None,) * n if airframes is None else team_airframes(airframes, n)
     speeds = np.array([t.speed_mps for t in trajs])
     wind = None if wind_ne_mps is None else (float(wind_ne_mps[0]), float(wind_ne_mps[1]))
-    timing = tuple(nominal_timing(t, wind) for t in trajs)
+    own = [None] * n if timing is None else list(timing)
+    if len(own) != n:
+        raise InputError(f"timing: must hold one entry per vehicle ({n}), got {len(own)}")
+    timing = tuple(nominal_timing(t, wind) if own[i] is None else _own_timing(own[i], t, i)
+                   for i, t in enumerate(trajs))
+    resolution = wind is not None or any(x is not None for x in own)
     sub_times = []
     for i, (tr, idx) in enumerate(zip(trajs, sub_goal_pieces, strict=True)):
         ix = [int(j) for j in idx]
@@ -613,7 +625,21 @@ def segment_table(trajectories: Sequence[Trajectory], sub_goal_pieces: Sequence[
     if not measure:
         cut_err = dev_max = math.nan
     return SegmentTable(bounds, tuple(all_pieces), speeds, tuple(free), deferred, cut_err,
-                        dev_max, n_cuts, n_merged, float(min_duration_s), timing, wind, split)
+                        dev_max, n_cuts, n_merged, float(min_duration_s), timing, wind, split,
+                        resolution)
+
+
+def _own_timing(tm, traj: Trajectory, i: int) -> tuple[np.ndarray, np.ndarray]:
+    s_m, t_s = (np.asarray(a, dtype=float).reshape(-1) for a in tm)
+    if s_m.size < 2 or s_m.shape != t_s.shape or not (
+            np.all(np.isfinite(s_m)) and np.all(np.isfinite(t_s))
+            and np.all(np.diff(s_m) >= 0) and np.all(np.diff(t_s) > 0)
+            and s_m[0] == 0.0 and t_s[0] == 0.0
+            and abs(s_m[-1] - traj.length_m) <= 1e-6 * max(1.0, traj.length_m)):
+        raise InputError(f"timing[{i}]: must be (s_m, t_s) arrays from (0, 0), increasing, "
+                         f"ending at the trajectory's length {traj.length_m:.3f} m, "
+                         f"got {s_m.size} points")
+    return s_m, t_s
 
 
 def _split_time(t0: float, t1: float, junction_times: Sequence[np.ndarray],

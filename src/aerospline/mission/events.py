@@ -30,6 +30,11 @@ separation_loss     ``pair`` (two vehicle ids), ``start_s``, ``end_s`` (the inte
                     the mission's horizontal separation at less than its vertical one),
                     ``time_s`` and ``distance_m`` (the least distance in it); logged at
                     ``start_s`` with vehicle None (docs/separation.md)
+separation_resolved before a dispatch whose plans conflict at nominal timing: ``actions`` (each
+                    ``kind`` speed / altitude / route / unresolved, ``vehicle``, ``pair``,
+                    ``start_offset_s`` (the delay), ``altitude_change_m``, ``cost_s``,
+                    ``cost_m``), ``cost_s``, ``cost_m``, ``required_m`` (D),
+                    ``least_before_m``, ``least_after_m``, ``resolved``; vehicle None
 ==================  ========================================================================
 """
 
@@ -57,6 +62,7 @@ class EventKind(enum.Enum):
     FINISHED = "finished"
     VEHICLE_LOST = "vehicle_lost"
     SEPARATION_LOSS = "separation_loss"
+    SEPARATION_RESOLVED = "separation_resolved"
 
 
 @dataclass(frozen=True)

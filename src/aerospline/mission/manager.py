@@ -97,6 +97,11 @@ class ManagerConfig:
         Minimum segment duration (Sec. 2 footnote b), s.
     max_mission_s : float or None
         Stop the mission at this time; default the largest budget + 300 s.
+    resolve_separation : bool
+        Check every dispatch's plans at their nominal timing against the mission's separation
+        plus the flight margin, and resolve conflicts before sending them
+        (:mod:`aerospline.mission.separation`; docs/separation.md). False flies them as planned
+        (the in-flight monitor still counts the losses).
     """
 
     look_interval_s: float | None = None
@@ -106,6 +111,7 @@ class ManagerConfig:
     dt_s: float = 0.05
     min_segment_s: float = 10.0
     max_mission_s: float | None = None
+    resolve_separation: bool = True
 
 
 def run_mission(mission: Mission, *, seed: int = 0, figures: bool = False,
@@ -297,6 +303,9 @@ class _Flow:
         self.metric_parts = {"xt": [], "coord": [], "spread": [], "sat": np.zeros(len(self.vs))}
         self.phase = 0
         self.link = {v.spec.id: [0, 0, 0] for v in self.vs}  # messages, bytes, dense points
+        self.alt = {v.id: float(mission.altitude_of(v.id)) for v in mission.vehicles}
+        self.alt_changes = {v.id: [] for v in mission.vehicles}  # (time, new altitude)
+        self.sep_parts = {"resolved": 0, "unresolved": 0, "cost_s": 0.0}
 
     # -- bookkeeping -------------------------------------------------------------------------
     def log(self, t, vehicle, kind, **data) -> None:
@@ -447,10 +456,11 @@ class _Flow:
         fl = [v for v in self.vs if v.path is not None and v.status in _FLYING]
         trajs = [v.path for v in fl]
         sgp = [[mk.piece_end for mk in v.path.marks] for v in fl]
+        timing = self.deconflict(fl, trajs)
         table = segment_table(trajs, sgp, min_duration_s=cfg.min_segment_s,
                               airframes=[v.spec.airframe for v in fl],
                               wind_ne_mps=self.wind.mean_ne_mps,
-                              measure=False)
+                              measure=False, timing=timing)
         tt = table.trajectories()
         scale = np.array([a.length_m / b.length_m for a, b in zip(tt, trajs, strict=True)])
         t0 = self.t
@@ -494,6 +504,53 @@ class _Flow:
             v.speed = float(res.speed_mps[k_sw, i])
         self.phase += 1
         self.commit(trig, fl, s_sw, ended, decision, planned)
+
+    def deconflict(self, fl, trajs) -> list | None:
+        """Check the paths about to be dispatched at their nominal (wind-aware) timing and
+        resolve conflicts (docs/separation.md): a vehicle flies slower until it is late
+        enough (within the lower half of its speed band), else, where the mission allows
+        layers, moves to another altitude. Returns the timing per vehicle for the segment table
+        (None: unchanged) and logs ``separation_resolved``."""
+        if not self.cfg.resolve_separation or len(fl) < 2:
+            return None
+        from aerospline.coordination.segments import nominal_timing
+        from aerospline.mission.separation import ResolutionKind, resolve_separation
+
+        sep = self.m.separation
+        ids = [v.spec.id for v in fl]
+        wind = self.wind.mean_ne_mps
+        nominal = {vid: nominal_timing(tr, wind) for vid, tr in zip(ids, trajs, strict=True)}
+        slow = {v.spec.id: 1.0 - SLOW_BAND_SHARE * (1.0 - v.spec.airframe.min_speed_mps
+                                                    / v.spec.airframe.speed_mps)
+                for v in fl}
+        res = resolve_separation(
+            dict(zip(ids, trajs, strict=True)), {vid: self.alt[vid] for vid in ids},
+            horizontal_m=sep.horizontal_m, vertical_m=sep.vertical_m, timing=nominal,
+            slow_factor=slow, fixed={v.spec.id for v in fl if v.status is VehicleStatus.ORBIT},
+            allow_layers=sep.altitude_layers, max_offset_s=MAX_DELAY_S)
+        if not res.actions:
+            return None
+        for vid in ids:
+            if res.altitudes_m[vid] != self.alt[vid]:
+                self.alt[vid] = res.altitudes_m[vid]
+                self.alt_changes[vid].append((self.t, res.altitudes_m[vid]))
+        acts = [a.to_dict() for a in res.actions]
+        self.sep_parts["resolved"] += sum(a.kind is not ResolutionKind.UNRESOLVED
+                                          for a in res.actions)
+        self.sep_parts["unresolved"] += sum(a.kind is ResolutionKind.UNRESOLVED
+                                            for a in res.actions)
+        self.sep_parts["cost_s"] += res.cost_s
+
+        def least(rep):
+            return min((p.least_m for p in rep.pairs if p.vertical_m < sep.vertical_m),
+                       default=math.inf)
+
+        lb, la = least(res.before), least(res.after)
+        self.log(self.t, None, EventKind.SEPARATION_RESOLVED, phase=self.phase, actions=acts,
+                 cost_s=res.cost_s, cost_m=res.cost_m, required_m=res.after.required_m,
+                 least_before_m=lb if math.isfinite(lb) else None,
+                 least_after_m=la if math.isfinite(la) else None, resolved=res.resolved)
+        return [res.timing[vid] if res.delays_s[vid] > 0 else None for vid in ids]
 
     def trigger(self, kind: TriggerKind, i: int, tl: float, **extra) -> dict:
         """A trigger at phase time tl: it takes effect after the planner's look-ahead."""
@@ -757,10 +814,16 @@ class _Flow:
                 p[np.rint(tr.time_s / dt).astype(np.int64)] = tr.pos_ne_m
             pos[vid] = p
         sep = self.m.separation
-        return track_separation(np.arange(n) * dt, pos, horizontal_m=sep.horizontal_m,
+        t = np.arange(n) * dt
+        alt = {}
+        for v in self.m.vehicles:
+            a = np.full(n, float(self.m.altitude_of(v.id)))
+            for t_c, z in self.alt_changes[v.id]:
+                a[t >= t_c - 1e-9] = z
+            alt[v.id] = a
+        return track_separation(t, pos, horizontal_m=sep.horizontal_m,
                                 vertical_m=sep.vertical_m,
-                                altitudes_m={v.id: self.m.altitude_of(v.id)
-                                             for v in self.m.vehicles})
+                                altitudes_m={vid: alt[vid] for vid in pos})
 
     def result(self, wall_s: float) -> MissionResult:
         m = self.m
@@ -802,6 +865,9 @@ class _Flow:
         }
         sep = self.separation(tracks)
         metrics.update(sep.summary())
+        metrics.update(separation_resolutions=self.sep_parts["resolved"],
+                       separation_unresolved=self.sep_parts["unresolved"],
+                       separation_cost_s=self.sep_parts["cost_s"])
         for loss in sep.losses:
             self.log(loss.start_s, None, EventKind.SEPARATION_LOSS, **loss.to_dict())
         events = tuple(sorted(self.events, key=lambda e: e.time_s))
@@ -809,6 +875,12 @@ class _Flow:
                              orbits, tuple(outs), link, tuple(self.replans), dict(self.lost),
                              metrics, tuple(self.phases), wall_s, None)
 
+
+#: Share of the speed band below the planned speed that a separation delay may use: a vehicle
+#: slowed to V - 0.5 (V - v_min) leaves the coordination the other half (docs/separation.md).
+SLOW_BAND_SHARE = 0.5
+#: Largest separation delay tried for one conflict, s.
+MAX_DELAY_S = 30.0
 
 #: Mission time by which the manager advances the fleet at a time, s. Events are acted on at
 #: their own times whatever the step; rows a step brings past a switch are dropped (a new

@@ -265,8 +265,10 @@ def result_row(result: MissionResult) -> dict:
     ``distance_<vehicle>_m``, ``budget_used_<vehicle>_s``; the coordination and path-following
     figures of :attr:`MissionResult.metrics` (``cross_track_rms_m``, ``cross_track_max_m``,
     ``coordination_error_max_s``, ``arrival_spread_max_s``, ``saturation_max_s``); separation
-    ``min_separation_<a>_<b>_m`` per pair, ``min_separation_m`` and ``separation_losses``
-    (docs/separation.md); link figures
+    ``min_separation_<a>_<b>_m`` per pair, ``min_separation_m``, ``separation_losses``, and
+    the plan-time resolutions ``separation_resolutions`` (actions taken),
+    ``separation_unresolved`` (pairs left in conflict) and ``separation_cost_s`` (delays
+    added) (docs/separation.md); link figures
     ``link_messages``, ``link_bytes``, ``dense_bytes``, ``link_ratio``; ``replans``,
     ``replan_max_s``, ``replan_mean_s``; faults ``faults`` (count in the mission),
     ``vehicles_lost`` (comma-separated ids) and ``lost_at_s`` (earliest); ``wall_time_s``.
@@ -304,7 +306,9 @@ def result_row(result: MissionResult) -> dict:
     for k, v in result.metrics.items():  # separation: least per pair, least, losses
         if k.startswith("min_separation_"):
             row[k] = None if v is None else _f(v)
-    row["separation_losses"] = result.metrics.get("separation_losses")
+    for k in ("separation_losses", "separation_resolutions", "separation_unresolved",
+              "separation_cost_s"):
+        row[k] = result.metrics.get(k)
     msgs = sum(x.messages for x in result.link.values())
     nb = sum(x.bytes for x in result.link.values())
     dense = sum(x.dense_bytes for x in result.link.values())

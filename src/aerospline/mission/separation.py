@@ -31,7 +31,7 @@ import enum
 import itertools
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -41,8 +41,8 @@ from aerospline.spline import Trajectory
 __all__ = [
     "DEFAULT_PATH_ERROR_M", "DEFAULT_TIMING_ERROR_S", "PairSeparation", "Resolution",
     "ResolutionAction", "ResolutionKind", "SeparationLoss", "SeparationReport",
-    "TrackSeparation", "plan_separation", "required_horizontal_m", "resolve_separation",
-    "track_separation",
+    "TrackSeparation", "delayed_timing", "plan_separation", "required_horizontal_m",
+    "resolve_separation", "track_separation",
 ]
 
 #: rho: path-following error bound after capture the plan allows for, m (docs/separation.md).
@@ -112,14 +112,47 @@ class SeparationReport:
                            "conflicts": [list(c) for c in p.conflicts]} for p in self.pairs]}
 
 
-def _positions(traj: Trajectory, t: np.ndarray, start_s: float):
-    """Positions at mission times ``t`` flying ``traj`` from ``start_s``; NaN when not flying."""
+def _positions(traj: Trajectory, t: np.ndarray, start_s: float, timing=None):
+    """Positions at mission times ``t`` flying ``traj`` from ``start_s``; NaN when not flying.
+
+    ``timing``: the vehicle's timing (s_m, t_s) arrays, time since its start at arc length
+    (default s / V, constant speed)."""
     tau = t - start_s
-    flying = (tau >= 0) & (tau <= traj.duration_s)
-    s = np.clip(tau, 0.0, traj.duration_s) * traj.speed_mps
-    out = traj.position_at_length(np.minimum(s, traj.length_m))
+    if timing is None:
+        flying = (tau >= 0) & (tau <= traj.duration_s)
+        s = np.clip(tau, 0.0, traj.duration_s) * traj.speed_mps
+    else:
+        s_grid, t_grid = (np.asarray(a, dtype=float) for a in timing)
+        flying = (tau >= 0) & (tau <= t_grid[-1])
+        s = np.interp(tau, t_grid, s_grid)
+    out = traj.position_at_length(np.clip(s, 0.0, traj.length_m))
     out[~flying] = np.nan
     return out
+
+
+def delayed_timing(timing, delay_s: float, *, slow_factor: float):
+    """The timing of a vehicle that flies ``slow_factor`` times its nominal ground speed from
+    its start until it is ``delay_s`` late, then at nominal speed again (a speed profile).
+
+    t'(s) = t(s) + min(delay, (1 / k - 1) t(s)), k = ``slow_factor`` in (0, 1): the vehicle
+    reaches every point after the slow stretch ``delay_s`` later than planned, and keeps its
+    route. Returns (s_m, t_s) arrays with the end of the slow stretch as a grid point.
+    """
+    s_grid, t_grid = (np.asarray(a, dtype=float) for a in timing)
+    if not (math.isfinite(slow_factor) and 0.0 < slow_factor < 1.0):
+        raise InputError(f"slow_factor: must be in (0, 1), got {slow_factor!r}")
+    if not (math.isfinite(delay_s) and delay_s >= 0):
+        raise InputError(f"delay_s: must be a number >= 0, got {delay_s!r}")
+    if delay_s == 0:
+        return s_grid, t_grid
+    r = 1.0 / slow_factor - 1.0
+    t_k = delay_s / r  # nominal time at which the delay is complete
+    if t_k < t_grid[-1]:
+        s_k = float(np.interp(t_k, t_grid, s_grid))
+        j = int(np.searchsorted(s_grid, s_k))
+        s_grid = np.insert(s_grid, j, s_k)
+        t_grid = np.insert(t_grid, j, t_k)
+    return s_grid, t_grid + np.minimum(delay_s, r * t_grid)
 
 
 def _least_on_segments(d0: np.ndarray, d1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -182,6 +215,7 @@ def _check_inputs(trajectories, altitudes_m, start_s):
 def plan_separation(trajectories: Mapping[str, Trajectory], altitudes_m: Mapping[str, float], *,
                     horizontal_m: float, vertical_m: float,
                     start_s: Mapping[str, float] | None = None,
+                    timing: Mapping[str, tuple] | None = None,
                     path_error_m: float = DEFAULT_PATH_ERROR_M,
                     timing_error_s: float = DEFAULT_TIMING_ERROR_S,
                     step_s: float = CHECK_STEP_S) -> SeparationReport:
@@ -197,38 +231,72 @@ def plan_separation(trajectories: Mapping[str, Trajectory], altitudes_m: Mapping
         The mission's separation minima E and the vertical one, m.
     start_s : mapping id -> float, optional
         Start time of each trajectory, s (default 0 for all).
+    timing : mapping id -> (s_m, t_s), optional
+        Timing of a vehicle along its trajectory: time since its start at arc length, s (the
+        segment table's nominal timing, wind-aware in wind:
+        :func:`aerospline.coordination.segments.nominal_timing`; or :func:`delayed_timing`).
+        Vehicles not given fly at constant speed (t = s / V).
     path_error_m, timing_error_s : float
-        rho and delta of D = E + 2 rho + v delta (v the faster of the pair's speeds).
+        rho and delta of D = E + 2 rho + v delta (v the faster of the team's speeds).
     step_s : float
         Sampling step, s; between samples the relative motion is taken as linear.
     """
-    start_s = {v: 0.0 for v in trajectories} if start_s is None else start_s
-    _check_inputs(trajectories, altitudes_m, start_s)
-    if not (math.isfinite(step_s) and step_s > 0):
-        raise InputError(f"step_s: must be > 0, got {step_s!r}")
-    ids = list(trajectories)
-    t0 = min(float(start_s[v]) for v in ids)
-    t1 = max(float(start_s[v]) + trajectories[v].duration_s for v in ids)
-    t = np.arange(t0, t1 + step_s, step_s)
-    pos = {v: _positions(trajectories[v], t, float(start_s[v])) for v in ids}
-    v_max = max(tr.speed_mps for tr in trajectories.values())
-    d_req = required_horizontal_m(horizontal_m, path_error_m=path_error_m,
-                                  timing_error_s=timing_error_s, speed_mps=v_max)
-    pairs = []
-    for a, b in itertools.combinations(ids, 2):
-        dz = abs(float(altitudes_m[a]) - float(altitudes_m[b]))
-        least, at, conf = _pair_distance(t, pos[a], pos[b], d_req)
-        clear = dz >= vertical_m or least >= d_req
-        pairs.append(PairSeparation((a, b), least, at, dz, d_req, bool(clear),
-                                    () if dz >= vertical_m else conf))
-    return SeparationReport(tuple(pairs), float(horizontal_m), float(vertical_m), d_req)
+    return _Checker(trajectories, altitudes_m, horizontal_m=horizontal_m,
+                    vertical_m=vertical_m, start_s=start_s, timing=timing,
+                    path_error_m=path_error_m, timing_error_s=timing_error_s,
+                    step_s=step_s).report()
+
+
+class _Checker:
+    """plan_separation over one time grid, with each vehicle's positions cached so that a
+    trial that changes one vehicle's start or timing re-samples only that vehicle."""
+
+    def __init__(self, trajectories, altitudes_m, *, horizontal_m, vertical_m, start_s,
+                 timing, path_error_m, timing_error_s, step_s, horizon_s=0.0):
+        start_s = {v: 0.0 for v in trajectories} if start_s is None else start_s
+        _check_inputs(trajectories, altitudes_m, start_s)
+        if not (math.isfinite(step_s) and step_s > 0):
+            raise InputError(f"step_s: must be > 0, got {step_s!r}")
+        self.trajs = trajectories
+        self.ids = list(trajectories)
+        self.timing = dict(timing or {})
+        self.start = {v: float(start_s[v]) for v in self.ids}
+        self.alt = {v: float(altitudes_m[v]) for v in self.ids}
+        self.horizontal_m, self.vertical_m = float(horizontal_m), float(vertical_m)
+        t0 = min(self.start.values())
+        t1 = max(self.start[v] + self._duration(v, self.timing.get(v)) for v in self.ids)
+        self.t = np.arange(t0, t1 + horizon_s + step_s, step_s)
+        v_max = max(tr.speed_mps for tr in trajectories.values())
+        self.d_req = required_horizontal_m(horizontal_m, path_error_m=path_error_m,
+                                           timing_error_s=timing_error_s, speed_mps=v_max)
+        self.pos = {v: self.positions(v, self.start[v], self.timing.get(v)) for v in self.ids}
+
+    def _duration(self, vid, timing):
+        return self.trajs[vid].duration_s if timing is None else float(timing[1][-1])
+
+    def positions(self, vid, start_s, timing):
+        return _positions(self.trajs[vid], self.t, start_s, timing)
+
+    def report(self, pos=None, alt=None) -> SeparationReport:
+        pos = self.pos if pos is None else pos
+        alt = self.alt if alt is None else alt
+        pairs = []
+        for a, b in itertools.combinations(self.ids, 2):
+            dz = abs(alt[a] - alt[b])
+            least, at, conf = _pair_distance(self.t, pos[a], pos[b], self.d_req)
+            clear = dz >= self.vertical_m or least >= self.d_req
+            pairs.append(PairSeparation((a, b), least, at, dz, self.d_req, bool(clear),
+                                        () if dz >= self.vertical_m else conf))
+        return SeparationReport(tuple(pairs), self.horizontal_m, self.vertical_m, self.d_req)
 
 
 class ResolutionKind(enum.Enum):
     """How a conflict was resolved."""
 
     TIMING = "timing"  #: a later start of one vehicle (it loiters before its route)
+    SPEED = "speed"  #: one vehicle flies slower until it is late enough (route unchanged)
     ALTITUDE = "altitude"  #: one vehicle moved to another altitude layer
+    ROUTE = "route"  #: one vehicle re-planned around the other's path near the conflict
     UNRESOLVED = "unresolved"  #: no offset within the limit nor layer clears it (re-route)
 
 
@@ -239,10 +307,10 @@ class ResolutionAction:
     kind: ResolutionKind
     vehicle: str
     pair: tuple[str, str]
-    start_offset_s: float  #: added start delay, s
+    start_offset_s: float  #: added start delay, or delay of the speed profile, s
     altitude_change_m: float  #: climb (+) or descent (-), m
     cost_s: float  #: added mission time of the vehicle, s
-    cost_m: float  #: added flight distance (loiter) or altitude change, m
+    cost_m: float  #: added flight distance (loiter, detour) or altitude change, m
 
     def to_dict(self) -> dict:
         return {"kind": self.kind.value, "vehicle": self.vehicle, "pair": list(self.pair),
@@ -253,53 +321,107 @@ class ResolutionAction:
 
 @dataclass(frozen=True)
 class Resolution:
-    """Start times and altitudes that clear the team, what changed, and the checks."""
+    """Start times, delays and altitudes that clear the team, what changed, and the checks.
+
+    ``delays_s``: the delay of each vehicle's speed profile (0 when unchanged); ``timing``: the
+    timing each vehicle flies, (s_m, t_s) arrays (given, or :func:`delayed_timing` of it; only
+    the vehicles that had a timing or got a delay)."""
 
     start_s: dict[str, float]
     altitudes_m: dict[str, float]
     actions: tuple[ResolutionAction, ...]
     before: SeparationReport
     after: SeparationReport
+    delays_s: dict[str, float] = field(default_factory=dict)
+    timing: dict[str, tuple] = field(default_factory=dict)
 
     @property
     def resolved(self) -> bool:
         return self.after.clear
 
+    @property
+    def cost_s(self) -> float:
+        """Added mission time over the team's actions, s."""
+        return float(sum(a.cost_s for a in self.actions))
+
+    @property
+    def cost_m(self) -> float:
+        """Added distance and altitude change over the team's actions, m."""
+        return float(sum(a.cost_m for a in self.actions))
+
     def to_dict(self) -> dict:
         return {"resolved": self.resolved, "start_s": dict(self.start_s),
-                "altitudes_m": dict(self.altitudes_m),
+                "delays_s": dict(self.delays_s), "altitudes_m": dict(self.altitudes_m),
                 "actions": [a.to_dict() for a in self.actions],
+                "cost_s": self.cost_s, "cost_m": self.cost_m,
                 "before": self.before.to_dict(), "after": self.after.to_dict()}
 
 
 def resolve_separation(trajectories: Mapping[str, Trajectory], altitudes_m: Mapping[str, float],
                        *, horizontal_m: float, vertical_m: float,
                        start_s: Mapping[str, float] | None = None,
-                       allow_layers: bool = False, max_offset_s: float = 120.0,
+                       timing: Mapping[str, tuple] | None = None,
+                       slow_factor: float | Mapping[str, float] | None = None,
+                       fixed=(), allow_layers: bool = False, max_offset_s: float = 120.0,
                        path_error_m: float = DEFAULT_PATH_ERROR_M,
                        timing_error_s: float = DEFAULT_TIMING_ERROR_S,
                        step_s: float = CHECK_STEP_S) -> Resolution:
     """Clear every conflicting pair by timing, else by altitude layer (if allowed).
 
-    Pairs are taken in order of their first conflict. For a pair, each of its two vehicles is
-    tried with start delays of 1, 2, ... s up to ``max_offset_s``; the smallest delay that clears
-    this pair without making any other pair conflict is kept (the vehicle loiters that long
-    before its route: cost_s = delay, cost_m = V delay). The routes are unchanged, so every
-    sub-goal is still covered, later by the delay. When no delay works and ``allow_layers``,
-    the second vehicle of the pair climbs by ``vertical_m`` above the highest altitude in use
-    (cost_m = the climb). Otherwise the action is UNRESOLVED: the pair needs another route.
+    Pairs are taken in order of their first conflict. For a pair, each of its vehicles (not in
+    ``fixed``) is tried with delays of 1, 2, ... s up to ``max_offset_s``; the smallest delay
+    that clears this pair without making any other pair conflict is kept. The routes are
+    unchanged, so every sub-goal is still covered, later by the delay. A delay is
 
-    Parameters are those of :func:`plan_separation`, plus ``allow_layers`` (the mission lets
-    vehicles fly at other altitudes) and ``max_offset_s`` (largest start delay, s).
+    * without ``slow_factor``, a later start: the vehicle loiters that long before its route
+      (TIMING; cost_s = delay, cost_m = V delay);
+    * with ``slow_factor`` k (one for all, or per vehicle), a speed profile: the vehicle flies
+      k times its nominal ground speed from its start until it is ``delay`` late
+      (:func:`delayed_timing`; SPEED; cost_s = delay, cost_m = 0). A delay that the vehicle
+      cannot build up before the conflict does not clear it and is not kept.
+
+    When no delay works and ``allow_layers``, the second vehicle of the pair (the first if the
+    second is fixed) climbs by ``vertical_m`` above the highest altitude in use (cost_m = the
+    climb). Otherwise the action is UNRESOLVED: the pair needs another route.
+
+    Parameters are those of :func:`plan_separation`, plus ``slow_factor``, ``fixed`` (vehicle
+    ids whose timing must not change, e.g. one flying a confirmation orbit), ``allow_layers``
+    (the mission lets vehicles fly at other altitudes) and ``max_offset_s`` (largest delay, s).
     """
-    start = {v: 0.0 for v in trajectories} if start_s is None else dict(start_s)
-    alt = {v: float(altitudes_m[v]) for v in trajectories} if altitudes_m else {}
-    kw = dict(horizontal_m=horizontal_m, vertical_m=vertical_m, path_error_m=path_error_m,
-              timing_error_s=timing_error_s, step_s=step_s)
-    before = plan_separation(trajectories, alt, start_s=start, **kw)
+    ids = list(trajectories)
+    start = {v: 0.0 for v in ids} if start_s is None else {v: float(start_s[v]) for v in ids}
+    base = dict(timing or {})
+    if slow_factor is None or isinstance(slow_factor, Mapping):
+        slow = dict(slow_factor or {})
+    else:
+        slow = {v: float(slow_factor) for v in ids}
+    speed_mode = slow_factor is not None
+    fixed = set(fixed)
+    ck = _Checker(trajectories, altitudes_m, horizontal_m=horizontal_m, vertical_m=vertical_m,
+                  start_s=start, timing=base, path_error_m=path_error_m,
+                  timing_error_s=timing_error_s, step_s=step_s, horizon_s=max_offset_s)
+    alt = dict(ck.alt)
+    delays = {v: 0.0 for v in ids}
+    tim = dict(base)
+    pos = dict(ck.pos)
+    before = ck.report()
     rep = before
     actions: list[ResolutionAction] = []
     tried: set[tuple[str, str]] = set()
+
+    def nominal(vid):
+        if vid in base:
+            return base[vid]
+        tr = trajectories[vid]
+        return np.array([0.0, tr.length_m]), np.array([0.0, tr.duration_s])
+
+    def trial(vid, delay):
+        """(start, timing) of vid delayed by ``delay`` more."""
+        if not speed_mode:
+            return start[vid] + delay, tim.get(vid)
+        return start[vid], delayed_timing(nominal(vid), delays[vid] + delay,
+                                          slow_factor=slow[vid])
+
     while True:
         todo = sorted((p for p in rep.conflicts if p.pair not in tried),
                       key=lambda p: p.conflicts[0][0] if p.conflicts else p.at_s)
@@ -308,36 +430,45 @@ def resolve_separation(trajectories: Mapping[str, Trajectory], altitudes_m: Mapp
         pr = todo[0]
         tried.add(pr.pair)
         n_bad = len(rep.conflicts)
-        best = None  # (delay, vehicle, report)
+        movable = [v for v in pr.pair if v not in fixed and (not speed_mode or v in slow)]
+        best = None  # (delay, vehicle, start, timing, positions, report)
         for delay in np.arange(OFFSET_STEP_S, max_offset_s + 1e-9, OFFSET_STEP_S):
-            for vid in pr.pair:
-                trial = dict(start, **{vid: start[vid] + float(delay)})
-                r = plan_separation(trajectories, alt, start_s=trial, **kw)
+            for vid in movable:
+                st, tm = trial(vid, float(delay))
+                p_try = dict(pos, **{vid: ck.positions(vid, st, tm)})
+                r = ck.report(p_try, alt)
                 ok = next(p for p in r.pairs if p.pair == pr.pair).clear
                 if ok and len(r.conflicts) < n_bad:
-                    best = (float(delay), vid, r)
+                    best = (float(delay), vid, st, tm, p_try, r)
                     break
             if best:
                 break
         if best:
-            delay, vid, rep = best
-            start[vid] += delay
-            v = trajectories[vid].speed_mps
-            actions.append(ResolutionAction(ResolutionKind.TIMING, vid, pr.pair, delay, 0.0,
-                                            delay, v * delay))
+            delay, vid, st, tm, pos, rep = best
+            start[vid] = st
+            if speed_mode:
+                delays[vid] += delay
+                tim[vid] = tm
+                actions.append(ResolutionAction(ResolutionKind.SPEED, vid, pr.pair, delay, 0.0,
+                                                delay, 0.0))
+            else:
+                v = trajectories[vid].speed_mps
+                actions.append(ResolutionAction(ResolutionKind.TIMING, vid, pr.pair, delay,
+                                                0.0, delay, v * delay))
             continue
         if allow_layers:
-            vid = pr.pair[1]
+            vid = pr.pair[1] if pr.pair[1] not in fixed or pr.pair[0] in fixed else pr.pair[0]
             new_alt = max(alt.values()) + float(vertical_m)
             climb = new_alt - alt[vid]
             alt[vid] = new_alt
-            rep = plan_separation(trajectories, alt, start_s=start, **kw)
+            rep = ck.report(pos, alt)
             actions.append(ResolutionAction(ResolutionKind.ALTITUDE, vid, pr.pair, 0.0, climb,
                                             0.0, abs(climb)))
             continue
         actions.append(ResolutionAction(ResolutionKind.UNRESOLVED, pr.pair[1], pr.pair, 0.0, 0.0,
                                         0.0, 0.0))
-    return Resolution(start, alt, tuple(actions), before, rep)
+    return Resolution(start, alt, tuple(actions), before, rep,
+                      {v: d for v, d in delays.items()}, tim)
 
 
 # -- in flight ------------------------------------------------------------------------------
@@ -390,9 +521,10 @@ def track_separation(time_s, positions_ne_m: Mapping[str, np.ndarray], *, horizo
         launch, after landing or loss).
     horizontal_m, vertical_m : float
         Separation minima E and the vertical one, m.
-    altitudes_m : mapping id -> float, optional
-        Altitude of each vehicle (default all equal). Pairs at least ``vertical_m`` apart
-        still get their least distance but never a loss.
+    altitudes_m : mapping id -> float or array (n,), optional
+        Altitude of each vehicle, or at each sample (a vehicle moved to another layer; default
+        all equal). Samples at least ``vertical_m`` apart still count for the least distance
+        but never for a loss.
 
     Returns
     -------
@@ -423,9 +555,9 @@ def track_separation(time_s, positions_ne_m: Mapping[str, np.ndarray], *, horizo
             continue
         k = int(np.flatnonzero(ok)[np.argmin(d[ok])])
         least[(a, b)], least_at[(a, b)] = float(d[k]), float(t[k])
-        if abs(float(alt[a]) - float(alt[b])) >= vertical_m:
-            continue
-        close = ok & (d < horizontal_m)
+        dz = np.abs(np.broadcast_to(np.asarray(alt[a], dtype=float), t.shape)
+                    - np.broadcast_to(np.asarray(alt[b], dtype=float), t.shape))
+        close = ok & (d < horizontal_m) & (dz < vertical_m)
         edges = np.flatnonzero(np.diff(np.concatenate([[0], close.astype(np.int8), [0]])))
         for i0, i1 in zip(edges[::2], edges[1::2], strict=True):
             j = i0 + int(np.argmin(d[i0:i1]))
