@@ -10,6 +10,7 @@ import pytest
 from aerospline.errors import InputError
 from aerospline.mission.separation import (
     ResolutionKind,
+    delayed_timing,
     plan_separation,
     required_horizontal_m,
     resolve_separation,
@@ -136,3 +137,82 @@ def test_bad_track_input_is_an_input_error():
         track_separation([0.0, 1.0], {"A": np.zeros((3, 2))}, horizontal_m=E, vertical_m=VERT)
     with pytest.raises(InputError, match="time_s"):
         track_separation([1.0, 0.0], {"A": np.zeros((2, 2))}, horizontal_m=E, vertical_m=VERT)
+
+
+# -- speed-profile delays (what the mission manager applies before every dispatch) -----------
+
+def test_delayed_timing_is_late_by_the_delay_after_the_slow_stretch():
+    s, t = np.array([0.0, 2200.0]), np.array([0.0, 100.0])
+    s2, t2 = delayed_timing((s, t), 5.0, slow_factor=0.8)
+    # slow (0.8 V) until 5 s late: nominal time 5 / (1 / 0.8 - 1) = 20 s, at 440 m
+    assert np.interp(440.0, s2, t2) == pytest.approx(25.0)
+    assert np.interp(1000.0, s2, t2) == pytest.approx(1000.0 / 22.0 + 5.0)
+    assert np.interp(220.0, s2, t2) == pytest.approx(12.5)  # 0.8 x the speed before
+    assert np.all(np.diff(t2) > 0) and s2[-1] == 2200.0
+    with pytest.raises(InputError, match="slow_factor"):
+        delayed_timing((s, t), 5.0, slow_factor=1.0)
+
+
+def test_plan_check_follows_the_given_timing(crossing):
+    trajs, _ = crossing
+    alts = {"A": 120.0, "B": 120.0}
+    lin = {v: (np.array([0.0, tr.length_m]), np.array([0.0, tr.duration_s]))
+           for v, tr in trajs.items()}
+    rep = plan_separation(trajs, alts, horizontal_m=E, vertical_m=VERT, timing=lin)
+    assert rep.pairs[0].least_m < 1.0
+    late = dict(lin, B=delayed_timing(lin["B"], 8.0, slow_factor=0.8))
+    rep = plan_separation(trajs, alts, horizontal_m=E, vertical_m=VERT, timing=late)
+    # B reaches the crossing 8 s late, flying at V again: V * 8 / sqrt(2) apart at least
+    assert rep.clear and rep.pairs[0].least_m == pytest.approx(V * 8.0 / math.sqrt(2), rel=0.02)
+
+
+def test_crossing_is_resolved_by_a_speed_profile_on_the_same_routes(crossing):
+    trajs, _ = crossing
+    k = 1.0 - 0.5 * (1.0 - RASCAL.min_speed_mps / V)  # lower half of the Rascal's band
+    res = resolve_separation(trajs, {"A": 120.0, "B": 120.0}, horizontal_m=E, vertical_m=VERT,
+                             slow_factor=k, max_offset_s=30.0)
+    assert res.resolved and not res.before.clear
+    (act,) = res.actions
+    assert act.kind is ResolutionKind.SPEED and act.cost_m == 0.0
+    assert act.cost_s == act.start_offset_s == res.delays_s[act.vehicle]
+    assert res.after.pairs[0].least_m >= D
+    assert res.start_s == {"A": 0.0, "B": 0.0}  # nobody waits: one flies slower
+    s, t = res.timing[act.vehicle]
+    assert t[-1] == pytest.approx(trajs[act.vehicle].duration_s + act.start_offset_s)
+    # a fixed vehicle is not delayed; with both fixed the pair is left unresolved
+    res = resolve_separation(trajs, {"A": 120.0, "B": 120.0}, horizontal_m=E, vertical_m=VERT,
+                             slow_factor=k, max_offset_s=30.0, fixed={"A"})
+    assert res.resolved and res.actions[0].vehicle == "B"
+    res = resolve_separation(trajs, {"A": 120.0, "B": 120.0}, horizontal_m=E, vertical_m=VERT,
+                             slow_factor=k, max_offset_s=30.0, fixed={"A", "B"})
+    assert not res.resolved and res.actions[0].kind is ResolutionKind.UNRESOLVED
+
+
+def test_a_conflict_too_early_to_slow_down_for_is_not_resolved_by_speed():
+    """Crossing 5 s after the start: flying at 0.886 V builds up 0.6 s, far from 5.2 s."""
+    trajs = {"A": _line([-110.0, 0.0], [1000.0, 0.0]), "B": _line([0.0, -110.0], [0.0, 1000.0])}
+    res = resolve_separation(trajs, {"A": 120.0, "B": 120.0}, horizontal_m=E, vertical_m=VERT,
+                             slow_factor=0.886, max_offset_s=30.0)
+    assert not res.resolved and res.actions[0].kind is ResolutionKind.UNRESOLVED
+
+
+def test_segment_table_flies_the_given_timing(crossing):
+    """The coordination maps follow a speed profile given to the segment table: the slowed
+    vehicle's desired speed is k V until it is late by the delay, then V."""
+    from aerospline.coordination.segments import segment_table
+
+    trajs, _ = crossing
+    tr = [trajs["A"], trajs["B"]]
+    lin = (np.array([0.0, tr[1].length_m]), np.array([0.0, tr[1].duration_s]))
+    late = delayed_timing(lin, 6.0, slow_factor=0.8)
+    table = segment_table(tr, [[], []], timing=[None, late], measure=False)
+    maps = table.coordination_maps()
+    assert table.boundaries_s[-1] == pytest.approx(tr[1].duration_s + 6.0)
+    v_d = maps.desired_speed_mps
+    t_mid = 0.5 * (maps.segment_start_s[:-1] + maps.segment_start_s[1:])
+    slow = t_mid < 6.0 / 0.25 * 1.25 - 5.0  # well inside the slow stretch (30 s)
+    assert np.allclose(v_d[1, slow], 0.8 * V, rtol=1e-3)
+    assert np.allclose(v_d[1, t_mid > 35.0][:-1], V, rtol=1e-3)
+    assert np.allclose(v_d[0, : int(np.sum(t_mid < tr[0].duration_s - 5.0))], V, rtol=1e-3)
+    with pytest.raises(InputError, match=r"timing\[1\]"):
+        segment_table(tr, [[], []], timing=[None, (lin[0] * 0.5, lin[1])], measure=False)
