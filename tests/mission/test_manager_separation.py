@@ -1,16 +1,19 @@
 """Separation applied in flight: the mission manager resolves every dispatch's conflicts.
 
-The default mission, every mission under tests/data/missions and the crossing case
+The default mission, every mission under tests/data/missions, the crossing case
 (tests/data/missions/crossing.yaml: two Rascals whose only routes cross the origin at the same
-time at one altitude) fly with zero ``separation_loss`` events; with the resolution switched
-off (``ManagerConfig(resolve_separation=False)``) the default mission, small_search and the
-crossing lose separation, so the resolution is what keeps them apart.
+time at one altitude) and the head-on case (tests/data/missions/head_on.yaml: one line flown
+both ways, which no delay separates) fly with zero ``separation_loss`` events. With the
+resolution switched off (``ManagerConfig(resolve_separation=False)``) the default mission,
+small_search, the crossing and the head-on case lose separation, so the resolution is what
+keeps them apart.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from aerospline.io.mission_file import default_mission, load_mission
@@ -20,8 +23,8 @@ from aerospline.mission.manager import ManagerConfig, run_mission
 MISSIONS = Path(__file__).resolve().parents[1] / "data" / "missions"
 NAMES = sorted(p.name for p in MISSIONS.iterdir() if p.suffix in (".yaml", ".json"))
 #: Missions whose plans conflict when flown without the resolution (measured: default 29.3 m,
-#: small_search 2.9 m, crossing 0.1 m).
-CONFLICTING = ("default", "small_search.yaml", "crossing.yaml")
+#: small_search 2.9 m, crossing 0.1 m, head_on 0.2 m).
+CONFLICTING = ("default", "small_search.yaml", "crossing.yaml", "head_on.yaml")
 
 
 def _mission(name):
@@ -101,3 +104,20 @@ def test_altitude_layers_resolve_when_timing_is_not_allowed_to(monkeypatch):
     assert ev.data["resolved"]
     row = res.row()
     assert row["separation_losses"] == 0 and row["min_separation_m"] < 5.0  # over each other
+
+
+def test_head_on_is_resolved_by_route_and_the_sub_goals_stay_where_they_are(flown):
+    """On one line flown both ways no delay helps and layers are not allowed: uav2 is
+    re-routed around uav1's position at the conflict; both locations are still covered."""
+    res = flown["head_on.yaml"]
+    (ev,) = _kinds(res, EventKind.SEPARATION_RESOLVED)
+    (act,) = ev.data["actions"]
+    assert act["kind"] == "route" and 0.0 < act["cost_m"] < 100.0
+    assert act["cost_s"] == pytest.approx(act["cost_m"] / 22.0)
+    assert ev.data["resolved"] and ev.data["least_after_m"] >= ev.data["required_m"]
+    (t1,) = res.targets
+    assert dict(t1.covered).keys() == {"T1.L1", "T1.L2"}
+    # the detour passes the conflict sideways: uav2 leaves the line by about D there
+    tr = res.tracks[act["vehicle"]]
+    assert np.max(np.abs(tr.pos_ne_m[:, 1])) == pytest.approx(ev.data["required_m"], abs=10.0)
+    assert res.row()["min_separation_m"] >= res.mission.separation.horizontal_m

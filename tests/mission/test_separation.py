@@ -14,6 +14,7 @@ from aerospline.mission.separation import (
     plan_separation,
     required_horizontal_m,
     resolve_separation,
+    route_around,
     track_separation,
 )
 from aerospline.model import airframe_preset
@@ -216,3 +217,29 @@ def test_segment_table_flies_the_given_timing(crossing):
     assert np.allclose(v_d[0, : int(np.sum(t_mid < tr[0].duration_s - 5.0))], V, rtol=1e-3)
     with pytest.raises(InputError, match=r"timing\[1\]"):
         segment_table(tr, [[], []], timing=[None, (lin[0] * 0.5, lin[1])], measure=False)
+
+
+def test_route_around_moves_the_path_sideways_and_keeps_its_marks():
+    from aerospline.spline.trajectory import Mark
+
+    pts = np.linspace([0.0, 0.0], [3000.0, 0.0], 751)
+    fit, rep = fit_feasible(pts, RASCAL, breaks=(250, 625))
+    tr = fit.trajectory
+    ends = list(fit.break_indices[1:])
+    tr = tr.with_marks([Mark(ends.index(250), "a"), Mark(ends.index(625), "b")])
+    other = np.array([1700.0, 10.0])  # 10 m east of the path (to its right): go west
+    new = route_around(tr, RASCAL, other, at_length_m=1700.0, radius_m=D, turn_radius_m=300.0)
+    assert new is not None and new.speed_mps == tr.speed_mps
+    p = new.sample(2.0)[:, :2]
+    assert np.min(np.linalg.norm(p - other, axis=1)) >= D - 1.0
+    assert np.min(p[:, 1]) == pytest.approx(-(D - 10.0), abs=1.0)
+    for mk, at in zip(new.marks, ([1000.0, 0.0], [2500.0, 0.0]), strict=True):
+        assert mk.label in ("a", "b")
+        end = new.position_at_length([new.mark_length_m(mk)])[0]
+        assert np.allclose(end, at, atol=1e-6)
+    assert new.length_m > tr.length_m
+    # a detour over a mark, or starting before the path, is refused
+    assert route_around(tr, RASCAL, [2500.0, 0.0], at_length_m=2500.0, radius_m=D,
+                        turn_radius_m=300.0) is None
+    assert route_around(tr, RASCAL, [100.0, 0.0], at_length_m=100.0, radius_m=D,
+                        turn_radius_m=300.0) is None

@@ -38,6 +38,7 @@ from aerospline.mission.campaign import (
     probe_documents,
     rate_by_bins,
     sample_run,
+    separation_by_bins,
     summarize,
 )
 
@@ -325,7 +326,9 @@ def _edges(rows: Sequence[Mapping], column: str, n: int, step: float) -> list[fl
 
 
 def campaign_summary(rows: Sequence[Mapping], *, threshold: float = 0.9) -> dict:
-    """:func:`~aerospline.mission.campaign.summarize` plus success by wind and packet loss.
+    """:func:`~aerospline.mission.campaign.summarize` plus success by wind and packet loss, and
+    ``separation`` (:func:`~aerospline.mission.campaign.separation_by_bins` by wind speed: least
+    distance per pair and overall, losses, plan-time resolutions).
 
     ``wind_speed_above_which_success_below`` is the lowest wind-bin edge from which the
     success rate of every (non-empty) bin is below ``threshold`` (None if the highest bin is
@@ -336,6 +339,8 @@ def campaign_summary(rows: Sequence[Mapping], *, threshold: float = 0.9) -> dict
                                   ("packet_loss", LOSS_BINS, 0.1, "by_packet_loss")):
         edges = _edges(rows, column, n, step)
         out[name] = rate_by_bins(rows, column, edges) if edges and len(edges) > 2 else None
+    edges = _edges(rows, "wind_speed_mps", WIND_BINS, 1.0)
+    out["separation"] = separation_by_bins(rows, "wind_speed_mps", edges)
     out["threshold"] = threshold
     out["wind_speed_above_which_success_below"] = drop_edge(out["by_wind_speed_mps"] or [],
                                                             "success_rate", threshold)

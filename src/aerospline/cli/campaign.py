@@ -159,6 +159,17 @@ def summary_table(summary: Mapping, stats: CampaignStats | None = None) -> str:
             cells = [f"[{b['lo']:{spec}}, {b['hi']:{spec}}] {_pct(b['success_rate'], '.0f')} % "
                      f"({b['runs']})" for b in bins]
             lines.append(f"success by {label}: " + "; ".join(cells))
+    sep = s.get("separation")
+    if sep and sep.get("min_separation_m") is not None:
+        pairs = ", ".join(f"{k.replace('_', '-')} {v:.1f} m" for k, v in sep["pairs"].items())
+        lines.append(f"separation: least {sep['min_separation_m']:.1f} m ({pairs}); "
+                     f"{sep['losses']} loss(es) in {sep['runs_with_losses']} run(s); "
+                     f"{sep['resolutions']} conflict(s) resolved before dispatch, "
+                     f"{sep['unresolved']} unresolved")
+        cells = [f"[{b['lo']:.1f}, {b['hi']:.1f}] least {_fmt(b['min_separation_m'])} m, "
+                 f"{b['losses']} loss(es) ({b['runs']})" for b in sep["by_bin"] if b["runs"]]
+        if len(cells) > 1:
+            lines.append("separation by wind m/s: " + "; ".join(cells))
     if s.get("wind_speed_above_which_success_below") is not None:
         lines.append(f"success rate drops below {100 * s['threshold']:.0f} % from wind "
                      f"{s['wind_speed_above_which_success_below']:.1f} m/s")

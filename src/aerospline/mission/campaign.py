@@ -60,6 +60,7 @@ __all__ = [
     "rate_by_bins",
     "run_succeeded",
     "sample_run",
+    "separation_by_bins",
     "summarize",
     "wilson_interval",
 ]
@@ -538,6 +539,58 @@ def rate_by_bins(rows: Sequence[Mapping], column: str, edges: Sequence[float]) -
         ok = sum(map(run_succeeded, sel))
         out.append({"lo": lo, "hi": hi, "runs": len(sel), "succeeded": ok,
                     "success_rate": ok / len(sel) if sel else None})
+    return out
+
+
+def separation_by_bins(rows: Sequence[Mapping], column: str,
+                       edges: Sequence[float] | None = None) -> dict:
+    """Separation over the runs (docs/separation.md): the least distance per pair and overall,
+    losses and plan-time resolutions, in total and per bin of ``column`` (e.g. the wind speed).
+
+    Returns ``{"pairs": {"<a>_<b>": least m}, "min_separation_m", "losses", "runs_with_losses",
+    "resolutions", "unresolved", "cost_s_max", "by_bin": [{"lo", "hi", "runs",
+    "min_separation_m", "losses", "runs_with_losses", "resolutions", "unresolved"}]}``
+    (None where no run has the figure); a row's ``min_separation_<a>_<b>_m`` columns give the
+    pairs, failed runs (``error``) count only in ``runs``.
+    """
+    def num(r, key):
+        v = r.get(key)
+        return v if isinstance(v, (int, float)) and math.isfinite(v) else None
+
+    def block(sel):
+        least = [x for x in (num(r, "min_separation_m") for r in sel) if x is not None]
+        losses = [int(x) for x in (num(r, "separation_losses") for r in sel) if x is not None]
+        res = [int(x) for x in (num(r, "separation_resolutions") for r in sel) if x is not None]
+        unres = [int(x) for x in (num(r, "separation_unresolved") for r in sel) if x is not None]
+        cost = [x for x in (num(r, "separation_cost_s") for r in sel) if x is not None]
+        return {"runs": len(sel), "min_separation_m": min(least) if least else None,
+                "losses": sum(losses) if losses else None,
+                "runs_with_losses": sum(x > 0 for x in losses) if losses else None,
+                "resolutions": sum(res) if res else None,
+                "unresolved": sum(unres) if unres else None,
+                "cost_s_max": max(cost) if cost else None}
+
+    out: dict[str, Any] = {"pairs": {}}
+    for r in rows:
+        for k in r:
+            if k.startswith("min_separation_") and k.endswith("_m") and k != "min_separation_m":
+                v = num(r, k)
+                pair = k[len("min_separation_"):-2]
+                if v is not None:
+                    old = out["pairs"].get(pair)
+                    out["pairs"][pair] = v if old is None else min(old, v)
+    out.update(block(list(rows)))
+    del out["runs"]
+    bins = []
+    if edges is not None and len(edges) >= 2:
+        edges = [float(e) for e in edges]
+        for k in range(len(edges) - 1):
+            lo, hi = edges[k], edges[k + 1]
+            last = k == len(edges) - 2
+            sel = [r for r in rows if isinstance(r.get(column), (int, float))
+                   and (lo <= r[column] < hi or (last and r[column] == hi))]
+            bins.append({"lo": lo, "hi": hi, **block(sel)})
+    out["by_bin"] = bins
     return out
 
 

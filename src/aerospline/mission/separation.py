@@ -42,7 +42,7 @@ __all__ = [
     "DEFAULT_PATH_ERROR_M", "DEFAULT_TIMING_ERROR_S", "PairSeparation", "Resolution",
     "ResolutionAction", "ResolutionKind", "SeparationLoss", "SeparationReport",
     "TrackSeparation", "delayed_timing", "plan_separation", "required_horizontal_m",
-    "resolve_separation", "track_separation",
+    "resolve_separation", "route_around", "track_separation",
 ]
 
 #: rho: path-following error bound after capture the plan allows for, m (docs/separation.md).
@@ -469,6 +469,70 @@ def resolve_separation(trajectories: Mapping[str, Trajectory], altitudes_m: Mapp
                                         0.0, 0.0))
     return Resolution(start, alt, tuple(actions), before, rep,
                       {v: d for v, d in delays.items()}, tim)
+
+
+# -- by route ---------------------------------------------------------------------------------
+
+#: Spacing of the points a detour is re-fitted from, m (the planner's fit spacing).
+DETOUR_SPACING_M = 4.0
+
+
+def route_around(traj: Trajectory, airframe, other_ne_m, *, at_length_m: float,
+                 radius_m: float, turn_radius_m: float, airspace=None) -> Trajectory | None:
+    """The trajectory moved sideways around a disc: the other aircraft's position at the
+    conflict as a temporary no-fly disc (a resolution by route).
+
+    Near arc length ``at_length_m`` the path is displaced along its normal, away from
+    ``other_ne_m``, until it passes ``radius_m`` from it: full displacement A for ``radius_m``
+    on either side of the conflict, joined to the path by quintic smoothstep ramps (zero
+    slope and curvature change at both ends) of length w = sqrt(5.77 A r) that add at most
+    1 / r of curvature (r = ``turn_radius_m``). The displaced points are re-fitted
+    (:func:`~aerospline.spline.flyable.fit_feasible`) with breaks at the path's marks, which
+    keep their positions. Returns None when the detour would move a mark (a sub-goal inside it),
+    start before the path does or end after it, leave the airspace (``airspace.is_free``), or
+    not pass the feasibility check.
+    """
+    from aerospline.spline.flyable import fit_feasible
+
+    c = np.asarray(other_ne_m, dtype=float).reshape(2)
+    s_c = float(at_length_m)
+    p_c = traj.position_at_length([s_c])[0]
+    d1 = traj.derivatives_at_length([s_c], order=1)[0, 1]
+    tan = d1 / np.hypot(*d1)
+    nrm = np.array([-tan[1], tan[0]])  # to the right of the direction of flight (x N, y E)
+    lateral = float(np.dot(c - p_c, nrm))  # the other's side: + right
+    side = -1.0 if lateral > 0 else 1.0  # away from it (right when it is on the path)
+    amp = float(radius_m) - abs(lateral)
+    if amp <= 0:
+        return None
+    w = math.sqrt(5.77 * amp * float(turn_radius_m))
+    s0, s1 = s_c - radius_m - w, s_c + radius_m + w
+    mark_s = sorted(traj.mark_length_m(m) for m in traj.marks)
+    if s0 <= 0.0 or s1 >= traj.length_m or any(s0 - 1.0 <= x <= s1 + 1.0 for x in mark_s):
+        return None
+    n = max(2, int(math.ceil(traj.length_m / DETOUR_SPACING_M)) + 1)
+    grid = np.unique(np.concatenate([np.linspace(0.0, traj.length_m, n), mark_s]))
+    pts = traj.position_at_length(grid)
+    der = traj.derivatives_at_length(grid, order=1)[:, 1]
+    normals = np.c_[-der[:, 1], der[:, 0]] / np.hypot(der[:, 0], der[:, 1])[:, None]
+    x = np.clip(np.minimum(grid - s0, s1 - grid) / w, 0.0, 1.0)
+    disp = side * amp * (10 * x ** 3 - 15 * x ** 4 + 6 * x ** 5)
+    pts = pts + disp[:, None] * normals
+    moved = np.abs(disp) > 1e-9
+    if airspace is not None and not np.all(airspace.is_free(pts[moved])):
+        return None
+    breaks = [int(np.searchsorted(grid, x_m)) for x_m in mark_s]
+    fit, rep = fit_feasible(pts, airframe, breaks)
+    if not rep.feasible:
+        return None
+    ends = list(fit.break_indices[1:])
+    if any(b not in ends for b in breaks):
+        return None
+    from aerospline.spline.trajectory import Mark
+
+    labels = [m.label for m in sorted(traj.marks, key=traj.mark_length_m)]
+    marks = [Mark(ends.index(b), lab) for b, lab in zip(breaks, labels, strict=True)]
+    return Trajectory(fit.trajectory.pieces, traj.speed_mps, tuple(marks))
 
 
 # -- in flight ------------------------------------------------------------------------------
