@@ -81,7 +81,12 @@ def _table(s: dict, out: Path) -> str:
                  if k.startswith("min_separation_") and k != "min_separation_m"}
         least = min(pairs, key=lambda k: pairs[k] if pairs[k] is not None else math.inf)
         lines.append(f"  separation: least {f(s['min_separation_m'], 'm', 1)} ({least}), "
-                     f"{s['separation_losses']} loss(es) below the mission's minimum")
+                     f"{s['separation_losses']} loss(es) below the mission's minimum"
+                     + (f"; {s['separation_resolutions']} conflict(s) resolved before dispatch "
+                        f"(+{s['separation_cost_s']:.1f} s)" if s.get("separation_resolutions")
+                        else "")
+                     + (f", {s['separation_unresolved']} unresolved"
+                        if s.get("separation_unresolved") else ""))
     lines.append(f"  re-plans {s['replans']}: latency max {f(s['replan_max_s'], 's', 2)}, mean "
                  f"{f(s['replan_mean_s'], 's', 2)}; wall {s['wall_time_s']:.1f} s; wrote {out}")
     return "\n".join(lines)
