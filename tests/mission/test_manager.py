@@ -55,10 +55,12 @@ def kinds(res):
 
 
 def test_every_event_kind_of_a_search_appears(result):
-    """Planned, segments, detection, orbit, confirmation, re-tasking, freeing, abandon, finish."""
-    want = set(EventKind) - {EventKind.VEHICLE_LOST}
+    """Planned, segments, detection, orbit, confirmation, re-tasking, freeing, abandon, finish,
+    a separation conflict resolved before dispatch (so no separation loss)."""
+    want = set(EventKind) - {EventKind.VEHICLE_LOST, EventKind.SEPARATION_LOSS}
     assert want <= set(kinds(result))
     assert EventKind.VEHICLE_LOST not in kinds(result)
+    assert EventKind.SEPARATION_LOSS not in kinds(result)
 
 
 def test_events_are_time_ordered_json_lines(result):
