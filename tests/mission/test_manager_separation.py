@@ -91,12 +91,12 @@ def test_altitude_layers_resolve_when_timing_is_not_allowed_to(monkeypatch):
     resolved by a climb, flown with the monitor counting that vehicle at its new altitude."""
     import dataclasses
 
-    import aerospline.mission.manager as mgr
+    import aerospline.mission.separation as separation
 
     m = _mission("crossing.yaml")
     m = dataclasses.replace(m, separation=dataclasses.replace(m.separation,
                                                               altitude_layers=True))
-    monkeypatch.setattr(mgr, "MAX_DELAY_S", 0.0)
+    monkeypatch.setattr(separation, "MAX_DELAY_S", 0.0)
     res = run_mission(m, seed=0, config=ManagerConfig(adaptive_latency=False))
     (ev,) = _kinds(res, EventKind.SEPARATION_RESOLVED)
     (act,) = ev.data["actions"]

@@ -32,6 +32,8 @@ import math
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from aerospline.cli import _options
 from aerospline.errors import InputError
 from aerospline.io.run_dir import (
@@ -132,6 +134,53 @@ def _network(args, mission, n: int):
                         rng=args.seed + 1000003), loss
 
 
+def resolve_team_separation(names, trajs: list, sgp: list, airframes, mission, wind_ne_mps):
+    """Check the plan at the timing it will be flown and resolve conflicts before the flight,
+    as the mission manager does before every dispatch
+    (:func:`aerospline.mission.separation.resolve_dispatch`, docs/separation.md). A re-routed
+    vehicle's trajectory and sub-goal pieces are replaced in ``trajs`` and ``sgp``; detours only
+    for vehicles whose trajectory marks every sub-goal (so the sub-goals keep their places).
+    Returns the DispatchResolution, or None without a mission or with fewer than two vehicles.
+    """
+    if mission is None or len(names) < 2:
+        return None
+    from aerospline.mission.planner import mission_airspace, planning_radius_m
+    from aerospline.mission.separation import resolve_dispatch
+
+    sp = mission.separation
+    known = {v.id for v in mission.vehicles}
+    turn = {n: 2.0 * planning_radius_m(mission.vehicle(n), mission)
+            for i, n in enumerate(names)
+            if n in known and len(trajs[i].marks) == len(sgp[i])}
+    res = resolve_dispatch(
+        dict(zip(names, trajs, strict=True)), dict(zip(names, airframes, strict=True)),
+        {n: mission.altitude_of(n) if n in known else mission.altitude_m for n in names},
+        horizontal_m=sp.horizontal_m, vertical_m=sp.vertical_m, allow_layers=sp.altitude_layers,
+        wind_ne_mps=wind_ne_mps, turn_radius_m=turn, airspace=mission_airspace(mission))
+    for i, n in enumerate(names):
+        if res.paths[n] is not trajs[i]:
+            trajs[i] = res.paths[n]
+            sgp[i] = tuple(mk.piece_end for mk in trajs[i].marks)
+    return res
+
+
+def flown_separation(res, names, mission, sep) -> dict:
+    """``min_separation_<a>_<b>_m``, ``min_separation_m``, ``separation_losses`` over the flown
+    tracks (mission.separation.track_separation) and ``separation_resolution`` (the
+    ``separation_resolved`` data of the check before the flight); {} without a mission."""
+    if mission is None or len(names) < 2:
+        return {}
+    from aerospline.mission.separation import track_separation
+
+    pos = {n: np.where(res.active[:, i, None], res.pos_ne_m[:, i], np.nan)
+           for i, n in enumerate(names)}
+    ts = track_separation(res.time_s, pos, horizontal_m=mission.separation.horizontal_m,
+                          vertical_m=mission.separation.vertical_m,
+                          altitudes_m=None if sep is None else sep.altitudes_m)
+    return {**ts.summary(), "separation_loss_events": [x.to_dict() for x in ts.losses],
+            "separation_resolution": None if sep is None else sep.event_data()}
+
+
 def run(args) -> int:
     from aerospline.coordination.segments import segment_table
     from aerospline.io.run_dir import check_output_folder, staged_output
@@ -147,8 +196,12 @@ def run(args) -> int:
         raise InputError("plan: must hold at least one vehicle with a trajectory, got none")
     wind = _wind(args, mission)
     _options.below_airspeed(math.hypot(*wind.mean_ne_mps), min(a.speed_mps for a in airframes))
+    timing_wind = None if args.ground_speed_timing else wind.mean_ne_mps
+    trajs, sgp = list(trajs), list(sgp)
+    sep = resolve_team_separation(names, trajs, sgp, airframes, mission, timing_wind)
     table = segment_table(trajs, sgp, min_duration_s=args.min_segment, airframes=airframes,
-                          wind_ne_mps=None if args.ground_speed_timing else wind.mean_ne_mps)
+                          wind_ne_mps=timing_wind,
+                          timing=None if sep is None else [sep.timing[n] for n in names])
     maps = table.coordination_maps()
     net, loss = _network(args, mission, len(trajs))
     from aerospline.coordination.consensus import TEAM_GAINS
@@ -162,6 +215,7 @@ def run(args) -> int:
                                  network=net, packet_loss=loss, follower=args.follower,
                                  coordinate=not args.no_coordination,
                                  ground_speed_timing=args.ground_speed_timing)
+    summary.update(flown_separation(res, names, mission, sep))
     vehicles = summary["vehicles"]
     out = Path(args.output)
     with staged_output(out, index=SIMULATION_INDEX) as stage:
@@ -203,4 +257,12 @@ def run(args) -> int:
               f"{f(summary['arrival_spread_max_s'], 's')}; "
               f"x{summary['realtime_factor']:.0f} real time; "
               f"wrote {out}", file=sys.stdout)
+        if summary.get("min_separation_m") is not None:
+            r = summary["separation_resolution"]
+            print(f"  separation: least {summary['min_separation_m']:.1f} m, "
+                  f"{summary['separation_losses']} loss(es) below the mission's minimum"
+                  + ("; resolved before the flight: "
+                     + ", ".join(f"{a['vehicle']} {a['kind']} ({a['cost_s']:.1f} s, "
+                                 f"{a['cost_m']:.1f} m)" for a in r["actions"])
+                     if r and r["actions"] else ""))
     return 0 if summary["success"] else 1

@@ -507,101 +507,41 @@ class _Flow:
 
     def deconflict(self, fl) -> list | None:
         """Check the paths about to be dispatched at their nominal (wind-aware) timing and
-        resolve conflicts (docs/separation.md): a vehicle flies slower until it is late
-        enough (within the lower half of its speed band), else, where the mission allows
-        layers, moves to another altitude, else one vehicle of the pair is re-routed around
-        the other (:meth:`detour`). Returns the timing per vehicle for the segment table
-        (None: unchanged) and logs ``separation_resolved``."""
+        resolve conflicts (:func:`~aerospline.mission.separation.resolve_dispatch`,
+        docs/separation.md): a vehicle flies slower until it is late enough (within the lower
+        half of its speed band), else, where the mission allows layers, moves to another
+        altitude, else one vehicle of the pair is re-routed around the other (its path here is
+        replaced). Returns the timing per vehicle for the segment table (None: unchanged) and
+        logs ``separation_resolved``."""
         if not self.cfg.resolve_separation or len(fl) < 2:
             return None
-        from aerospline.coordination.segments import nominal_timing
-        from aerospline.mission.separation import ResolutionKind, resolve_separation
+        from aerospline.mission.separation import ResolutionKind, resolve_dispatch
 
         sep = self.m.separation
         ids = [v.spec.id for v in fl]
-        wind = self.wind.mean_ne_mps
-        slow = {v.spec.id: 1.0 - SLOW_BAND_SHARE * (1.0 - v.spec.airframe.min_speed_mps
-                                                    / v.spec.airframe.speed_mps)
-                for v in fl}
-        fixed = {v.spec.id for v in fl if v.status is VehicleStatus.ORBIT}
-
-        def resolve():
-            paths = {v.spec.id: v.path for v in fl}
-            return resolve_separation(
-                paths, {vid: self.alt[vid] for vid in ids}, horizontal_m=sep.horizontal_m,
-                vertical_m=sep.vertical_m,
-                timing={vid: nominal_timing(tr, wind) for vid, tr in paths.items()},
-                slow_factor=slow, fixed=fixed, allow_layers=sep.altitude_layers,
-                max_offset_s=MAX_DELAY_S)
-
-        res = first = resolve()
-        routed = []
-        for _ in range(MAX_DETOURS):  # by route where timing (and layers) cannot
-            bad = next((a for a in res.actions if a.kind is ResolutionKind.UNRESOLVED), None)
-            detour = bad and self.detour(bad.pair, res, fixed)
-            if not detour:
-                break
-            routed.append(detour)
-            res = resolve()
-        actions = tuple(routed) + res.actions
-        if not actions:
+        res = resolve_dispatch(
+            {v.spec.id: v.path for v in fl}, {v.spec.id: v.spec.airframe for v in fl},
+            {vid: self.alt[vid] for vid in ids}, horizontal_m=sep.horizontal_m,
+            vertical_m=sep.vertical_m, allow_layers=sep.altitude_layers,
+            wind_ne_mps=self.wind.mean_ne_mps,
+            fixed={v.spec.id for v in fl if v.status is VehicleStatus.ORBIT},
+            turn_radius_m={vid: 2.0 * self.r_plan[vid] for vid in ids}, airspace=self.airspace)
+        if not res.actions:
             return None
-        for vid in ids:
+        for v in fl:
+            vid = v.spec.id
+            v.path = res.paths[vid]
             if res.altitudes_m[vid] != self.alt[vid]:
                 self.alt[vid] = res.altitudes_m[vid]
                 self.alt_changes[vid].append((self.t, res.altitudes_m[vid]))
-        acts = [a.to_dict() for a in actions]
         self.sep_parts["resolved"] += sum(a.kind is not ResolutionKind.UNRESOLVED
-                                          for a in actions)
+                                          for a in res.actions)
         self.sep_parts["unresolved"] += sum(a.kind is ResolutionKind.UNRESOLVED
                                             for a in res.actions)
-        cost_s, cost_m = sum(a.cost_s for a in actions), sum(a.cost_m for a in actions)
-        self.sep_parts["cost_s"] += cost_s
-
-        def least(rep):
-            return min((p.least_m for p in rep.pairs if p.vertical_m < sep.vertical_m),
-                       default=math.inf)
-
-        lb, la = least(first.before), least(res.after)
-        self.log(self.t, None, EventKind.SEPARATION_RESOLVED, phase=self.phase, actions=acts,
-                 cost_s=cost_s, cost_m=cost_m, required_m=res.after.required_m,
-                 least_before_m=lb if math.isfinite(lb) else None,
-                 least_after_m=la if math.isfinite(la) else None, resolved=res.resolved)
-        return [res.timing[vid] if res.delays_s[vid] > 0 else None for vid in ids]
-
-    def detour(self, pair, res, fixed):
-        """Re-route one vehicle of a conflicting pair around the other's position at the
-        conflict (a temporary no-fly disc of radius D, :func:`~aerospline.mission.separation.
-        route_around`); its new path replaces the old one. The ROUTE action, or None."""
-        from aerospline.mission.separation import (
-            ResolutionAction,
-            ResolutionKind,
-            route_around,
-        )
-
-        movable = [vid for vid in (pair[1], pair[0]) if vid not in fixed]
-        rep = next(p for p in res.after.pairs if p.pair == tuple(pair))
-        if not movable or not math.isfinite(rep.at_s):
-            return None
-        for vid in movable:
-            other = pair[0] if vid == pair[1] else pair[1]
-            v, o = self.by_id[vid], self.by_id[other]
-
-            def arc(x, t):
-                s_g, t_g = res.timing[x]
-                return float(np.interp(t, t_g, s_g))
-
-            p_o = o.path.position_at_length([arc(other, rep.at_s)])[0]
-            new = route_around(v.path, v.spec.airframe, p_o, at_length_m=arc(vid, rep.at_s),
-                               radius_m=res.after.required_m + DETOUR_MARGIN_M,
-                               turn_radius_m=2.0 * self.r_plan[vid], airspace=self.airspace)
-            if new is None:
-                continue
-            extra_m = new.length_m - v.path.length_m
-            v.path = new
-            return ResolutionAction(ResolutionKind.ROUTE, vid, tuple(pair), 0.0, 0.0,
-                                    extra_m / new.speed_mps, extra_m)
-        return None
+        self.sep_parts["cost_s"] += res.cost_s
+        self.log(self.t, None, EventKind.SEPARATION_RESOLVED, phase=self.phase,
+                 **res.event_data())
+        return [res.timing[vid] for vid in ids]
 
     def trigger(self, kind: TriggerKind, i: int, tl: float, **extra) -> dict:
         """A trigger at phase time tl: it takes effect after the planner's look-ahead."""
@@ -926,17 +866,6 @@ class _Flow:
                              orbits, tuple(outs), link, tuple(self.replans), dict(self.lost),
                              metrics, tuple(self.phases), wall_s, None)
 
-
-#: Share of the speed band below the planned speed that a separation delay may use: a vehicle
-#: slowed to V - 0.5 (V - v_min) leaves the coordination the other half (docs/separation.md).
-SLOW_BAND_SHARE = 0.5
-#: Largest separation delay tried for one conflict, s.
-MAX_DELAY_S = 30.0
-#: Detours (resolutions by route) tried per dispatch.
-MAX_DETOURS = 2
-#: A detour passes the other aircraft's position at the conflict D plus this, m (the fit's
-#: tolerance and the sampled check's step).
-DETOUR_MARGIN_M = 5.0
 
 #: Mission time by which the manager advances the fleet at a time, s. Events are acted on at
 #: their own times whatever the step; rows a step brings past a switch are dropped (a new

@@ -39,10 +39,11 @@ from aerospline.errors import InputError
 from aerospline.spline import Trajectory
 
 __all__ = [
-    "DEFAULT_PATH_ERROR_M", "DEFAULT_TIMING_ERROR_S", "PairSeparation", "Resolution",
+    "DEFAULT_PATH_ERROR_M", "DEFAULT_TIMING_ERROR_S", "DispatchResolution", "PairSeparation",
+    "Resolution",
     "ResolutionAction", "ResolutionKind", "SeparationLoss", "SeparationReport",
     "TrackSeparation", "delayed_timing", "plan_separation", "required_horizontal_m",
-    "resolve_separation", "route_around", "track_separation",
+    "resolve_dispatch", "resolve_separation", "route_around", "slow_factor", "track_separation",
 ]
 
 #: rho: path-following error bound after capture the plan allows for, m (docs/separation.md).
@@ -533,6 +534,141 @@ def route_around(traj: Trajectory, airframe, other_ne_m, *, at_length_m: float,
     labels = [m.label for m in sorted(traj.marks, key=traj.mark_length_m)]
     marks = [Mark(ends.index(b), lab) for b, lab in zip(breaks, labels, strict=True)]
     return Trajectory(fit.trajectory.pieces, traj.speed_mps, tuple(marks))
+
+
+# -- before a dispatch ---------------------------------------------------------------------
+
+#: Share of the speed band below the planned speed that a separation delay may use: a vehicle
+#: slowed to V - 0.5 (V - v_min) leaves the coordination the other half (docs/separation.md).
+SLOW_BAND_SHARE = 0.5
+#: Largest separation delay tried for one conflict before a dispatch, s.
+MAX_DELAY_S = 30.0
+#: Detours (resolutions by route) tried per dispatch.
+MAX_DETOURS = 2
+#: A detour passes the other aircraft's position at the conflict D plus this, m (the fit's
+#: tolerance and the sampled check's step).
+DETOUR_MARGIN_M = 5.0
+
+
+@dataclass(frozen=True)
+class DispatchResolution:
+    """What :func:`resolve_dispatch` changed: the paths (a re-routed vehicle's new one), the
+    timing each vehicle flies (None: its nominal one), the altitudes, the actions (routes
+    first) and the checks before and after."""
+
+    paths: dict[str, Trajectory]
+    timing: dict[str, tuple | None]
+    altitudes_m: dict[str, float]
+    actions: tuple[ResolutionAction, ...]
+    before: SeparationReport
+    after: SeparationReport
+
+    @property
+    def resolved(self) -> bool:
+        return self.after.clear
+
+    @property
+    def cost_s(self) -> float:
+        return float(sum(a.cost_s for a in self.actions))
+
+    @property
+    def cost_m(self) -> float:
+        return float(sum(a.cost_m for a in self.actions))
+
+    def event_data(self) -> dict:
+        """The ``separation_resolved`` event's data (docs/separation.md)."""
+        def least(rep):
+            d = min((p.least_m for p in rep.pairs if p.vertical_m < rep.vertical_m),
+                    default=math.inf)
+            return float(d) if math.isfinite(d) else None
+
+        return {"actions": [a.to_dict() for a in self.actions], "cost_s": self.cost_s,
+                "cost_m": self.cost_m, "required_m": self.after.required_m,
+                "least_before_m": least(self.before), "least_after_m": least(self.after),
+                "resolved": self.resolved}
+
+
+def slow_factor(airframe) -> float:
+    """k = 1 - 0.5 (1 - v_min / V): the lower half of the airframe's speed band."""
+    return 1.0 - SLOW_BAND_SHARE * (1.0 - airframe.min_speed_mps / airframe.speed_mps)
+
+
+def resolve_dispatch(paths: Mapping[str, Trajectory], airframes: Mapping, altitudes_m:
+                     Mapping[str, float], *, horizontal_m: float, vertical_m: float,
+                     allow_layers: bool = False, wind_ne_mps=None, fixed=(),
+                     turn_radius_m: Mapping[str, float] | None = None, airspace=None,
+                     max_delay_s: float | None = None,
+                     max_detours: int | None = None) -> DispatchResolution:
+    """Check paths about to be flown together and resolve their conflicts (docs/separation.md).
+
+    The check is :func:`plan_separation` on the timing the segment table will give them
+    (:func:`aerospline.coordination.segments.nominal_timing` in ``wind_ne_mps``); conflicts are
+    resolved by :func:`resolve_separation` with speed-profile delays (:func:`slow_factor`,
+    vehicles in ``fixed`` keep their timing; delays up to ``max_delay_s``, default
+    :data:`MAX_DELAY_S`), by altitude layer when ``allow_layers``, and a pair still in conflict
+    by route (:func:`route_around`: one vehicle of the pair around the other's position at the
+    time of least distance, radius D + :data:`DETOUR_MARGIN_M`, ramps sized by
+    ``turn_radius_m[vid]``, only vehicles listed there; up to ``max_detours``, default
+    :data:`MAX_DETOURS`, each followed by a new check). The mission manager calls it before
+    every dispatch; ``aerospline simulate`` before it flies a plan.
+    """
+    from aerospline.coordination.segments import nominal_timing
+
+    ids = list(paths)
+    cur = dict(paths)
+    fixed = set(fixed)
+    max_delay_s = MAX_DELAY_S if max_delay_s is None else float(max_delay_s)
+    max_detours = MAX_DETOURS if max_detours is None else int(max_detours)
+    slow = {vid: slow_factor(airframes[vid]) for vid in ids}
+    alt0 = {vid: float(altitudes_m[vid]) for vid in ids}
+
+    def resolve():
+        return resolve_separation(
+            cur, alt0, horizontal_m=horizontal_m, vertical_m=vertical_m,
+            timing={vid: nominal_timing(tr, wind_ne_mps) for vid, tr in cur.items()},
+            slow_factor=slow, fixed=fixed, allow_layers=allow_layers, max_offset_s=max_delay_s)
+
+    res = first = resolve()
+    routed = []
+    for _ in range(max_detours):
+        bad = next((a for a in res.actions if a.kind is ResolutionKind.UNRESOLVED), None)
+        if bad is None or turn_radius_m is None:
+            break
+        act = _detour(cur, bad.pair, res, fixed, airframes, turn_radius_m, airspace)
+        if act is None:
+            break
+        routed.append(act)
+        res = resolve()
+    timing = {vid: (res.timing[vid] if res.delays_s[vid] > 0 else None) for vid in ids}
+    return DispatchResolution(cur, timing, dict(res.altitudes_m), tuple(routed) + res.actions,
+                              first.before, res.after)
+
+
+def _detour(cur, pair, res, fixed, airframes, turn_radius_m, airspace):
+    """Re-route one vehicle of ``pair`` (in ``cur``) around the other; the ROUTE action."""
+    rep = next(p for p in res.after.pairs if p.pair == tuple(pair))
+    if not math.isfinite(rep.at_s):
+        return None
+
+    def arc(x, t):
+        s_g, t_g = res.timing[x]
+        return float(np.interp(t, t_g, s_g))
+
+    for vid in (pair[1], pair[0]):
+        if vid in fixed or vid not in turn_radius_m:
+            continue
+        other = pair[0] if vid == pair[1] else pair[1]
+        p_o = cur[other].position_at_length([arc(other, rep.at_s)])[0]
+        new = route_around(cur[vid], airframes[vid], p_o, at_length_m=arc(vid, rep.at_s),
+                           radius_m=res.after.required_m + DETOUR_MARGIN_M,
+                           turn_radius_m=float(turn_radius_m[vid]), airspace=airspace)
+        if new is None:
+            continue
+        extra_m = new.length_m - cur[vid].length_m
+        cur[vid] = new
+        return ResolutionAction(ResolutionKind.ROUTE, vid, tuple(pair), 0.0, 0.0,
+                                extra_m / new.speed_mps, extra_m)
+    return None
 
 
 # -- in flight ------------------------------------------------------------------------------
