@@ -5,11 +5,15 @@ says (``python3 -m venv .venv && .venv/bin/pip install -e '.[dev]'``, packages f
 cache where it has them), and with an empty numba cache (``NUMBA_CACHE_DIR`` set to a new
 directory, so nothing compiled before counts) times, as whole processes:
 
-1. the first ``aerospline run --no-plot`` (every kernel compiles), with the largest and mean
-   re-plan latency of that run (``summary.json``); targets <= 30 s wall and <= 2 s;
+1. the first ``aerospline run --no-plot`` (every kernel compiles), with the time of its
+   initial plan and the largest and mean latency of its re-plans in flight (``summary.json``:
+   the entries after the one at mission time 0); targets <= 30 s wall and <= 2 s;
 2. a second ``aerospline run --no-plot`` (the kernels come from the disk cache);
 3. ``aerospline route tests/data/scenarios/nfz-10km.json``, once cold and then three times
    warm (median); target <= 1 s wall for the warm process.
+
+Each process is reported with its wall time and its CPU time (user + system, from the
+children's resource usage): the machine may be shared, and CPU time is the comparable figure.
 
     python bench/cold_start_bench.py [--keep] [--workdir DIR]
 """
@@ -19,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import shutil
 import statistics
 import subprocess
@@ -30,11 +35,21 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 
 
-def _sh(cmd, cwd, env=None) -> float:
-    t0 = time.perf_counter()
+def _cpu_children() -> float:
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime
+
+
+def _sh(cmd, cwd, env=None) -> tuple[float, float]:
+    """Run ``cmd``; returns (wall s, CPU s) of the process and its children."""
+    t0, c0 = time.perf_counter(), _cpu_children()
     subprocess.run(cmd, cwd=cwd, env=env, check=True, stdout=subprocess.DEVNULL,
                    stderr=subprocess.PIPE)
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, _cpu_children() - c0
+
+
+def _fmt(wc: tuple[float, float]) -> str:
+    return f"{wc[0]:.1f} s wall / {wc[1]:.1f} s CPU"
 
 
 def main(argv=None) -> int:
@@ -54,20 +69,23 @@ def main(argv=None) -> int:
         cache.mkdir()
         env = dict(os.environ, NUMBA_CACHE_DIR=str(cache))
         exe = str(clone / ".venv" / "bin" / "aerospline")
-        print(f"clone {t_clone:.1f} s, install {t_install:.1f} s (branch {branch})")
-        rows = {}
+        print(f"clone {_fmt(t_clone)}, install {_fmt(t_install)} (branch {branch})")
         for label in ("first run", "second run"):
             out = work / label.replace(" ", "-")
-            rows[label] = _sh([exe, "run", "--no-plot", "-o", str(out)], clone, env)
-            summary = json.loads((out / "summary.json").read_text())
-            lat = [r["planning_s"] for r in summary["replans_detail"]]
-            print(f"{label}: {rows[label]:.1f} s wall; {len(lat)} re-plans, latency max "
-                  f"{max(lat):.2f} s, mean {statistics.mean(lat):.2f} s")
+            took = _sh([exe, "run", "--no-plot", "-o", str(out)], clone, env)
+            detail = json.loads((out / "summary.json").read_text())["replans_detail"]
+            initial = [r["planning_s"] for r in detail if r["time_s"] == 0.0]
+            lat = [r["planning_s"] for r in detail if r["time_s"] > 0.0]
+            print(f"{label}: {_fmt(took)}; initial plan {sum(initial):.2f} s; {len(lat)} "
+                  f"re-plans in flight, latency max {max(lat, default=0.0):.2f} s, mean "
+                  f"{statistics.mean(lat) if lat else 0.0:.2f} s")
         scen = str(clone / "tests" / "data" / "scenarios" / "nfz-10km.json")
         cold_route = _sh([exe, "route", scen], clone, env)
         warm = [_sh([exe, "route", scen], clone, env) for _ in range(3)]
-        print(f"route nfz-10km: {cold_route:.2f} s after the runs, warm median "
-              f"{statistics.median(warm):.2f} s ({', '.join(f'{w:.2f}' for w in warm)})")
+        print(f"route nfz-10km: {_fmt(cold_route)} the first time (after the runs), warm "
+              f"median {statistics.median(w for w, _ in warm):.2f} s wall / "
+              f"{statistics.median(c for _, c in warm):.2f} s CPU "
+              f"({', '.join(f'{w:.2f}/{c:.2f}' for w, c in warm)})")
         print("targets: first run <= 30 s, its re-plans <= 2 s; warm route <= 1 s")
     except subprocess.CalledProcessError as exc:
         print(f"failed: {' '.join(map(str, exc.cmd))}: {exc.stderr.decode()[-2000:]}",

@@ -1,7 +1,9 @@
 """The ``aerospline`` command line: ``main(argv) -> int``.
 
 Each subcommand lives in its own module of this package with ``register(subparsers)``, which
-adds its parser and sets ``func(args) -> int``. Exit codes: 0 success, 1 a negative verdict
+adds its parser and sets ``func(args) -> int``. Only the module of the command given is imported
+(every command's module for ``--help``, no command or an unknown one), so a command does not pay
+for the imports of the others. Exit codes: 0 success, 1 a negative verdict
 (e.g. infeasible), 2 bad input (one line on stderr, never a traceback); a closed output pipe
 (``| head``) ends a command quietly with 1.
 """
@@ -22,21 +24,29 @@ COMMANDS = ("run", "plan", "fit", "check", "simulate", "fly", "route", "top", "s
             "campaign", "view", "autopilot", "onboard", "ground", "fleet")
 
 
-def build_parser() -> OneLineParser:
+def build_parser(argv: list[str] | None = None) -> OneLineParser:
+    """The parser of the command line ``argv`` (default: ``sys.argv[1:]``): with the parser of
+    its command only, or of every command when ``argv`` names none of them."""
     parser = OneLineParser(
         prog="aerospline",
         description="Trajectory management for coordinated fixed-wing UAV teams.",
     )
     parser.add_argument("--version", action="version", version=f"aerospline {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name in COMMANDS:
+    for name in _commands_to_register(sys.argv[1:] if argv is None else argv):
         importlib.import_module(f"aerospline.cli.{name}").register(sub)
     return parser
 
 
+def _commands_to_register(argv: list[str]) -> tuple[str, ...]:
+    """The command ``argv`` runs (its first word that is not an option), else all of them."""
+    first = next((a for a in argv if not a.startswith("-")), None)
+    return (first,) if first in COMMANDS else COMMANDS
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; returns the exit code."""
-    parser = build_parser()
+    parser = build_parser(argv)
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # argparse: 2 on bad usage, 0 on --help
