@@ -15,7 +15,10 @@ directory, so nothing compiled before counts) times, as whole processes:
 Each process is reported with its wall time and its CPU time (user + system, from the
 children's resource usage): the machine may be shared, and CPU time is the comparable figure.
 
-    python bench/cold_start_bench.py [--keep] [--workdir DIR]
+``--serial`` sets ``AEROSPLINE_COMPILE_AHEAD=0``: the first run compiles its kernel groups one
+after the other in one process instead of the team and spline groups side by side.
+
+    python bench/cold_start_bench.py [--keep] [--workdir DIR] [--serial]
 """
 
 from __future__ import annotations
@@ -56,6 +59,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--keep", action="store_true", help="keep the clone")
     ap.add_argument("--workdir", help="where to clone (default: a new temporary directory)")
+    ap.add_argument("--serial", action="store_true", help="AEROSPLINE_COMPILE_AHEAD=0")
     args = ap.parse_args(argv)
     branch = subprocess.run(["git", "rev-parse", "--abbrev-ref", "HEAD"], cwd=REPO, check=True,
                             capture_output=True, text=True).stdout.strip()
@@ -68,8 +72,11 @@ def main(argv=None) -> int:
         cache = work / "numba-cache"
         cache.mkdir()
         env = dict(os.environ, NUMBA_CACHE_DIR=str(cache))
+        if args.serial:
+            env["AEROSPLINE_COMPILE_AHEAD"] = "0"
         exe = str(clone / ".venv" / "bin" / "aerospline")
-        print(f"clone {_fmt(t_clone)}, install {_fmt(t_install)} (branch {branch})")
+        print(f"clone {_fmt(t_clone)}, install {_fmt(t_install)} (branch {branch}"
+              f"{', serial compile' if args.serial else ''})")
         for label in ("first run", "second run"):
             out = work / label.replace(" ", "-")
             took = _sh([exe, "run", "--no-plot", "-o", str(out)], clone, env)

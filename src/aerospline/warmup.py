@@ -18,6 +18,14 @@ reading numba's private cache objects. The stamps live in ``$NUMBA_CACHE_DIR/aer
 when that is set, else in the user's cache directory (``$XDG_CACHE_HOME`` or ``~/.cache``,
 ``aerospline/warm``). A stamp that cannot be written (read-only home) only costs the note.
 
+A command that needs both the ``team`` and the ``spline`` kernels and finds both cold (the first
+``aerospline run`` or ``plan`` on a machine) compiles them side by side (:func:`compile_ahead`):
+a second process runs the ``team`` warm-up, which writes numba's disk cache, while this process
+runs :data:`SPLINE_PROGRAM` (fit, check, cut and subdivide a planner-like leg); the team search's
+own :func:`warm` then waits for that process and loads the kernels from the cache. The two groups
+are the largest ones and share no kernel, so on two free cores the first run's compile takes
+about as long as the team group alone. ``AEROSPLINE_COMPILE_AHEAD=0`` turns it off.
+
 This module imports nothing of aerospline at import time: the groups name their functions by
 string, imported on use, so every layer may use it.
 """
@@ -28,14 +36,15 @@ import hashlib
 import importlib
 import importlib.util
 import os
+import subprocess
 import sys
 import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["GROUPS", "COMMAND_GROUPS", "KernelGroup", "cold_groups", "is_cold", "mark",
-           "stamp_dir", "warm"]
+__all__ = ["AHEAD_COMMANDS", "GROUPS", "COMMAND_GROUPS", "KernelGroup", "SPLINE_PROGRAM",
+           "cold_groups", "compile_ahead", "is_cold", "mark", "stamp_dir", "warm"]
 
 
 @dataclass(frozen=True)
@@ -77,8 +86,16 @@ COMMAND_GROUPS = {
     "campaign": ("spline", "feasibility", "route", "team", "flight"),
 }
 
+#: Commands that compile ahead: they use both groups in this process. (``campaign`` does not:
+#: its missions run in Dask workers, which would compile beside the second process.)
+AHEAD_COMMANDS = ("plan", "run")
+
+#: What this process runs while a second one compiles the team group (:func:`compile_ahead`).
+SPLINE_PROGRAM = "aerospline.spline.warm_up:mission_kernels"
+
 _warm: dict[str, float] = {}
 _running: set[str] = set()  # a warm-up may call what asks for its own group: no recursion
+_ahead: dict[str, subprocess.Popen] = {}  # groups a second process is compiling (compile_ahead)
 _lock = threading.RLock()  # other threads wait for a warm-up in progress
 
 
@@ -127,6 +144,9 @@ def warm(name: str) -> float:
         _running.add(name)
         try:
             t0 = time.perf_counter()
+            child = _ahead.pop(name, None)
+            if child is not None:  # compiled by a second process into the disk cache
+                child.wait()
             _call(group.warm_up)()
             _warm[name] = time.perf_counter() - t0
         finally:
@@ -161,3 +181,35 @@ def is_cold(name: str) -> bool:
 def cold_groups(command: str) -> list[str]:
     """The kernel groups of ``command`` that are cold."""
     return [g for g in COMMAND_GROUPS.get(command, ()) if is_cold(g)]
+
+
+def _cpus() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def compile_ahead(command: str, *, cpus: int | None = None) -> list[str]:
+    """Compile the cold ``team`` and ``spline`` kernels of ``command`` side by side (module
+    docs); returns the groups handed to a second process (``[]`` when nothing is done).
+
+    Does nothing unless ``command`` is one of :data:`AHEAD_COMMANDS`, both groups are cold, at
+    least two CPUs are available (``cpus``, default: this process's CPU affinity) and
+    ``AEROSPLINE_COMPILE_AHEAD`` is not ``0``. Commands call it once their input is read (bad
+    input is refused before any compile). A failed second process costs nothing but the
+    overlap: the team search's :func:`warm` then compiles what the cache lacks.
+    """
+    if (command not in AHEAD_COMMANDS
+            or os.environ.get("AEROSPLINE_COMPILE_AHEAD", "1") == "0"
+            or (cpus if cpus is not None else _cpus()) < 2):
+        return []
+    with _lock:
+        if "team" in _warm or "team" in _ahead or not (is_cold("team") and is_cold("spline")):
+            return []
+        _ahead["team"] = subprocess.Popen(
+            [sys.executable, "-c", "from aerospline import warmup; warmup.warm('team')"],
+            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    _call(SPLINE_PROGRAM)()
+    return ["team"]
+

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from aerospline import warmup
 from aerospline.cli import _options
 
 
@@ -66,6 +67,7 @@ def run(args) -> int:
 
     check_output_folder(args.output, index=INDEX)
     mission, text = load_mission_arg(args.mission)
+    warmup.compile_ahead("plan")  # the first plan on a machine: two groups side by side
     mp = plan_mission(mission, target_index=args.target, seed=args.seed,
                       time_limit_s=args.time_limit)
     with staged_output(args.output, index=INDEX) as stage:

@@ -33,6 +33,7 @@ import math
 import sys
 from pathlib import Path
 
+from aerospline import warmup
 from aerospline.cli import _options
 
 
@@ -102,6 +103,7 @@ def run(args) -> int:
 
     check_output_folder(args.output, index=SUMMARY)
     mission, mission_text = load_mission_arg(args.mission)
+    warmup.compile_ahead("run")  # the first run on a machine: two groups compile side by side
     result = run_mission(mission, seed=args.seed, figures=not args.no_plot,
                          progress=ProgressBar("run"), encoder=encode_piece)
     figures = None
