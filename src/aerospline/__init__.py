@@ -6,3 +6,7 @@ quartic B-spline trajectories (Sec. 6, App. A-D), coordination and mission manag
 """
 
 __version__ = "0.1.0"
+
+from aerospline import warmup as _warmup  # noqa: E402 - after the version, before any kernel
+
+_warmup.ensure_cache_location()  # a writable numba cache, also for read-only installs

@@ -36,15 +36,18 @@ import hashlib
 import importlib
 import importlib.util
 import os
+import shutil
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 __all__ = ["AHEAD_COMMANDS", "GROUPS", "COMMAND_GROUPS", "KernelGroup", "SPLINE_PROGRAM",
-           "cold_groups", "compile_ahead", "is_cold", "mark", "stamp_dir", "warm"]
+           "cold_groups", "compile_ahead", "ensure_cache_location", "is_cold", "mark",
+           "stamp_dir", "warm"]
 
 
 @dataclass(frozen=True)
@@ -213,3 +216,74 @@ def compile_ahead(command: str, *, cpus: int | None = None) -> list[str]:
     _call(SPLINE_PROGRAM)()
     return ["team"]
 
+
+
+def _writable(path: Path) -> bool:
+    """numba's own test of a cache directory: create it and a temporary file in it."""
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        tempfile.TemporaryFile(dir=path).close()
+        return True
+    except OSError:
+        return False
+
+
+def _user_cache() -> Path:
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base)
+
+
+def _seed(src: Path, dst: Path) -> None:
+    """Copy the cache files of ``src`` that ``dst`` lacks or holds in another version."""
+    for root, _dirs, files in os.walk(src):
+        out = dst / Path(root).relative_to(src)
+        out.mkdir(parents=True, exist_ok=True)
+        for name in files:
+            a, b = Path(root) / name, out / name
+            sa = a.stat()
+            try:
+                sb = b.stat()
+                if sb.st_size == sa.st_size and sb.st_mtime_ns == sa.st_mtime_ns:
+                    continue
+            except OSError:
+                pass
+            shutil.copy2(a, b)
+
+
+def ensure_cache_location() -> Path | None:
+    """Give numba a cache directory it can write where its own choice would fail; returns the
+    directory set as ``NUMBA_CACHE_DIR``, or None when numba's choice works.
+
+    numba keeps only a cache directory it can write (``docs/numba-cache.md``): it skips a
+    read-only ``NUMBA_CACHE_DIR`` (a cache compiled into a container image) and compiles
+    again, and with no writable location at all every ``cache=True`` kernel fails to import.
+    So: a read-only ``NUMBA_CACHE_DIR`` is copied (the files missing or changed) into
+    ``aerospline/numba`` of the user's cache directory, else of the temporary directory, which
+    becomes ``NUMBA_CACHE_DIR``; with ``NUMBA_CACHE_DIR`` unset, neither the install's own
+    ``__pycache__`` nor the user's cache writable, the temporary directory's
+    ``aerospline/numba`` is used. Runs when the package is imported, before any kernel is
+    declared; child processes (Dask workers, :func:`compile_ahead`) inherit the setting.
+    """
+    given = os.environ.get("NUMBA_CACHE_DIR")
+    if given:
+        if _writable(Path(given)):
+            return None
+    elif (_writable(Path(__file__).resolve().parent / "spline" / "__pycache__")
+          or _writable(_user_cache() / "numba")):
+        return None
+    for base in (_user_cache(), Path(tempfile.gettempdir())):
+        target = base / "aerospline" / "numba"
+        if _writable(target):
+            break
+    else:
+        return None  # nowhere to write: numba reports it when a kernel is declared
+    if given and Path(given).is_dir():
+        try:
+            _seed(Path(given), target)
+        except OSError:
+            pass  # what could not be copied is compiled again
+    os.environ["NUMBA_CACHE_DIR"] = str(target)
+    config = sys.modules.get("numba.core.config")
+    if config is not None:  # numba imported already: its config read the old value
+        config.CACHE_DIR = str(target)
+    return target
