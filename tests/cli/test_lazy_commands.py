@@ -31,6 +31,7 @@ def test_a_command_registers_only_its_own_parser():
 
 
 def test_no_command_or_an_unknown_one_registers_every_command():
+    assert _choices(build_parser()) == set(COMMANDS)
     assert _choices(build_parser([])) == set(COMMANDS)
     assert _choices(build_parser(["--help"])) == set(COMMANDS)
     assert _choices(build_parser(["rout", "x.json"])) == set(COMMANDS)

@@ -25,15 +25,15 @@ COMMANDS = ("run", "plan", "fit", "check", "simulate", "fly", "route", "top", "s
 
 
 def build_parser(argv: list[str] | None = None) -> OneLineParser:
-    """The parser of the command line ``argv`` (default: ``sys.argv[1:]``): with the parser of
-    its command only, or of every command when ``argv`` names none of them."""
+    """The parser of the command line ``argv``: with the parser of its command only, or of
+    every command when ``argv`` names none of them (or is None)."""
     parser = OneLineParser(
         prog="aerospline",
         description="Trajectory management for coordinated fixed-wing UAV teams.",
     )
     parser.add_argument("--version", action="version", version=f"aerospline {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name in _commands_to_register(sys.argv[1:] if argv is None else argv):
+    for name in COMMANDS if argv is None else _commands_to_register(argv):
         importlib.import_module(f"aerospline.cli.{name}").register(sub)
     return parser
 
@@ -46,7 +46,7 @@ def _commands_to_register(argv: list[str]) -> tuple[str, ...]:
 
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; returns the exit code."""
-    parser = build_parser(argv)
+    parser = build_parser(sys.argv[1:] if argv is None else argv)
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # argparse: 2 on bad usage, 0 on --help
