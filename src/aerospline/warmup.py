@@ -213,7 +213,10 @@ def compile_ahead(command: str, *, cpus: int | None = None) -> list[str]:
         _ahead["team"] = subprocess.Popen(
             [sys.executable, "-c", "from aerospline import warmup; warmup.warm('team')"],
             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    _call(SPLINE_PROGRAM)()
+    try:
+        _call(SPLINE_PROGRAM)()
+    except Exception:  # noqa: BLE001 - only a head start: the command compiles what it needs
+        pass
     return ["team"]
 
 

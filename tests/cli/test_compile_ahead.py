@@ -81,3 +81,11 @@ def test_the_stamps_decide_what_is_cold(cold, tmp_path):
     path.touch()
     assert warmup.compile_ahead("run", cpus=2) == []
     assert not _Child.made and not cold
+
+
+def test_a_failing_spline_program_does_not_fail_the_command(cold, monkeypatch):
+    def boom():
+        raise ValueError("no")
+
+    monkeypatch.setattr(warmup, "_call", lambda target: boom)
+    assert warmup.compile_ahead("run", cpus=2) == ["team"]
