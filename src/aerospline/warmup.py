@@ -220,7 +220,6 @@ def compile_ahead(command: str, *, cpus: int | None = None) -> list[str]:
     return ["team"]
 
 
-
 def _writable(path: Path) -> bool:
     """numba's own test of a cache directory: create it and a temporary file in it."""
     try:
@@ -232,8 +231,13 @@ def _writable(path: Path) -> bool:
 
 
 def _user_cache() -> Path:
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base)
+    base = os.environ.get("XDG_CACHE_HOME")
+    if base:
+        return Path(base)
+    try:
+        return Path.home() / ".cache"
+    except RuntimeError:  # no home directory known
+        return Path(tempfile.gettempdir())
 
 
 def _seed(src: Path, dst: Path) -> None:
