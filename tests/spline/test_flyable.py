@@ -67,7 +67,10 @@ def test_a_leg_no_fit_makes_flyable_is_named():
         flyable.fit_feasible(pts, af, [brk], require=True, break_names=["L1"], name="uav7")
 
 
-def test_the_leg_holding_the_violation_is_the_one_named():
+@pytest.mark.parametrize(("method", "first_label"), [
+    (flyable.FitMethod.WITHIN_LIMITS, "certified fast fit"),
+    (flyable.FitMethod.CHECKED, "fast fit, asked")])
+def test_the_leg_holding_the_violation_is_the_one_named(method, first_label):
     """A straight first leg and a too-tight turn in the second: only the second is re-fitted
     (the first keeps its first fit) and the error names it."""
     af = airframe_preset("rascal")
@@ -76,9 +79,10 @@ def test_the_leg_holding_the_violation_is_the_one_named():
     path = np.vstack([straight, pts])
     brk = straight.shape[0]
     flyable.clear_fit_cache()
-    fit, rep = flyable.fit_feasible(path, af, [brk])
+    fit, rep = flyable.fit_feasible(path, af, [brk], method=method)
     assert not rep.feasible
     stats = flyable.fit_stats()
-    assert stats["fast fit, asked"] == 1 and stats["infeasible legs"] == 1
+    assert stats[first_label] == 1 and stats["infeasible legs"] == 1
     with pytest.raises(InfeasibleError, match=r"uav2 leg 1 \(T.L4 -> end\)"):
-        flyable.fit_feasible(path, af, [brk], require=True, break_names=["T.L4"], name="uav2")
+        flyable.fit_feasible(path, af, [brk], require=True, break_names=["T.L4"], name="uav2",
+                             method=method)

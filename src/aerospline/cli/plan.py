@@ -86,12 +86,13 @@ def run(args) -> int:
               f"(team search limit {mp.stats['search_limit_s']:.2f} s) -> {out}/")
         for vp in mp.vehicles:
             rep = vp.diagnostics.feasibility
+            le = "<= " if getattr(rep, "certified", False) else ""  # proven bounds, not peaks
             print(f"  {vp.vehicle_id}: {', '.join(vp.sub_goal_ids) or '(no sub-goal)'}; "
                   f"{vp.length_m / 1000:.2f} km, {vp.duration_s:.0f} s of "
                   f"{vp.time_budget_s:.0f} s; {len(vp.trajectory.pieces)} pieces "
                   f"(fit within {vp.diagnostics.fit_max_deviation_m:.1f} m); max bank "
-                  f"{np.degrees(rep.max_bank_rad):.1f} deg, roll rate "
-                  f"{np.degrees(rep.max_roll_rate_radps):.1f} deg/s: "
+                  f"{le}{np.degrees(rep.max_bank_rad):.1f} deg, roll rate "
+                  f"{le}{np.degrees(rep.max_roll_rate_radps):.1f} deg/s: "
                   f"{'feasible' if rep.feasible else 'INFEASIBLE'}")
         for vid in mp.idle_ids:
             print(f"  {vid}: idle (nothing left to cover)")

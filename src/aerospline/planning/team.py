@@ -402,7 +402,10 @@ def _fly_route(order, vehicle, sub_goals, vis, qidx, flyer):
 
 
 def _route_cost(cost, r) -> float:
-    return float(sum(cost[a, b] for a, b in zip(r[:-1], r[1:], strict=True)))
+    if len(r) < 2:
+        return 0.0
+    idx = np.asarray(r)
+    return float(cost[idx[:-1], idx[1:]].sum())
 
 
 def balance_routes(cost, routes, budgets):

@@ -403,6 +403,9 @@ class FeasibilityReport:
     gust_mps: float = 0.0  #: gust margin applied (worst case over the gust circle), m/s
     min_ground_speed_mps: float = math.nan  #: least ground speed on the grid (V in still air)
     max_ground_speed_mps: float = math.nan  #: largest ground speed (V in still air)
+    #: True when the report is a certificate (:func:`aerospline.spline.bounds.certify`): the
+    #: maxima are then proven upper bounds over every span, not sampled peaks.
+    certified: bool = False
 
 
 # -- sampling and refinement ------------------------------------------------------------------

@@ -257,34 +257,41 @@ def _check_shape(degree, n_control) -> tuple[int, int]:
 
 # -- fidelity --------------------------------------------------------------------------------
 def _samples(piece: SplinePiece, spacing_m: float) -> tuple[np.ndarray, np.ndarray]:
-    n = int(min(20000, max(16 * (piece.knots.size), np.ceil(piece.length_m / spacing_m) + 1)))
+    """Curve samples equally spaced in parameter, length / ``spacing_m`` of them (at least 16
+    per knot, at most 20 000). The length is the control polygon's, an upper bound of the arc
+    length (a B-spline curve is never longer than its control polygon), so no arc-length table
+    is built for a trial piece the fit may throw away."""
+    poly_m = float(np.hypot(*np.diff(piece.control_points_ne_m, axis=0).T).sum())
+    n = int(min(20000, max(16 * (piece.knots.size), np.ceil(poly_m / spacing_m) + 1)))
     tau = np.linspace(piece.tau_min, piece.tau_max, n)
     return tau, piece.position(tau)
 
 
-def _vertex_distances(pieces, q: np.ndarray, spacing_m: float) -> np.ndarray:
+def _vertex_distances(pieces, q: np.ndarray, spacing_m: float, samples=None) -> np.ndarray:
     """Distance from each vertex of ``q`` to the nearest of ``pieces`` (exact foot points), m:
-    a lower bound of the two-way deviation, enough to reject a fit."""
+    a lower bound of the two-way deviation, enough to reject a fit. ``samples``: the pieces'
+    :func:`_samples`, if the caller has them."""
     d = np.full(q.shape[0], np.inf)
     tmp = np.empty(q.shape[0])
-    for p in pieces:
-        tau, pos = _samples(p, spacing_m)
+    for k, p in enumerate(pieces):
+        tau, pos = _samples(p, spacing_m) if samples is None else samples[k]
         c, b = p._pp
         _fk.project_points(c, b, tau, pos, q, tmp)
         np.minimum(d, tmp, out=d)
     return d
 
 
-def _distances(pieces, q: np.ndarray, spacing_m: float
+def _distances(pieces, q: np.ndarray, spacing_m: float, samples_in=None
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Polyline points -> curve distances, curve samples -> polyline distances (m), and the
-    rows of the vertices among the polyline points."""
+    rows of the vertices among the polyline points. ``samples_in``: the pieces'
+    :func:`_samples`, if the caller has them."""
     dense_q, rows = densify_polyline(q, spacing_m)
     d_q = np.full(dense_q.shape[0], np.inf)
     tmp = np.empty(dense_q.shape[0])
     samples = []
-    for p in pieces:
-        tau, pos = _samples(p, spacing_m)
+    for k, p in enumerate(pieces):
+        tau, pos = _samples(p, spacing_m) if samples_in is None else samples_in[k]
         c, b = p._pp
         _fk.project_points(c, b, tau, pos, dense_q, tmp)
         np.minimum(d_q, tmp, out=d_q)
@@ -553,11 +560,12 @@ def _fit_part(q: np.ndarray, i: int, j: int, prev, degree: int, n_control: int,
         tail = _frame_points(sub[-1], end_frame[0], end_frame[1], length, degree, n_control,
                              at_end=True)
     piece = _fit_piece_trusted(sub, degree, n_control, head, tail)
+    samples = (_samples(piece, spacing_m),)
     if np.isfinite(tol):
-        d_v = _vertex_distances((piece,), sub, spacing_m)
+        d_v = _vertex_distances((piece,), sub, spacing_m, samples)
         if d_v.max() > tol:
             return piece, float(d_v.max())
-    d_q, d_c, _ = _distances((piece,), sub, spacing_m)
+    d_q, d_c, _ = _distances((piece,), sub, spacing_m, samples)
     return piece, float(max(d_q.max(), d_c.max()))
 
 

@@ -30,6 +30,7 @@ no attempt makes a leg flyable, :class:`~aerospline.errors.InfeasibleError` name
 
 from __future__ import annotations
 
+import enum
 import threading
 import warnings
 from collections import Counter, OrderedDict
@@ -38,6 +39,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from aerospline.errors import FidelityWarning, InfeasibleError
+from aerospline.spline.bounds import bound_limits, certify, span_bounds
 from aerospline.spline.feasibility import FeasibilityReport, check_feasibility
 from aerospline.spline.fit import (
     DEVIATION_SPACING_M,
@@ -49,10 +51,11 @@ from aerospline.spline.fit import (
     fit_path,
     path_frame,
 )
+from aerospline.spline.fit_limits import fit_leg_within_limits
 from aerospline.spline.trajectory import Trajectory
 
 __all__ = ["FIT_ATTEMPTS", "FIT_TOLERANCE_ESCALATION", "FIT_TOLERANCE_M", "FitAttempt",
-           "fit_feasible", "fit_stats", "clear_fit_cache"]
+           "FitMethod", "fit_feasible", "fit_stats", "clear_fit_cache"]
 
 #: Position tolerance of the fitted trajectories, m.
 FIT_TOLERANCE_M = 2.0
@@ -187,16 +190,58 @@ def _legs_with_violations(report: FeasibilityReport, leg_ends_m: np.ndarray) -> 
     return bad
 
 
+class FitMethod(enum.Enum):
+    """How :func:`fit_feasible` makes a leg flyable."""
+
+    #: Feasible by construction: every leg's fast fit is proven within the limits by the hull
+    #: bounds of :func:`~aerospline.spline.bounds.span_bounds`; a leg they do not prove is
+    #: re-fitted with the limits as a constraint (:func:`~aerospline.spline.fit_limits.
+    #: fit_leg_within_limits`); only a leg that neither proves goes to the exact check and the
+    #: attempts of :data:`FIT_ATTEMPTS`. The result carries a certificate when every leg has one.
+    WITHIN_LIMITS = "within_limits"
+    #: Fit, then check: the exact check (:func:`~aerospline.spline.feasibility.
+    #: check_feasibility`) of the whole trajectory, and :data:`FIT_ATTEMPTS` on the legs it
+    #: rejects (the method before the bounds; kept for comparison, ``bench/fit_bench.py``).
+    CHECKED = "checked"
+
+
+#: Largest deviation from the planner's path a leg fitted within the limits may take, m (the
+#: loosest tolerance the attempts of :data:`FIT_ATTEMPTS` accept).
+MAX_WITHIN_LIMITS_DEVIATION_M = max(FIT_TOLERANCE_ESCALATION)
+
+
+def _verdict(traj: Trajectory, airframe) -> FeasibilityReport:
+    """The certificate when the bounds prove the trajectory, else the exact check."""
+    return certify(traj, airframe) or check_feasibility(traj, airframe)
+
+
+def _uncertified_legs(fits: list[FitResult], airframe, speed_mps: float) -> set[int]:
+    """Legs holding a span whose proven bounds exceed a limit (all legs' spans in one batch)."""
+    pieces = [p for f in fits for p in f.trajectory.pieces]
+    leg_of = np.repeat(np.arange(len(fits)), [len(f.trajectory.pieces) for f in fits])
+    b = span_bounds(pieces, airframe, speed_mps)
+    lim = bound_limits(airframe, speed_mps)
+    bad = (b.curvature_per_m > lim[0]) | (b.roll_rate_radps > lim[1]) | \
+        (b.aileron_radps > lim[2])
+    return {int(leg_of[int(b.breaks[i, 0])]) for i in np.flatnonzero(bad)}
+
+
 def fit_feasible(points_ne_m, airframe, breaks=(), tolerance_m: float = FIT_TOLERANCE_M, *,
-                 require: bool = False, break_names=None, name: str = "path"
+                 require: bool = False, break_names=None, name: str = "path",
+                 method: FitMethod = FitMethod.WITHIN_LIMITS
                  ) -> tuple[FitResult, FeasibilityReport]:
     """Fit a path leg by leg until ``airframe`` can fly it (Sec. 6.1); breaks are point indices
     where pieces must end (sub-goals), and where the legs meet.
 
-    Every leg is first fitted by the fast fit at ``tolerance_m``; the assembled trajectory is
-    checked (:func:`~aerospline.spline.feasibility.check_feasibility`); each leg holding a
-    violation goes through :data:`FIT_ATTEMPTS` until its own check passes, and the assembled
-    trajectory is checked again. Sub-goal points stay exact: the pieces break there.
+    Every leg is first fitted by the fast fit at ``tolerance_m``. With
+    ``method=FitMethod.WITHIN_LIMITS`` (the default) each leg's pieces are bounded
+    (:func:`~aerospline.spline.bounds.span_bounds`); a leg whose bounds exceed a limit is
+    re-fitted with the limits as a constraint (:func:`~aerospline.spline.fit_limits.
+    fit_leg_within_limits`), and only when that fails is it checked exactly and sent through
+    :data:`FIT_ATTEMPTS`. With ``FitMethod.CHECKED`` the assembled trajectory is checked
+    (:func:`~aerospline.spline.feasibility.check_feasibility`) and each leg holding a violation
+    goes through :data:`FIT_ATTEMPTS` until its own check passes. Sub-goal points stay exact:
+    the pieces break there.
 
     Parameters
     ----------
@@ -215,12 +260,16 @@ def fit_feasible(points_ne_m, airframe, breaks=(), tolerance_m: float = FIT_TOLE
         A name for each break point (sub-goal ids), used to name a leg in that error.
     name : str
         What the path is (a vehicle id), the start of that error's message.
+    method : FitMethod
+        Constraint in the fit with a certificate (default), or fit then check.
 
     Returns
     -------
     (FitResult, FeasibilityReport)
         The feasible fit, or (``require=False``) the best tried and a report that says why
-        it is not. ``FitResult.piece_max_deviation_m`` holds each piece's deviation from its own
+        it is not. The report is the certificate (``certified=True``: maxima are proven upper
+        bounds) when every span's bounds hold, else the exact check's.
+        ``FitResult.piece_max_deviation_m`` holds each piece's deviation from its own
         part of the path; ``max_deviation_m`` and ``rms_deviation_m`` are over the legs (each
         leg measured against its own part of the path, an upper bound of the two-way deviation
         of the whole).
@@ -244,17 +293,47 @@ def fit_feasible(points_ne_m, airframe, breaks=(), tolerance_m: float = FIT_TOLE
         if hit is None:
             _remember(key, fits[-1])
     fit = _assemble(fits, speed, tol)
-    report = check_feasibility(fit.trajectory, airframe)
-    leg_ends = np.concatenate([[0.0], np.cumsum([f.trajectory.length_m for f in fits])])
-    bad = _legs_with_violations(report, leg_ends) if not report.feasible else set()
-    failed = []
+    failed: list[int] = []
+    if method is FitMethod.WITHIN_LIMITS:
+        report = certify(fit.trajectory, airframe)
+        if report is not None:
+            _stats["certified fast fit"] += len(legs)
+            return fit, report
+        bad = _uncertified_legs(fits, airframe, speed)
+        rest = set()
+        for k in sorted(bad):
+            cand, weight = fit_leg_within_limits(
+                legs[k].q, fits[k].break_indices, legs[k].start, legs[k].end, airframe, speed,
+                tol, MAX_WITHIN_LIMITS_DEVIATION_M)
+            if cand is not None:
+                fits[k] = cand
+                _remember((legs[k].key, speed, tol, airframe), cand)
+                _stats["fit within limits" if weight > 0 else "certified fast fit"] += 1
+            else:
+                rest.add(k)
+        _stats["certified fast fit"] += len(legs) - len(bad)
+        fit = _assemble(fits, speed, tol)
+        report = certify(fit.trajectory, airframe)
+        if report is not None:
+            return fit, report
+        report = check_feasibility(fit.trajectory, airframe)
+        ends = np.concatenate([[0.0], np.cumsum([f.trajectory.length_m for f in fits])])
+        bad = _legs_with_violations(report, ends) if not report.feasible else set()
+        _stats["checked"] += len(rest - bad)
+        verdict = _verdict
+    else:
+        report = check_feasibility(fit.trajectory, airframe)
+        leg_ends = np.concatenate([[0.0], np.cumsum([f.trajectory.length_m for f in fits])])
+        bad = _legs_with_violations(report, leg_ends) if not report.feasible else set()
+        _stats[first.label] += len(legs) - len(bad)
+        verdict = check_feasibility
     for k in sorted(bad):
         key = (legs[k].key, speed, tol, airframe)
         for attempt in FIT_ATTEMPTS[1:]:
             if attempt.tolerance_m == tol:
                 continue
             cand = _fit_leg(legs[k], attempt, tol, speed)
-            if check_feasibility(cand.trajectory, airframe).feasible:
+            if verdict(cand.trajectory, airframe).feasible:
                 fits[k] = cand
                 _remember(key, cand)
                 _stats[attempt.label] += 1
@@ -265,7 +344,7 @@ def fit_feasible(points_ne_m, airframe, breaks=(), tolerance_m: float = FIT_TOLE
     for k in list(failed):
         for a in (k, k - 1):  # merge with the next leg, else with the previous one
             if 0 <= a < len(legs) - 1 and fits[a] is not None and fits[a + 1] is not None:
-                cand = _fit_merged(legs[a], legs[a + 1], tol, speed, airframe)
+                cand = _fit_merged(legs[a], legs[a + 1], tol, speed, airframe, verdict)
                 if cand is not None:
                     fits[a], fits[a + 1] = cand, None
                     failed.remove(k)
@@ -274,8 +353,7 @@ def fit_feasible(points_ne_m, airframe, breaks=(), tolerance_m: float = FIT_TOLE
                     break
     if bad:
         fit = _assemble(fits, speed, tol)
-        report = check_feasibility(fit.trajectory, airframe)
-    _stats[first.label] += len(legs) - len(bad)
+        report = verdict(fit.trajectory, airframe)
     if require and not report.feasible:
         ends = np.concatenate([[0.0], np.cumsum([0.0 if f is None else f.trajectory.length_m
                                                  for f in fits])])
@@ -290,7 +368,8 @@ def fit_feasible(points_ne_m, airframe, breaks=(), tolerance_m: float = FIT_TOLE
     return fit, report
 
 
-def _fit_merged(leg_a: _Leg, leg_b: _Leg, tolerance_m: float, speed_mps: float, airframe):
+def _fit_merged(leg_a: _Leg, leg_b: _Leg, tolerance_m: float, speed_mps: float, airframe,
+                verdict=check_feasibility):
     """The last resort for a leg no attempt makes flyable: fit it together with a neighbour,
     the sub-goal between them still a break but its heading and curvature left to the fit (C2
     from the piece before, look-ahead over the break), at the asked tolerance, then at each of
@@ -304,7 +383,7 @@ def _fit_merged(leg_a: _Leg, leg_b: _Leg, tolerance_m: float, speed_mps: float, 
             warnings.simplefilter("ignore", FidelityWarning)
             fit = fit_path(q, tol, speed_mps=speed_mps, breaks=brk, lookahead=True,
                            end_frames=False, start_frame=leg_a.start, end_frame=leg_b.end)
-        if check_feasibility(fit.trajectory, airframe).feasible:
+        if verdict(fit.trajectory, airframe).feasible:
             return fit
     return None
 
