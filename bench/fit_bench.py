@@ -4,7 +4,15 @@ Prints medians (µs) of aerospline's fit_piece (and its unchecked fast path) aga
 design_matrix + lstsq (pinned ends) and make_lsq_spline (free ends), the numba first-call time
 in a fresh cache, and the deviations of a single fit and of fit_path on the packaged example.
 
+``--planner 8x100`` instead takes the paths the planner hands to the fit on the large missions
+of ``bench/plan_bench.py`` (seeds 0.. of ``--seeds``) and fits them with both methods of
+``fit_feasible``: within the limits with a certificate (the default) and fit-then-check (the
+method before); prints CPU time, deviation from the planner's paths, the independent check's
+verdict and how often each leg took each path (certified fast fit, fit within limits, exact
+check, fallback attempts).
+
     .venv/bin/python bench/fit_bench.py [--repeat 15] [--json]
+    .venv/bin/python bench/fit_bench.py --planner 16x200 --seeds 5
 """
 
 from __future__ import annotations
@@ -67,11 +75,84 @@ def first_call_s() -> float:
     return float(out.stdout.strip().splitlines()[-1])
 
 
+def planner_paths(n_vehicles: int, n_locations: int, seeds) -> list[tuple]:
+    """(points, airframe, breaks, vehicle id) of every path plan_mission fits, per seed."""
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    from plan_bench import large_mission_doc
+
+    from aerospline.io.mission_file import load_mission
+    from aerospline.mission import planner
+
+    got = []
+    real = planner.fit_feasible
+
+    def spy(pts, airframe, breaks, tol, **kw):
+        got.append((np.array(pts), airframe, tuple(breaks), kw.get("name")))
+        return real(pts, airframe, breaks, tol, **kw)
+
+    planner.fit_feasible = spy
+    try:
+        for seed in seeds:
+            planner.plan_mission(load_mission(large_mission_doc(seed, n_vehicles, n_locations)),
+                                 seed=seed)
+    finally:
+        planner.fit_feasible = real
+    return got
+
+
+def compare_methods(paths) -> dict:
+    """Both fit_feasible methods on the same paths: CPU s, deviations, verdicts, leg counts."""
+    from aerospline.spline import flyable
+    from aerospline.spline.feasibility import check_feasibility
+
+    out = {}
+    for method in flyable.FitMethod:
+        flyable.clear_fit_cache()
+        cpu, devs, rms, infeasible, refused = 0.0, [], [], 0, 0
+        for pts, airframe, breaks, _ in paths:
+            c0 = time.process_time()
+            fit, rep = flyable.fit_feasible(pts, airframe, breaks, method=method)
+            cpu += time.process_time() - c0
+            devs.append(fit.max_deviation_m)
+            rms.append(fit.rms_deviation_m)
+            refused += not rep.feasible
+            infeasible += not check_feasibility(fit.trajectory, airframe).feasible
+        out[method.value] = {"cpu_s": cpu, "max_dev_m": float(np.max(devs)),
+                             "mean_max_dev_m": float(np.mean(devs)),
+                             "mean_rms_dev_m": float(np.mean(rms)),
+                             "not_feasible_by_own_report": refused,
+                             "not_feasible_by_independent_check": infeasible,
+                             "legs": flyable.fit_stats()}
+    return out
+
+
+def _planner(args) -> int:
+    n_v, n_l = (int(x) for x in args.planner.lower().split("x"))
+    paths = planner_paths(n_v, n_l, range(args.seeds))
+    res = compare_methods(paths)
+    print(f"{len(paths)} paths of {args.seeds} plans {n_v} x {n_l} (bench/plan_bench.py "
+          f"missions); load {os.getloadavg()[0]:.1f}")
+    for name, r in res.items():
+        print(f"  {name:14s} {r['cpu_s']:6.2f} s CPU; deviation max {r['max_dev_m']:.2f} m, "
+              f"mean of maxima {r['mean_max_dev_m']:.3f} m, mean RMS {r['mean_rms_dev_m']:.3f} m;"
+              f" infeasible: {r['not_feasible_by_independent_check']} by the independent "
+              f"check, {r['not_feasible_by_own_report']} by the fit's report")
+        print(f"  {'':14s} legs: {r['legs']}")
+    if args.json:
+        print(json.dumps(res))
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=15)
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--planner", help="VEHICLESxLOCATIONS: compare the fit methods on the "
+                                      "planner's paths of bench/plan_bench.py --large")
+    ap.add_argument("--seeds", type=int, default=3, help="with --planner: plans 0..seeds-1")
     args = ap.parse_args(argv)
+    if args.planner:
+        return _planner(args)
     q = read_example_path()
     t = medians({"fit_piece": lambda: fitmod.fit_piece(q),
                  "fit_piece_trusted": lambda: fitmod._fit_piece_trusted(q),

@@ -29,6 +29,7 @@ from aerospline.errors import InfeasibleError
 from aerospline.mission.planner import plan_mission
 from aerospline.mission.spec import Location, Mission, NoFlyZone, Target, Vehicle, Wind
 from aerospline.model import airframe_preset
+from aerospline.spline.feasibility import check_feasibility
 
 SCENARIO = Path(__file__).resolve().parents[1] / "tests" / "data" / "scenarios" / "nfz-10km.json"
 
@@ -122,19 +123,34 @@ def _large(args) -> int:
                "limit_s": p.stats["search_limit_s"], "graph_s": p.stats["graph_s"],
                "allocation_s": p.stats["allocation_s"], "route_s": p.stats["route_s"],
                "fit_and_check_s": p.stats["fit_and_check_s"], "legs": p.stats["legs"],
-               "feasible": all(v.diagnostics.feasibility.feasible for v in p.vehicles)}
+               "dropped_unflyable_leg": p.stats["dropped_unflyable_leg"],
+               # the independent check, outside the timed plan (the plan's own report is
+               # the certificate of the bounds)
+               "feasible": all(check_feasibility(v.trajectory, v.airframe).feasible
+                               for v in p.vehicles)}
         if args.compare:
-            long = plan_mission(m, seed=seed, time_limit_s=10 * p.stats["search_limit_s"])
-            row["score_10x"] = long.stats["top_score"]
+            try:
+                long = plan_mission(m, seed=seed, time_limit_s=10 * p.stats["search_limit_s"])
+                row["score_10x"] = long.stats["top_score"]
+            except InfeasibleError as exc:
+                print(f"seed {seed}: the 10x search's plan failed: {exc}")
+                row["score_10x"] = float("nan")
         rows.append(row)
         print(f"seed {seed}: {wall:.2f} s wall, {cpu:.2f} s CPU (G_H {row['graph_s']:.2f}, "
               f"team search {row['allocation_s']:.2f} of limit {row['limit_s']:.2f}, legs+G_H+"
               f"search {row['route_s']:.2f}, fit+check {row['fit_and_check_s']:.2f}); score "
               f"{row['score']:.0f}/{n_l}" + (f" (10x search: {row['score_10x']:.0f})"
                                              if args.compare else "")
-              + f"; legs {row['legs']}; feasible {row['feasible']}")
+              + f"; legs {row['legs']}; independent check: "
+              f"{'all feasible' if row['feasible'] else 'INFEASIBLE'}")
     med = statistics.median(r["wall_s"] for r in rows)
     med_cpu = statistics.median(r["cpu_s"] for r in rows)
+    ok = [r for r in rows if "error" not in r]
+    print(f"plans: {len(ok)} of {len(rows)}; every trajectory feasible by the independent "
+          f"check: {all(r['feasible'] for r in ok)}; score median "
+          f"{statistics.median(r['score'] for r in ok):.0f}"
+          + (f", 10x search {statistics.median(r['score_10x'] for r in ok):.0f}"
+             if args.compare and ok else ""))
     target = {"8x100": 3.0, "16x200": 8.0}.get(f"{n_v}x{n_l}")
     print(f"{n_v} x {n_l}: median {med:.2f} s wall, {med_cpu:.2f} s CPU"
           + (f" (target <= {target:g} s)" if target else ""))

@@ -136,3 +136,29 @@ def test_from_polygon_rejects_bowtie():
     with pytest.raises(InputError, match="area"):
         Airspace.from_polygon([[0, 0], [10, 10], [10, 0], [0, 10]])
     assert Polygon(SQUARE).is_valid
+
+
+def test_a_leg_no_method_flies_drops_the_sub_goal_it_leaves(airspace, monkeypatch):
+    """When every leg method fails from a sub-goal (its exit next to a zone, heading at it),
+    the route drops that sub-goal and is flown without it instead of failing the plan."""
+    from aerospline.planning import team
+
+    real = team._LegFlyer.fly
+
+    def fly(self, a, b, vehicle, corners=None, *, free_heading=False):
+        if np.hypot(a[0] - 1500.0, a[1] - 500.0) < 1e-6:  # every leg leaving "trap"
+            raise InfeasibleError("goal: no path on the lattice (1 states expanded)")
+        return real(self, a, b, vehicle, corners, free_heading=free_heading)
+
+    monkeypatch.setattr(team._LegFlyer, "fly", fly)
+    vehicles = [_vehicle(1, (200.0, 200.0, 0.0), 900.0, np.array([200.0, 200.0]))]
+    goals = [SubGoal("trap", [[1500, 500]]), SubGoal("b", [[500, 1500]])]
+    plan = plan_team(airspace, vehicles, goals, seed=0)
+    assert plan.routes[0].sub_goals == (1,)
+    assert plan.unassigned == (0,)
+    assert plan.stats["dropped_unflyable_leg"] == 1
+    _check_routes(plan, airspace, vehicles, goals)
+    # with no sub-goal left to drop, the error says which vehicle cannot fly
+    with pytest.raises(InfeasibleError, match=r"vehicles\[0\] \('uav1'\).*no path"):
+        plan_team(airspace, [_vehicle(1, (1500.0, 500.0, 0.0), 900.0,
+                                      np.array([200.0, 200.0]))], [], seed=0)

@@ -16,7 +16,10 @@ last edge of the obstacle-aware shortest path from the previous sub-goal) and th
 bearing (the first edge of the path to the next one), so the aircraft flies through it without
 a loop; a traverse is entered and left along the road; a goal is reached on the arrival
 bearing. If a flown route exceeds its budget (the G_H costs are estimates), the sub-goal whose
-removal saves the most time is dropped and the route flown again.
+removal saves the most time is dropped and the route flown again. If no method flies a leg
+(its start at a sub-goal next to a zone, heading at it, leaves no free Dubins path or lattice
+seed), the sub-goal that leg leaves is dropped (the first leg: the one it reaches) and the route
+flown again; ``stats["dropped_unflyable_leg"]`` counts these.
 """
 
 from __future__ import annotations
@@ -321,8 +324,19 @@ class _LegFlyer:
         return route.points_ne_m
 
 
+class _UnflyableLeg(InfeasibleError):
+    """No method flies leg ``position`` of a route (0: start -> order[0]; len(order): the
+    last sub-goal -> the goal)."""
+
+    def __init__(self, position: int, cause: InfeasibleError):
+        super().__init__(str(cause))
+        self.position = position
+
+
 def _fly_route(order, vehicle, sub_goals, vis, qidx, flyer):
-    """Poses through the sub-goals in ``order`` and the dense path flying them."""
+    """Poses through the sub-goals in ``order`` and the dense path flying them.
+
+    Raises :class:`_UnflyableLeg` naming the leg no method flies."""
     start = np.asarray(vehicle.start_pose, dtype=float)
     stops = [qidx[("start", vehicle.id)]]
     for j in order:
@@ -354,12 +368,16 @@ def _fly_route(order, vehicle, sub_goals, vis, qidx, flyer):
     last_j = None
     sub_idx = []
     cur = (float(start[0]), float(start[1]), float(start[2]))
-    for (entry, h_in, exit_, h_out), j in zip(poses, order, strict=True):
+    for n, ((entry, h_in, exit_, h_out), j) in enumerate(zip(poses, order, strict=True)):
         target = (float(entry[0]), float(entry[1]), float(h_in))
         prev_q = qidx[("start", vehicle.id)] if last_j is None else qidx[("exit", last_j)]
         is_point = sub_goals[j].path_ne_m.shape[0] == 1
-        leg, kind, h_arr = flyer.fly(cur, target, vehicle, vis.path(prev_q, qidx[("entry", j)]),
-                                     free_heading=is_point)
+        try:
+            leg, kind, h_arr = flyer.fly(cur, target, vehicle,
+                                         vis.path(prev_q, qidx[("entry", j)]),
+                                         free_heading=is_point)
+        except InfeasibleError as exc:
+            raise _UnflyableLeg(n, exc) from exc
         if is_point:
             h_out = h_arr
         last_j = j
@@ -377,8 +395,11 @@ def _fly_route(order, vehicle, sub_goals, vis, qidx, flyer):
         if np.hypot(*(g - np.array(cur[:2]))) > 1e-6:
             last = vis.path(stops[-1] if not order else qidx[("exit", order[-1])], end_idx)
             h = _bearing(last[-2], last[-1]) if len(last) >= 2 else cur[2]
-            leg, kind, _ = flyer.fly(cur, (float(g[0]), float(g[1]), h), vehicle, last,
-                                     free_heading=True)
+            try:
+                leg, kind, _ = flyer.fly(cur, (float(g[0]), float(g[1]), h), vehicle, last,
+                                         free_heading=True)
+            except InfeasibleError as exc:
+                raise _UnflyableLeg(len(order), exc) from exc
             pts.append(leg[1:])
             kinds.append(kind)
     raw = np.vstack(pts)
@@ -547,11 +568,21 @@ def plan_team(airspace: Airspace, vehicles: list[TeamVehicle], sub_goals: list[S
     flyer = _LegFlyer(airspace)
     routes = []
     assigned = set()
-    dropped = 0
+    dropped = unflyable = 0
     for i, v in enumerate(vehicles):
         order = [w - 2 * m for w in balanced[i][1:-1]]
         while True:
-            path, sidx, arr, length, kinds = _fly_route(order, v, sub_goals, vis, qidx, flyer)
+            try:
+                path, sidx, arr, length, kinds = _fly_route(order, v, sub_goals, vis, qidx,
+                                                            flyer)
+            except _UnflyableLeg as exc:
+                if not order:
+                    raise InfeasibleError(f"vehicles[{i}] ({v.id!r}): {exc}") from exc
+                # a leg no method flies (its start next to a zone, heading at it): drop the
+                # sub-goal it leaves (the first leg: the one it reaches) and fly again
+                order.pop(max(exc.position - 1, 0))
+                unflyable += 1
+                continue
             dur = length / v.airframe.speed_mps
             if dur <= v.budget_s or not order:
                 break
@@ -569,6 +600,7 @@ def plan_team(airspace: Airspace, vehicles: list[TeamVehicle], sub_goals: list[S
         routes.append(VehicleRoute(v.id, tuple(order), path, sidx, arr, length, dur, kinds))
     unassigned = tuple(j for j in range(k) if j not in assigned)
     stats = {"graph_s": t_graph, "allocation_s": t_top, "legs": dict(flyer.calls),
-             "dropped_after_flying": dropped, "visibility_nodes": int(vis.nodes_ne_m.shape[0]),
+             "dropped_after_flying": dropped, "dropped_unflyable_leg": unflyable,
+             "visibility_nodes": int(vis.nodes_ne_m.shape[0]),
              "top_score": sol.score, "search_limit_s": float(time_limit_s)}
     return TeamPlan(tuple(routes), unassigned, time.perf_counter() - t0, stats)
