@@ -77,13 +77,14 @@ def span_polynomials(knots, degree: int) -> tuple[np.ndarray, np.ndarray, np.nda
     breaks : (n_spans + 1,)
         Span boundaries.
     """
-    key = (tuple(float(x) for x in np.asarray(knots, dtype=float)), int(degree))
-    return _span_polynomials(*key)
+    # the knots' bytes as the cache key: hashing them is ~10x cheaper than a tuple of floats,
+    # and every trial piece of a fit asks for the same table
+    return _span_polynomials(np.ascontiguousarray(knots, dtype=float).tobytes(), int(degree))
 
 
 @lru_cache(maxsize=128)
-def _span_polynomials(knots: tuple, degree: int):
-    t = np.asarray(knots)
+def _span_polynomials(knots: bytes, degree: int):
+    t = np.frombuffer(knots, dtype=float)
     n_ctrl = t.size - degree - 1
     spans = [i for i in range(degree, n_ctrl) if t[i + 1] > t[i]]
     coeffs = np.zeros((len(spans), degree + 1, degree + 1))

@@ -281,15 +281,28 @@ def _vertex_distances(pieces, q: np.ndarray, spacing_m: float, samples=None) -> 
     return d
 
 
-def _distances(pieces, q: np.ndarray, spacing_m: float, samples_in=None
+def _distances(pieces, q: np.ndarray, spacing_m: float, samples_in=None, vertex_d=None
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Polyline points -> curve distances, curve samples -> polyline distances (m), and the
     rows of the vertices among the polyline points. ``samples_in``: the pieces'
-    :func:`_samples`, if the caller has them."""
+    :func:`_samples`, if the caller has them; ``vertex_d``: the vertices' distances to the one
+    piece (:func:`_vertex_distances` with the same samples), which are then not recomputed."""
     dense_q, rows = densify_polyline(q, spacing_m)
     d_q = np.full(dense_q.shape[0], np.inf)
-    tmp = np.empty(dense_q.shape[0])
     samples = []
+    if vertex_d is not None and len(pieces) == 1:
+        tau, pos = _samples(pieces[0], spacing_m) if samples_in is None else samples_in[0]
+        between = np.ones(dense_q.shape[0], dtype=bool)
+        between[rows] = False
+        pts = np.ascontiguousarray(dense_q[between])
+        tmp = np.empty(pts.shape[0])
+        c, b = pieces[0]._pp
+        _fk.project_points(c, b, tau, pos, pts, tmp)
+        d_q[between] = tmp
+        d_q[rows] = vertex_d
+        samples.append(pos)
+        pieces = ()
+    tmp = np.empty(dense_q.shape[0])
     for k, p in enumerate(pieces):
         tau, pos = _samples(p, spacing_m) if samples_in is None else samples_in[k]
         c, b = p._pp
@@ -561,11 +574,12 @@ def _fit_part(q: np.ndarray, i: int, j: int, prev, degree: int, n_control: int,
                              at_end=True)
     piece = _fit_piece_trusted(sub, degree, n_control, head, tail)
     samples = (_samples(piece, spacing_m),)
+    d_v = None
     if np.isfinite(tol):
         d_v = _vertex_distances((piece,), sub, spacing_m, samples)
         if d_v.max() > tol:
             return piece, float(d_v.max())
-    d_q, d_c, _ = _distances((piece,), sub, spacing_m, samples)
+    d_q, d_c, _ = _distances((piece,), sub, spacing_m, samples, d_v)
     return piece, float(max(d_q.max(), d_c.max()))
 
 
