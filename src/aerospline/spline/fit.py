@@ -554,13 +554,32 @@ def _frame_points(q: np.ndarray, tangent: np.ndarray, kappa: float, length: floa
     return pts
 
 
-def _fit_part(q: np.ndarray, i: int, j: int, prev, degree: int, n_control: int,
-              spacing_m: float, tol: float = np.inf, end_frame=None, start_frame=None):
-    """Fit points i..j (C2 after ``prev``); returns (piece, max deviation from that part).
+class _Trial:
+    """A trial piece of :func:`fit_path`: the piece, its part of the path, its curve samples,
+    its vertices' distances (always measured) and the full two-way deviation (on demand)."""
 
-    When the vertices alone already deviate more than ``tol`` the returned deviation is that
-    lower bound (enough to reject the piece, and much cheaper than the full measure).
-    """
+    __slots__ = ("piece", "sub", "samples", "d_v", "full")
+
+    def __init__(self, piece, sub, samples, d_v):
+        self.piece, self.sub, self.samples, self.d_v = piece, sub, samples, d_v
+        self.full = None
+
+    @property
+    def vertex_max_m(self) -> float:
+        """Largest vertex distance: a lower bound of the deviation."""
+        return float(self.d_v.max())
+
+    def deviation_m(self, spacing_m: float) -> float:
+        """The full two-way deviation (:func:`deviation`) of the piece from its part, m."""
+        if self.full is None:
+            d_q, d_c, _ = _distances((self.piece,), self.sub, spacing_m, self.samples, self.d_v)
+            self.full = float(max(d_q.max(), d_c.max()))
+        return self.full
+
+
+def _trial_part(q: np.ndarray, i: int, j: int, prev, degree: int, n_control: int,
+                spacing_m: float, end_frame=None, start_frame=None) -> _Trial:
+    """Fit points i..j (C2 after ``prev``) and measure its vertices' distances."""
     sub = np.ascontiguousarray(q[i:j + 1])
     head = None if prev is None else _c2_head(prev, sub, degree, n_control)
     if head is None and start_frame is not None:
@@ -574,13 +593,20 @@ def _fit_part(q: np.ndarray, i: int, j: int, prev, degree: int, n_control: int,
                              at_end=True)
     piece = _fit_piece_trusted(sub, degree, n_control, head, tail)
     samples = (_samples(piece, spacing_m),)
-    d_v = None
-    if np.isfinite(tol):
-        d_v = _vertex_distances((piece,), sub, spacing_m, samples)
-        if d_v.max() > tol:
-            return piece, float(d_v.max())
-    d_q, d_c, _ = _distances((piece,), sub, spacing_m, samples, d_v)
-    return piece, float(max(d_q.max(), d_c.max()))
+    return _Trial(piece, sub, samples, _vertex_distances((piece,), sub, spacing_m, samples))
+
+
+def _fit_part(q: np.ndarray, i: int, j: int, prev, degree: int, n_control: int,
+              spacing_m: float, tol: float = np.inf, end_frame=None, start_frame=None):
+    """Fit points i..j (C2 after ``prev``); returns (piece, max deviation from that part).
+
+    When the vertices alone already deviate more than ``tol`` the returned deviation is that
+    lower bound (enough to reject the piece, and much cheaper than the full measure).
+    """
+    t = _trial_part(q, i, j, prev, degree, n_control, spacing_m, end_frame, start_frame)
+    if t.vertex_max_m > tol:
+        return t.piece, t.vertex_max_m
+    return t.piece, t.deviation_m(spacing_m)
 
 
 def fit_path(points_ne_m, tolerance_m: float = 2.0, *, pieces: int | None = None,
@@ -684,13 +710,24 @@ def fit_path(points_ne_m, tolerance_m: float = 2.0, *, pieces: int | None = None
         frames[j] = _path_frame(q, j, cum=cum_q)
         return frames[j]
 
-    def fit(i, j, prev):
+    def trial(i, j, prev) -> _Trial:
         key = (i, j, id(prev))
         if key not in memo:
-            memo[key] = (_fit_part(q, i, j, prev, degree, n_control, spacing_m, tol,
-                                   frame(j), start0 if prev is None and i == 0 else None),
-                         prev)
+            memo[key] = (_trial_part(q, i, j, prev, degree, n_control, spacing_m, frame(j),
+                                     start0 if prev is None and i == 0 else None), prev)
         return memo[key][0]
+
+    def fit(i, j, prev):
+        """(piece, deviation): the full measure, or the vertices' when they exceed tol."""
+        t = trial(i, j, prev)
+        if t.vertex_max_m > tol:
+            return t.piece, t.vertex_max_m
+        return t.piece, t.deviation_m(spacing_m)
+
+    def fit_vertices(i, j, prev):
+        """(piece, vertices' deviation): the search's cheap test (a lower bound)."""
+        t = trial(i, j, prev)
+        return t.piece, t.vertex_max_m
 
     out: list[SplinePiece] = []
     devs: list[float] = []
@@ -719,7 +756,14 @@ def fit_path(points_ne_m, tolerance_m: float = 2.0, *, pieces: int | None = None
                 j = last
                 if res[1] > tol:
                     hint = starts[-1] - starts[-2] if len(starts) >= 2 else None
-                    j, res = _farthest(fit, i, last, out[-1] if out else None, tol, hint)
+                    prev = out[-1] if out else None
+                    # search on the vertices' distances (a lower bound), then measure the
+                    # end found in full; if it fails, search below it in full (usually the
+                    # next end down passes: one more measure)
+                    j, _ = _farthest(fit_vertices, i, last, prev, tol, hint)
+                    res = fit(i, j, prev)
+                    if res[1] > tol and j - i > 1:
+                        j, res = _farthest(fit, i, j, prev, tol, j - i - 1)
                     if last - j < (j - i) // 2:
                         # a short stub would be left before the break: split evenly instead
                         mid = (i + last) // 2
