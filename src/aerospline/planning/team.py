@@ -463,27 +463,40 @@ def balance_routes(cost, routes, budgets):
         k = int(np.argmax(c))
         best = None
         worst = c[k]
-        for pos in range(1, len(routes[k]) - 1):
-            w = routes[k][pos]
-            rk = routes[k][:pos] + routes[k][pos + 1:]
-            ck = _route_cost(cost, rk)
+        rk_all = routes[k]
+        for pos in range(1, len(rk_all) - 1):
+            w = rk_all[pos]
+            a, b = rk_all[pos - 1], rk_all[pos + 1]
+            rk = rk_all[:pos] + rk_all[pos + 1:]
+            ck = c[k] - cost[a, w] - cost[w, b] + cost[a, b]
             for o, ro in enumerate(routes):
                 if o == k or not ro:
                     continue
-                for ins in range(1, len(ro)):  # relocate w into route o
-                    cand = ro[:ins] + [w] + ro[ins:]
-                    co = _route_cost(cost, cand)
-                    new = max(ck, co, *(c[x] for x in range(len(routes)) if x not in (k, o)))
-                    if co <= budgets[o] and new < worst - 1e-6 and (best is None or new < best[0]):
-                        best = (new, k, rk, o, cand)
-                for q in range(1, len(ro) - 1):  # swap w with ro[q]
-                    rk2 = routes[k][:pos] + [ro[q]] + routes[k][pos + 1:]
-                    ro2 = ro[:q] + [w] + ro[q + 1:]
-                    ck2, co2 = _route_cost(cost, rk2), _route_cost(cost, ro2)
-                    new = max(ck2, co2, *(c[x] for x in range(len(routes)) if x not in (k, o)))
-                    if (ck2 <= budgets[k] and co2 <= budgets[o] and new < worst - 1e-6
-                            and (best is None or new < best[0])):
-                        best = (new, k, rk2, o, ro2)
+                others = max((c[x] for x in range(len(routes)) if x not in (k, o)),
+                             default=-np.inf)
+                r = np.asarray(ro)
+                # relocate w into route o before ro[ins], ins = 1 .. len - 1 (O(1) each)
+                co = c[o] + cost[r[:-1], w] + cost[w, r[1:]] - cost[r[:-1], r[1:]]
+                new = np.maximum(np.maximum(ck, co), others)
+                ok = (co <= budgets[o]) & (new < worst - 1e-6)
+                if ok.any():
+                    i = int(np.flatnonzero(ok)[np.argmin(new[ok])])
+                    if best is None or new[i] < best[0]:
+                        best = (float(new[i]), k, rk, o, ro[:i + 1] + [w] + ro[i + 1:])
+                if len(ro) < 3:
+                    continue
+                # swap w with ro[q], q = 1 .. len - 2
+                x, xa, xb = r[1:-1], r[:-2], r[2:]
+                ck2 = c[k] - cost[a, w] - cost[w, b] + cost[a, x] + cost[x, b]
+                co2 = c[o] - cost[xa, x] - cost[x, xb] + cost[xa, w] + cost[w, xb]
+                new = np.maximum(np.maximum(ck2, co2), others)
+                ok = (ck2 <= budgets[k]) & (co2 <= budgets[o]) & (new < worst - 1e-6)
+                if ok.any():
+                    i = int(np.flatnonzero(ok)[np.argmin(new[ok])])
+                    if best is None or new[i] < best[0]:
+                        q = i + 1
+                        best = (float(new[i]), k, rk_all[:pos] + [ro[q]] + rk_all[pos + 1:], o,
+                                ro[:q] + [w] + ro[q + 1:])
         if best is None:
             break
         _, k, rk, o, ro = best
