@@ -151,32 +151,43 @@ def test_mission_wind_in_plan_dir_and_user_aircraft(plan_dir, tmp_path, capsys):
 
 def test_mixed_team_flies_each_airframe(tmp_path, capsys):
     """Vehicles the mission names fly their own airframes: the J3Cub preset in JSBSim's J3Cub,
-    the Rascal and a custom airframe (no JSBSim model) in the J3Cub with their own limits; the
-    guidance bank limit is each airframe's (plus the 10 deg margin of the JSBSim loops) and the
-    flown bank stays within it."""
+    the Rascal and a custom airframe (no JSBSim model) in the J3Cub with their own limits. Each
+    flies a half turn that its own bank limit makes tight (the guidance saturates downwind):
+    the guidance and the roll loop's envelope are each airframe's own bank limit, the flown
+    bank stays within it + 0.1 deg at every JSBSim step, the airspeed in its own band."""
+    from aerospline.io.mission_file import load_mission
     from tests._plan_fixture import MIXED_MISSION_TEXT
+    from tests.sim.test_jsbsim_backend import _tight_turn
 
     d = tmp_path / "plan"
     d.mkdir()
     (d / "mission.yaml").write_text(MIXED_MISSION_TEXT)
+    mission = load_mission(MIXED_MISSION_TEXT)
     speeds = {"rascal1": 22.0, "cub1": 30.0, "slow1": 21.0}
-    for k, (vid, v) in enumerate(speeds.items()):
-        n = np.linspace(0.0, 600.0, 12)
-        e = 60.0 * np.sin(np.linspace(0.0, np.pi, 12)) + 300.0 * k
-        tr = Trajectory.of([SplinePiece(4, clamped_uniform_knots(4, 12), np.c_[n, e])], v)
-        write_trajectory(tr, d / f"{vid}.trajectory.json")
-    rc = main(["fly", str(d), "--duration", "12", "--capture", "4", "-o", str(tmp_path / "o"),
-               "--json", "--no-plot"])
+    for vid, v in speeds.items():
+        write_trajectory(_tight_turn(mission.vehicle(vid).airframe, v),
+                         d / f"{vid}.trajectory.json")
+    rc = main(["fly", str(d), "--capture", "4", "-o", str(tmp_path / "o"), "--json",
+               "--no-plot"])
     summary = json.loads(capsys.readouterr().out)
     assert rc in (0, 1)
     veh = summary["vehicles"]
     assert {k: v["airframe"] for k, v in veh.items()} == {"rascal1": "rascal", "cub1": "j3cub",
                                                           "slow1": "slow"}
     assert all(v["aircraft"] == "J3Cub" for v in veh.values())
-    assert veh["slow1"]["guidance_max_bank_deg"] == pytest.approx(38.0)
-    assert veh["rascal1"]["guidance_max_bank_deg"] == pytest.approx(40.0)
-    for v in veh.values():
-        assert v["max_bank_deg"] <= v["guidance_max_bank_deg"] + 0.1
+    assert veh["slow1"]["guidance_max_bank_deg"] == pytest.approx(28.0)
+    assert veh["rascal1"]["guidance_max_bank_deg"] == pytest.approx(30.0)
+    for vid, v in veh.items():
+        af = mission.vehicle(vid).airframe
+        assert v["max_bank_all_deg"] <= math.degrees(af.max_bank_rad) + 0.1
+        assert v["max_bank_all_deg"] > math.degrees(af.max_bank_rad) - 3.0  # near the limit
+        assert af.min_speed_mps <= v["airspeed_min_mps"] <= v["airspeed_max_mps"] \
+            <= af.max_speed_mps
+        assert v["cross_track_max_m"] < 8.0
+        assert v["arrival_s"] == pytest.approx(v["flown_s"])
+    assert summary["arrival_lateness_spread_s"] == pytest.approx(
+        max(v["arrival_s"] - v["planned_s"] for v in veh.values())
+        - min(v["arrival_s"] - v["planned_s"] for v in veh.values()))
     # --airframe still sets one airframe for all
     main(["fly", str(d), "--duration", "2", "--capture", "1", "--airframe", "rascal", "-o",
           str(tmp_path / "o2"), "--json", "--no-plot"])

@@ -122,6 +122,41 @@ def test_short_flight_holds_the_curve_in_crosswind(curve, follower):
     assert north[-1] > 600.0  # it went somewhere: 28 s at about 30 m/s
 
 
+def _tight_turn(airframe, speed_mps: float) -> Trajectory:
+    """A straight, a half turn needing 2 deg less than the airframe's bank limit in calm air
+    (more downwind, in the tests' 4 m/s wind: the command saturates) and a straight."""
+    from aerospline.spline.fit import fit_path
+    from tests._plan_fixture import turn_path
+
+    bank = airframe.max_bank_rad - math.radians(2.0)
+    radius = speed_mps**2 / (9.80665 * math.tan(bank))
+    pts = turn_path((0.0, 0.0), 0.0, [("S", 150.0), ("T", radius, math.pi), ("S", 100.0)])
+    return fit_path(pts, 1.0, speed_mps=speed_mps).trajectory
+
+
+@pytest.mark.parametrize("preset, speed_mps", [("slow", 21.0), ("rascal", 22.0),
+                                                ("j3cub", 30.0)])
+def test_bank_envelope_holds_at_the_airframes_limit(preset, speed_mps):
+    """Each airframe's own bank limit bounds the flown bank at every JSBSim step (+0.1 deg),
+    also while the guidance saturates at it in a turn the tailwind makes tighter than the
+    limit allows and the gusts push; the airspeed stays in the airframe's band and the
+    aircraft stays near the curve."""
+    from aerospline.model.airframe import Airframe, airframe_preset
+    from aerospline.sim.simulate import WindModel
+
+    af = (Airframe("slow", 21.0, 16.0, 26.0, math.radians(28.0), math.radians(35.0), 0.5)
+          if preset == "slow" else airframe_preset(preset))
+    rec = fly_trajectory(_tight_turn(af, speed_mps), config=aircraft_config("j3cub", airframe=af),
+                         wind=WindModel((-4.0, 0.0), gust_std_mps=1.0), seed=0, capture_s=4.0)
+    saturated = np.abs(rec.column("bank_cmd_rad")) >= af.max_bank_rad - 1e-9
+    assert np.mean(saturated) > 0.05  # the envelope is exercised
+    assert rec.max_bank_all_rad <= af.max_bank_rad + math.radians(0.1)
+    assert af.min_speed_mps <= rec.airspeed_range_mps[0] <= rec.airspeed_range_mps[1] \
+        <= af.max_speed_mps
+    assert rec.cross_track_max_m < 8.0
+    assert rec.arrival_s == pytest.approx(rec.flown_s)
+
+
 def test_gusts_are_seeded_and_change_the_flight(curve):
     """Gusts (Gauss-Markov, seeded) make a flight differ from calm air and repeat per seed."""
     from aerospline.sim.simulate import WindModel

@@ -4,13 +4,24 @@ The loops follow the usual successive-loop-closure block diagram (Beard & McLain
 
     airspeed  -> throttle              PI on true airspeed, trim feed-forward
     altitude  -> pitch  -> elevator   PI + climb-rate damping outer loop; PID + q damping inner
-    bank      -> aileron              PD (+ small I) on bank with roll-rate damping
+    bank      -> aileron              PD (+ small I) on a shaped bank reference, roll-rate
+                                      damping, bank envelope with protection
     sideslip  -> rudder               PI on sideslip (turn coordination) + yaw-rate washout
 
 and the guidance laws of :mod:`aerospline.sim._kernels` (virtual target, ArduPlane L1; the same
 functions the planar simulator flies) feed the bank command. Nothing here imports JSBSim: the
 loops see an :class:`AircraftState` and return :class:`Controls` in normalised surface units,
 so they can be unit-tested without a simulator.
+
+The bank envelope (``Autopilot.max_bank_rad``, the airframe's bank limit) is kept in three
+ways: the command is clipped to it; the clipped command is shaped into a reference that moves
+towards it at a bounded rate (first order, ``bank_ref_time_constant_s``, at most
+``max_bank_ref_rate_radps``) and so never passes it, and the reference's rate is fed forward in
+the damping term; and a protection term pushes the aileron back as soon as the bank predicted
+``bank_protect_lead_s`` ahead (phi + lead x p) passes the envelope less
+``bank_protect_margin_rad``, while the bank integrator is frozen. Roll inertia and gusts
+otherwise carry the bank past a saturated command (30.6 deg at a 30 deg limit on the default
+mission before the protection; bench/README.md).
 
 Sign conventions of the controls are JSBSim's: positive aileron rolls right, positive elevator
 pitches the nose down, positive rudder yaws the nose left; sideslip beta > 0 when the relative
@@ -76,6 +87,8 @@ class AutopilotGains:
     Surface gains are in normalised command per radian (or per rad/s); the outer altitude loop in
     rad of pitch per metre. ``throttle_trim`` and ``pitch_trim_rad`` are the starting values of
     the integrators (level flight at the planning speed); the loops settle without them, slower.
+    The bank reference and the bank protection (normalised aileron per radian of predicted
+    excess) are described in the module docstring.
     """
 
     throttle_trim: float = 0.55
@@ -90,9 +103,15 @@ class AutopilotGains:
     kp_pitch: float = 2.5
     ki_pitch_per_s: float = 1.5
     kd_pitch_s: float = 0.6
+    roll_schedule_speed_mps: float = 30.0
     kp_bank: float = 5.0
     ki_bank_per_s: float = 0.3
     kd_bank_s: float = 0.5
+    bank_ref_time_constant_s: float = 0.25
+    max_bank_ref_rate_radps: float = math.radians(30.0)
+    k_bank_protect: float = 40.0
+    bank_protect_lead_s: float = 0.4
+    bank_protect_margin_rad: float = math.radians(1.0)
     kp_beta: float = 2.0
     ki_beta_per_s: float = 1.0
     k_yaw_damper_s: float = 0.3
@@ -115,13 +134,17 @@ class Autopilot:
     """The four loops with their integrator state; call :meth:`step` at a fixed rate.
 
     Integrators freeze while their output saturates (conditional integration anti-windup).
+    ``max_bank_rad`` is the bank envelope (None: no envelope).
     """
 
     gains: AutopilotGains = field(default_factory=AutopilotGains)
+    max_bank_rad: float | None = None
     _i_speed: float = 0.0
     _i_alt: float = 0.0
     _i_pitch: float = 0.0
     _i_bank: float = 0.0
+    _phi_ref: float = 0.0
+    _p_ref: float = 0.0
     _i_beta: float = 0.0
     _r_washed: float = 0.0
     _started: bool = False
@@ -132,7 +155,9 @@ class Autopilot:
         self._i_alt = g.pitch_trim_rad
         self._i_pitch = g.elevator_trim
         self._i_bank = self._i_beta = self._r_washed = 0.0
+        self._phi_ref = self._p_ref = 0.0
         self._started = True
+        self._ref_started = False
 
     def step(self, s: AircraftState, *, airspeed_mps: float, altitude_m: float, bank_rad: float,
              dt_s: float) -> Controls:
@@ -159,10 +184,35 @@ class Autopilot:
         if -1.0 < elev < 1.0:
             self._i_pitch -= g.ki_pitch_per_s * et * dt_s
         elev = _clip(elev, -1.0, 1.0)
-        # bank -> aileron (positive: roll right)
-        ep = bank_rad - s.phi_rad
-        ail = g.kp_bank * ep + self._i_bank - g.kd_bank_s * s.p_radps
-        if -1.0 < ail < 1.0:
+        # bank -> aileron (positive: roll right): the command clipped to the envelope, shaped
+        # into a reference that approaches it at a bounded rate without overshoot, tracked with
+        # its rate as feed-forward
+        if not self._ref_started:
+            self._phi_ref, self._ref_started = s.phi_rad, True
+        if self.max_bank_rad is not None:
+            bank_rad = _clip(bank_rad, -self.max_bank_rad, self.max_bank_rad)
+        self._p_ref = _clip((bank_rad - self._phi_ref) / max(g.bank_ref_time_constant_s, dt_s),
+                            -g.max_bank_ref_rate_radps, g.max_bank_ref_rate_radps)
+        self._phi_ref += self._p_ref * dt_s
+        ep = self._phi_ref - s.phi_rad
+        # aileron authority grows with dynamic pressure: gains tuned at roll_schedule_speed_mps
+        # are scaled by (V_tuned / V)^2 (within [0.5, 2.5])
+        sched = 1.0
+        if g.roll_schedule_speed_mps > 0:
+            sched = _clip((g.roll_schedule_speed_mps / max(s.airspeed_mps, 1.0)) ** 2, 0.5, 2.5)
+        ail = sched * (g.kp_bank * ep - g.kd_bank_s * (s.p_radps - self._p_ref)) + self._i_bank
+        protect = 0.0
+        if self.max_bank_rad is not None:
+            # bank protection: push back as soon as the bank predicted a lead time ahead
+            # passes the envelope less a margin
+            lim = self.max_bank_rad - g.bank_protect_margin_rad
+            ahead = s.phi_rad + g.bank_protect_lead_s * s.p_radps
+            if ahead > lim:
+                protect = -sched * g.k_bank_protect * (ahead - lim)
+            elif ahead < -lim:
+                protect = -sched * g.k_bank_protect * (ahead + lim)
+            ail += protect
+        if -1.0 < ail < 1.0 and protect == 0.0:
             self._i_bank += g.ki_bank_per_s * ep * dt_s
         ail = _clip(ail, -1.0, 1.0)
         # sideslip -> rudder (positive rudder: nose left, raises beta); yaw damper on washed-out r

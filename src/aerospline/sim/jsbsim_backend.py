@@ -94,8 +94,8 @@ class AircraftConfig:
     gains : AutopilotGains
         Loop gains and trim guesses.
     guidance_max_bank_rad : float or None
-        Bank the guidance may command, rad; None: the planning limit plus 10 deg (the margin
-        the ``j3cub`` preset keeps below the 40 deg its loops hold).
+        Bank the guidance may command and envelope of the roll loop, rad; None: the airframe's
+        bank limit (the flown bank stays within it; sim.autopilot).
     vt_gains, l1_gains : VirtualTargetGains, L1Gains
         Guidance gains (defaults: :data:`J3CUB_VT_GAINS`, :data:`J3CUB_L1_GAINS`).
     """
@@ -110,10 +110,10 @@ class AircraftConfig:
 
     @property
     def bank_limit_rad(self) -> float:
-        """Bank limit of the guidance: the held bank (planning limit + 10 deg by default)."""
+        """Bank limit of the guidance and envelope of the roll loop: the airframe's."""
         if self.guidance_max_bank_rad is not None:
             return float(self.guidance_max_bank_rad)
-        return min(self.airframe.max_bank_rad + math.radians(10.0), math.radians(60.0))
+        return float(self.airframe.max_bank_rad)
 
 
 #: JSBSim model of each airframe preset that has one (the models shipped in the jsbsim wheel);
@@ -347,6 +347,97 @@ class JSBSimAircraft:
         )
 
 
+class JSBSimFlight:
+    """One aircraft in JSBSim flown by aerospline's loops: bank and airspeed in, state out.
+
+    The single place where commands meet JSBSim: :func:`fly_trajectory` and the flying
+    system's autopilot (``aerospline autopilot --aircraft jsbsim``) both step this.
+    Each :meth:`step` holds the commands for one control period (``dt_s``, a whole number of
+    JSBSim steps), advances the Gauss-Markov gusts of ``wind`` (written into JSBSim's wind
+    every control step) and returns the new state. The roll loop keeps the bank inside the
+    configuration's envelope (``config.bank_limit_rad``, the airframe's bank limit).
+
+    Parameters
+    ----------
+    config : AircraftConfig
+        Aircraft, loop gains and bank envelope.
+    start_ne_m : (2,)
+        Start position (north, east), m, local frame.
+    heading_rad : float
+        Initial heading of the air velocity, rad clockwise from north.
+    airspeed_mps, altitude_m : float
+        Initial true airspeed, m/s, and altitude (also the held altitude), m above the terrain.
+    wind : WindModel
+        Mean wind and gusts.
+    turbulence_severity : int
+        JSBSim's MIL-F-8785C turbulence severity 0-7 on top.
+    seed : int
+        Seed of the gusts.
+    control_rate_hz : float
+        Loop rate (a divisor of the JSBSim rate is used).
+    aircraft : JSBSimAircraft or None
+        An executive to reuse (None: a new one, closed by :meth:`close`).
+    """
+
+    def __init__(self, config: AircraftConfig, *, start_ne_m, heading_rad: float,
+                 airspeed_mps: float, altitude_m: float, wind: WindModel,
+                 turbulence_severity: int = 0, seed: int = 0, control_rate_hz: float = 40.0,
+                 aircraft: JSBSimAircraft | None = None) -> None:
+        self.config = config
+        self._own = aircraft is None
+        self.aircraft = ac = aircraft or JSBSimAircraft(config)
+        self.altitude_m = float(altitude_m)
+        self._w = np.asarray(wind.mean_ne_mps, dtype=float)
+        ac.reset(pos_ne_m=start_ne_m, altitude_m=altitude_m, heading_rad=heading_rad,
+                 airspeed_mps=airspeed_mps, pitch_rad=config.gains.pitch_trim_rad,
+                 wind_ne_mps=self._w)
+        if turbulence_severity:
+            ac.set_turbulence(turbulence_severity, float(np.hypot(*self._w)))
+        self._sub = max(1, round(1.0 / (control_rate_hz * ac.dt_s)))
+        self.dt_s = self._sub * ac.dt_s
+        self._rng = np.random.default_rng(seed)
+        self._decay = math.exp(-self.dt_s / wind.gust_time_constant_s)
+        self._kick = wind.gust_std_mps * math.sqrt(1.0 - self._decay * self._decay)
+        self.gust_ne_mps = (self._rng.standard_normal(2) * wind.gust_std_mps
+                            if wind.gust_std_mps > 0 else np.zeros(2))
+        self.autopilot = Autopilot(config.gains, max_bank_rad=config.bank_limit_rad)
+        self.state = ac.state()
+        self.bank_cmd_rad = 0.0
+        #: Largest |bank| at any JSBSim step of the last control step and of the whole flight.
+        self.last_max_abs_bank_rad = self.max_abs_bank_rad = abs(self.state.phi_rad)
+
+    @property
+    def wind_now_ne_mps(self) -> np.ndarray:
+        """Mean wind plus the current gust (north, east), m/s."""
+        return self._w + self.gust_ne_mps
+
+    def step(self, bank_cmd_rad: float, airspeed_cmd_mps: float) -> AircraftState:
+        """Hold the bank (rad) and airspeed (m/s) commands for one control period."""
+        self.bank_cmd_rad = float(bank_cmd_rad)
+        ctl = self.autopilot.step(self.state, airspeed_mps=airspeed_cmd_mps,
+                                  altitude_m=self.altitude_m, bank_rad=bank_cmd_rad,
+                                  dt_s=self.dt_s)
+        ac = self.aircraft
+        ac.command(ctl)
+        if self._kick > 0:
+            self.gust_ne_mps = (self._decay * self.gust_ne_mps
+                                + self._kick * self._rng.standard_normal(2))
+            ac.set_wind(self._w + self.gust_ne_mps)
+        fdm = ac.fdm
+        worst = 0.0
+        for _ in range(self._sub):
+            ac.run(1)
+            worst = max(worst, abs(fdm["attitude/phi-rad"]))
+        self.last_max_abs_bank_rad = worst
+        self.max_abs_bank_rad = max(self.max_abs_bank_rad, worst)
+        self.state = ac.state()
+        return self.state
+
+    def close(self) -> None:
+        if self._own:
+            self.aircraft.close()
+
+
 # -- flights --------------------------------------------------------------------------------------
 
 #: Columns of :attr:`FlightRecord.samples`.
@@ -361,7 +452,11 @@ class FlightRecord:
 
     ``cross_track_m`` is the signed distance (> 0 right of the path) to the closest point of the
     curve; statistics use samples after the capture window only, and cross-track statistics
-    exclude the last 1 s (where the closest point is the curve's end).
+    exclude the last 1 s (where the closest point is the curve's end). ``max_bank_rad`` is the
+    largest bank magnitude at any JSBSim step after the capture window, ``max_bank_all_rad``
+    over the whole flight; ``arrival_s`` the time the guidance reached the path's end (NaN when
+    the flight stopped before), ``planned_s`` the trajectory's duration at its speed;
+    ``airspeed_range_mps`` the (min, max) sampled true airspeed after the capture window.
     """
 
     name: str
@@ -376,6 +471,10 @@ class FlightRecord:
     flown_s: float
     wall_s: float
     cpu_s: float = math.nan
+    max_bank_all_rad: float = math.nan
+    arrival_s: float = math.nan
+    planned_s: float = math.nan
+    airspeed_range_mps: tuple[float, float] = (math.nan, math.nan)
 
     def column(self, name: str) -> np.ndarray:
         return self.samples[:, SAMPLE_COLUMNS.index(name)]
@@ -391,9 +490,14 @@ class FlightRecord:
             "cross_track_rms_m": self.cross_track_rms_m,
             "cross_track_max_m": self.cross_track_max_m,
             "max_bank_deg": math.degrees(self.max_bank_rad),
+            "max_bank_all_deg": math.degrees(self.max_bank_all_rad),
             "altitude_error_max_m": self.altitude_error_max_m,
             "speed_error_max_mps": self.speed_error_max_mps,
+            "airspeed_min_mps": self.airspeed_range_mps[0],
+            "airspeed_max_mps": self.airspeed_range_mps[1],
             "flown_s": self.flown_s,
+            "arrival_s": None if math.isnan(self.arrival_s) else self.arrival_s,
+            "planned_s": self.planned_s,
             "realtime_factor": self.realtime_factor,
             "realtime_factor_cpu": self.flown_s / self.cpu_s if self.cpu_s > 0 else None,
         }
@@ -474,46 +578,34 @@ def fly_trajectory(trajectory: Trajectory, *, config: AircraftConfig | None = No
 
     t0 = time.perf_counter()
     c0 = time.process_time()
-    ac = aircraft or JSBSimAircraft(cfg)
     table = PathTable.from_trajectories([trajectory], spacing_m=1.0)
     start, psi0, _k = path_frame(trajectory, np.array([0.0]))
     # the aircraft starts on the path with its air velocity along the tangent corrected for
     # crab, so that its ground track starts along the tangent
     w_cross = -w[0] * math.sin(psi0[0]) + w[1] * math.cos(psi0[0])
     heading = float(psi0[0] - math.asin(max(-0.9, min(0.9, w_cross / v_air))))
-    ac.reset(pos_ne_m=start[0], altitude_m=altitude_m, heading_rad=heading, airspeed_mps=v_air,
-             pitch_rad=cfg.gains.pitch_trim_rad, wind_ne_mps=w)
-    if turbulence_severity:
-        ac.set_turbulence(turbulence_severity, float(np.hypot(*w)))
-
-    sub = max(1, round(1.0 / (control_rate_hz * ac.dt_s)))
-    dt_c = sub * ac.dt_s
+    flight = JSBSimFlight(cfg, start_ne_m=start[0], heading_rad=heading, airspeed_mps=v_air,
+                          altitude_m=altitude_m, wind=wind,
+                          turbulence_severity=turbulence_severity, seed=seed,
+                          control_rate_hz=control_rate_hz, aircraft=aircraft)
+    dt_c = flight.dt_s
     rec_every = max(1, round(1.0 / (sample_rate_hz * dt_c)))
-    rng = np.random.default_rng(seed)
-    decay = math.exp(-dt_c / wind.gust_time_constant_s)
-    kick = wind.gust_std_mps * math.sqrt(1.0 - decay * decay)
-    gust = (rng.standard_normal(2) * wind.gust_std_mps if wind.gust_std_mps > 0
-            else np.zeros(2))
     guidance: Guidance = make_guidance(follower, table, cfg.bank_limit_rad,
                                        vt_gains=cfg.vt_gains, l1_gains=cfg.l1_gains)
-    ap = Autopilot(cfg.gains)
     t_end = duration_s if duration_s is not None else trajectory.duration_s * 3 + 60.0
     rows = []
     k = 0
-    st = ac.state()
+    st = flight.state
+    bank_max = abs(st.phi_rad)
     while True:
         phi_c = guidance.bank(st, dt_c)
-        ctl = ap.step(st, airspeed_mps=v_air, altitude_m=altitude_m, bank_rad=phi_c, dt_s=dt_c)
         if k % rec_every == 0:
             rows.append((st.time_s, st.pos_ne_m[0], st.pos_ne_m[1], st.altitude_m,
                          st.airspeed_mps, st.phi_rad, phi_c, st.psi_rad, st.beta_rad,
                          guidance.s_m))
-        ac.command(ctl)
-        if kick > 0:
-            gust = decay * gust + kick * rng.standard_normal(2)
-            ac.set_wind(w + gust)
-        ac.run(sub)
-        st = ac.state()
+        st = flight.step(phi_c, v_air)
+        if st.time_s >= capture_s:
+            bank_max = max(bank_max, flight.last_max_abs_bank_rad)
         k += 1
         if st.altitude_m < 10.0:
             raise InfeasibleError(f"{name}: the aircraft descended to the ground at "
@@ -522,8 +614,9 @@ def fly_trajectory(trajectory: Trajectory, *, config: AircraftConfig | None = No
             break
     wall = time.perf_counter() - t0
     cpu = time.process_time() - c0
+    bank_all = flight.max_abs_bank_rad
     if aircraft is None:
-        ac.close()
+        flight.close()
 
     samples = np.array(rows, dtype=float)
     s_close, cross = closest_on_curve(trajectory, samples[:, 1:3], samples[:, 9])
@@ -538,7 +631,10 @@ def fly_trajectory(trajectory: Trajectory, *, config: AircraftConfig | None = No
         name=name, follower=follower, samples=samples, capture_s=float(capture_s),
         cross_track_rms_m=float(np.sqrt(np.mean(ct**2))),
         cross_track_max_m=float(np.max(np.abs(ct))),
-        max_bank_rad=float(np.max(np.abs(samples[after, 5]))),
+        max_bank_rad=float(bank_max) if t[-1] >= capture_s else float(bank_all),
+        max_bank_all_rad=float(bank_all), arrival_s=float(t[-1]) if guidance.finished
+        else math.nan, planned_s=float(trajectory.duration_s),
+        airspeed_range_mps=(float(np.min(samples[after, 4])), float(np.max(samples[after, 4]))),
         altitude_error_max_m=float(np.max(np.abs(samples[after, 3] - altitude_m))),
         speed_error_max_mps=float(np.max(np.abs(samples[after, 4] - v_air))),
         flown_s=float(t[-1]), wall_s=wall, cpu_s=cpu)
@@ -555,6 +651,7 @@ class FlightReport:
         flown = sum(x.flown_s for x in r)
         wall = sum(x.wall_s for x in r)
         cpu = sum(x.cpu_s for x in r)
+        late = [x.arrival_s - x.planned_s for x in r if not math.isnan(x.arrival_s)]
         return {
             "cross_track_rms_m": float(np.sqrt(np.average(
                 [x.cross_track_rms_m**2 for x in r], weights=[x.flown_s for x in r]))),
@@ -562,6 +659,10 @@ class FlightReport:
             "max_bank_deg": math.degrees(max(x.max_bank_rad for x in r)),
             "altitude_error_max_m": max(x.altitude_error_max_m for x in r),
             "speed_error_max_mps": max(x.speed_error_max_mps for x in r),
+            # spread over vehicles of (arrival - planned duration): each flies alone, so this
+            # is how far the flights drift from their plans' timing, not a coordinated spread
+            "arrival_lateness_spread_s": (max(late) - min(late)) if len(late) == len(r)
+            else None,
             "realtime_factor": flown / wall if wall > 0 else math.inf,
             "realtime_factor_cpu": flown / cpu if cpu > 0 else None,
             "vehicles": {k: v.summary() for k, v in self.records.items()},
