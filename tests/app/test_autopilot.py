@@ -14,6 +14,7 @@ from aerospline.app.fleet.autopilot import (  # noqa: E402
     CUSTOM_MODE_GUIDED,
     CUSTOM_MODE_LOITER,
     GuidedAircraft,
+    PlanarModel,
     bank_from_quaternion,
     quaternion_from_euler,
 )
@@ -36,7 +37,7 @@ def test_quaternion_roll_round_trip():
 
 def test_model_loiters_on_a_circle_after_the_guided_timeout():
     af = airframe_preset("rascal")
-    a = GuidedAircraft(af, np.array([0.0, 0.0, 0.7, 0.0, 0.0]), 22.0)
+    a = GuidedAircraft(af, PlanarModel(af, np.array([0.0, 0.0, 0.7, 0.0, 0.0]), 22.0))
     a.set_bank_target(math.radians(10))
     for _ in range(int(0.9 / a.dt_s)):
         a.step()

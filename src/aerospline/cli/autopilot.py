@@ -1,7 +1,9 @@
 """``aerospline autopilot [MISSION] --vehicle ID``: one simulated aircraft as a MAVLink autopilot.
 
-The aircraft of vehicle ID of the mission (default: the embedded one) flies the Eqs. 1-5 model in
-the mission's wind and gusts from its start position and heading, and behaves towards its
+The aircraft of vehicle ID of the mission (default: the embedded one) flies the Eqs. 1-5 model
+(``--aircraft model``) or JSBSim's 6-DOF model of its airframe (``--aircraft jsbsim``, the
+backend of ``aerospline fly``) in the mission's wind and gusts from its start position and
+heading, at the mission's altitude, and behaves towards its
 companion computer as a fixed-wing autopilot in GUIDED mode (docs/flying-system.md): it accepts
 SET_ATTITUDE_TARGET (bank) and MAV_CMD_DO_CHANGE_SPEED (airspeed) on its signed link
 (``--listen``), loiters where it is without a fresh target for 1 mission second, and sends
@@ -95,8 +97,9 @@ def register(subparsers) -> None:
                    help="artificial packet loss on the companion link, in [0, 1]")
     p.add_argument("--outage", action="append", default=[], metavar="START-END",
                    help="companion link outage window, mission s (repeatable)")
-    p.add_argument("--aircraft", default="model", choices=["model"],
-                   help="flight model: the planar Eqs. 1-5 model")
+    p.add_argument("--aircraft", default="model", choices=["model", "jsbsim"],
+                   help="flight model: the planar Eqs. 1-5 model (default) or JSBSim's 6-DOF "
+                        "model of the vehicle's airframe (as aerospline fly)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.set_defaults(func=run)
 
@@ -115,7 +118,7 @@ def mission_vehicle(args):
 
 def build_setup(args):
     """Check the arguments and load the mission: an AutopilotSetup."""
-    from aerospline.app.fleet.autopilot import AutopilotSetup, GustModel
+    from aerospline.app.fleet.autopilot import AircraftKind, AutopilotSetup
     from aerospline.app.fleet.clock import MissionClock
     from aerospline.io.mavlink import mission_key, parse_udp_address
 
@@ -143,17 +146,15 @@ def build_setup(args):
     outages = tuple(parse_outage(t) for t in args.outage)
     out = Path(args.output)
     key = mission_key(args.key_file, out)
-    w = mission.wind
-    vec = w.vector_ne_mps
     return AutopilotSetup(
         vehicle_id=vehicle.id, system_id=int(sysid), airframe=vehicle.airframe,
         start_ne_m=(float(vehicle.start_ne_m[0]), float(vehicle.start_ne_m[1])),
         start_heading_rad=float(vehicle.start_heading_rad), altitude_m=float(mission.altitude_m),
         origin=mission.origin,
-        wind=GustModel((float(vec[0]), float(vec[1])), float(w.gust_mps)),
+        wind=mission.wind.simulator_wind(),
         clock=MissionClock(float(epoch), float(scale)), key=key, listen=listen,
         companion=companion, gcs=gcs, out_dir=out, seed=int(seed), duration_s=duration,
-        loss=float(loss), outages=outages)
+        loss=float(loss), outages=outages, aircraft=AircraftKind(args.aircraft))
 
 
 def run(args) -> int:

@@ -49,8 +49,9 @@ def register(subparsers) -> None:
     p.add_argument("--kill", action="append", default=[], metavar="VEHICLE@T",
                    help="kill that vehicle's companion with SIGKILL at mission time T, s, and "
                         "start it again (repeatable)")
-    p.add_argument("--aircraft", default="model", choices=["model"],
-                   help="the aircraft model of the autopilots (default model: Eqs. 1-5)")
+    p.add_argument("--aircraft", default="model", choices=["model", "jsbsim"],
+                   help="the aircraft model of the autopilots (default model: Eqs. 1-5; "
+                        "jsbsim: JSBSim's 6-DOF model, as aerospline fly)")
     p.add_argument("--key-file", default=None, metavar="FILE",
                    help="32-byte mission key, 64 hex digits (default: a fresh OUTPUT/mission.key)")
     p.add_argument("--startup", default="12", metavar="S",

@@ -1,9 +1,19 @@
 """The simulated aircraft as a fixed-wing autopilot in guided mode (``aerospline autopilot``).
 
-It flies the planar model of Eqs. 1-5 (:func:`aerospline.model.dynamics.rk4_step`) in the
-mission's mean wind plus first-order Gauss-Markov gusts, with its own inner loops: the
-second-order roll loop of :func:`aerospline.sim.follower.roll_loop` (bank command -> aileron,
-Eq. 1) and a first-order, rate-limited airspeed loop (the speed loop of the team simulator).
+The guided-mode logic (:class:`GuidedAircraft`) flies an aircraft model through one interface,
+:class:`AircraftModel` (hold a bank and an airspeed command for one step, report the state as
+:class:`aerospline.sim.autopilot.AircraftState`), in the mission's mean wind plus first-order
+Gauss-Markov gusts:
+
+- :class:`PlanarModel` (``--aircraft model``, default): the planar model of Eqs. 1-5
+  (:func:`aerospline.model.dynamics.rk4_step`) with the second-order roll loop of
+  :func:`aerospline.sim.follower.roll_loop` (bank command -> aileron, Eq. 1) and a
+  first-order, rate-limited airspeed loop (the speed loop of the team simulator), at the
+  mission's constant altitude;
+- :class:`aerospline.sim.jsbsim_backend.JSBSimFlight` (``--aircraft jsbsim``): JSBSim's 6-DOF
+  model of the airframe (the backend of ``aerospline fly``, with its loops and bank envelope),
+  holding the mission's altitude with its own pitch and throttle loops.
+
 Towards its companion computer it behaves as ArduPlane does in GUIDED mode:
 
 - ``SET_ATTITUDE_TARGET``: the roll of the quaternion (ZYX Euler angles) is the bank target,
@@ -33,17 +43,21 @@ import math
 import signal
 import time
 from dataclasses import dataclass, field
+from enum import StrEnum
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
 from aerospline.app.fleet.clock import MissionClock
+from aerospline.errors import InputError
 from aerospline.io.geodesy import ne_to_geodetic
 from aerospline.io.mavlink import Link, write_link_json
 from aerospline.io.mavlink import generated as mavlink
 from aerospline.mission.spec import GeoOrigin
 from aerospline.model.airframe import Airframe
 from aerospline.model.dynamics import rk4_step
+from aerospline.sim.autopilot import AircraftState
 from aerospline.sim.follower import (
     RollLoopGains,
     VirtualTargetGains,
@@ -52,6 +66,7 @@ from aerospline.sim.follower import (
     roll_loop,
     virtual_target_law,
 )
+from aerospline.sim.simulate import WindModel
 from aerospline.units import G_MPS2
 
 #: ArduPlane's custom-mode numbers reported in HEARTBEAT.
@@ -74,13 +89,11 @@ class TelemetryRates:
     heartbeat_hz: float = 1.0  # HEARTBEAT, wall clock (liveness for ground programs)
 
 
-@dataclass(frozen=True)
-class GustModel:
-    """Mean wind (north, east), m/s, plus first-order Gauss-Markov gusts per component."""
+class AircraftKind(StrEnum):
+    """The aircraft model an autopilot flies."""
 
-    mean_ne_mps: tuple[float, float] = (0.0, 0.0)
-    gust_std_mps: float = 0.0
-    gust_time_constant_s: float = 8.0
+    MODEL = "model"  # the planar Eqs. 1-5 model
+    JSBSIM = "jsbsim"  # JSBSim's 6-DOF model (sim.jsbsim_backend)
 
 
 def bank_from_quaternion(q) -> float:
@@ -98,40 +111,128 @@ def quaternion_from_euler(roll_rad: float, pitch_rad: float = 0.0, yaw_rad: floa
             cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy]
 
 
-@dataclass
-class GuidedAircraft:
-    """The aircraft and its inner loops, stepped on mission time; no I/O.
+class AircraftModel(Protocol):
+    """What :class:`GuidedAircraft` flies: the planar model or JSBSim, one interface.
 
-    State (Eq. 6 order) ``p, phi, psi, north, east`` in rad/s, rad, rad, m, m; airspeed, m/s.
+    ``dt_s`` is the step; ``state`` the current state (ground velocity, true airspeed,
+    attitude and body rates, altitude); ``step`` holds the commands for one step; ``close``
+    frees what the model holds.
     """
 
-    airframe: Airframe
-    state: np.ndarray
-    airspeed_mps: float
-    wind: GustModel = field(default_factory=GustModel)
-    seed: int = 0
-    dt_s: float = 0.05
-    loiter_guidance_steps: int = 2  # loiter guidance every 2 steps (10 Hz), held between
-    guided_timeout_s: float = 1.0
-    speed_time_constant_s: float = 2.0
-    max_accel_mps2: float = 1.5
-    roll_gains: RollLoopGains = field(default_factory=RollLoopGains)
-    loiter_gains: VirtualTargetGains = field(default_factory=VirtualTargetGains)
-    step_index: int = 0
+    dt_s: float
+    state: AircraftState
 
-    def __post_init__(self) -> None:
-        self.state = np.asarray(self.state, dtype=float).copy()
-        self.airspeed_cmd_mps = float(self.airspeed_mps)
+    def step(self, bank_cmd_rad: float, airspeed_cmd_mps: float) -> AircraftState: ...
+
+    def close(self) -> None: ...
+
+
+class PlanarModel:
+    """Eqs. 1-5 with the roll loop and a first-order, rate-limited airspeed loop, in gusts.
+
+    ``x0`` is the Eq. 6 state ``p, phi, psi, north, east`` (rad/s, rad, rad, m, m); the model
+    flies at the constant ``altitude_m``.
+    """
+
+    def __init__(self, airframe: Airframe, x0, airspeed_mps: float, *,
+                 wind: WindModel | None = None, seed: int = 0, dt_s: float = 0.05,
+                 altitude_m: float = 0.0, speed_time_constant_s: float = 2.0,
+                 max_accel_mps2: float = 1.5, roll_gains: RollLoopGains | None = None) -> None:
+        self.airframe = airframe
+        self.x = np.asarray(x0, dtype=float).copy()
+        self.airspeed_mps = float(airspeed_mps)
+        self.wind = wind or WindModel()
+        self.dt_s = float(dt_s)
+        self.altitude_m = float(altitude_m)
+        self.speed_time_constant_s = speed_time_constant_s
+        self.max_accel_mps2 = max_accel_mps2
+        self.roll_gains = roll_gains or RollLoopGains()
+        self._rng = np.random.default_rng(seed)
+        self.gust_ne_mps = np.zeros(2)
+        self._decay = math.exp(-self.dt_s / self.wind.gust_time_constant_s)
+        self._kick = self.wind.gust_std_mps * math.sqrt(1.0 - self._decay**2)
+        self._t = 0.0
+        self.state = self._state()
+
+    @property
+    def wind_now_ne_mps(self) -> np.ndarray:
+        return np.asarray(self.wind.mean_ne_mps, dtype=float) + self.gust_ne_mps
+
+    def _state(self) -> AircraftState:
+        p, phi, psi = self.x[0], self.x[1], self.x[2]
+        v = self.airspeed_mps
+        vel = v * np.array([math.cos(psi), math.sin(psi)]) + self.wind_now_ne_mps
+        return AircraftState(time_s=self._t, pos_ne_m=self.x[3:5].copy(), vel_ne_mps=vel,
+                             altitude_m=self.altitude_m, climb_rate_mps=0.0, airspeed_mps=v,
+                             phi_rad=float(phi), theta_rad=0.0, psi_rad=float(psi),
+                             p_radps=float(p), q_radps=0.0,
+                             r_radps=G_MPS2 * math.tan(phi) / v,  # Eq. 3
+                             beta_rad=0.0)
+
+    def step(self, bank_cmd_rad: float, airspeed_cmd_mps: float) -> AircraftState:
+        dt, af = self.dt_s, self.airframe
+        aileron = float(roll_loop(bank_cmd_rad, self.x[1], self.x[0], af, self.roll_gains))
+        w = self.wind_now_ne_mps
+        self.x = rk4_step(self.x, aileron, dt, af, speed_mps=self.airspeed_mps,
+                          wind_ne_mps=(float(w[0]), float(w[1])))
+        dv = (airspeed_cmd_mps - self.airspeed_mps) / self.speed_time_constant_s
+        dv = min(max(dv, -self.max_accel_mps2), self.max_accel_mps2)
+        self.airspeed_mps += dv * dt
+        if self._kick > 0:
+            self.gust_ne_mps = self._decay * self.gust_ne_mps + \
+                self._kick * self._rng.standard_normal(2)
+        self._t += dt
+        self.state = self._state()
+        return self.state
+
+    def close(self) -> None:
+        pass
+
+
+def make_aircraft_model(kind: AircraftKind, airframe: Airframe, *, start_ne_m,
+                        heading_rad: float, altitude_m: float, wind: WindModel,
+                        seed: int = 0) -> AircraftModel:
+    """The model of ``kind`` at the start pose, flying the airframe's planning speed."""
+    kind = AircraftKind(kind)
+    if kind is AircraftKind.MODEL:
+        x0 = [0.0, 0.0, heading_rad, float(start_ne_m[0]), float(start_ne_m[1])]
+        return PlanarModel(airframe, x0, airframe.speed_mps, wind=wind, seed=seed,
+                           altitude_m=altitude_m)
+    from aerospline.sim.jsbsim_backend import JSBSimFlight, aircraft_config, jsbsim_model_for
+
+    if not (math.isfinite(altitude_m) and altitude_m >= 50.0):
+        raise InputError(f"MISSION.altitude_m: must be >= 50 m to fly JSBSim, got {altitude_m!r}")
+    cfg = aircraft_config(jsbsim_model_for(airframe), airframe=airframe)
+    return JSBSimFlight(cfg, start_ne_m=start_ne_m, heading_rad=heading_rad,
+                        airspeed_mps=airframe.speed_mps, altitude_m=altitude_m, wind=wind,
+                        seed=seed)
+
+
+class GuidedAircraft:
+    """Guided-mode logic on an aircraft model, stepped on mission time; no I/O.
+
+    Holds the bank and airspeed targets (clipped to the airframe's bank limit, accepted inside
+    its speed band), the guided timeout and the loiter; ``model`` flies them.
+    """
+
+    def __init__(self, airframe: Airframe, model: AircraftModel, *,
+                 loiter_guidance_period_s: float = 0.1, guided_timeout_s: float = 1.0,
+                 loiter_gains: VirtualTargetGains | None = None) -> None:
+        self.airframe = airframe
+        self.model = model
+        self.dt_s = float(model.dt_s)
+        # the loiter's guidance runs every loiter_guidance_period_s, held in between
+        self.loiter_guidance_steps = max(1, int(round(loiter_guidance_period_s / self.dt_s)))
+        self.guided_timeout_s = guided_timeout_s
+        self.loiter_gains = loiter_gains or VirtualTargetGains()
+        self.step_index = 0
+        self.airspeed_cmd_mps = float(model.state.airspeed_mps)
         self.bank_cmd_rad = 0.0
         self.last_target_s = -math.inf
         self.loitering = False
         self.loiter_center_ne_m = np.zeros(2)
         self.loiter_radius_m = 1.5 * self.airframe.turn_radius_at(self.airframe.max_speed_mps)
         self.targets_received = 0
-        self._rng = np.random.default_rng(self.seed)
-        self._gust = np.zeros(2)
-        self._decay = math.exp(-self.dt_s / self.wind.gust_time_constant_s)
-        self._kick = self.wind.gust_std_mps * math.sqrt(1.0 - self._decay**2)
         self._phi_cmd_now = 0.0
         self._loiter_phi = 0.0
         self._loiter_fresh = False
@@ -158,34 +259,38 @@ class GuidedAircraft:
 
     # -- derived ----------------------------------------------------------------------------
     @property
-    def wind_now_ne_mps(self) -> np.ndarray:
-        return np.asarray(self.wind.mean_ne_mps, dtype=float) + self._gust
+    def pose(self) -> AircraftState:
+        """The model's current state."""
+        return self.model.state
+
+    @property
+    def airspeed_mps(self) -> float:
+        return float(self.model.state.airspeed_mps)
 
     @property
     def ground_velocity_ne_mps(self) -> np.ndarray:
-        psi = self.state[2]
-        return self.airspeed_mps * np.array([math.cos(psi), math.sin(psi)]) + \
-            self.wind_now_ne_mps
+        return np.asarray(self.model.state.vel_ne_mps, dtype=float)
 
     @property
     def pos_ne_m(self) -> np.ndarray:
-        return self.state[3:5].copy()
+        return np.asarray(self.model.state.pos_ne_m, dtype=float).copy()
 
     @property
     def heading_rate_radps(self) -> float:
-        return G_MPS2 * math.tan(self.state[1]) / self.airspeed_mps  # Eq. 3
+        return float(self.model.state.r_radps)
 
     # -- loiter -----------------------------------------------------------------------------
     def _enter_loiter(self) -> None:
-        psi = self.state[2]
+        psi = self.pose.psi_rad
         right = np.array([math.cos(psi + math.pi / 2), math.sin(psi + math.pi / 2)])
-        self.loiter_center_ne_m = self.state[3:5] + self.loiter_radius_m * right
+        self.loiter_center_ne_m = self.pos_ne_m + self.loiter_radius_m * right
         self.loitering = True
 
     def _loiter_bank(self) -> float:
         """Bank command of the virtual-target law on the clockwise loiter circle (closest
         point as the reference, curvature 1/R)."""
-        d = self.state[3:5] - self.loiter_center_ne_m
+        pos = self.pos_ne_m
+        d = pos - self.loiter_center_ne_m
         theta = math.atan2(d[1], d[0])
         ref = self.loiter_center_ne_m + self.loiter_radius_m * np.array(
             [math.cos(theta), math.sin(theta)])
@@ -193,17 +298,17 @@ class GuidedAircraft:
         vel = self.ground_velocity_ne_mps
         course = math.atan2(vel[1], vel[0])
         vg = float(np.hypot(vel[0], vel[1]))
-        x_f, y_f, psi_e = path_errors(self.state[None, 3:5], np.array([course]), ref[None, :],
+        x_f, y_f, psi_e = path_errors(pos[None, :], np.array([course]), ref[None, :],
                                       np.array([psi_t]))
         _, r_c = virtual_target_law(0.0 * x_f, y_f, psi_e, 1.0 / self.loiter_radius_m, vg,
                                     self.loiter_gains)
-        return float(bank_command(r_c, vg, course, self.state[2],
+        return float(bank_command(r_c, vg, course, self.pose.psi_rad,
                                   self.airframe.max_bank_rad)[0])
 
     # -- integration ------------------------------------------------------------------------
     def step(self) -> None:
-        """Advance by ``dt_s``: guided timeout, roll loop, Eqs. 1-5, speed loop, gusts."""
-        dt, af = self.dt_s, self.airframe
+        """Advance by ``dt_s``: guided timeout, then the model under the bank target (or the
+        loiter's) and the airspeed target."""
         if not self.loitering and self.time_s - self.last_target_s > self.guided_timeout_s:
             self._enter_loiter()
         if self.loitering:
@@ -215,15 +320,7 @@ class GuidedAircraft:
             self._loiter_fresh = False
             phi_c = self.bank_cmd_rad
         self._phi_cmd_now = phi_c
-        aileron = float(roll_loop(phi_c, self.state[1], self.state[0], af, self.roll_gains))
-        w = self.wind_now_ne_mps
-        self.state = rk4_step(self.state, aileron, dt, af, speed_mps=self.airspeed_mps,
-                              wind_ne_mps=(float(w[0]), float(w[1])))
-        dv = (self.airspeed_cmd_mps - self.airspeed_mps) / self.speed_time_constant_s
-        dv = min(max(dv, -self.max_accel_mps2), self.max_accel_mps2)
-        self.airspeed_mps += dv * dt
-        if self._kick > 0:
-            self._gust = self._decay * self._gust + self._kick * self._rng.standard_normal(2)
+        self.model.step(phi_c, self.airspeed_cmd_mps)
         self.step_index += 1
 
     @property
@@ -239,6 +336,9 @@ class GuidedAircraft:
             n += 1
         return n
 
+    def close(self) -> None:
+        self.model.close()
+
 
 # -- the program ---------------------------------------------------------------------------------
 
@@ -253,7 +353,7 @@ class AutopilotSetup:
     start_heading_rad: float
     altitude_m: float
     origin: GeoOrigin
-    wind: GustModel
+    wind: WindModel
     clock: MissionClock
     key: bytes
     listen: tuple[str, int]
@@ -265,6 +365,7 @@ class AutopilotSetup:
     rates: TelemetryRates = field(default_factory=TelemetryRates)
     loss: float = 0.0
     outages: tuple[tuple[float, float], ...] = ()
+    aircraft: AircraftKind = AircraftKind.MODEL
 
 
 class _Schedule:
@@ -287,9 +388,10 @@ class AutopilotProgram:
 
     def __init__(self, setup: AutopilotSetup) -> None:
         s = self.setup = setup
-        af = s.airframe
-        st = np.array([0.0, 0.0, s.start_heading_rad, s.start_ne_m[0], s.start_ne_m[1]])
-        self.aircraft = GuidedAircraft(af, st, af.speed_mps, wind=s.wind, seed=s.seed)
+        model = make_aircraft_model(s.aircraft, s.airframe, start_ne_m=s.start_ne_m,
+                                    heading_rad=s.start_heading_rad, altitude_m=s.altitude_m,
+                                    wind=s.wind, seed=s.seed)
+        self.aircraft = GuidedAircraft(s.airframe, model)
         self.links: list[Link] = []
         self.companion = Link(
             f"{s.vehicle_id}:autopilot<-companion", local=s.listen,
@@ -315,7 +417,8 @@ class AutopilotProgram:
                              encoding="utf-8")
         self._track = csv.writer(self._track_f)
         self._track.writerow(["time_s", "north_m", "east_m", "heading_deg", "bank_deg",
-                              "bank_cmd_deg", "airspeed_mps", "airspeed_cmd_mps", "mode"])
+                              "bank_cmd_deg", "airspeed_mps", "airspeed_cmd_mps", "mode",
+                              "altitude_m"])
         self._last_flush = time.monotonic()
 
     # -- messages out -----------------------------------------------------------------------
@@ -335,37 +438,43 @@ class AutopilotProgram:
 
     def position_messages(self):
         a, s = self.aircraft, self.setup
-        lat, lon = ne_to_geodetic(a.state[3:5], s.origin, altitude_m=s.altitude_m)
+        st = a.pose
+        alt = float(st.altitude_m)
+        lat, lon = ne_to_geodetic(st.pos_ne_m, s.origin, altitude_m=alt)
         vel = a.ground_velocity_ne_mps
-        hdg = int(round(math.degrees(a.state[2]) * 100.0)) % 36000
-        amsl_mm = int(round((s.origin.height_m + s.altitude_m) * 1000.0))
+        hdg = int(round(math.degrees(st.psi_rad) * 100.0)) % 36000
+        amsl_mm = int(round((s.origin.height_m + alt) * 1000.0))
+        vz = -float(st.climb_rate_mps)  # NED: positive down
         return [
             mavlink.MAVLink_global_position_int_message(
                 self._time_ms(), int(round(float(lat) * 1e7)), int(round(float(lon) * 1e7)),
-                amsl_mm, int(round(s.altitude_m * 1000.0)), int(round(vel[0] * 100.0)),
-                int(round(vel[1] * 100.0)), 0, hdg),
+                amsl_mm, int(round(alt * 1000.0)), int(round(vel[0] * 100.0)),
+                int(round(vel[1] * 100.0)), int(round(vz * 100.0)), hdg),
             mavlink.MAVLink_local_position_ned_message(
-                self._time_ms(), float(a.state[3]), float(a.state[4]), -float(s.altitude_m),
-                float(vel[0]), float(vel[1]), 0.0),
+                self._time_ms(), float(st.pos_ne_m[0]), float(st.pos_ne_m[1]), -alt,
+                float(vel[0]), float(vel[1]), vz),
         ]
 
     def attitude_message(self):
-        a = self.aircraft
-        yaw = (a.state[2] + math.pi) % (2 * math.pi) - math.pi
-        return mavlink.MAVLink_attitude_message(self._time_ms(), float(a.state[1]), 0.0,
-                                                float(yaw), float(a.state[0]), 0.0,
-                                                float(a.heading_rate_radps))
+        st = self.aircraft.pose
+        yaw = (st.psi_rad + math.pi) % (2 * math.pi) - math.pi
+        return mavlink.MAVLink_attitude_message(self._time_ms(), float(st.phi_rad),
+                                                float(st.theta_rad), float(yaw),
+                                                float(st.p_radps), float(st.q_radps),
+                                                float(st.r_radps))
 
     def vfr_hud_message(self):
         a, s = self.aircraft, self.setup
+        st = a.pose
         vg = float(np.hypot(*a.ground_velocity_ne_mps))
-        hdg = int(round(math.degrees(a.state[2]))) % 360
+        hdg = int(round(math.degrees(st.psi_rad))) % 360
         af = s.airframe
         thr = int(round(100.0 * (a.airspeed_mps - af.min_speed_mps * 0.5)
                         / max(af.max_speed_mps - af.min_speed_mps * 0.5, 1e-6)))
         return mavlink.MAVLink_vfr_hud_message(float(a.airspeed_mps), vg, hdg,
                                                min(max(thr, 0), 100),
-                                               float(s.origin.height_m + s.altitude_m), 0.0)
+                                               float(s.origin.height_m + st.altitude_m),
+                                               float(st.climb_rate_mps))
 
     def _telemetry(self) -> None:
         t = self.aircraft.time_s
@@ -384,12 +493,13 @@ class AutopilotProgram:
 
     def _log(self) -> None:
         a = self.aircraft
-        self._track.writerow([f"{a.time_s:.3f}", f"{a.state[3]:.3f}", f"{a.state[4]:.3f}",
-                              f"{math.degrees(a.state[2]) % 360:.3f}",
-                              f"{math.degrees(a.state[1]):.3f}",
+        st = a.pose
+        self._track.writerow([f"{a.time_s:.3f}", f"{st.pos_ne_m[0]:.3f}", f"{st.pos_ne_m[1]:.3f}",
+                              f"{math.degrees(st.psi_rad) % 360:.3f}",
+                              f"{math.degrees(st.phi_rad):.3f}",
                               f"{math.degrees(a._phi_cmd_now):.3f}", f"{a.airspeed_mps:.3f}",
                               f"{a.airspeed_cmd_mps:.3f}",
-                              "loiter" if a.loitering else "guided"])
+                              "loiter" if a.loitering else "guided", f"{st.altitude_m:.3f}"])
         if time.monotonic() - self._last_flush > 0.5:
             self._track_f.flush()
             self._last_flush = time.monotonic()
@@ -472,7 +582,8 @@ class AutopilotProgram:
 
     def summary(self) -> dict:
         a = self.aircraft
-        return {"vehicle": self.setup.vehicle_id, "mission_time_s": round(a.time_s, 3),
+        return {"vehicle": self.setup.vehicle_id, "aircraft": self.setup.aircraft.value,
+                "mission_time_s": round(a.time_s, 3),
                 "targets_received": a.targets_received, "loitering": a.loitering,
                 "late_max_s": round(self.late_max_s, 3),
                 "links": {ln.counters.name: ln.counters.as_dict() for ln in self.links}}
@@ -481,6 +592,7 @@ class AutopilotProgram:
         if self._track_f.closed:
             return
         self._track_f.close()
+        self.aircraft.close()
         write_link_json(self.setup.out_dir / f"{self.setup.vehicle_id}_autopilot_link.json",
                         self.links)
         for ln in self.links:
