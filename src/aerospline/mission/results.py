@@ -262,7 +262,12 @@ def result_row(result: MissionResult) -> dict:
     ``targets_abandoned``, ``success`` (every present target confirmed), per target
     ``<id>_status``, ``<id>_detected_s``, ``<id>_confirmed_s``, ``<id>_vehicle``;
     ``first_detection_s``, ``last_confirmation_s``, ``mission_time_s``, ``distance_m`` (team),
-    ``distance_<vehicle>_m``, ``budget_used_<vehicle>_s``; the coordination and path-following
+    ``distance_<vehicle>_m``, ``budget_used_<vehicle>_s``; each aircraft against its own airframe:
+    ``max_bank_<vehicle>_deg`` and ``bank_excess_<vehicle>_deg`` (largest flown bank magnitude
+    and its excess over the airframe's bank limit; <= 0 within it), ``speed_min_<vehicle>_mps``,
+    ``speed_max_<vehicle>_mps`` (flown airspeed) and ``speed_excess_<vehicle>_mps`` (how far
+    the flown speed or its command left the airframe's band; 0 inside), with the team's worst
+    ``bank_excess_max_deg`` and ``speed_excess_max_mps``; the coordination and path-following
     figures of :attr:`MissionResult.metrics` (``cross_track_rms_m``, ``cross_track_max_m``,
     ``coordination_error_max_s``, ``arrival_spread_max_s``, ``saturation_max_s``); separation
     ``min_separation_<a>_<b>_m`` per pair, ``min_separation_m``, ``separation_losses``, and
@@ -299,6 +304,24 @@ def result_row(result: MissionResult) -> dict:
         row[f"distance_{vid}_m"] = d
         row[f"budget_used_{vid}_s"] = float(tr.time_s[-1]) if tr.time_s.size else 0.0
     row["distance_m"] = total
+    airframes = {v.id: v.airframe for v in result.mission.vehicles}
+    bank_excess, speed_excess = [], []
+    for vid, tr in result.tracks.items():
+        af = airframes.get(vid)
+        if af is None or not tr.time_s.size:
+            continue
+        bank = float(np.max(np.abs(tr.bank_rad)))
+        row[f"max_bank_{vid}_deg"] = math.degrees(bank)
+        row[f"bank_excess_{vid}_deg"] = math.degrees(bank - af.max_bank_rad)
+        lo = float(min(np.min(tr.speed_mps), np.min(tr.speed_command_mps)))
+        hi = float(max(np.max(tr.speed_mps), np.max(tr.speed_command_mps)))
+        row[f"speed_min_{vid}_mps"] = float(np.min(tr.speed_mps))
+        row[f"speed_max_{vid}_mps"] = float(np.max(tr.speed_mps))
+        row[f"speed_excess_{vid}_mps"] = max(0.0, af.min_speed_mps - lo, hi - af.max_speed_mps)
+        bank_excess.append(row[f"bank_excess_{vid}_deg"])
+        speed_excess.append(row[f"speed_excess_{vid}_mps"])
+    row["bank_excess_max_deg"] = max(bank_excess) if bank_excess else None
+    row["speed_excess_max_mps"] = max(speed_excess) if speed_excess else None
     for k in ("cross_track_rms_m", "cross_track_max_m", "coordination_error_max_s",
               "arrival_spread_max_s", "saturation_max_s"):
         v = result.metrics.get(k)
