@@ -100,6 +100,8 @@ class AutopilotGains:
     ki_alt_rad_per_m_s: float = 0.001
     kd_alt_rad_per_mps: float = 0.03
     max_pitch_rad: float = math.radians(15.0)
+    underspeed_margin_mps: float = 2.0
+    k_underspeed_rad_per_mps: float = 0.06
     kp_pitch: float = 2.5
     ki_pitch_per_s: float = 1.5
     kd_pitch_s: float = 0.6
@@ -175,7 +177,12 @@ class Autopilot:
         eh = altitude_m - s.altitude_m
         theta_c = (self._i_alt + g.kp_alt_rad_per_m * eh - g.kd_alt_rad_per_mps * s.climb_rate_mps
                    + 0.5 * g.pitch_trim_rad * (1.0 / max(math.cos(s.phi_rad), 0.5) - 1.0))
-        if abs(theta_c) < g.max_pitch_rad:
+        # underspeed protection: more than a margin below the commanded airspeed, speed comes
+        # before altitude (the nose is lowered, the altitude integrator frozen)
+        under = ev - g.underspeed_margin_mps
+        if under > 0 and g.k_underspeed_rad_per_mps > 0:
+            theta_c -= g.k_underspeed_rad_per_mps * under
+        elif abs(theta_c) < g.max_pitch_rad:
             self._i_alt += g.ki_alt_rad_per_m_s * eh * dt_s
         theta_c = _clip(theta_c, -g.max_pitch_rad, g.max_pitch_rad)
         # pitch -> elevator (positive elevator: nose down)
