@@ -88,7 +88,10 @@ class AutopilotGains:
     rad of pitch per metre. ``throttle_trim`` and ``pitch_trim_rad`` are the starting values of
     the integrators (level flight at the planning speed); the loops settle without them, slower.
     The bank reference and the bank protection (normalised aileron per radian of predicted
-    excess) are described in the module docstring.
+    excess) are described in the module docstring. Underspeed protection: more than
+    ``underspeed_margin_mps`` below the commanded airspeed, the pitch command is lowered by
+    ``k_underspeed_rad_per_mps`` per m/s of the rest (speed before altitude; the altitude
+    integrator frozen).
     """
 
     throttle_trim: float = 0.55
