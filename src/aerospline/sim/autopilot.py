@@ -105,6 +105,8 @@ class AutopilotGains:
     max_pitch_rad: float = math.radians(15.0)
     underspeed_margin_mps: float = 2.0
     k_underspeed_rad_per_mps: float = 0.06
+    underspeed_max_mps: float = 4.0
+    underspeed_height_loss_m: float = 30.0
     kp_pitch: float = 2.5
     ki_pitch_per_s: float = 1.5
     kd_pitch_s: float = 0.6
@@ -182,9 +184,12 @@ class Autopilot:
                    + 0.5 * g.pitch_trim_rad * (1.0 / max(math.cos(s.phi_rad), 0.5) - 1.0))
         # underspeed protection: more than a margin below the commanded airspeed, speed comes
         # before altitude (the nose is lowered, the altitude integrator frozen)
-        under = ev - g.underspeed_margin_mps
-        if under > 0 and g.k_underspeed_rad_per_mps > 0:
-            theta_c -= g.k_underspeed_rad_per_mps * under
+        # before altitude (the nose is lowered, the altitude integrator frozen); bounded, and
+        # fading out as the height lost reaches underspeed_height_loss_m
+        under = min(ev - g.underspeed_margin_mps, g.underspeed_max_mps)
+        fade = 1.0 - max(eh, 0.0) / max(g.underspeed_height_loss_m, 1e-9)
+        if under > 0 and g.k_underspeed_rad_per_mps > 0 and fade > 0:
+            theta_c -= g.k_underspeed_rad_per_mps * under * fade
         elif abs(theta_c) < g.max_pitch_rad:
             self._i_alt += g.ki_alt_rad_per_m_s * eh * dt_s
         theta_c = _clip(theta_c, -g.max_pitch_rad, g.max_pitch_rad)

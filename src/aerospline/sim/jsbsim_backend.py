@@ -98,6 +98,9 @@ class AircraftConfig:
         bank limit (the flown bank stays within it; sim.autopilot).
     vt_gains, l1_gains : VirtualTargetGains, L1Gains
         Guidance gains (defaults: :data:`J3CUB_VT_GAINS`, :data:`J3CUB_L1_GAINS`).
+    min_airspeed_mps : float
+        Least airspeed the loops hold this model at, m/s: lower commands are raised to it
+        (the J3Cub's 19 m/s; at 17 m/s it cannot hold its height with full up elevator).
     """
 
     name: str
@@ -107,6 +110,7 @@ class AircraftConfig:
     guidance_max_bank_rad: float | None = None
     vt_gains: VirtualTargetGains = field(default_factory=lambda: J3CUB_VT_GAINS)
     l1_gains: L1Gains = field(default_factory=lambda: J3CUB_L1_GAINS)
+    min_airspeed_mps: float = 19.0
 
     @property
     def bank_limit_rad(self) -> float:
@@ -412,8 +416,10 @@ class JSBSimFlight:
         return self._w + self.gust_ne_mps
 
     def step(self, bank_cmd_rad: float, airspeed_cmd_mps: float) -> AircraftState:
-        """Hold the bank (rad) and airspeed (m/s) commands for one control period."""
+        """Hold the bank (rad) and airspeed (m/s, at least ``config.min_airspeed_mps``)
+        commands for one control period."""
         self.bank_cmd_rad = float(bank_cmd_rad)
+        airspeed_cmd_mps = max(float(airspeed_cmd_mps), self.config.min_airspeed_mps)
         ctl = self.autopilot.step(self.state, airspeed_mps=airspeed_cmd_mps,
                                   altitude_m=self.altitude_m, bank_rad=bank_cmd_rad,
                                   dt_s=self.dt_s)
