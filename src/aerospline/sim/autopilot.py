@@ -90,8 +90,9 @@ class AutopilotGains:
     The bank reference and the bank protection (normalised aileron per radian of predicted
     excess) are described in the module docstring. Underspeed protection: more than
     ``underspeed_margin_mps`` below the commanded airspeed, the pitch command is lowered by
-    ``k_underspeed_rad_per_mps`` per m/s of the rest (speed before altitude; the altitude
-    integrator frozen).
+    ``k_underspeed_rad_per_mps`` per m/s of the rest, at most ``underspeed_max_mps`` of it,
+    fading out as the height lost reaches ``underspeed_height_loss_m`` (speed before altitude;
+    the altitude integrator frozen).
     """
 
     throttle_trim: float = 0.55
@@ -152,6 +153,7 @@ class Autopilot:
     _i_bank: float = 0.0
     _phi_ref: float = 0.0
     _p_ref: float = 0.0
+    _ref_started: bool = False
     _i_beta: float = 0.0
     _r_washed: float = 0.0
     _started: bool = False
@@ -183,7 +185,6 @@ class Autopilot:
         theta_c = (self._i_alt + g.kp_alt_rad_per_m * eh - g.kd_alt_rad_per_mps * s.climb_rate_mps
                    + 0.5 * g.pitch_trim_rad * (1.0 / max(math.cos(s.phi_rad), 0.5) - 1.0))
         # underspeed protection: more than a margin below the commanded airspeed, speed comes
-        # before altitude (the nose is lowered, the altitude integrator frozen)
         # before altitude (the nose is lowered, the altitude integrator frozen); bounded, and
         # fading out as the height lost reaches underspeed_height_loss_m
         under = min(ev - g.underspeed_margin_mps, g.underspeed_max_mps)
