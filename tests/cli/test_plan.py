@@ -2,7 +2,10 @@
 
 import json
 
+import pytest
+
 from aerospline.cli import main
+from aerospline.coordination.segments import nominal_timing
 from aerospline.io.plan_dir import read_plan_dir
 
 
@@ -37,7 +40,8 @@ def test_plan_missing_file_exits_2(tmp_path, capsys):
 
 def test_plan_writes_the_separation_check_and_resolves_the_default_crossing(tmp_path, capsys):
     """The default mission's two routes cross near the start at one altitude: separation.json
-    holds the conflict, the start offset that clears it and its cost."""
+    holds the conflict, the speed-profile delay that clears it (the resolution the mission
+    manager makes before its first dispatch), its cost and the delayed timing."""
     out = tmp_path / "plan"
     assert main(["plan", "-o", str(out), "--no-plot"]) == 0
     text = capsys.readouterr().out
@@ -47,7 +51,22 @@ def test_plan_writes_the_separation_check_and_resolves_the_default_crossing(tmp_
     assert before["required_m"] == 81.0  # 50 + 2 * 10 + 22 * 0.5
     assert not before["clear"] and before["pairs"][0]["least_m"] < 81.0
     assert doc["resolved"] and after["clear"] and after["pairs"][0]["least_m"] >= 81.0
+    assert doc["least_after_m"] == after["pairs"][0]["least_m"]
     (act,) = doc["actions"]
-    assert act["kind"] == "timing" and act["start_offset_s"] > 0
-    assert act["cost_s"] == act["start_offset_s"] and act["cost_m"] == 22.0 * act["cost_s"]
+    assert act["kind"] == "speed" and act["start_offset_s"] > 0
+    assert act["cost_s"] == act["start_offset_s"] and act["cost_m"] == 0.0
+    late = act["vehicle"]
+    assert doc["delays_s"][late] == act["start_offset_s"]
+    on_time = ({"uav1", "uav2"} - {late}).pop()
+    assert doc["timing"][on_time] is None
+    # the delayed vehicle's timing ends later than its nominal one (wind-aware, in the
+    # mission's wind) by the delay, on the same route
+    plan = read_plan_dir(out)
+    nominal = nominal_timing(plan.vehicles[late].trajectory,
+                             plan.mission().wind.simulator_wind().mean_ne_mps)
+    tm = doc["timing"][late]
+    assert tm["s_m"][-1] == pytest.approx(nominal[0][-1], abs=1e-6)
+    assert tm["t_s"][-1] - nominal[1][-1] == pytest.approx(act["start_offset_s"], abs=1e-6)
+    index = json.loads((out / "plan.json").read_text())
+    assert index["separation"]["actions"] == doc["actions"]
     assert "separation: least" in text and "resolved" in text

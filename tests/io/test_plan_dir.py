@@ -102,17 +102,61 @@ def test_sub_goal_count_must_match(plan_dir):
 
 
 def test_separation_file_is_the_resolution(tmp_path, plan):
-    """write_separation writes the resolution of the plan's conflicts as separation.json, and
-    nothing for a single vehicle (no pair to separate)."""
-    from aerospline.io.plan_dir import SEPARATION, SEPARATION_FORMAT, write_separation
+    """write_separation writes the dispatch resolution of the plan (actions, costs, checks,
+    altitudes, delays, timing per vehicle); read_separation reads the same back."""
+    from aerospline.io.plan_dir import (
+        SEPARATION,
+        SEPARATION_FORMAT,
+        plan_with_resolution,
+        read_separation,
+        write_separation,
+    )
+    from aerospline.mission.separation import resolve_mission_dispatch
 
     mission = plan.mission()
-    res = write_separation(tmp_path, plan.vehicles.values(), mission)
-    doc = json.loads((tmp_path / SEPARATION).read_text())
-    assert doc["format"] == SEPARATION_FORMAT
-    assert doc == json.loads(json.dumps({"format": SEPARATION_FORMAT, **res.to_dict()}))
-    assert {p.pair for p in res.before.pairs} == {("uav1", "uav2")}
-    alone = tmp_path / "alone"
-    alone.mkdir()
-    assert write_separation(alone, [plan.vehicles["uav1"]], mission) is None
-    assert not (alone / SEPARATION).exists()
+    res = resolve_mission_dispatch(mission, {v: vp.trajectory for v, vp in plan.vehicles.items()},
+                                   {v: vp.airframe for v, vp in plan.vehicles.items()},
+                                   wind_ne_mps=(1.0, -2.0))
+    root = write_plan_dir(tmp_path / "p", plan_with_resolution(plan, res))
+    write_separation(root, res, wind_ne_mps=(1.0, -2.0))
+    doc = json.loads((root / SEPARATION).read_text())
+    assert doc["format"] == SEPARATION_FORMAT and doc["wind_ne_mps"] == [1.0, -2.0]
+    assert {tuple(p["pair"]) for p in doc["before"]["pairs"]} == {("uav1", "uav2")}
+    index = json.loads((root / "plan.json").read_text())
+    assert index["separation"]["actions"] == doc["actions"] == res.event_data()["actions"]
+    rec = read_separation(read_plan_dir(root))
+    assert rec.event_data() == json.loads(json.dumps(res.event_data()))
+    assert rec.altitudes_m == res.altitudes_m and rec.delays_s == res.delays_s
+    assert rec.wind_ne_mps == (1.0, -2.0)
+    for vid, tm in res.timing.items():
+        if tm is None:
+            assert rec.timing[vid] is None
+        else:
+            np.testing.assert_array_equal(rec.timing[vid][0], tm[0])
+            np.testing.assert_array_equal(rec.timing[vid][1], tm[1])
+
+
+def test_read_separation_none_for_folders_without_a_recorded_resolution(plan_dir):
+    """No separation.json, or one from before plans recorded their timing: None."""
+    from aerospline.io.plan_dir import SEPARATION, read_separation
+
+    assert read_separation(read_plan_dir(plan_dir)) is None
+    (plan_dir / SEPARATION).write_text(json.dumps({"format": "aerospline.separation/1",
+                                                   "resolved": True, "actions": []}))
+    assert read_separation(read_plan_dir(plan_dir)) is None
+
+
+def test_read_separation_bad_timing_names_the_field(tmp_path, plan):
+    from aerospline.io.plan_dir import SEPARATION, read_separation, write_separation
+    from aerospline.mission.separation import resolve_mission_dispatch
+
+    mission = plan.mission()
+    res = resolve_mission_dispatch(mission, {v: vp.trajectory for v, vp in plan.vehicles.items()},
+                                   {v: vp.airframe for v, vp in plan.vehicles.items()})
+    root = write_plan_dir(tmp_path / "p", plan)
+    write_separation(root, res)
+    doc = json.loads((root / SEPARATION).read_text())
+    doc["timing"]["uav1"] = {"s_m": [0.0, 5.0], "t_s": [0.0, 1.0]}  # not the whole path
+    (root / SEPARATION).write_text(json.dumps(doc))
+    with pytest.raises(InputError, match=r"separation.json: timing.uav1: must be increasing"):
+        read_separation(read_plan_dir(root))

@@ -58,21 +58,32 @@ def run(args) -> int:
     from aerospline.io.plan_dir import (
         INDEX,
         plan_from_mission_plan,
+        plan_with_resolution,
         read_plan_dir,
         write_plan_dir,
         write_separation,
     )
     from aerospline.io.run_dir import check_output_folder, staged_output
     from aerospline.mission.planner import plan_mission
+    from aerospline.mission.separation import resolve_mission_dispatch
 
     check_output_folder(args.output, index=INDEX)
     mission, text = load_mission_arg(args.mission)
     warmup.compile_ahead("plan")  # the first plan on a machine: two groups side by side
     mp = plan_mission(mission, target_index=args.target, seed=args.seed,
                       time_limit_s=args.time_limit)
+    flying = [vp for vp in mp.vehicles if len(vp.trajectory.pieces) > 0]
+    wind = mission.wind.simulator_wind().mean_ne_mps
+    sep = None
+    if len(flying) >= 2:  # the resolution the mission manager makes before its first dispatch
+        sep = resolve_mission_dispatch(
+            mission, {vp.vehicle_id: vp.trajectory for vp in flying},
+            {vp.vehicle_id: vp.airframe for vp in flying}, wind_ne_mps=wind)
     with staged_output(args.output, index=INDEX) as stage:
-        write_plan_dir(stage, plan_from_mission_plan(mp, mission_text=text))
-        sep = write_separation(stage, mp.vehicles, mission)
+        write_plan_dir(stage, plan_with_resolution(plan_from_mission_plan(mp, mission_text=text),
+                                                   sep))
+        if sep is not None:
+            write_separation(stage, sep, wind_ne_mps=wind)
         if not args.no_plot:
             from aerospline.viz.plan import plot_plan
 
@@ -108,19 +119,27 @@ def run(args) -> int:
 
 
 def format_separation(res) -> str:
-    """One line: least distance before, the actions and their cost, the verdict."""
+    """One line: least distance before, the actions and their cost, the verdict (``res``: a
+    :class:`~aerospline.mission.separation.DispatchResolution`)."""
+    from aerospline.mission.separation import ResolutionKind
+
     worst = min(res.before.pairs, key=lambda p: p.least_m)
     head = (f"least {worst.least_m:.0f} m ({'-'.join(worst.pair)} at {worst.at_s:.0f} s) "
             f"against {res.before.required_m:.0f} m")
     if res.before.clear:
         return head + ": clear"
-    acts = "; ".join(
-        f"{a.vehicle} starts {a.start_offset_s:.0f} s later ({a.cost_m:.0f} m)"
-        if a.kind.value == "timing" else
-        f"{a.vehicle} climbs {a.altitude_change_m:.0f} m" if a.kind.value == "altitude" else
-        f"{'-'.join(a.pair)} unresolved (needs another route)" for a in res.actions)
+
+    def say(a):
+        if a.kind is ResolutionKind.SPEED:
+            return f"{a.vehicle} flies slower until {a.start_offset_s:.0f} s late"
+        if a.kind is ResolutionKind.ALTITUDE:
+            return f"{a.vehicle} climbs {a.altitude_change_m:.0f} m"
+        if a.kind is ResolutionKind.ROUTE:
+            return f"{a.vehicle} re-routed ({a.cost_m:.0f} m, {a.cost_s:.1f} s longer)"
+        return f"{'-'.join(a.pair)} unresolved"
+
     after = min(res.after.pairs, key=lambda p: p.least_m)
-    return (head + f": {acts} -> least {after.least_m:.0f} m, "
+    return (head + f": {'; '.join(say(a) for a in res.actions)} -> least {after.least_m:.0f} m, "
             f"{'resolved' if res.resolved else 'NOT resolved'}")
 
 

@@ -102,14 +102,15 @@ def _default_plan():
 
 
 def load_team(plan_dir: str | None):
-    """Names, trajectories, sub-goal pieces, airframes and mission (or None) of a plan."""
+    """Names, trajectories, sub-goal pieces, airframes, mission (or None) of a plan, and the
+    separation resolution recorded in its folder (None: none recorded, or no folder)."""
     if plan_dir is None:
-        return _default_plan()
-    from aerospline.io.plan_dir import read_plan_dir
+        return (*_default_plan(), None)
+    from aerospline.io.plan_dir import read_plan_dir, read_separation
 
     plan = read_plan_dir(plan_dir)
     return (list(plan.vehicle_ids), plan.trajectories(), plan.sub_goal_pieces(),
-            plan.airframes(), plan.mission())
+            plan.airframes(), plan.mission(), read_separation(plan))
 
 
 def _wind(args, mission):
@@ -136,32 +137,47 @@ def _network(args, mission, n: int):
 
 def resolve_team_separation(names, trajs: list, sgp: list, airframes, mission, wind_ne_mps):
     """Check the plan at the timing it will be flown and resolve conflicts before the flight,
-    as the mission manager does before every dispatch
-    (:func:`aerospline.mission.separation.resolve_dispatch`, docs/separation.md). A re-routed
-    vehicle's trajectory and sub-goal pieces are replaced in ``trajs`` and ``sgp``; detours only
-    for vehicles whose trajectory marks every sub-goal (so the sub-goals keep their places).
-    Returns the DispatchResolution, or None without a mission or with fewer than two vehicles.
+    as the mission manager does before its first dispatch
+    (:func:`aerospline.mission.separation.resolve_mission_dispatch`, docs/separation.md): for a
+    plan folder that records no resolution, and for the default mission planned here. A
+    re-routed vehicle's trajectory and sub-goal pieces are replaced in ``trajs`` and ``sgp``;
+    detours only for vehicles whose trajectory marks every sub-goal (so the sub-goals keep their
+    places). Returns the DispatchResolution, or None without a mission or with fewer than two
+    vehicles.
     """
     if mission is None or len(names) < 2:
         return None
-    from aerospline.mission.planner import mission_airspace, planning_radius_m
-    from aerospline.mission.separation import resolve_dispatch
+    from aerospline.mission.separation import resolve_mission_dispatch
 
-    sp = mission.separation
-    known = {v.id for v in mission.vehicles}
-    turn = {n: 2.0 * planning_radius_m(mission.vehicle(n), mission)
-            for i, n in enumerate(names)
-            if n in known and len(trajs[i].marks) == len(sgp[i])}
-    res = resolve_dispatch(
-        dict(zip(names, trajs, strict=True)), dict(zip(names, airframes, strict=True)),
-        {n: mission.altitude_of(n) if n in known else mission.altitude_m for n in names},
-        horizontal_m=sp.horizontal_m, vertical_m=sp.vertical_m, allow_layers=sp.altitude_layers,
-        wind_ne_mps=wind_ne_mps, turn_radius_m=turn, airspace=mission_airspace(mission))
+    res = resolve_mission_dispatch(
+        mission, dict(zip(names, trajs, strict=True)), dict(zip(names, airframes, strict=True)),
+        wind_ne_mps=wind_ne_mps,
+        route_ids=[n for i, n in enumerate(names) if len(trajs[i].marks) == len(sgp[i])])
     for i, n in enumerate(names):
         if res.paths[n] is not trajs[i]:
             trajs[i] = res.paths[n]
             sgp[i] = tuple(mk.piece_end for mk in trajs[i].marks)
     return res
+
+
+def recorded_timing(rec, names, trajs, airframes, wind_ne_mps):
+    """The timing per vehicle of a plan's recorded resolution (io.plan_dir.read_separation),
+    and whether it was flown as recorded: the recorded arrays when the flight's timing wind is
+    the one they were computed in, else the recorded speed-profile delays applied to the
+    nominal timing in the flight's wind (:func:`aerospline.mission.separation.delayed_timing`).
+    """
+    from aerospline.coordination.segments import nominal_timing
+    from aerospline.mission.separation import delayed_timing, slow_factor
+
+    wind = np.zeros(2) if wind_ne_mps is None else np.asarray(wind_ne_mps, dtype=float)
+    if np.allclose(wind, rec.wind_ne_mps, rtol=0.0, atol=1e-9):
+        return [rec.timing.get(n) for n in names], True
+    out = []
+    for n, tr, af in zip(names, trajs, airframes, strict=True):
+        d = rec.delays_s.get(n, 0.0)
+        out.append(delayed_timing(nominal_timing(tr, wind_ne_mps), d,
+                                  slow_factor=slow_factor(af)) if d > 0 else None)
+    return out, False
 
 
 def flown_separation(res, names, mission, sep) -> dict:
@@ -191,17 +207,25 @@ def run(args) -> int:
         if v is not None and not (math.isfinite(v) and v >= 0):
             raise InputError(f"--{name.replace('_', '-')}: must be a number >= 0, got {v!r}")
     check_output_folder(args.output, index=SIMULATION_INDEX)
-    names, trajs, sgp, airframes, mission = load_team(args.plan_dir)
+    names, trajs, sgp, airframes, mission, recorded = load_team(args.plan_dir)
     if not trajs:
         raise InputError("plan: must hold at least one vehicle with a trajectory, got none")
     wind = _wind(args, mission)
     _options.below_airspeed(math.hypot(*wind.mean_ne_mps), min(a.speed_mps for a in airframes))
     timing_wind = None if args.ground_speed_timing else wind.mean_ne_mps
     trajs, sgp = list(trajs), list(sgp)
-    sep = resolve_team_separation(names, trajs, sgp, airframes, mission, timing_wind)
+    if recorded is not None:  # fly the plan as recorded: no second resolution
+        sep = recorded
+        timing, as_recorded = recorded_timing(recorded, names, trajs, airframes, timing_wind)
+        source = "plan" if as_recorded else "plan, delays re-timed for this wind"
+    else:
+        sep = resolve_team_separation(names, trajs, sgp, airframes, mission, timing_wind)
+        timing = None if sep is None else [sep.timing[n] for n in names]
+        source = None if sep is None else (
+            "resolved here (the plan folder records no resolution)" if args.plan_dir
+            else "resolved here")
     table = segment_table(trajs, sgp, min_duration_s=args.min_segment, airframes=airframes,
-                          wind_ne_mps=timing_wind,
-                          timing=None if sep is None else [sep.timing[n] for n in names])
+                          wind_ne_mps=timing_wind, timing=timing)
     maps = table.coordination_maps()
     net, loss = _network(args, mission, len(trajs))
     from aerospline.coordination.consensus import TEAM_GAINS
@@ -216,6 +240,8 @@ def run(args) -> int:
                                  coordinate=not args.no_coordination,
                                  ground_speed_timing=args.ground_speed_timing)
     summary.update(flown_separation(res, names, mission, sep))
+    if source is not None:
+        summary["separation_source"] = source
     vehicles = summary["vehicles"]
     out = Path(args.output)
     with staged_output(out, index=SIMULATION_INDEX) as stage:
@@ -264,5 +290,7 @@ def run(args) -> int:
                   + ("; resolved before the flight: "
                      + ", ".join(f"{a['vehicle']} {a['kind']} ({a['cost_s']:.1f} s, "
                                  f"{a['cost_m']:.1f} m)" for a in r["actions"])
-                     if r and r["actions"] else ""))
+                     if r and r["actions"] else "")
+                  + (f" [{summary['separation_source']}]" if "separation_source" in summary
+                     else ""))
     return 0 if summary["success"] else 1

@@ -11,15 +11,16 @@ mission's local frame (x north, y east, m); all errors name the file and the fie
 :func:`write_plan_dir` writes one. Each vehicle's airframe is the mission file's when
 ``mission.yaml`` names the vehicle, else the parameters stored in ``plan.json``, else the
 preset of that name. :func:`write_separation` writes ``DIR/separation.json``, the plan's
-separation at its nominal timing.
+separation resolution (the one the mission manager makes before its first dispatch) with the
+timing each vehicle flies; :func:`read_separation` reads it back for ``aerospline simulate``.
 """
 
 from __future__ import annotations
 
 import json
 import math
-from collections.abc import Iterable, Mapping
-from dataclasses import dataclass, field
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -32,8 +33,9 @@ from aerospline.mission.plan import SubGoalVisit, VehiclePlan
 from aerospline.model.airframe import Airframe, airframe_preset
 from aerospline.spline.trajectory import Mark, Trajectory
 
-__all__ = ["FORMAT", "Plan", "VehiclePlan", "plan_from_mission_plan", "read_plan_dir",
-           "write_plan_dir", "write_separation"]
+__all__ = ["FORMAT", "Plan", "RecordedSeparation", "VehiclePlan", "plan_from_mission_plan",
+           "plan_with_resolution", "read_plan_dir", "read_separation", "write_plan_dir",
+           "write_separation"]
 
 FORMAT = "aerospline.plan/1"
 INDEX = "plan.json"
@@ -315,23 +317,125 @@ def write_plan_dir(path, plan: Plan) -> Path:
     return root
 
 
-def write_separation(path, vehicles: Iterable[VehiclePlan], mission):
-    """Check the separation of the vehicles' plans at their nominal timing, resolve the
-    conflicts (:func:`aerospline.mission.separation.resolve_separation`, with the mission's
-    minima and altitudes) and write ``path/separation.json`` (docs/plan-format.md). Returns
-    the resolution, or None (nothing written) when fewer than two vehicles fly."""
-    from aerospline.mission.separation import resolve_separation
+def plan_with_resolution(plan: Plan, res) -> Plan:
+    """``plan`` with a separation resolution applied (docs/plan-format.md): a re-routed
+    vehicle's trajectory replaced by its detour (the sub-goals stay marked on it), and the
+    resolution's summary (the ``separation_resolved`` data, delays and altitudes) in
+    plan.json's ``separation``. ``res``: a
+    :class:`~aerospline.mission.separation.DispatchResolution`, or None (unchanged)."""
+    if res is None:
+        return plan
+    vehicles = {vid: (replace(vp, trajectory=res.paths[vid])
+                      if vid in res.paths and res.paths[vid] is not vp.trajectory else vp)
+                for vid, vp in plan.vehicles.items()}
+    summary = {**res.event_data(), "delays_s": res.delays_s,
+               "altitudes_m": dict(res.altitudes_m), "file": SEPARATION}
+    return replace(plan, vehicles=vehicles, extra={**plan.extra, "separation": summary})
 
-    trajs = {vp.vehicle_id: vp.trajectory for vp in vehicles}
-    if len(trajs) < 2:
+
+def write_separation(path, res, *, wind_ne_mps=None) -> Path:
+    """Write a separation resolution as ``path/separation.json`` (docs/plan-format.md): what
+    :func:`aerospline.mission.separation.resolve_dispatch` decided (actions, costs, least
+    distance per pair before and after, altitudes, speed-profile delays) and the timing each
+    vehicle flies (time since its start at arc length; null: its nominal timing), for the mean
+    wind ``wind_ne_mps`` (m/s, default calm) that timing was computed in. Returns the file."""
+    def arrays(tm):
+        if tm is None:
+            return None
+        s_m, t_s = (np.asarray(a, dtype=float) for a in tm)
+        return {"s_m": s_m.tolist(), "t_s": t_s.tolist()}
+
+    wind = (0.0, 0.0) if wind_ne_mps is None else tuple(float(w) + 0.0 for w in wind_ne_mps)
+    doc = {"format": SEPARATION_FORMAT, **res.to_dict(), "wind_ne_mps": list(wind),
+           "timing": {vid: arrays(tm) for vid, tm in res.timing.items()}}
+    out = Path(path) / SEPARATION
+    write_json(out, doc)
+    return out
+
+
+@dataclass(frozen=True)
+class RecordedSeparation:
+    """A plan's separation resolution as read from separation.json (:func:`read_separation`).
+
+    ``timing``: per vehicle (s_m, t_s) arrays, or None for its nominal timing;
+    ``wind_ne_mps``: the mean wind that timing was computed in; ``data``: the
+    ``separation_resolved`` data (actions, cost_s, cost_m, required_m, least_before_m,
+    least_after_m, resolved)."""
+
+    timing: dict[str, tuple | None]
+    altitudes_m: dict[str, float]
+    delays_s: dict[str, float]
+    wind_ne_mps: tuple[float, float]
+    data: dict
+
+    def event_data(self) -> dict:
+        return dict(self.data)
+
+
+_EVENT_KEYS = ("actions", "cost_s", "cost_m", "required_m", "least_before_m", "least_after_m",
+               "resolved")
+
+
+def read_separation(plan: Plan) -> RecordedSeparation | None:
+    """The resolution recorded in a plan folder's separation.json, or None when the folder has
+    none (a single vehicle, or written before plans recorded their resolution: no ``timing``).
+    InputError naming the file and field when it does not fit the plan."""
+    if plan.root is None:
         return None
-    sp = mission.separation
-    res = resolve_separation(trajs, {vid: mission.altitude_of(vid) for vid in trajs},
-                             horizontal_m=sp.horizontal_m, vertical_m=sp.vertical_m,
-                             allow_layers=sp.altitude_layers)
-    doc = {"format": SEPARATION_FORMAT, **res.to_dict()}
-    write_json(Path(path) / SEPARATION, doc)
-    return res
+    path = plan.root / SEPARATION
+    if not path.is_file():
+        return None
+    d = _load_json(path)
+    if d.get("format") != SEPARATION_FORMAT:
+        raise InputError(f"{path}: format must be {SEPARATION_FORMAT!r}, got {d.get('format')!r}")
+    if "timing" not in d:
+        return None
+    ids = set(plan.vehicle_ids)
+    out = {}
+    for key in ("timing", "altitudes_m", "delays_s"):
+        m = d.get(key)
+        if not isinstance(m, dict) or set(m) - ids:
+            raise InputError(f"{path}: {key} must map the plan's vehicles "
+                             f"{sorted(ids)}, got {m!r:.80}")
+        out[key] = m
+    timing = {}
+    for vid, tm in out["timing"].items():
+        if tm is None:
+            timing[vid] = None
+            continue
+        where = f"{path}: timing.{vid}"
+        if not isinstance(tm, dict):
+            raise InputError(f"{where}: must be an object with s_m and t_s, got {tm!r:.80}")
+        try:
+            s_m, t_s = (np.asarray(tm.get(k), dtype=float) for k in ("s_m", "t_s"))
+        except (TypeError, ValueError):
+            raise InputError(f"{where}: s_m and t_s must be lists of numbers, got "
+                             f"{tm!r:.80}") from None
+        ok = (s_m.ndim == 1 and s_m.shape == t_s.shape and s_m.size >= 2
+              and np.all(np.isfinite(s_m)) and np.all(np.isfinite(t_s))
+              and np.all(np.diff(s_m) >= 0) and np.all(np.diff(t_s) > 0) and t_s[0] == 0.0)
+        length = plan.vehicles[vid].trajectory.length_m
+        if not ok or abs(s_m[-1] - length) > 1e-6 * max(1.0, length) or s_m[0] != 0.0:
+            raise InputError(f"{where}: must be increasing s_m from 0 to the trajectory's "
+                             f"{length:.3f} m and t_s from 0, of equal length, got "
+                             f"{s_m.size} and {t_s.size} values")
+        timing[vid] = (s_m, t_s)
+    nums = {}
+    for key in ("altitudes_m", "delays_s"):
+        for vid, v in out[key].items():
+            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)):
+                raise InputError(f"{path}: {key}.{vid} must be a finite number, got {v!r}")
+        nums[key] = {vid: float(v) for vid, v in out[key].items()}
+    wind = d.get("wind_ne_mps")
+    if not (isinstance(wind, list) and len(wind) == 2 and all(
+            isinstance(w, (int, float)) and not isinstance(w, bool) and math.isfinite(w)
+            for w in wind)):
+        raise InputError(f"{path}: wind_ne_mps must be [north, east] in m/s, got {wind!r}")
+    missing = [k for k in _EVENT_KEYS if k not in d]
+    if missing:
+        raise InputError(f"{path}: must hold {', '.join(missing)}, got none")
+    return RecordedSeparation(timing, nums["altitudes_m"], nums["delays_s"],
+                              (float(wind[0]), float(wind[1])), {k: d[k] for k in _EVENT_KEYS})
 
 
 def _visit_dict(v: SubGoalVisit, arrival_s: float) -> dict:

@@ -43,7 +43,8 @@ __all__ = [
     "Resolution",
     "ResolutionAction", "ResolutionKind", "SeparationLoss", "SeparationReport",
     "TrackSeparation", "delayed_timing", "plan_separation", "required_horizontal_m",
-    "resolve_dispatch", "resolve_separation", "route_around", "slow_factor", "track_separation",
+    "resolve_dispatch", "resolve_mission_dispatch", "resolve_separation", "route_around",
+    "slow_factor", "track_separation",
 ]
 
 #: rho: path-following error bound after capture the plan allows for, m (docs/separation.md).
@@ -587,6 +588,23 @@ class DispatchResolution:
                 "least_before_m": least(self.before), "least_after_m": least(self.after),
                 "resolved": self.resolved}
 
+    @property
+    def delays_s(self) -> dict[str, float]:
+        """Each vehicle's speed-profile delay, s (0 when its timing is unchanged)."""
+        out = {vid: 0.0 for vid in self.paths}
+        for a in self.actions:
+            if a.kind is ResolutionKind.SPEED:
+                out[a.vehicle] += a.start_offset_s
+        return out
+
+    def to_dict(self) -> dict:
+        """JSON-ready: the event's data, then the altitudes, delays and re-routed vehicles, and
+        the checks before and after (least distance per pair); without the timing arrays."""
+        return {**self.event_data(), "altitudes_m": dict(self.altitudes_m),
+                "delays_s": self.delays_s,
+                "routed": [a.vehicle for a in self.actions if a.kind is ResolutionKind.ROUTE],
+                "before": self.before.to_dict(), "after": self.after.to_dict()}
+
 
 def slow_factor(airframe) -> float:
     """k = 1 - 0.5 (1 - v_min / V): the lower half of the airframe's speed band."""
@@ -642,6 +660,40 @@ def resolve_dispatch(paths: Mapping[str, Trajectory], airframes: Mapping, altitu
     timing = {vid: (res.timing[vid] if res.delays_s[vid] > 0 else None) for vid in ids}
     return DispatchResolution(cur, timing, dict(res.altitudes_m), tuple(routed) + res.actions,
                               first.before, res.after)
+
+
+def resolve_mission_dispatch(mission, paths: Mapping[str, Trajectory], airframes: Mapping, *,
+                             wind_ne_mps=None, route_ids=None) -> DispatchResolution:
+    """:func:`resolve_dispatch` of a mission's first dispatch: its separation minima and layer
+    rule, each vehicle's altitude (:meth:`~aerospline.mission.spec.Mission.altitude_of`), its
+    airspace, detour ramps sized by twice the planning turn radius, nobody fixed. The arguments
+    the mission manager gives it before its first dispatch, so that ``aerospline plan`` (which
+    records the result in the plan folder) and ``aerospline run`` resolve a plan alike.
+
+    Parameters
+    ----------
+    mission : Mission
+    paths, airframes : mapping id -> Trajectory, Airframe
+        The vehicles about to fly together (ids the mission does not name fly at its
+        altitude and are never re-routed).
+    wind_ne_mps : array (2,), optional
+        Mean wind of the timing (the segment table's), m/s; default calm.
+    route_ids : iterable of str, optional
+        Vehicles that may be re-routed (default all the mission names); a vehicle whose
+        trajectory does not mark every sub-goal should not be.
+    """
+    from aerospline.mission.planner import mission_airspace, planning_radius_m
+
+    known = {v.id for v in mission.vehicles}
+    may = known if route_ids is None else known & set(route_ids)
+    sp = mission.separation
+    turn = {vid: 2.0 * planning_radius_m(mission.vehicle(vid), mission)
+            for vid in paths if vid in may}
+    return resolve_dispatch(
+        dict(paths), dict(airframes),
+        {vid: mission.altitude_of(vid) if vid in known else mission.altitude_m for vid in paths},
+        horizontal_m=sp.horizontal_m, vertical_m=sp.vertical_m, allow_layers=sp.altitude_layers,
+        wind_ne_mps=wind_ne_mps, turn_radius_m=turn, airspace=mission_airspace(mission))
 
 
 def _detour(cur, pair, res, fixed, airframes, turn_radius_m, airspace):
