@@ -53,10 +53,10 @@ def test_plan_writes_the_separation_check_and_resolves_the_default_crossing(tmp_
     assert doc["resolved"] and after["clear"] and after["pairs"][0]["least_m"] >= 81.0
     assert doc["least_after_m"] == after["pairs"][0]["least_m"]
     (act,) = doc["actions"]
-    assert act["kind"] == "speed" and act["start_offset_s"] > 0
-    assert act["cost_s"] == act["start_offset_s"] and act["cost_m"] == 0.0
+    assert act["kind"] == "speed" and act["delay_s"] > 0
+    assert act["cost_s"] == act["delay_s"] and act["cost_m"] == 0.0
     late = act["vehicle"]
-    assert doc["delays_s"][late] == act["start_offset_s"]
+    assert doc["delays_s"][late] == act["delay_s"]
     on_time = ({"uav1", "uav2"} - {late}).pop()
     assert doc["timing"][on_time] is None
     # the delayed vehicle's timing ends later than its nominal one (wind-aware, in the
@@ -66,7 +66,7 @@ def test_plan_writes_the_separation_check_and_resolves_the_default_crossing(tmp_
                              plan.mission().wind.simulator_wind().mean_ne_mps)
     tm = doc["timing"][late]
     assert tm["s_m"][-1] == pytest.approx(nominal[0][-1], abs=1e-6)
-    assert tm["t_s"][-1] - nominal[1][-1] == pytest.approx(act["start_offset_s"], abs=1e-6)
+    assert tm["t_s"][-1] - nominal[1][-1] == pytest.approx(act["delay_s"], abs=1e-6)
     index = json.loads((out / "plan.json").read_text())
     assert index["separation"]["actions"] == doc["actions"]
     assert "separation: least" in text and "resolved" in text

@@ -74,8 +74,8 @@ def test_the_crossing_is_resolved_by_timing_and_both_locations_are_covered(flown
     assert ev.time_s == 0.0 and ev.vehicle is None
     (act,) = ev.data["actions"]
     # perpendicular crossing at 22 m/s: D sqrt(2) / V = 5.2 s of delay at least
-    assert act["kind"] == "speed" and 5.2 <= act["start_offset_s"] <= 7.0
-    assert act["cost_s"] == act["start_offset_s"] and act["cost_m"] == 0.0
+    assert act["kind"] == "speed" and 5.2 <= act["delay_s"] <= 7.0
+    assert act["cost_s"] == act["delay_s"] and act["cost_m"] == 0.0
     (t1,) = res.targets
     assert dict(t1.covered).keys() == {"T1.L1", "T1.L2"}
     # the delayed vehicle keeps its route: each vehicle covers its own location, home after

@@ -24,6 +24,7 @@ RASCAL = airframe_preset("rascal")
 V = RASCAL.speed_mps
 E, VERT = 50.0, 15.0
 D = required_horizontal_m(E, speed_mps=V)  # 50 + 2 * 10 + 22 * 0.5 = 81 m
+K = 1.0 - 0.5 * (1.0 - RASCAL.min_speed_mps / V)  # lower half of the Rascal's speed band
 
 
 def _line(start, end, n=301):
@@ -71,36 +72,17 @@ def test_vertical_separation_clears_a_pair(crossing):
     assert not rep.clear
 
 
-def test_crossing_is_resolved_by_a_start_offset_and_targets_stay_covered(crossing):
-    trajs, targets = crossing
-    res = resolve_separation(trajs, {"A": 120.0, "B": 120.0}, horizontal_m=E, vertical_m=VERT)
-    assert res.resolved and not res.before.clear
-    (act,) = res.actions
-    assert act.kind is ResolutionKind.TIMING
-    # perpendicular crossing at equal speeds: least distance V * delay / sqrt(2) >= D
-    need = D * math.sqrt(2) / V
-    assert need <= act.start_offset_s < need + 1.0 + 1e-9
-    assert act.cost_s == act.start_offset_s and act.cost_m == pytest.approx(V * act.cost_s)
-    assert res.after.pairs[0].least_m >= D
-    assert res.start_s[act.vehicle] == act.start_offset_s
-    # the routes are unchanged: each still passes its target, later by the offset
-    for vid, tr in trajs.items():
-        pts = tr.sample(2.0)[:, :2]
-        assert np.min(np.linalg.norm(pts - targets[vid], axis=1)) < 2.0
-    d = res.to_dict()
-    assert d["resolved"] and d["actions"][0]["kind"] == "timing"
-
-
 def test_without_time_the_crossing_takes_an_altitude_layer_if_allowed(crossing):
     trajs, _ = crossing
     alts = {"A": 120.0, "B": 120.0}
     res = resolve_separation(trajs, alts, horizontal_m=E, vertical_m=VERT, max_offset_s=0.0,
-                             allow_layers=True)
+                             slow_factor=K, allow_layers=True)
     assert res.resolved
     (act,) = res.actions
     assert act.kind is ResolutionKind.ALTITUDE and act.altitude_change_m == VERT
     assert act.cost_m == VERT and res.altitudes_m[act.vehicle] == 135.0
-    res = resolve_separation(trajs, alts, horizontal_m=E, vertical_m=VERT, max_offset_s=0.0)
+    res = resolve_separation(trajs, alts, horizontal_m=E, vertical_m=VERT, max_offset_s=0.0,
+                             slow_factor=K)
     assert not res.resolved and res.actions[0].kind is ResolutionKind.UNRESOLVED
 
 
@@ -168,18 +150,24 @@ def test_plan_check_follows_the_given_timing(crossing):
 
 
 def test_crossing_is_resolved_by_a_speed_profile_on_the_same_routes(crossing):
-    trajs, _ = crossing
-    k = 1.0 - 0.5 * (1.0 - RASCAL.min_speed_mps / V)  # lower half of the Rascal's band
+    trajs, targets = crossing
+    k = K
     res = resolve_separation(trajs, {"A": 120.0, "B": 120.0}, horizontal_m=E, vertical_m=VERT,
                              slow_factor=k, max_offset_s=30.0)
     assert res.resolved and not res.before.clear
     (act,) = res.actions
     assert act.kind is ResolutionKind.SPEED and act.cost_m == 0.0
-    assert act.cost_s == act.start_offset_s == res.delays_s[act.vehicle]
+    assert act.cost_s == act.delay_s == res.delays_s[act.vehicle]
     assert res.after.pairs[0].least_m >= D
     assert res.start_s == {"A": 0.0, "B": 0.0}  # nobody waits: one flies slower
     s, t = res.timing[act.vehicle]
-    assert t[-1] == pytest.approx(trajs[act.vehicle].duration_s + act.start_offset_s)
+    assert t[-1] == pytest.approx(trajs[act.vehicle].duration_s + act.delay_s)
+    # the routes are unchanged: each still passes its target, later by the delay
+    for vid, tr in trajs.items():
+        pts = tr.sample(2.0)[:, :2]
+        assert np.min(np.linalg.norm(pts - targets[vid], axis=1)) < 2.0
+    d = res.to_dict()
+    assert d["resolved"] and d["actions"][0]["kind"] == "speed"
     # a fixed vehicle is not delayed; with both fixed the pair is left unresolved
     res = resolve_separation(trajs, {"A": 120.0, "B": 120.0}, horizontal_m=E, vertical_m=VERT,
                              slow_factor=k, max_offset_s=30.0, fixed={"A"})

@@ -131,7 +131,7 @@ def format_separation(res) -> str:
 
     def say(a):
         if a.kind is ResolutionKind.SPEED:
-            return f"{a.vehicle} flies slower until {a.start_offset_s:.0f} s late"
+            return f"{a.vehicle} flies slower until {a.delay_s:.0f} s late"
         if a.kind is ResolutionKind.ALTITUDE:
             return f"{a.vehicle} climbs {a.altitude_change_m:.0f} m"
         if a.kind is ResolutionKind.ROUTE:

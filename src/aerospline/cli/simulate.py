@@ -2,7 +2,10 @@
 
 Reads a plan directory written by ``aerospline plan`` (docs/plan-format.md); without one it
 plans the embedded default mission first (``aerospline.mission.planner.plan_mission``). The
-plans are cut into the equal-duration segment table (coordination.segments, Sec. 6.3), and the
+separation resolution the folder records (separation.json: the delayed timing, detours already
+in the trajectories) is flown as recorded; a folder that records none, and the default mission,
+are resolved here as the mission manager does before its first dispatch (docs/separation.md).
+The plans are cut into the equal-duration segment table (coordination.segments, Sec. 6.3), and the
 team flies it in the planar simulator (sim.simulate) with path following, the PI consensus on
 coordination states over a lossy network, and wind with gusts. The schedule is wind-aware by
 default (each vehicle flies its planned speed as airspeed; ground speed from the mean wind, see

@@ -32,7 +32,7 @@ separation_loss     ``pair`` (two vehicle ids), ``start_s``, ``end_s`` (the inte
                     ``start_s`` with vehicle None (docs/separation.md)
 separation_resolved before a dispatch whose plans conflict at nominal timing: ``actions`` (each
                     ``kind`` speed / altitude / route / unresolved, ``vehicle``, ``pair``,
-                    ``start_offset_s`` (the delay), ``altitude_change_m``, ``cost_s``,
+                    ``delay_s`` (of a speed profile), ``altitude_change_m``, ``cost_s``,
                     ``cost_m``), ``cost_s``, ``cost_m``, ``required_m`` (D),
                     ``least_before_m``, ``least_after_m``, ``resolved``; vehicle None
 ==================  ========================================================================

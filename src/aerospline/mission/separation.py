@@ -18,8 +18,11 @@ Everything here is a pure function of arrays and trajectories; nothing is logged
 
 Plan time
     :func:`plan_separation` -> :class:`SeparationReport` (least distance per pair, when, and the
-    conflict intervals); :func:`resolve_separation` -> :class:`Resolution` (start offsets and
-    altitude layers that clear every pair, each change with its cost in s and m).
+    conflict intervals); :func:`resolve_separation` -> :class:`Resolution` (speed-profile
+    delays and altitude layers that clear every pair, each change with its cost in s and m);
+    :func:`resolve_dispatch` adds routes (:func:`route_around`) and the segment table's timing,
+    :func:`resolve_mission_dispatch` a mission's minima, altitudes and airspace: the one
+    resolution of ``plan``, ``simulate`` and the mission manager.
 In flight
     :func:`track_separation` over time-aligned tracks -> :class:`TrackSeparation` (least
     separation per pair and the :class:`SeparationLoss` events: pair, time, distance).
@@ -295,11 +298,10 @@ class _Checker:
 class ResolutionKind(enum.Enum):
     """How a conflict was resolved."""
 
-    TIMING = "timing"  #: a later start of one vehicle (it loiters before its route)
     SPEED = "speed"  #: one vehicle flies slower until it is late enough (route unchanged)
     ALTITUDE = "altitude"  #: one vehicle moved to another altitude layer
     ROUTE = "route"  #: one vehicle re-planned around the other's path near the conflict
-    UNRESOLVED = "unresolved"  #: no offset within the limit nor layer clears it (re-route)
+    UNRESOLVED = "unresolved"  #: no delay within the limit, layer nor detour clears it
 
 
 @dataclass(frozen=True)
@@ -309,14 +311,14 @@ class ResolutionAction:
     kind: ResolutionKind
     vehicle: str
     pair: tuple[str, str]
-    start_offset_s: float  #: added start delay, or delay of the speed profile, s
+    delay_s: float  #: delay of the speed profile (SPEED), s; 0 for the other kinds
     altitude_change_m: float  #: climb (+) or descent (-), m
     cost_s: float  #: added mission time of the vehicle, s
-    cost_m: float  #: added flight distance (loiter, detour) or altitude change, m
+    cost_m: float  #: added flight distance (detour) or altitude change, m
 
     def to_dict(self) -> dict:
         return {"kind": self.kind.value, "vehicle": self.vehicle, "pair": list(self.pair),
-                "start_offset_s": self.start_offset_s,
+                "delay_s": self.delay_s,
                 "altitude_change_m": self.altitude_change_m, "cost_s": self.cost_s,
                 "cost_m": self.cost_m}
 
@@ -363,24 +365,21 @@ def resolve_separation(trajectories: Mapping[str, Trajectory], altitudes_m: Mapp
                        *, horizontal_m: float, vertical_m: float,
                        start_s: Mapping[str, float] | None = None,
                        timing: Mapping[str, tuple] | None = None,
-                       slow_factor: float | Mapping[str, float] | None = None,
+                       slow_factor: float | Mapping[str, float],
                        fixed=(), allow_layers: bool = False, max_offset_s: float = 120.0,
                        path_error_m: float = DEFAULT_PATH_ERROR_M,
                        timing_error_s: float = DEFAULT_TIMING_ERROR_S,
                        step_s: float = CHECK_STEP_S) -> Resolution:
-    """Clear every conflicting pair by timing, else by altitude layer (if allowed).
+    """Clear every conflicting pair by a speed profile, else by altitude layer (if allowed).
 
     Pairs are taken in order of their first conflict. For a pair, each of its vehicles (not in
     ``fixed``) is tried with delays of 1, 2, ... s up to ``max_offset_s``; the smallest delay
     that clears this pair without making any other pair conflict is kept. The routes are
-    unchanged, so every sub-goal is still covered, later by the delay. A delay is
-
-    * without ``slow_factor``, a later start: the vehicle loiters that long before its route
-      (TIMING; cost_s = delay, cost_m = V delay);
-    * with ``slow_factor`` k (one for all, or per vehicle), a speed profile: the vehicle flies
-      k times its nominal ground speed from its start until it is ``delay`` late
-      (:func:`delayed_timing`; SPEED; cost_s = delay, cost_m = 0). A delay that the vehicle
-      cannot build up before the conflict does not clear it and is not kept.
+    unchanged, so every sub-goal is still covered, later by the delay. A delay is a speed
+    profile: with ``slow_factor`` k (one for all, or per vehicle; vehicles without one are not
+    delayed) the vehicle flies k times its nominal ground speed from its start until it is
+    ``delay`` late (:func:`delayed_timing`; SPEED; cost_s = delay, cost_m = 0). A delay that
+    the vehicle cannot build up before the conflict does not clear it and is not kept.
 
     When no delay works and ``allow_layers``, the second vehicle of the pair (the first if the
     second is fixed) climbs by ``vertical_m`` above the highest altitude in use (cost_m = the
@@ -393,11 +392,10 @@ def resolve_separation(trajectories: Mapping[str, Trajectory], altitudes_m: Mapp
     ids = list(trajectories)
     start = {v: 0.0 for v in ids} if start_s is None else {v: float(start_s[v]) for v in ids}
     base = dict(timing or {})
-    if slow_factor is None or isinstance(slow_factor, Mapping):
-        slow = dict(slow_factor or {})
+    if isinstance(slow_factor, Mapping):
+        slow = dict(slow_factor)
     else:
         slow = {v: float(slow_factor) for v in ids}
-    speed_mode = slow_factor is not None
     fixed = set(fixed)
     ck = _Checker(trajectories, altitudes_m, horizontal_m=horizontal_m, vertical_m=vertical_m,
                   start_s=start, timing=base, path_error_m=path_error_m,
@@ -419,8 +417,6 @@ def resolve_separation(trajectories: Mapping[str, Trajectory], altitudes_m: Mapp
 
     def trial(vid, delay):
         """(start, timing) of vid delayed by ``delay`` more."""
-        if not speed_mode:
-            return start[vid] + delay, tim.get(vid)
         return start[vid], delayed_timing(nominal(vid), delays[vid] + delay,
                                           slow_factor=slow[vid])
 
@@ -432,7 +428,7 @@ def resolve_separation(trajectories: Mapping[str, Trajectory], altitudes_m: Mapp
         pr = todo[0]
         tried.add(pr.pair)
         n_bad = len(rep.conflicts)
-        movable = [v for v in pr.pair if v not in fixed and (not speed_mode or v in slow)]
+        movable = [v for v in pr.pair if v not in fixed and v in slow]
         best = None  # (delay, vehicle, start, timing, positions, report)
         for delay in np.arange(OFFSET_STEP_S, max_offset_s + 1e-9, OFFSET_STEP_S):
             for vid in movable:
@@ -448,15 +444,10 @@ def resolve_separation(trajectories: Mapping[str, Trajectory], altitudes_m: Mapp
         if best:
             delay, vid, st, tm, pos, rep = best
             start[vid] = st
-            if speed_mode:
-                delays[vid] += delay
-                tim[vid] = tm
-                actions.append(ResolutionAction(ResolutionKind.SPEED, vid, pr.pair, delay, 0.0,
-                                                delay, 0.0))
-            else:
-                v = trajectories[vid].speed_mps
-                actions.append(ResolutionAction(ResolutionKind.TIMING, vid, pr.pair, delay,
-                                                0.0, delay, v * delay))
+            delays[vid] += delay
+            tim[vid] = tm
+            actions.append(ResolutionAction(ResolutionKind.SPEED, vid, pr.pair, delay, 0.0,
+                                            delay, 0.0))
             continue
         if allow_layers:
             vid = pr.pair[1] if pr.pair[1] not in fixed or pr.pair[0] in fixed else pr.pair[0]
@@ -594,7 +585,7 @@ class DispatchResolution:
         out = {vid: 0.0 for vid in self.paths}
         for a in self.actions:
             if a.kind is ResolutionKind.SPEED:
-                out[a.vehicle] += a.start_offset_s
+                out[a.vehicle] += a.delay_s
         return out
 
     def to_dict(self) -> dict:
