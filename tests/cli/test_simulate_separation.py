@@ -95,3 +95,25 @@ def test_simulate_resolves_a_folder_without_a_recorded_resolution(crossing_plan,
     res = d["separation_resolution"]
     assert res == {k: recorded[k] for k in res}
     assert d["separation_losses"] == 0
+
+
+def test_a_detour_is_the_plans_own_trajectory_and_is_flown(tmp_path, capsys):
+    """Head-on (tests/data/missions/head_on.yaml): no delay separates them, so uav2 is
+    re-routed; the plan folder holds the detour (longer by the action's cost_m, its sub-goal
+    still marked) and simulate flies it without loss."""
+    from aerospline.io.plan_dir import read_plan_dir
+
+    plan = tmp_path / "plan"
+    head_on = CROSSING.parent / "head_on.yaml"
+    assert main(["plan", str(head_on), "-o", str(plan), "--no-plot"]) == 0
+    doc = json.loads((plan / "separation.json").read_text())
+    (act,) = doc["actions"]
+    assert act["kind"] == "route" and doc["routed"] == [act["vehicle"]] and act["cost_m"] > 0
+    p = read_plan_dir(plan)
+    other = ({"uav1", "uav2"} - {act["vehicle"]}).pop()
+    extra_m = p.vehicles[act["vehicle"]].trajectory.length_m - p.vehicles[other].trajectory.length_m
+    assert extra_m == pytest.approx(act["cost_m"], abs=1e-6)  # both lines are 2500 m
+    assert len(p.vehicles[act["vehicle"]].visits) == 1
+    rc, d = _simulate(plan, tmp_path / "sim", capsys)
+    assert rc == 0 and d["separation_source"] == "plan"
+    assert d["separation_losses"] == 0 and d["min_separation_uav1_uav2_m"] >= 50.0

@@ -11,6 +11,7 @@ and planning into a previous plan's folder leaves none of its files.
 from __future__ import annotations
 
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -79,15 +80,17 @@ def run(args) -> int:
         sep = resolve_mission_dispatch(
             mission, {vp.vehicle_id: vp.trajectory for vp in flying},
             {vp.vehicle_id: vp.airframe for vp in flying}, wind_ne_mps=wind)
+    plan = _rechecked(plan_with_resolution(plan_from_mission_plan(mp, mission_text=text), sep),
+                      mp)
     with staged_output(args.output, index=INDEX) as stage:
-        write_plan_dir(stage, plan_with_resolution(plan_from_mission_plan(mp, mission_text=text),
-                                                   sep))
+        write_plan_dir(stage, plan)
         if sep is not None:
             write_separation(stage, sep, wind_ne_mps=wind)
         if not args.no_plot:
             from aerospline.viz.plan import plot_plan
 
-            plot_plan(mp, stage / "plan.png")
+            plot_plan(replace(mp, vehicles=tuple(plan.vehicles[vp.vehicle_id]  # detours drawn
+                                                 for vp in mp.vehicles)), stage / "plan.png")
         read_plan_dir(stage)  # what we wrote must read back
     out = Path(args.output)
     if args.json:
@@ -95,7 +98,7 @@ def run(args) -> int:
     else:
         print(f"plan for {mp.target_id} of {mission.name!r} in {mp.planning_seconds:.2f} s "
               f"(team search limit {mp.stats['search_limit_s']:.2f} s) -> {out}/")
-        for vp in mp.vehicles:
+        for vp in plan.vehicles.values():
             rep = vp.diagnostics.feasibility
             le = "<= " if getattr(rep, "certified", False) else ""  # proven bounds, not peaks
             print(f"  {vp.vehicle_id}: {', '.join(vp.sub_goal_ids) or '(no sub-goal)'}; "
@@ -111,11 +114,26 @@ def run(args) -> int:
             print(f"  separation: {format_separation(sep)}")
         if mp.unassigned_ids:
             print(f"  not covered within the budgets: {', '.join(mp.unassigned_ids)}")
-    if not all(vp.diagnostics.feasibility.feasible for vp in mp.vehicles):
+    if not all(vp.diagnostics.feasibility.feasible for vp in plan.vehicles.values()):
         print("aerospline plan: some trajectories exceed the airframe limits (see above)",
               file=sys.stderr)
         return 1
     return 0
+
+
+def _rechecked(plan, mp):
+    """A re-routed vehicle's feasibility is its detour's (spline.feasibility.check_feasibility
+    against its airframe), in its diagnostics and plan.json's ``feasible``."""
+    from aerospline.spline.feasibility import check_feasibility
+
+    before = {vp.vehicle_id: vp.trajectory for vp in mp.vehicles}
+    vehicles, feasible = dict(plan.vehicles), dict(plan.extra.get("feasible", {}))
+    for vid, vp in plan.vehicles.items():
+        if vp.trajectory is not before.get(vid):
+            rep = check_feasibility(vp.trajectory, vp.airframe)
+            vehicles[vid] = replace(vp, diagnostics=replace(vp.diagnostics, feasibility=rep))
+            feasible[vid] = bool(rep.feasible)
+    return replace(plan, vehicles=vehicles, extra={**plan.extra, "feasible": feasible})
 
 
 def format_separation(res) -> str:
