@@ -418,3 +418,59 @@ def test_knots_too_close_together_are_refused(tmp_path, capsys):
         del doc[k]
     del doc["pieces"][0]["length_m"]
     refused(["check", traj_file(tmp_path, doc)], capsys, "pieces[0].knots")
+
+
+# -- plan folders: files that do not belong together, quantities out of range ------------------
+
+def _fixture_plan(tmp_path) -> Path:
+    from tests._plan_fixture import write_fixture_plan
+
+    return write_fixture_plan(tmp_path / "plan")
+
+
+def _delete_trajectory(d: Path):
+    (d / "uav2" / "trajectory.json").unlink()
+
+
+def _delete_mission(d: Path):
+    (d / "mission.yaml").unlink()
+
+
+def _delete_path(d: Path):
+    (d / "uav1" / "path.csv").unlink()
+
+
+def _foreign_mission(d: Path):
+    (d / "mission.yaml").write_text((DATA / "missions" / "local_two_uav.yaml").read_text())
+
+
+def _plan_json(edit):
+    def apply(d: Path):
+        index = json.loads((d / "plan.json").read_text())
+        edit(index)
+        (d / "plan.json").write_text(json.dumps(index))
+    return apply
+
+
+@pytest.mark.parametrize("command", ["simulate", "fly"])
+@pytest.mark.parametrize("damage, field", [
+    (_delete_trajectory, "files.uav2/trajectory.json: must be present"),
+    (_delete_mission, "files.mission.yaml: must be present"),
+    (_delete_path, "files.uav1/path.csv: must be present"),
+    (_foreign_mission, "mission.yaml: must be the file plan.json lists"),
+    (_plan_json(lambda i: i["vehicles"]["uav1"].update(speed_mps=1e308)),
+     "vehicles.uav1.speed_mps: must be in [1, 300] m/s, got 1e+308"),
+    (_plan_json(lambda i: i["vehicles"]["uav2"]["sub_goals"][0].update(arrival_s=1e308)),
+     "vehicles.uav2.sub_goals[0].arrival_s: must be in"),
+    (_plan_json(lambda i: i.update(planning_seconds=10**400)), "planning_seconds: must be a"),
+])
+def test_plan_folder_whose_files_do_not_belong_together_is_refused(tmp_path, capsys, command,
+                                                                    damage, field):
+    """A plan folder with a file deleted, another mission's file copied in, or a quantity out
+    of range in plan.json: every command that reads a plan folder refuses it in one line
+    naming the field, exit 2, and writes nothing."""
+    d = _fixture_plan(tmp_path)
+    damage(d)
+    out = tmp_path / "out"
+    refused([command, d, "-o", out], capsys, field)
+    assert not out.exists()

@@ -1,12 +1,14 @@
 """Tests of the plan directory reader and writer (docs/plan-format.md)."""
 
+import dataclasses
+import hashlib
 import json
 
 import numpy as np
 import pytest
 
 from aerospline.errors import InputError
-from aerospline.io.plan_dir import FORMAT, read_plan_dir, write_plan_dir
+from aerospline.io.plan_dir import FORMAT, digest, read_plan_dir, write_plan_dir
 from tests._plan_fixture import two_vehicle_plan
 
 
@@ -58,11 +60,15 @@ def test_round_trip(plan_dir, plan):
     assert [af.name for af in back.airframes()] == ["rascal", "rascal"]
 
 
-def _edit(plan_dir, fn, file="plan.json"):
+def _edit(plan_dir, fn, file="plan.json", *, reseal=True):
+    """Edit one JSON file of the plan; for a listed file also update plan.json's digest
+    (unless ``reseal`` is False), so the edit reaches the check behind the digest check."""
     p = plan_dir / file
     d = json.loads(p.read_text())
     fn(d)
     p.write_text(json.dumps(d))
+    if file != "plan.json" and reseal:
+        _edit(plan_dir, lambda i: i["files"].update({file: digest(p.read_bytes())}))
 
 
 def test_missing_directory_and_index(tmp_path):
@@ -160,3 +166,101 @@ def test_read_separation_bad_timing_names_the_field(tmp_path, plan):
     (root / SEPARATION).write_text(json.dumps(doc))
     with pytest.raises(InputError, match=r"separation.json: timing.uav1: must be increasing"):
         read_separation(read_plan_dir(root))
+
+
+# -- the plan's files belong together; every quantity goes through the input policy ----------
+
+def test_files_are_listed_with_their_digests(plan_dir):
+    """plan.json lists mission.yaml and each vehicle's files with their SHA-256."""
+    files = json.loads((plan_dir / "plan.json").read_text())["files"]
+    assert set(files) == {"mission.yaml", "uav1/trajectory.json", "uav1/path.csv",
+                          "uav2/trajectory.json", "uav2/path.csv"}
+    for rel, want in files.items():
+        assert want == "sha256:" + hashlib.sha256((plan_dir / rel).read_bytes()).hexdigest()
+
+
+@pytest.mark.parametrize("rel", ["mission.yaml", "uav1/trajectory.json", "uav2/path.csv"])
+def test_a_deleted_file_is_refused(plan_dir, rel):
+    """A file of the plan deleted (the mission, a trajectory, a path) is refused naming it;
+    a deleted mission.yaml or path.csv used to be read as 'no mission' / 'no path'."""
+    (plan_dir / rel).unlink()
+    with pytest.raises(InputError, match=rf"files\.{rel}: must be present"):
+        read_plan_dir(plan_dir)
+
+
+def test_another_missions_file_is_refused(plan_dir, tmp_path):
+    """The mission file of another mission copied in is refused as not this plan's; so is a
+    mission.yaml added to a plan made without one, and any edited file."""
+    other = (plan_dir / "mission.yaml").read_text().replace("fixture-two-uav", "other-mission")
+    (plan_dir / "mission.yaml").write_text(other)
+    with pytest.raises(InputError, match=r"mission.yaml: must be the file plan.json lists"):
+        read_plan_dir(plan_dir)
+    bare = write_plan_dir(tmp_path / "bare", dataclasses.replace(two_vehicle_plan(),
+                                                                 mission_text=None))
+    read_plan_dir(bare)
+    (bare / "mission.yaml").write_text(other)
+    with pytest.raises(InputError, match=r"mission.yaml: must be listed in plan.json"):
+        read_plan_dir(bare)
+
+
+def test_a_resealed_foreign_mission_is_refused_by_name(plan_dir):
+    """Even with its digest updated, another mission's file must carry this plan's name."""
+    p = plan_dir / "mission.yaml"
+    p.write_text(p.read_text().replace("fixture-two-uav", "other-mission"))
+    _edit(plan_dir, lambda i: i["files"].update({"mission.yaml": digest(p.read_bytes())}))
+    with pytest.raises(InputError, match=r"plan.json: mission must be 'other-mission'"):
+        read_plan_dir(plan_dir)
+
+
+def test_an_unlisted_trajectory_is_refused(plan_dir):
+    """A vehicle's trajectory must be one of the listed files."""
+    _edit(plan_dir, lambda i: i["files"].pop("uav2/trajectory.json"))
+    with pytest.raises(InputError, match=r"vehicles\.uav2\.trajectory: must be a file listed"):
+        read_plan_dir(plan_dir)
+
+
+def test_missing_file_list_is_refused(plan_dir):
+    """A plan.json without its list of files cannot say what belongs together: refused."""
+    _edit(plan_dir, lambda i: i.pop("files"))
+    with pytest.raises(InputError, match=r"plan.json: files: must list every file"):
+        read_plan_dir(plan_dir)
+
+
+@pytest.mark.parametrize("edit, field", [
+    (lambda v: v.update(speed_mps=1e308), "vehicles.uav1.speed_mps: must be in [1, 300] m/s"),
+    (lambda v: v.update(speed_mps=10**400), "vehicles.uav1.speed_mps: must be a number a float"),
+    (lambda v: v.update(time_budget_s=1e308), "vehicles.uav1.time_budget_s: must be in"),
+    (lambda v: v["sub_goals"][0].update(north_m=1e154), "sub_goals[0].north_m: must be in"),
+    (lambda v: v["sub_goals"][0].update(arrival_s=-1.0), "sub_goals[0].arrival_s: must be in"),
+    (lambda v: v["sub_goals"][0].update(target="../x"), "sub_goals[0].target: must be an id"),
+    (lambda v: v["sub_goals"][0].update(location=10**12), "sub_goals[0].location: must be an"),
+    (lambda v: v.update(goal={"north_m": 0.0, "east_m": 1e308}), "goal.east_m: must be in"),
+    (lambda v: v["airframe_parameters"].update(max_bank_deg=1e308),
+     "airframe_parameters.max_bank_deg: must be in"),
+    (lambda v: v["airframe_parameters"].update(max_roll_rate_dps=1e-9),
+     "airframe_parameters.max_roll_rate_dps: must be in"),
+    (lambda v: v.update(length_m=1.0), "vehicles.uav1.length_m: must equal the trajectory's"),
+    (lambda v: v.update(duration_s=1e308), "vehicles.uav1.duration_s: must be in"),
+    (lambda v: v.update(airframe="x" * 100), "vehicles.uav1.airframe: must be a printable"),
+])
+def test_out_of_range_quantities_in_plan_json_are_refused(tmp_path, plan, edit, field):
+    """Every quantity plan.json carries goes through the input policy (io/limits.py)."""
+    no_mission = write_plan_dir(tmp_path / "p", dataclasses.replace(plan, mission_text=None))
+    _edit(no_mission, lambda d: edit(d["vehicles"]["uav1"]))
+    with pytest.raises(InputError) as exc:
+        read_plan_dir(no_mission)
+    assert field in str(exc.value)
+
+
+@pytest.mark.parametrize("edit, field", [
+    (lambda d: d.update(planning_seconds=1e308), "planning_seconds: must be in"),
+    (lambda d: d.update(target="../../x"), "plan.json: target: must be an id"),
+    (lambda d: d.update(mission="a\nb"), "plan.json: mission: must be a printable"),
+    (lambda d: d["vehicles"].update({"../up": d["vehicles"]["uav1"]}), "vehicles.../up: must"),
+])
+def test_out_of_range_plan_fields_are_refused(plan_dir, edit, field):
+    """The plan-wide fields too: times in range, ids that are names, labels on one line."""
+    _edit(plan_dir, edit)
+    with pytest.raises(InputError) as exc:
+        read_plan_dir(plan_dir)
+    assert field in str(exc.value)

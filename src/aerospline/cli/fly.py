@@ -116,6 +116,7 @@ def collect_trajectories(inputs: list[str]) -> tuple[dict[str, Trajectory], Path
     Raises InputError for a missing path, a folder with no trajectory, or a duplicate vehicle.
     """
     found: dict[str, Path] = {}
+    planned: dict[str, Trajectory] = {}  # read (and checked) with their plan folder
     mission = None
 
     def add(name: str, path: Path) -> None:
@@ -126,7 +127,16 @@ def collect_trajectories(inputs: list[str]) -> tuple[dict[str, Trajectory], Path
 
     for raw in inputs:
         p = Path(raw)
-        if p.is_dir():
+        if p.is_dir() and (p / "plan.json").is_file():
+            from aerospline.io.plan_dir import MISSION, read_plan_dir
+
+            plan = read_plan_dir(p)  # its files must belong together (plan.json's digests)
+            for vid, vp in plan.vehicles.items():
+                add(vid, p / "plan.json")
+                planned[vid] = vp.trajectory
+            if mission is None and plan.mission_text is not None:
+                mission = p / MISSION
+        elif p.is_dir():
             files = sorted(p.glob("*/trajectory.json"))
             tops = sorted(p.glob(f"*{_SUFFIX}"))
             if not files and not tops:
@@ -146,6 +156,9 @@ def collect_trajectories(inputs: list[str]) -> tuple[dict[str, Trajectory], Path
                              f"such file or folder")
     trajs = {}
     for name, f in found.items():
+        if name in planned:
+            trajs[name] = planned[name]
+            continue
         try:
             trajs[name] = read_trajectory(f)
         except InputError as exc:

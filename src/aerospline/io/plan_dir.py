@@ -17,8 +17,10 @@ timing each vehicle flies; :func:`read_separation` reads it back for ``aerosplin
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -26,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from aerospline.errors import InputError
+from aerospline.io import limits
 from aerospline.io.path_csv import read_path_csv, write_path_csv
 from aerospline.io.run_dir import inside, write_json
 from aerospline.io.trajectory_json import trajectory_from_dict, trajectory_to_dict
@@ -45,6 +48,11 @@ SEPARATION = "separation.json"
 SEPARATION_FORMAT = "aerospline.separation/1"
 #: Largest distance between a sub-goal and the end of the piece said to end at it, m.
 SUB_GOAL_TOL_M = 25.0
+#: Relative tolerance of plan.json's ``length_m`` / ``duration_s`` against its trajectory.
+STATED_REL_TOL = 1e-6
+#: Most sub-goals of one vehicle (one per target location at most).
+MAX_SUB_GOALS = limits.MAX_TARGETS * limits.MAX_LOCATIONS
+_DIGEST_RE = re.compile(r"sha256:[0-9a-f]{64}")
 
 
 @dataclass(frozen=True)
@@ -93,38 +101,95 @@ class Plan:
 
 
 # -- reading -----------------------------------------------------------------------------------
-def _number(d: Mapping, key: str, where: str, *, positive: bool = False,
+def _number(d: Mapping, key: str, where: str, rng: str | None, *,
             optional: bool = False) -> float | None:
+    """``d[key]`` under the input policy's range ``rng`` (io/limits.py); None when optional."""
     v = d.get(key)
     if v is None and optional:
         return None
-    ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-    if not ok or (positive and not v > 0):
-        must = "a finite number > 0" if positive else "a finite number"
-        raise InputError(f"{where}.{key}: must be {must}, got {v!r}")
-    return float(v)
+    return limits.check_number(v, f"{where}.{key}", rng)
 
 
 def _point(d, where: str) -> np.ndarray:
     if not isinstance(d, Mapping):
-        raise InputError(f"{where}: must be an object with north_m and east_m, got {d!r}")
-    return np.array([_number(d, "north_m", where), _number(d, "east_m", where)])
+        raise InputError(f"{where}: must be an object with north_m and east_m, got "
+                         f"{limits.got(d)}")
+    return np.array([_number(d, "north_m", where, "coordinate_m"),
+                     _number(d, "east_m", where, "coordinate_m")])
 
 
-def _load_json(path: Path) -> dict:
-    if not path.is_file():
-        raise InputError(f"{path}: must be an existing file, got no such file")
-    try:
-        d = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise InputError(f"{path}: must be valid JSON, got {exc}") from None
+def _json_object(text: str, where: str) -> dict:
+    d = limits.load_json_text(text, where)
     if not isinstance(d, dict):
-        raise InputError(f"{path}: must hold a JSON object, got {type(d).__name__}")
+        raise InputError(f"{where}: must hold a JSON object, got {type(d).__name__}")
     return d
+
+
+def _load_json(path: Path, kind: str = "plan") -> dict:
+    return _json_object(limits.read_text(path, str(path), kind), str(path))
+
+
+def digest(data: bytes) -> str:
+    """``sha256:<hex>`` of ``data``: how plan.json's ``files`` records each file."""
+    return "sha256:" + hashlib.sha256(data).hexdigest()
+
+
+#: Size class (limits.MAX_BYTES) of each kind of file a plan folder holds.
+def _kind(rel: str) -> str:
+    if rel == MISSION:
+        return "mission"
+    return "path" if rel.endswith(".csv") else "trajectory"
+
+
+def _verified_files(root: Path, index: Path, d: Mapping) -> dict[str, str]:
+    """plan.json's ``files``: every file it lists present, inside the folder and unchanged.
+
+    Returns relative name -> text. The plan's files belong together only as written: a file
+    deleted, edited or copied in from another plan (another mission's mission.yaml) is refused
+    naming it.
+    """
+    files = d.get("files")
+    if not isinstance(files, Mapping) or not files:
+        raise InputError(f"{index}: files: must list every file of the plan with its SHA-256 "
+                         f"digest (written by aerospline plan), got {limits.got(files)}")
+    limits.check_count(len(files), f"{index}: files", 2 * limits.MAX_VEHICLES + 1, lo=1,
+                       what="files")
+    texts = {}
+    for rel, want in files.items():
+        field = f"{index}: files.{rel}"
+        path = inside(root, rel, field=field)
+        if not (isinstance(want, str) and _DIGEST_RE.fullmatch(want)):
+            raise InputError(f"{field}: must be 'sha256:' and 64 hex digits, got "
+                             f"{limits.got(want)}")
+        if not path.is_file():
+            raise InputError(f"{field}: must be present (plan.json lists it), got no such "
+                             f"file")
+        text = limits.read_text(path, str(path), _kind(rel))
+        have = digest(text.encode("utf-8"))
+        if have != want:
+            raise InputError(f"{path}: must be the file plan.json lists ({want[:19]}...), got "
+                             f"a different file ({have[:19]}...): edited, or copied from "
+                             f"another plan")
+        texts[rel] = text
+    if MISSION not in files and (root / MISSION).exists():
+        raise InputError(f"{root / MISSION}: must be listed in plan.json's files (this plan "
+                         f"was made without a mission file), got an unlisted file")
+    return texts
+
+
+def _listed(texts: Mapping[str, str], rel: str, field: str) -> str:
+    if rel not in texts:
+        raise InputError(f"{field}: must be a file listed in plan.json's files, got "
+                         f"{limits.got(rel)}")
+    return texts[rel]
 
 
 _AIRFRAME_KEYS = ("speed_mps", "min_speed_mps", "max_speed_mps", "max_bank_deg",
                   "max_roll_rate_dps", "roll_time_constant_s", "roll_control_derivative")
+
+
+_AIRFRAME_RANGES = ("airspeed_mps", "airspeed_mps", "airspeed_mps", "bank_deg",
+                    "roll_rate_dps", "roll_time_constant_s")
 
 
 def _airframe_to_dict(af: Airframe) -> dict:
@@ -143,10 +208,11 @@ def _airframe(name: str, params, mission, vid: str, where: str) -> Airframe:
         if not isinstance(params, Mapping) or set(params) - set(_AIRFRAME_KEYS):
             raise InputError(f"{where}.airframe_parameters: must be an object with keys "
                              f"{list(_AIRFRAME_KEYS)}, got {params!r}")
-        num = {k: _number(params, k, f"{where}.airframe_parameters", positive=True)
-               for k in _AIRFRAME_KEYS[:-1]}
-        lda = _number(params, "roll_control_derivative", f"{where}.airframe_parameters",
-                      positive=True, optional=True)
+        w = f"{where}.airframe_parameters"
+        num = {k: _number(params, k, w, rng) for k, rng in zip(
+            _AIRFRAME_KEYS[:-1], _AIRFRAME_RANGES, strict=True)}
+        lda = _number(params, "roll_control_derivative", w, "roll_control_derivative",
+                      optional=True)
         try:
             return Airframe(name, num["speed_mps"], num["min_speed_mps"], num["max_speed_mps"],
                             math.radians(num["max_bank_deg"]),
@@ -160,41 +226,39 @@ def _airframe(name: str, params, mission, vid: str, where: str) -> Airframe:
         raise InputError(f"{where}.{exc}") from None
 
 
-def _vehicle(root: Path, vid: str, d, where: str, mission) -> VehiclePlan:
+def _vehicle(root: Path, vid: str, d, where: str, mission,
+             texts: Mapping[str, str]) -> VehiclePlan:
     if not isinstance(d, Mapping):
-        raise InputError(f"{where}: must be an object, got {d!r}")
-    name = d.get("airframe", "rascal")
-    if not isinstance(name, str) or not name:
-        raise InputError(f"{where}.airframe: must be an airframe name, got {name!r}")
+        raise InputError(f"{where}: must be an object, got {limits.got(d)}")
+    name = limits.check_label(d.get("airframe", "rascal"), f"{where}.airframe")
     airframe = _airframe(name, d.get("airframe_parameters"), mission, vid, where)
-    speed = _number(d, "speed_mps", where, positive=True)
-    budget = _number(d, "time_budget_s", where, positive=True, optional=True)
+    speed = _number(d, "speed_mps", where, "airspeed_mps")
+    budget = _number(d, "time_budget_s", where, "budget_s", optional=True)
     raw_sg = d.get("sub_goals", [])
     if not isinstance(raw_sg, list):
-        raise InputError(f"{where}.sub_goals: must be a list, got {raw_sg!r}")
+        raise InputError(f"{where}.sub_goals: must be a list, got {limits.got(raw_sg)}")
+    limits.check_count(len(raw_sg), f"{where}.sub_goals", MAX_SUB_GOALS, what="sub-goals")
     visits = []
     for k, sg in enumerate(raw_sg):
         w = f"{where}.sub_goals[{k}]"
         pos = _point(sg, w)
-        sid = sg.get("id", f"sg{k}")
-        if not isinstance(sid, str):
-            raise InputError(f"{w}.id: must be a string, got {sid!r}")
+        sid = limits.check_label(sg.get("id", f"sg{k}"), f"{w}.id")
         target = sg.get("target")
-        if target is not None and not isinstance(target, str):
-            raise InputError(f"{w}.target: must be a target id, got {target!r}")
+        if target is not None:
+            limits.check_id(target, f"{w}.target")
         loc = sg.get("location")
-        if loc is not None and not (isinstance(loc, int) and not isinstance(loc, bool)
-                                    and loc >= 1):
-            raise InputError(f"{w}.location: must be a location number >= 1, got {loc!r}")
+        if loc is not None:
+            loc = limits.check_int(loc, f"{w}.location", 1, limits.MAX_LOCATIONS)
         visits.append(SubGoalVisit(target, None if loc is None else loc - 1, pos,
-                                   _number(sg, "arrival_s", w), sid))
+                                   _number(sg, "arrival_s", w, "time_s"), sid))
     goal = d.get("goal")
     goal_ne = None if goal is None else _point(goal, f"{where}.goal")
     rel = d.get("trajectory", f"{vid}/trajectory.json")
     if not isinstance(rel, str):
-        raise InputError(f"{where}.trajectory: must be a relative file name, got {rel!r}")
+        raise InputError(f"{where}.trajectory: must be a relative file name, got "
+                         f"{limits.got(rel)}")
     tpath = inside(root, rel, field=f"{where}.trajectory")
-    td = _load_json(tpath)
+    td = _json_object(_listed(texts, rel, f"{where}.trajectory"), str(tpath))
     try:
         traj = trajectory_from_dict(td)
     except InputError as exc:
@@ -202,14 +266,22 @@ def _vehicle(root: Path, vid: str, d, where: str, mission) -> VehiclePlan:
     if abs(traj.speed_mps - speed) > 1e-6 * speed:
         raise InputError(f"{tpath}: speed_mps must equal plan.json's {speed} m/s, got "
                          f"{traj.speed_mps}")
+    for key, have, unit in (("length_m", traj.length_m, "m"),
+                            ("duration_s", traj.duration_s, "s")):
+        stated = _number(d, key, where, "time_s" if unit == "s" else None,
+                         optional=True)
+        if stated is not None and abs(stated - have) > STATED_REL_TOL * max(have, 1.0):
+            raise InputError(f"{where}.{key}: must equal the trajectory's {have:.6g} {unit} "
+                             f"({rel}), got {stated:g}")
     idx = td.get("sub_goal_pieces", [])
     m = len(traj.pieces)
     if not (isinstance(idx, list) and all(isinstance(j, int) and not isinstance(j, bool)
                                           for j in idx)):
-        raise InputError(f"{tpath}: sub_goal_pieces must be a list of piece indices, got {idx!r}")
+        raise InputError(f"{tpath}: sub_goal_pieces must be a list of piece indices, got "
+                         f"{limits.got(idx)}")
     if any(not 0 <= j < m for j in idx) or any(b <= a for a, b in zip(idx, idx[1:], strict=False)):
         raise InputError(f"{tpath}: sub_goal_pieces must increase within [0, {m - 1}], "
-                         f"got {idx}")
+                         f"got {limits.got(idx)}")
     if len(idx) != len(visits):
         raise InputError(f"{tpath}: sub_goal_pieces must hold one index per sub-goal "
                          f"({len(visits)}), got {len(idx)}")
@@ -218,20 +290,35 @@ def _vehicle(root: Path, vid: str, d, where: str, mission) -> VehiclePlan:
         if gap > SUB_GOAL_TOL_M:
             raise InputError(f"{tpath}: sub_goal_pieces[{k}] = {j} must end at sub-goal "
                              f"{sg.id!r} (within {SUB_GOAL_TOL_M:g} m), got {gap:.1f} m away")
+    vid_in_file = td.get("vehicle_id", vid)
+    if vid_in_file != vid:
+        raise InputError(f"{tpath}: vehicle_id must be {vid!r} (plan.json's vehicle), got "
+                         f"{limits.got(vid_in_file)}")
     path = None
     prel = d.get("path", f"{vid}/path.csv")
-    if isinstance(prel, str) and inside(root, prel, field=f"{where}.path").is_file():
+    if prel is not None:
+        if not isinstance(prel, str):
+            raise InputError(f"{where}.path: must be a relative file name or null, got "
+                             f"{limits.got(prel)}")
+        ppath = inside(root, prel, field=f"{where}.path")
+        _listed(texts, prel, f"{where}.path")
         try:
-            path = read_path_csv(root / prel)
+            path = read_path_csv(ppath)
         except InputError as exc:
-            raise InputError(f"{root / prel}: {exc}") from None
+            raise InputError(f"{ppath}: {exc}") from None
     traj = traj.with_marks(Mark(j, v) for j, v in zip(idx, visits, strict=True))
     return VehiclePlan(vid, airframe, traj, budget if budget is not None else math.inf,
                        goal_ne, path)
 
 
+_KNOWN = {"format", "mission", "target", "planning_seconds", "vehicles", "files"}
+
+
 def read_plan_dir(path) -> Plan:
     """Read a plan directory (docs/plan-format.md); InputError naming the file and field.
+
+    Every quantity plan.json carries goes through the input policy (io/limits.py), and the
+    files must be the ones plan.json's ``files`` lists, unchanged (SHA-256).
 
     >>> read_plan_dir("/nonexistent")  # doctest: +ELLIPSIS
     Traceback (most recent call last):
@@ -247,23 +334,34 @@ def read_plan_dir(path) -> Plan:
         raise InputError(f"{path}: must be a plan directory holding {INDEX}, got none")
     d = _load_json(index)
     if d.get("format") != FORMAT:
-        raise InputError(f"{index}: format must be {FORMAT!r}, got {d.get('format')!r}")
+        raise InputError(f"{index}: format must be {FORMAT!r}, got {limits.got(d.get('format'))}")
     vehicles = d.get("vehicles")
     if not isinstance(vehicles, dict) or not vehicles:
-        raise InputError(f"{index}: vehicles must be a non-empty object, got {vehicles!r}")
+        raise InputError(f"{index}: vehicles must be a non-empty object, got "
+                         f"{limits.got(vehicles)}")
+    limits.check_count(len(vehicles), f"{index}: vehicles", limits.MAX_VEHICLES, lo=1,
+                       what="vehicles")
+    for vid in vehicles:
+        limits.check_id(vid, f"{index}: vehicles.{vid}")
+    name = limits.check_label(d.get("mission", root.name), f"{index}: mission")
+    target = d.get("target")
+    if target is not None:
+        limits.check_id(target, f"{index}: target")
+    secs = d.get("planning_seconds")
+    secs = 0.0 if secs is None else limits.check_number(secs, f"{index}: planning_seconds",
+                                                        "time_s")
+    texts = _verified_files(root, index, d)
+    text = texts.get(MISSION)
     mpath = root / MISSION
-    text = mpath.read_text(encoding="utf-8") if mpath.is_file() else None
     mission = _mission(text, mpath)
+    if mission is not None and mission.name != name:
+        raise InputError(f"{index}: mission must be {mission.name!r} (the name in "
+                         f"{MISSION}), got {name!r}")
     out = {}
     for vid, vd in vehicles.items():
-        out[vid] = _vehicle(root, vid, vd, f"{index}: vehicles.{vid}", mission)
-    name = d.get("mission", root.name)
-    target = d.get("target")
-    secs = d.get("planning_seconds", 0.0)
-    known = {"format", "mission", "target", "planning_seconds", "vehicles"}
-    return Plan(str(name), None if target is None else str(target), out,
-                float(secs) if isinstance(secs, (int, float)) else 0.0, text, root,
-                {k: v for k, v in d.items() if k not in known})
+        out[vid] = _vehicle(root, vid, vd, f"{index}: vehicles.{vid}", mission, texts)
+    return Plan(name, target, out, secs, text, root,
+                {k: v for k, v in d.items() if k not in _KNOWN})
 
 
 def _mission(text: str | None, where: Path):
@@ -287,15 +385,18 @@ def write_plan_dir(path, plan: Plan) -> Path:
     root.mkdir(parents=True, exist_ok=True)
     index = {"format": FORMAT, "mission": plan.mission_name, "target": plan.target,
              "planning_seconds": plan.planning_seconds, "vehicles": {}}
+    files: dict[str, str] = {}
     for vid, vp in plan.vehicles.items():
         inside(root, vid, field="vehicle id").mkdir(exist_ok=True)
         tfile, pfile = f"{vid}/trajectory.json", f"{vid}/path.csv"
         td = trajectory_to_dict(vp.trajectory, sub_goal_pieces=[int(j) for j in
                                                                 vp.sub_goal_pieces],
                                 vehicle_id=vid)
-        (root / tfile).write_text(json.dumps(td, indent=1) + "\n")
+        (root / tfile).write_text(json.dumps(td, indent=1) + "\n", encoding="utf-8")
+        files[tfile] = digest((root / tfile).read_bytes())
         if vp.path_ne_m is not None:
             write_path_csv(vp.path_ne_m, root / pfile)
+            files[pfile] = digest((root / pfile).read_bytes())
         index["vehicles"][vid] = {
             "airframe": vp.airframe.name,
             "airframe_parameters": _airframe_to_dict(vp.airframe),
@@ -310,10 +411,12 @@ def write_plan_dir(path, plan: Plan) -> Path:
             "trajectory": tfile,
             "path": pfile if vp.path_ne_m is not None else None,
         }
-    index.update(plan.extra)
-    write_json(root / INDEX, index)
+    index.update({k: v for k, v in plan.extra.items() if k not in _KNOWN})
     if plan.mission_text is not None:
         (root / MISSION).write_text(plan.mission_text, encoding="utf-8")
+        files[MISSION] = digest((root / MISSION).read_bytes())
+    index["files"] = files
+    write_json(root / INDEX, index)
     return root
 
 
