@@ -474,3 +474,43 @@ def test_plan_folder_whose_files_do_not_belong_together_is_refused(tmp_path, cap
     out = tmp_path / "out"
     refused([command, d, "-o", out], capsys, field)
     assert not out.exists()
+
+
+# -- gusts: wind + gust below every vehicle's minimum airspeed ---------------------------------
+
+@pytest.mark.parametrize("gust", [12.0, 30.0, 50.0])
+def test_mission_gust_that_leaves_a_vehicle_unflyable_is_refused(tmp_path, capsys, gust):
+    """wind 4 m/s + gust must stay below the 16 m/s minimum airspeed: 12, 30 and 50 m/s gusts
+    used to pass (the gust range alone allows 50 m/s)."""
+    p = mission_with(tmp_path, lambda d: d["wind"].__setitem__("gust_mps", gust))
+    line = refused(["plan", p, "-o", tmp_path / "o", "--no-plot"], capsys, "wind.gust_mps")
+    assert "must be in [0, 12) m/s" in line and "minimum airspeed 16 m/s" in line
+    assert not (tmp_path / "o").exists()
+
+
+def test_mission_gust_below_the_bound_is_accepted():
+    """Just inside the bound the mission loads."""
+    doc = copy.deepcopy(MISSION)
+    doc["wind"]["gust_mps"] = 11.9
+    assert load_mission(doc).wind.gust_mps == 11.9
+
+
+@pytest.mark.parametrize("command, argv", [
+    ("simulate", ["--gust", "12"]),  # fixture: wind 5 m/s, Rascal minimum 17 m/s
+    ("simulate", ["--wind", "10@90", "--gust", "7"]),
+    ("fly", ["--gust", "30"]),
+])
+def test_gust_option_that_leaves_a_vehicle_unflyable_is_refused(tmp_path, capsys, command,
+                                                                argv):
+    """``--gust`` of simulate and fly: wind + gust below each vehicle's minimum airspeed."""
+    d = _fixture_plan(tmp_path)
+    line = refused([command, d, "-o", tmp_path / "o", *argv], capsys, "--gust")
+    assert "minimum airspeed 17 m/s" in line
+    assert not (tmp_path / "o").exists()
+
+
+def test_check_gust_margin_beyond_the_minimum_airspeed_is_refused(tmp_path, capsys):
+    """``check --gust``: the margin must leave the airframe flyable too (Rascal: 17 m/s)."""
+    d = _fixture_plan(tmp_path)
+    refused(["check", d / "uav1" / "trajectory.json", "--wind", "5@0", "--gust", "12"], capsys,
+            "--gust: must be in [0, 12) m/s")

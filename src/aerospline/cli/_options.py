@@ -107,3 +107,15 @@ def below_airspeed(wind_mps: float, airspeed_mps: float, field: str = "--wind") 
     if not wind_mps < airspeed_mps:
         raise InputError(f"{field}: must be below the airspeed ({airspeed_mps:g} m/s): a wind "
                          f"at or above it leaves no ground speed upwind, got {wind_mps:g} m/s")
+
+
+def gust_flyable(wind, airframes, *, gust_option: float | None) -> None:
+    """The simulator wind's gust must leave every vehicle flyable (limits.check_gust).
+
+    ``wind`` is a :class:`~aerospline.sim.simulate.WindModel`; ``airframes`` maps vehicle names
+    to airframes. The refusal names ``--gust`` when the option set the gust, else the mission
+    file's ``wind.gust_mps``.
+    """
+    limits.check_gust(math.hypot(*wind.mean_ne_mps), float(wind.gust_std_mps),
+                      {n: a.min_speed_mps for n, a in airframes.items()},
+                      "--gust" if gust_option is not None else "wind.gust_mps")

@@ -14,6 +14,7 @@ import math
 
 from aerospline.cli import _options
 from aerospline.errors import InputError
+from aerospline.io import limits
 from aerospline.io.trajectory_json import read_trajectory
 from aerospline.model.airframe import PRESETS, airframe_preset
 from aerospline.spline.feasibility import FeasibilityReport, LimitKind, check_feasibility
@@ -185,6 +186,7 @@ def run(args) -> int:
     if not (math.isfinite(args.gust) and args.gust >= 0):
         raise InputError(f"--gust: must be a finite number >= 0 m/s, got {args.gust!r}")
     traj = read_trajectory(args.trajectory, speed_mps=args.speed)
+    limits.check_gust(speed, float(args.gust), {args.airframe: airframe.min_speed_mps}, "--gust")
     wind = wind_vector(speed, from_rad) if speed > 0 else None
     rep = check_feasibility(traj, airframe, wind_ne_mps=wind, gust_mps=float(args.gust))
     if args.json:

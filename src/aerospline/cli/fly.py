@@ -231,6 +231,12 @@ def run(args) -> int:
                              mission.wind if mission is not None else None)
     configs = aircraft_per_vehicle(trajs, mission, airframe=args.airframe,
                                    aircraft=args.aircraft, root_dir=args.jsbsim_root)
+    from aerospline.cli import _options
+
+    airframes = {name: c.airframe for name, c in configs.items()}
+    _options.below_airspeed(math.hypot(*wind.mean_ne_mps),
+                            min(a.speed_mps for a in airframes.values()))
+    _options.gust_flyable(wind, airframes, gust_option=args.gust)
     for name in ("capture", "max_rms", "max_cross_track", "altitude"):
         v = getattr(args, name)
         if not (math.isfinite(v) and v >= 0):

@@ -215,6 +215,8 @@ def run(args) -> int:
         raise InputError("plan: must hold at least one vehicle with a trajectory, got none")
     wind = _wind(args, mission)
     _options.below_airspeed(math.hypot(*wind.mean_ne_mps), min(a.speed_mps for a in airframes))
+    _options.gust_flyable(wind, {n: a for n, a in zip(names, airframes, strict=True)},
+                          gust_option=args.gust)
     timing_wind = None if args.ground_speed_timing else wind.mean_ne_mps
     trajs, sgp = list(trajs), list(sgp)
     if recorded is not None:  # fly the plan as recorded: no second resolution

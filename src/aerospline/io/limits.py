@@ -40,7 +40,8 @@ from aerospline.errors import InputError
 
 __all__ = [
     "COORD_LIMIT_M", "ID_PATTERN", "LABEL_MAX_CHARS", "MAX_BYTES", "MAX_DEPTH", "MAX_NODES",
-    "RANGES", "Range", "check_coordinates", "check_count", "check_depth_json", "check_id",
+    "RANGES", "Range", "check_coordinates", "check_count", "check_depth_json", "check_gust",
+    "check_id",
     "check_int", "check_label", "check_number", "check_tree", "got", "limit", "load_json_text",
     "read_text",
 ]
@@ -192,6 +193,30 @@ def check_number(value: Any, field: str, rng: Range | str | None = None) -> floa
     if rng is not None and not rng.contains(v):
         raise InputError(f"{field}: {rng.must()}, got {got(value)}")
     return v
+
+
+def check_gust(wind_mps: float, gust_mps: float, min_airspeeds_mps, field: str) -> None:
+    """A gust must leave every vehicle flyable: wind + gust below each minimum airspeed.
+
+    ``gust_mps`` is the standard deviation of one gust component. With gusts (``gust_mps >
+    0``), an aircraft slowed to its minimum airspeed ``V_min`` for coordination keeps a ground
+    speed upwind only while ``wind + gust < V_min``; so the gust must lie in ``[0, V_min -
+    wind)`` for every vehicle (``min_airspeeds_mps``: vehicle name -> ``V_min`` in m/s). Calm
+    gusts (0) leave the rule to the wind's own check (below the cruise airspeed).
+
+    >>> check_gust(5.0, 30.0, {"uav1": 17.0}, "wind.gust_mps")  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    aerospline.errors.InputError: wind.gust_mps: must be in [0, 12) m/s (wind 5 m/s + gust ...
+    """
+    if not gust_mps > 0:
+        return
+    for name, v_min in min_airspeeds_mps.items():
+        if not wind_mps + gust_mps < v_min:
+            room = max(v_min - wind_mps, 0.0)
+            raise InputError(f"{field}: must be in [0, {_fmt(room)}) m/s (wind {_fmt(wind_mps)} "
+                             f"m/s + gust below {name}'s minimum airspeed {_fmt(v_min)} m/s), "
+                             f"got {_fmt(gust_mps)}")
 
 
 def check_int(value: Any, field: str, lo: int, hi: int) -> int:

@@ -663,6 +663,11 @@ class _Builder:
             _fail("wind.speed_mps", f"must be below the airspeed of {v.id} "
                   f"({_fmt(airframe.speed_mps)} m/s): a wind at or above the airspeed leaves "
                   "no ground speed upwind", _fmt(wind))
+        try:
+            limits.check_gust(wind, self.doc.wind.gust_mps,
+                              {v.id: airframe.min_speed_mps}, "wind.gust_mps")
+        except InputError as exc:
+            raise MissionFileError([str(exc)]) from None
         if goal is not None:
             straight_m = float(np.hypot(*(goal - start)))
             need_s = straight_m / (airframe.max_speed_mps + wind)
