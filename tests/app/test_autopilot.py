@@ -167,10 +167,10 @@ def test_bank_tracking_speed_change_and_loiter(autopilot):
 
 @pytest.mark.parametrize("argv, first", [
     (["--vehicle", "uav9"], "--vehicle: must be one of ['uav1', 'uav2'], got 'uav9'"),
-    (["--vehicle", "uav1", "--time-scale", "0"], "--time-scale: must be a number (0, 1000]"),
+    (["--vehicle", "uav1", "--time-scale", "0"], "--time-scale: must be in (0, 1000]"),
     (["--vehicle", "uav1", "--gcs", "udp:localhost"], "--gcs: must be udp:HOST:PORT"),
     (["--vehicle", "uav1", "--outage", "5-2"], "--outage: must be START-END"),
-    (["--vehicle", "uav1", "--loss", "1.5"], "--loss: must be a number [0, 1]"),
+    (["--vehicle", "uav1", "--loss", "1.5"], "--loss: must be in [0, 1]"),
 ])
 def test_bad_input_is_one_line_and_exit_2(argv, first, capsys, tmp_path):
     from aerospline.cli import main

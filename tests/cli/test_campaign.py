@@ -242,10 +242,10 @@ def test_bad_vary_is_a_clear_error(tmp_path, capsys, vary, names):
 
 
 @pytest.mark.parametrize("argv, names", [
-    (["--runs", "0"], "--runs: must be >= 1"),
-    (["--runs", "2", "--lose-vehicle", "1.5"], "--lose-vehicle: must be a probability"),
+    (["--runs", "0"], "--runs: must be an integer in [1, 1000000]"),
+    (["--runs", "2", "--lose-vehicle", "1.5"], "--lose-vehicle: must be in [0, 1]"),
     (["--runs", "2", "--lose-vehicle", "0.5", "--lose-window", "9"], "--lose-window"),
-    (["--runs", "2", "--workers", "0"], "--workers: must be >= 1"),
+    (["--runs", "2", "--workers", "0"], "--workers: must be an integer in [1, 64]"),
 ])
 def test_bad_options_are_clear_errors(tmp_path, capsys, argv, names):
     """Bad --runs, --lose-vehicle, --lose-window and --workers exit 2 naming the option."""

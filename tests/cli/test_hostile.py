@@ -514,3 +514,54 @@ def test_check_gust_margin_beyond_the_minimum_airspeed_is_refused(tmp_path, caps
     d = _fixture_plan(tmp_path)
     refused(["check", d / "uav1" / "trajectory.json", "--wind", "5@0", "--gust", "12"], capsys,
             "--gust: must be in [0, 12) m/s")
+
+
+# -- options of the flying-system commands and of campaign: the same policy --------------------
+
+_FLYING = {
+    "autopilot": ["--vehicle", "uav1"],
+    "onboard": ["--vehicle", "uav1"],
+    "ground": ["--key-file", "k.key"],
+    "fleet": [],
+    "campaign": ["--runs", "2"],
+}
+
+
+@pytest.mark.parametrize("command, argv, field", [
+    *[(c, [opt, v], opt) for c in ("autopilot", "onboard", "ground", "fleet")
+      for opt in ("--time-scale",) for v in ("0", "1e308", "nan", "-1", "abc")],
+    *[(c, ["--epoch", v], "--epoch") for c in ("autopilot", "onboard", "ground")
+      for v in ("1e308", "-5", "inf")],
+    *[(c, ["--seed", v], "--seed") for c in ("autopilot", "onboard", "ground", "fleet",
+                                             "campaign")
+      for v in ("-1", "1.5", "10" * 200, "4294967296")],
+    *[(c, ["--loss", v], "--loss") for c in ("autopilot", "onboard") for v in ("1.5", "nan")],
+    *[(c, ["--loss", "0.99"], "--loss") for c in ("ground", "fleet")],
+    *[(c, ["--duration", v], "--duration") for c in ("autopilot", "onboard")
+      for v in ("0", "1e308")],
+    *[(c, ["--outage", v], "--outage") for c in ("autopilot", "onboard")
+      for v in ("5-2", "0-1e308", "a-b", "7")],
+    *[(c, ["--base-port", v], "--base-port") for c in ("onboard", "ground", "fleet")
+      for v in ("80", "70000", "1e3", "65530")],
+    ("autopilot", ["--sysid", "255"], "--sysid"),
+    ("autopilot", ["--sysid", "1.5"], "--sysid"),
+    ("onboard", ["--tick-rate", "1e308"], "--tick-rate"),
+    ("onboard", ["--tick-rate", "0.1"], "--tick-rate"),
+    ("fleet", ["--startup", "1e308"], "--startup"),
+    ("fleet", ["--kill", "uav1@1e308"], "--kill"),
+    ("campaign", ["--runs", "10" * 40], "--runs"),
+    ("campaign", ["--workers", "1000"], "--workers"),
+    ("campaign", ["--lose-vehicle", "nan"], "--lose-vehicle"),
+    ("campaign", ["--lose-vehicle", "0.5", "--lose-window", "0:1e308"], "--lose-window"),
+    ("campaign", ["--planner-time-limit", "1e-9"], "--planner-time-limit"),
+    ("campaign", ["--planner-time-limit", "1e308"], "--planner-time-limit"),
+    ("campaign", ["--seed", "4294967295"], "--seed"),  # the second run's seed overflows
+])
+def test_flying_system_and_campaign_options_out_of_range_are_refused(
+        tmp_path, capsys, monkeypatch, command, argv, field):
+    """campaign, autopilot, onboard, ground and fleet take their options through
+    cli/_options.py: one line naming the option and its range, exit 2, nothing written."""
+    monkeypatch.chdir(tmp_path)
+    line = refused([command, *_FLYING[command], *argv, "-o", tmp_path / "o"], capsys, field)
+    assert "must be" in line
+    assert not (tmp_path / "o").exists()

@@ -16,7 +16,8 @@ import sys
 from aerospline.errors import InputError
 from aerospline.io import limits
 
-__all__ = ["OneLineParser", "count", "number", "wind"]
+__all__ = ["OneLineParser", "count", "interval", "number", "port_block", "seed",
+           "wind"]
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -119,3 +120,47 @@ def gust_flyable(wind, airframes, *, gust_option: float | None) -> None:
     limits.check_gust(math.hypot(*wind.mean_ne_mps), float(wind.gust_std_mps),
                       {n: a.min_speed_mps for n, a in airframes.items()},
                       "--gust" if gust_option is not None else "wind.gust_mps")
+
+
+#: Most runs of one campaign (its rows fit a Parquet file of a few hundred MB).
+MAX_RUNS = 1_000_000
+#: Most local worker processes.
+MAX_WORKERS = 64
+#: Ports of the flying system: unprivileged, below 65536.
+PORT_MIN, PORT_MAX = 1024, 65535
+
+
+def interval(sep: str, *, strict: bool = True, names: tuple[str, str] = ("LO", "HI")):
+    """``LO<sep>HI`` mission seconds, both in the policy's ``time_s`` range and ``LO < HI``
+    (``LO <= HI`` when not ``strict``): outage and loss windows."""
+    rng = limits.RANGES["time_s"]
+    lo_name, hi_name = names
+    rel = "<" if strict else "<="
+
+    def parse(text: str) -> tuple[float, float]:
+        lo_text, found, hi_text = (text or "").partition(sep)
+        must = (f"must be {lo_name}{sep}{hi_name} mission seconds with {lo_name} and {hi_name} "
+                f"{rng.must()[len('must be '):]} and {lo_name} {rel} {hi_name}, got "
+                f"{limits.got(text)}")
+        try:
+            if not found:
+                raise ValueError
+            lo, hi = float(lo_text), float(hi_text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(must) from None
+        ok = rng.contains(lo) and rng.contains(hi) and (lo < hi if strict else lo <= hi)
+        if not ok:
+            raise argparse.ArgumentTypeError(must)
+        return lo, hi
+
+    parse.__name__ = "interval"
+    return parse
+
+
+def port_block(base: int, span: int, field: str = "--base-port") -> int:
+    """A first port ``base`` whose ports ``base .. base + span`` all lie below 65536."""
+    hi = PORT_MAX - span
+    if not PORT_MIN <= base <= hi:
+        raise InputError(f"{field}: must be an integer in [{PORT_MIN}, {hi}] (the ports up to "
+                         f"{span} above it), got {base}")
+    return base

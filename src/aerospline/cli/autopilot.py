@@ -19,44 +19,15 @@ Mission time = ``--time-scale`` x (wall time - ``--epoch``). Writes to ``-o DIR`
 from __future__ import annotations
 
 import json
-import math
 import sys
 import time
 from pathlib import Path
 
+from aerospline.cli import _options
 from aerospline.errors import InputError
 
 #: Default first port: the autopilot of the vehicle of index i listens on BASE + 10 i.
 DEFAULT_BASE_PORT = 14600
-
-
-def _number(text: str, field: str, *, lo: float | None = None, hi: float | None = None,
-            lo_open: bool = False) -> float:
-    try:
-        v = float(text)
-    except (TypeError, ValueError):
-        v = math.nan
-    ok = math.isfinite(v) and (lo is None or (v > lo if lo_open else v >= lo)) and \
-        (hi is None or v <= hi)
-    if not ok:
-        rng = f"{'(' if lo_open else '['}{lo}, {hi}]" if hi is not None else \
-            (f"> {lo}" if lo_open else f">= {lo}")
-        raise InputError(f"{field}: must be a number {rng}, got {text!r}")
-    return v
-
-
-def parse_outage(text: str) -> tuple[float, float]:
-    """``START-END`` mission seconds of an outage window."""
-    parts = text.split("-")
-    if len(parts) == 2:
-        try:
-            a, b = float(parts[0]), float(parts[1])
-            if math.isfinite(a) and math.isfinite(b) and 0 <= a < b:
-                return a, b
-        except ValueError:
-            pass
-    raise InputError(f"--outage: must be START-END mission seconds with 0 <= START < END, "
-                     f"got {text!r}")
 
 
 def register(subparsers) -> None:
@@ -69,7 +40,7 @@ def register(subparsers) -> None:
     p.add_argument("mission", nargs="?", default=None, metavar="MISSION",
                    help="mission file (default: the embedded default mission)")
     p.add_argument("--vehicle", required=True, metavar="ID", help="vehicle id in the mission")
-    p.add_argument("--sysid", default=None, metavar="N",
+    p.add_argument("--sysid", type=_options.count(1, 254), default=None, metavar="N",
                    help="MAVLink system id (default: 1 + the vehicle's index in the mission)")
     p.add_argument("--listen", default=None, metavar="udp:HOST:PORT",
                    help=f"signed companion link, bound here (default udp:127.0.0.1:"
@@ -81,21 +52,25 @@ def register(subparsers) -> None:
                    help="plain telemetry for a ground-control program (default "
                         "udp:127.0.0.1:14550, QGroundControl's)")
     p.add_argument("--no-gcs", action="store_true", help="send no ground-control telemetry")
-    p.add_argument("--time-scale", default="1", metavar="K",
+    p.add_argument("--time-scale", type=_options.number("time_scale"), default=1.0, metavar="K",
                    help="mission seconds per wall second (default 1)")
-    p.add_argument("--epoch", default=None, metavar="UNIX_S",
+    p.add_argument("--epoch", type=_options.number("epoch_s"), default=None, metavar="UNIX_S",
                    help="wall-clock UNIX time of mission time 0 (default: now)")
     p.add_argument("--key-file", default=None, metavar="FILE",
                    help="32-byte mission key, 64 hex digits (default: OUTPUT/mission.key, "
                         "written fresh with mode 0600 when missing)")
     p.add_argument("-o", "--output", default="autopilot", metavar="DIR",
                    help="output folder (default autopilot)")
-    p.add_argument("--seed", default="0", metavar="N", help="seed of the gusts (default 0)")
-    p.add_argument("--duration", default=None, metavar="S",
+    p.add_argument("--seed", type=_options.seed, default=0, metavar="N",
+                   help="seed of the gusts (default 0)")
+    p.add_argument("--duration", type=_options.number("time_s", lo_open=True), default=None,
+                   metavar="S",
                    help="stop at this mission time, s (default: run until stopped)")
-    p.add_argument("--loss", default="0", metavar="P",
+    p.add_argument("--loss", type=_options.number("probability"), default=0.0, metavar="P",
                    help="artificial packet loss on the companion link, in [0, 1]")
-    p.add_argument("--outage", action="append", default=[], metavar="START-END",
+    p.add_argument("--outage", type=_options.interval("-", names=("START", "END")),
+                   action="append", default=[],
+                   metavar="START-END",
                    help="companion link outage window, mission s (repeatable)")
     p.add_argument("--aircraft", default="model", choices=["model", "jsbsim"],
                    help="flight model: the planar Eqs. 1-5 model (default) or JSBSim's 6-DOF "
@@ -127,23 +102,15 @@ def build_setup(args):
     if mission.origin is None:
         raise InputError("MISSION.origin: must be given (the autopilot reports WGS-84 "
                          "positions), got none")
-    sysid = index + 1 if args.sysid is None else _number(args.sysid, "--sysid", lo=1, hi=254)
-    if sysid != int(sysid):
-        raise InputError(f"--sysid: must be an integer in [1, 254], got {args.sysid!r}")
-    scale = _number(args.time_scale, "--time-scale", lo=0, hi=1000, lo_open=True)
-    epoch = time.time() if args.epoch is None else _number(args.epoch, "--epoch", lo=0)
-    seed = _number(args.seed, "--seed", lo=0)
-    if seed != int(seed):
-        raise InputError(f"--seed: must be an integer >= 0, got {args.seed!r}")
-    duration = None if args.duration is None else _number(args.duration, "--duration", lo=0,
-                                                           lo_open=True)
-    loss = _number(args.loss, "--loss", lo=0, hi=1)
+    sysid = index + 1 if args.sysid is None else args.sysid
+    scale, seed, duration, loss = args.time_scale, args.seed, args.duration, args.loss
+    epoch = time.time() if args.epoch is None else args.epoch
     listen = (("127.0.0.1", DEFAULT_BASE_PORT + 10 * index) if args.listen is None
               else parse_udp_address(args.listen, "--listen"))
     companion = None if args.companion is None else parse_udp_address(args.companion,
                                                                       "--companion")
     gcs = None if args.no_gcs else parse_udp_address(args.gcs, "--gcs")
-    outages = tuple(parse_outage(t) for t in args.outage)
+    outages = tuple(args.outage)
     out = Path(args.output)
     key = mission_key(args.key_file, out)
     return AutopilotSetup(

@@ -44,6 +44,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from aerospline.app.campaign import CAMPAIGN_PLANNER_LIMIT_S, CampaignStats
+from aerospline.cli import _options
 from aerospline.cli._progress import ProgressBar
 from aerospline.errors import InputError
 from aerospline.mission.campaign import Campaign, LossSpec, parse_vary
@@ -59,22 +60,26 @@ def register(subparsers) -> None:
                     "to DIR/runs.parquet (resumable), a summary and figures.")
     p.add_argument("mission", nargs="?", default=None, metavar="MISSION",
                    help="mission file (YAML or JSON); default: the embedded mission")
-    p.add_argument("--runs", type=int, required=True, metavar="N", help="number of runs")
+    p.add_argument("--runs", type=_options.count(1, _options.MAX_RUNS), required=True,
+                   metavar="N", help="number of runs")
     p.add_argument("--vary", action="append", default=[], metavar="KEY=LO:HI",
                    help="draw mission key KEY uniformly from [LO, HI] per run, e.g. "
                         "wind.speed_mps=0:12, network.packet_loss=0:0.6, "
                         "vehicles[*].sensor.detection_probability=0.5:1; or "
                         "targets[*].true_location=locations (or locations|none, none); "
                         "repeatable")
-    p.add_argument("--lose-vehicle", type=float, default=None, metavar="P",
+    p.add_argument("--lose-vehicle", type=_options.number("probability"), default=None,
+                   metavar="P",
                    help="with probability P a run loses one vehicle (chosen by the seed) at a "
                         "random time")
-    p.add_argument("--lose-window", default=None, metavar="LO:HI",
+    p.add_argument("--lose-window", type=_options.interval(":", strict=False), default=None,
+                   metavar="LO:HI",
                    help="mission-time window of the loss, s (default 0 to half the vehicle's "
                         "time budget)")
-    p.add_argument("--seed", type=int, default=0, metavar="S",
+    p.add_argument("--seed", type=_options.seed, default=0, metavar="S",
                    help="seed of the first run; run k has seed S + k (default 0)")
-    p.add_argument("--workers", type=int, default=None, metavar="K",
+    p.add_argument("--workers", type=_options.count(1, _options.MAX_WORKERS), default=None,
+                   metavar="K",
                    help="local worker processes (default: one per core)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="submit to an existing Dask scheduler, e.g. tcp://127.0.0.1:8786")
@@ -82,7 +87,8 @@ def register(subparsers) -> None:
                    const="127.0.0.1:8787",
                    help="serve the Dask dashboard of the local cluster (default off; "
                         "127.0.0.1:8787 when given without an address)")
-    p.add_argument("--planner-time-limit", type=float, default=CAMPAIGN_PLANNER_LIMIT_S,
+    p.add_argument("--planner-time-limit", type=_options.number("time_limit_s"),
+                   default=CAMPAIGN_PLANNER_LIMIT_S,
                    metavar="S",
                    help=f"wall-clock limit of each re-plan's search, s (default "
                         f"{CAMPAIGN_PLANNER_LIMIT_S:g}: runs reproducible for a seed; 'aerospline "
@@ -98,24 +104,12 @@ def register(subparsers) -> None:
 # Checking the request
 # --------------------------------------------------------------------------------------------
 
-def _parse_window(text: str | None) -> tuple[float, float] | None:
-    if text is None:
-        return None
-    lo, sep, hi = text.partition(":")
-    try:
-        if not sep:
-            raise ValueError
-        return float(lo), float(hi)
-    except ValueError:
-        raise InputError(f"--lose-window: must be LO:HI seconds, got {text!r}") from None
-
-
 def campaign_from_args(args) -> Campaign:
     """The :class:`Campaign` of the parsed command line."""
     variations = tuple(parse_vary(v) for v in args.vary)
     loss = None
     if args.lose_vehicle is not None:
-        loss = LossSpec(args.lose_vehicle, _parse_window(args.lose_window))
+        loss = LossSpec(args.lose_vehicle, args.lose_window)
     elif args.lose_window is not None:
         raise InputError("--lose-window: needs --lose-vehicle P, got only the window")
     return Campaign(variations, loss)
@@ -189,14 +183,10 @@ def run(args) -> int:
     from aerospline.app.campaign import check_campaign, mission_document, run_campaign
     from aerospline.io.run_dir import check_output_folder
 
-    if not args.runs >= 1:
-        raise InputError(f"--runs: must be >= 1, got {args.runs}")
-    if args.seed < 0:
-        raise InputError(f"--seed: must be >= 0, got {args.seed}")
-    if args.workers is not None and args.workers < 1:
-        raise InputError(f"--workers: must be >= 1, got {args.workers}")
-    if not (math.isfinite(args.planner_time_limit) and args.planner_time_limit > 0):
-        raise InputError(f"--planner-time-limit: must be > 0 s, got {args.planner_time_limit}")
+    if args.seed + args.runs - 1 > _options.SEED_MAX:
+        raise InputError(f"--seed: must be an integer in [0, {_options.SEED_MAX - args.runs + 1}] "
+                         f"(the last run's seed S + N - 1 at most {_options.SEED_MAX}), got "
+                         f"{args.seed}")
     campaign = campaign_from_args(args)
     document = mission_document(args.mission)
     check_campaign(document, campaign)

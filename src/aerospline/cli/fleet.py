@@ -18,6 +18,7 @@ import json
 import sys
 from pathlib import Path
 
+from aerospline.cli import _options
 from aerospline.errors import InputError
 
 
@@ -34,16 +35,18 @@ def register(subparsers) -> None:
                    help="mission file (default: the embedded default mission)")
     p.add_argument("-o", "--output", default="fleet", metavar="DIR",
                    help="output folder (default fleet)")
-    p.add_argument("--time-scale", default="20", metavar="K",
+    p.add_argument("--time-scale", type=_options.number("time_scale"), default=20.0,
+                   metavar="K",
                    help="mission seconds per wall second (default 20)")
-    p.add_argument("--seed", default="0", metavar="N", help="seed (default 0)")
-    p.add_argument("--base-port", default=str(DEFAULT_BASE_PORT), metavar="P",
+    p.add_argument("--seed", type=_options.seed, default=0, metavar="N", help="seed (default 0)")
+    p.add_argument("--base-port", type=_options.count(_options.PORT_MIN, _options.PORT_MAX),
+                   default=DEFAULT_BASE_PORT, metavar="P",
                    help=f"first UDP port of the layout (default {DEFAULT_BASE_PORT})")
     p.add_argument("--gcs", default="udp:127.0.0.1:14550", metavar="udp:HOST:PORT",
                    help="plain telemetry of every autopilot for a ground-control program "
                         "(default QGroundControl's udp:127.0.0.1:14550)")
     p.add_argument("--no-gcs", action="store_true", help="send no ground-control telemetry")
-    p.add_argument("--loss", default="0", metavar="P",
+    p.add_argument("--loss", type=_options.number("link_loss"), default=0.0, metavar="P",
                    help="artificial packet loss on every link, in [0, 1) (on top of the "
                         "mission's network loss)")
     p.add_argument("--kill", action="append", default=[], metavar="VEHICLE@T",
@@ -54,7 +57,7 @@ def register(subparsers) -> None:
                         "jsbsim: JSBSim's 6-DOF model, as aerospline fly)")
     p.add_argument("--key-file", default=None, metavar="FILE",
                    help="32-byte mission key, 64 hex digits (default: a fresh OUTPUT/mission.key)")
-    p.add_argument("--startup", default="12", metavar="S",
+    p.add_argument("--startup", type=_options.number("startup_s"), default=12.0, metavar="S",
                    help="wall seconds from the start to mission time 0 (default 12)")
     p.add_argument("--json", action="store_true", help="print summary.json")
     p.set_defaults(func=run)
@@ -64,34 +67,29 @@ def parse_kill(text: str, ids) -> tuple[str, float]:
     """``VEHICLE@T``."""
     import math
 
+    from aerospline.io import limits
+
     vid, _, t = text.partition("@")
     try:
         tv = float(t)
     except ValueError:
         tv = math.nan
-    if vid not in ids or not (math.isfinite(tv) and tv > 0):
-        raise InputError(f"--kill: must be VEHICLE@T with VEHICLE one of {list(ids)} and T > 0 "
-                         f"mission s, got {text!r}")
+    rng = limits.RANGES["time_s"]
+    if vid not in ids or not (math.isfinite(tv) and tv > 0 and rng.contains(tv)):
+        raise InputError(f"--kill: must be VEHICLE@T with VEHICLE one of {list(ids)} and T in "
+                         f"(0, {rng.hi:g}] mission s, got {limits.got(text)}")
     return vid, tv
 
 
 def build_setup(args, out: Path):
     from aerospline.app.fleet.supervisor import FleetSetup
-    from aerospline.cli.autopilot import _number
     from aerospline.cli.plan import load_mission_arg
     from aerospline.io.mavlink import KEY_FILE_NAME, mission_key, parse_udp_address
 
-    scale = _number(args.time_scale, "--time-scale", lo=0, hi=1000, lo_open=True)
-    seed = _number(args.seed, "--seed", lo=0)
-    if seed != int(seed):
-        raise InputError(f"--seed: must be an integer >= 0, got {args.seed!r}")
-    loss = _number(args.loss, "--loss", lo=0, hi=0.95)
-    startup = _number(args.startup, "--startup", lo=1, hi=300)
+    scale, seed, loss, startup = args.time_scale, args.seed, args.loss, args.startup
     mission, _text = load_mission_arg(args.mission)
     ids = [v.id for v in mission.vehicles]
-    base = _number(args.base_port, "--base-port", lo=1024, hi=65535 - 10 * len(ids) - 5)
-    if base != int(base):
-        raise InputError(f"--base-port: must be an integer, got {args.base_port!r}")
+    base = _options.port_block(args.base_port, 10 * len(ids) + 5)
     if mission.origin is None:
         raise InputError("MISSION.origin: must be given (the autopilots report WGS-84 "
                          "positions), got none")

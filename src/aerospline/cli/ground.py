@@ -16,6 +16,7 @@ import sys
 import time
 from pathlib import Path
 
+from aerospline.cli import _options
 from aerospline.errors import InputError
 
 
@@ -30,14 +31,15 @@ def register(subparsers) -> None:
                    help="mission file (default: the embedded default mission)")
     p.add_argument("-o", "--output", default="ground", metavar="DIR",
                    help="output folder (default ground)")
-    p.add_argument("--epoch", default=None, metavar="UNIX_S",
+    p.add_argument("--epoch", type=_options.number("epoch_s"), default=None, metavar="UNIX_S",
                    help="wall-clock UNIX time of mission time 0 (default: 10 s from now, "
                         "printed)")
-    p.add_argument("--time-scale", default="1", metavar="K",
+    p.add_argument("--time-scale", type=_options.number("time_scale"), default=1.0, metavar="K",
                    help="mission seconds per wall second (default 1)")
     p.add_argument("--key-file", required=True, metavar="FILE",
                    help="32-byte mission key shared with the aircraft, 64 hex digits")
-    p.add_argument("--base-port", default=str(DEFAULT_BASE_PORT), metavar="P",
+    p.add_argument("--base-port", type=_options.count(_options.PORT_MIN, _options.PORT_MAX),
+                   default=DEFAULT_BASE_PORT, metavar="P",
                    help=f"port layout of the defaults (default {DEFAULT_BASE_PORT})")
     p.add_argument("--host", default="127.0.0.1", metavar="HOST",
                    help="the address the ground binds (default 127.0.0.1)")
@@ -45,8 +47,8 @@ def register(subparsers) -> None:
                    help="a companion's ground link (repeatable; default 127.0.0.1:P + 10 i + 1)")
     p.add_argument("--autopilot", action="append", default=[], metavar="ID=udp:HOST:PORT",
                    help="an autopilot's companion port (repeatable; default 127.0.0.1:P + 10 i)")
-    p.add_argument("--seed", default="0", metavar="N", help="seed (default 0)")
-    p.add_argument("--loss", default="0", metavar="P",
+    p.add_argument("--seed", type=_options.seed, default=0, metavar="N", help="seed (default 0)")
+    p.add_argument("--loss", type=_options.number("link_loss"), default=0.0, metavar="P",
                    help="artificial packet loss on the ground's links, in [0, 1)")
     p.add_argument("--json", action="store_true", help="print summary.json")
     p.set_defaults(func=run)
@@ -74,7 +76,6 @@ def run(args) -> int:
         fly,
         write_ground_outputs,
     )
-    from aerospline.cli.autopilot import _number
     from aerospline.cli.plan import load_mission_arg
     from aerospline.io.mavlink import load_key
     from aerospline.io.run_dir import SUMMARY, check_output_folder, staged_output
@@ -82,19 +83,12 @@ def run(args) -> int:
     check_output_folder(args.output, index=SUMMARY)
     mission, _text = load_mission_arg(args.mission)
     ids = [v.id for v in mission.vehicles]
-    scale = _number(args.time_scale, "--time-scale", lo=0, hi=1000, lo_open=True)
-    epoch = time.time() + 10.0 if args.epoch is None else _number(args.epoch, "--epoch", lo=0)
-    base = _number(args.base_port, "--base-port", lo=1024, hi=65535 - 10 * len(ids) - 5)
-    if base != int(base):
-        raise InputError(f"--base-port: must be an integer, got {args.base_port!r}")
-    seed = _number(args.seed, "--seed", lo=0)
-    if seed != int(seed):
-        raise InputError(f"--seed: must be an integer >= 0, got {args.seed!r}")
-    loss = _number(args.loss, "--loss", lo=0, hi=0.95)
+    scale, seed, loss = args.time_scale, args.seed, args.loss
+    epoch = time.time() + 10.0 if args.epoch is None else args.epoch
+    base = _options.port_block(args.base_port, 10 * len(ids) + 5)
     key = load_key(args.key_file)
     comp = _per_vehicle(args.companion, ids, "--companion")
     ap = _per_vehicle(args.autopilot, ids, "--autopilot")
-    base = int(base)
     layout = default_vehicle_links(len(ids), base)
     vehicles = {}
     for i, vid in enumerate(ids):

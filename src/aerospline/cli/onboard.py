@@ -18,8 +18,8 @@ import sys
 import time
 from pathlib import Path
 
-from aerospline.cli.autopilot import DEFAULT_BASE_PORT, _number, mission_vehicle, parse_outage
-from aerospline.errors import InputError
+from aerospline.cli import _options
+from aerospline.cli.autopilot import DEFAULT_BASE_PORT, mission_vehicle
 
 
 def register(subparsers) -> None:
@@ -42,25 +42,31 @@ def register(subparsers) -> None:
     p.add_argument("--peer", action="append", default=None, metavar="udp:HOST:PORT",
                    help="another companion's team link (repeatable; default: the other "
                         "vehicles' default team ports)")
-    p.add_argument("--base-port", default=str(DEFAULT_BASE_PORT), metavar="P",
+    p.add_argument("--base-port", type=_options.count(_options.PORT_MIN, _options.PORT_MAX),
+                   default=DEFAULT_BASE_PORT, metavar="P",
                    help=f"first port of the default layout (default {DEFAULT_BASE_PORT})")
-    p.add_argument("--time-scale", default="1", metavar="K",
+    p.add_argument("--time-scale", type=_options.number("time_scale"), default=1.0, metavar="K",
                    help="mission seconds per wall second (default 1)")
-    p.add_argument("--epoch", default=None, metavar="UNIX_S",
+    p.add_argument("--epoch", type=_options.number("epoch_s"), default=None, metavar="UNIX_S",
                    help="wall-clock UNIX time of mission time 0 (default: now)")
     p.add_argument("--key-file", default=None, metavar="FILE",
                    help="32-byte mission key, 64 hex digits (default: OUTPUT/mission.key)")
     p.add_argument("-o", "--output", default="onboard", metavar="DIR",
                    help="output folder (default onboard)")
-    p.add_argument("--tick-rate", default="20", metavar="HZ",
+    p.add_argument("--tick-rate", type=_options.number("tick_rate_hz"), default=20.0,
+                   metavar="HZ",
                    help="control loop rate, mission Hz (default 20)")
-    p.add_argument("--duration", default=None, metavar="S",
+    p.add_argument("--duration", type=_options.number("time_s", lo_open=True), default=None,
+                   metavar="S",
                    help="stop at this mission time, s (default: run until stopped)")
-    p.add_argument("--loss", default="0", metavar="P",
+    p.add_argument("--loss", type=_options.number("probability"), default=0.0, metavar="P",
                    help="artificial packet loss on every link, in [0, 1]")
-    p.add_argument("--outage", action="append", default=[], metavar="START-END",
+    p.add_argument("--outage", type=_options.interval("-", names=("START", "END")),
+                   action="append", default=[],
+                   metavar="START-END",
                    help="outage window of every link, mission s (repeatable)")
-    p.add_argument("--seed", default="0", metavar="N", help="seed of the loss draws")
+    p.add_argument("--seed", type=_options.seed, default=0, metavar="N",
+                   help="seed of the loss draws")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.set_defaults(func=run)
 
@@ -71,10 +77,7 @@ def build_setup(args):
     from aerospline.io.mavlink import mission_key, parse_udp_address
 
     mission, ids, i = mission_vehicle(args)
-    base = _number(args.base_port, "--base-port", lo=1024, hi=65535 - 10 * len(ids) - 3)
-    if base != int(base):
-        raise InputError(f"--base-port: must be an integer, got {args.base_port!r}")
-    base = int(base)
+    base = _options.port_block(args.base_port, 10 * len(ids) + 3)
     host = "127.0.0.1"
     ap = (host, base + 10 * i) if args.autopilot is None else \
         parse_udp_address(args.autopilot, "--autopilot")
@@ -85,13 +88,9 @@ def build_setup(args):
         parse_udp_address(args.team, "--team")
     peers = tuple((host, base + 10 * j + 2) for j in range(len(ids)) if j != i) \
         if args.peer is None else tuple(parse_udp_address(x, "--peer") for x in args.peer)
-    scale = _number(args.time_scale, "--time-scale", lo=0, hi=1000, lo_open=True)
-    epoch = time.time() if args.epoch is None else _number(args.epoch, "--epoch", lo=0)
-    tick = _number(args.tick_rate, "--tick-rate", lo=1, hi=100)
-    duration = None if args.duration is None else _number(args.duration, "--duration", lo=0,
-                                                           lo_open=True)
-    loss = _number(args.loss, "--loss", lo=0, hi=1)
-    seed = _number(args.seed, "--seed", lo=0)
+    scale, tick, duration, loss, seed = (args.time_scale, args.tick_rate, args.duration,
+                                         args.loss, args.seed)
+    epoch = time.time() if args.epoch is None else args.epoch
     out = Path(args.output)
     vec = mission.wind.vector_ne_mps
     return OnboardSetup(
@@ -101,7 +100,7 @@ def build_setup(args):
         clock=MissionClock(float(epoch), float(scale)), key=mission_key(args.key_file, out),
         autopilot=ap, ground_listen=listen, ground=ground, coord_listen=team,
         coord_peers=peers, out_dir=out, tick_hz=float(tick), duration_s=duration,
-        loss=float(loss), outages=tuple(parse_outage(t) for t in args.outage), seed=int(seed))
+        loss=float(loss), outages=tuple(args.outage), seed=int(seed))
 
 
 def run(args) -> int:

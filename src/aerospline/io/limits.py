@@ -124,6 +124,13 @@ RANGES: dict[str, Range] = {
                          "piece per input point"),
     "segment_s": Range(0.1, 3600.0, "s", "a coordination segment between 0.1 s and one hour"),
     "time_limit_s": Range(0.001, 86400.0, "s", "a search limit between 1 ms and one day"),
+    "time_scale": Range(0.0, 1000.0, "", "mission seconds per wall second: the flying "
+                        "system runs up to 1000 times real time", lo_open=True),
+    "epoch_s": Range(0.0, 1.0e10, "s", "a UNIX time, up to the year 2286"),
+    "tick_rate_hz": Range(1.0, 100.0, "Hz", "the companion computer's guidance loop"),
+    "link_loss": Range(0.0, 0.95, "", "artificial loss on every link of the flying system; "
+                       "above 95 % the mission upload and the heartbeats seldom get through"),
+    "startup_s": Range(1.0, 300.0, "s", "wall time the fleet waits for its programs to start"),
     "top_value": Range(-1.0e9, 1.0e9, "", "TOP coordinates, scores and tmax: sums of a "
                        "few thousand of them stay exact to far below one unit"),
 }
