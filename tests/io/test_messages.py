@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 import struct
-import sys
 import zlib
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,15 +15,27 @@ from aerospline.errors import InputError
 from aerospline.io import messages as msg
 from aerospline.spline import SplinePiece, clamped_uniform_knots
 
-GOLDEN = Path(__file__).resolve().parents[1] / "data" / "golden" / "piece_message.bin"
-GOLDEN_FIELDS = dict(vehicle_id=3, segment_index=17, start_time_s=120.25, speed_mps=22.0)
+FIELDS = dict(vehicle_id=3, segment_index=17, start_time_s=120.25, speed_mps=22.0)
 
 
-def golden_piece() -> SplinePiece:
+def fixed_piece() -> SplinePiece:
     """A fixed 12-point piece: 1.1 km east-north-east with a gentle S, 2 km from the origin."""
     s = np.linspace(0.0, 1100.0, 12)
     ctrl = np.c_[2000.0 + 0.4 * s + 60.0 * np.sin(s / 180.0), -1500.0 + 0.9 * s]
     return SplinePiece(4, clamped_uniform_knots(), np.round(ctrl, 3))
+
+
+def closed_form(piece: SplinePiece, *, vehicle_id, segment_index, start_time_s, speed_mps):
+    """The 122 bytes of the layout table in aerospline.io.messages, packed field by field here
+    (not with the encoder's struct): magic, version 1, flags 0, vehicle id (u16), segment index
+    (u32), start time (f64), speed (f32), 24 int32 centimetres, CRC-32 of the 118 bytes."""
+    body = b"AS" + bytes([1, 0])
+    body += struct.pack("<H", vehicle_id) + struct.pack("<I", segment_index)
+    body += struct.pack("<d", start_time_s) + struct.pack("<f", speed_mps)
+    for v in piece.control_points_ne_m.reshape(-1):
+        body += struct.pack("<i", round(float(v) * 100.0))  # nearest cm, ties to even
+    assert len(body) == 118
+    return body + struct.pack("<I", zlib.crc32(body))
 
 
 def reseal(data: bytes, offset: int, fmt: str, value) -> bytes:
@@ -38,8 +48,8 @@ def reseal(data: bytes, offset: int, fmt: str, value) -> bytes:
 
 @pytest.fixture(scope="module")
 def good() -> bytes:
-    """The golden piece encoded."""
-    return msg.encode_piece(golden_piece(), **GOLDEN_FIELDS)
+    """The fixed piece encoded."""
+    return msg.encode_piece(fixed_piece(), **FIELDS)
 
 
 def test_size_is_fixed(good):
@@ -47,16 +57,19 @@ def test_size_is_fixed(good):
     assert msg.MESSAGE_SIZE_BYTES == 122 and len(good) == 122
 
 
-def test_matches_golden_file(good):
-    """The encoding is byte-for-byte the golden file (regenerate deliberately: run this file)."""
-    assert good == GOLDEN.read_bytes()
+def test_matches_the_documented_layout(good):
+    """The encoding is byte-for-byte the layout table, packed independently of the encoder."""
+    assert good == closed_form(fixed_piece(), **FIELDS)
+    other = dict(vehicle_id=65535, segment_index=2**32 - 1, start_time_s=1e7, speed_mps=1.0)
+    piece = SplinePiece(4, clamped_uniform_knots(), -fixed_piece().control_points_ne_m)
+    assert msg.encode_piece(piece, **other) == closed_form(piece, **other)
 
 
 def test_round_trip_within_a_centimetre(good):
     """Decoding gives back the fields, and the curve within 1 cm everywhere (scipy BSpline)."""
     m = msg.decode_piece(good)
     assert (m.vehicle_id, m.segment_index, m.start_time_s, m.speed_mps) == (3, 17, 120.25, 22.0)
-    orig = golden_piece()
+    orig = fixed_piece()
     tau = np.linspace(0, 8, 4001)
     a = BSpline(orig.knots, orig.control_points_ne_m, 4)(tau)
     b = BSpline(m.piece.knots, m.piece.control_points_ne_m, 4)(tau)
@@ -80,7 +93,7 @@ def test_round_trip_property(ctrl, vid, seg, start, speed):
 
 def test_dense_path_costs_far_more(good):
     """The same piece sampled every 5 m as float32 pairs is over 5x the message."""
-    piece = golden_piece()
+    piece = fixed_piece()
     n = int(np.ceil(piece.length_m / 5.0)) + 1
     assert n * 2 * 4 > 5 * len(good)
 
@@ -126,27 +139,21 @@ def test_decode_rejects_non_bytes():
 def test_encode_rejects_bad_fields(kwargs, field):
     """Out-of-range header fields raise InputError naming the field."""
     with pytest.raises(InputError, match=field):
-        msg.encode_piece(golden_piece(), **{**GOLDEN_FIELDS, **kwargs})
+        msg.encode_piece(fixed_piece(), **{**FIELDS, **kwargs})
 
 
 def test_encode_rejects_other_shapes_and_far_points():
     """Only 12-point quartics on the clamped uniform knots, within the int32 cm range."""
     cubic = SplinePiece(3, clamped_uniform_knots(3, 12), np.zeros((12, 2)))
     with pytest.raises(InputError, match="degree 4 with 12"):
-        msg.encode_piece(cubic, **GOLDEN_FIELDS)
+        msg.encode_piece(cubic, **FIELDS)
     eight = SplinePiece(4, clamped_uniform_knots(4, 8), np.zeros((8, 2)))
     with pytest.raises(InputError, match="degree 4 with 12"):
-        msg.encode_piece(eight, **GOLDEN_FIELDS)
+        msg.encode_piece(eight, **FIELDS)
     knots = clamped_uniform_knots() * 0.5
     with pytest.raises(InputError, match="piece.knots"):
-        msg.encode_piece(SplinePiece(4, knots, np.zeros((12, 2))), **GOLDEN_FIELDS)
+        msg.encode_piece(SplinePiece(4, knots, np.zeros((12, 2))), **FIELDS)
     far = np.zeros((12, 2))
     far[4, 0] = 2.2e7  # 22 000 km
     with pytest.raises(InputError, match=r"control_points\[4, 0\]"):
-        msg.encode_piece(SplinePiece(4, clamped_uniform_knots(), far), **GOLDEN_FIELDS)
-
-
-if __name__ == "__main__":  # deliberate regeneration: python tests/io/test_messages.py --regen
-    if sys.argv[1:] == ["--regen"]:
-        GOLDEN.write_bytes(msg.encode_piece(golden_piece(), **GOLDEN_FIELDS))
-        print(f"wrote {GOLDEN} ({GOLDEN.stat().st_size} bytes)")
+        msg.encode_piece(SplinePiece(4, clamped_uniform_knots(), far), **FIELDS)

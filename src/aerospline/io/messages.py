@@ -16,7 +16,8 @@ offset  format     field
 10      ``d``      start time, s (mission time, in [0, 1e7])
 18      ``f``      speed, m/s (an airspeed in [1, 300]; float32)
 22      ``24i``    control points (north, east) x 12, int32 centimetres from the mission
-                   origin (the local frame's origin), |value| <= 2**31 - 1
+                   origin (the local frame's origin), |value| <= 2**31 - 1, each the
+                   nearest centimetre (ties to even)
 118     ``I``      CRC-32 (``zlib.crc32``) of bytes 0..117
 ======  =========  ==============================================================
 
