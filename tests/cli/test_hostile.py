@@ -565,3 +565,37 @@ def test_flying_system_and_campaign_options_out_of_range_are_refused(
     line = refused([command, *_FLYING[command], *argv, "-o", tmp_path / "o"], capsys, field)
     assert "must be" in line
     assert not (tmp_path / "o").exists()
+
+
+# -- bounded work that says so ---------------------------------------------------------------
+
+@pytest.mark.parametrize("limit_s, stopped", [("0.001", True), ("60", False)])
+def test_team_search_says_when_it_stops_at_its_limit(tmp_path, capsys, limit_s, stopped):
+    """The team search ends at its time limit or at its iteration budget; at the limit,
+    ``plan`` says so in one stderr line and in plan.json's ``limits`` (1 ms is far too short
+    for the 5,000 iterations of the default mission's search; 60 s is far more than enough)."""
+    out = tmp_path / "p"
+    assert main(["plan", "-o", str(out), "--no-plot", "--time-limit", limit_s]) == 0
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.startswith("team search:")]
+    assert lines == ([f"team search: stopped at its {float(limit_s):.3g} s limit (the best "
+                      f"allocation found by then is planned)"] if stopped else [])
+    index = json.loads((out / "plan.json").read_text())
+    assert index["limits"]["team_search"] == {"limit_s": float(limit_s),
+                                              "stopped_at_limit": stopped}
+
+
+@pytest.mark.parametrize("limit_s, stopped", [(0.0, True), (None, False)])
+def test_route_search_says_when_its_smoothing_stops_at_its_limit(capsys, monkeypatch,
+                                                                 limit_s, stopped):
+    """The route's smoothing has a wall-clock limit; reaching it is said on stderr in one line
+    (a 0 s limit is reached at once; the default 2 s is far more than this route needs)."""
+    from aerospline.planning import lattice
+
+    if limit_s is not None:
+        monkeypatch.setattr(lattice, "SMOOTH_TIME_LIMIT_S", limit_s)
+    scenario = DATA / "scenarios" / "nfz-10km.json"
+    assert main(["route", str(scenario)]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == (["route search: smoothing stopped at its 0 s limit (the lattice path "
+                    "shortened as far as it got)"] if stopped else [])

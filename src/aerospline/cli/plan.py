@@ -93,6 +93,9 @@ def run(args) -> int:
                                                  for vp in mp.vehicles)), stage / "plan.png")
         read_plan_dir(stage)  # what we wrote must read back
     out = Path(args.output)
+    if mp.stats.get("search_stopped_at_limit"):
+        print(f"team search: stopped at its {mp.stats['search_limit_s']:.3g} s limit (the best "
+              f"allocation found by then is planned)", file=sys.stderr)
     if args.json:
         print((out / INDEX).read_text().strip())
     else:

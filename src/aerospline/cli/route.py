@@ -8,6 +8,7 @@ at most 5 m apart.
 from __future__ import annotations
 
 import json
+import sys
 
 from aerospline.io.scenario import RouteScenario, load_scenario
 from aerospline.planning.lattice import Route, solve_route
@@ -36,6 +37,11 @@ def register(subparsers) -> None:
 def run(args) -> int:
     sc = load_scenario(args.scenario)
     route = solve_scenario(sc, smooth=args.smooth)
+    if route.stats.smooth_stopped_at_limit:
+        from aerospline.planning.lattice import SMOOTH_TIME_LIMIT_S
+
+        print(f"route search: smoothing stopped at its {SMOOTH_TIME_LIMIT_S:g} s limit (the "
+              f"lattice path shortened as far as it got)", file=sys.stderr)
     if args.json:
         pts = route.resample(JSON_STEP_M)
         print(json.dumps({"length_m": round(route.length_m, 3),

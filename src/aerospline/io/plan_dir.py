@@ -551,6 +551,14 @@ def _visit_dict(v: SubGoalVisit, arrival_s: float) -> dict:
     return out
 
 
+def search_limits(stats: Mapping) -> dict:
+    """plan.json's ``limits``: each bounded search of the plan, its limit and whether it
+    stopped there (docs/input-limits.md, "Bounded work")."""
+    return {"team_search": {"limit_s": float(stats.get("search_limit_s", 0.0)),
+                            "stopped_at_limit": bool(stats.get("search_stopped_at_limit",
+                                                               False))}}
+
+
 def plan_from_mission_plan(mission_plan, *, mission_text: str | None = None) -> Plan:
     """The plan directory view of a :class:`aerospline.mission.planner.MissionPlan`."""
     vehicles = {vp.vehicle_id: vp for vp in mission_plan.vehicles}
@@ -560,6 +568,7 @@ def plan_from_mission_plan(mission_plan, *, mission_text: str | None = None) -> 
         "feasible": {vp.vehicle_id: bool(vp.diagnostics.feasibility.feasible)
                      for vp in mission_plan.vehicles
                      if vp.diagnostics.feasibility is not None},
+        "limits": search_limits(mission_plan.stats),
     }
     return Plan(mission_plan.mission.name, mission_plan.target_id, vehicles,
                 float(mission_plan.planning_seconds), mission_text, None, extra)

@@ -66,6 +66,11 @@ class RoutePiece:
     rho_m: float  # turn radius of a Dubins piece (minimum radius of a primitive's airframe)
 
 
+#: Wall-clock safety limit of a route's smoothing stage, s (normally not reached; the
+#: deterministic budget is ``smooth_checks``).
+SMOOTH_TIME_LIMIT_S = 2.0
+
+
 @dataclass(frozen=True)
 class SearchStats:
     """Search statistics of one :func:`plan_route` call."""
@@ -77,6 +82,9 @@ class SearchStats:
     total_s: float
     lattice_length_m: float
     collision_checks: int
+    #: The smoothing stage ran into its wall-clock limit (:data:`SMOOTH_TIME_LIMIT_S`): the
+    #: route is the lattice path shortened as far as it got.
+    smooth_stopped_at_limit: bool = False
 
 
 @dataclass(frozen=True)
@@ -436,7 +444,7 @@ def plan_route(airspace: AirspaceLike, start, goal, primitives: PrimitiveSet, *,
                turning_radius_m: float | None = None, smooth: bool = True,
                clearance_m: float = 1.2, heuristic_weight: float = 1.0,
                goal_connect_m: float | None = None, max_expansions: int = 2_000_000,
-               smooth_checks: int = 100, smooth_time_s: float = 2.0,
+               smooth_checks: int = 100, smooth_time_s: float | None = None,
                step_m: float = 1.0) -> Route:
     """Plan a curvature-bounded route from pose ``start`` to pose ``goal`` (Sec. 4, G_L).
 
@@ -463,8 +471,10 @@ def plan_route(airspace: AirspaceLike, start, goal, primitives: PrimitiveSet, *,
         (default 12 turning radii).
     smooth_checks : int
         Budget of exact piece checks of the via-pose optimisation (keeps results deterministic).
-    smooth_time_s : float
-        Wall-clock safety limit of the smoothing stage, s (normally not reached).
+    smooth_time_s : float, optional
+        Wall-clock safety limit of the smoothing stage, s (default
+        :data:`SMOOTH_TIME_LIMIT_S`; normally not reached). When it is, the route's
+        ``stats.smooth_stopped_at_limit`` is True.
     step_m : float
         Spacing of the returned dense points, m.
 
@@ -583,11 +593,14 @@ def plan_route(airspace: AirspaceLike, start, goal, primitives: PrimitiveSet, *,
     pieces.append(None)
     lattice_length = float(g[goal_state]) * v
     t1 = time.perf_counter()
+    smooth_stopped = False
     if smooth:
-        deadline = t1 + smooth_time_s
+        limit_s = SMOOTH_TIME_LIMIT_S if smooth_time_s is None else float(smooth_time_s)
+        deadline = t1 + limit_s
         vias, pieces = _shortcut(vias, pieces, checker, deadline)
         vias, pieces = _optimise(vias, pieces, checker, deadline,
                                  checker.calls + int(smooth_checks))
+        smooth_stopped = time.perf_counter() > deadline
     smooth_s = time.perf_counter() - t1
     route_pieces = []
     for k, pc in enumerate(pieces):
@@ -604,7 +617,7 @@ def plan_route(airspace: AirspaceLike, start, goal, primitives: PrimitiveSet, *,
     length = float(sum(p.length_m for p in route_pieces))
     total_s = time.perf_counter() - t_start
     stats = SearchStats(int(expansions), int(generated), search_s, smooth_s, total_s,
-                        lattice_length, checker.calls)
+                        lattice_length, checker.calls, smooth_stopped)
     return Route(pts, psi, length, length / v, tuple(route_pieces), stats)
 
 

@@ -37,7 +37,7 @@ from aerospline.model import Airframe
 from aerospline.planning.airspace import Airspace
 from aerospline.planning.dubins import dubins_path
 from aerospline.planning.lattice import airframe_for_radius, plan_route
-from aerospline.planning.orienteering import solve_team_orienteering
+from aerospline.planning.orienteering import StopReason, solve_team_orienteering
 from aerospline.planning.primitives import primitive_set
 from aerospline.planning.smoothing import max_curvature_rate, smooth_curvature
 from aerospline.planning.visibility import VisibilityGraph
@@ -615,5 +615,6 @@ def plan_team(airspace: Airspace, vehicles: list[TeamVehicle], sub_goals: list[S
     stats = {"graph_s": t_graph, "allocation_s": t_top, "legs": dict(flyer.calls),
              "dropped_after_flying": dropped, "dropped_unflyable_leg": unflyable,
              "visibility_nodes": int(vis.nodes_ne_m.shape[0]),
-             "top_score": sol.score, "search_limit_s": float(time_limit_s)}
+             "top_score": sol.score, "search_limit_s": float(time_limit_s),
+             "search_stopped_at_limit": sol.stop_reason is StopReason.TIME}
     return TeamPlan(tuple(routes), unassigned, time.perf_counter() - t0, stats)
