@@ -6,7 +6,7 @@ that names the field, prints no traceback and writes no file outside its output 
 link decoder accepts exactly what the encoder would send.
 
 Profiles (:func:`fuzz_settings`): the default is a fixed, derandomized profile for CI;
-``AEROSPLINE_FUZZ_EXAMPLES=N`` runs N examples per test and weight with fresh randomness (28 N
+``AEROSPLINE_FUZZ_EXAMPLES=N`` runs N examples per test and weight with fresh randomness (31 N
 inputs in all; docs/input-limits.md gives the 100,000-input command)::
 
     AEROSPLINE_FUZZ_EXAMPLES=1300 .venv/bin/python -m pytest tests/fuzz -q -p no:cacheprovider
@@ -307,6 +307,113 @@ def test_options_out_of_range(root, cmd, data):
     code, lines, outside = run_cli([name, *args, opt, value, "-o", out] if name in (
         "simulate", "plan") else [name, *args, opt, value], root, out)
     assert_refused(code, lines, outside, opt)
+
+
+FLYING_OPTIONS = {
+    "campaign": (["--runs", "2"], ["--runs", "--lose-vehicle", "--lose-window", "--seed",
+                                   "--workers", "--planner-time-limit"]),
+    "autopilot": (["--vehicle", "uav1"], ["--sysid", "--time-scale", "--epoch", "--seed",
+                                          "--duration", "--loss", "--outage"]),
+    "onboard": (["--vehicle", "uav1"], ["--base-port", "--time-scale", "--epoch", "--tick-rate",
+                                        "--duration", "--loss", "--outage", "--seed"]),
+    "ground": (["--key-file", "k.key"], ["--epoch", "--time-scale", "--base-port", "--seed",
+                                         "--loss"]),
+    "fleet": ([], ["--time-scale", "--seed", "--base-port", "--loss", "--startup"]),
+}
+FLYING_VALUES = OPTION_VALUES + ["0-1e308", "5-2", "1:1e308", "-1:2", "65536", "1023", "255",
+                                 "0.96", "1e10", "4294967296"]
+
+
+@fuzz_settings()
+@given(name=st.sampled_from(sorted(FLYING_OPTIONS)), data=st.data())
+def test_flying_system_and_campaign_options_out_of_range(root, name, data):
+    """campaign, autopilot, onboard, ground and fleet: a hostile option value is refused by
+    its cli/_options.py type before any program starts: exit 2, one line naming it."""
+    args, options = FLYING_OPTIONS[name]
+    opt = data.draw(st.sampled_from(options))
+    value = data.draw(st.sampled_from(FLYING_VALUES))
+    parser = __import__("aerospline.cli", fromlist=["build_parser"]).build_parser()
+    sub = parser._subparsers._group_actions[0].choices[name]
+    action = next(a for a in sub._actions if opt in a.option_strings)
+    assert action.type is not None, f"{name} {opt}: must have a cli/_options.py type"
+    try:
+        action.type(value)
+    except Exception:  # noqa: BLE001 - argparse turns any type error into a usage error
+        refused_value = True
+    else:
+        refused_value = False
+    assume(refused_value)
+    COUNT["inputs"] += 1
+    out = root / "o"
+    code, lines, outside = run_cli([name, *args, opt, value, "-o", out], root, out)
+    assert_refused(code, lines, outside, opt)
+    assert not out.exists()
+
+
+# -- plan folders: files deleted, foreign, edited, out of range -----------------------------------
+
+@pytest.fixture(scope="module")
+def plan_folder(tmp_path_factory):
+    from tests._plan_fixture import write_fixture_plan
+
+    return write_fixture_plan(tmp_path_factory.mktemp("fuzz-plan") / "plan")
+
+
+def _damage_plan(draw, d: Path) -> None:
+    """One to three damages to a plan folder: a listed file deleted, another mission's file
+    copied in, plan.json or a trajectory broken (its digest kept or resealed)."""
+    index_path = d / "plan.json"
+    for _ in range(draw(st.integers(1, 3))):
+        index = json.loads(index_path.read_text())
+        files = sorted(index.get("files", {})) if isinstance(index.get("files"), dict) else []
+        op = draw(st.sampled_from(["delete", "foreign", "index", "index", "trajectory"]))
+        if op == "delete" and files:
+            victim = d / draw(st.sampled_from(files))
+            if victim.is_file():
+                victim.unlink()
+        elif op == "foreign":
+            doc = draw(st.sampled_from(S.MISSIONS))
+            (d / "mission.yaml").write_text(json.dumps(doc))
+        elif op == "index":
+            index_path.write_text(json.dumps(draw(S.broken(st.just(index)))))
+        else:
+            t = d / draw(st.sampled_from(["uav1", "uav2"])) / "trajectory.json"
+            if not t.is_file():
+                continue
+            t.write_text(json.dumps(draw(S.broken(st.just(json.loads(t.read_text()))))))
+            if draw(st.booleans()) and isinstance(index.get("files"), dict):
+                from aerospline.io.plan_dir import digest
+
+                rel = str(t.relative_to(d))
+                index["files"][rel] = digest(t.read_bytes())
+                index_path.write_text(json.dumps(index))
+
+
+@fuzz_settings(weight=2)
+@given(data=st.data())
+def test_plan_folder_reader_on_damaged_folders(plan_folder, tmp_path_factory, data):
+    """read_plan_dir on a damaged plan folder: a plan or one InputError line; and when it is
+    refused, ``simulate`` exits 2 with one line and writes nothing."""
+    import shutil
+
+    from aerospline.io.plan_dir import read_plan_dir
+
+    work = tmp_path_factory.mktemp("damaged")
+    d = work / "plan"
+    shutil.copytree(plan_folder, d)
+    _damage_plan(data.draw, d)
+    try:
+        read_plan_dir(d)
+        refused = False
+    except InputError:
+        refused = True
+    refused_or_ok(read_plan_dir, d)
+    if refused and data.draw(st.integers(0, 3)) == 0:  # a quarter of them through the command
+        out = work / "sim"
+        code, lines, outside = run_cli(["simulate", d, "-o", out, "--no-plot"], work, out)
+        assert_refused(code, lines, outside)
+        assert not out.exists()
+    shutil.rmtree(work)
 
 
 def test_zz_report_count(capsys):
