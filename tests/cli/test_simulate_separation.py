@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 
 from aerospline.cli import main
+from aerospline.io.plan_dir import digest
 
 CROSSING = Path(__file__).resolve().parents[1] / "data" / "missions" / "crossing.yaml"
 
@@ -64,6 +65,15 @@ def test_the_plan_records_what_runs_first_dispatch_resolves(crossing_plan, tmp_p
     assert not [e for e in events if e["kind"] == "separation_loss"]
 
 
+def _relist(plan, sep_digest):
+    """plan.json's files after separation.json was edited (its new digest) or removed (None)."""
+    index = json.loads((plan / "plan.json").read_text())
+    index["files"].pop("separation.json")
+    if sep_digest is not None:
+        index["files"]["separation.json"] = sep_digest
+    (plan / "plan.json").write_text(json.dumps(index))
+
+
 def test_simulate_does_not_resolve_a_recorded_plan_again(crossing_plan, tmp_path, capsys):
     """A folder whose separation.json records no delay is flown with none: the recorded timing
     is what flies (and this crossing then loses separation)."""
@@ -74,6 +84,7 @@ def test_simulate_does_not_resolve_a_recorded_plan_again(crossing_plan, tmp_path
     doc = json.loads((plan / "separation.json").read_text())
     doc["timing"] = {vid: None for vid in doc["timing"]}
     (plan / "separation.json").write_text(json.dumps(doc))
+    _relist(plan, digest((plan / "separation.json").read_bytes()))
     rc, d = _simulate(plan, tmp_path / "sim", capsys)
     assert d["separation_source"] == "plan"
     assert d["separation_losses"] >= 1 and d["min_separation_uav1_uav2_m"] < 50.0
@@ -89,6 +100,7 @@ def test_simulate_resolves_a_folder_without_a_recorded_resolution(crossing_plan,
     shutil.copytree(crossing_plan, plan)
     recorded = json.loads((plan / "separation.json").read_text())
     (plan / "separation.json").unlink()
+    _relist(plan, None)
     rc, d = _simulate(plan, tmp_path / "sim", capsys)
     assert rc == 0
     assert d["separation_source"].startswith("resolved here")

@@ -123,10 +123,13 @@ def test_separation_file_is_the_resolution(tmp_path, plan):
     res = resolve_mission_dispatch(mission, {v: vp.trajectory for v, vp in plan.vehicles.items()},
                                    {v: vp.airframe for v, vp in plan.vehicles.items()},
                                    wind_ne_mps=(1.0, -2.0))
-    root = write_plan_dir(tmp_path / "p", plan_with_resolution(plan, res))
-    write_separation(root, res, wind_ne_mps=(1.0, -2.0))
+    root = write_plan_dir(tmp_path / "p", plan_with_resolution(plan, res), separation=res,
+                          wind_ne_mps=(1.0, -2.0))
     doc = json.loads((root / SEPARATION).read_text())
     assert doc["format"] == SEPARATION_FORMAT and doc["wind_ne_mps"] == [1.0, -2.0]
+    (tmp_path / "q").mkdir()
+    lone = write_separation(tmp_path / "q", res, wind_ne_mps=(1.0, -2.0))
+    assert lone.read_bytes() == (root / SEPARATION).read_bytes()
     assert {tuple(p["pair"]) for p in doc["before"]["pairs"]} == {("uav1", "uav2")}
     index = json.loads((root / "plan.json").read_text())
     assert index["separation"]["actions"] == doc["actions"] == res.event_data()["actions"]
@@ -149,6 +152,8 @@ def test_read_separation_none_for_folders_without_a_recorded_resolution(plan_dir
     assert read_separation(read_plan_dir(plan_dir)) is None
     (plan_dir / SEPARATION).write_text(json.dumps({"format": "aerospline.separation/1",
                                                    "resolved": True, "actions": []}))
+    _edit(plan_dir, lambda i: i["files"].update(
+        {SEPARATION: digest((plan_dir / SEPARATION).read_bytes())}))
     assert read_separation(read_plan_dir(plan_dir)) is None
 
 
@@ -160,12 +165,35 @@ def test_read_separation_bad_timing_names_the_field(tmp_path, plan):
     res = resolve_mission_dispatch(mission, {v: vp.trajectory for v, vp in plan.vehicles.items()},
                                    {v: vp.airframe for v, vp in plan.vehicles.items()})
     root = write_plan_dir(tmp_path / "p", plan)
-    write_separation(root, res)
+    write_separation(root, res)  # written beside the plan, not listed in its files
     doc = json.loads((root / SEPARATION).read_text())
     doc["timing"]["uav1"] = {"s_m": [0.0, 5.0], "t_s": [0.0, 1.0]}  # not the whole path
     (root / SEPARATION).write_text(json.dumps(doc))
+    with pytest.raises(InputError, match=r"separation.json: must be listed in plan.json"):
+        read_plan_dir(root)
+    index = json.loads((root / "plan.json").read_text())
+    index["files"][SEPARATION] = digest((root / SEPARATION).read_bytes())
+    (root / "plan.json").write_text(json.dumps(index))
     with pytest.raises(InputError, match=r"separation.json: timing.uav1: must be increasing"):
         read_separation(read_plan_dir(root))
+
+
+def test_an_edited_separation_file_is_refused(tmp_path, plan):
+    """separation.json is one of the plan's files: listed with its digest, refused when edited."""
+    from aerospline.io.plan_dir import SEPARATION
+    from aerospline.mission.separation import resolve_mission_dispatch
+
+    res = resolve_mission_dispatch(plan.mission(),
+                                   {v: vp.trajectory for v, vp in plan.vehicles.items()},
+                                   {v: vp.airframe for v, vp in plan.vehicles.items()})
+    root = write_plan_dir(tmp_path / "p", plan, separation=res)
+    assert SEPARATION in json.loads((root / "plan.json").read_text())["files"]
+    read_plan_dir(root)
+    doc = json.loads((root / SEPARATION).read_text())
+    doc["delays_s"] = {v: 0.0 for v in doc["delays_s"]}
+    (root / SEPARATION).write_text(json.dumps(doc))
+    with pytest.raises(InputError, match=r"separation.json: must be the file plan.json lists"):
+        read_plan_dir(root)
 
 
 # -- the plan's files belong together; every quantity goes through the input policy ----------

@@ -62,7 +62,6 @@ def run(args) -> int:
         plan_with_resolution,
         read_plan_dir,
         write_plan_dir,
-        write_separation,
     )
     from aerospline.io.run_dir import check_output_folder, staged_output
     from aerospline.mission.planner import plan_mission
@@ -83,9 +82,7 @@ def run(args) -> int:
     plan = _rechecked(plan_with_resolution(plan_from_mission_plan(mp, mission_text=text), sep),
                       mp)
     with staged_output(args.output, index=INDEX) as stage:
-        write_plan_dir(stage, plan)
-        if sep is not None:
-            write_separation(stage, sep, wind_ne_mps=wind)
+        write_plan_dir(stage, plan, separation=sep, wind_ne_mps=wind)
         if not args.no_plot:
             from aerospline.viz.plan import plot_plan
 

@@ -152,7 +152,7 @@ def _verified_files(root: Path, index: Path, d: Mapping) -> dict[str, str]:
     if not isinstance(files, Mapping) or not files:
         raise InputError(f"{index}: files: must list every file of the plan with its SHA-256 "
                          f"digest (written by aerospline plan), got {limits.got(files)}")
-    limits.check_count(len(files), f"{index}: files", 2 * limits.MAX_VEHICLES + 1, lo=1,
+    limits.check_count(len(files), f"{index}: files", 2 * limits.MAX_VEHICLES + 2, lo=1,
                        what="files")
     texts = {}
     for rel, want in files.items():
@@ -174,6 +174,9 @@ def _verified_files(root: Path, index: Path, d: Mapping) -> dict[str, str]:
     if MISSION not in files and (root / MISSION).exists():
         raise InputError(f"{root / MISSION}: must be listed in plan.json's files (this plan "
                          f"was made without a mission file), got an unlisted file")
+    if SEPARATION not in files and (root / SEPARATION).exists():
+        raise InputError(f"{root / SEPARATION}: must be listed in plan.json's files (this plan "
+                         f"recorded no separation resolution), got an unlisted file")
     return texts
 
 
@@ -376,10 +379,12 @@ def _mission(text: str | None, where: Path):
 
 
 # -- writing -----------------------------------------------------------------------------------
-def write_plan_dir(path, plan: Plan) -> Path:
+def write_plan_dir(path, plan: Plan, *, separation=None, wind_ne_mps=None) -> Path:
     """Write ``plan`` as a plan directory at ``path`` (created); returns the directory.
 
-    plan.png is not written here (io does not draw; viz does).
+    ``separation``: the plan's separation resolution, written as separation.json by
+    :func:`write_separation` (with ``wind_ne_mps``) and listed in plan.json's ``files`` like
+    every other file. plan.png is not written here (io does not draw; viz does).
     """
     root = Path(path)
     root.mkdir(parents=True, exist_ok=True)
@@ -415,6 +420,9 @@ def write_plan_dir(path, plan: Plan) -> Path:
     if plan.mission_text is not None:
         (root / MISSION).write_text(plan.mission_text, encoding="utf-8")
         files[MISSION] = digest((root / MISSION).read_bytes())
+    if separation is not None:
+        sep = write_separation(root, separation, wind_ne_mps=wind_ne_mps)
+        files[SEPARATION] = digest(sep.read_bytes())
     index["files"] = files
     write_json(root / INDEX, index)
     return root
