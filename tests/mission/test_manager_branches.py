@@ -408,3 +408,25 @@ def test_detection_probability_half_outcomes_differ_by_seed_and_each_is_consiste
         outcomes[seed] = res.targets[0].status
         assert res.targets[1].status is TargetStatus.ABANDONED  # T2 is absent
     assert set(outcomes.values()) == {TargetStatus.CONFIRMED, TargetStatus.ABANDONED}
+
+
+# -- 11. a team search that stops at its time limit says so -------------------------------------
+def test_a_plan_whose_team_search_stopped_at_its_limit_is_reported(small, monkeypatch):
+    """The first plan's team search reports that it stopped at its time limit: its events, its
+    Replan and the row's count say so; the later plans, which did not, say not."""
+    real = planner.plan_mission
+    calls = []
+
+    def first_stops(mission, **kw):
+        mp = real(mission, **kw)
+        calls.append(mp)
+        mp.stats["search_stopped_at_limit"] = len(calls) == 1
+        return mp
+
+    monkeypatch.setattr(planner, "plan_mission", first_stops)
+    res = run_mission(small, seed=0, config=CFG)
+    assert len(calls) >= 2
+    assert [r.search_stopped_at_limit for r in res.replans] == [True] + [False] * (len(calls) - 1)
+    assert all(e.data["search_stopped_at_limit"] for e in events(res, EventKind.PLANNED))
+    assert not any(e.data["search_stopped_at_limit"] for e in events(res, EventKind.RETASKED))
+    assert res.row()["replans_search_stopped"] == 1

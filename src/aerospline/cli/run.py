@@ -89,7 +89,10 @@ def _table(s: dict, out: Path) -> str:
                      + (f", {s['separation_unresolved']} unresolved"
                         if s.get("separation_unresolved") else ""))
     lines.append(f"  re-plans {s['replans']}: latency max {f(s['replan_max_s'], 's', 2)}, mean "
-                 f"{f(s['replan_mean_s'], 's', 2)}; wall {s['wall_time_s']:.1f} s; wrote {out}")
+                 f"{f(s['replan_mean_s'], 's', 2)}"
+                 + (f" (the team search stopped at its time limit in {s['replans_search_stopped']})"
+                    if s.get("replans_search_stopped") else "")
+                 + f"; wall {s['wall_time_s']:.1f} s; wrote {out}")
     return "\n".join(lines)
 
 

@@ -314,7 +314,8 @@ def summary_dict(result) -> dict:
                          "dense_points": lk.dense_points, "dense_bytes": lk.dense_bytes}
     replans = [{"time_s": r.time_s, "switch_s": r.switch_s, "trigger": r.trigger.value,
                 "target": r.target, "vehicles": list(r.vehicles), "planning_s": r.planning_s,
-                "look_ahead_s": r.latency_budget_s} for r in result.replans]
+                "look_ahead_s": r.latency_budget_s,
+                "search_stopped_at_limit": r.search_stopped_at_limit} for r in result.replans]
     orbits = [{"vehicle": o.vehicle, "target": o.target, "radius_m": o.radius_m,
                "start_s": _num(o.start_s), "end_s": _num(o.end_s), "feasible": o.feasible}
               for o in result.orbits]

@@ -248,6 +248,11 @@ class _Veh:
     seg_counter: int = 0
 
 
+def _search_stopped(mp) -> bool:
+    """Whether the team search of plan ``mp`` stopped at its time limit (its best so far)."""
+    return bool(mp.stats.get("search_stopped_at_limit", False))
+
+
 def _end_reason(v: _Veh) -> FinishReason:
     """Why a vehicle that flew to the end of its path finished."""
     return FinishReason.HOME if v.home else FinishReason.END_OF_PLAN
@@ -421,10 +426,12 @@ class _Flow:
             ids = self.assign(v, mp, first, None)
             if v.path is not None:
                 self.log(0.0, v.spec.id, EventKind.PLANNED, target=self.target_id(first),
-                         sub_goals=ids, planning_s=secs, length_m=v.path.length_m,
+                         sub_goals=ids, planning_s=secs,
+                         search_stopped_at_limit=_search_stopped(mp), length_m=v.path.length_m,
                          duration_s=v.path.duration_s)
         self.replans.append(Replan(0.0, 0.0, EventKind.PLANNED, self.target_id(first),
-                                   tuple(mp.mission.vehicle_ids), secs, 0.0))
+                                   tuple(mp.mission.vehicle_ids), secs, 0.0,
+                                   _search_stopped(mp)))
         while self.t < self.t_max - 1e-9:
             if not any(v.path is not None and v.status in _FLYING for v in self.vs):
                 break
@@ -645,7 +652,8 @@ class _Flow:
         trigger_kind = _TRIGGER_EVENT[kind]
         look_ahead = trig["t_sw"] - trig["t_e"]
         self.replans.append(Replan(t_e, self.t, trigger_kind, self.target_id(target),
-                                   tuple(decision["starts"]), secs, look_ahead))
+                                   tuple(decision["starts"]), secs, look_ahead,
+                                   _search_stopped(mp)))
         prefix = decision["prefix"]
         for v in team:
             vid = v.spec.id
@@ -662,7 +670,8 @@ class _Flow:
             ids = self.assign(v, mp, target, pre)
             self.log(self.t, vid, EventKind.RETASKED, target=self.target_id(target),
                      trigger=trigger_kind.value, **{"from": frm.value}, sub_goals=ids,
-                     planning_s=secs, switch_s=self.t, budget_s=decision["budgets"][vid],
+                     planning_s=secs, search_stopped_at_limit=_search_stopped(mp),
+                     switch_s=self.t, budget_s=decision["budgets"][vid],
                      look_ahead_s=look_ahead, late=bool(secs > look_ahead + 1e-9))
 
     def continue_path(self, v: _Veh, s0: float) -> None:

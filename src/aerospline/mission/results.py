@@ -189,6 +189,7 @@ class Replan:
     vehicles: tuple[str, ...]
     planning_s: float
     latency_budget_s: float
+    search_stopped_at_limit: bool = False  # the team search ran into its time limit
 
 
 @dataclass(frozen=True, eq=False)
@@ -341,6 +342,7 @@ def result_row(result: MissionResult) -> dict:
     row["replans"] = len(lat)
     row["replan_max_s"] = max(lat) if lat else None
     row["replan_mean_s"] = float(np.mean(lat)) if lat else None
+    row["replans_search_stopped"] = sum(r.search_stopped_at_limit for r in result.replans)
     row["faults"] = len(result.mission.faults)
     row["vehicles_lost"] = ",".join(sorted(result.lost)) or None
     row["lost_at_s"] = min(result.lost.values()) if result.lost else None
