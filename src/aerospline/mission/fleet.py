@@ -27,6 +27,19 @@ Contract of a Fleet
     Returns the rows with phase time in (last returned, ``until_s - start_s``], and with
     ``complete`` True once the phase has no further rows (its horizon, a loss, or every
     vehicle at its path end). The first call after a dispatch includes the row at ``start_s``.
+
+A fleet in real time
+--------------------
+A fleet whose aircraft fly on the clock (they cannot fly ahead of it, as the simulated one
+does) is a :class:`RealTimeFleet`: besides the two calls it has ``time_scale`` (mission seconds
+per wall second), ``delivery_s`` (mission seconds its orders need to reach the aircraft),
+``now_s()`` (mission time now) and ``announce(orders)``: send ``orders`` ahead of their
+``start_s``, while ``advance`` keeps returning the current phase's rows up to that time; the
+``dispatch`` of the same orders object that follows switches the rows to them without sending
+again. The mission logic then re-plans from the predicted point at the switch as soon as a
+trigger comes, so the new pieces reach the aircraft before their start time
+(:meth:`aerospline.mission.manager._Flow.fly_ahead`); with any other fleet it plans from the
+reported rows at the switch.
 """
 
 from __future__ import annotations
@@ -40,7 +53,8 @@ import numpy as np
 
 from aerospline.mission.spec import Fault, Mission
 
-__all__ = ["Fleet", "FleetUpdate", "Orders", "SimulatedFleet", "simulator_wind"]
+__all__ = ["Fleet", "FleetUpdate", "Orders", "RealTimeFleet", "SimulatedFleet", "real_time",
+           "simulator_wind"]
 
 #: Telemetry fields of a :class:`FleetUpdate`, each shape (m, n) or (m, n, 2).
 ROW_FIELDS = ("pos_ne_m", "heading_rad", "bank_rad", "roll_rate_radps", "speed_mps",
@@ -75,7 +89,8 @@ class FleetUpdate:
 
     ``phase_time_s`` (m,) is the time since ``start_s`` of each row; per vehicle (column i of
     the orders) ``pos_ne_m`` (m, n, 2), ``heading_rad``, ``bank_rad``, ``roll_rate_radps``,
-    ``speed_mps``, ``speed_command_mps``, ``cross_track_m``, ``xi_s`` (coordination state, s),
+    ``speed_mps``, ``speed_command_mps``, ``cross_track_m``, ``xi_s`` (coordination state, s
+    from ``start_s``),
     ``length_m`` (progress of the virtual target along the vehicle's pieces) and ``active``
     (m, n). Summaries so far: ``finish_time_s`` (n,) phase time of the path end (NaN: not
     yet), ``finish_pos_ne_m`` (n, 2), ``segment_arrival_s`` (n, K) phase time at which the
@@ -109,6 +124,22 @@ class Fleet(Protocol):
     def dispatch(self, orders: Orders) -> None: ...
 
     def advance(self, until_s: float) -> FleetUpdate: ...
+
+
+class RealTimeFleet(Fleet, Protocol):
+    """A fleet flying on the clock (see "A fleet in real time" in the module docs)."""
+
+    time_scale: float
+    delivery_s: float
+
+    def now_s(self) -> float: ...
+
+    def announce(self, orders: Orders) -> None: ...
+
+
+def real_time(fleet) -> RealTimeFleet | None:
+    """``fleet`` when it flies in real time (it has ``announce``), else None."""
+    return fleet if callable(getattr(fleet, "announce", None)) else None
 
 
 def simulator_wind(mission: Mission):

@@ -20,12 +20,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from aerospline.coordination.maps import nominal_length_at
 from aerospline.mission.events import Event, EventKind
 from aerospline.mission.fleet import (
     Fleet,
     Orders,
     SimulatedFleet,
     phase_rows,
+    real_time,
     simulator_wind,
 )
 from aerospline.mission.plan import ConfirmMark, SubGoalVisit
@@ -311,6 +313,10 @@ class _Flow:
         self.alt = {v.id: float(mission.altitude_of(v.id)) for v in mission.vehicles}
         self.alt_changes = {v.id: [] for v in mission.vehicles}  # (time, new altitude)
         self.sep_parts = {"resolved": 0, "unresolved": 0, "cost_s": 0.0}
+        self.ahead = None  # orders sent ahead of their start (a real-time fleet)
+        self.pending: list = []  # triggers that came after an early re-plan (same)
+        self.rt_plan_s = 0.0  # last planning time, wall s (a real-time fleet)
+        self.rt_post_s = 0.2  # last time from a plan to its orders sent, wall s (same)
 
     # -- bookkeeping -------------------------------------------------------------------------
     def log(self, t, vehicle, kind, **data) -> None:
@@ -422,6 +428,7 @@ class _Flow:
         budgets = {v.spec.id: v.spec.time_budget_s for v in self.vs}
         mp, secs, first = self.plan(first, starts, budgets)
         self.mark_unassigned(mp, first, 0.0)
+        self.rt_plan_s = min(secs, 1.0)  # the first plan also loads the kernels
         for v in self.vs:
             ids = self.assign(v, mp, first, None)
             if v.path is not None:
@@ -453,10 +460,9 @@ class _Flow:
         self.dropped[target].update(mp.unassigned)
         self.check_abandon(target, t)
 
-    def fly_phase(self) -> None:
-        """Send the flying vehicles their coordinated pieces and follow them to the next switch:
-        the first trigger (a freed vehicle with work to plan, a detection, a confirmation, a
-        loss) plus the planner's look-ahead, or the end of the flight."""
+    def next_orders(self):
+        """The flying vehicles' coordinated pieces from ``self.t`` on: (orders, the phase's
+        vehicles, table, its trajectories, the paths, sub-goal pieces, length scale)."""
         from aerospline.coordination.segments import segment_table
 
         cfg = self.cfg
@@ -470,13 +476,32 @@ class _Flow:
                               measure=False, timing=timing)
         tt = table.trajectories()
         scale = np.array([a.length_m / b.length_m for a, b in zip(tt, trajs, strict=True)])
+        orders = Orders(self.t, tuple(v.spec.id for v in fl), table, self.t_max)
+        return orders, fl, table, tt, trajs, sgp, scale
+
+    def fly_phase(self) -> None:
+        """Send the flying vehicles their coordinated pieces and follow them to the next switch:
+        the first trigger (a freed vehicle with work to plan, a detection, a confirmation, a
+        loss) plus the planner's look-ahead, or the end of the flight."""
+        cfg = self.cfg
+        if self.ahead is not None:  # sent ahead of its start by the previous phase
+            orders, fl, table, tt, trajs, sgp, scale = self.ahead
+            self.ahead = None
+        else:
+            orders, fl, table, tt, trajs, sgp, scale = self.next_orders()
         t0 = self.t
-        self.fleet.dispatch(Orders(t0, tuple(v.spec.id for v in fl), table, self.t_max))
+        self.fleet.dispatch(orders)
         rows = _PhaseRows(self.fleet, t0, cfg.dt_s)
         scan = _Scan(self, fl, scale, t0)
+        rt = real_time(self.fleet)
+        if rt is not None:
+            scan.start_pending()
         while True:
             rows.more(rows.last_s + ADVANCE_STEP_S)
             trig = scan.process(rows.view)
+            if trig is not None and rt is not None and not rows.complete:
+                self.fly_ahead(rt, trig, rows, scan, fl, table, tt, trajs, sgp, scale, t0)
+                return
             if rows.complete or (trig is not None and rows.last_s >= trig["t_sw"] - 1e-9):
                 break
         trig = scan.finish(rows)
@@ -550,6 +575,107 @@ class _Flow:
                  **res.event_data())
         return [res.timing[vid] for vid in ids]
 
+    def fly_ahead(self, rt, trig, rows, scan, fl, table, tt, trajs, sgp, scale, t0) -> None:
+        """A fleet in real time (:class:`~aerospline.mission.fleet.RealTimeFleet`): re-plan
+        from the predicted point at the switch as soon as the trigger comes (Sec. 2: from a
+        future point on the current plan, the look-ahead covering the planner's time), send
+        the new orders before the switch, then record the phase from the rows up to it.
+
+        The switch is ``max(trigger, now) + look-ahead``, the look-ahead covering the
+        planning time expected (1.25 x the last one, at time scale) plus the fleet's delivery
+        time; a plan that finishes too late for its switch is redone from further ahead."""
+        dt = self.cfg.dt_s
+        maps = table.coordination_maps()
+        decision = planned = None
+        for attempt in range(4):
+            now_l = rt.now_s() - t0
+            look_ahead = self.rt_look_ahead_s(rt)
+            t_sw = max(trig["t_e"], now_l) + look_ahead
+            t_sw = dt * math.ceil(t_sw / dt - 1e-9)  # on the row grid
+            trig = dict(trig, t_sw=t_sw, k_sw=None)
+            s_sw, ended, poses = self.predict(rows.view, fl, maps, tt, trajs, scale, t_sw)
+            self.t = t0 + t_sw
+            decision = self.decide(trig, fl, s_sw)
+            if decision is None or not decision["team"]:
+                break
+            planned = self.plan(decision["target"], decision["starts"], decision["budgets"])
+            self.rt_plan_s = planned[1]
+            ready_s = rt.now_s() + 1.25 * self.rt_post_s * rt.time_scale + rt.delivery_s
+            if ready_s <= self.t + 1e-9 or attempt == 3:
+                break
+            # the plan came too late to reach the aircraft before its switch: plan again
+            # from further ahead (the look-ahead follows the planning time just measured)
+        w_post = time.perf_counter()
+        n_events = len(self.events)
+        for i, v in enumerate(fl):  # predicted (the rows up to the switch replace them)
+            v.state = np.array([0.0, 0.0, poses[i][2], poses[i][0], poses[i][1]])
+        phase_fl = list(fl)
+        lost_rows = trig["kind"] is TriggerKind.FAULT
+        loss_pos = None
+        if lost_rows:
+            res = rows.view
+            keep = t0 + res.phase_time_s <= trig["fault"].lost_at_s + 1e-9
+            if np.any(keep):
+                loss_pos = res.pos_ne_m[keep, trig["i"]][-1].copy()
+        self.commit(trig, fl, s_sw, ended, decision, planned, rows_recorded=False,
+                    late=False, loss_pos=loss_pos)
+        if any(v.path is not None and v.status in _FLYING for v in self.vs) and \
+                self.t < self.t_max - 1e-9:
+            self.ahead = self.next_orders()
+            rt.announce(self.ahead[0])
+        # late: the new pieces left after their start time
+        late = rt.now_s() > self.t + 1e-9
+        for e in self.events[n_events:]:
+            if e.kind == EventKind.RETASKED:
+                e.data["late"] = late
+        self.rt_post_s = time.perf_counter() - w_post
+        self.latency_s = self.rt_look_ahead_s(rt)
+        # the rest of the phase: events up to the switch still count (sub-goals reached,
+        # orbit entries, confirmations), the rows are recorded up to it
+        scan.reopen(trig)
+        scan.process(rows.view)
+        while not rows.complete and rows.last_s < t_sw - 1e-9:
+            rows.more(t_sw)
+            scan.process(rows.view)
+        trig = rows.snap(trig)
+        k_sw = trig["k_sw"]
+        scan.remember_inside(rows.view, k_sw)
+        self.record_phase(phase_fl, rows.view, table, tt, trajs, sgp, scale, t0, k_sw)
+        res = rows.view
+        for i, v in enumerate(phase_fl):
+            v.state = np.array([res.roll_rate_radps[k_sw, i], res.bank_rad[k_sw, i],
+                                res.heading_rad[k_sw, i], *res.pos_ne_m[k_sw, i]])
+            v.speed = float(res.speed_mps[k_sw, i])
+        if lost_rows:
+            self.trim_lost_rows(fl[trig["i"]].spec.id, trig["fault"].lost_at_s)
+        self.phase += 1
+
+    def rt_look_ahead_s(self, rt) -> float:
+        """Mission seconds from the trigger to the switch for a real-time fleet."""
+        return max(self.cfg.replan_latency_s,
+                   1.25 * (self.rt_plan_s + self.rt_post_s) * rt.time_scale) + rt.delivery_s
+
+    def predict(self, res, fl, maps, tt, trajs, scale, t_sw: float):
+        """Each vehicle's predicted arc length on its path at phase time ``t_sw`` (its last
+        reported coordination state advanced at rate 1 through the phase's coordination
+        maps), whether its path has ended by then, and its pose there."""
+        T = res.phase_time_s
+        s_sw, ended, poses = {}, {}, []
+        for i, v in enumerate(fl):
+            vid = v.spec.id
+            ell = float(res.length_m[-1, i]) if T.size else 0.0
+            xi = float(res.xi_s[-1, i]) if T.size else math.nan
+            if math.isfinite(xi):
+                xi_l = xi + (t_sw - float(T[-1]))  # xi counts from the phase start
+                ell = max(ell, float(nominal_length_at(maps, xi_l)[i]))
+            s = min(ell / scale[i], trajs[i].length_m)
+            s_sw[vid] = s
+            ended[vid] = bool(np.isfinite(res.finish_time_s[i]) and
+                              res.finish_time_s[i] <= t_sw + 1e-9) or \
+                s >= trajs[i].length_m - _SNAP_M
+            poses.append(_pose_at(trajs[i], s))
+        return s_sw, ended, poses
+
     def trigger(self, kind: TriggerKind, i: int, tl: float, **extra) -> dict:
         """A trigger at phase time tl: it takes effect after the planner's look-ahead."""
         return dict(extra, kind=kind, i=i, t_e=tl, t_sw=tl + self.latency_s)
@@ -610,8 +736,22 @@ class _Flow:
         return {"team": team, "target": target, "starts": starts, "budgets": budgets,
                 "prefix": prefix}
 
-    def commit(self, trig: dict, fl, s_sw: dict, ended: dict, decision, planned) -> None:
-        """Apply the trigger at the switch: losses, orbits, new and continuing paths."""
+    def trim_lost_rows(self, vid: str, lost_at_s: float):
+        """Keep the rows of the last recorded phase of ``vid`` up to its loss; its last
+        position there (None: no row)."""
+        last = self.rows[vid][-1]
+        keep = last[0] <= lost_at_s + 1e-9
+        self.rows[vid][-1] = tuple(c[keep] for c in last)
+        return last[1][keep][-1] if np.any(keep) else None
+
+    def commit(self, trig: dict, fl, s_sw: dict, ended: dict, decision, planned, *,
+               rows_recorded: bool = True, late: bool | None = None,
+               loss_pos=None) -> None:
+        """Apply the trigger at the switch: losses, orbits, new and continuing paths.
+
+        ``rows_recorded`` False: the phase's rows are recorded after this (a real-time fleet,
+        :meth:`fly_ahead`); the loss is logged at ``loss_pos``. ``late``: whether the plan
+        reached the fleet after its switch (default: planning time above the look-ahead)."""
         kind = trig["kind"]
         t_e = self.t - (trig["t_sw"] - trig["t_e"])
         trig_v = fl[trig["i"]] if trig["i"] >= 0 else None
@@ -621,10 +761,11 @@ class _Flow:
                         and g.s_m > s_sw[trig_v.spec.id]]
             trig_v.status = VehicleStatus.LOST
             self.lost[trig_v.spec.id] = f.lost_at_s
-            last = self.rows[trig_v.spec.id][-1]  # this phase's rows: keep those up to the loss
-            keep = last[0] <= f.lost_at_s + 1e-9
-            self.rows[trig_v.spec.id][-1] = tuple(c[keep] for c in last)
-            pos = last[1][keep][-1] if np.any(keep) else trig_v.state[3:5]
+            # this phase's rows: keep those up to the loss
+            pos = self.trim_lost_rows(trig_v.spec.id, f.lost_at_s) if rows_recorded \
+                else loss_pos
+            if pos is None:
+                pos = trig_v.state[3:5]
             self.log(f.lost_at_s, trig_v.spec.id, EventKind.VEHICLE_LOST, north_m=float(pos[0]),
                      east_m=float(pos[1]), released=released)
             if trig_v.orbit is not None:
@@ -672,7 +813,8 @@ class _Flow:
                      trigger=trigger_kind.value, **{"from": frm.value}, sub_goals=ids,
                      planning_s=secs, search_stopped_at_limit=_search_stopped(mp),
                      switch_s=self.t, budget_s=decision["budgets"][vid],
-                     look_ahead_s=look_ahead, late=bool(secs > look_ahead + 1e-9))
+                     look_ahead_s=look_ahead,
+                     late=bool(secs > look_ahead + 1e-9) if late is None else late)
 
     def continue_path(self, v: _Veh, s0: float) -> None:
         """v keeps its path from arc length s0 on (re-cut for the next phase's table)."""
@@ -949,7 +1091,18 @@ class _Scan:
         self.trig: dict | None = None
         self.done_s = -math.inf
         self.closed = False
+        self.window = False  # between an early re-plan and its switch (a real-time fleet)
         self.rows = None
+
+    def start_pending(self) -> None:
+        """A trigger that came between an early re-plan and its switch (a detection, a
+        confirmation) is this phase's trigger, from its start."""
+        f = self.f
+        ids = [v.spec.id for v in self.fl]
+        while f.pending and self.trig is None:
+            kind, vid, extra = f.pending.pop(0)
+            if vid in ids and self.fl[ids.index(vid)].status in _FLYING:
+                self.trig = dict(f.trigger(kind, ids.index(vid), 0.0, **extra), k_sw=0)
 
     def queue(self, res) -> list:
         """Candidate events over the rows so far: (phase time, order, kind, vehicle, payload)."""
@@ -1000,9 +1153,17 @@ class _Scan:
         for ev in new:
             if self.trig is not None and ev[0] > self.trig["t_sw"] + 1e-9:
                 self.closed = True
+                self.done_s = self.trig["t_sw"] + 1e-9  # later events not acted on (yet)
                 break
             self.act(res, *ev)
         return self.trig
+
+    def reopen(self, trig: dict) -> None:
+        """Move the switch to ``trig``'s (later) one, after an early re-plan: events up to it
+        count again; a detection or confirmation among them is the next phase's trigger."""
+        self.trig = trig
+        self.closed = False
+        self.window = True
 
     def act(self, res, tl, _order, kind, i, pay) -> None:
         f, m = self.f, self.f.m
@@ -1039,9 +1200,11 @@ class _Scan:
             f.log(t_abs, v.spec.id, EventKind.FREED, reason=FinishReason.ORBIT_COMPLETE.value)
             if trig is None:
                 self.set_trigger(TriggerKind.CONFIRMED, i, tl)
+            elif self.window:
+                f.pending.append((TriggerKind.CONFIRMED, v.spec.id, {}))
         elif kind is PassKind.FAULT and trig is None:
             self.set_trigger(TriggerKind.FAULT, i, tl, fault=pay)
-        elif kind is PassKind.LOOK and trig is None:
+        elif kind is PassKind.LOOK and (trig is None or self.window):
             j, rng_m, k = pay
             if f.status[j] is not None:
                 return
@@ -1056,7 +1219,10 @@ class _Scan:
                       target_north_m=float(tgt.true_location_ne_m[0]),
                       target_east_m=float(tgt.true_location_ne_m[1]), range_m=rng_m,
                       look=f.cfg.look_interval_s or "pass")
-                self.set_trigger(TriggerKind.DETECTED, i, tl, target=j)
+                if self.window:
+                    f.pending.append((TriggerKind.DETECTED, v.spec.id, {"target": j}))
+                else:
+                    self.set_trigger(TriggerKind.DETECTED, i, tl, target=j)
         elif kind is PassKind.PATH_END:
             if trig is not None and tl >= trig["t_sw"] - 1e-9:
                 return

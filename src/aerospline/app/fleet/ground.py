@@ -11,7 +11,7 @@ code). The two calls of the seam become messages:
     time: the segment's start time plus the segment's duration times the fraction of the
     segment's length before the piece (the start times of the messages ``aerospline run``
     writes). Pieces are numbered from 0 in every phase; a piece not acknowledged
-    (``AS_PIECE_ACK``) is sent again (every 0.3 wall s, at most 30 times). An
+    (``AS_PIECE_ACK``) is sent again (every 0.2 wall s, at most 45 times). An
     ``AS_PIECES_REQUEST`` of a (re)started companion is answered with an ``AS_RETASK`` carrying
     its request id and the pieces that end after the requested time.
 ``advance(until_s)``
@@ -35,11 +35,16 @@ companion killed and restarted does not silence the autopilot, so it is not a lo
 stays on the ground: the manager's footprint looks run on the reported positions, as in
 ``aerospline run``; the companions send no target reports.
 
-A real fleet cannot fly ahead of the clock: the manager plans after the rows reach the switch,
-so a re-task reaches the aircraft late by the planning time (K x wall seconds at time scale K)
-plus up to one ``max_block_s``. The rows after ``orders.start_s`` already returned are then
-recomputed against the new pieces (the telemetry is kept), and the companion joins the new
-path at the point nearest its aircraft around the nominal progress.
+A real fleet cannot fly ahead of the clock, so a LinkFleet is a
+:class:`~aerospline.mission.fleet.RealTimeFleet`: the manager re-plans from the predicted point
+at the switch as soon as a trigger comes and :meth:`LinkFleet.announce` sends the new phase
+ahead of its start (the switch); the companions keep flying the current phase until then (see
+:mod:`aerospline.app.fleet.onboard`) and the rows stay those of the current phase up to the
+switch. ``delivery_s`` is the margin the manager adds to the look-ahead for the pieces to reach
+the companions; each dispatch's ``lead_s`` (start time minus the mission time it was sent) is
+kept in :attr:`LinkFleet.dispatches`. A plan sent too late for its start (a dispatch with a
+negative lead) is taken up by the companion at once, joining the new path at the point nearest
+its aircraft around the nominal progress.
 """
 
 from __future__ import annotations
@@ -65,8 +70,8 @@ from aerospline.sim.path import PathTable
 
 #: System id of the ground station.
 GROUND_SYSTEM_ID = 255
-_RESEND_WALL_S = 0.3
-_MAX_SENDS = 30
+_RESEND_WALL_S = 0.2
+_MAX_SENDS = 45
 _END_TOLERANCE_M = 1.0
 _NEVER_HEARD_S = 60.0  # a vehicle never heard is lost this long after mission time 0
 
@@ -149,8 +154,10 @@ class LinkFleet:
         # vid -> [(mission time, xi, u)] of the current phase, as broadcast by the companion
         self.xi_heard: dict[str, list] = {vid: [] for vid in self.ids}
         self.lost: dict[str, float] = {}
-        self.phase = -1
+        self.phase = -1  # the phase flown (rows, coordination states)
+        self.sent_phase = -1  # the last phase sent (announced ahead of its start, or flown)
         self.orders: Orders | None = None
+        self._ahead: tuple[Orders, int] | None = None  # announced, not yet dispatched
         self._pending: dict[tuple[str, int, int], list] = {}  # (vid, phase, k) -> [msg,..]
         self._wire: dict[str, list] = {vid: [] for vid in self.ids}  # (piece, bytes) sent
         self._next_hb = 0.0
@@ -161,9 +168,9 @@ class LinkFleet:
         self.closed = False
 
     # -- dispatch ---------------------------------------------------------------------------
-    def _pieces(self, i: int):
+    def _pieces(self, i: int, orders: Orders | None = None):
         """(piece, start time, speed) of vehicle i's part of the orders' table."""
-        o = self.orders
+        o = orders if orders is not None else self.orders
         table = o.table
         bounds = table.boundaries_s
         speed = float(table.trajectories()[i].speed_mps)
@@ -178,28 +185,65 @@ class LinkFleet:
                 acc += pc.length_m
         return out
 
+    # -- real time (mission.fleet.RealTimeFleet) ---------------------------------------------
+    @property
+    def time_scale(self) -> float:
+        """Mission seconds per wall second."""
+        return float(self.clock.time_scale)
+
+    @property
+    def delivery_s(self) -> float:
+        """Mission seconds for orders to reach the companions: the manager's step of waiting
+        (``max_block_s``), one resend and 0.1 wall s of sending, at time scale."""
+        return self.time_scale * (self.max_block_s + _RESEND_WALL_S + 0.1)
+
+    def now_s(self) -> float:
+        return self.clock.now()
+
+    def announce(self, orders: Orders) -> None:
+        """Send ``orders`` now, ahead of their start; the rows stay those of the current phase
+        until the :meth:`dispatch` of the same orders (module docs)."""
+        self.sent_phase += 1
+        self._ahead = (orders, self.sent_phase)
+        self._send_orders(orders, self.sent_phase)
+
     def dispatch(self, orders: Orders) -> None:
-        """Send every vehicle of ``orders`` its pieces (module docs)."""
-        self.phase += 1
+        """Send every vehicle of ``orders`` its pieces (module docs); orders announced before
+        are not sent again."""
+        announced = self._ahead is not None and self._ahead[0] is orders
+        if announced:
+            self.phase, sent_s = self._ahead[1], self._ahead_sent_s
+        else:
+            self.sent_phase += 1
+            self.phase, sent_s = self.sent_phase, self.clock.now()
+        self._ahead = None
         self.orders = orders
         self.dispatches.append({"phase": self.phase, "start_s": round(orders.start_s, 3),
-                                "sent_s": round(self.clock.now(), 3)})
+                                "sent_s": round(sent_s, 3),
+                                "lead_s": round(orders.start_s - sent_s, 3)})
         self._start_phase()
+        if not announced:
+            self._send_orders(orders, self.phase)
+
+    def _send_orders(self, orders: Orders, phase: int) -> None:
+        self._ahead_sent_s = self.clock.now()
         for i, vid in enumerate(orders.vehicle_ids):
-            pieces = self._pieces(i)
-            self._wire[vid].append((self.phase, []))
+            pieces = self._pieces(i, orders)
+            self._wire[vid].append((phase, []))
             # from time 0: the new phase replaces every piece held (its pieces are numbered
             # from 0 and start at the switch, so no piece of the old phase may stay in the chain)
-            self._send_pieces(vid, i, pieces, 0, 0.0, request_id=0, record=True)
+            self._send_pieces(vid, i, pieces, 0, 0.0, request_id=0, record=True, phase=phase)
 
-    def _send_pieces(self, vid, i, pieces, first, from_s, *, request_id, record=False) -> None:
+    def _send_pieces(self, vid, i, pieces, first, from_s, *, request_id, record=False,
+                     phase=None) -> None:
         ln = self.to_companion[vid]
         vi = self.ids.index(vid)
-        ln.send(mavlink.MAVLink_as_retask_message(float(from_s), first, vi, self.phase,
+        phase = self.phase if phase is None else phase
+        ln.send(mavlink.MAVLink_as_retask_message(float(from_s), first, vi, phase,
                                                   len(pieces) - first, request_id))
         for k in range(first, len(pieces)):
             pc, start, speed = pieces[k]
-            msg = piece_message(pc, vehicle=vi, phase=self.phase, segment_index=k,
+            msg = piece_message(pc, vehicle=vi, phase=phase, segment_index=k,
                                 start_time_s=float(start), speed_mps=speed,
                                 last=k == len(pieces) - 1)
             buf = ln.pack(msg)
@@ -208,7 +252,7 @@ class LinkFleet:
             if record:
                 self._wire[vid][-1][1].append((pc, buf))
             # a resend is packed again: the same bytes twice are a replay to the receiver
-            self._pending[(vid, self.phase, k)] = [msg, time.monotonic() + _RESEND_WALL_S, 1]
+            self._pending[(vid, phase, k)] = [msg, time.monotonic() + _RESEND_WALL_S, 1]
 
     def wire_bytes(self, piece, *, vehicle_id: int, **_kw) -> bytes:
         """The signed bytes first sent for ``piece`` (an ``encoder`` for ``run_mission``: the
@@ -344,7 +388,7 @@ class LinkFleet:
                 rows["length_m"][r, i] = s_m
                 rows["cross_track_m"][r, i] = float(y[0])
                 rows["active"][r, i] = True
-                rows["xi_s"][r, i] = xi
+                rows["xi_s"][r, i] = xi - o.start_s  # from the phase start, as the simulator's
                 s = s_m
                 if abs(bank[r]) >= bank_max[i] - 1e-3:
                     self.sat_s[i] += self.dt
@@ -418,7 +462,7 @@ class LinkFleet:
                 ln.send(hb)
         for key, ent in list(self._pending.items()):
             if now >= ent[1]:
-                if ent[2] >= _MAX_SENDS or key[1] != self.phase:
+                if ent[2] >= _MAX_SENDS or key[1] < self.phase:
                     del self._pending[key]
                     continue
                 self.to_companion[key[0]].send(ent[0])
@@ -453,6 +497,12 @@ class LinkFleet:
                     for k in range(len(pieces))]
             first = next((k for k, e in enumerate(ends) if e > msg.from_time), len(pieces) - 1)
             self._send_pieces(vid, i, pieces, first, msg.from_time, request_id=msg.request_id)
+            if self._ahead is not None and vid in self._ahead[0].vehicle_ids:
+                # and the next phase, sent ahead of its start
+                orders, phase = self._ahead
+                j = orders.vehicle_ids.index(vid)
+                self._send_pieces(vid, j, self._pieces(j, orders), 0, 0.0, request_id=0,
+                                  phase=phase)
             self.counts["requests_answered"] += 1
             self.requests.append({"vehicle": vid, "from_s": round(float(msg.from_time), 3),
                                   "answered_mission_s": round(self.clock.now(), 3),

@@ -1,7 +1,9 @@
 """The on-board companion computer of one aircraft (``aerospline onboard --vehicle ID``).
 
 It holds the trajectory pieces the ground sends (AS_TRAJECTORY_PIECE, acknowledged one by one;
-AS_RETASK replaces the pieces from a time on), flies them with the virtual-target path follower
+AS_RETASK replaces the pieces from a time on; pieces of a later phase, sent ahead of their start,
+are held apart and flown from their start time on, the current phase until then), flies them
+with the virtual-target path follower
 of :mod:`aerospline.sim.follower` on its autopilot's telemetry (LOCAL_POSITION_NED, ATTITUDE,
 VFR_HUD), and keeps the team on schedule with the PI consensus of
 :mod:`aerospline.coordination.consensus`: every 1 / ``network.rate_hz`` mission seconds it
@@ -106,6 +108,7 @@ class FlightPlan:
         self.maps = None
         self.t0_s = 0.0
         self.first_segment = 0
+        self.first_expected = 0  # the first piece of the last re-task
         self.complete = False
 
     def add(self, wp: WirePiece) -> bool:
@@ -122,8 +125,10 @@ class FlightPlan:
         self.version += 1
         return True
 
-    def retask(self, *, phase: int, from_time_s: float) -> None:
-        """Drop the pieces that start at or after ``from_time_s``; ``phase`` from now on."""
+    def retask(self, *, phase: int, from_time_s: float, first: int = 0) -> None:
+        """Drop the pieces that start at or after ``from_time_s``; ``phase`` from now on, its
+        pieces from number ``first`` on."""
+        self.first_expected = int(first)
         if phase != self.phase:
             self.pieces = {k: replace(p, phase=phase) for k, p in self.pieces.items()
                            if p.start_time_s < from_time_s}
@@ -167,6 +172,15 @@ class FlightPlan:
     def length_m(self) -> float:
         return float(self.table.length_m[0]) if self.table is not None else 0.0
 
+    @property
+    def empty(self) -> bool:
+        return not self.pieces
+
+    def ready(self, t: float) -> bool:
+        """The path starts with its re-task's first piece and its start time has come."""
+        return self.build() and self.first_segment <= self.first_expected and \
+            t >= self.t0_s - 1e-9
+
 
 def _warm_up() -> None:
     """Build a path once, so the compiled spline kernels are loaded (or compiled) before the
@@ -199,6 +213,7 @@ class OnboardProgram:
                                **common)
         self.links = [self.ap_link, self.ground_link, self.coord_link]
         self.plan = FlightPlan()
+        self.next_plan: FlightPlan | None = None  # a later phase, flown from its start time
         self.ell_m = None  # virtual target's arc length on the path
         self.chi = 1.0
         self.speed_cmd_mps = s.airframe.speed_mps
@@ -216,7 +231,8 @@ class OnboardProgram:
         self._next_heartbeat = 0.0
         self._stop = False
         self.counts = {"pieces_accepted": 0, "pieces_stale": 0, "pieces_invalid": 0,
-                       "retasks": 0, "bank_commands": 0, "speed_commands": 0,
+                       "retasks": 0, "phases_started": 0, "bank_commands": 0,
+                       "speed_commands": 0,
                        "states_sent": 0, "states_heard": 0}
         s.out_dir.mkdir(parents=True, exist_ok=True)
         _warm_up()
@@ -234,7 +250,8 @@ class OnboardProgram:
             if kind == "AS_TRAJECTORY_PIECE" and msg.vehicle == s.vehicle_index:
                 try:
                     wp = piece_from_message(msg)
-                    result = mavlink.AS_PIECE_RESULT_ACCEPTED if self.plan.add(wp) else \
+                    plan = self._plan_for(wp.phase)
+                    result = mavlink.AS_PIECE_RESULT_ACCEPTED if plan.add(wp) else \
                         mavlink.AS_PIECE_RESULT_STALE
                 except InputError:
                     result = mavlink.AS_PIECE_RESULT_INVALID
@@ -245,9 +262,11 @@ class OnboardProgram:
                 link.send(mavlink.MAVLink_as_piece_ack_message(
                     msg.segment_index, s.vehicle_index, msg.phase, result))
             elif kind == "AS_RETASK" and msg.vehicle == s.vehicle_index:
-                self.plan.retask(phase=msg.phase, from_time_s=msg.from_time)
+                plan = self._plan_for(msg.phase)
+                plan.retask(phase=msg.phase, from_time_s=msg.from_time, first=msg.first_segment)
                 self.counts["retasks"] += 1
-                self.finished = False
+                if plan is self.plan:
+                    self.finished = False
                 if msg.request_id == self._request_id:
                     self._answered = True
         elif link is self.coord_link:
@@ -257,6 +276,26 @@ class OnboardProgram:
                 if prev is None or msg.mission_time >= prev[1]:
                     self.neighbours[msg.vehicle] = (float(msg.xi), float(msg.mission_time))
                 self.counts["states_heard"] += 1
+
+    def _plan_for(self, phase: int) -> FlightPlan:
+        """The plan a message of ``phase`` goes to: the one flown, or, for a later phase while
+        pieces are held, the next one (flown from its start time on, so pieces sent ahead of
+        their start do not cut the path flown now)."""
+        if phase <= self.plan.phase or self.plan.empty:
+            return self.plan
+        if self.next_plan is None or phase > self.next_plan.phase:
+            self.next_plan = FlightPlan()
+            self.next_plan.phase = phase
+        return self.next_plan
+
+    def _promote(self, t: float) -> None:
+        """Fly the next phase once its first piece is held and its start time has come."""
+        nxt = self.next_plan
+        if nxt is None or not nxt.ready(t):
+            return
+        self.plan, self.next_plan = nxt, None
+        self.finished = False
+        self.counts["phases_started"] += 1
 
     def _poll(self, t: float) -> None:
         for ln in self.links:
@@ -288,6 +327,7 @@ class OnboardProgram:
 
     def tick(self, t: float, dt: float, coordinate: bool) -> None:
         s, plan = self.setup, self.plan
+        self._promote(t)
         st = self._state()
         if st is None or t - self.telemetry_time_s > _TELEMETRY_STALE_S or self.finished:
             return
