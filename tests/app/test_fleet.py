@@ -212,6 +212,8 @@ def test_no_orphans_when_the_supervisor_is_interrupted_or_killed(tmp_path, how):
     (["--loss", "2"], "--loss"),
     (["--base-port", "80"], "--base-port"),
     (["--gcs", "tcp:1.2.3.4"], "--gcs"),
+    (["--outage", "50-80"], "--outage"),
+    (["--outage", "80:50"], "--outage"),
 ])
 def test_bad_input_is_one_line_and_exit_2(tmp_path, args, field):
     prog = Program(["fleet", str(MISSION), "-o", str(tmp_path / "o"), *args], cwd=tmp_path)
@@ -220,3 +222,57 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, args, field):
     lines = prog.stderr.strip().splitlines()
     assert len(lines) == 1 and field in lines[0], prog.stderr
     assert not (tmp_path / "o").exists()
+
+
+def test_outage_windows_reach_every_link_of_the_fleet(tmp_path):
+    """``--outage START:END`` on fleet: the ground's links and every child's (argv)."""
+    import argparse
+
+    from aerospline.app.fleet.clock import MissionClock
+    from aerospline.app.fleet.supervisor import Supervisor
+    from aerospline.cli import fleet as cli_fleet
+
+    parser = argparse.ArgumentParser()
+    cli_fleet.register(parser.add_subparsers())
+    args = parser.parse_args(["fleet", str(MISSION), "--outage", "100:140", "--outage",
+                              "200.5:210", "--key-file", str(write_key(tmp_path))])
+    setup = cli_fleet.build_setup(args, tmp_path)
+    assert setup.outages == ((100.0, 140.0), (200.5, 210.0))
+    sup = Supervisor(setup, clock=MissionClock(0.0, K))
+    for kind in ("autopilot", "onboard"):
+        argv = sup.argv(kind, 0, "uav1")
+        got = [argv[k + 1] for k, a in enumerate(argv) if a == "--outage"]
+        assert got == ["100.0-140.0", "200.5-210.0"]
+
+
+def test_team_link_drops_with_the_mission_network_loss(tmp_path):
+    """The companion's team link loses packets with the mission's network loss on top of
+    ``--loss``; its other links only with ``--loss``."""
+    from aerospline.app.fleet.clock import MissionClock
+    from aerospline.app.fleet.onboard import OnboardProgram, OnboardSetup
+    from aerospline.io.mission_file import load_mission
+
+    mission = load_mission(MISSION)
+    v = mission.vehicles[0]
+    setup = OnboardSetup(
+        vehicle_id=v.id, vehicle_index=0, n_vehicles=2, system_id=1, airframe=v.airframe,
+        wind_mean_ne_mps=(0.0, 0.0), network_rate_hz=5.0, clock=MissionClock(0.0, K),
+        key=KEY, autopilot=("127.0.0.1", 9), ground_listen=("127.0.0.1", 0), ground=None,
+        coord_listen=("127.0.0.1", 0), coord_peers=(), out_dir=tmp_path, loss=0.2,
+        network_loss=0.5)
+    prog = OnboardProgram(setup)
+    try:
+        assert prog.coord_link.loss == pytest.approx(1 - 0.8 * 0.5)
+        assert prog.ground_link.loss == prog.ap_link.loss == pytest.approx(0.2)
+        # the fleet's companions get the mission's network loss
+        import argparse
+
+        from aerospline.cli import onboard as cli_onboard
+
+        parser = argparse.ArgumentParser()
+        cli_onboard.register(parser.add_subparsers())
+        args = parser.parse_args(["onboard", str(MISSION), "--vehicle", v.id, "--key-file",
+                                  str(write_key(tmp_path)), "-o", str(tmp_path)])
+        assert cli_onboard.build_setup(args).network_loss == mission.network.packet_loss > 0
+    finally:
+        prog.close()

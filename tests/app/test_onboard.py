@@ -269,3 +269,48 @@ def test_killed_companion_restarts_recovers_its_pieces_and_rejoins(tmp_path):
     assert on.any()
     summary = json.loads((tmp_path / "uav1_onboard.json").read_text())
     assert summary["pieces_accepted"] == answers[1][2] and summary["retasks"] == 1
+
+
+def test_a_phase_sent_ahead_is_flown_from_its_start_time(tmp_path):
+    """Pieces of a later phase, sent before their start time, do not cut the path flown now:
+    the companion keeps the current phase until the new one's start time, and takes up the
+    new one only with its first piece held."""
+    from aerospline.app.fleet.onboard import OnboardProgram, OnboardSetup
+
+    mission = default_mission()
+    v = mission.vehicles[0]
+    setup = OnboardSetup(
+        vehicle_id=v.id, vehicle_index=0, n_vehicles=2, system_id=1, airframe=v.airframe,
+        wind_mean_ne_mps=(0.0, 0.0), network_rate_hz=5.0, clock=MissionClock(0.0, K),
+        key=KEY, autopilot=("127.0.0.1", 9), ground_listen=("127.0.0.1", 0), ground=None,
+        coord_listen=("127.0.0.1", 0), coord_peers=(), out_dir=tmp_path)
+    prog = OnboardProgram(setup)
+    pieces = _pieces(v.start_ne_m, v.start_heading_rad)
+    gl = prog.ground_link
+
+    def send(phase, t0_s, ks):
+        prog.handle(mavlink.MAVLink_as_retask_message(0.0, 0, 0, phase, len(pieces), 0), gl,
+                    0.0)
+        for k in ks:
+            prog.handle(piece_message(pieces[k], vehicle=0, phase=phase, segment_index=k,
+                                      start_time_s=t0_s + 30.0 * k, speed_mps=20.0,
+                                      last=k == len(pieces) - 1), gl, 0.0)
+
+    try:
+        send(0, 0.0, range(3))
+        prog._promote(0.0)
+        assert prog.plan.phase == 0 and prog.plan.build() and prog.plan.t0_s == 0.0
+        send(1, 100.0, [1, 2])  # sent ahead, its first piece still missing
+        assert prog.plan.phase == 0 and prog.next_plan.phase == 1
+        prog._promote(150.0)
+        assert prog.plan.phase == 0  # no first piece: the current phase goes on
+        send(1, 100.0, [0, 1, 2])
+        prog._promote(99.9)
+        assert prog.plan.phase == 0 and len(prog.plan.pieces) == 3
+        prog._promote(100.0)
+        assert prog.plan.phase == 1 and prog.next_plan is None and prog.plan.t0_s == 100.0
+        assert prog.counts["phases_started"] == 1
+        send(0, 0.0, [0])  # an old phase's piece is stale
+        assert prog.counts["pieces_stale"] == 1 and prog.plan.phase == 1
+    finally:
+        prog.close()

@@ -97,6 +97,7 @@ def build_setup(args):
         vehicle_id=args.vehicle, vehicle_index=i, n_vehicles=len(ids), system_id=i + 1,
         airframe=mission.vehicles[i].airframe, wind_mean_ne_mps=(float(vec[0]), float(vec[1])),
         network_rate_hz=float(mission.network.rate_hz),
+        network_loss=float(mission.network.packet_loss),
         clock=MissionClock(float(epoch), float(scale)), key=mission_key(args.key_file, out),
         autopilot=ap, ground_listen=listen, ground=ground, coord_listen=team,
         coord_peers=peers, out_dir=out, tick_hz=float(tick), duration_s=duration,

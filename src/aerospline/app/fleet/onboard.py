@@ -88,6 +88,7 @@ class OnboardSetup:
     loss: float = 0.0
     outages: tuple[tuple[float, float], ...] = ()
     seed: int = 0
+    network_loss: float = 0.0  # the mission's network loss, on the team link (on top of loss)
     vt_gains: VirtualTargetGains = field(default_factory=VirtualTargetGains)
     consensus_gains: ConsensusGains = field(default_factory=ConsensusGains)
 
@@ -127,7 +128,9 @@ class FlightPlan:
 
     def retask(self, *, phase: int, from_time_s: float, first: int = 0) -> None:
         """Drop the pieces that start at or after ``from_time_s``; ``phase`` from now on, its
-        pieces from number ``first`` on."""
+        pieces from number ``first`` on. A re-task of an older phase changes nothing."""
+        if phase < self.phase:
+            return
         self.first_expected = int(first)
         if phase != self.phase:
             self.pieces = {k: replace(p, phase=phase) for k, p in self.pieces.items()
@@ -208,9 +211,10 @@ class OnboardProgram:
         self.ground_link = Link(f"{s.vehicle_id}:companion<-ground", local=s.ground_listen,
                                 peers=[s.ground] if s.ground else [], learn_peers=True,
                                 link_id=3, seed=s.seed + 202, **common)
+        team = dict(common, loss=1.0 - (1.0 - s.loss) * (1.0 - s.network_loss))
         self.coord_link = Link(f"{s.vehicle_id}:companion<->team", local=s.coord_listen,
                                peers=list(s.coord_peers), link_id=4, seed=s.seed + 203,
-                               **common)
+                               **team)
         self.links = [self.ap_link, self.ground_link, self.coord_link]
         self.plan = FlightPlan()
         self.next_plan: FlightPlan | None = None  # a later phase, flown from its start time

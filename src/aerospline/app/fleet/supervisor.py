@@ -60,6 +60,7 @@ class FleetSetup:
     aircraft: str = "model"
     startup_s: float = 12.0
     dt_s: float = 0.1
+    outages: tuple[tuple[float, float], ...] = ()  # of every link, mission s
 
 
 def ports(base: int, i: int) -> dict:
@@ -117,7 +118,8 @@ class Supervisor:
         pp = ports(s.base_port, i)
         common = ["--vehicle", vid, "--time-scale", repr(s.time_scale), "--epoch",
                   repr(self.clock.epoch_unix_s), "--key-file", str(s.key_file), "-o",
-                  str(s.out_dir / "processes"), "--loss", repr(s.loss), "--seed", str(s.seed)]
+                  str(s.out_dir / "processes"), "--loss", repr(s.loss), "--seed", str(s.seed),
+                  *[x for a, b in s.outages for x in ("--outage", f"{a!r}-{b!r}")]]
         mission = [] if s.mission_path is None else [s.mission_path]
         if kind == "autopilot":
             gcs = ["--no-gcs"] if s.gcs is None else ["--gcs", f"udp:{s.gcs[0]}:{s.gcs[1]}"]
@@ -286,7 +288,7 @@ def run_fleet(setup: FleetSetup, *, progress=None) -> dict:
                             strict=True))
         fleet = LinkFleet(s.mission, clock=clock, key=key, vehicles=vehicles,
                           team_listen=(HOST, s.base_port + 10 * len(ids)), dt_s=s.dt_s,
-                          loss=s.loss, seed=s.seed, idle=idle)
+                          loss=s.loss, outages=s.outages, seed=s.seed, idle=idle)
         wall0 = time.time()
         result = fly(s.mission, fleet, seed=s.seed, dt_s=s.dt_s, progress=progress)
         mission_end_s = clock.now()
@@ -314,6 +316,7 @@ def run_fleet(setup: FleetSetup, *, progress=None) -> dict:
     link_all = json.loads((s.out_dir / "link.json").read_text())
     summary["fleet"] = {
         "time_scale": s.time_scale, "base_port": s.base_port, "loss": s.loss,
+        "outages": [list(w) for w in s.outages],
         "mission_end_s": round(mission_end_s, 2), "wall_s": round(wall_s, 2),
         "children_cpu_s": round(cpu.ru_utime + cpu.ru_stime, 2),
         "restarts": gaps, "ground": dict(fleet.counts), "dispatches": fleet.dispatches,
