@@ -607,6 +607,8 @@ class _Flow:
             # from further ahead (the look-ahead follows the planning time just measured)
         w_post = time.perf_counter()
         n_events = len(self.events)
+        # an orbit's hold after its confirmation covers this look-ahead (start_orbit)
+        self.latency_s = max(self.latency_s, t_sw - trig["t_e"])
         for i, v in enumerate(fl):  # predicted (the rows up to the switch replace them)
             v.state = np.array([0.0, 0.0, poses[i][2], poses[i][0], poses[i][1]])
         phase_fl = list(fl)

@@ -299,6 +299,7 @@ class OnboardProgram:
             return
         self.plan, self.next_plan = nxt, None
         self.finished = False
+        self.ell_m = None  # the virtual target is taken afresh on the new path
         self.counts["phases_started"] += 1
 
     def _poll(self, t: float) -> None:
