@@ -49,7 +49,8 @@ def register(subparsers) -> None:
     p.add_argument("--loss", type=_options.number("link_loss"), default=0.0, metavar="P",
                    help="artificial packet loss on every link, in [0, 1) (on top of the "
                         "mission's network loss)")
-    p.add_argument("--outage", action="append", default=[], metavar="START:END",
+    p.add_argument("--outage", type=_options.interval(":", names=("START", "END")),
+                   action="append", default=[], metavar="START:END",
                    help="outage window of every link (ground, companions, autopilots), "
                         "mission s (repeatable)")
     p.add_argument("--kill", action="append", default=[], metavar="VEHICLE@T",
@@ -84,18 +85,6 @@ def parse_kill(text: str, ids) -> tuple[str, float]:
     return vid, tv
 
 
-def parse_fleet_outage(text: str) -> tuple[float, float]:
-    """``START:END`` mission seconds of an outage window of every link."""
-    from aerospline.cli.autopilot import parse_outage
-
-    try:
-        return parse_outage(text.replace(":", "-", 1)) if text.count(":") == 1 else \
-            parse_outage("")
-    except InputError:
-        raise InputError(f"--outage: must be START:END mission seconds with 0 <= START < END, "
-                         f"got {text!r}") from None
-
-
 def build_setup(args, out: Path):
     from aerospline.app.fleet.supervisor import FleetSetup
     from aerospline.cli.plan import load_mission_arg
@@ -110,7 +99,7 @@ def build_setup(args, out: Path):
                          "positions), got none")
     gcs = None if args.no_gcs else parse_udp_address(args.gcs, "--gcs")
     kills = tuple(parse_kill(k, ids) for k in args.kill)
-    outages = tuple(parse_fleet_outage(t) for t in args.outage)
+    outages = tuple(args.outage)
     if args.key_file is None:
         mission_key(None, out)
         key_file = out / KEY_FILE_NAME
