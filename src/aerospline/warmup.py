@@ -46,8 +46,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 __all__ = ["AHEAD_COMMANDS", "GROUPS", "COMMAND_GROUPS", "KernelGroup", "SPLINE_PROGRAM",
-           "cold_groups", "compile_ahead", "ensure_cache_location", "is_cold", "mark",
-           "stamp_dir", "warm"]
+           "cold_groups", "compile_ahead", "dispatcher_signatures", "ensure_cache_location",
+           "is_cold", "mark", "stamp_dir", "warm"]
 
 
 @dataclass(frozen=True)
@@ -294,3 +294,33 @@ def ensure_cache_location() -> Path | None:
     if config is not None:  # numba imported already: its config read the old value
         config.CACHE_DIR = str(target)
     return target
+
+
+def dispatcher_signatures() -> list[dict]:
+    """The numba kernels of aerospline's imported modules called in this process so far,
+    each with the signatures it holds (compiled, or loaded from the disk cache).
+
+    A kernel compiles once per distinct argument types; more than one signature after a run
+    means callers pass different types (an integer literal here, an ``int64`` there, a
+    non-contiguous array, ...), each costing a compile on a first run. Returns dicts
+    ``{"name": "module.kernel", "signatures": [str, ...]}`` sorted by name, kernels never
+    called left out.
+    """
+    dispatcher = sys.modules.get("numba.core.registry")
+    if dispatcher is None:
+        return []
+    kind = dispatcher.CPUDispatcher
+    rows, seen = [], set()
+    for modname, module in list(sys.modules.items()):
+        if not (modname == "aerospline" or modname.startswith("aerospline.")):
+            continue
+        for attr, obj in list(vars(module).items()):
+            if not isinstance(obj, kind) or id(obj) in seen:
+                continue
+            seen.add(id(obj))
+            if obj.py_func.__module__ != modname:
+                continue  # imported from its own module: listed there
+            sigs = [", ".join(map(str, sig)) for sig in obj.signatures]
+            if sigs:
+                rows.append({"name": f"{modname}.{attr}", "signatures": sigs})
+    return sorted(rows, key=lambda r: r["name"])

@@ -172,7 +172,7 @@ def _recombine(cost, scores, starts, ends, budgets, wps, vclass, searches, max_c
     lengths = pool[:, 1]
     first_node = pool[:, 2]
     last_node = pool[np.arange(pool.shape[0]), 1 + lengths]
-    inner = pool[:, 3:]
+    inner = np.ascontiguousarray(pool[:, 3:])  # one layout for _route_bits: one compile
     inside = np.arange(inner.shape[1]) < (lengths - 2)[:, None]
     route_score = np.where(inside, scores[inner], 0.0).sum(axis=1)
     # a column per (route, class) where the route fits the class's start, end and budget
