@@ -212,7 +212,7 @@ def sample_dubins(x0, y0, psi0, x1, y1, psi1, rho, step):
     """Dense poses (n, 3) of the shortest Dubins path, spacing <= ``step`` m; scalar kernel."""
     w, a, b, c = dubins_best(x0, y0, psi0, x1, y1, psi1, rho)
     lengths = np.array([a, b, c])
-    signs = WORD_SIGNS[w]
+    signs = WORD_SIGNS[w].copy()  # writable, as from Python: one sample_segments compile
     return sample_segments(x0, y0, psi0, signs, lengths, rho, step)
 
 

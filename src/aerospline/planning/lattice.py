@@ -187,7 +187,7 @@ def _astar(free, ni, nj, res, kr, ri0, rj0, headings, ph_start, ph_idx, end_di, 
     closed = np.zeros(n_states + 1, dtype=np.uint8)
     hk = np.empty(1 << 16)
     hv = np.empty(1 << 16, dtype=np.int64)
-    n = 0
+    n = np.int64(0)  # not the literal 0: _heap_push/_heap_pop compile once
     cell = res / kr
     nr, nc = free.shape
     for s in range(seeds.shape[0]):

@@ -4,6 +4,11 @@ A search state is four arrays: ``R`` (m, cap) the node indices of each route (st
 ``L`` (m,) each route's length in nodes (0 for an idle vehicle), ``rc`` (m,) each route's
 exact cost (:func:`~aerospline.planning.orienteering.problem.path_cost`) and ``wh`` (n,) the
 route holding each node, or -1.
+
+Constants handed to another kernel are typed (``np.int64(-1)``, ``np.bool_(True)``), also
+where they start a variable: numba compiles a called kernel for the literal type of a plain
+constant (``Literal[int](-1)``, ``Literal[bool](True)``), even for one only seen while typing a
+loop, so each plain constant would cost the callee another compile.
 """
 
 from __future__ import annotations
@@ -160,9 +165,9 @@ def _insert_greedy(cost, scores, budgets, wps, allowed, R, L, rc, wh, noise, pow
     blocked = np.zeros(cost.shape[0], dtype=np.bool_)
     while True:
         best_r = -1.0
-        bu = -1
-        bk = -1
-        bp = -1
+        bu = np.int64(-1)
+        bk = np.int64(-1)
+        bp = np.int64(-1)
         for u in wps:
             if wh[u] >= 0 or not allowed[u] or blocked[u]:
                 continue
@@ -184,7 +189,7 @@ def _insert_greedy(cost, scores, budgets, wps, allowed, R, L, rc, wh, noise, pow
             return count
         n_saved = _save(R, L, bk, saved)
         _insert_at(R, L, bk, bp, bu)
-        if _commit(cost, budgets, R, L, rc, bk, saved, n_saved, False):
+        if _commit(cost, budgets, R, L, rc, bk, saved, n_saved, np.bool_(False)):
             wh[bu] = bk
             count += 1
         else:
@@ -214,7 +219,7 @@ def _two_opt_step(cost, budgets, R, L, rc, k, fw, bw, saved):
             if new < old - _IMPROVE_EPS:
                 _save(R, L, k, saved)
                 _reverse(R, k, i, j)
-                if _commit(cost, budgets, R, L, rc, k, saved, n, True):
+                if _commit(cost, budgets, R, L, rc, k, saved, n, np.bool_(True)):
                     return True
     return False
 
@@ -254,7 +259,7 @@ def _or_opt_step(cost, budgets, R, L, rc, k, saved):
                         _splice(R, k, _splice(R, k, p, saved, i, i + s), saved, p, i)
                     else:  # saved[:i] + saved[i+s:p] + chain + saved[p:]
                         _splice(R, k, _splice(R, k, i, saved, i + s, p), saved, i, i + s)
-                    if _commit(cost, budgets, R, L, rc, k, saved, n, True):
+                    if _commit(cost, budgets, R, L, rc, k, saved, n, np.bool_(True)):
                         return True
     return False
 
@@ -279,7 +284,7 @@ def _inter_route(cost, budgets, R, L, rc, wh, saved1, saved2):
         for k2 in range(m):
             if k2 == k1 or L[k2] == 0:
                 continue
-            i = 1
+            i = np.int64(1)
             while i < L[k1] - 1:
                 u = R[k1, i]
                 p1 = R[k1, i - 1]
@@ -297,7 +302,7 @@ def _inter_route(cost, budgets, R, L, rc, wh, saved1, saved2):
                         _insert_at(R, L, k2, p, u)
                         # without the triangle inequality a removal can lengthen k1
                         done = _commit_pair(cost, budgets, R, L, rc, wh, k1, k2, saved1, l1,
-                                            saved2, l2, False)
+                                            saved2, l2, np.bool_(False))
                         break
                 if done:
                     improved = True
@@ -319,7 +324,7 @@ def _inter_route(cost, budgets, R, L, rc, wh, saved1, saved2):
                         R[k1, i] = v
                         R[k2, j] = u
                         done = _commit_pair(cost, budgets, R, L, rc, wh, k1, k2, saved1, l1,
-                                            saved2, l2, False)
+                                            saved2, l2, np.bool_(False))
                         break
                 if done:
                     improved = True
@@ -380,8 +385,8 @@ def _two_opt_star(cost, budgets, R, L, rc, wh, f1, f2, s1, s2):
             t2 = R[k2, n2 - 2]
             old = rc[k1] + rc[k2]
             best = old - _IMPROVE_EPS
-            bi = -1
-            bj = -1
+            bi = np.int64(-1)
+            bj = np.int64(-1)
             for i in range(n1 - 1):
                 a = R[k1, i]
                 # k1 keeps R1[0..i]; its tail R1[i+1..n1-2] (maybe empty) goes to k2
@@ -409,7 +414,7 @@ def _two_opt_star(cost, budgets, R, L, rc, wh, f1, f2, s1, s2):
             _save(R, L, k1, s1)
             _save(R, L, k2, s2)
             _exchange_tails(R, L, wh, k1, k2, bi + 1, bj + 1)
-            if _commit_pair(cost, budgets, R, L, rc, wh, k1, k2, s1, n1, s2, n2, True):
+            if _commit_pair(cost, budgets, R, L, rc, wh, k1, k2, s1, n1, s2, n2, np.bool_(True)):
                 improved = True
     return improved
 
@@ -442,7 +447,7 @@ def _cross_exchange(cost, budgets, R, L, rc, wh, f1, f2, s1, s2, max_seg):
             slack1 = budgets[k1] - rc[k1]
             slack2 = budgets[k2] - rc[k2]
             best = -_IMPROVE_EPS
-            ba = bb = bi = bj = -1
+            ba = bb = bi = bj = np.int64(-1)
             for a in range(max_seg + 1):
                 for b in range(max_seg + 1):
                     if a <= 1 and b <= 1:
@@ -468,7 +473,7 @@ def _cross_exchange(cost, budgets, R, L, rc, wh, f1, f2, s1, s2, max_seg):
             _save(R, L, k2, s2)
             L[k1] = _splice(R, k1, _splice(R, k1, bi, s2, bj, bj + bb), s1, bi + ba, n1)
             L[k2] = _splice(R, k2, _splice(R, k2, bj, s1, bi, bi + ba), s2, bj + bb, n2)
-            if _commit_pair(cost, budgets, R, L, rc, wh, k1, k2, s1, n1, s2, n2, True):
+            if _commit_pair(cost, budgets, R, L, rc, wh, k1, k2, s1, n1, s2, n2, np.bool_(True)):
                 improved = True
     return improved
 
@@ -480,9 +485,9 @@ def _cheapest_edges(cost, R, k, n, u):
     c1 = np.inf
     c2 = np.inf
     c3 = np.inf
-    e1 = -1
-    e2 = -1
-    e3 = -1
+    e1 = np.int64(-1)
+    e2 = np.int64(-1)
+    e3 = np.int64(-1)
     for e in range(1, n):
         d = _detour(cost, R[k, e - 1], u, R[k, e])
         if d < c1:
@@ -560,7 +565,7 @@ def _eject_insert(cost, scores, budgets, wps, R, L, rc, wh, s1, s2):
         return False
     best_s = 0.0
     best_c = np.inf
-    bu = bk = bj = bp = -1
+    bu = bk = bj = bp = np.int64(-1)
     for u in wps:
         if wh[u] >= 0 or scores[u] < best_s:
             continue
@@ -588,7 +593,7 @@ def _eject_insert(cost, scores, budgets, wps, R, L, rc, wh, s1, s2):
     _remove_at(R, L, bk, bj)
     _insert_at(R, L, bk, bp, bu)
     _insert_at(R, L, k2, vp[v], v)
-    if _commit_pair(cost, budgets, R, L, rc, wh, bk, k2, s1, l1, s2, l2, False):
+    if _commit_pair(cost, budgets, R, L, rc, wh, bk, k2, s1, l1, s2, l2, np.bool_(False)):
         return True
     return False
 
@@ -603,7 +608,7 @@ def _replace(cost, scores, budgets, wps, R, L, rc, wh, saved):
     m = R.shape[0]
     best_gain = 0.0
     best_cost = np.inf
-    bu = bk = bj = bp = -1
+    bu = bk = bj = bp = np.int64(-1)
     for u in wps:
         if wh[u] >= 0:
             continue
@@ -631,7 +636,7 @@ def _replace(cost, scores, budgets, wps, R, L, rc, wh, saved):
     v = R[bk, bj]
     _remove_at(R, L, bk, bj)
     _insert_at(R, L, bk, bp, bu)
-    if _commit(cost, budgets, R, L, rc, bk, saved, n, False):
+    if _commit(cost, budgets, R, L, rc, bk, saved, n, np.bool_(False)):
         wh[v] = -1
         wh[bu] = bk
         return True
@@ -769,14 +774,14 @@ def _perturb(cost, scores, wps, R, L, rc, wh, removed, rng, shake_pos, shake_len
     Returns the number of waypoints removed; marks them in ``removed``.
     """
     m = R.shape[0]
-    nvis = 0
+    nvis = np.int64(0)
     for k in range(m):
         if L[k] > 2:
             nvis += L[k] - 2
     if nvis == 0:
         return 0
     removed[:] = False
-    op = _randint(rng, 5)
+    op = _randint(rng, np.int64(5))
     if op == 4 and m < 2:
         op = 1
     count = 0
@@ -796,7 +801,7 @@ def _perturb(cost, scores, wps, R, L, rc, wh, removed, rng, shake_pos, shake_len
     elif op == 1:
         # random removal of q visits
         for _ in range(q):
-            tot = 0
+            tot = np.int64(0)
             for k in range(m):
                 if L[k] > 2:
                     tot += L[k] - 2
@@ -858,7 +863,7 @@ def _refresh_costs(cost, budgets, R, L, rc, wh):
         rc[k] = _exact_cost(cost, R, L, k)
         while rc[k] > budgets[k] and L[k] > 2:
             best = -np.inf
-            bi = 1
+            bi = np.int64(1)
             for i in range(1, L[k] - 1):
                 sv = _detour(cost, R[k, i - 1], R[k, i], R[k, i + 1])
                 if sv > best:
