@@ -122,12 +122,13 @@ class SplinePiece:
     def param_at_length(self, length_m) -> np.ndarray:
         """Parameter tau(s) for arc lengths in m (Eq. B.3)."""
         c, b = self._pp
+        # breaks writable, as in the subdivision's calls: the kernels both reach
+        # (fine_param_at_length, _param_bracketed) compile once, not also for a read-only array
+        b = b.copy()
         inverse = self.__dict__.get("_inverse_table")
         if inverse is None:
             if np.size(length_m) < _arc.INVERSE_TABLE_MIN_QUERIES:  # not worth the table yet
-                # breaks writable, as in the subdivision's calls: the callee
-                # fine_param_at_length compiles once, not also for a read-only array
-                return _arc.fine_params_at_lengths(c, b.copy(), self._arc_table, length_m)
+                return _arc.fine_params_at_lengths(c, b, self._arc_table, length_m)
             inverse = self._inverse_table
         return _arc.inverse_params_at_lengths(c, b, inverse, length_m)
 
