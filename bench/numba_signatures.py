@@ -27,7 +27,6 @@ import shutil
 import subprocess
 import sys
 import tempfile
-import time
 
 _CHILD = r"""
 import json, sys, tempfile, time
@@ -84,5 +83,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    t = time.perf_counter()
     sys.exit(main())
