@@ -270,6 +270,15 @@ def _pose_at(traj: Trajectory, s: float) -> tuple[float, float, float]:
     return float(p[0]), float(p[1]), _heading_at(traj, s)
 
 
+def _turning_pose_at(traj: Trajectory, s: float) -> tuple[float, float, float, float]:
+    """(north_m, east_m, psi_rad, kappa_per_m) at arc length s: a re-plan starts with the
+    curvature the aircraft flies there (plan_mission's start_poses)."""
+    d = traj.derivatives_at_length([s], order=2)[0]
+    v1, v2 = d[1], d[2]
+    kappa = (v1[0] * v2[1] - v1[1] * v2[0]) / max(float(np.hypot(*v1)) ** 3, 1e-12)
+    return (*_pose_at(traj, s), float(kappa))
+
+
 class _Flow:
     """The manager's state machine: phases of coordinated flight between re-plans."""
 
@@ -419,12 +428,14 @@ class _Flow:
 
     # -- the main loop -----------------------------------------------------------------------
     def run(self) -> None:
+        from aerospline.mission.planner import mission_start_pose
+
         for v in self.vs:
             af = v.spec.airframe
             v.state = np.array([0.0, 0.0, v.spec.start_heading_rad, *v.spec.start_ne_m])
             v.speed = af.speed_mps
         first = self.unresolved()[0] if self.unresolved() else None
-        starts = {v.spec.id: (*v.spec.start_ne_m, v.spec.start_heading_rad) for v in self.vs}
+        starts = {v.spec.id: mission_start_pose(v.spec, self.m) for v in self.vs}
         budgets = {v.spec.id: v.spec.time_budget_s for v in self.vs}
         mp, secs, first = self.plan(first, starts, budgets)
         self.mark_unassigned(mp, first, 0.0)
@@ -729,10 +740,10 @@ class _Flow:
                 prefix[vid] = pre
                 # the new plan starts where the cut prefix really ends (a subdivided piece's
                 # end can sit centimetres off the original's)
-                starts[vid] = _pose_at(pre, pre.length_m)
+                starts[vid] = _turning_pose_at(pre, pre.length_m)
                 used = self.t + (last - s_sw[vid]) / v.path.speed_mps
             else:
-                starts[vid] = _pose_at(v.path, s_sw[vid])
+                starts[vid] = _turning_pose_at(v.path, s_sw[vid])
                 used = self.t
             budgets[vid] = max(1.0, v.spec.time_budget_s - used)
         return {"team": team, "target": target, "starts": starts, "budgets": budgets,

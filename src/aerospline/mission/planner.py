@@ -82,6 +82,21 @@ def planning_radius_m(vehicle: Vehicle, mission: Mission) -> float:
     return max(af.min_turn_radius_m / BANK_MARGIN, r_wind)
 
 
+def mission_start_pose(vehicle: Vehicle, mission: Mission) -> tuple[float, float, float]:
+    """Where a vehicle's first route starts: (north_m, east_m, course_rad), wings level.
+
+    The mission's start heading is the aircraft's heading psi; its route starts along the
+    ground track chi it flies at its airspeed V in the mission's mean wind W (the wind
+    triangle: chi = atan2(V sin psi + W_e, V cos psi + W_n)). A route started along psi
+    instead begins with a course error of the crab angle (15 deg at 6 m/s across 22 m/s) and
+    a cross-track error of 5.5 m in the first 2 s (geo_one_uav, docs/wind.md).
+    """
+    wn, we = (float(c) for c in mission.wind.vector_ne_mps)
+    psi0, va = float(vehicle.start_heading_rad), vehicle.airframe.speed_mps
+    course = math.atan2(va * math.sin(psi0) + we, va * math.cos(psi0) + wn)
+    return float(vehicle.start_ne_m[0]), float(vehicle.start_ne_m[1]), course
+
+
 def target_sub_goals(mission: Mission, target_index: int, *,
                      exclude: set[int] | None = None) -> tuple[list[SubGoal], list[int]]:
     """The probable locations of target ``target_index`` as sub-goals, and their indices."""
@@ -108,8 +123,10 @@ def plan_mission(mission: Mission, *, target_index: int = 0, exclude_locations=N
     exclude_locations : set of int, optional
         Location indices of that target already covered.
     start_poses, budgets_s : dict, optional
-        Per vehicle id: start pose (north_m, east_m, psi_rad) and remaining budget, s, for
-        re-tasking from current positions or from the ends of unfolding plans (Sec. 2).
+        Per vehicle id: start pose (north_m, east_m, psi_rad[, kappa_per_m]) and remaining
+        budget, s, for re-tasking from current positions or from the ends of unfolding plans
+        (Sec. 2). kappa is the curvature flown at the start (default 0, wings level): the route
+        continues it and rolls out (:func:`~aerospline.planning.team.lead_in`).
     vehicle_ids : iterable of str, optional
         Only these vehicles (default: all).
     time_limit_s, seed
@@ -125,13 +142,15 @@ def plan_mission(mission: Mission, *, target_index: int = 0, exclude_locations=N
     team = []
     for vid in ids:
         v = mission.vehicle(vid)
-        pose = (float(v.start_ne_m[0]), float(v.start_ne_m[1]), float(v.start_heading_rad))
+        pose, kappa0 = mission_start_pose(v, mission), 0.0
         if start_poses and vid in start_poses:
-            pose = tuple(float(x) for x in start_poses[vid])
+            given = tuple(float(x) for x in start_poses[vid])
+            pose, kappa0 = given[:3], (given[3] if len(given) > 3 else 0.0)
         budget = v.time_budget_s if not budgets_s or vid not in budgets_s else budgets_s[vid]
         team.append(TeamVehicle(vid, v.airframe, pose, float(budget), v.goal_ne_m,
                                 planning_radius_m(v, mission),
-                                mission.wind.speed_mps + mission.wind.gust_mps))
+                                mission.wind.speed_mps + mission.wind.gust_mps,
+                                start_curvature_per_m=kappa0))
     goals, loc_index = target_sub_goals(mission, target_index, exclude=exclude_locations)
     target_id = mission.targets[target_index].id
     tp = plan_team(airspace, team, goals, time_limit_s=time_limit_s, seed=seed)

@@ -61,7 +61,10 @@ class TeamVehicle:
     """One aircraft as the team planner sees it.
 
     ``start_pose`` is (north_m, east_m, psi_rad); ``goal_ne_m`` None lets the route end at its
-    last sub-goal; ``turn_radius_m`` is the planning radius (>= the airframe's r_min).
+    last sub-goal; ``turn_radius_m`` is the planning radius (>= the airframe's r_min);
+    ``start_curvature_per_m`` the curvature the aircraft flies at the start (> 0 turning
+    right; 0 wings level), which the route's lead-in continues and rolls out of
+    (:func:`lead_in`).
     """
 
     id: str
@@ -71,6 +74,7 @@ class TeamVehicle:
     goal_ne_m: np.ndarray | None = None
     turn_radius_m: float | None = None
     wind_mps: float = 0.0
+    start_curvature_per_m: float = 0.0
 
     @property
     def max_curvature_rate_per_m2(self) -> float:
@@ -333,6 +337,41 @@ class _UnflyableLeg(InfeasibleError):
         self.position = position
 
 
+def lead_in(vehicle: TeamVehicle) -> tuple[np.ndarray, float]:
+    """Dense points (PATH_STEP_M apart, the start first) that begin every route, and the
+    heading at their end, rad.
+
+    A route starts where the aircraft is, with the curvature it flies there
+    (``vehicle.start_curvature_per_m``, kappa_0): a hold of kappa_0, a roll-out with the
+    curvature falling linearly to zero (a clothoid at the route's curvature-rate budget,
+    :attr:`TeamVehicle.max_curvature_rate_per_m2`), then a straight. Hold and straight are each
+    as long as the curvature ramp :func:`~aerospline.planning.smoothing.smooth_curvature` lays
+    over a full reversal at the planning radius, so the ramp into the first planned turn lies
+    wholly after the start and the smoothed route starts at exactly kappa_0. Without it a route
+    started in a turn the aircraft is not flying (a Dubins arc from a wings-level start, or
+    from a pose taken mid-orbit in the opposite bank): the bank had to reverse at once and the
+    cross-track error grew to 35 m (docs/wind.md).
+    """
+    x, y, psi = (float(c) for c in vehicle.start_pose[:3])
+    k0 = float(vehicle.start_curvature_per_m)
+    rate = vehicle.max_curvature_rate_per_m2
+    ramp_m = 2.0 / vehicle.radius_m / rate
+    hold = ramp_m if abs(k0) > 1e-6 else 0.0
+    roll = abs(k0) / rate
+    total = hold + roll + ramp_m
+    n = max(1, int(math.ceil(total / PATH_STEP_M)))
+    s = np.linspace(0.0, total, n + 1)
+    # curvature profile and its exact integrals (heading), then positions by the midpoint rule
+    kap = np.where(s <= hold, k0, np.where(s <= hold + roll,
+                                           k0 * (1.0 - (s - hold) / max(roll, 1e-12)), 0.0))
+    h = np.diff(s)
+    head = psi + np.concatenate([[0.0], np.cumsum(0.5 * (kap[1:] + kap[:-1]) * h)])
+    mid = 0.5 * (head[1:] + head[:-1])
+    pts = np.column_stack([x + np.concatenate([[0.0], np.cumsum(np.cos(mid) * h)]),
+                           y + np.concatenate([[0.0], np.cumsum(np.sin(mid) * h)])])
+    return pts, float(head[-1])
+
+
 def _fly_route(order, vehicle, sub_goals, vis, qidx, flyer):
     """Poses through the sub-goals in ``order`` and the dense path flying them.
 
@@ -368,6 +407,12 @@ def _fly_route(order, vehicle, sub_goals, vis, qidx, flyer):
     last_j = None
     sub_idx = []
     cur = (float(start[0]), float(start[1]), float(start[2]))
+    goes = bool(order) or (vehicle.goal_ne_m is not None and float(
+        np.hypot(*(np.asarray(vehicle.goal_ne_m, dtype=float) - start[:2]))) > 1e-6)
+    lead, h_lead = lead_in(vehicle)
+    if goes and flyer._free(lead[1:]):
+        pts.append(lead[1:])
+        cur = (float(lead[-1, 0]), float(lead[-1, 1]), h_lead)
     for n, ((entry, h_in, exit_, h_out), j) in enumerate(zip(poses, order, strict=True)):
         target = (float(entry[0]), float(entry[1]), float(h_in))
         prev_q = qidx[("start", vehicle.id)] if last_j is None else qidx[("exit", last_j)]
