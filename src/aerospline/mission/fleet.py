@@ -155,6 +155,7 @@ class _Aircraft:
     state: np.ndarray  # roll rate, bank, heading, north, east
     speed_mps: float
     lost: bool = False
+    gust_ne_mps: np.ndarray = field(default_factory=lambda: np.zeros(2))
 
 
 @dataclass
@@ -228,7 +229,8 @@ class SimulatedFleet:
                                   maps=table.coordination_maps(), network=net, wind=self.wind,
                                   config=scfg, initial_states=np.array([a.state for a in ac]),
                                   initial_length_m=np.zeros(n),
-                                  initial_speed_mps=np.array([a.speed_mps for a in ac]))
+                                  initial_speed_mps=np.array([a.speed_mps for a in ac]),
+                                  initial_gust_ne_mps=np.array([a.gust_ne_mps for a in ac]))
         self._orders = orders
         self._served = 0
 
@@ -275,6 +277,8 @@ class SimulatedFleet:
             a.state = np.array([res.roll_rate_radps[k, i], res.bank_rad[k, i],
                                 res.heading_rad[k, i], *res.pos_ne_m[k, i]])
             a.speed_mps = float(res.speed_mps[k, i])
+            if res.gust_ne_mps is not None:  # the gust goes on where the phase was cut
+                a.gust_ne_mps = res.gust_ne_mps[k, i].copy()
 
 
 def phase_rows(updates: Sequence[FleetUpdate]) -> FleetUpdate:

@@ -845,7 +845,7 @@ class _Flow:
         af = v.spec.airframe
         r = orbit_radius_m(af, planning_radius_m=self.r_plan[v.spec.id],
                            footprint_radius_m=v.spec.sensor.footprint_radius_m)
-        pose = _pose_at(v.path, s_now)
+        pose = _turning_pose_at(v.path, s_now)
         op = plan_orbit(pose, tgt.true_location_ne_m, airframe=af, radius_m=r,
                         orbit_s=tgt.confirm_orbit_s,
                         entry_radius_m=max(r, self.r_plan[v.spec.id]),

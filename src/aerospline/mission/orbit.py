@@ -1,8 +1,10 @@
 """Confirmation orbit (Sec. 2): fly from a pose onto a circle around a detection, as spline pieces.
 
 On detection the vehicle is "directed to an orbiting flight plan to confirm the identity of the
-target". The orbit is a circle of radius R about the detected position, entered after a 2 s
-straight lead-in along a Dubins path (radius ``entry_radius_m``) from the vehicle's pose,
+target". The orbit is a circle of radius R about the detected position, entered after a lead-in
+(the curvature flown at the pose held, rolled out, then a straight:
+:func:`~aerospline.planning.team.lead_in_path`) along a Dubins path (radius
+``entry_radius_m``) from the vehicle's pose,
 flown for ``orbit_s``, then for a further ``hold_s`` (the vehicle keeps circling while the
 planner works out where it goes next). The dense path's curvature steps are ramped at half the
 roll-rate limit (:func:`aerospline.planning.smoothing.smooth_curvature`, as for routes; 401
@@ -44,7 +46,7 @@ from aerospline.mission.planner import BANK_MARGIN
 from aerospline.model import Airframe
 from aerospline.planning.dubins import dubins_path
 from aerospline.planning.smoothing import max_curvature_rate, smooth_curvature
-from aerospline.planning.team import ROLL_RATE_SHARE
+from aerospline.planning.team import ROLL_RATE_SHARE, lead_in_path
 from aerospline.spline.feasibility import FeasibilityReport, check_feasibility
 from aerospline.spline.flyable import fit_feasible
 from aerospline.spline.trajectory import Trajectory
@@ -55,8 +57,6 @@ __all__ = ["OrbitPlan", "OrbitShape", "orbit_axes_m", "orbit_radius_m", "orbit_t
 
 #: Sample spacing of the dense entry and circle before the fit, m.
 SAMPLE_SPACING_M = 2.0
-#: Straight lead-in before the Dubins entry, s of flight (roll-in time at the start).
-LEAD_IN_S = 2.0
 #: Candidate entry angles on the circle.
 N_ENTRY_CANDIDATES = 72
 
@@ -205,8 +205,10 @@ def plan_orbit(pose, center_ne_m, *, airframe: Airframe, radius_m: float, orbit_
 
     Parameters
     ----------
-    pose : (3,)
-        Where the orbit plan starts (a future point on the vehicle's current plan).
+    pose : (3,) or (4,)
+        Where the orbit plan starts (a future point on the vehicle's current plan): north_m,
+        east_m, psi_rad and optionally the curvature flown there, 1/m (default 0), which the
+        lead-in continues and rolls out of (:func:`~aerospline.planning.team.lead_in_path`).
     center_ne_m : (2,)
         The detected target position, m.
     airframe : Airframe
@@ -243,13 +245,8 @@ def plan_orbit(pose, center_ne_m, *, airframe: Airframe, radius_m: float, orbit_
         raise InputError(f"entry_radius_m: must be >= r_min {r_min:.1f} m, got {entry_radius_m!r}")
     if not (orbit_s >= 0 and hold_s > 0):
         raise InputError(f"orbit_s, hold_s: must be >= 0 and > 0 s, got {orbit_s!r}, {hold_s!r}")
-    x, y, psi = (float(v) for v in pose)
-    # a straight lead-in along the heading gives the roll loop time to bank into the entry
-    lead_m = LEAD_IN_S * airframe.speed_mps
-    n_lead = max(2, int(math.ceil(lead_m / SAMPLE_SPACING_M)) + 1)
-    lead = np.column_stack([x + np.linspace(0.0, lead_m, n_lead) * math.cos(psi),
-                            y + np.linspace(0.0, lead_m, n_lead) * math.sin(psi)])
-    x, y = float(lead[-1, 0]), float(lead[-1, 1])
+    x, y, psi = (float(v) for v in tuple(pose)[:3])
+    kappa0 = float(pose[3]) if len(pose) > 3 else 0.0
     c = np.asarray(center_ne_m, dtype=float).reshape(2)
     w = (np.zeros(2) if wind_ne_mps is None
          else np.asarray(wind_ne_mps, dtype=float).reshape(2))
@@ -258,11 +255,19 @@ def plan_orbit(pose, center_ne_m, *, airframe: Airframe, radius_m: float, orbit_
                             w_mps + float(gust_mps)
                             if w_mps > 0 and shape is OrbitShape.ELLIPSE else 0.0)
     ell = _Ellipse(c, a_m, b_m, w if w_mps > 0 else np.array([1.0, 0.0]))
+    v = airframe.speed_mps
+    r_turn = min(float(b_m * b_m / a_m), float(entry_radius_m))  # b^2/a: the ellipse's tightest
+    bank = math.atan(v * v / (G_MPS2 * r_turn))
+    rate = max_curvature_rate(v, ROLL_RATE_SHARE * airframe.max_roll_rate_radps, bank)
+    # the lead-in continues the curvature flown at the pose, rolls out and flies straight, so
+    # that the roll loop banks into the entry from the state the aircraft is in
+    lead, psi = lead_in_path((x, y, psi), kappa0, r_turn, rate, step_m=SAMPLE_SPACING_M)
+    n_lead = lead.shape[0]
+    x, y = float(lead[-1, 0]), float(lead[-1, 1])
     rel = c - np.array([x, y])
     # right of heading: the cross product of heading and the line of sight is positive
     clockwise = bool(math.cos(psi) * rel[1] - math.sin(psi) * rel[0] >= 0.0)
     sgn = 1.0 if clockwise else -1.0
-    v = airframe.speed_mps
     best = None  # (rank, length, theta, path, clear); rank 0 is best
     for th in np.linspace(0.0, 2 * math.pi, N_ENTRY_CANDIDATES, endpoint=False):
         if b_m < a_m:
@@ -304,11 +309,9 @@ def plan_orbit(pose, center_ne_m, *, airframe: Airframe, radius_m: float, orbit_
     # the confirmation is a forced break: one at the circle entry would pin the fit to the
     # curvature there. Without the smoothing (it would cross a zone) the lead-in is its own
     # piece, so the fit's C2 junction ramps the curvature up from zero into the entry.
-    r_turn = min(float(b_m * b_m / a_m), float(entry_radius_m))  # b^2/a: the ellipse's tightest
-    bank = math.atan(v * v / (G_MPS2 * r_turn))
-    rate = max_curvature_rate(v, ROLL_RATE_SHARE * airframe.max_roll_rate_radps, bank)
     smooth, rows = smooth_curvature(pts, rate, anchors=[i_entry, i_conf],
-                                    step_m=SAMPLE_SPACING_M, start_heading_rad=psi,
+                                    step_m=SAMPLE_SPACING_M,
+                                    start_heading_rad=float(tuple(pose)[2]),
                                     max_curvature_per_m=1.0 / r_turn)
     breaks = [n_lead - 1, i_conf]
     if airspace is None or bool(np.all(airspace.is_free(smooth))):

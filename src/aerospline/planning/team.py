@@ -338,30 +338,38 @@ class _UnflyableLeg(InfeasibleError):
 
 
 def lead_in(vehicle: TeamVehicle) -> tuple[np.ndarray, float]:
-    """Dense points (PATH_STEP_M apart, the start first) that begin every route, and the
+    """The lead-in of ``vehicle``'s route (:func:`lead_in_path` at its planning radius, from
+    its start pose and curvature, at its curvature-rate budget)."""
+    return lead_in_path(vehicle.start_pose, vehicle.start_curvature_per_m, vehicle.radius_m,
+                        vehicle.max_curvature_rate_per_m2)
+
+
+def lead_in_path(pose, start_curvature_per_m: float, radius_m: float,
+                 max_curvature_rate_per_m2: float, *, step_m: float = PATH_STEP_M
+                 ) -> tuple[np.ndarray, float]:
+    """Dense points (``step_m`` apart, the start first) that begin a planned path, and the
     heading at their end, rad.
 
-    A route starts where the aircraft is, with the curvature it flies there
-    (``vehicle.start_curvature_per_m``, kappa_0): a hold of kappa_0, a roll-out with the
-    curvature falling linearly to zero (a clothoid at the route's curvature-rate budget,
-    :attr:`TeamVehicle.max_curvature_rate_per_m2`), then a straight. Hold and straight are each
-    as long as the curvature ramp :func:`~aerospline.planning.smoothing.smooth_curvature` lays
-    over a full reversal at the planning radius, so the ramp into the first planned turn lies
-    wholly after the start and the smoothed route starts at exactly kappa_0. Without it a route
-    started in a turn the aircraft is not flying (a Dubins arc from a wings-level start, or
-    from a pose taken mid-orbit in the opposite bank): the bank had to reverse at once and the
-    cross-track error grew to 35 m (docs/wind.md).
+    A path starts where the aircraft is, with the curvature it flies there (kappa_0 > 0
+    turning right; 0 wings level): a hold of kappa_0, a roll-out with the curvature falling
+    linearly to zero at ``max_curvature_rate_per_m2`` (a clothoid), then a straight. Hold and
+    straight are each as long as the ramp :func:`~aerospline.planning.smoothing.
+    smooth_curvature` lays over a full reversal of the curvature 1 / ``radius_m``, so that the
+    ramp into the first planned turn lies wholly after the start and the smoothed path starts at
+    exactly kappa_0. A path that started in a turn the aircraft was not flying (a Dubins arc
+    from a wings-level start, or a pose taken mid-orbit in the opposite bank) made the bank
+    reverse at once: cross-track errors of up to 35 m (docs/wind.md).
     """
-    x, y, psi = (float(c) for c in vehicle.start_pose[:3])
-    k0 = float(vehicle.start_curvature_per_m)
-    rate = vehicle.max_curvature_rate_per_m2
-    ramp_m = 2.0 / vehicle.radius_m / rate
+    x, y, psi = (float(c) for c in tuple(pose)[:3])
+    k0 = float(start_curvature_per_m)
+    rate = float(max_curvature_rate_per_m2)
+    ramp_m = 2.0 / float(radius_m) / rate
     hold = ramp_m if abs(k0) > 1e-6 else 0.0
     roll = abs(k0) / rate
     total = hold + roll + ramp_m
-    n = max(1, int(math.ceil(total / PATH_STEP_M)))
+    n = max(1, int(math.ceil(total / step_m)))
     s = np.linspace(0.0, total, n + 1)
-    # curvature profile and its exact integrals (heading), then positions by the midpoint rule
+    # curvature profile, its exact integral (heading), positions by the midpoint rule
     kap = np.where(s <= hold, k0, np.where(s <= hold + roll,
                                            k0 * (1.0 - (s - hold) / max(roll, 1e-12)), 0.0))
     h = np.diff(s)

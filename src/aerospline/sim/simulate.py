@@ -104,10 +104,11 @@ class SimConfig:
         A vehicle is captured once |y_F| falls below this, m; metrics count from then.
     turn_bank_fraction : float or None
         The speed command never asks for a ground speed above sqrt(g tan(f phi_max) / kappa)
-        for the largest path curvature kappa of the next ``turn_look_ahead_s`` (at v_max), so
-        that catching up never widens a turn beyond the bank limit; f in (0, 1], None: no cap.
+        on a path curvature kappa, there or ahead (within the distance the speed loop needs to
+        slow down to it, :meth:`_Run.ground_speed_cap`), so that catching up never widens a
+        turn beyond the bank limit; f in (0, 1], None: no cap.
     turn_look_ahead_s : float
-        How far ahead that curvature is taken, s of flight at the vehicle's v_max.
+        The speed loop's lag allowed for in that cap, s of flight at v_max + wind.
     max_duration_s : float or None
         Stop time; default 1.5 x the last nominal end time + 120 s.
     seed : int
@@ -192,7 +193,8 @@ class SimResult:
 
     Attributes: time_s, pos_ne_m, heading_rad, bank_rad, roll_rate_radps, speed_mps,
     speed_command_mps, cross_track_m, along_track_m, xi_s, length_m, neighbours (count heard at
-    the last tick), active; finish_time_s (n,) (NaN if not finished), finish_pos_ne_m (n, 2),
+    the last tick), active, gust_ne_mps (m, n, 2: each vehicle's gust at each step, m/s, to
+    start a following run from); finish_time_s (n,) (NaN if not finished), finish_pos_ne_m (n, 2),
     segment_arrival_s (n, K) (virtual target crossing each segment end, NaN if not reached).
     """
 
@@ -214,6 +216,7 @@ class SimResult:
     segment_arrival_s: np.ndarray
     maps: CoordinationMaps
     metrics: SimMetrics
+    gust_ne_mps: np.ndarray | None = None
 
 
 def maps_from_pieces(trajectories: Sequence[Trajectory], *, rtol: float = 1e-6
@@ -250,6 +253,7 @@ def simulate_team(trajectories: Sequence[Trajectory], airframes: Airframe | Sequ
                   initial_states=None,
                   initial_length_m=None,
                   initial_speed_mps=None,
+                  initial_gust_ne_mps=None,
                   engine: Engine = Engine.COMPILED) -> SimResult:
     """Fly a team along its trajectories with path following and coordination.
 
@@ -274,6 +278,10 @@ def simulate_team(trajectories: Sequence[Trajectory], airframes: Airframe | Sequ
         of ``initial_states`` when those are given).
     initial_speed_mps : array (n,), optional
         Initial airspeed; default the first desired speed.
+    initial_gust_ne_mps : array (n, 2), optional
+        Each vehicle's gust at t = 0, m/s (default calm): a run that continues another one
+        (the next phase of a mission) starts from the gust where that one was cut, so the wind
+        does not jump at the switch.
     engine : Engine
         COMPILED (numba inner loop) or NUMPY (reference built on ``model.rk4_step``).
 
@@ -300,6 +308,12 @@ def simulate_team(trajectories: Sequence[Trajectory], airframes: Airframe | Sequ
     afs = team_airframes(airframes, n)
     run = _Run(cfg, wind, afs, maps, table, n, compiled_tick=engine is Engine.COMPILED)
     run.init_state(initial_states, initial_length_m, initial_speed_mps)
+    if initial_gust_ne_mps is not None:
+        g0 = np.array(initial_gust_ne_mps, dtype=float)
+        if g0.shape != (n, 2) or not np.all(np.isfinite(g0)):
+            raise InputError(f"initial_gust_ne_mps: must be a finite ({n}, 2) array, "
+                             f"got shape {g0.shape}")
+        run.gust = g0
     net = network if network is not None else PerfectNetwork(n)
     wall0 = time.perf_counter()
     if engine is Engine.COMPILED:
@@ -340,6 +354,7 @@ class _Run:
         m = self.n_steps + 1
         self.log_f = np.zeros((m, n, 8))
         self.log_pos = np.zeros((m, n, 2))
+        self.log_gust = np.zeros((m, n, 2))
         self.log_act = np.zeros((m, n), dtype=bool)
         self.log_heard = np.zeros((m, n), dtype=np.int64)
         self.sat_time = np.zeros(n)
@@ -431,21 +446,41 @@ class _Run:
             self.v_cmd = np.where(self.active, v_c, self.v_cmd)
 
     def ground_speed_cap(self) -> np.ndarray:
-        """Each vehicle's largest ground speed for the turns just ahead, m/s (SimConfig)."""
+        """Each vehicle's largest ground speed for the turns ahead, m/s (SimConfig).
+
+        A turn of curvature kappa at distance d ahead allows the ground speed
+        v_turn = sqrt(g tan(f phi_max) / kappa) when the vehicle gets there; the speed loop
+        (acceleration limit a) must be able to slow down to it in the distance left after the
+        loop's lag, so the cap now is min over the turns ahead of
+        sqrt(v_turn^2 + a (d - V_g t_a)+) (braking at half the limit, t_a =
+        ``turn_look_ahead_s``). The window reaches as far as slowing from v_max to v_min
+        needs. A cap taken over the next 3 s only let the coordination fly into an orbit at
+        28 m/s: the loop could not slow down in time and the bank stayed at its limit for
+        seconds (23 m off the orbit, docs/wind.md).
+        """
         cap = np.full(self.n, np.inf)
         frac = self.cfg.turn_bank_fraction
         if frac is None:
             return cap
         tb = self.table
         h = tb.spacing_m
-        ahead = self.cfg.turn_look_ahead_s * self.v_max
+        a = 0.5 * self.cfg.max_accel_mps2
+        lag = self.cfg.turn_look_ahead_s
         for i in range(self.n):
+            v_top = float(self.v_max[i]) + float(np.hypot(*self.wind_mean))
+            window = v_top * (lag + self.cfg.speed_time_constant_s) + (
+                v_top ** 2 - float(self.v_min[i]) ** 2) / (2 * a)
             j0 = int(self.ell[i] / h)
-            j1 = min(int((self.ell[i] + ahead[i]) / h) + 1, int(tb.count[i]))
+            j1 = min(int((self.ell[i] + window) / h) + 1, int(tb.count[i]))
             off = int(tb.offset[i])
-            k = float(np.max(np.abs(tb.kappa_per_m[off + min(j0, j1): off + j1 + 1])))
-            if k > 1e-9:
-                cap[i] = math.sqrt(G_MPS2 * math.tan(frac * self.max_bank[i]) / k)
+            k = np.abs(tb.kappa_per_m[off + min(j0, j1): off + j1 + 1])
+            turn = k > 1e-9
+            if not np.any(turn):
+                continue
+            d = (np.arange(min(j0, j1), min(j0, j1) + k.size) * h - self.ell[i])[turn]
+            v_turn2 = G_MPS2 * math.tan(frac * self.max_bank[i]) / k[turn]
+            d_free = np.maximum(d - v_top * lag, 0.0)
+            cap[i] = math.sqrt(float(np.min(v_turn2 + 2 * a * d_free)))
         return cap
 
     def noise(self, k0: int, k1: int) -> np.ndarray:
@@ -463,7 +498,7 @@ class _Run:
         return SimResult(times, self.log_pos[:m], f[:, :, 0], f[:, :, 1], f[:, :, 2],
                          f[:, :, 3], f[:, :, 4], f[:, :, 5], f[:, :, 6], xi, ell,
                          self.log_heard[:m], act, self.finish_t, self.finish_p,
-                         self.arrival, self.maps, metrics)
+                         self.arrival, self.maps, metrics, self.log_gust[:m])
 
 
 def _param_arrays(run: _Run):
@@ -503,12 +538,23 @@ def _loop_compiled(run: _Run, net: NeighbourEstimates) -> int:
         run.tick(k, net, meas[:, 0], meas[:, 2], meas[:, 3])
         run.v_cmd = np.ascontiguousarray(run.v_cmd, dtype=float)
         k1 = min(k + run.n_coord, run.n_steps + 1)
-        r = chunk(k, k1, run.noise(k, k1))
+        noise = run.noise(k, k1)
+        _log_gusts(run, k, noise)
+        r = chunk(k, k1, noise)
         run.log_heard[k:k1] = run.heard
         if r >= 0:
             return int(r)
         k = k1
     return run.n_steps
+
+
+def _log_gusts(run: _Run, k0: int, noise: np.ndarray) -> None:
+    """The gusts of rows k0.. of a chunk, from the gust at k0 and the chunk's noise (the
+    kernel's recursion; a vehicle that stops keeps its last gust, which nothing reads)."""
+    g = run.gust.copy()
+    for j in range(noise.shape[0]):
+        run.log_gust[k0 + j] = g
+        g = run.decay * g + run.kick * noise[j]
 
 
 def _loop_numpy(run: _Run, net: NeighbourEstimates) -> int:
@@ -560,6 +606,7 @@ def _loop_numpy(run: _Run, net: NeighbourEstimates) -> int:
         run.log_f[k] = np.column_stack([psi, state[:, 1], state[:, 0], run.speed, run.v_cmd,
                                         y_f, x_f, run.ell])
         run.log_pos[k] = pos
+        run.log_gust[k] = run.gust
         run.log_act[k] = run.active
         run.log_heard[k] = run.heard
         act = run.active
