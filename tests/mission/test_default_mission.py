@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import math
+from pathlib import Path
+
 import numpy as np
 import pytest
 
-from aerospline.io.mission_file import default_mission
+from aerospline.io.mission_file import default_mission, load_mission
 from aerospline.mission.events import EventKind
 from aerospline.mission.manager import ManagerConfig, TargetStatus, run_mission
 
@@ -48,6 +51,46 @@ def test_coordination_and_path_following_figures_are_bounded(result):
     m = result.metrics
     assert m["arrival_spread_max_s"] <= 0.5
     assert m["cross_track_rms_m"] <= 3.0
+
+
+#: The issue's path-following targets after capture (docs/wind.md, bench/track_bench.py).
+CROSS_TRACK_MAX_M = 5.0
+CROSS_TRACK_RMS_M = 1.5
+MISSIONS = sorted((Path(__file__).resolve().parents[1] / "data" / "missions").iterdir())
+
+
+def _assert_path_following(res):
+    """Cross-track after capture (every phase, orbits and the legs after them included) within
+    the targets, the flown bank never above each vehicle's phi_max, every target confirmed."""
+    m = res.metrics
+    assert res.error is None
+    assert m["cross_track_max_m"] <= CROSS_TRACK_MAX_M
+    assert m["cross_track_rms_m"] <= CROSS_TRACK_RMS_M
+    # the metric counts from capture in each phase: recount it from the tracks themselves
+    for v in res.mission.vehicles:
+        tr = res.tracks[v.id]
+        assert float(np.max(np.abs(tr.bank_rad))) <= v.airframe.max_bank_rad + 1e-9
+        for ph in np.unique(tr.phase):
+            y = np.abs(tr.cross_track_m[tr.phase == ph])
+            cap = np.nonzero(y < 5.0)[0]
+            if cap.size:
+                assert float(np.max(y[cap[0]:])) <= CROSS_TRACK_MAX_M
+    assert all(t.status is TargetStatus.CONFIRMED for t in res.targets if t.present)
+
+
+def test_default_mission_is_flown_within_the_cross_track_targets_in_its_wind(result):
+    """6 m/s wind with 1.5 m/s gusts: max <= 5 m and RMS <= 1.5 m after capture, bank within
+    phi_max, all three targets confirmed (before routes started with the flown curvature and
+    gusts carried over phase switches: max 31.8 m, RMS 2.26 m)."""
+    _assert_path_following(result)
+
+
+@pytest.mark.parametrize("path", MISSIONS, ids=lambda p: p.name)
+def test_test_missions_are_flown_within_the_cross_track_targets(path):
+    """Every mission under tests/data/missions: the same targets."""
+    res = run_mission(load_mission(path), seed=0, config=ManagerConfig(adaptive_latency=False))
+    _assert_path_following(res)
+    assert math.isfinite(res.metrics["cross_track_max_m"])
 
 
 def test_a_loss_right_after_a_switch_is_acted_on():

@@ -162,3 +162,51 @@ def test_a_leg_no_method_flies_drops_the_sub_goal_it_leaves(airspace, monkeypatc
     with pytest.raises(InfeasibleError, match=r"vehicles\[0\] \('uav1'\).*no path"):
         plan_team(airspace, [_vehicle(1, (1500.0, 500.0, 0.0), 900.0,
                                       np.array([200.0, 200.0]))], [], seed=0)
+
+
+def _path_curvature(pts):
+    """Curvature of a dense polyline at its interior points, 1/m (> 0 turning right)."""
+    d = np.diff(pts, axis=0)
+    psi = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
+    h = np.hypot(*d.T)
+    return np.diff(psi) / (0.5 * (h[1:] + h[:-1]))
+
+
+@pytest.mark.parametrize("kappa0", [0.0, -1 / 150.0, 1 / 160.0])
+def test_lead_in_holds_the_flown_curvature_then_rolls_out_straight(kappa0):
+    """The lead-in starts at kappa_0, rolls out at the curvature-rate budget and ends straight,
+    long enough for the smoother's ramp into the first planned turn."""
+    from aerospline.planning.team import PATH_STEP_M, lead_in
+
+    v = TeamVehicle("v", airframe_preset("rascal"), (0.0, 0.0, 0.3), 600.0,
+                    turn_radius_m=170.0, wind_mps=7.5, start_curvature_per_m=kappa0)
+    pts, head = lead_in(v)
+    k = _path_curvature(pts)
+    rate = v.max_curvature_rate_per_m2
+    ramp_m = 2.0 / v.radius_m / rate
+    assert np.allclose(np.hypot(*np.diff(pts, axis=0).T), PATH_STEP_M, rtol=0.2)
+    assert abs(k[0] - kappa0) < 0.02 / v.radius_m
+    assert np.all(np.abs(np.diff(k)) / PATH_STEP_M <= rate * 1.05)
+    straight = np.abs(k) < 1e-9
+    n_straight = int(np.argmin(straight[::-1])) if not straight.all() else straight.size
+    assert n_straight * PATH_STEP_M >= ramp_m - 2 * PATH_STEP_M
+    length = float(np.hypot(*np.diff(pts, axis=0).T).sum())
+    extra = ramp_m + abs(kappa0) / rate if kappa0 else 0.0
+    assert length == pytest.approx(ramp_m + extra, abs=PATH_STEP_M)
+    turned = head - 0.3
+    assert turned == pytest.approx(kappa0 * (ramp_m + 0.5 * abs(kappa0) / rate), abs=1e-3)
+
+
+def test_a_route_planned_from_a_turn_starts_in_that_turn(airspace):
+    """A vehicle re-planned mid-turn (an orbit at 150 m, turning left) gets a route whose
+    smoothed path starts at that curvature and changes it no faster than the budget, however
+    the first planned turn goes."""
+    kappa0 = -1 / 150.0
+    v = _vehicle(1, (1000.0, 1000.0, 0.0), 900.0, None)
+    v = TeamVehicle(v.id, v.airframe, v.start_pose, v.budget_s, None, v.turn_radius_m,
+                    v.wind_mps, start_curvature_per_m=kappa0)
+    plan = plan_team(airspace, [v], [SubGoal("a", [[600.0, 1400.0]])], seed=0)
+    k = _path_curvature(plan.routes[0].points_ne_m)
+    assert abs(k[0] - kappa0) < 0.1 * abs(kappa0)
+    rate = v.max_curvature_rate_per_m2
+    assert np.max(np.abs(np.diff(k[:60]))) / 2.0 <= 1.5 * rate

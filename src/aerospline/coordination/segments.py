@@ -68,6 +68,7 @@ from aerospline.spline.subdivision import (
     subdivision_error,
 )
 from aerospline.spline.trajectory import SplinePiece, Trajectory
+from aerospline.units import G_MPS2
 
 #: Minimum segment duration of Sec. 2, footnote b, s.
 MIN_SEGMENT_S = 10.0
@@ -434,13 +435,23 @@ def _part_deviation(pieces: Sequence[SplinePiece], traj: Trajectory, s_a: float,
                      reject_above_m=reject_above_m)[0]
 
 
-def nominal_timing(traj: Trajectory, wind_ne_mps=None, *, spacing_m: float = 2.0
-                   ) -> tuple[np.ndarray, np.ndarray]:
+#: Share of phi_max a turn may take at the nominal ground speed; the rest is the path
+#: follower's. The simulator caps its speed commands the same way (``sim.simulate.SimConfig.
+#: turn_bank_fraction``).
+TURN_BANK_FRACTION = 0.8
+
+
+def nominal_timing(traj: Trajectory, wind_ne_mps=None, *, spacing_m: float = 2.0,
+                   max_bank_rad: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Mission time at arc length along ``traj``: arrays (s_m, t_s) on a grid.
 
     Without wind t = s / V (V = ``traj.speed_mps``). With a mean wind w the vehicle flies
     airspeed V and its ground speed along the tangent T is v_g = w.T + sqrt(V^2 - (w x T)^2)
-    (the wind triangle); t(s) integrates 1 / v_g by the trapezoidal rule.
+    (the wind triangle); t(s) integrates 1 / v_g by the trapezoidal rule. Given the
+    airframe's ``max_bank_rad`` (in wind), v_g is also held to what the curvature kappa allows
+    at TURN_BANK_FRACTION of it, sqrt(g tan(f phi_max) / kappa): where a tailwind turn (the
+    downwind side of an orbit) asks for more, the aircraft slows down there, and a schedule
+    that did not expect it left the coordination behind (arrival spread 0.52 s, bound 0.5 s).
     """
     length, v = traj.length_m, traj.speed_mps
     if wind_ne_mps is None:
@@ -456,6 +467,13 @@ def nominal_timing(traj: Trajectory, wind_ne_mps=None, *, spacing_m: float = 2.0
     along = t @ w
     cross = t[:, 0] * w[1] - t[:, 1] * w[0]
     vg = along + np.sqrt(v * v - cross * cross)
+    if max_bank_rad is not None:
+        d = traj.derivatives_at_length(s, order=2)
+        v1, v2 = d[:, 1], d[:, 2]
+        kappa = np.abs(v1[:, 0] * v2[:, 1] - v1[:, 1] * v2[:, 0]) / np.maximum(
+            np.hypot(v1[:, 0], v1[:, 1]) ** 3, 1e-12)
+        limit = math.sqrt(G_MPS2 * math.tan(TURN_BANK_FRACTION * max_bank_rad))
+        vg = np.minimum(vg, limit / np.sqrt(np.maximum(kappa, 1e-12)))
     inv = 1.0 / vg
     times = np.concatenate([[0.0], np.cumsum(0.5 * (inv[1:] + inv[:-1]) * np.diff(s))])
     return s, times
@@ -545,7 +563,9 @@ def segment_table(trajectories: Sequence[Trajectory], sub_goal_pieces: Sequence[
     own = [None] * n if timing is None else list(timing)
     if len(own) != n:
         raise InputError(f"timing: must hold one entry per vehicle ({n}), got {len(own)}")
-    timing = tuple(nominal_timing(t, wind) if own[i] is None else _own_timing(own[i], t, i)
+    timing = tuple(nominal_timing(t, wind, max_bank_rad=None if afs[i] is None
+                                  else afs[i].max_bank_rad)
+                   if own[i] is None else _own_timing(own[i], t, i)
                    for i, t in enumerate(trajs))
     resolution = wind is not None or any(x is not None for x in own)
     sub_times = []

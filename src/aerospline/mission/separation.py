@@ -634,7 +634,9 @@ def resolve_dispatch(paths: Mapping[str, Trajectory], airframes: Mapping, altitu
     def resolve():
         return resolve_separation(
             cur, alt0, horizontal_m=horizontal_m, vertical_m=vertical_m,
-            timing={vid: nominal_timing(tr, wind_ne_mps) for vid, tr in cur.items()},
+            timing={vid: nominal_timing(tr, wind_ne_mps,
+                                        max_bank_rad=airframes[vid].max_bank_rad)
+                    for vid, tr in cur.items()},
             slow_factor=slow, fixed=fixed, allow_layers=allow_layers, max_offset_s=max_delay_s)
 
     res = first = resolve()

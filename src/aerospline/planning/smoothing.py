@@ -110,8 +110,13 @@ def smooth_curvature(points_ne_m, max_curvature_rate_per_m2: float, *, anchors=(
         # two passes of a box filter of width w: a step becomes an S-shaped ramp over 2w
         # samples whose slope (roll rate) peaks at jump / (w h) and whose second derivative
         # (roll acceleration, hence aileron, Eq. 1) is bounded too; integrals are kept
+        # the path continues its end curvatures beyond its ends. At the start that is the
+        # second segment's: the first one's heading change is measured from the start heading
+        # over a whole segment while an arc turns only half a segment's worth before its first
+        # chord, so it reads half the curvature (a route started in a turn began at 84 % of it)
+        k_start = kappa[1]
         for _ in range(2):
-            pad = np.concatenate([np.full(w, kappa[0]), kappa, np.full(w, kappa[-1])])
+            pad = np.concatenate([np.full(w, k_start), kappa, np.full(w, kappa[-1])])
             c = np.cumsum(np.concatenate([[0.0], pad]))
             smooth = (c[w:] - c[:-w]) / w
             off = w // 2

@@ -33,7 +33,7 @@ from aerospline.coordination.maps import (
     desired_speed_at,
 )
 from aerospline.coordination.network import NeighbourEstimates, PerfectNetwork
-from aerospline.coordination.segments import team_airframes
+from aerospline.coordination.segments import TURN_BANK_FRACTION, team_airframes
 from aerospline.errors import InputError
 from aerospline.model.airframe import Airframe
 from aerospline.model.dynamics import rk4_step
@@ -127,7 +127,7 @@ class SimConfig:
     speed_time_constant_s: float = 2.0
     max_accel_mps2: float = 1.5
     capture_threshold_m: float = 5.0
-    turn_bank_fraction: float | None = 0.8
+    turn_bank_fraction: float | None = TURN_BANK_FRACTION
     turn_look_ahead_s: float = 3.0
     max_duration_s: float | None = None
     seed: int = 0
