@@ -294,8 +294,11 @@ def test_periodic_looks_come_every_interval_and_never_see_with_probability_zero(
     assert events(res, EventKind.VEHICLE_LOST)[0].time_s == 141.0
     t = sorted(tt for tt, vid in spy.draws if vid == "uav2")
     assert len(t) >= 5 and t[0] < 141.0 < t[-1]  # looks before and after the switch
-    (one_pass,) = _passes(t, 2.0 + 1e-6)
-    np.testing.assert_allclose(np.diff(one_pass), 2.0, atol=1e-6)
+    # every pass through the footprint looks every 2 s, one of them across the switch
+    passes = _passes(t, 2.0 + 1e-6)
+    for one_pass in passes:
+        np.testing.assert_allclose(np.diff(one_pass), 2.0, atol=1e-6)
+    assert any(p[0] < 141.0 < p[-1] for p in passes)
     # the first look at entry into the footprint; looks go on until T1 is resolved (abandoned
     # when uav2 covers T1.L2, its last location)
     tr = res.tracks["uav2"]

@@ -72,7 +72,9 @@ class PlanDiagnostics:
     """What the planner measured on one vehicle's plan (None where it was not measured)."""
 
     fit_max_deviation_m: float | None = None
-    feasibility: object | None = None  # spline.feasibility.FeasibilityReport
+    #: spline.feasibility.FeasibilityReport of the trajectory in the mission's wind with its
+    #: gust margin (the planner fits for that wind; docs/wind.md)
+    feasibility: object | None = None
     turn_radius_m: float | None = None
 
 

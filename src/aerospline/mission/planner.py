@@ -26,6 +26,7 @@ from aerospline.mission.plan import PlanDiagnostics, SubGoalVisit, VehiclePlan
 from aerospline.mission.spec import Mission, Vehicle
 from aerospline.planning.airspace import Airspace
 from aerospline.planning.team import SubGoal, TeamPlan, TeamVehicle, plan_team
+from aerospline.spline.feasibility import check_feasibility
 from aerospline.spline.flyable import FIT_TOLERANCE_M, fit_feasible
 from aerospline.spline.trajectory import Mark
 from aerospline.units import G_MPS2
@@ -163,9 +164,14 @@ def plan_mission(mission: Mission, *, target_index: int = 0, exclude_locations=N
             idle.append(tv.id)  # nothing to fly: free for the next target (Sec. 2)
             continue
         pts, breaks = decimate(route.points_ne_m, route.sub_goal_point_index)
-        fit, rep = fit_feasible(pts, v.airframe, breaks, fit_tolerance_m, require=True,
-                                break_names=[goals[j].id for j in route.sub_goals],
-                                name=tv.id)
+        names = [goals[j].id for j in route.sub_goals]
+        fit, _ = fit_feasible(pts, v.airframe, breaks, fit_tolerance_m, require=True,
+                              break_names=names, name=tv.id)
+        # the report is the check in the mission's wind with its gust margin (docs/wind.md);
+        # the fit itself is made within the still-air limits
+        rep = check_feasibility(fit.trajectory, v.airframe,
+                                wind_ne_mps=mission.wind.vector_ne_mps,
+                                gust_mps=mission.wind.gust_mps)
         traj = fit.trajectory
         pieces = _pieces_ending_at(fit.break_indices, breaks)
         ends = traj.piece_start_m[1:]
