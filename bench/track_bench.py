@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from aerospline.io.mission_file import default_mission_text, load_mission
-from aerospline.mission.manager import ManagerConfig, LegKind, TargetStatus, run_mission
+from aerospline.mission.manager import LegKind, ManagerConfig, TargetStatus, run_mission
 
 ROOT = Path(__file__).resolve().parents[1]
 MISSIONS = sorted(str(p) for p in (ROOT / "tests" / "data" / "missions").iterdir())

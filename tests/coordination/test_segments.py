@@ -217,6 +217,36 @@ def test_wind_aware_timing_on_a_straight():
     assert t[-1] == pytest.approx(1000.0 / math.sqrt(22.0**2 - 36.0), rel=1e-9)
 
 
+def test_wind_aware_timing_slows_where_a_tailwind_turn_needs_it():
+    """Given phi_max, the ground speed on a curve is held to sqrt(g tan(0.8 phi_max) kappa^-1):
+    a 142.5 m circle in 7.5 m/s takes longer than the wind triangle alone says, by the time
+    lost where V + w.T exceeds that (closed form on a fine grid); a straight is unchanged."""
+    from aerospline.coordination.segments import TURN_BANK_FRACTION, nominal_timing
+    from aerospline.model import airframe_preset
+    from aerospline.spline.fit import fit_path
+
+    phi = airframe_preset("rascal").max_bank_rad
+    r, v, w = 142.5, 22.0, np.array([7.5, 0.0])
+    th = np.linspace(0.0, 2 * math.pi, 721)
+    pts = np.column_stack([r * np.sin(th), r * (1 - np.cos(th))])  # clockwise from north
+    tr = fit_path(pts, 0.05, speed_mps=v).trajectory
+    _, t_free = nominal_timing(tr, w)
+    _, t_cap = nominal_timing(tr, w, max_bank_rad=phi)
+    # the reference: wind triangle on the ideal circle, capped ground speed, fine quadrature
+    a = np.linspace(0.0, 2 * math.pi, 200001)
+    along, cross = w[0] * np.cos(a), -w[0] * np.sin(a)
+    vg = along + np.sqrt(v * v - cross * cross)
+    cap = math.sqrt(9.80665 * math.tan(TURN_BANK_FRACTION * phi) * r)
+    ref_free = np.trapezoid(r / vg, a)
+    ref_cap = np.trapezoid(r / np.minimum(vg, cap), a)
+    assert ref_cap > ref_free + 1.0
+    assert t_free[-1] == pytest.approx(ref_free, rel=2e-3)
+    assert t_cap[-1] == pytest.approx(ref_cap, rel=2e-3)
+    line = straight([1000.0], 22.0)
+    assert nominal_timing(line, w, max_bank_rad=phi)[1][-1] == pytest.approx(
+        nominal_timing(line, w)[1][-1], rel=1e-12)
+
+
 def test_wind_aware_table_and_fine_maps(plan):
     """With wind the table's cuts follow the wind-aware times; 5 s maps keep the lengths."""
     w = (-5.0, -5.0)

@@ -26,6 +26,48 @@ def test_trajectories_are_feasible_and_within_budget(plan):
         assert vp.duration_s <= vp.time_budget_s
 
 
+def test_feasibility_is_reported_in_the_missions_wind(plan):
+    """diagnostics.feasibility is the check in the mission's wind with its gust margin (6 m/s
+    + 1.5 m/s), and the plan passes it; the still-air bank of the same route is lower."""
+    import math
+
+    from aerospline.spline.feasibility import check_feasibility
+
+    w = plan.mission.wind
+    for vp in plan.vehicles:
+        rep = vp.diagnostics.feasibility
+        assert rep.wind_ne_mps == pytest.approx(tuple(w.vector_ne_mps))
+        assert rep.gust_mps == w.gust_mps
+        assert rep.feasible
+        ref = check_feasibility(vp.trajectory, vp.airframe, wind_ne_mps=w.vector_ne_mps,
+                                gust_mps=w.gust_mps)
+        assert rep.max_bank_rad == pytest.approx(ref.max_bank_rad, rel=1e-12)
+        calm = check_feasibility(vp.trajectory, vp.airframe)
+        assert calm.max_bank_rad < rep.max_bank_rad - math.radians(3.0)
+
+
+def test_a_first_route_starts_along_the_ground_track():
+    """The mission's start heading is the aircraft's: the route starts along its course in the
+    wind (crab), wings level."""
+    import math
+    from pathlib import Path
+
+    from aerospline.io.mission_file import load_mission
+    from aerospline.mission.planner import mission_start_pose
+
+    m = load_mission(Path(__file__).resolve().parents[1] / "data" / "missions"
+                     / "geo_one_uav.json")  # 6 m/s across the start heading
+    v = m.vehicles[0]
+    x, y, chi = mission_start_pose(v, m)
+    va, psi, (wn, we) = v.airframe.speed_mps, v.start_heading_rad, m.wind.vector_ne_mps
+    assert (x, y) == (v.start_ne_m[0], v.start_ne_m[1])
+    assert chi == pytest.approx(math.atan2(va * math.sin(psi) + we, va * math.cos(psi) + wn))
+    assert abs(chi - psi) > math.radians(5.0)
+    vp = plan_mission(m, vehicle_ids=[v.id]).vehicles[0]
+    d = vp.trajectory.derivatives_at_length([0.0], order=1)[0, 1]
+    assert math.atan2(d[1], d[0]) == pytest.approx(chi, abs=1e-3)
+
+
 def test_pieces_end_exactly_at_sub_goals(plan):
     """The piece said to end at a sub-goal ends on it (pieces never straddle a sub-goal)."""
     for vp in plan.vehicles:

@@ -63,6 +63,27 @@ def test_engines_agree(team, rascal):
     np.testing.assert_allclose(a.speed_command_mps, b.speed_command_mps, atol=1e-8)
 
 
+@pytest.mark.parametrize("engine", [Engine.COMPILED, Engine.NUMPY])
+def test_a_run_continues_the_gust_it_is_given(team, rascal, engine):
+    """initial_gust_ne_mps is the gust of the first step and decays as the Gauss-Markov model
+    says (no noise: std 0), it is logged per step, and it moves the aircraft: the same run
+    from calm flies elsewhere. A phase of a mission starts from the gust where the last one
+    was cut (SimulatedFleet)."""
+    g0 = np.array([[2.0, -1.0], [-1.5, 0.5]])
+    wind = WindModel(mean_ne_mps=(3.0, 0.0), gust_std_mps=0.0, gust_time_constant_s=8.0)
+    cfg = SimConfig(max_duration_s=20.0)
+    a = simulate_team(team, rascal, wind=wind, config=cfg, initial_gust_ne_mps=g0,
+                      engine=engine)
+    k = np.arange(a.time_s.size)
+    decay = math.exp(-cfg.dt_s / wind.gust_time_constant_s)
+    np.testing.assert_allclose(a.gust_ne_mps, g0[None] * decay ** k[:, None, None], rtol=1e-9)
+    b = simulate_team(team, rascal, wind=wind, config=cfg, engine=engine)
+    assert np.all(b.gust_ne_mps == 0.0)
+    assert np.max(np.hypot(*(a.pos_ne_m[-1] - b.pos_ne_m[-1]).T)) > 1.0
+    with pytest.raises(InputError, match="initial_gust_ne_mps"):
+        simulate_team(team, rascal, wind=wind, config=cfg, initial_gust_ne_mps=[1.0, 2.0])
+
+
 def test_maps_from_pieces_checks_durations(team, rascal):
     """Pieces of unequal durations across the team are refused, naming the vehicle."""
     m = maps_from_pieces(team)
