@@ -17,9 +17,11 @@ MISSION = Path(__file__).parents[1] / "data" / "missions" / "mixed_three.yaml"
 
 def test_run_mixed_team_within_each_airframe(tmp_path, capsys):
     """Three airframes of different speeds, bank and roll limits fly the mission (T1 found
-    and confirmed by an orbit): each one's flown bank stays within its own phi_max + 0.1 deg
-    (the slow airframe orbits at its 28 deg limit), its speed and speed command within its own
-    band, and the arrival spread within 0.5 s."""
+    and confirmed by an orbit): each one's flown bank stays within its own phi_max + 0.1 deg,
+    its speed and speed command within its own band, and the arrival spread within 0.5 s. (The
+    slow airframe used to orbit at its 28 deg limit; since routes and orbit entries start with
+    the flown curvature it needs 25.5 deg. That the limits are each airframe's own, and reached,
+    is tested in tests/sim/test_mixed_team.py.)"""
     out = tmp_path / "run"
     rc = main(["run", str(MISSION), "-o", str(out), "--no-plot", "--json"])
     summary = json.loads(capsys.readouterr().out)
@@ -27,7 +29,6 @@ def test_run_mixed_team_within_each_airframe(tmp_path, capsys):
     assert summary["success"] and summary["targets_confirmed"] == 1
     assert summary["arrival_spread_max_s"] <= 0.5
     mission = load_mission(MISSION)
-    at_limit = []
     for v in mission.vehicles:
         af = v.airframe
         with open(out / f"{v.id}.csv") as fh:
@@ -35,9 +36,7 @@ def test_run_mixed_team_within_each_airframe(tmp_path, capsys):
         assert rows, v.id
         bank = np.abs([float(r["bank_deg"]) for r in rows])
         assert bank.max() <= math.degrees(af.max_bank_rad) + 0.1, v.id
-        at_limit.append(bank.max() >= math.degrees(af.max_bank_rad) - 0.5)
         for col in ("speed_mps", "speed_command_mps"):
             x = np.array([float(r[col]) for r in rows])
             assert af.min_speed_mps - 1e-6 <= x.min() and x.max() <= af.max_speed_mps + 1e-6, \
                 (v.id, col)
-    assert any(at_limit)

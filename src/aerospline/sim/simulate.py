@@ -365,6 +365,8 @@ class _Run:
         self.gust = np.zeros((n, 2))
         self.heard = np.zeros(n, dtype=np.int64)
         self.xi_prev: np.ndarray | None = None
+        self._envelope = None  # braking envelopes of the turn speed cap, made on first use
+        self._lag_m = (self.v_max + float(np.hypot(*self.wind_mean))) * cfg.turn_look_ahead_s
 
     def init_state(self, initial_states, initial_length_m, initial_speed_mps) -> None:
         n, table, maps = self.n, self.table, self.maps
@@ -453,35 +455,44 @@ class _Run:
         (acceleration limit a) must be able to slow down to it in the distance left after the
         loop's lag, so the cap now is min over the turns ahead of
         sqrt(v_turn^2 + a (d - V_g t_a)+) (braking at half the limit, t_a =
-        ``turn_look_ahead_s``). The window reaches as far as slowing from v_max to v_min
-        needs. A cap taken over the next 3 s only let the coordination fly into an orbit at
-        28 m/s: the loop could not slow down in time and the bank stayed at its limit for
-        seconds (23 m off the orbit, docs/wind.md).
+        ``turn_look_ahead_s``, V_g at v_max + wind). The part beyond the lag is a braking
+        envelope computed once per path (:meth:`_braking_envelope`). A cap taken over the next
+        3 s only could let the coordination ask for top speed just before an orbit.
         """
         cap = np.full(self.n, np.inf)
-        frac = self.cfg.turn_bank_fraction
-        if frac is None:
+        if self.cfg.turn_bank_fraction is None:
             return cap
+        if self._envelope is None:
+            self._envelope = self._braking_envelope()
         tb = self.table
         h = tb.spacing_m
-        a = 0.5 * self.cfg.max_accel_mps2
-        lag = self.cfg.turn_look_ahead_s
         for i in range(self.n):
-            v_top = float(self.v_max[i]) + float(np.hypot(*self.wind_mean))
-            window = v_top * (lag + self.cfg.speed_time_constant_s) + (
-                v_top ** 2 - float(self.v_min[i]) ** 2) / (2 * a)
-            j0 = int(self.ell[i] / h)
-            j1 = min(int((self.ell[i] + window) / h) + 1, int(tb.count[i]))
-            off = int(tb.offset[i])
-            k = np.abs(tb.kappa_per_m[off + min(j0, j1): off + j1 + 1])
-            turn = k > 1e-9
-            if not np.any(turn):
-                continue
-            d = (np.arange(min(j0, j1), min(j0, j1) + k.size) * h - self.ell[i])[turn]
-            v_turn2 = G_MPS2 * math.tan(frac * self.max_bank[i]) / k[turn]
-            d_free = np.maximum(d - v_top * lag, 0.0)
-            cap[i] = math.sqrt(float(np.min(v_turn2 + 2 * a * d_free)))
+            v2, env = self._envelope[i]
+            j0 = min(int(self.ell[i] / h), v2.size - 1)
+            j1 = min(int((self.ell[i] + self._lag_m[i]) / h) + 1, v2.size - 1)
+            c2 = min(float(np.min(v2[j0: j1 + 1])), float(env[j1]))
+            if math.isfinite(c2):
+                cap[i] = math.sqrt(c2)
         return cap
+
+    def _braking_envelope(self):
+        """Per vehicle: v_turn^2 on its path samples (inf on straights) and the braking
+        envelope E[j] = min over k >= j of v_turn^2[k] + 2 a h (k - j), m^2/s^2."""
+        tb = self.table
+        h = tb.spacing_m
+        two_a_h = self.cfg.max_accel_mps2 * h  # 2 (a / 2) h: braking at half the limit
+        frac = self.cfg.turn_bank_fraction
+        out = []
+        for i in range(self.n):
+            off, cnt = int(tb.offset[i]), int(tb.count[i])
+            k = np.abs(tb.kappa_per_m[off: off + cnt + 1])
+            with np.errstate(divide="ignore"):
+                v2 = np.where(k > 1e-9, G_MPS2 * math.tan(frac * self.max_bank[i])
+                              / np.maximum(k, 1e-300), np.inf)
+            j = np.arange(v2.size) * two_a_h
+            env = np.minimum.accumulate((v2 + j)[::-1])[::-1] - j
+            out.append((v2, env))
+        return out
 
     def noise(self, k0: int, k1: int) -> np.ndarray:
         return self.rng.standard_normal((k1 - k0, self.n, 2))
