@@ -56,8 +56,11 @@ def kinds(res):
 
 def test_every_event_kind_of_a_search_appears(result):
     """Planned, segments, detection, orbit, confirmation, re-tasking, freeing, abandon, finish,
-    a separation conflict resolved before dispatch (so no separation loss)."""
-    want = set(EventKind) - {EventKind.VEHICLE_LOST, EventKind.SEPARATION_LOSS}
+    and no separation loss. (Since routes start with the flown curvature this mission's plans
+    no longer conflict, so no separation_resolved either; resolutions are tested on the
+    crossing and head-on missions, tests/mission/test_manager_separation.py.)"""
+    want = set(EventKind) - {EventKind.VEHICLE_LOST, EventKind.SEPARATION_LOSS,
+                             EventKind.SEPARATION_RESOLVED}
     assert want <= set(kinds(result))
     assert EventKind.VEHICLE_LOST not in kinds(result)
     assert EventKind.SEPARATION_LOSS not in kinds(result)
