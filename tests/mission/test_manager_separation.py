@@ -5,7 +5,7 @@ The default mission, every mission under tests/data/missions, the crossing case
 time at one altitude) and the head-on case (tests/data/missions/head_on.yaml: one line flown
 both ways, which no delay separates) fly with zero ``separation_loss`` events. With the
 resolution switched off (``ManagerConfig(resolve_separation=False)``) the default mission,
-small_search, the crossing and the head-on case lose separation, so the resolution is what
+the crossing and the head-on case lose separation, so the resolution is what
 keeps them apart.
 """
 
@@ -23,8 +23,9 @@ from aerospline.mission.manager import ManagerConfig, run_mission
 MISSIONS = Path(__file__).resolve().parents[1] / "data" / "missions"
 NAMES = sorted(p.name for p in MISSIONS.iterdir() if p.suffix in (".yaml", ".json"))
 #: Missions whose plans conflict when flown without the resolution (measured: default 29.3 m,
-#: small_search 2.9 m, crossing 0.1 m, head_on 0.2 m).
-CONFLICTING = ("default", "small_search.yaml", "crossing.yaml", "head_on.yaml")
+#: crossing 0.1 m, head_on 0.2 m; small_search lost 2.9 m until routes started with the flown
+#: curvature, and has no loss without the resolution since).
+CONFLICTING = ("default", "crossing.yaml", "head_on.yaml")
 
 
 def _mission(name):
