@@ -146,7 +146,9 @@ def test_a_leg_no_method_flies_drops_the_sub_goal_it_leaves(airspace, monkeypatc
     real = team._LegFlyer.fly
 
     def fly(self, a, b, vehicle, corners=None, *, free_heading=False):
-        if np.hypot(a[0] - 1500.0, a[1] - 500.0) < 1e-6:  # every leg leaving "trap"
+        # every leg leaving "trap" (a route's first leg leaves from the end of its lead-in,
+        # planning.team.lead_in, within 100 m of its start)
+        if np.hypot(a[0] - 1500.0, a[1] - 500.0) < 100.0:
             raise InfeasibleError("goal: no path on the lattice (1 states expanded)")
         return real(self, a, b, vehicle, corners, free_heading=free_heading)
 
