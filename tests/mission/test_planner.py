@@ -5,6 +5,7 @@ import pytest
 
 from aerospline.io.mission_file import default_mission
 from aerospline.mission.planner import mission_airspace, plan_mission, planning_radius_m
+from aerospline.spline.feasibility import check_feasibility
 
 
 @pytest.fixture(scope="module")
@@ -104,3 +105,21 @@ def test_retasking_from_given_poses():
     for vp in p.vehicles:
         np.testing.assert_allclose(vp.trajectory.pieces[0].start_ne_m, poses[vp.vehicle_id][:2],
                                    atol=1e-9)
+
+
+@pytest.mark.parametrize("name", ["geo_one_uav.json", "local_two_uav.yaml", "mixed_three.yaml"])
+def test_plans_are_flyable_in_the_missions_wind(name):
+    """Every trajectory the planner emits passes the independent check in the mission's wind
+    and gust margin (a still-air fit is refitted within derated limits where it does not):
+    geo_one_uav's still-air fit needs 30.5 deg in its 6 m/s wind against 30."""
+    from pathlib import Path
+
+    from aerospline.io.mission_file import load_mission
+
+    m = load_mission(Path(__file__).resolve().parents[1] / "data" / "missions" / name)
+    for vp in plan_mission(m, seed=0).vehicles:
+        rep = check_feasibility(vp.trajectory, vp.airframe, wind_ne_mps=m.wind.vector_ne_mps,
+                                gust_mps=m.wind.gust_mps)
+        assert rep.feasible, (vp.vehicle_id, np.degrees(rep.max_bank_rad))
+        assert vp.diagnostics.feasibility.feasible
+        assert vp.diagnostics.fit_max_deviation_m <= 12.0

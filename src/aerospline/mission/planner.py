@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -165,13 +165,8 @@ def plan_mission(mission: Mission, *, target_index: int = 0, exclude_locations=N
             continue
         pts, breaks = decimate(route.points_ne_m, route.sub_goal_point_index)
         names = [goals[j].id for j in route.sub_goals]
-        fit, _ = fit_feasible(pts, v.airframe, breaks, fit_tolerance_m, require=True,
-                              break_names=names, name=tv.id)
-        # the report is the check in the mission's wind with its gust margin (docs/wind.md);
-        # the fit itself is made within the still-air limits
-        rep = check_feasibility(fit.trajectory, v.airframe,
-                                wind_ne_mps=mission.wind.vector_ne_mps,
-                                gust_mps=mission.wind.gust_mps)
+        fit, rep = _fit_in_wind(pts, v.airframe, breaks, fit_tolerance_m, mission,
+                                break_names=names, name=tv.id)
         traj = fit.trajectory
         pieces = _pieces_ending_at(fit.break_indices, breaks)
         ends = traj.piece_start_m[1:]
@@ -186,6 +181,53 @@ def plan_mission(mission: Mission, *, target_index: int = 0, exclude_locations=N
     stats = dict(tp.stats, route_s=t_plan, fit_and_check_s=total - t_plan)
     return MissionPlan(mission, target_id, tuple(plans), unassigned, total, tp, stats,
                        tuple(idle))
+
+
+#: Refits tried when a fit made within the airframe's own limits fails the check in the
+#: mission's wind (the wind's ground speed adds curvature demand a still-air fit does not see).
+WIND_REFITS = 3
+
+
+def _derated(af, tan_bank: float, factor: float):
+    """``af`` with its bank limit at atan(tan_bank) and its roll-rate limit scaled by
+    ``factor`` (at most its own limits)."""
+    return replace(af, max_bank_rad=min(af.max_bank_rad, math.atan(tan_bank)),
+                   max_roll_rate_radps=min(1.0, factor) * af.max_roll_rate_radps)
+
+
+def _fit_in_wind(pts, airframe, breaks, tolerance_m: float, mission, *, break_names, name):
+    """fit_feasible within the still-air limits, then checked in the mission's wind with its
+    gust margin (docs/wind.md). Where that check fails, the leg is refitted (at most
+    :data:`WIND_REFITS` times) within still-air limits derated by what the wind adds: the
+    still-air bank limit becomes tan(phi_still) * tan(phi_max) / tan(phi_wind) (0.97 of it),
+    phi_still and phi_wind being the fit's peaks in still air and in wind, and the roll rate
+    likewise. Returns (fit, report in wind); the report says infeasible when no refit passes
+    (the fit with the least bank in wind is returned)."""
+    def in_wind(traj):
+        return check_feasibility(traj, airframe, wind_ne_mps=mission.wind.vector_ne_mps,
+                                 gust_mps=mission.wind.gust_mps)
+
+    fit, still = fit_feasible(pts, airframe, breaks, tolerance_m, require=True,
+                              break_names=break_names, name=name)
+    rep = in_wind(fit.trajectory)
+    limit = airframe
+    for _ in range(WIND_REFITS):
+        if rep.feasible:
+            break
+        still = check_feasibility(fit.trajectory, airframe)
+        tan_ratio = math.tan(airframe.max_bank_rad) / math.tan(max(rep.max_bank_rad, 1e-6))
+        rate_ratio = airframe.max_roll_rate_radps / max(rep.max_roll_rate_radps, 1e-9)
+        limit = _derated(limit, 0.97 * math.tan(still.max_bank_rad) * min(1.0, tan_ratio),
+                         0.97 * min(1.0, rate_ratio) if rate_ratio < 1.0 else 1.0)
+        cand, cand_still = fit_feasible(pts, limit, breaks, tolerance_m,
+                                        break_names=break_names, name=name)
+        if not cand_still.feasible:
+            break
+        cand_wind = in_wind(cand.trajectory)
+        if cand_wind.max_bank_rad > rep.max_bank_rad and not cand_wind.feasible:
+            break
+        fit, rep = cand, cand_wind
+    return fit, rep
 
 
 #: Spacing of the points handed to the fit, m. A 12-point piece between two sub-goals 200 m
