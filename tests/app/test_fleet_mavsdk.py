@@ -85,6 +85,7 @@ def test_mavsdk_sees_every_aircraft_of_the_fleet_on_its_flown_track(tmp_path):
         sdk.destroy()
     code = prog.wait(120)
     assert code in (0, 1), prog.stderr[-3000:]  # 1: the mission's goal not met, still flown
+    assert prog.stdout.strip(), prog.stderr[-3000:]  # the summary (--json)
     print(f"\nfleet exit {code}, success {json.loads(prog.stdout)['success']}")
     # every aircraft its own system: vehicle i is system i + 1, a fixed wing
     assert sorted(recorders) == list(range(1, n + 1))
