@@ -52,7 +52,16 @@ def test_no_separation_loss_in_the_default_and_test_missions(flown, name):
     row = res.row()
     assert res.error is None
     assert _kinds(res, EventKind.SEPARATION_LOSS) == []
-    assert row["separation_losses"] == 0 and row["separation_unresolved"] == 0
+    assert row["separation_losses"] == 0
+    # A conflict no action can settle is reported, never hidden: local_two_uav starts its two
+    # aircraft 100 m apart on converging headings, 67 m apart 2.5 s later at nominal timing, too
+    # soon for a speed profile and with no detour that keeps the sub-goals. What could not be
+    # kept there is the margin of the required distance (81 m), not the separation (50 m).
+    unresolved = [e for e in _kinds(res, EventKind.SEPARATION_RESOLVED) if not e.data["resolved"]]
+    assert row["separation_unresolved"] == sum(
+        a["kind"] == "unresolved" for e in unresolved for a in e.data["actions"])
+    assert all(e.data["least_after_m"] >= res.mission.separation.horizontal_m for e in unresolved)
+    assert (name == "local_two_uav.yaml") == bool(unresolved)
     if row.get("min_separation_m") is not None:  # two or more aircraft flew together
         assert row["min_separation_m"] >= res.mission.separation.horizontal_m
 
