@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -167,8 +168,10 @@ def test_mixed_team_flies_each_airframe(tmp_path, capsys):
     for vid, v in speeds.items():
         write_trajectory(_tight_turn(mission.vehicle(vid).airframe, v),
                          d / f"{vid}.trajectory.json")
+    # each alone at its trajectory's speed (coordinated, the ground-speed cap for the turns
+    # ahead keeps the bank off the limit that this test needs to reach)
     rc = main(["fly", str(d), "--capture", "4", "-o", str(tmp_path / "o"), "--json",
-               "--no-plot"])
+               "--no-plot", "--no-coordination"])
     summary = json.loads(capsys.readouterr().out)
     assert rc in (0, 1)
     veh = summary["vehicles"]
@@ -193,3 +196,86 @@ def test_mixed_team_flies_each_airframe(tmp_path, capsys):
           str(tmp_path / "o2"), "--json", "--no-plot"])
     veh = json.loads(capsys.readouterr().out)["vehicles"]
     assert {v["airframe"] for v in veh.values()} == {"rascal"}
+
+
+# -- coordinated flight (the team in lockstep with the consensus law) -------------------------
+
+MIXED_THREE = Path(__file__).parents[1] / "data" / "missions" / "mixed_three.yaml"
+
+
+@pytest.fixture(scope="module")
+def planned(tmp_path_factory):
+    """Plan folders of the embedded default mission and of mixed_three.yaml, made once."""
+    root = tmp_path_factory.mktemp("fly-coordinated")
+    out = {}
+    for key, src in (("default", []), ("mixed_three", [str(MIXED_THREE)])):
+        d = root / key
+        assert main(["plan", *src, "-o", str(d), "--no-plot"]) == 0
+        out[key] = d
+    return out
+
+
+def _own_limits(plan_dir, veh: dict, tracks) -> None:
+    """Each vehicle's flown bank within its own phi_max + 0.1 deg at every JSBSim step, its
+    flown airspeed and its airspeed commands within its own band."""
+    from aerospline.io.plan_dir import read_plan_dir
+
+    plan = read_plan_dir(plan_dir)
+    assert set(veh) == set(plan.vehicle_ids)
+    with open(tracks) as fh:
+        rows = list(csv.DictReader(fh))
+    for vid, vp in plan.vehicles.items():
+        af, v = vp.airframe, veh[vid]
+        assert v["max_bank_all_deg"] <= math.degrees(af.max_bank_rad) + 0.1, vid
+        assert af.min_speed_mps <= v["airspeed_min_mps"] <= v["airspeed_max_mps"] \
+            <= af.max_speed_mps, vid
+        cmd = np.array([float(r["airspeed_cmd_mps"]) for r in rows if r["vehicle"] == vid])
+        # the band, its lower edge raised to the J3Cub stand-in's least airspeed (19 m/s)
+        assert cmd.min() >= max(af.min_speed_mps, 19.0) - 1e-9, vid
+        assert cmd.max() <= af.max_speed_mps + 1e-9, vid
+        assert np.ptp(cmd) > 0.5, vid  # the consensus does move the speed commands
+
+
+@pytest.mark.parametrize("key", ["default", "mixed_three"])
+def test_fly_coordinated_arrival_spread(planned, key, tmp_path, capsys):
+    """Two or more vehicles fly coordinated by default: the arrival spread at the segment ends
+    (as aerospline simulate defines it) stays within 0.5 s, each aircraft within its own bank
+    limit and speed band, on the path (cross-track max within 3 m)."""
+    out = tmp_path / "o"
+    rc = main(["fly", str(planned[key]), "--duration", "150", "-o", str(out), "--json",
+               "--no-plot"])
+    summary = json.loads(capsys.readouterr().out)
+    assert rc == 0
+    assert summary["coordinated"] is True
+    reached = [x for x in summary["arrival_spread_s"] if x is not None]
+    assert len(reached) >= 5
+    assert summary["arrival_spread_max_s"] == pytest.approx(max(reached))
+    assert summary["arrival_spread_max_s"] <= 0.5
+    assert summary["cross_track_max_m"] < 3.0
+    _own_limits(planned[key], summary["vehicles"], out / "tracks.csv")
+
+
+def test_fly_team_without_consensus_spreads(planned):
+    """The same default plan flown without the consensus (u = 1: each vehicle on its own
+    desired speed profile) spreads its arrivals beyond 0.5 s: the coordinated test above
+    measures the coordination, not a plan that arrives together anyway."""
+    from aerospline.cli.fly import aircraft_per_vehicle, collect_trajectories, sub_goal_pieces
+    from aerospline.coordination.segments import segment_table
+    from aerospline.io.mission_file import load_mission
+    from aerospline.sim.jsbsim_backend import fly_team
+
+    d = planned["default"]
+    trajs, mpath = collect_trajectories([str(d)])
+    mission = load_mission(mpath)
+    wind = mission.wind.simulator_wind()
+    cfg = aircraft_per_vehicle(trajs, mission, airframe=None, aircraft=None, root_dir=None)
+    names = list(trajs)
+    sgp = sub_goal_pieces([str(d)], trajs)
+    table = segment_table([trajs[k] for k in names], [sgp[k] for k in names],
+                          airframes=[cfg[k].airframe for k in names],
+                          wind_ne_mps=wind.mean_ne_mps, measure=False)
+    flown = dict(zip(names, table.trajectories(), strict=True))
+    rep = fly_team(flown, table.coordination_maps(), config=cfg, wind=wind,
+                   duration_s=150.0, coordinate=False)
+    assert rep.coordinated is False
+    assert rep.arrival_spread_max_s > 0.5

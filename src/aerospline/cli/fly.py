@@ -9,11 +9,16 @@ What it accepts (each positional argument is a folder or a file; default ``plan`
 - trajectory JSON files (``aerospline.trajectory/1``) directly; the vehicle is the file name
   without ``.json`` (and without ``.trajectory``).
 
-Each vehicle flies alone in its own JSBSim run (no coordination) at its trajectory's speed and
-``--altitude``, with its own airframe (the mission's, when the mission names the vehicle) and
-the JSBSim model of that airframe (``--airframe`` and ``--aircraft`` set them for every
-vehicle). Writes
-``tracks.csv`` (all vehicles, degrees at this edge), ``fly.json`` and
+Two or more vehicles fly coordinated (``--no-coordination``: each alone at its trajectory's
+speed): one JSBSim executive per vehicle, stepped in lockstep, the plan cut into segments of
+equal duration (at the sub-goals of a plan folder's ``plan.json``, else at the trajectories'
+ends; wind-aware timing, as ``aerospline simulate``) and the consensus law setting each
+airspeed command within the vehicle's own band
+(:func:`aerospline.sim.jsbsim_backend.fly_team`); ``fly.json`` then reports
+``arrival_spread_max_s`` as ``aerospline simulate`` defines it. Every flight is at
+``--altitude``, with each vehicle's own airframe (the mission's, when the mission names the
+vehicle) and the JSBSim model of that airframe (``--airframe`` and ``--aircraft`` set them for
+every vehicle). Writes ``tracks.csv`` (all vehicles, degrees at this edge), ``fly.json`` and
 ``fly.png`` (planned against flown) to ``-o DIR``. Exit 0 when every vehicle holds the
 cross-track targets after the capture window (RMS <= --max-rms, max <= --max-cross-track;
 ``success`` in ``fly.json``, built by :func:`aerospline.io.run_dir.flight_summary`), 1 when
@@ -80,6 +85,9 @@ def register(subparsers) -> None:
     p.add_argument("--max-cross-track", type=float, default=3.0, metavar="M",
                    help="cross-track maximum target, m (default 3)")
     p.add_argument("--seed", type=_options.seed, default=0, help="seed of the gusts")
+    p.add_argument("--no-coordination", action="store_true",
+                   help="fly each vehicle alone at its trajectory's speed (default: two or more "
+                        "vehicles fly coordinated)")
     p.add_argument("-o", "--output", default="flight", metavar="DIR",
                    help="output folder for tracks.csv, fly.json and fly.png (default flight)")
     p.add_argument("--no-plot", action="store_true", help="do not write the figure")
@@ -208,6 +216,23 @@ def aircraft_per_vehicle(trajs: dict[str, Trajectory], mission, *, airframe: str
     return out
 
 
+def sub_goal_pieces(inputs: list[str], trajs: dict[str, Trajectory]) -> dict[str, tuple]:
+    """Each vehicle's sub-goal pieces (coordination.segments.segment_table) from the plan
+    folder's ``plan.json`` when ``inputs`` is one plan folder holding one, for the vehicles
+    whose trajectory there is the one flown (same pieces); () otherwise (the trajectory's end
+    is then its only cut)."""
+    out = {k: () for k in trajs}
+    if len(inputs) != 1 or not (Path(inputs[0]) / "plan.json").is_file():
+        return out
+    from aerospline.io.plan_dir import read_plan_dir
+
+    plan = read_plan_dir(inputs[0])
+    for vid, vp in plan.vehicles.items():
+        if vid in trajs and len(vp.trajectory.pieces) == len(trajs[vid].pieces):
+            out[vid] = tuple(vp.sub_goal_pieces)
+    return out
+
+
 def run(args) -> int:
     from aerospline.io.run_dir import (
         check_output_folder,
@@ -241,13 +266,35 @@ def run(args) -> int:
         v = getattr(args, name)
         if not (math.isfinite(v) and v >= 0):
             raise InputError(f"--{name.replace('_', '-')}: must be a number >= 0, got {v!r}")
-    report = fly_trajectories(trajs, config=configs, follower=FollowerKind(args.follower),
-                              wind=wind, turbulence_severity=args.turbulence, seed=args.seed,
-                              altitude_m=args.altitude, duration_s=args.duration,
-                              capture_s=args.capture)
+    kw = dict(follower=FollowerKind(args.follower), wind=wind,
+              turbulence_severity=args.turbulence, seed=args.seed, altitude_m=args.altitude,
+              duration_s=args.duration, capture_s=args.capture)
+    sep = None
+    if len(trajs) >= 2 and not args.no_coordination:
+        from aerospline.coordination.segments import segment_table
+        from aerospline.sim.jsbsim_backend import fly_team
+
+        names = list(trajs)
+        sgp = sub_goal_pieces(inputs, trajs)
+        tl, sl = [trajs[k] for k in names], [sgp[k] for k in names]
+        afs = [configs[k].airframe for k in names]
+        sep = None
+        if mission is not None:  # the separation check before the flight, as simulate's
+            from aerospline.cli.simulate import resolve_team_separation
+
+            sep = resolve_team_separation(names, tl, sl, afs, mission, wind.mean_ne_mps)
+        table = segment_table(tl, sl, airframes=afs, wind_ne_mps=wind.mean_ne_mps,
+                              measure=False,
+                              timing=None if sep is None else [sep.timing[n] for n in names])
+        trajs = dict(zip(names, table.trajectories(), strict=True))
+        report = fly_team(trajs, table.coordination_maps(), config=configs, **kw)
+    else:
+        report = fly_trajectories(trajs, config=configs, **kw)
     summary = flight_summary(report, configs, wind=wind, follower=args.follower,
                              capture_s=args.capture, max_rms_m=args.max_rms,
                              max_cross_track_m=args.max_cross_track)
+    if report.coordinated:
+        summary["separation_resolution"] = None if sep is None else sep.event_data()
     ok = summary["within_targets"]
     speed, frm = summary["wind"]["speed_mps"], summary["wind"]["from_deg"]
     models = sorted({c.name for c in configs.values()})
@@ -275,4 +322,8 @@ def run(args) -> int:
               f"{summary['cross_track_max_m']:6.2f} m  realtime x{summary['realtime_factor']:.0f}"
               f"  -> {'within' if ok else 'OUTSIDE'} targets (rms <= {args.max_rms:g} m, max <= "
               f"{args.max_cross_track:g} m); wrote {out}", file=sys.stdout)
+        if summary["coordinated"]:
+            spread = summary["arrival_spread_max_s"]
+            print(f"  coordinated: arrival spread max "
+                  f"{'n/a' if spread is None else f'{spread:.2f} s'} over the segment ends")
     return 0 if summary["success"] else 1

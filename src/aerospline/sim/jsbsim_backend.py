@@ -45,8 +45,11 @@ from pathlib import Path
 
 import numpy as np
 
+from aerospline.coordination.consensus import ConsensusGains
+from aerospline.coordination.maps import CoordinationMaps
 from aerospline.errors import InfeasibleError, InputError
 from aerospline.model.airframe import Airframe, airframe_preset
+from aerospline.sim._kernels import _crossings
 from aerospline.sim.autopilot import (
     AircraftState,
     Autopilot,
@@ -77,6 +80,16 @@ CAPTURE_S = 20.0
 #: overshoots) and a shorter L1 period than ArduPlane's 17 s (10 s: 0.79 m RMS, 7 s: 0.39 m).
 J3CUB_VT_GAINS = VirtualTargetGains(k_psi_per_s=1.5, k_delta_per_m=0.04)
 J3CUB_L1_GAINS = L1Gains(period_s=7.0, damping=0.75)
+
+
+#: Consensus gains for JSBSim teams: a = 1.2 /s, b = 0.06 /s^2, rate damping c = 4. JSBSim's
+#: throttle-and-pitch speed loop lags a command more than the planar simulator's 2 s loop that
+#: coordination.consensus.TEAM_GAINS were tuned for; measured on the default plan (first 450 s,
+#: L1, the mission's wind and gusts) the arrival spread was 0.79 s with TEAM_GAINS (full flight),
+#: 0.56 / 0.59 / 0.51 / 0.57 s with (a, b, c) = (0.5, 0.02, 4) / (0.6, 0.02, 6) / (0.8, 0.04, 6)
+#: / (0.8, 0.04, 10), 0.47 s with these and with (1.2, 0.06, 8), 0.50 s with (1.6, 0.08, 10)
+#: (bench/README.md, "Coordinated JSBSim flight").
+JSBSIM_TEAM_GAINS = ConsensusGains(a_per_s=1.2, b_per_s2=0.06, rate_damping=4.0)
 
 
 @dataclass(frozen=True)
@@ -449,7 +462,7 @@ class JSBSimFlight:
 #: Columns of :attr:`FlightRecord.samples`.
 SAMPLE_COLUMNS = ("time_s", "north_m", "east_m", "altitude_m", "airspeed_mps", "bank_rad",
                   "bank_cmd_rad", "heading_rad", "sideslip_rad", "path_length_m",
-                  "cross_track_m")
+                  "cross_track_m", "airspeed_cmd_mps")
 
 
 @dataclass(frozen=True)
@@ -462,7 +475,9 @@ class FlightRecord:
     largest bank magnitude at any JSBSim step after the capture window, ``max_bank_all_rad``
     over the whole flight; ``arrival_s`` the time the guidance reached the path's end (NaN when
     the flight stopped before), ``planned_s`` the trajectory's duration at its speed;
-    ``airspeed_range_mps`` the (min, max) sampled true airspeed after the capture window.
+    ``airspeed_range_mps`` the (min, max) sampled true airspeed after the capture window;
+    ``speed_error_max_mps`` the largest |airspeed - airspeed command| after it (the command is
+    the trajectory's speed when flown alone, the consensus law's in :func:`fly_team`).
     """
 
     name: str
@@ -529,6 +544,124 @@ def closest_on_curve(trajectory: Trajectory, pos_ne_m, s_guess_m) -> tuple[np.nd
     return s, -d[:, 0] * np.sin(psi) + d[:, 1] * np.cos(psi)
 
 
+def _wind_model(wind) -> WindModel:
+    if not isinstance(wind, WindModel):
+        w = np.asarray(wind, dtype=float).reshape(-1)
+        if w.shape != (2,) or not np.all(np.isfinite(w)):
+            raise InputError(f"wind: must be two finite numbers (north, east) m/s, got {wind!r}")
+        wind = WindModel(mean_ne_mps=(float(w[0]), float(w[1])))
+    w = np.asarray(wind.mean_ne_mps, dtype=float)
+    if w.shape != (2,) or not np.all(np.isfinite(w)):
+        raise InputError(f"wind.mean_ne_mps: must be two finite numbers, got {wind.mean_ne_mps!r}")
+    return wind
+
+
+class _Flyer:
+    """One vehicle of a flight: its JSBSimFlight, guidance law and samples (shared by
+    :func:`fly_trajectory` and :func:`fly_team`)."""
+
+    def __init__(self, trajectory: Trajectory, cfg: AircraftConfig, *, name: str,
+                 follower: FollowerKind, wind: WindModel, turbulence_severity: int, seed: int,
+                 altitude_m: float, control_rate_hz: float, sample_rate_hz: float,
+                 capture_s: float, aircraft: JSBSimAircraft | None) -> None:
+        w = np.asarray(wind.mean_ne_mps, dtype=float)
+        v_air = trajectory.speed_mps
+        if np.hypot(*w) >= 0.8 * v_air:
+            raise InfeasibleError(f"wind: {np.hypot(*w):.1f} m/s must stay below 80% of the "
+                                  f"airspeed {v_air:.1f} m/s")
+        self.trajectory, self.cfg, self.name, self.follower = trajectory, cfg, name, follower
+        self.capture_s, self.altitude_m = float(capture_s), float(altitude_m)
+        self.table = PathTable.from_trajectories([trajectory], spacing_m=1.0)
+        start, psi0, _k = path_frame(trajectory, np.array([0.0]))
+        # the aircraft starts on the path with its air velocity along the tangent corrected for
+        # crab, so that its ground track starts along the tangent
+        w_cross = -w[0] * math.sin(psi0[0]) + w[1] * math.cos(psi0[0])
+        heading = float(psi0[0] - math.asin(max(-0.9, min(0.9, w_cross / v_air))))
+        self._own = aircraft is None
+        self.flight = JSBSimFlight(cfg, start_ne_m=start[0], heading_rad=heading,
+                                   airspeed_mps=v_air, altitude_m=altitude_m, wind=wind,
+                                   turbulence_severity=turbulence_severity, seed=seed,
+                                   control_rate_hz=control_rate_hz, aircraft=aircraft)
+        self.dt_s = self.flight.dt_s
+        self.rec_every = max(1, round(1.0 / (sample_rate_hz * self.dt_s)))
+        self.guidance: Guidance = make_guidance(follower, self.table, cfg.bank_limit_rad,
+                                                vt_gains=cfg.vt_gains, l1_gains=cfg.l1_gains)
+        self.rows: list[tuple] = []
+        self.k = 0
+        self.state = self.flight.state
+        self.bank_max = abs(self.state.phi_rad)
+        self.speed_cmd_mps = float(v_air)
+        self.phi_c = 0.0
+        self.cpu_s = 0.0
+        self.wall_s = 0.0
+
+    @property
+    def done(self) -> bool:
+        return self.guidance.finished
+
+    def bank(self) -> float:
+        """The guidance's bank command for the current state (advances its arc length)."""
+        self.phi_c = self.guidance.bank(self.state, self.dt_s)
+        return self.phi_c
+
+    def step(self) -> AircraftState:
+        """Record (every ``rec_every`` steps) and hold the current commands for one period."""
+        t0, c0 = time.perf_counter(), time.process_time()
+        st = self.state
+        if self.k % self.rec_every == 0:
+            self.rows.append((st.time_s, st.pos_ne_m[0], st.pos_ne_m[1], st.altitude_m,
+                              st.airspeed_mps, st.phi_rad, self.phi_c, st.psi_rad, st.beta_rad,
+                              self.guidance.s_m, self.speed_cmd_mps))
+        st = self.state = self.flight.step(self.phi_c, self.speed_cmd_mps)
+        if st.time_s >= self.capture_s:
+            self.bank_max = max(self.bank_max, self.flight.last_max_abs_bank_rad)
+        self.k += 1
+        self.wall_s += time.perf_counter() - t0
+        self.cpu_s += time.process_time() - c0
+        if st.altitude_m < 10.0:
+            raise InfeasibleError(f"{self.name}: the aircraft descended to the ground at "
+                                  f"t = {st.time_s:.1f} s")
+        return st
+
+    def record(self, wall_s: float, cpu_s: float) -> FlightRecord:
+        trajectory, capture_s = self.trajectory, self.capture_s
+        bank_all = self.flight.max_abs_bank_rad
+        if self._own:
+            self.flight.close()
+        st = self.state  # the final state closes the record
+        self.rows.append((st.time_s, st.pos_ne_m[0], st.pos_ne_m[1], st.altitude_m,
+                          st.airspeed_mps, st.phi_rad, self.phi_c, st.psi_rad, st.beta_rad,
+                          self.guidance.s_m, self.speed_cmd_mps))
+        samples = np.array(self.rows, dtype=float)
+        s_close, cross = closest_on_curve(trajectory, samples[:, 1:3], samples[:, 9])
+        samples = np.column_stack([samples[:, :9], s_close, cross, samples[:, 10]])
+        t = samples[:, 0]
+        after = t >= capture_s
+        inner = after & (s_close < trajectory.length_m - 1e-3) & (t <= t[-1] - 1.0)
+        if not np.any(after):
+            after = inner = np.ones(t.size, bool)
+        ct = cross[inner] if np.any(inner) else cross[after]
+        return FlightRecord(
+            name=self.name, follower=self.follower, samples=samples, capture_s=capture_s,
+            cross_track_rms_m=float(np.sqrt(np.mean(ct**2))),
+            cross_track_max_m=float(np.max(np.abs(ct))),
+            max_bank_rad=float(self.bank_max) if t[-1] >= capture_s else float(bank_all),
+            max_bank_all_rad=float(bank_all), arrival_s=float(t[-1]) if self.done
+            else math.nan, planned_s=float(trajectory.duration_s),
+            airspeed_range_mps=(float(np.min(samples[after, 4])),
+                                float(np.max(samples[after, 4]))),
+            altitude_error_max_m=float(np.max(np.abs(samples[after, 3] - self.altitude_m))),
+            speed_error_max_mps=float(np.max(np.abs(samples[after, 4] - samples[after, 11]))),
+            flown_s=float(t[-1]), wall_s=wall_s, cpu_s=cpu_s)
+
+
+def _check_common(altitude_m, duration_s) -> None:
+    if not (altitude_m >= 50.0 and math.isfinite(altitude_m)):
+        raise InputError(f"altitude_m: must be >= 50 m above the terrain, got {altitude_m!r}")
+    if duration_s is not None and not duration_s > 0:
+        raise InputError(f"duration_s: must be > 0, got {duration_s!r}")
+
+
 def fly_trajectory(trajectory: Trajectory, *, config: AircraftConfig | None = None,
                    follower: FollowerKind = FollowerKind.L1,
                    wind: WindModel | Sequence[float] = (0.0, 0.0), turbulence_severity: int = 0,
@@ -536,7 +669,7 @@ def fly_trajectory(trajectory: Trajectory, *, config: AircraftConfig | None = No
                    duration_s: float | None = None, control_rate_hz: float = 40.0,
                    sample_rate_hz: float = 10.0, capture_s: float = CAPTURE_S,
                    name: str = "uav", aircraft: JSBSimAircraft | None = None) -> FlightRecord:
-    """Fly ``trajectory`` in JSBSim with aerospline's guidance and autopilot.
+    """Fly ``trajectory`` alone in JSBSim with aerospline's guidance and autopilot.
 
     Parameters
     ----------
@@ -565,85 +698,20 @@ def fly_trajectory(trajectory: Trajectory, *, config: AircraftConfig | None = No
     FlightRecord
     """
     cfg = config or aircraft_config("j3cub")
-    if not isinstance(wind, WindModel):
-        w = np.asarray(wind, dtype=float).reshape(-1)
-        if w.shape != (2,) or not np.all(np.isfinite(w)):
-            raise InputError(f"wind: must be two finite numbers (north, east) m/s, got {wind!r}")
-        wind = WindModel(mean_ne_mps=(float(w[0]), float(w[1])))
-    w = np.asarray(wind.mean_ne_mps, dtype=float)
-    if w.shape != (2,) or not np.all(np.isfinite(w)):
-        raise InputError(f"wind.mean_ne_mps: must be two finite numbers, got {wind.mean_ne_mps!r}")
-    v_air = trajectory.speed_mps
-    if np.hypot(*w) >= 0.8 * v_air:
-        raise InfeasibleError(f"wind: {np.hypot(*w):.1f} m/s must stay below 80% of the "
-                              f"airspeed {v_air:.1f} m/s")
-    if not (altitude_m >= 50.0 and math.isfinite(altitude_m)):
-        raise InputError(f"altitude_m: must be >= 50 m above the terrain, got {altitude_m!r}")
-    if duration_s is not None and not duration_s > 0:
-        raise InputError(f"duration_s: must be > 0, got {duration_s!r}")
-
-    t0 = time.perf_counter()
-    c0 = time.process_time()
-    table = PathTable.from_trajectories([trajectory], spacing_m=1.0)
-    start, psi0, _k = path_frame(trajectory, np.array([0.0]))
-    # the aircraft starts on the path with its air velocity along the tangent corrected for
-    # crab, so that its ground track starts along the tangent
-    w_cross = -w[0] * math.sin(psi0[0]) + w[1] * math.cos(psi0[0])
-    heading = float(psi0[0] - math.asin(max(-0.9, min(0.9, w_cross / v_air))))
-    flight = JSBSimFlight(cfg, start_ne_m=start[0], heading_rad=heading, airspeed_mps=v_air,
-                          altitude_m=altitude_m, wind=wind,
-                          turbulence_severity=turbulence_severity, seed=seed,
-                          control_rate_hz=control_rate_hz, aircraft=aircraft)
-    dt_c = flight.dt_s
-    rec_every = max(1, round(1.0 / (sample_rate_hz * dt_c)))
-    guidance: Guidance = make_guidance(follower, table, cfg.bank_limit_rad,
-                                       vt_gains=cfg.vt_gains, l1_gains=cfg.l1_gains)
+    wind = _wind_model(wind)
+    _check_common(altitude_m, duration_s)
+    t0, c0 = time.perf_counter(), time.process_time()
+    fl = _Flyer(trajectory, cfg, name=name, follower=follower, wind=wind,
+                turbulence_severity=turbulence_severity, seed=seed, altitude_m=altitude_m,
+                control_rate_hz=control_rate_hz, sample_rate_hz=sample_rate_hz,
+                capture_s=capture_s, aircraft=aircraft)
     t_end = duration_s if duration_s is not None else trajectory.duration_s * 3 + 60.0
-    rows = []
-    k = 0
-    st = flight.state
-    bank_max = abs(st.phi_rad)
     while True:
-        phi_c = guidance.bank(st, dt_c)
-        if k % rec_every == 0:
-            rows.append((st.time_s, st.pos_ne_m[0], st.pos_ne_m[1], st.altitude_m,
-                         st.airspeed_mps, st.phi_rad, phi_c, st.psi_rad, st.beta_rad,
-                         guidance.s_m))
-        st = flight.step(phi_c, v_air)
-        if st.time_s >= capture_s:
-            bank_max = max(bank_max, flight.last_max_abs_bank_rad)
-        k += 1
-        if st.altitude_m < 10.0:
-            raise InfeasibleError(f"{name}: the aircraft descended to the ground at "
-                                  f"t = {st.time_s:.1f} s")
-        if guidance.finished or st.time_s >= t_end:
+        fl.bank()
+        st = fl.step()
+        if fl.done or st.time_s >= t_end:
             break
-    wall = time.perf_counter() - t0
-    cpu = time.process_time() - c0
-    bank_all = flight.max_abs_bank_rad
-    if aircraft is None:
-        flight.close()
-
-    samples = np.array(rows, dtype=float)
-    s_close, cross = closest_on_curve(trajectory, samples[:, 1:3], samples[:, 9])
-    samples = np.column_stack([samples[:, :9], s_close, cross])
-    t = samples[:, 0]
-    after = t >= capture_s
-    inner = after & (s_close < trajectory.length_m - 1e-3) & (t <= t[-1] - 1.0)
-    if not np.any(after):
-        after = inner = np.ones(t.size, bool)
-    ct = cross[inner] if np.any(inner) else cross[after]
-    return FlightRecord(
-        name=name, follower=follower, samples=samples, capture_s=float(capture_s),
-        cross_track_rms_m=float(np.sqrt(np.mean(ct**2))),
-        cross_track_max_m=float(np.max(np.abs(ct))),
-        max_bank_rad=float(bank_max) if t[-1] >= capture_s else float(bank_all),
-        max_bank_all_rad=float(bank_all), arrival_s=float(t[-1]) if guidance.finished
-        else math.nan, planned_s=float(trajectory.duration_s),
-        airspeed_range_mps=(float(np.min(samples[after, 4])), float(np.max(samples[after, 4]))),
-        altitude_error_max_m=float(np.max(np.abs(samples[after, 3] - altitude_m))),
-        speed_error_max_mps=float(np.max(np.abs(samples[after, 4] - v_air))),
-        flown_s=float(t[-1]), wall_s=wall, cpu_s=cpu)
+    return fl.record(time.perf_counter() - t0, time.process_time() - c0)
 
 
 @dataclass(frozen=True)
@@ -651,6 +719,13 @@ class FlightReport:
     """Figures of a set of flights (one per vehicle); worst case over vehicles."""
 
     records: dict[str, FlightRecord]
+    #: Flown coordinated (:func:`fly_team`); then the segment-end arrival times (n, K) of the
+    #: path-following states (NaN where not reached) and their spreads (K,), as
+    #: ``aerospline simulate`` defines them (sim.simulate.arrival_spreads).
+    coordinated: bool = False
+    segment_arrival_s: np.ndarray | None = None
+    arrival_spread_s: np.ndarray | None = None
+    arrival_spread_max_s: float = math.nan
 
     def summary(self) -> dict:
         r = list(self.records.values())
@@ -671,8 +746,24 @@ class FlightReport:
             else None,
             "realtime_factor": flown / wall if wall > 0 else math.inf,
             "realtime_factor_cpu": flown / cpu if cpu > 0 else None,
-            "vehicles": {k: v.summary() for k, v in self.records.items()},
+            "coordinated": self.coordinated,
+            # the coordinated spread: arrival times at each segment end reached by two or
+            # more vehicles (the final point included), max - min, as aerospline simulate
+            "arrival_spread_s": None if self.arrival_spread_s is None
+            else [_finite(x) for x in self.arrival_spread_s],
+            "arrival_spread_max_s": _finite(self.arrival_spread_max_s),
+            "vehicles": {k: {**v.summary(), **self._segments(i)}
+                         for i, (k, v) in enumerate(self.records.items())},
         }
+
+    def _segments(self, i: int) -> dict:
+        if self.segment_arrival_s is None:
+            return {}
+        return {"segment_arrival_s": [_finite(x) for x in self.segment_arrival_s[i]]}
+
+
+def _finite(x) -> float | None:
+    return float(x) if x is not None and math.isfinite(x) else None
 
 
 def fly_trajectories(trajectories: dict[str, Trajectory] | Sequence[Trajectory], *,
@@ -704,3 +795,176 @@ def fly_trajectories(trajectories: dict[str, Trajectory] | Sequence[Trajectory],
     if not recs:
         raise InputError("trajectories: must hold at least one trajectory, got none")
     return FlightReport(recs)
+
+
+def fly_team(trajectories: dict[str, Trajectory], maps: CoordinationMaps, *,
+             config: dict[str, AircraftConfig], follower: FollowerKind = FollowerKind.L1,
+             wind: WindModel | Sequence[float] = (0.0, 0.0), turbulence_severity: int = 0,
+             seed: int = 0, altitude_m: float = 300.0, duration_s: float | None = None,
+             control_rate_hz: float = 40.0, sample_rate_hz: float = 10.0,
+             capture_s: float = CAPTURE_S, coordination_dt_s: float = 0.2,
+             gains: ConsensusGains | None = None, leader: int = 0, coordinate: bool = True,
+             turn_bank_fraction: float | None = 0.8, turn_look_ahead_s: float = 3.0
+             ) -> FlightReport:
+    """Fly the team coordinated in JSBSim: one executive per vehicle, stepped in lockstep.
+
+    Every control period each vehicle's guidance law gives its bank command (its arc-length
+    state l_i: the virtual target, or L1's closest point); every ``coordination_dt_s`` each
+    vehicle's coordination state xi_i = eta_i(l_i) goes to the others over a perfect network
+    and the PI consensus law (Sec. 5; coordination.consensus.consensus_step, the function
+    ``aerospline simulate`` and the on-board companion use) sets its airspeed command from its
+    desired speed v_d,i(xi_i), saturated to its own band: the airframe's [v_min, v_max] with
+    v_min raised to the JSBSim model's least airspeed (``AircraftConfig.min_airspeed_mps``,
+    the underspeed protection's). The ground-speed demand is capped for the turns ahead
+    (sim.simulate.TurnSpeedCap). A vehicle that reaches its path's end stops; the others
+    fly on. Segment-end arrivals are when l_i crosses each segment end of ``maps``.
+
+    Parameters
+    ----------
+    trajectories : dict name -> Trajectory
+        The team's trajectories, in the vehicle order of ``maps`` (e.g. the trajectories of a
+        coordination.segments.segment_table; their lengths must match the maps').
+    maps : CoordinationMaps
+        The team's coordination maps (segment lengths and common segment durations).
+    config : dict name -> AircraftConfig
+        Each vehicle's aircraft, flown with its own airframe's limits.
+    gains : ConsensusGains or None
+        Consensus gains (None: :data:`JSBSIM_TEAM_GAINS`).
+    leader : int
+        Index of the leader (no integrator).
+    coordinate : bool
+        False: no consensus, every vehicle flies its desired speed profile (u = 1 in
+        coordination.consensus.speed_command), as ``aerospline simulate --no-coordination``.
+    turn_bank_fraction, turn_look_ahead_s
+        The ground-speed cap of sim.simulate.SimConfig.
+    follower, wind, turbulence_severity, seed, altitude_m, duration_s, control_rate_hz,
+    sample_rate_hz, capture_s
+        As :func:`fly_trajectory` (``duration_s`` None: until every vehicle is at its end, at
+        most 3 times the longest nominal duration + 60 s).
+
+    Returns
+    -------
+    FlightReport
+        ``coordinated`` (= ``coordinate``), the segment-end arrivals and the arrival spreads.
+    """
+    from aerospline.coordination.consensus import consensus_step, speed_command
+    from aerospline.coordination.maps import coordination_state, desired_speed_at
+    from aerospline.coordination.network import PerfectNetwork
+    from aerospline.sim.follower import path_errors
+    from aerospline.sim.simulate import SimConfig, TurnSpeedCap, arrival_spreads
+
+    gains = gains or JSBSIM_TEAM_GAINS
+    wind = _wind_model(wind)
+    _check_common(altitude_m, duration_s)
+    names = list(trajectories)
+    n = len(names)
+    if n == 0:
+        raise InputError("trajectories: must hold at least one trajectory, got none")
+    if maps.n_vehicles != n:
+        raise InputError(f"maps: must describe {n} vehicles, got {maps.n_vehicles}")
+    missing = [k for k in names if k not in config]
+    if missing:
+        raise InputError(f"config: must name every vehicle, got none for {missing}")
+    if not 0 <= leader < n:
+        raise InputError(f"leader: must be in [0, {n - 1}], got {leader!r}")
+    if not (math.isfinite(coordination_dt_s) and coordination_dt_s > 0):
+        raise InputError(f"coordination_dt_s: must be > 0 s, got {coordination_dt_s!r}")
+    trajs = [trajectories[k] for k in names]
+    lengths = np.array([t.length_m for t in trajs])
+    if np.any(np.abs(maps.total_length_m - lengths) > 1e-3 * lengths + 0.5):
+        raise InputError(f"maps: segment lengths must add up to the trajectory lengths "
+                         f"{np.round(lengths, 1).tolist()} m, got "
+                         f"{np.round(maps.total_length_m, 1).tolist()} m")
+    cfgs = [config[k] for k in names]
+    v_min = np.array([max(c.airframe.min_speed_mps, c.min_airspeed_mps) for c in cfgs])
+    v_max = np.array([c.airframe.max_speed_mps for c in cfgs])
+    if np.any(v_min > v_max):
+        bad = names[int(np.argmax(v_min > v_max))]
+        raise InfeasibleError(f"{bad}: its JSBSim model's least airspeed must stay within the "
+                              f"airframe's band, got {v_min[names.index(bad)]:.1f} m/s above "
+                              f"{v_max[names.index(bad)]:.1f} m/s")
+    max_bank = np.array([c.bank_limit_rad for c in cfgs])
+    k_l = np.array([c.vt_gains.k_l_per_s if follower is FollowerKind.VIRTUAL_TARGET else 0.0
+                    for c in cfgs])
+    w_mean = np.asarray(wind.mean_ne_mps, dtype=float)
+
+    t0, c0 = time.perf_counter(), time.process_time()
+    flyers = [_Flyer(tr, c, name=k, follower=follower, wind=wind,
+                     turbulence_severity=turbulence_severity, seed=seed + 7919 * i,
+                     altitude_m=altitude_m, control_rate_hz=control_rate_hz,
+                     sample_rate_hz=sample_rate_hz, capture_s=capture_s, aircraft=None)
+              for i, (k, tr, c) in enumerate(zip(names, trajs, cfgs, strict=True))]
+    dt = flyers[0].dt_s
+    n_coord = max(1, round(coordination_dt_s / dt))
+    dt_coord = n_coord * dt
+    team_table = PathTable.from_trajectories(trajs, spacing_m=1.0)
+    # the planar simulator's speed-loop acceleration limit as the braking assumption
+    turn_cap = TurnSpeedCap(team_table, max_bank, v_max, fraction=turn_bank_fraction,
+                            look_ahead_s=turn_look_ahead_s,
+                            max_accel_mps2=SimConfig().max_accel_mps2,
+                            wind_speed_mps=float(np.hypot(*w_mean)))
+    net = PerfectNetwork(n)
+    is_leader = np.arange(n) == leader
+    chi = np.ones(n)
+    xi_prev: np.ndarray | None = None
+    cum, n_seg = maps.cumulative_length_m, maps.n_segments
+    arrival = np.full((n, maps.segment_durations_s.size), np.nan)
+    next_b = np.zeros(n, dtype=np.int64)
+    t_end = duration_s if duration_s is not None else (
+        3.0 * max(t.duration_s for t in trajs) + 60.0)
+    k = 0
+    while True:
+        active = np.array([not f.done for f in flyers])
+        if not active.any():
+            break
+        ell0 = np.array([f.guidance.s_m if f.guidance.s_m is not None else 0.0
+                         for f in flyers])
+        for f, a in zip(flyers, active, strict=True):
+            if a:
+                f.bank()
+        ell = np.array([f.guidance.s_m for f in flyers])
+        t_now = flyers[int(np.argmax(active))].state.time_s
+        if k > 0:
+            for i in np.nonzero(active)[0]:
+                _crossings(i, cum, n_seg, next_b, arrival, ell0[i], ell[i], t_now - dt, dt)
+        if k % n_coord == 0:
+            xi = coordination_state(maps, ell)
+            v_d = desired_speed_at(maps, xi)
+            pos = np.array([f.state.pos_ne_m for f in flyers])
+            vel = np.array([f.state.vel_ne_mps for f in flyers])
+            course = np.arctan2(vel[:, 1], vel[:, 0])
+            ref, psi_t, _kappa = team_table.evaluate(ell)
+            x_f, _y_f, psi_e = path_errors(pos, course, ref, psi_t)
+            net.broadcast(t_now, xi, pos, active)
+            est = np.where(active[None, :] & active[:, None], net.estimates(t_now), np.nan)
+            rate = np.ones(n) if xi_prev is None else (xi - xi_prev) / dt_coord
+            xi_prev = xi.copy()
+            g_max = turn_cap(ell)
+            if coordinate:
+                step = consensus_step(xi, est, chi, is_leader, v_d, x_f, psi_e, course,
+                                      dt_coord, gains, min_speed_mps=v_min, max_speed_mps=v_max,
+                                      k_l_per_s=k_l, wind_ne_mps=w_mean,
+                                      ground_speed_max_mps=g_max, rate=rate)
+                chi = np.where(active, step.chi, chi)
+                v_c = step.speed_command_mps
+            else:
+                v_c, _sat = speed_command(np.ones(n), v_d, x_f, psi_e, course,
+                                          min_speed_mps=v_min, max_speed_mps=v_max,
+                                          k_l_per_s=k_l, gains=gains, wind_ne_mps=w_mean,
+                                          ground_speed_max_mps=g_max)
+            for i in np.nonzero(active)[0]:
+                flyers[i].speed_cmd_mps = float(v_c[i])
+        for f, a in zip(flyers, active, strict=True):
+            if a:
+                f.step()
+        k += 1
+        if k * dt >= t_end - 1e-9:
+            break
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    share = [f.cpu_s for f in flyers]
+    tot = sum(share) or 1.0
+    recs = {f.name: f.record(wall * s_ / tot, cpu * s_ / tot)
+            for f, s_ in zip(flyers, share, strict=True)}
+    spread, spread_max = arrival_spreads(arrival, n_seg)
+    return FlightReport(recs, coordinated=coordinate, segment_arrival_s=arrival,
+                        arrival_spread_s=spread, arrival_spread_max_s=spread_max)

@@ -324,6 +324,109 @@ def simulate_team(trajectories: Sequence[Trajectory], airframes: Airframe | Sequ
     return run.result(k_done, wall)
 
 
+class TurnSpeedCap:
+    """Each vehicle's largest ground speed for the turns ahead, m/s (SimConfig).
+
+    Parameters
+    ----------
+    table : PathTable
+        The team's paths.
+    max_bank_rad, max_speed_mps : array (n,)
+        Each vehicle's bank limit and top airspeed.
+    fraction : float or None
+        Bank fraction f (None: no cap, inf).
+    look_ahead_s : float
+        Lag of the speed loop t_a, s.
+    max_accel_mps2 : float
+        Acceleration limit a of the speed loop, m/s^2.
+    wind_speed_mps : float
+        Mean wind speed, m/s.
+
+    Calling it with the arc lengths l_i (n,) returns the caps (n,); the braking envelopes are
+    computed once, on the first call.
+    """
+
+    def __init__(self, table: PathTable, max_bank_rad, max_speed_mps, *,
+                 fraction: float | None, look_ahead_s: float, max_accel_mps2: float,
+                 wind_speed_mps: float = 0.0) -> None:
+        n = table.n_paths
+        self.table = table
+        self.fraction = fraction
+        self.max_bank = np.broadcast_to(np.asarray(max_bank_rad, dtype=float), (n,))
+        v_max = np.broadcast_to(np.asarray(max_speed_mps, dtype=float), (n,))
+        self.lag_m = (v_max + float(wind_speed_mps)) * look_ahead_s
+        self.max_accel_mps2 = float(max_accel_mps2)
+        self._envelope = None
+
+    def __call__(self, length_m) -> np.ndarray:
+        """Each vehicle's largest ground speed for the turns ahead, m/s (SimConfig).
+
+        A turn of curvature kappa at distance d ahead allows the ground speed
+        v_turn = sqrt(g tan(f phi_max) / kappa) when the vehicle gets there; the speed loop
+        (acceleration limit a) must be able to slow down to it in the distance left after the
+        loop's lag, so the cap now is min over the turns ahead of
+        sqrt(v_turn^2 + a (d - V_g t_a)+) (braking at half the limit, t_a =
+        ``turn_look_ahead_s``, V_g at v_max + wind). The part beyond the lag is a braking
+        envelope computed once per path (:meth:`_braking_envelope`). A cap taken over the next
+        3 s only could let the coordination ask for top speed just before an orbit.
+        """
+        ell = np.asarray(length_m, dtype=float).reshape(self.table.n_paths)
+        cap = np.full(self.table.n_paths, np.inf)
+        if self.fraction is None:
+            return cap
+        if self._envelope is None:
+            self._envelope = self._braking_envelope()
+        tb = self.table
+        h = tb.spacing_m
+        for i in range(self.table.n_paths):
+            v2, env = self._envelope[i]
+            j0 = min(int(ell[i] / h), v2.size - 1)
+            j1 = min(int((ell[i] + self.lag_m[i]) / h) + 1, v2.size - 1)
+            c2 = min(float(np.min(v2[j0: j1 + 1])), float(env[j1]))
+            if math.isfinite(c2):
+                cap[i] = math.sqrt(c2)
+        return cap
+
+    def _braking_envelope(self):
+        """Per vehicle: v_turn^2 on its path samples (inf on straights) and the braking
+        envelope E[j] = min over k >= j of v_turn^2[k] + 2 a h (k - j), m^2/s^2."""
+        tb = self.table
+        h = tb.spacing_m
+        two_a_h = self.max_accel_mps2 * h  # 2 (a / 2) h: braking at half the limit
+        frac = self.fraction
+        out = []
+        for i in range(self.table.n_paths):
+            off, cnt = int(tb.offset[i]), int(tb.count[i])
+            k = np.abs(tb.kappa_per_m[off: off + cnt + 1])
+            with np.errstate(divide="ignore"):
+                v2 = np.where(k > 1e-9, G_MPS2 * math.tan(frac * self.max_bank[i])
+                              / np.maximum(k, 1e-300), np.inf)
+            j = np.arange(v2.size) * two_a_h
+            env = np.minimum.accumulate((v2 + j)[::-1])[::-1] - j
+            out.append((v2, env))
+        return out
+
+
+def arrival_spreads(arrival_s, n_segments) -> tuple[np.ndarray, float]:
+    """Arrival spread at each segment end and its maximum, s.
+
+    ``arrival_s`` (n, K): when vehicle i's path-following state crossed the end of segment k
+    (NaN where not reached); ``n_segments`` (n,): how many segments each vehicle has. The
+    spread at k is max - min over the vehicles that reached it, NaN where fewer than two did.
+    """
+    arrival = np.asarray(arrival_s, dtype=float)
+    n_seg = np.asarray(n_segments)
+    k_all = arrival.shape[1]
+    spread = np.full(k_all, np.nan)
+    for k in range(k_all):
+        a = arrival[n_seg > k, k]
+        a = a[np.isfinite(a)]
+        if a.size >= 2:
+            spread[k] = a.max() - a.min()
+    spread_max = float(np.nanmax(spread)) if np.any(np.isfinite(spread)) else math.nan
+    return spread, spread_max
+
+
 class _Run:
     """Mutable state and logs of one simulation (shared by both engines)."""
 
@@ -365,8 +468,11 @@ class _Run:
         self.gust = np.zeros((n, 2))
         self.heard = np.zeros(n, dtype=np.int64)
         self.xi_prev: np.ndarray | None = None
-        self._envelope = None  # braking envelopes of the turn speed cap, made on first use
-        self._lag_m = (self.v_max + float(np.hypot(*self.wind_mean))) * cfg.turn_look_ahead_s
+        self._turn_cap = TurnSpeedCap(table, self.max_bank, self.v_max,
+                                      fraction=cfg.turn_bank_fraction,
+                                      look_ahead_s=cfg.turn_look_ahead_s,
+                                      max_accel_mps2=cfg.max_accel_mps2,
+                                      wind_speed_mps=float(np.hypot(*self.wind_mean)))
 
     def init_state(self, initial_states, initial_length_m, initial_speed_mps) -> None:
         n, table, maps = self.n, self.table, self.maps
@@ -448,51 +554,9 @@ class _Run:
             self.v_cmd = np.where(self.active, v_c, self.v_cmd)
 
     def ground_speed_cap(self) -> np.ndarray:
-        """Each vehicle's largest ground speed for the turns ahead, m/s (SimConfig).
-
-        A turn of curvature kappa at distance d ahead allows the ground speed
-        v_turn = sqrt(g tan(f phi_max) / kappa) when the vehicle gets there; the speed loop
-        (acceleration limit a) must be able to slow down to it in the distance left after the
-        loop's lag, so the cap now is min over the turns ahead of
-        sqrt(v_turn^2 + a (d - V_g t_a)+) (braking at half the limit, t_a =
-        ``turn_look_ahead_s``, V_g at v_max + wind). The part beyond the lag is a braking
-        envelope computed once per path (:meth:`_braking_envelope`). A cap taken over the next
-        3 s only could let the coordination ask for top speed just before an orbit.
-        """
-        cap = np.full(self.n, np.inf)
-        if self.cfg.turn_bank_fraction is None:
-            return cap
-        if self._envelope is None:
-            self._envelope = self._braking_envelope()
-        tb = self.table
-        h = tb.spacing_m
-        for i in range(self.n):
-            v2, env = self._envelope[i]
-            j0 = min(int(self.ell[i] / h), v2.size - 1)
-            j1 = min(int((self.ell[i] + self._lag_m[i]) / h) + 1, v2.size - 1)
-            c2 = min(float(np.min(v2[j0: j1 + 1])), float(env[j1]))
-            if math.isfinite(c2):
-                cap[i] = math.sqrt(c2)
-        return cap
-
-    def _braking_envelope(self):
-        """Per vehicle: v_turn^2 on its path samples (inf on straights) and the braking
-        envelope E[j] = min over k >= j of v_turn^2[k] + 2 a h (k - j), m^2/s^2."""
-        tb = self.table
-        h = tb.spacing_m
-        two_a_h = self.cfg.max_accel_mps2 * h  # 2 (a / 2) h: braking at half the limit
-        frac = self.cfg.turn_bank_fraction
-        out = []
-        for i in range(self.n):
-            off, cnt = int(tb.offset[i]), int(tb.count[i])
-            k = np.abs(tb.kappa_per_m[off: off + cnt + 1])
-            with np.errstate(divide="ignore"):
-                v2 = np.where(k > 1e-9, G_MPS2 * math.tan(frac * self.max_bank[i])
-                              / np.maximum(k, 1e-300), np.inf)
-            j = np.arange(v2.size) * two_a_h
-            env = np.minimum.accumulate((v2 + j)[::-1])[::-1] - j
-            out.append((v2, env))
-        return out
+        """Each vehicle's largest ground speed for the turns ahead, m/s (SimConfig;
+        :class:`TurnSpeedCap`)."""
+        return self._turn_cap(self.ell)
 
     def noise(self, k0: int, k1: int) -> np.ndarray:
         return self.rng.standard_normal((k1 - k0, self.n, 2))
@@ -681,14 +745,7 @@ def _metrics(times, xtrack, xi, active, arrival, n_seg, capture_m, sat_time, wal
     after = (times >= all_cap) & both
     coord_max = float(np.max(spread_t[after])) if np.any(after) else math.nan
     coord_final = float(spread_t[both][-1]) if np.any(both) else math.nan
-    k_all = arrival.shape[1]
-    spread = np.full(k_all, np.nan)
-    for k in range(k_all):
-        a = arrival[n_seg > k, k]
-        a = a[np.isfinite(a)]
-        if a.size >= 2:
-            spread[k] = a.max() - a.min()
-    spread_max = float(np.nanmax(spread)) if np.any(np.isfinite(spread)) else math.nan
+    spread, spread_max = arrival_spreads(arrival, n_seg)
     sim_t = float(times[-1]) if times.size else 0.0
     return SimMetrics(rms, mx, coord_max, coord_final, spread, spread_max, cap, sat_time,
                       wall, sim_t / wall if wall > 0 else math.inf)
