@@ -233,6 +233,16 @@ def sub_goal_pieces(inputs: list[str], trajs: dict[str, Trajectory]) -> dict[str
     return out
 
 
+def recorded_separation(inputs: list[str]):
+    """The separation resolution recorded in the plan folder (io.plan_dir.read_separation)
+    when ``inputs`` is one plan folder holding ``plan.json``; None otherwise."""
+    if len(inputs) != 1 or not (Path(inputs[0]) / "plan.json").is_file():
+        return None
+    from aerospline.io.plan_dir import read_plan_dir, read_separation
+
+    return read_separation(read_plan_dir(inputs[0]))
+
+
 def run(args) -> int:
     from aerospline.io.run_dir import (
         check_output_folder,
@@ -278,14 +288,19 @@ def run(args) -> int:
         sgp = sub_goal_pieces(inputs, trajs)
         tl, sl = [trajs[k] for k in names], [sgp[k] for k in names]
         afs = [configs[k].airframe for k in names]
-        sep = None
-        if mission is not None:  # the separation check before the flight, as simulate's
+        timing = None
+        sep = recorded_separation(inputs)
+        if sep is not None:  # the plan's recorded resolution, flown as simulate flies it
+            from aerospline.cli.simulate import recorded_timing
+
+            timing, _as_recorded = recorded_timing(sep, names, tl, afs, wind.mean_ne_mps)
+        elif mission is not None:  # the separation check before the flight, as simulate's
             from aerospline.cli.simulate import resolve_team_separation
 
             sep = resolve_team_separation(names, tl, sl, afs, mission, wind.mean_ne_mps)
+            timing = None if sep is None else [sep.timing[n] for n in names]
         table = segment_table(tl, sl, airframes=afs, wind_ne_mps=wind.mean_ne_mps,
-                              measure=False,
-                              timing=None if sep is None else [sep.timing[n] for n in names])
+                              measure=False, timing=timing)
         trajs = dict(zip(names, table.trajectories(), strict=True))
         report = fly_team(trajs, table.coordination_maps(), config=configs, **kw)
     else:

@@ -82,14 +82,19 @@ J3CUB_VT_GAINS = VirtualTargetGains(k_psi_per_s=1.5, k_delta_per_m=0.04)
 J3CUB_L1_GAINS = L1Gains(period_s=7.0, damping=0.75)
 
 
-#: Consensus gains for JSBSim teams: a = 1.2 /s, b = 0.06 /s^2, rate damping c = 4. JSBSim's
+#: Consensus gains for JSBSim teams: a = 1.2 /s, b = 0.06 /s^2, rate damping c = 8. JSBSim's
 #: throttle-and-pitch speed loop lags a command more than the planar simulator's 2 s loop that
-#: coordination.consensus.TEAM_GAINS were tuned for; measured on the default plan (first 450 s,
-#: L1, the mission's wind and gusts) the arrival spread was 0.79 s with TEAM_GAINS (full flight),
-#: 0.56 / 0.59 / 0.51 / 0.57 s with (a, b, c) = (0.5, 0.02, 4) / (0.6, 0.02, 6) / (0.8, 0.04, 6)
-#: / (0.8, 0.04, 10), 0.47 s with these and with (1.2, 0.06, 8), 0.50 s with (1.6, 0.08, 10)
-#: (bench/README.md, "Coordinated JSBSim flight").
-JSBSIM_TEAM_GAINS = ConsensusGains(a_per_s=1.2, b_per_s2=0.06, rate_damping=4.0)
+#: coordination.consensus.TEAM_GAINS were tuned for (near 19-21 m/s the J3Cub takes seconds to
+#: follow a step); with TEAM_GAINS the default plan's arrival spread was 0.79 s. Chosen by a
+#: small sweep on the default plan and mixed_three.yaml (bench/README.md, "Coordinated JSBSim
+#: flight"): the spread levels off at 0.35-0.5 s whatever the gains.
+JSBSIM_TEAM_GAINS = ConsensusGains(a_per_s=1.2, b_per_s2=0.06, rate_damping=8.0)
+
+
+#: fly_team's airspeed commands stay this far above the model's least airspeed, m/s: in the
+#: default plan's turns the J3Cub flown at a 19 m/s command sagged to 16.9 m/s, below the
+#: Rascal's 17 m/s band edge (the underspeed protection bounds, does not remove, the sag).
+TEAM_FLOOR_MARGIN_MPS = 1.0
 
 
 @dataclass(frozen=True)
@@ -876,7 +881,8 @@ def fly_team(trajectories: dict[str, Trajectory], maps: CoordinationMaps, *,
                          f"{np.round(lengths, 1).tolist()} m, got "
                          f"{np.round(maps.total_length_m, 1).tolist()} m")
     cfgs = [config[k] for k in names]
-    v_min = np.array([max(c.airframe.min_speed_mps, c.min_airspeed_mps) for c in cfgs])
+    v_min = np.array([max(c.airframe.min_speed_mps, c.min_airspeed_mps + TEAM_FLOOR_MARGIN_MPS)
+                      for c in cfgs])
     v_max = np.array([c.airframe.max_speed_mps for c in cfgs])
     if np.any(v_min > v_max):
         bad = names[int(np.argmax(v_min > v_max))]
