@@ -323,21 +323,8 @@ class ResolutionAction:
                 "cost_m": self.cost_m}
 
 
-@dataclass(frozen=True)
-class Resolution:
-    """Start times, delays and altitudes that clear the team, what changed, and the checks.
-
-    ``delays_s``: the delay of each vehicle's speed profile (0 when unchanged); ``timing``: the
-    timing each vehicle flies, (s_m, t_s) arrays (given, or :func:`delayed_timing` of it; only
-    the vehicles that had a timing or got a delay)."""
-
-    start_s: dict[str, float]
-    altitudes_m: dict[str, float]
-    actions: tuple[ResolutionAction, ...]
-    before: SeparationReport
-    after: SeparationReport
-    delays_s: dict[str, float] = field(default_factory=dict)
-    timing: dict[str, tuple] = field(default_factory=dict)
+class _Outcome:
+    """What a resolution's ``actions`` and ``after`` report add up to."""
 
     @property
     def resolved(self) -> bool:
@@ -352,6 +339,23 @@ class Resolution:
     def cost_m(self) -> float:
         """Added distance and altitude change over the team's actions, m."""
         return float(sum(a.cost_m for a in self.actions))
+
+
+@dataclass(frozen=True)
+class Resolution(_Outcome):
+    """Start times, delays and altitudes that clear the team, what changed, and the checks.
+
+    ``delays_s``: the delay of each vehicle's speed profile (0 when unchanged); ``timing``: the
+    timing each vehicle flies, (s_m, t_s) arrays (given, or :func:`delayed_timing` of it; only
+    the vehicles that had a timing or got a delay)."""
+
+    start_s: dict[str, float]
+    altitudes_m: dict[str, float]
+    actions: tuple[ResolutionAction, ...]
+    before: SeparationReport
+    after: SeparationReport
+    delays_s: dict[str, float] = field(default_factory=dict)
+    timing: dict[str, tuple] = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         return {"resolved": self.resolved, "start_s": dict(self.start_s),
@@ -543,7 +547,7 @@ DETOUR_MARGIN_M = 5.0
 
 
 @dataclass(frozen=True)
-class DispatchResolution:
+class DispatchResolution(_Outcome):
     """What :func:`resolve_dispatch` changed: the paths (a re-routed vehicle's new one), the
     timing each vehicle flies (None: its nominal one), the altitudes, the actions (routes
     first) and the checks before and after."""
@@ -554,18 +558,6 @@ class DispatchResolution:
     actions: tuple[ResolutionAction, ...]
     before: SeparationReport
     after: SeparationReport
-
-    @property
-    def resolved(self) -> bool:
-        return self.after.clear
-
-    @property
-    def cost_s(self) -> float:
-        return float(sum(a.cost_s for a in self.actions))
-
-    @property
-    def cost_m(self) -> float:
-        return float(sum(a.cost_m for a in self.actions))
 
     def event_data(self) -> dict:
         """The ``separation_resolved`` event's data (docs/separation.md)."""
