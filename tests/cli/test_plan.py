@@ -60,10 +60,11 @@ def test_plan_writes_the_separation_check_and_resolves_the_default_crossing(tmp_
     on_time = ({"uav1", "uav2"} - {late}).pop()
     assert doc["timing"][on_time] is None
     # the delayed vehicle's timing ends later than its nominal one (wind-aware, in the
-    # mission's wind) by the delay, on the same route
+    # mission's wind, slowed where a turn needs it) by the delay, on the same route
     plan = read_plan_dir(out)
     nominal = nominal_timing(plan.vehicles[late].trajectory,
-                             plan.mission().wind.simulator_wind().mean_ne_mps)
+                             plan.mission().wind.simulator_wind().mean_ne_mps,
+                             max_bank_rad=plan.vehicles[late].airframe.max_bank_rad)
     tm = doc["timing"][late]
     assert tm["s_m"][-1] == pytest.approx(nominal[0][-1], abs=1e-6)
     assert tm["t_s"][-1] - nominal[1][-1] == pytest.approx(act["delay_s"], abs=1e-6)

@@ -324,6 +324,7 @@ class _Flow:
         self.sep_parts = {"resolved": 0, "unresolved": 0, "cost_s": 0.0}
         self.ahead = None  # orders sent ahead of their start (a real-time fleet)
         self.pending: list = []  # triggers that came after an early re-plan (same)
+        self.abandoned_s: dict[int, float] = {}  # when each abandoned target was given up
         self.rt_plan_s = 0.0  # last planning time, wall s (a real-time fleet)
         self.rt_post_s = 0.2  # last time from a plan to its orders sent, wall s (same)
 
@@ -367,10 +368,22 @@ class _Flow:
         self.covered[j][loc] = t
         self.check_abandon(j, t)
 
+    def revive(self, j: int) -> None:
+        """Target ``j`` again unresolved: it was abandoned at the switch of an early re-plan
+        (its last locations predicted covered by then), and a look before that switch comes
+        in later (a real-time fleet's rows); its abandonment event is withdrawn."""
+        t = self.abandoned_s.pop(j)
+        self.status[j] = None
+        tid = self.m.targets[j].id
+        self.events = [e for e in self.events if not (
+            e.kind is EventKind.TARGET_ABANDONED and e.data.get("target") == tid
+            and e.time_s == t)]
+
     def check_abandon(self, j: int, t: float) -> None:
         n_loc = len(self.m.targets[j].locations)
         if self.status[j] is None and len(self.excluded(j)) >= n_loc:
             self.status[j] = TargetStatus.ABANDONED
+            self.abandoned_s[j] = float(t)
             self.log(t, None, EventKind.TARGET_ABANDONED, target=self.m.targets[j].id,
                      covered=[f"{self.m.targets[j].id}.L{k + 1}" for k in sorted(self.covered[j])],
                      unreachable=[f"{self.m.targets[j].id}.L{k + 1}"
@@ -506,6 +519,7 @@ class _Flow:
         scan = _Scan(self, fl, scale, t0)
         rt = real_time(self.fleet)
         if rt is not None:
+            scan.hold_after_trigger = True
             scan.start_pending()
         while True:
             rows.more(rows.last_s + ADVANCE_STEP_S)
@@ -1105,6 +1119,10 @@ class _Scan:
         self.done_s = -math.inf
         self.closed = False
         self.window = False  # between an early re-plan and its switch (a real-time fleet)
+        # a real-time fleet: events after a new trigger wait (backlog) until the early re-plan
+        # has opened its window, so a look in the same batch of rows is not passed over
+        self.hold_after_trigger = False
+        self.backlog: list = []
         self.rows = None
 
     def start_pending(self) -> None:
@@ -1160,15 +1178,20 @@ class _Scan:
         if self.closed or res is None or not res.phase_time_s.size:
             return self.trig
         t_hi = float(res.phase_time_s[-1])
-        new = [e for e in self.queue(res) if self.done_s < e[0] <= t_hi + 1e-12]
+        new = self.backlog + [e for e in self.queue(res) if self.done_s < e[0] <= t_hi + 1e-12]
+        self.backlog = []
         new.sort(key=lambda e: (e[0], e[1], e[3]))
         self.done_s = t_hi
-        for ev in new:
+        for n_done, ev in enumerate(new):
             if self.trig is not None and ev[0] > self.trig["t_sw"] + 1e-9:
                 self.closed = True
                 self.done_s = self.trig["t_sw"] + 1e-9  # later events not acted on (yet)
                 break
+            had_trigger = self.trig is not None
             self.act(res, *ev)
+            if self.hold_after_trigger and not had_trigger and self.trig is not None:
+                self.backlog = new[n_done + 1:]
+                break
         return self.trig
 
     def reopen(self, trig: dict) -> None:
@@ -1219,6 +1242,9 @@ class _Scan:
             self.set_trigger(TriggerKind.FAULT, i, tl, fault=pay)
         elif kind is PassKind.LOOK and (trig is None or self.window):
             j, rng_m, k = pay
+            if self.window and f.status[j] is TargetStatus.ABANDONED and \
+                    f.abandoned_s.get(j, -math.inf) > t_abs + 1e-9:
+                f.revive(j)  # given up at the switch of an early re-plan, seen before it
             if f.status[j] is not None:
                 return
             if f.rng.random() < v.spec.sensor.detection_probability:
