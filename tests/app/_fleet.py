@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import os
+import random
 import signal
 import socket
 import subprocess
@@ -24,6 +25,22 @@ def free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+def free_base(n_vehicles: int) -> int:
+    """A random base port whose whole fleet layout (docs/flying-system.md) is free now."""
+    from aerospline.app.fleet.supervisor import check_ports_free
+    from aerospline.errors import InputError
+
+    rng = random.Random(os.getpid() ^ int(time.time()))
+    for _ in range(50):
+        base = rng.randrange(20000, 60000, 100)
+        try:
+            check_ports_free(base, n_vehicles)
+            return base
+        except InputError:
+            continue
+    raise RuntimeError("no free port range")
 
 
 def write_key(folder: Path) -> Path:

@@ -12,8 +12,6 @@ on its command line, and every port of the layout free again.
 from __future__ import annotations
 
 import json
-import os
-import random
 import signal
 import threading
 import time
@@ -24,28 +22,15 @@ import pytest
 pytest.importorskip("pymavlink")
 
 from aerospline.app.fleet.supervisor import check_ports_free, ports  # noqa: E402
-from aerospline.errors import InputError  # noqa: E402
 from aerospline.io.mavlink import Link, piece_message, signing_timestamp_now  # noqa: E402
 from aerospline.io.mavlink import generated as mavlink  # noqa: E402
 from aerospline.spline import SplinePiece, clamped_uniform_knots  # noqa: E402
-from tests.app._fleet import KEY, Program, write_key  # noqa: E402
+from tests.app._fleet import KEY, Program, free_base, write_key  # noqa: E402
 
 MISSION = Path(__file__).resolve().parents[1] / "data" / "missions" / "small_search.yaml"
 K = 10
 STARTUP_S = 10.0
 N_VEHICLES = 2
-
-
-def _free_base() -> int:
-    rng = random.Random(os.getpid() ^ int(time.time()))
-    for _ in range(50):
-        base = rng.randrange(20000, 60000, 100)
-        try:
-            check_ports_free(base, N_VEHICLES)
-            return base
-        except InputError:
-            continue
-    raise RuntimeError("no free port range")
 
 
 def _processes_of(base: int) -> list[int]:
@@ -74,7 +59,7 @@ def _assert_no_orphans(base: int) -> None:
 
 
 def _fleet(tmp_path: Path, name: str, *extra: str) -> tuple[Program, int, Path]:
-    base = _free_base()
+    base = free_base(N_VEHICLES)
     out = tmp_path / name
     prog = Program(["fleet", str(MISSION), "-o", str(out), "--time-scale", str(K),
                     "--base-port", str(base), "--no-gcs", "--seed", "0", "--startup",

@@ -12,8 +12,6 @@ wall second on a loaded machine. See tests/app/_mavsdk.py.
 from __future__ import annotations
 
 import json
-import os
-import random
 import time
 from pathlib import Path
 
@@ -24,27 +22,13 @@ mavsdk = pytest.importorskip("mavsdk")
 pytest.importorskip("pymavlink")
 
 from aerospline.app.fleet.clock import MissionClock  # noqa: E402
-from aerospline.app.fleet.supervisor import check_ports_free  # noqa: E402
-from aerospline.errors import InputError  # noqa: E402
 from aerospline.io.mission_file import load_mission  # noqa: E402
-from tests.app._fleet import Program, free_port, write_key  # noqa: E402
+from tests.app._fleet import Program, free_base, free_port, write_key  # noqa: E402
 from tests.app._mavsdk import PositionRecorder, check_on_track, epoch_of  # noqa: E402
 
 MISSION = Path(__file__).resolve().parents[1] / "data" / "missions" / "small_search.yaml"
 K = 20.0
 STARTUP_S = 8.0
-
-
-def _free_base(n_vehicles: int) -> int:
-    rng = random.Random(os.getpid() ^ int(time.time()))
-    for _ in range(50):
-        base = rng.randrange(20000, 60000, 100)
-        try:
-            check_ports_free(base, n_vehicles)
-            return base
-        except InputError:
-            continue
-    raise RuntimeError("no free port range")
 
 
 def test_mavsdk_sees_every_aircraft_of_the_fleet_on_its_flown_track(tmp_path):
@@ -53,7 +37,7 @@ def test_mavsdk_sees_every_aircraft_of_the_fleet_on_its_flown_track(tmp_path):
     gcs_port = free_port()
     out = tmp_path / "fleet"
     prog = Program(["fleet", str(MISSION), "-o", str(out), "--time-scale", str(K),
-                    "--base-port", str(_free_base(n)), "--gcs", f"udp:127.0.0.1:{gcs_port}",
+                    "--base-port", str(free_base(n)), "--gcs", f"udp:127.0.0.1:{gcs_port}",
                     "--seed", "0", "--startup", str(STARTUP_S), "--key-file",
                     str(write_key(tmp_path)), "--json"], cwd=tmp_path)
     sdk = mavsdk.Mavsdk(mavsdk.Configuration.create_with_component_type(
