@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from aerospline.io.mission_file import default_mission_text, load_mission
-from aerospline.mission.orbit import orbit_radius_m, plan_orbit
+from aerospline.mission.orbit import OrbitShape, orbit_radius_m, plan_orbit
 from aerospline.mission.planner import plan_mission, planning_radius_m
 from aerospline.spline.feasibility import check_feasibility
 
@@ -54,7 +54,9 @@ def main(paths) -> None:
             tr = vp.trajectory
             first = tr.position_at_length([tr.mark_length_m(vp.visit_marks[0])])[0]
             tgt = first + np.array([40.0, 40.0])
-            for label, kw in (("circle", {}), ("ellipse", dict(wind_ne_mps=w, gust_mps=g))):
+            for label, kw in (("circle", dict(wind_ne_mps=w, gust_mps=g)),
+                              ("ellipse", dict(wind_ne_mps=w, gust_mps=g,
+                                               shape=OrbitShape.ELLIPSE))):
                 op = plan_orbit((p0[0], p0[1], psi), tgt, airframe=af, radius_m=r, orbit_s=60.0,
                                 entry_radius_m=max(r, r_plan), **kw)
                 st = check_feasibility(op.trajectory, af, wind_ne_mps=w)
