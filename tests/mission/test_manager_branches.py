@@ -5,7 +5,8 @@ next to its second location, T2 absent; a few seconds a run) at a fixed planner 
 asserts the outcome of one branch of the flow: budgets of re-tasked vehicles, busy vehicles
 kept to their terminal point, the fall-back home when no plan fits a budget, vehicles given
 nothing, the mission time limit, locations dropped for budget, late plans, periodic sensor
-looks, a loss during an orbit and detections drawn with probability below one.
+looks, a loss during an orbit (the orbit handed over) and detections drawn with probability
+below one.
 
 On this mission at seed 0: uav1 reaches T1.L1 first (about 105 s) while uav2 still flies to
 T1.L2, so uav1 is freed and uav2 re-tasked from its terminal point; uav2 passes T1 at about
@@ -337,30 +338,37 @@ def test_periodic_looks_detect_at_a_look_and_later_looks_see_more(small, monkeyp
 
 
 # -- 9. a vehicle lost during its orbit --------------------------------------------------------
-def test_a_vehicle_lost_while_orbiting_leaves_its_target_detected(small):
-    """uav2 detects T1 (about 137 s) and is lost at 190 s on its confirmation orbit: the orbit
-    ends unconfirmed (end_s NaN), uav2 flies no further and never finishes, and T1 ends
-    DETECTED (seen, not confirmed: no other vehicle is sent to confirm it); uav1 is re-planned
-    for the next target and flies home."""
+def test_a_vehicle_lost_while_orbiting_hands_its_orbit_to_the_nearest_searcher(small):
+    """uav2 detects T1 (about 137 s) and is lost at 190 s on its confirmation orbit: its orbit
+    ends unconfirmed (end_s NaN), uav2 flies no further and never finishes; uav1, the only one
+    still searching, takes the orbit over at the switch (an orbit_handed_over event), flies
+    its own orbit about the detected position and confirms T1, then is re-planned for T2."""
     res = run_mission(R(small, faults=(Fault("uav2", 190.0),)), seed=0, config=CFG)
     (det,) = res.detections
-    (o,) = res.orbits
-    assert det.vehicle == o.vehicle == "uav2" and det.time_s < o.start_s < 190.0
-    assert math.isnan(o.end_s) and math.isnan(det.confirmed_s)
+    first, second = res.orbits
+    assert det.vehicle == first.vehicle == "uav2" and det.time_s < first.start_s < 190.0
+    assert math.isnan(first.end_s)
     (lost,) = events(res, EventKind.VEHICLE_LOST)
     assert (lost.vehicle, lost.time_s) == ("uav2", 190.0)
-    assert not events(res, EventKind.CONFIRMED)
+    (hand,) = events(res, EventKind.ORBIT_HANDED_OVER)
+    assert (hand.vehicle, hand.data) == ("uav1", {"target": "T1", "lost": "uav2"})
+    assert 190.0 <= hand.time_s < 192.0
+    assert second.vehicle == "uav1" and second.target == "T1"
+    np.testing.assert_allclose(second.center_ne_m, first.center_ne_m)
+    assert hand.time_s < second.start_s < second.end_s
+    (conf,) = events(res, EventKind.CONFIRMED)
+    assert conf.vehicle == "uav1" and conf.time_s == second.end_s
+    assert conf.data["orbit_s"] >= small.targets[0].confirm_orbit_s - 1e-6
     assert not events(res, EventKind.FINISHED, "uav2")
     assert res.tracks["uav2"].time_s[-1] <= 190.0 + 1e-9
     assert res.lost == {"uav2": 190.0}
     t1, t2 = res.targets
-    assert t1.status is TargetStatus.DETECTED and t1.vehicle == "uav2"
-    assert t1.detected_s == det.time_s and math.isnan(t1.confirmed_s)
-    re = [e for e in events(res, EventKind.RETASKED) if e.data["trigger"] == "vehicle_lost"]
+    assert t1.status is TargetStatus.CONFIRMED and t1.confirmed_s == second.end_s
+    re = [e for e in events(res, EventKind.RETASKED) if e.data["trigger"] == "confirmed"]
     assert [e.vehicle for e in re] == ["uav1"] and re[0].data["target"] == "T2"
     assert t2.status is TargetStatus.ABANDONED
     assert [e.data["reason"] for e in events(res, EventKind.FINISHED, "uav1")] == ["home"]
-    assert res.row()["success"] is False
+    assert res.row()["success"] is True
 
 
 # -- 10. detections with probability below one, across seeds ------------------------------------

@@ -26,6 +26,9 @@ target_abandoned    ``target``, ``covered`` (the location ids), ``unreachable`` 
 finished            ``north_m``, ``east_m``, ``reason`` ("home", "end_of_plan",
                     "nothing_to_do", "mission_time_limit")
 vehicle_lost        ``north_m``, ``east_m``, ``released`` (its sub-goals not yet covered)
+orbit_handed_over   the vehicle lost was on its way to, or on, a confirmation orbit: this
+                    vehicle (the searching one nearest to the target) flies it instead;
+                    ``target``, ``lost`` (the lost vehicle's id); logged at the switch
 separation_loss     ``pair`` (two vehicle ids), ``start_s``, ``end_s`` (the interval closer than
                     the mission's horizontal separation at less than its vertical one),
                     ``time_s`` and ``distance_m`` (the least distance in it); logged at
@@ -63,6 +66,7 @@ class EventKind(enum.Enum):
     VEHICLE_LOST = "vehicle_lost"
     SEPARATION_LOSS = "separation_loss"
     SEPARATION_RESOLVED = "separation_resolved"
+    ORBIT_HANDED_OVER = "orbit_handed_over"
 
 
 @dataclass(frozen=True)

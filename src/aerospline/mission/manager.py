@@ -728,6 +728,9 @@ class _Flow:
         team = [v for v in fl if v.status is VehicleStatus.FLY and v.spec.id not in skip]
         if kind is TriggerKind.CONFIRMED and trig_v not in team:
             team.append(trig_v)
+        heir = self.orbit_heir(trig_v, team, s_sw) if kind is TriggerKind.FAULT else None
+        if heir is not None:  # it takes over the lost vehicle's confirmation orbit
+            team = [v for v in team if v is not heir]
         c = self.next_target()
         target, starts, budgets, prefix = c, {}, {}, {}
         busy = []
@@ -761,7 +764,20 @@ class _Flow:
                 used = self.t
             budgets[vid] = max(1.0, v.spec.time_budget_s - used)
         return {"team": team, "target": target, "starts": starts, "budgets": budgets,
-                "prefix": prefix}
+                "prefix": prefix, "heir": heir}
+
+    def orbit_heir(self, lost: _Veh, team: list, s_sw: dict) -> _Veh | None:
+        """Who takes over the confirmation orbit of ``lost`` (lost while flying to its orbit or
+        on it, the target detected, not yet confirmed): the searching vehicle nearest to the
+        target at the switch; None when ``lost`` had no such orbit or nobody searches."""
+        if lost.orbit is None or not team:
+            return None
+        j = lost.target
+        if j is None or self.status[j] is not TargetStatus.DETECTED:
+            return None
+        c = self.m.targets[j].true_location_ne_m
+        return min(team, key=lambda v: float(np.hypot(
+            *(np.asarray(_pose_at(v.path, s_sw[v.spec.id])[:2]) - c))))
 
     def trim_lost_rows(self, vid: str, lost_at_s: float):
         """Keep the rows of the last recorded phase of ``vid`` up to its loss; its last
@@ -803,14 +819,20 @@ class _Flow:
             trig_v.orbit = None
         team = decision["team"] if decision else []
         detect_v = trig_v if kind is TriggerKind.DETECTED else None
+        heir = decision.get("heir") if decision else None
         for v in fl:
-            if v.status in _FLYING and v not in team and v is not detect_v:
+            if v.status in _FLYING and v not in team and v is not detect_v and v is not heir:
                 if ended[v.spec.id]:
                     self.finish(v, self.t, _end_reason(v))
                     continue
                 self.continue_path(v, s_sw[v.spec.id])
         if detect_v is not None:
             self.start_orbit(detect_v, trig["target"], s_sw[detect_v.spec.id], t_e)
+        if heir is not None:
+            j = trig_v.target
+            self.start_orbit(heir, j, s_sw[heir.spec.id], t_e)
+            self.log(self.t, heir.spec.id, EventKind.ORBIT_HANDED_OVER,
+                     target=self.m.targets[j].id, lost=trig_v.spec.id)
         if not team:
             return
         mp, secs, target = planned
