@@ -71,3 +71,24 @@ def test_plan_writes_the_separation_check_and_resolves_the_default_crossing(tmp_
     index = json.loads((out / "plan.json").read_text())
     assert index["separation"]["actions"] == doc["actions"]
     assert "separation: least" in text and "resolved" in text
+
+
+@pytest.mark.parametrize("command", ["plan", "run"])
+def test_budgets_too_short_for_any_location_are_refused_naming_them(tmp_path, capsys, command):
+    """Budgets of 100 s on the default mission (home at the start) reach no location: the first
+    plan is refused with one line naming the budgets and what each vehicle needs, exit 1 and
+    no output folder (before, ``plan`` wrote a plan of no vehicles that its reader refused and
+    ``run`` failed inside numpy)."""
+    from aerospline.io.mission_file import default_mission_text
+
+    text = default_mission_text().replace("time_budget_s: 1700", "time_budget_s: 100")
+    assert text.count("time_budget_s: 100\n") == 2
+    short = tmp_path / "short.yaml"
+    short.write_text(text)
+    out = tmp_path / "out"
+    assert main([command, str(short), "-o", str(out)]) == 1
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert err.startswith(f"aerospline {command}: infeasible: vehicles[*].time_budget_s: no "
+                          "vehicle can cover a location of target 'T1'"), err
+    assert "'uav1' has 100 s, needs at least" in err and "'uav2' has 100 s" in err
+    assert not out.exists()

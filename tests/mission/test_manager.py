@@ -57,9 +57,9 @@ def kinds(res):
 def test_every_event_kind_of_a_search_appears(result):
     """Planned, segments, detection, orbit, confirmation, re-tasking, freeing, abandon, finish,
     and no separation loss (no loss, so no orbit handed over either: that is
-    tests/mission/test_manager_branches.py). (Since routes start with the flown curvature this mission's plans
-    no longer conflict, so no separation_resolved either; resolutions are tested on the
-    crossing and head-on missions, tests/mission/test_manager_separation.py.)"""
+    tests/mission/test_manager_branches.py). (Since routes start with the flown curvature this
+    mission's plans no longer conflict, so no separation_resolved either; resolutions are
+    tested on the crossing and head-on missions, tests/mission/test_manager_separation.py.)"""
     want = set(EventKind) - {EventKind.VEHICLE_LOST, EventKind.SEPARATION_LOSS,
                              EventKind.SEPARATION_RESOLVED, EventKind.ORBIT_HANDED_OVER}
     assert want <= set(kinds(result))

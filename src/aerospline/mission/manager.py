@@ -390,8 +390,11 @@ class _Flow:
                                   for k in sorted(self.dropped[j])])
 
     # -- planning ----------------------------------------------------------------------------
-    def plan(self, target: int | None, starts: dict, budgets: dict):
-        """plan_mission for ``target`` (None: home) from poses; (MissionPlan, seconds)."""
+    def plan(self, target: int | None, starts: dict, budgets: dict, *, first: bool = False):
+        """plan_mission for ``target`` (None: home) from poses; (MissionPlan, seconds).
+
+        ``first``: the mission's first plan, which must give some vehicle a location (an
+        InfeasibleError naming the budgets otherwise) and has no fall-back home."""
         from aerospline.errors import InfeasibleError
         from aerospline.mission.planner import plan_mission
 
@@ -403,8 +406,10 @@ class _Flow:
             ti, excl = target, self.excluded(target)
         kw = dict(target_index=ti, exclude_locations=excl, start_poses=starts,
                   vehicle_ids=list(starts), time_limit_s=self.cfg.planner_time_limit_s,
-                  seed=self.seed)
+                  seed=self.seed, require_work=first and target is not None)
         t0 = time.perf_counter()
+        if first:
+            return plan_mission(self.m, budgets_s=budgets, **kw), time.perf_counter() - t0, target
         try:
             mp = plan_mission(self.m, budgets_s=budgets, **kw)
         except InfeasibleError:
@@ -450,7 +455,7 @@ class _Flow:
         first = self.unresolved()[0] if self.unresolved() else None
         starts = {v.spec.id: mission_start_pose(v.spec, self.m) for v in self.vs}
         budgets = {v.spec.id: v.spec.time_budget_s for v in self.vs}
-        mp, secs, first = self.plan(first, starts, budgets)
+        mp, secs, first = self.plan(first, starts, budgets, first=True)
         self.mark_unassigned(mp, first, 0.0)
         self.rt_plan_s = min(secs, 1.0)  # the first plan also loads the kernels
         for v in self.vs:

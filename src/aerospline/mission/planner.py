@@ -21,7 +21,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from aerospline.errors import InputError
+from aerospline.errors import InfeasibleError, InputError
 from aerospline.mission.plan import PlanDiagnostics, SubGoalVisit, VehiclePlan
 from aerospline.mission.spec import Mission, Vehicle
 from aerospline.planning.airspace import Airspace
@@ -113,7 +113,8 @@ def target_sub_goals(mission: Mission, target_index: int, *,
 def plan_mission(mission: Mission, *, target_index: int = 0, exclude_locations=None,
                  start_poses: dict | None = None, budgets_s: dict | None = None,
                  vehicle_ids=None, time_limit_s: float | None = None, seed: int = 0,
-                 fit_tolerance_m: float = FIT_TOLERANCE_M) -> MissionPlan:
+                 fit_tolerance_m: float = FIT_TOLERANCE_M,
+                 require_work: bool = True) -> MissionPlan:
     """Plan the team through the probable locations of one target and fit the trajectories.
 
     Parameters
@@ -136,6 +137,10 @@ def plan_mission(mission: Mission, *, target_index: int = 0, exclude_locations=N
         ``stats["search_limit_s"]``), and seed.
     fit_tolerance_m : float
         Position tolerance of the fitted pieces, m.
+    require_work : bool
+        True (default): a plan in which no vehicle covers a location is an InfeasibleError
+        naming the budgets (a mission's first plan); False: such a plan is returned, its
+        vehicles idle (a re-plan, where a vehicle may have nothing left to do).
     """
     t0 = time.perf_counter()
     airspace = mission_airspace(mission)
@@ -176,11 +181,32 @@ def plan_mission(mission: Mission, *, target_index: int = 0, exclude_locations=N
         plans.append(VehiclePlan(
             v.id, v.airframe, traj.with_marks(marks), float(tv.budget_s), v.goal_ne_m,
             route.points_ne_m, PlanDiagnostics(fit.max_deviation_m, rep, tv.radius_m)))
+    if require_work and goals and not any(r.sub_goals for r in tp.routes):
+        raise InfeasibleError(_no_work_reason(mission, team, goals, target_id))
     unassigned = tuple(loc_index[j] for j in tp.unassigned)
     total = time.perf_counter() - t0
     stats = dict(tp.stats, route_s=t_plan, fit_and_check_s=total - t_plan)
     return MissionPlan(mission, target_id, tuple(plans), unassigned, total, tp, stats,
                        tuple(idle))
+
+
+def _no_work_reason(mission: Mission, team, goals, target_id: str) -> str:
+    """Why no vehicle covers a location: each budget beside a lower bound on the time to the
+    nearest location of the target and on to the vehicle's goal (straight lines)."""
+    parts = []
+    for tv in team:
+        v = mission.vehicle(tv.id)
+        start = np.asarray(tv.start_pose[:2], dtype=float)
+        need = math.inf
+        for g in goals:
+            pts = np.asarray(g.path_ne_m, dtype=float).reshape(-1, 2)
+            d = float(np.min(np.hypot(*(pts - start).T)))
+            back = 0.0 if v.goal_ne_m is None else float(
+                np.min(np.hypot(*(pts - np.asarray(v.goal_ne_m, dtype=float)).T)))
+            need = min(need, (d + back) / v.airframe.speed_mps)
+        parts.append(f"{tv.id!r} has {tv.budget_s:.0f} s, needs at least {need:.0f} s")
+    return (f"vehicles[*].time_budget_s: no vehicle can cover a location of target "
+            f"{target_id!r} within its budget ({'; '.join(parts)})")
 
 
 #: Refits tried when a fit made within the airframe's own limits fails the check in the
