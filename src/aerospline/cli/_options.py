@@ -4,6 +4,10 @@ Each factory returns an argparse ``type=`` callable that parses one option value
 with ``must be in [a, b] unit, got v`` when it lies outside the policy's range, so an option
 and the file field of the same quantity share one range. :class:`OneLineParser` prints every
 usage error as the single line ``aerospline <command>: error: <option>: <message>``.
+
+The ``add_*`` builders add an option that several commands share (the mission argument, the
+output folder, the seed, the clock and the links of the flying-system programs) with one spelling
+of its flag, type and metavar; each command passes its own default and help where they differ.
 """
 
 from __future__ import annotations
@@ -16,8 +20,9 @@ import sys
 from aerospline.errors import InputError
 from aerospline.io import limits
 
-__all__ = ["OneLineParser", "count", "interval", "number", "port_block", "seed",
-           "wind"]
+__all__ = ["DEFAULT_BASE_PORT", "OneLineParser", "add_aircraft_kind", "add_base_port",
+           "add_clock", "add_duration", "add_gcs", "add_link_faults", "add_mission", "add_output",
+           "add_results", "add_seed", "count", "interval", "number", "port_block", "seed", "wind"]
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -164,3 +169,93 @@ def port_block(base: int, span: int, field: str = "--base-port") -> int:
         raise InputError(f"{field}: must be an integer in [{PORT_MIN}, {hi}] (the ports up to "
                          f"{span} above it), got {base}")
     return base
+
+
+#: Default first port of the flying system's layout: vehicle i's autopilot listens on
+#: BASE + 10 i, its companion's ground and team links on BASE + 10 i + 1 and + 2.
+DEFAULT_BASE_PORT = 14600
+#: The mission argument's usual help.
+MISSION_HELP = "mission file (default: the embedded default mission)"
+
+
+def add_mission(p: argparse.ArgumentParser, *, help: str = MISSION_HELP,
+                metavar: str | None = "MISSION") -> None:
+    """The optional positional ``MISSION`` (None: the embedded default mission)."""
+    p.add_argument("mission", nargs="?", default=None, metavar=metavar, help=help)
+
+
+def add_output(p: argparse.ArgumentParser, default: str | None, *, help: str | None = None,
+               metavar: str | None = "DIR") -> None:
+    """``-o/--output`` (help by default ``output folder (default <default>)``)."""
+    p.add_argument("-o", "--output", default=default, metavar=metavar,
+                   help=f"output folder (default {default})" if help is None else help)
+
+
+def add_seed(p: argparse.ArgumentParser, *, help: str = "seed (default 0)",
+             metavar: str | None = "N") -> None:
+    """``--seed N``, a 32-bit unsigned integer, default 0."""
+    p.add_argument("--seed", type=seed, default=0, metavar=metavar, help=help)
+
+
+def add_results(p: argparse.ArgumentParser, *, json_help: str,
+                plot_help: str | None = None) -> None:
+    """``--no-plot`` (when ``plot_help`` is given) and ``--json``: how a command gives its
+    results."""
+    if plot_help is not None:
+        p.add_argument("--no-plot", action="store_true", help=plot_help)
+    p.add_argument("--json", action="store_true", help=json_help)
+
+
+def add_clock(p: argparse.ArgumentParser, *, epoch_help: str | None,
+              time_scale: float = 1.0, epoch_first: bool = False) -> None:
+    """The mission clock of the flying-system programs: ``--time-scale K`` (mission seconds
+    per wall second) and, unless ``epoch_help`` is None, ``--epoch UNIX_S`` (the wall-clock
+    time of mission time 0); ``epoch_first`` lists ``--epoch`` first."""
+    def add_epoch():
+        if epoch_help is not None:
+            p.add_argument("--epoch", type=number("epoch_s"), default=None, metavar="UNIX_S",
+                           help=epoch_help)
+
+    if epoch_first:
+        add_epoch()
+    p.add_argument("--time-scale", type=number("time_scale"), default=time_scale, metavar="K",
+                   help=f"mission seconds per wall second (default {time_scale:g})")
+    if not epoch_first:
+        add_epoch()
+
+
+def add_base_port(p: argparse.ArgumentParser, *, help: str) -> None:
+    """``--base-port P``: the first port of the flying system's layout
+    (default :data:`DEFAULT_BASE_PORT`); ``help`` is completed with the default."""
+    p.add_argument("--base-port", type=count(PORT_MIN, PORT_MAX), default=DEFAULT_BASE_PORT,
+                   metavar="P", help=f"{help} (default {DEFAULT_BASE_PORT})")
+
+
+def add_gcs(p: argparse.ArgumentParser, *, help: str) -> None:
+    """``--gcs udp:HOST:PORT`` (plain telemetry for a ground-control program, default
+    QGroundControl's udp:127.0.0.1:14550) and ``--no-gcs``."""
+    p.add_argument("--gcs", default="udp:127.0.0.1:14550", metavar="udp:HOST:PORT", help=help)
+    p.add_argument("--no-gcs", action="store_true", help="send no ground-control telemetry")
+
+
+def add_aircraft_kind(p: argparse.ArgumentParser, *, help: str) -> None:
+    """``--aircraft model|jsbsim``: the flight model of a simulated autopilot."""
+    p.add_argument("--aircraft", default="model", choices=["model", "jsbsim"], help=help)
+
+
+def add_link_faults(p: argparse.ArgumentParser, *, loss_range: str, loss_help: str,
+                    outage_sep: str | None = None, outage_help: str | None = None) -> None:
+    """Artificial faults of a program's links: ``--loss P`` (a probability in the policy's
+    ``loss_range``) and, when ``outage_sep`` is given, the repeatable
+    ``--outage START<sep>END`` (mission seconds, START < END)."""
+    p.add_argument("--loss", type=number(loss_range), default=0.0, metavar="P", help=loss_help)
+    if outage_sep is not None:
+        p.add_argument("--outage", type=interval(outage_sep, names=("START", "END")),
+                       action="append", default=[], metavar=f"START{outage_sep}END",
+                       help=outage_help)
+
+
+def add_duration(p: argparse.ArgumentParser, *, help: str) -> None:
+    """``--duration S``: where a run stops, mission or simulated seconds (default None)."""
+    p.add_argument("--duration", type=number("time_s", lo_open=True), default=None,
+                   metavar="S", help=help)

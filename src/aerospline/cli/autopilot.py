@@ -24,10 +24,8 @@ import time
 from pathlib import Path
 
 from aerospline.cli import _options
+from aerospline.cli._options import DEFAULT_BASE_PORT
 from aerospline.errors import InputError
-
-#: Default first port: the autopilot of the vehicle of index i listens on BASE + 10 i.
-DEFAULT_BASE_PORT = 14600
 
 
 def register(subparsers) -> None:
@@ -37,9 +35,7 @@ def register(subparsers) -> None:
                     "autopilot in guided mode: bank and airspeed targets over signed MAVLink 2, "
                     "loiter after 1 mission second without a target, telemetry to a "
                     "companion and to a ground-control program.")
-    p.add_argument("mission", nargs="?", default=None, metavar="MISSION",
-                   help="mission file (default: the embedded default mission)")
-    p.add_argument("--vehicle", required=True, metavar="ID", help="vehicle id in the mission")
+    add_mission_vehicle(p)
     p.add_argument("--sysid", type=_options.count(1, 254), default=None, metavar="N",
                    help="MAVLink system id (default: 1 + the vehicle's index in the mission)")
     p.add_argument("--listen", default=None, metavar="udp:HOST:PORT",
@@ -48,35 +44,31 @@ def register(subparsers) -> None:
     p.add_argument("--companion", default=None, metavar="udp:HOST:PORT",
                    help="send telemetry there from the start (default: to whoever sends a "
                         "validly signed message)")
-    p.add_argument("--gcs", default="udp:127.0.0.1:14550", metavar="udp:HOST:PORT",
-                   help="plain telemetry for a ground-control program (default "
-                        "udp:127.0.0.1:14550, QGroundControl's)")
-    p.add_argument("--no-gcs", action="store_true", help="send no ground-control telemetry")
-    p.add_argument("--time-scale", type=_options.number("time_scale"), default=1.0, metavar="K",
-                   help="mission seconds per wall second (default 1)")
-    p.add_argument("--epoch", type=_options.number("epoch_s"), default=None, metavar="UNIX_S",
-                   help="wall-clock UNIX time of mission time 0 (default: now)")
+    _options.add_gcs(p, help="plain telemetry for a ground-control program (default "
+                             "udp:127.0.0.1:14550, QGroundControl's)")
+    _options.add_clock(p, epoch_help="wall-clock UNIX time of mission time 0 (default: now)")
     p.add_argument("--key-file", default=None, metavar="FILE",
                    help="32-byte mission key, 64 hex digits (default: OUTPUT/mission.key, "
                         "written fresh with mode 0600 when missing)")
-    p.add_argument("-o", "--output", default="autopilot", metavar="DIR",
-                   help="output folder (default autopilot)")
-    p.add_argument("--seed", type=_options.seed, default=0, metavar="N",
-                   help="seed of the gusts (default 0)")
-    p.add_argument("--duration", type=_options.number("time_s", lo_open=True), default=None,
-                   metavar="S",
-                   help="stop at this mission time, s (default: run until stopped)")
-    p.add_argument("--loss", type=_options.number("probability"), default=0.0, metavar="P",
-                   help="artificial packet loss on the companion link, in [0, 1]")
-    p.add_argument("--outage", type=_options.interval("-", names=("START", "END")),
-                   action="append", default=[],
-                   metavar="START-END",
-                   help="companion link outage window, mission s (repeatable)")
-    p.add_argument("--aircraft", default="model", choices=["model", "jsbsim"],
-                   help="flight model: the planar Eqs. 1-5 model (default) or JSBSim's 6-DOF "
-                        "model of the vehicle's airframe (as aerospline fly)")
-    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    _options.add_output(p, "autopilot")
+    _options.add_seed(p, help="seed of the gusts (default 0)")
+    _options.add_duration(p, help="stop at this mission time, s (default: run until stopped)")
+    _options.add_link_faults(
+        p, loss_range="probability",
+        loss_help="artificial packet loss on the companion link, in [0, 1]",
+        outage_sep="-", outage_help="companion link outage window, mission s (repeatable)")
+    _options.add_aircraft_kind(
+        p, help="flight model: the planar Eqs. 1-5 model (default) or JSBSim's 6-DOF model of "
+                "the vehicle's airframe (as aerospline fly)")
+    _options.add_results(p, json_help="print the summary as one JSON object")
     p.set_defaults(func=run)
+
+
+def add_mission_vehicle(p) -> None:
+    """The optional MISSION and the required ``--vehicle ID`` of a program that flies one
+    vehicle of a mission (read back by :func:`mission_vehicle`)."""
+    _options.add_mission(p)
+    p.add_argument("--vehicle", required=True, metavar="ID", help="vehicle id in the mission")
 
 
 def mission_vehicle(args):

@@ -58,8 +58,7 @@ def register(subparsers) -> None:
         description="Run a mission many times with parameters drawn per run from its seed, "
                     "spread over a local Dask cluster (or --scheduler), with results appended "
                     "to DIR/runs.parquet (resumable), a summary and figures.")
-    p.add_argument("mission", nargs="?", default=None, metavar="MISSION",
-                   help="mission file (YAML or JSON); default: the embedded mission")
+    _options.add_mission(p, help="mission file (YAML or JSON); default: the embedded mission")
     p.add_argument("--runs", type=_options.count(1, _options.MAX_RUNS), required=True,
                    metavar="N", help="number of runs")
     p.add_argument("--vary", action="append", default=[], metavar="KEY=LO:HI",
@@ -76,8 +75,8 @@ def register(subparsers) -> None:
                    metavar="LO:HI",
                    help="mission-time window of the loss, s (default 0 to half the vehicle's "
                         "time budget)")
-    p.add_argument("--seed", type=_options.seed, default=0, metavar="S",
-                   help="seed of the first run; run k has seed S + k (default 0)")
+    _options.add_seed(p, help="seed of the first run; run k has seed S + k (default 0)",
+                      metavar="S")
     p.add_argument("--workers", type=_options.count(1, _options.MAX_WORKERS), default=None,
                    metavar="K",
                    help="local worker processes (default: one per core)")
@@ -93,10 +92,10 @@ def register(subparsers) -> None:
                    help=f"wall-clock limit of each re-plan's search, s (default "
                         f"{CAMPAIGN_PLANNER_LIMIT_S:g}: runs reproducible for a seed; 'aerospline "
                         f"run' uses 0.3, faster but dependent on the machine's load)")
-    p.add_argument("-o", "--output", default="campaign", metavar="DIR",
-                   help="campaign folder: runs.parquet, summary.json, figures (default campaign)")
-    p.add_argument("--no-plot", action="store_true", help="do not write the figures")
-    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    _options.add_output(p, "campaign", help="campaign folder: runs.parquet, summary.json, figures "
+                                            "(default campaign)")
+    _options.add_results(p, plot_help="do not write the figures",
+                         json_help="print the summary as JSON")
     p.set_defaults(func=run)
 
 

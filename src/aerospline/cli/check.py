@@ -51,7 +51,7 @@ def register(subparsers) -> None:
     p.add_argument("--gust", type=_options.number("gust_mps"), default=0.0, metavar="MPS",
                    help="gust margin, m/s: worst case over gusts of this size in any direction "
                         "(default 0)")
-    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    _options.add_results(p, json_help="print the report as JSON")
     p.set_defaults(func=run)
 
 

@@ -29,8 +29,8 @@ def register(subparsers) -> None:
     p.add_argument("path", nargs="?", default=None, metavar="PATH.csv",
                    help="CSV with a header and columns x_north_m,y_east_m (default: the "
                         "packaged example path)")
-    p.add_argument("-o", "--output", default=None, metavar="TRAJ.json",
-                   help="write the trajectory JSON (aerospline.trajectory/1) here")
+    _options.add_output(p, None, metavar="TRAJ.json",
+                        help="write the trajectory JSON (aerospline.trajectory/1) here")
     p.add_argument("--tolerance", type=_options.number("tolerance_m"), default=2.0, metavar="M",
                    help="largest deviation from the path per piece, m (default 2)")
     p.add_argument("--pieces", type=_options.count(1, 10_000), default=None, metavar="N",
@@ -43,8 +43,8 @@ def register(subparsers) -> None:
                    help=f"spline degree (default {DEFAULT_DEGREE})")
     p.add_argument("--speed", type=_options.number("airspeed_mps"), default=22.0, metavar="MPS",
                    help="trajectory speed, m/s (default 22)")
-    p.add_argument("--json", action="store_true",
-                   help="print the trajectory JSON to stdout instead of the summary")
+    _options.add_results(p, json_help="print the trajectory JSON to stdout instead of the "
+                                      "summary")
     p.set_defaults(func=run)
 
 

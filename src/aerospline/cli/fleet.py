@@ -23,47 +23,36 @@ from aerospline.errors import InputError
 
 
 def register(subparsers) -> None:
-    from aerospline.cli.autopilot import DEFAULT_BASE_PORT
-
     p = subparsers.add_parser(
         "fleet", help="fly a mission with ground station, companions and autopilots as "
                       "separate processes over MAVLink",
         description="Start an autopilot and a companion per aircraft, run the ground station, "
                     "supervise to the mission's end and write the outputs of 'run' plus "
                     "link.json.")
-    p.add_argument("mission", nargs="?", default=None, metavar="MISSION",
-                   help="mission file (default: the embedded default mission)")
-    p.add_argument("-o", "--output", default="fleet", metavar="DIR",
-                   help="output folder (default fleet)")
-    p.add_argument("--time-scale", type=_options.number("time_scale"), default=20.0,
-                   metavar="K",
-                   help="mission seconds per wall second (default 20)")
-    p.add_argument("--seed", type=_options.seed, default=0, metavar="N", help="seed (default 0)")
-    p.add_argument("--base-port", type=_options.count(_options.PORT_MIN, _options.PORT_MAX),
-                   default=DEFAULT_BASE_PORT, metavar="P",
-                   help=f"first UDP port of the layout (default {DEFAULT_BASE_PORT})")
-    p.add_argument("--gcs", default="udp:127.0.0.1:14550", metavar="udp:HOST:PORT",
-                   help="plain telemetry of every autopilot for a ground-control program "
-                        "(default QGroundControl's udp:127.0.0.1:14550)")
-    p.add_argument("--no-gcs", action="store_true", help="send no ground-control telemetry")
-    p.add_argument("--loss", type=_options.number("link_loss"), default=0.0, metavar="P",
-                   help="artificial packet loss on every link, in [0, 1) (on top of the "
-                        "mission's network loss)")
-    p.add_argument("--outage", type=_options.interval(":", names=("START", "END")),
-                   action="append", default=[], metavar="START:END",
-                   help="outage window of every link (ground, companions, autopilots), "
-                        "mission s (repeatable)")
+    _options.add_mission(p)
+    _options.add_output(p, "fleet")
+    _options.add_clock(p, epoch_help=None, time_scale=20.0)
+    _options.add_seed(p)
+    _options.add_base_port(p, help="first UDP port of the layout")
+    _options.add_gcs(p, help="plain telemetry of every autopilot for a ground-control program "
+                             "(default QGroundControl's udp:127.0.0.1:14550)")
+    _options.add_link_faults(
+        p, loss_range="link_loss",
+        loss_help="artificial packet loss on every link, in [0, 1) (on top of the mission's "
+                  "network loss)",
+        outage_sep=":", outage_help="outage window of every link (ground, companions, "
+                                    "autopilots), mission s (repeatable)")
     p.add_argument("--kill", action="append", default=[], metavar="VEHICLE@T",
                    help="kill that vehicle's companion with SIGKILL at mission time T, s, and "
                         "start it again (repeatable)")
-    p.add_argument("--aircraft", default="model", choices=["model", "jsbsim"],
-                   help="the aircraft model of the autopilots (default model: Eqs. 1-5; "
-                        "jsbsim: JSBSim's 6-DOF model, as aerospline fly)")
+    _options.add_aircraft_kind(p, help="the aircraft model of the autopilots (default model: "
+                                       "Eqs. 1-5; jsbsim: JSBSim's 6-DOF model, as aerospline "
+                                       "fly)")
     p.add_argument("--key-file", default=None, metavar="FILE",
                    help="32-byte mission key, 64 hex digits (default: a fresh OUTPUT/mission.key)")
     p.add_argument("--startup", type=_options.number("startup_s"), default=12.0, metavar="S",
                    help="wall seconds from the start to mission time 0 (default 12)")
-    p.add_argument("--json", action="store_true", help="print summary.json")
+    _options.add_results(p, json_help="print summary.json")
     p.set_defaults(func=run)
 
 

@@ -75,23 +75,22 @@ def register(subparsers) -> None:
                    help="mission file whose wind is used (when --wind is not given)")
     p.add_argument("--altitude", type=_options.number("altitude_m"), default=300.0, metavar="M",
                    help="flight altitude above the (flat) terrain, m (default 300)")
-    p.add_argument("--duration", type=_options.number("time_s", lo_open=True),
-                   default=None, metavar="S",
-                   help="stop each flight after this simulated time, s (default: path end)")
+    _options.add_duration(p, help="stop each flight after this simulated time, s (default: path "
+                                  "end)")
     p.add_argument("--capture", type=float, default=20.0, metavar="S",
                    help="capture window left out of the figures, s (default 20)")
     p.add_argument("--max-rms", type=float, default=1.0, metavar="M",
                    help="cross-track RMS target, m (default 1)")
     p.add_argument("--max-cross-track", type=float, default=3.0, metavar="M",
                    help="cross-track maximum target, m (default 3)")
-    p.add_argument("--seed", type=_options.seed, default=0, help="seed of the gusts")
+    _options.add_seed(p, help="seed of the gusts", metavar=None)
     p.add_argument("--no-coordination", action="store_true",
                    help="fly each vehicle alone at its trajectory's speed (default: two or more "
                         "vehicles fly coordinated)")
-    p.add_argument("-o", "--output", default="flight", metavar="DIR",
-                   help="output folder for tracks.csv, fly.json and fly.png (default flight)")
-    p.add_argument("--no-plot", action="store_true", help="do not write the figure")
-    p.add_argument("--json", action="store_true", help="print the figures as JSON")
+    _options.add_output(p, "flight", help="output folder for tracks.csv, fly.json and fly.png "
+                                          "(default flight)")
+    _options.add_results(p, plot_help="do not write the figure",
+                         json_help="print the figures as JSON")
     p.set_defaults(func=run)
 
 

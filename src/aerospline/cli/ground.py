@@ -21,36 +21,28 @@ from aerospline.errors import InputError
 
 
 def register(subparsers) -> None:
-    from aerospline.cli.autopilot import DEFAULT_BASE_PORT
-
     p = subparsers.add_parser(
         "ground", help="the ground station: plan, send the pieces, re-task over MAVLink",
         description="The mission logic of 'run' over the signed link to companions and "
                     "autopilots running elsewhere.")
-    p.add_argument("mission", nargs="?", default=None, metavar="MISSION",
-                   help="mission file (default: the embedded default mission)")
-    p.add_argument("-o", "--output", default="ground", metavar="DIR",
-                   help="output folder (default ground)")
-    p.add_argument("--epoch", type=_options.number("epoch_s"), default=None, metavar="UNIX_S",
-                   help="wall-clock UNIX time of mission time 0 (default: 10 s from now, "
-                        "printed)")
-    p.add_argument("--time-scale", type=_options.number("time_scale"), default=1.0, metavar="K",
-                   help="mission seconds per wall second (default 1)")
+    _options.add_mission(p)
+    _options.add_output(p, "ground")
+    _options.add_clock(p, epoch_first=True,
+                       epoch_help="wall-clock UNIX time of mission time 0 (default: 10 s from "
+                                  "now, printed)")
     p.add_argument("--key-file", required=True, metavar="FILE",
                    help="32-byte mission key shared with the aircraft, 64 hex digits")
-    p.add_argument("--base-port", type=_options.count(_options.PORT_MIN, _options.PORT_MAX),
-                   default=DEFAULT_BASE_PORT, metavar="P",
-                   help=f"port layout of the defaults (default {DEFAULT_BASE_PORT})")
+    _options.add_base_port(p, help="port layout of the defaults")
     p.add_argument("--host", default="127.0.0.1", metavar="HOST",
                    help="the address the ground binds (default 127.0.0.1)")
     p.add_argument("--companion", action="append", default=[], metavar="ID=udp:HOST:PORT",
                    help="a companion's ground link (repeatable; default 127.0.0.1:P + 10 i + 1)")
     p.add_argument("--autopilot", action="append", default=[], metavar="ID=udp:HOST:PORT",
                    help="an autopilot's companion port (repeatable; default 127.0.0.1:P + 10 i)")
-    p.add_argument("--seed", type=_options.seed, default=0, metavar="N", help="seed (default 0)")
-    p.add_argument("--loss", type=_options.number("link_loss"), default=0.0, metavar="P",
-                   help="artificial packet loss on the ground's links, in [0, 1)")
-    p.add_argument("--json", action="store_true", help="print summary.json")
+    _options.add_seed(p)
+    _options.add_link_faults(p, loss_range="link_loss",
+                             loss_help="artificial packet loss on the ground's links, in [0, 1)")
+    _options.add_results(p, json_help="print summary.json")
     p.set_defaults(func=run)
 
 
@@ -76,12 +68,11 @@ def run(args) -> int:
         fly,
         write_ground_outputs,
     )
-    from aerospline.cli.plan import load_mission_arg
+    from aerospline.cli.plan import mission_for_output
     from aerospline.io.mavlink import load_key
-    from aerospline.io.run_dir import SUMMARY, check_output_folder, staged_output
+    from aerospline.io.run_dir import SUMMARY, staged_output
 
-    check_output_folder(args.output, index=SUMMARY)
-    mission, _text = load_mission_arg(args.mission)
+    mission, _text = mission_for_output(args, SUMMARY)
     ids = [v.id for v in mission.vehicles]
     scale, seed, loss = args.time_scale, args.seed, args.loss
     epoch = time.time() + 10.0 if args.epoch is None else args.epoch

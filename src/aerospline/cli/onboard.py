@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 
 from aerospline.cli import _options
-from aerospline.cli.autopilot import DEFAULT_BASE_PORT, mission_vehicle
+from aerospline.cli.autopilot import add_mission_vehicle, mission_vehicle
 
 
 def register(subparsers) -> None:
@@ -27,9 +27,7 @@ def register(subparsers) -> None:
         "onboard", help="the on-board companion of one aircraft (path following, consensus)",
         description="Fly the pieces the ground sends with the virtual-target follower and the "
                     "PI consensus, commanding the autopilot over signed MAVLink 2.")
-    p.add_argument("mission", nargs="?", default=None, metavar="MISSION",
-                   help="mission file (default: the embedded default mission)")
-    p.add_argument("--vehicle", required=True, metavar="ID", help="vehicle id in the mission")
+    add_mission_vehicle(p)
     p.add_argument("--autopilot", default=None, metavar="udp:HOST:PORT",
                    help="the autopilot's companion port (default udp:127.0.0.1:P + 10 i)")
     p.add_argument("--listen", default=None, metavar="udp:HOST:PORT",
@@ -42,32 +40,21 @@ def register(subparsers) -> None:
     p.add_argument("--peer", action="append", default=None, metavar="udp:HOST:PORT",
                    help="another companion's team link (repeatable; default: the other "
                         "vehicles' default team ports)")
-    p.add_argument("--base-port", type=_options.count(_options.PORT_MIN, _options.PORT_MAX),
-                   default=DEFAULT_BASE_PORT, metavar="P",
-                   help=f"first port of the default layout (default {DEFAULT_BASE_PORT})")
-    p.add_argument("--time-scale", type=_options.number("time_scale"), default=1.0, metavar="K",
-                   help="mission seconds per wall second (default 1)")
-    p.add_argument("--epoch", type=_options.number("epoch_s"), default=None, metavar="UNIX_S",
-                   help="wall-clock UNIX time of mission time 0 (default: now)")
+    _options.add_base_port(p, help="first port of the default layout")
+    _options.add_clock(p, epoch_help="wall-clock UNIX time of mission time 0 (default: now)")
     p.add_argument("--key-file", default=None, metavar="FILE",
                    help="32-byte mission key, 64 hex digits (default: OUTPUT/mission.key)")
-    p.add_argument("-o", "--output", default="onboard", metavar="DIR",
-                   help="output folder (default onboard)")
+    _options.add_output(p, "onboard")
     p.add_argument("--tick-rate", type=_options.number("tick_rate_hz"), default=20.0,
                    metavar="HZ",
                    help="control loop rate, mission Hz (default 20)")
-    p.add_argument("--duration", type=_options.number("time_s", lo_open=True), default=None,
-                   metavar="S",
-                   help="stop at this mission time, s (default: run until stopped)")
-    p.add_argument("--loss", type=_options.number("probability"), default=0.0, metavar="P",
-                   help="artificial packet loss on every link, in [0, 1]")
-    p.add_argument("--outage", type=_options.interval("-", names=("START", "END")),
-                   action="append", default=[],
-                   metavar="START-END",
-                   help="outage window of every link, mission s (repeatable)")
-    p.add_argument("--seed", type=_options.seed, default=0, metavar="N",
-                   help="seed of the loss draws")
-    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    _options.add_duration(p, help="stop at this mission time, s (default: run until stopped)")
+    _options.add_link_faults(p, loss_range="probability",
+                             loss_help="artificial packet loss on every link, in [0, 1]",
+                             outage_sep="-",
+                             outage_help="outage window of every link, mission s (repeatable)")
+    _options.add_seed(p, help="seed of the loss draws")
+    _options.add_results(p, json_help="print the summary as one JSON object")
     p.set_defaults(func=run)
 
 

@@ -23,17 +23,16 @@ from aerospline.cli import _options
 def register(subparsers) -> None:
     p = subparsers.add_parser("plan", help="plan the team for the highest-priority target",
                               description=__doc__.splitlines()[0])
-    p.add_argument("mission", nargs="?", help="mission file (YAML or JSON); default: embedded")
-    p.add_argument("-o", "--output", default="plan", help="plan directory to write (default: plan)")
+    _options.add_mission(p, help="mission file (YAML or JSON); default: embedded", metavar=None)
+    _options.add_output(p, "plan", help="plan directory to write (default: plan)", metavar=None)
     p.add_argument("--target", type=_options.count(0, 255), default=0,
                    help="index of the target in priority order (default 0: the first)")
-    p.add_argument("--seed", type=_options.seed, default=0,
-                   help="seed of the team planner's search")
+    _options.add_seed(p, help="seed of the team planner's search", metavar=None)
     p.add_argument("--time-limit", type=_options.number("time_limit_s"), default=None,
                    help="team orienteering search limit, s (default: 0.3 s for 4 aircraft and "
                         "20 locations, scaled by sqrt(aircraft x locations / 80), at most 1.5 s)")
-    p.add_argument("--no-plot", action="store_true", help="do not draw plan.png")
-    p.add_argument("--json", action="store_true", help="print the plan index as JSON")
+    _options.add_results(p, plot_help="do not draw plan.png",
+                         json_help="print the plan index as JSON")
     p.set_defaults(func=run)
 
 
@@ -55,6 +54,15 @@ def load_mission_arg(path: str | None):
         raise InputError(f"{path}: {exc}") from None
 
 
+def mission_for_output(args, index: str):
+    """Refuse the output folder ``args.output`` (whose index file is ``index``) before any work
+    when it cannot be written, then load ``args.mission``: (Mission, its source text)."""
+    from aerospline.io.run_dir import check_output_folder
+
+    check_output_folder(args.output, index=index)
+    return load_mission_arg(args.mission)
+
+
 def run(args) -> int:
     from aerospline.io.plan_dir import (
         INDEX,
@@ -63,12 +71,11 @@ def run(args) -> int:
         read_plan_dir,
         write_plan_dir,
     )
-    from aerospline.io.run_dir import check_output_folder, staged_output
+    from aerospline.io.run_dir import staged_output
     from aerospline.mission.planner import plan_mission
     from aerospline.mission.separation import resolve_mission_dispatch
 
-    check_output_folder(args.output, index=INDEX)
-    mission, text = load_mission_arg(args.mission)
+    mission, text = mission_for_output(args, INDEX)
     warmup.compile_ahead("plan")  # the first plan on a machine: two groups side by side
     mp = plan_mission(mission, target_index=args.target, seed=args.seed,
                       time_limit_s=args.time_limit)
@@ -161,4 +168,4 @@ def format_separation(res) -> str:
             f"{'resolved' if res.resolved else 'NOT resolved'}")
 
 
-__all__ = ["register", "run", "load_mission_arg", "format_separation"]
+__all__ = ["register", "run", "load_mission_arg", "mission_for_output", "format_separation"]

@@ -43,13 +43,11 @@ def register(subparsers) -> None:
         description="Plan the team for the highest-priority target, fly it coordinated in wind, "
                     "detect targets, orbit to confirm, re-task to the next target until the "
                     "list or the budgets are done. Without MISSION the embedded default.")
-    p.add_argument("mission", nargs="?", default=None, metavar="MISSION",
-                   help="mission file (YAML or JSON, aerospline.mission/1; default: embedded)")
-    p.add_argument("-o", "--output", default="run", metavar="DIR",
-                   help="output folder (default: run)")
-    p.add_argument("--seed", type=_options.seed,
-                   default=0, help="seed of detections, gusts, packet loss")
-    p.add_argument("--json", action="store_true", help="print summary.json instead of the table")
+    _options.add_mission(p, help="mission file (YAML or JSON, aerospline.mission/1; default: "
+                                 "embedded)")
+    _options.add_output(p, "run", help="output folder (default: run)")
+    _options.add_seed(p, help="seed of detections, gusts, packet loss", metavar=None)
+    _options.add_results(p, json_help="print summary.json instead of the table")
     p.add_argument("--no-plot", action="store_true", help="do not write the figures")
     p.set_defaults(func=run)
 
@@ -98,14 +96,13 @@ def _table(s: dict, out: Path) -> str:
 
 def run(args) -> int:
     from aerospline.cli._progress import ProgressBar
-    from aerospline.cli.plan import load_mission_arg
+    from aerospline.cli.plan import mission_for_output
     from aerospline.io.messages import encode_piece
-    from aerospline.io.run_dir import SUMMARY, check_output_folder, staged_output, write_run_dir
+    from aerospline.io.run_dir import SUMMARY, staged_output, write_run_dir
     from aerospline.io.viewer import write_viewer
     from aerospline.mission.manager import run_mission
 
-    check_output_folder(args.output, index=SUMMARY)
-    mission, mission_text = load_mission_arg(args.mission)
+    mission, mission_text = mission_for_output(args, SUMMARY)
     warmup.compile_ahead("run")  # the first run on a machine: two groups compile side by side
     result = run_mission(mission, seed=args.seed, figures=not args.no_plot,
                          progress=ProgressBar("run"), encoder=encode_piece)

@@ -67,23 +67,20 @@ def register(subparsers) -> None:
     p.add_argument("--packet-loss", type=_options.number("probability"), default=None, metavar="P",
                    help="probability a coordination packet is lost on a link (default: the "
                         "mission's)")
-    p.add_argument("--seed", type=_options.seed, default=0, help="seed of gusts and packet drops")
+    _options.add_seed(p, help="seed of gusts and packet drops", metavar=None)
     p.add_argument("--no-coordination", action="store_true",
                    help="fly the nominal speed profiles without consensus")
     p.add_argument("--follower", default="virtual-target", choices=sorted(_FOLLOWERS),
                    help="path-following law (default virtual-target)")
-    p.add_argument("--duration", type=_options.number("time_s", lo_open=True),
-                   default=None, metavar="S",
-                   help="stop after this simulated time, s (default: until all finish)")
+    _options.add_duration(p, help="stop after this simulated time, s (default: until all finish)")
     p.add_argument("--min-segment", type=_options.number("segment_s"), default=10.0, metavar="S",
                    help="minimum segment duration, s (default 10, Sec. 2 footnote b)")
     p.add_argument("--ground-speed-timing", action="store_true",
                    help="schedule at the plan's constant ground speed instead of the default "
                         "wind-aware timing (airspeed V, ground speed from the mean wind)")
-    p.add_argument("-o", "--output", default="simulation", metavar="DIR",
-                   help="output folder for logs, simulate.json and figures")
-    p.add_argument("--no-plot", action="store_true", help="do not write the figures")
-    p.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
+    _options.add_output(p, "simulation", help="output folder for logs, simulate.json and figures")
+    _options.add_results(p, plot_help="do not write the figures",
+                         json_help="print the metrics as one JSON object")
     p.set_defaults(func=run)
 
 

@@ -33,8 +33,7 @@ def register(subparsers) -> None:
     p.add_argument("instance", help="instance file (n N / m P / tmax T / x y score lines)")
     p.add_argument("--time-limit", type=_options.number("time_limit_s"), default=5.0, metavar="S",
                    help="wall-clock limit of the search, s (default 5)")
-    p.add_argument("--seed", type=_options.seed,
-                   default=0, metavar="N", help="random seed (default 0)")
+    _options.add_seed(p, help="random seed (default 0)")
     p.add_argument("--iterations", type=_options.count(0, 10**9), default=None, metavar="N",
                    help="ILS iteration budget of each worker (default: none, the time limit "
                         "or --stall ends the search; give one for a result that does not "
@@ -44,7 +43,7 @@ def register(subparsers) -> None:
     p.add_argument("--workers", type=_options.count(1, 64), default=None, metavar="N",
                    help="parallel ILS searches (threads; default: min(2, CPU count))")
     p.add_argument("--greedy", action="store_true", help="run only the paper's greedy baseline")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+    _options.add_results(p, json_help="print one JSON object")
     p.set_defaults(func=run)
 
 

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from aerospline.cli import _options
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -19,8 +21,7 @@ def register(subparsers) -> None:
         description="Build the mission debrief page of a run folder from its files alone: "
                     "map, time slider, events and strip charts in one offline HTML file.")
     p.add_argument("directory", metavar="DIR", help="run folder (aerospline run/simulate/fly)")
-    p.add_argument("-o", "--output", default=None, metavar="FILE",
-                   help="page to write (default DIR/viewer.html)")
+    _options.add_output(p, None, metavar="FILE", help="page to write (default DIR/viewer.html)")
     p.set_defaults(func=run)
 
 
