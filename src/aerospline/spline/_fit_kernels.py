@@ -179,21 +179,37 @@ _eval2 = eval2_at
 _WINDOW = 16
 
 
-@njit(cache=True)
-def _nearest_sample(qx, qy, pos, reach):
-    """Index and squared distance of the sample of ``pos`` nearest to (qx, qy), exactly.
+@njit(cache=True, inline="always")
+def _seg_d2(qx, qy, poly, k):
+    ax = poly[k, 0]
+    ay = poly[k, 1]
+    vx = poly[k + 1, 0] - ax
+    vy = poly[k + 1, 1] - ay
+    wx = qx - ax
+    wy = qy - ay
+    vv = vx * vx + vy * vy
+    h = 0.0
+    if vv > 0.0:
+        h = min(max((wx * vx + wy * vy) / vv, 0.0), 1.0)
+    ex = wx - h * vx
+    ey = wy - h * vy
+    return ex * ex + ey * ey
 
-    Branch and bound over windows of _WINDOW consecutive samples: every sample of a window lies
-    within ``reach`` of the window's first sample, so a window whose first sample is farther
-    than best + reach cannot hold the nearest one.
+
+@njit(cache=True, inline="always")  # inlined: one compiled kernel per caller
+def _nearest(qx, qy, pts, n, reach, segments, rep):
+    """Index and squared distance of the item nearest to (qx, qy), exactly: of the first n
+    samples ``pts[k]``, or (``segments``) of the n segments ``pts[k]``-``pts[k + 1]``.
+
+    Branch and bound over windows of _WINDOW consecutive items: every item of a window lies
+    within ``reach`` of the window's first point, so a window whose first point is farther than
+    best + reach cannot hold the nearest one. ``rep`` (ceil(n / _WINDOW) long) is scratch.
     """
-    n = pos.shape[0]
     nw = (n + _WINDOW - 1) // _WINDOW
-    rep = np.empty(nw)
     wbest = 0
     for w in range(nw):
         k = w * _WINDOW
-        rep[w] = np.sqrt((pos[k, 0] - qx) ** 2 + (pos[k, 1] - qy) ** 2)
+        rep[w] = np.sqrt((pts[k, 0] - qx) ** 2 + (pts[k, 1] - qy) ** 2)
         if rep[w] < rep[wbest]:
             wbest = w
     best = np.inf
@@ -205,7 +221,10 @@ def _nearest_sample(qx, qy, pos, reach):
             if sweep == 1 and (w == wbest or rep[w] - reach >= np.sqrt(best)):
                 continue
             for k in range(w * _WINDOW, min(n, (w + 1) * _WINDOW)):
-                d2 = (pos[k, 0] - qx) ** 2 + (pos[k, 1] - qy) ** 2
+                if segments:
+                    d2 = _seg_d2(qx, qy, pts, k)
+                else:
+                    d2 = (pts[k, 0] - qx) ** 2 + (pts[k, 1] - qy) ** 2
                 if d2 < best:
                     best = d2
                     kb = k
@@ -231,10 +250,11 @@ def project_points(coeffs, breaks, samp_tau, samp_pos, q, out_dist):
     """
     ns = samp_tau.size
     reach = (_WINDOW - 1) * _max_step(samp_pos) * (1.0 + 1e-12)
+    rep = np.empty((ns + _WINDOW - 1) // _WINDOW)
     for row in range(q.shape[0]):
         qx = q[row, 0]
         qy = q[row, 1]
-        kb, best = _nearest_sample(qx, qy, samp_pos, reach)
+        kb, best = _nearest(qx, qy, samp_pos, ns, reach, False, rep)
         lo = samp_tau[max(kb - 1, 0)]
         hi = samp_tau[min(kb + 1, ns - 1)]
         t = samp_tau[kb]
@@ -256,28 +276,11 @@ def project_points(coeffs, breaks, samp_tau, samp_pos, q, out_dist):
         out_dist[row] = np.sqrt(min(d2, best))
 
 
-@njit(cache=True, inline="always")
-def _seg_d2(qx, qy, poly, k):
-    ax = poly[k, 0]
-    ay = poly[k, 1]
-    vx = poly[k + 1, 0] - ax
-    vy = poly[k + 1, 1] - ay
-    wx = qx - ax
-    wy = qy - ay
-    vv = vx * vx + vy * vy
-    h = 0.0
-    if vv > 0.0:
-        h = min(max((wx * vx + wy * vy) / vv, 0.0), 1.0)
-    ex = wx - h * vx
-    ey = wy - h * vy
-    return ex * ex + ey * ey
-
-
 @njit(cache=True)
 def distance_to_polyline(q, poly, out_dist):
     """Distance from each point q[row] to the polyline poly (nearest segment), m, exactly.
 
-    Branch and bound over windows of _WINDOW segments, as in :func:`_nearest_sample`.
+    Branch and bound over windows of _WINDOW segments (:func:`_nearest`).
     """
     nseg = poly.shape[0] - 1
     if nseg == 0:
@@ -285,26 +288,6 @@ def distance_to_polyline(q, poly, out_dist):
             out_dist[row] = np.sqrt((poly[0, 0] - q[row, 0]) ** 2 + (poly[0, 1] - q[row, 1]) ** 2)
         return
     reach = _WINDOW * _max_step(poly) * (1.0 + 1e-12)
-    nw = (nseg + _WINDOW - 1) // _WINDOW
-    rep = np.empty(nw)
+    rep = np.empty((nseg + _WINDOW - 1) // _WINDOW)
     for row in range(q.shape[0]):
-        qx = q[row, 0]
-        qy = q[row, 1]
-        wbest = 0
-        for w in range(nw):
-            k = w * _WINDOW
-            rep[w] = np.sqrt((poly[k, 0] - qx) ** 2 + (poly[k, 1] - qy) ** 2)
-            if rep[w] < rep[wbest]:
-                wbest = w
-        best = np.inf
-        for sweep in range(2):
-            for w in range(nw):
-                if sweep == 0 and w != wbest:
-                    continue
-                if sweep == 1 and (w == wbest or rep[w] - reach >= np.sqrt(best)):
-                    continue
-                for k in range(w * _WINDOW, min(nseg, (w + 1) * _WINDOW)):
-                    d2 = _seg_d2(qx, qy, poly, k)
-                    if d2 < best:
-                        best = d2
-        out_dist[row] = np.sqrt(best)
+        out_dist[row] = np.sqrt(_nearest(q[row, 0], q[row, 1], poly, nseg, reach, True, rep)[1])

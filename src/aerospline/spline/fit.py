@@ -267,14 +267,18 @@ def _samples(piece: SplinePiece, spacing_m: float) -> tuple[np.ndarray, np.ndarr
     return tau, piece.position(tau)
 
 
+def _piece_samples(pieces, spacing_m: float, samples=None) -> list:
+    """The pieces' :func:`_samples` (``samples``, when the caller has them)."""
+    return [_samples(p, spacing_m) for p in pieces] if samples is None else list(samples)
+
+
 def _vertex_distances(pieces, q: np.ndarray, spacing_m: float, samples=None) -> np.ndarray:
-    """Distance from each vertex of ``q`` to the nearest of ``pieces`` (exact foot points), m:
-    a lower bound of the two-way deviation, enough to reject a fit. ``samples``: the pieces'
-    :func:`_samples`, if the caller has them."""
+    """Distance from each point of ``q`` to the nearest of ``pieces`` (exact foot points), m;
+    of the vertices, a lower bound of the two-way deviation, enough to reject a fit.
+    ``samples``: the pieces' :func:`_samples`, if the caller has them."""
     d = np.full(q.shape[0], np.inf)
     tmp = np.empty(q.shape[0])
-    for k, p in enumerate(pieces):
-        tau, pos = _samples(p, spacing_m) if samples is None else samples[k]
+    for p, (tau, pos) in zip(pieces, _piece_samples(pieces, spacing_m, samples), strict=True):
         c, b = p._pp
         _fk.project_points(c, b, tau, pos, q, tmp)
         np.minimum(d, tmp, out=d)
@@ -288,27 +292,17 @@ def _distances(pieces, q: np.ndarray, spacing_m: float, samples_in=None, vertex_
     :func:`_samples`, if the caller has them; ``vertex_d``: the vertices' distances to the one
     piece (:func:`_vertex_distances` with the same samples), which are then not recomputed."""
     dense_q, rows = densify_polyline(q, spacing_m)
-    d_q = np.full(dense_q.shape[0], np.inf)
-    samples = []
+    samples_in = _piece_samples(pieces, spacing_m, samples_in)
     if vertex_d is not None and len(pieces) == 1:
-        tau, pos = _samples(pieces[0], spacing_m) if samples_in is None else samples_in[0]
         between = np.ones(dense_q.shape[0], dtype=bool)
         between[rows] = False
-        pts = np.ascontiguousarray(dense_q[between])
-        tmp = np.empty(pts.shape[0])
-        c, b = pieces[0]._pp
-        _fk.project_points(c, b, tau, pos, pts, tmp)
-        d_q[between] = tmp
+        d_q = np.empty(dense_q.shape[0])
+        d_q[between] = _vertex_distances(pieces, np.ascontiguousarray(dense_q[between]),
+                                         spacing_m, samples_in)
         d_q[rows] = vertex_d
-        samples.append(pos)
-        pieces = ()
-    tmp = np.empty(dense_q.shape[0])
-    for k, p in enumerate(pieces):
-        tau, pos = _samples(p, spacing_m) if samples_in is None else samples_in[k]
-        c, b = p._pp
-        _fk.project_points(c, b, tau, pos, dense_q, tmp)
-        np.minimum(d_q, tmp, out=d_q)
-        samples.append(pos)
+    else:
+        d_q = _vertex_distances(pieces, dense_q, spacing_m, samples_in)
+    samples = [pos for _tau, pos in samples_in]
     curve = np.concatenate(samples)
     d_c = np.empty(curve.shape[0])
     _fk.distance_to_polyline(curve, q, d_c)

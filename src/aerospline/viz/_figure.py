@@ -1,6 +1,6 @@
 """What every figure module shares: pyplot on the Agg backend, imported on first use, the
-save epilogue (optional suptitle, tight layout, PNG at 110 dpi, figure closed), and the
-plan-view map's axes and wind arrow."""
+save epilogue (optional suptitle, tight layout, PNG at 110 dpi, figure closed), the
+plan-view map's axes and wind arrow, and the epilogue of a planned-against-flown map."""
 
 from __future__ import annotations
 
@@ -46,3 +46,16 @@ def wind_arrow(ax, corner_ne_m, wind_ne_mps, *, scale_s: float = 40.0) -> None:
     ax.annotate("", xy=(lo[1] + scale_s * w[1], lo[0] + scale_s * w[0]), xytext=(lo[1], lo[0]),
                 arrowprops=dict(arrowstyle="->", lw=2, color="k"))
     ax.text(lo[1], lo[0], f"  wind {np.hypot(*w):.1f} m/s", fontsize=8, va="top")
+
+
+def save_track_map(fig, ax, path, title: str, *, wind_ne_mps, corner_ne_m, rms_m: float,
+                   max_m: float, axes=map_axes) -> Path:
+    """Finish and save a map of planned (dashed) against flown tracks: the wind arrow from
+    ``corner_ne_m()`` (called only when there is wind; ``wind_ne_mps`` None: none), the
+    cross-track after capture (``rms_m``, ``max_m``) as the title, ``axes(ax)``, the legend."""
+    if wind_ne_mps is not None and np.hypot(*wind_ne_mps) > 0:
+        wind_arrow(ax, corner_ne_m(), np.asarray(wind_ne_mps, float))
+    ax.set_title(f"cross-track after capture: rms {rms_m:.2f} m, max {max_m:.2f} m")
+    axes(ax)
+    ax.legend(fontsize=8)
+    return save(fig, path, title)

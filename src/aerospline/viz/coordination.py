@@ -21,7 +21,7 @@ import numpy as np
 from aerospline.coordination.segments import SegmentTable
 from aerospline.sim.simulate import SimResult
 from aerospline.spline.trajectory import Trajectory
-from aerospline.viz._figure import map_axes, pyplot, save, wind_arrow
+from aerospline.viz._figure import map_axes, pyplot, save, save_track_map
 
 
 def _names(names, n):
@@ -93,15 +93,11 @@ def plot_tracks(planned: Sequence[Trajectory], result: SimResult, path, *, names
         flown = result.pos_ne_m[act, i]
         ax.plot(flown[:, 1], flown[:, 0], "-", color=c, lw=1.6, alpha=0.7,
                 label=f"{names[i]} flown")
-    if wind_ne_mps is not None and np.hypot(*wind_ne_mps) > 0:
-        wind_arrow(ax, np.nanmin(result.pos_ne_m.reshape(-1, 2), axis=0),
-                   np.asarray(wind_ne_mps, float))
     m = result.metrics
-    ax.set_title(f"cross-track after capture: rms {m.cross_track_rms_m:.2f} m, "
-                 f"max {m.cross_track_max_m:.2f} m")
-    map_axes(ax)
-    ax.legend(fontsize=8)
-    return save(fig, path, title)
+    return save_track_map(
+        fig, ax, path, title, wind_ne_mps=wind_ne_mps, rms_m=m.cross_track_rms_m,
+        max_m=m.cross_track_max_m,
+        corner_ne_m=lambda: np.nanmin(result.pos_ne_m.reshape(-1, 2), axis=0))
 
 
 def segment_progress_history(result: SimResult) -> tuple[np.ndarray, np.ndarray]:

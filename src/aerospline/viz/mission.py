@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from aerospline.viz._figure import pyplot, save, wind_arrow
+from aerospline.viz._figure import pyplot, save, save_track_map
 from aerospline.viz.plan import VEHICLE_COLOURS, _axes_en, draw_mission
 
 
@@ -82,16 +82,12 @@ def plot_flown(result, path, *, title: str = "") -> Path:
         if tr.pos_ne_m.shape[0]:
             ax.plot(tr.pos_ne_m[:, 1], tr.pos_ne_m[:, 0], "-", color=_colour(result, vid),
                     lw=1.5, alpha=0.6, label=f"{vid} flown (dashed: sent)")
-    w = result.mission.wind.vector_ne_mps
-    if np.hypot(*w) > 0:
-        allp = np.vstack([t.pos_ne_m for t in result.tracks.values() if t.pos_ne_m.size])
-        wind_arrow(ax, allp.min(axis=0), w)
     mt = result.metrics
-    ax.set_title(f"cross-track after capture: rms {mt['cross_track_rms_m']:.2f} m, "
-                 f"max {mt['cross_track_max_m']:.2f} m")
-    _axes_en(ax)
-    ax.legend(fontsize=8)
-    return save(fig, path, title)
+    return save_track_map(
+        fig, ax, path, title, wind_ne_mps=result.mission.wind.vector_ne_mps,
+        rms_m=mt["cross_track_rms_m"], max_m=mt["cross_track_max_m"], axes=_axes_en,
+        corner_ne_m=lambda: np.vstack([t.pos_ne_m for t in result.tracks.values()
+                                       if t.pos_ne_m.size]).min(axis=0))
 
 
 def write_mission_figures(result, directory) -> list[Path]:
