@@ -7,14 +7,7 @@ import math
 from collections.abc import Sequence
 from pathlib import Path
 
-from aerospline.io.export.geometry import (
-    _buffered_ne_m,
-    _ccw_ring,
-    _checked_inputs,
-    _colour,
-    _light,
-    _line_of,
-)
+from aerospline.io.export import geometry
 from aerospline.io.export.inputs import DetectionExport, VehicleExport
 from aerospline.io.geodesy import origin_to_deg
 from aerospline.mission.spec import LocationKind, Mission
@@ -41,13 +34,13 @@ def geojson_document(mission: Mission, vehicles: Sequence[VehicleExport] = (),
     Raises InputError where the input is not what the exports take (the mission has no
     ``origin``, a vehicle id is unknown).
     """
-    geo, vehicles, detections, tol = _checked_inputs(mission, vehicles, detections,
-                                                     line_tolerance_m)
+    geo, vehicles, detections, tol = geometry.checked_inputs(mission, vehicles, detections,
+                                                            line_tolerance_m)
     feats: list[dict] = []
 
     def polygon(ne, **props):
         feats.append(_feature({"type": "Polygon",
-                               "coordinates": [_ccw_ring(geo.lonlat_list(ne))]}, **props))
+                               "coordinates": [geometry.ccw_ring(geo.lonlat_list(ne))]}, **props))
 
     def point(ne, **props):
         feats.append(_feature({"type": "Point", "coordinates": geo.lonlat_list(ne)[0]},
@@ -55,12 +48,12 @@ def geojson_document(mission: Mission, vehicles: Sequence[VehicleExport] = (),
 
     def line(ne, **props):
         feats.append(_feature({"type": "LineString",
-                               "coordinates": geo.lonlat_list(_line_of(ne))}, **props))
+                               "coordinates": geo.lonlat_list(geometry.line_of(ne))}, **props))
 
     polygon(mission.area_ne_m, kind="area", name=mission.name)
     for z in mission.zones:
         polygon(z.vertices_ne_m, kind="no_fly_zone", name=z.name, buffer_m=z.buffer_m)
-        grown = _buffered_ne_m(z.vertices_ne_m, z.buffer_m) if buffers else None
+        grown = geometry.buffered_ne_m(z.vertices_ne_m, z.buffer_m) if buffers else None
         if grown is not None:
             polygon(grown, kind="no_fly_buffer", name=z.name, buffer_m=z.buffer_m)
     for v in mission.vehicles:
@@ -79,13 +72,14 @@ def geojson_document(mission: Mission, vehicles: Sequence[VehicleExport] = (),
         if t.true_location_ne_m is not None:
             point(t.true_location_ne_m, kind="true_location", target=t.id, priority=priority)
     for v in vehicles:
-        stroke = "#" + _colour(mission, v.vehicle_id)
+        stroke = "#" + geometry.colour(mission, v.vehicle_id)
         for k, (traj, extra) in enumerate(zip(v.planned, v.planned_properties, strict=True)):
-            line(_light(traj.sample(planned_spacing_m), tol), **{
+            line(geometry.thinned(traj.sample(planned_spacing_m), tol), **{
                 **extra, "kind": "planned", "vehicle": v.vehicle_id, "index": k,
                 "length_m": traj.length_m, "speed_mps": traj.speed_mps, "stroke": stroke})
         if v.track_ne_m is not None:
-            line(_light(v.track_ne_m, tol), kind="track", vehicle=v.vehicle_id, stroke=stroke)
+            line(geometry.thinned(v.track_ne_m, tol), kind="track", vehicle=v.vehicle_id,
+                 stroke=stroke)
         for o in v.orbits:
             line(o.circle_ne_m(), kind="orbit", vehicle=v.vehicle_id, target=o.target_id,
                  radius_m=o.radius_m, duration_s=o.duration_s, start_s=o.start_s,

@@ -1,5 +1,6 @@
 """Geometry of the exports: waypoint selection (``shapely.simplify``), distances to polylines,
-local -> WGS-84 conversion at the planning altitude, rings and buffers."""
+local -> WGS-84 conversion at the planning altitude, rings and buffers; and what the map
+formats (GeoJSON, KML) share: their checked inputs, vehicle colours and thinned lines."""
 
 from __future__ import annotations
 
@@ -162,7 +163,7 @@ def _signed_area(xy: list[list[float]]) -> float:
     return 0.5 * float(np.sum(x[:-1] * y[1:] - x[1:] * y[:-1]))
 
 
-def _ccw_ring(lonlat: list[list[float]]) -> list[list[float]]:
+def ccw_ring(lonlat: list[list[float]]) -> list[list[float]]:
     """Close the ring and make it counter-clockwise in (lon, lat)."""
     ring = list(lonlat)
     if ring[0] != ring[-1]:
@@ -172,7 +173,9 @@ def _ccw_ring(lonlat: list[list[float]]) -> list[list[float]]:
     return ring
 
 
-def _buffered_ne_m(polygon_ne_m: np.ndarray, buffer_m: float) -> np.ndarray | None:
+def buffered_ne_m(polygon_ne_m: np.ndarray, buffer_m: float) -> np.ndarray | None:
+    """The polygon grown by ``buffer_m`` (open ring, m), None without a buffer or when the
+    grown outline is not one polygon."""
     if buffer_m <= 0:
         return None
     import shapely  # runtime dependency; imported here so the writers stay light to import
@@ -183,14 +186,14 @@ def _buffered_ne_m(polygon_ne_m: np.ndarray, buffer_m: float) -> np.ndarray | No
     return np.asarray(poly.exterior.coords)[:-1]
 
 
-def _light(points_ne_m: np.ndarray, tolerance_m: float) -> np.ndarray:
+def thinned(points_ne_m: np.ndarray, tolerance_m: float) -> np.ndarray:
     """A lighter copy of a dense line for maps (:func:`simplify_polyline`, 0 keeps everything)."""
     if tolerance_m <= 0 or len(points_ne_m) <= 2:
         return points_ne_m
     return points_ne_m[simplify_polyline(points_ne_m, tolerance_m)]
 
 
-def _line_of(points_ne_m: np.ndarray) -> np.ndarray:
+def line_of(points_ne_m: np.ndarray) -> np.ndarray:
     """A LineString needs two positions: a single point is repeated."""
     return points_ne_m if len(points_ne_m) >= 2 else np.vstack([points_ne_m, points_ne_m])
 
@@ -205,8 +208,8 @@ def _check_vehicles(mission: Mission, vehicles: Sequence[VehicleExport]) -> list
     return out
 
 
-def _checked_inputs(mission: Mission, vehicles: Sequence[VehicleExport],
-                    detections: Sequence[DetectionExport], line_tolerance_m: float):
+def checked_inputs(mission: Mission, vehicles: Sequence[VehicleExport],
+                   detections: Sequence[DetectionExport], line_tolerance_m: float):
     """The common set-up of the map exports: (geodetic frame, vehicles, detections,
     line tolerance m), each checked. InputError when the mission has no origin, a vehicle is
     not a VehicleExport or names a vehicle the mission lacks, a detection is not a
@@ -222,5 +225,6 @@ def _checked_inputs(mission: Mission, vehicles: Sequence[VehicleExport],
     return geo, vehicles, detections, tol
 
 
-def _colour(mission: Mission, vehicle_id: str) -> str:
+def colour(mission: Mission, vehicle_id: str) -> str:
+    """The vehicle's map colour (``rrggbb``), by its index in the mission."""
     return _PALETTE[mission.vehicle_ids.index(vehicle_id) % len(_PALETTE)]

@@ -6,14 +6,7 @@ import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from pathlib import Path
 
-from aerospline.io.export.geometry import (
-    _buffered_ne_m,
-    _ccw_ring,
-    _checked_inputs,
-    _colour,
-    _light,
-    _line_of,
-)
+from aerospline.io.export import geometry
 from aerospline.io.export.inputs import COORD_DECIMALS, DetectionExport, VehicleExport
 from aerospline.mission.spec import LocationKind, Mission
 
@@ -38,8 +31,8 @@ def kml_document(mission: Mission, vehicles: Sequence[VehicleExport] = (),
     and detections. One style per vehicle. InputError as for
     :func:`~aerospline.io.export.geojson.geojson_document`.
     """
-    geo, vehicles, detections, tol = _checked_inputs(mission, vehicles, detections,
-                                                     line_tolerance_m)
+    geo, vehicles, detections, tol = geometry.checked_inputs(mission, vehicles, detections,
+                                                            line_tolerance_m)
     alt = mission.altitude_m
     ET.register_namespace("", KML_NS)
 
@@ -55,7 +48,7 @@ def kml_document(mission: Mission, vehicles: Sequence[VehicleExport] = (),
     def coords(ne, *, altitude: float, ring: bool = False) -> str:
         ll = geo.lonlat_list(ne)
         if ring:
-            ll = _ccw_ring(ll)
+            ll = geometry.ccw_ring(ll)
         return " ".join(f"{lon:.{COORD_DECIMALS}f},{lat:.{COORD_DECIMALS}f},{altitude:g}"
                         for lon, lat in ll)
 
@@ -84,7 +77,7 @@ def kml_document(mission: Mission, vehicles: Sequence[VehicleExport] = (),
         else:
             sub(ls, "tessellate", 1)
             sub(ls, "altitudeMode", "clampToGround")
-        sub(ls, "coordinates", coords(_line_of(ne), altitude=alt if flown else 0.0))
+        sub(ls, "coordinates", coords(geometry.line_of(ne), altitude=alt if flown else 0.0))
 
     def point(parent, name, style, ne, description=None):
         pm = placemark(parent, name, style, description)
@@ -118,7 +111,7 @@ def kml_document(mission: Mission, vehicles: Sequence[VehicleExport] = (),
     style(doc, "location", line_rgb="ffaa00", width=3, icon_rgb="ffaa00")
     style(doc, "truth", icon_rgb="000000")
     for vid in mission.vehicle_ids:
-        rgb = _colour(mission, vid)
+        rgb = geometry.colour(mission, vid)
         style(doc, f"vehicle-{vid}", line_rgb=rgb, width=3, icon_rgb=rgb)
         style(doc, f"planned-{vid}", line_rgb=rgb, width=1.5)
 
@@ -127,7 +120,7 @@ def kml_document(mission: Mission, vehicles: Sequence[VehicleExport] = (),
     polygon(air, "area", "area", mission.area_ne_m, mission.name)
     for z in mission.zones:
         polygon(air, z.name, "zone", z.vertices_ne_m, f"no-fly zone, buffer {z.buffer_m:g} m")
-        grown = _buffered_ne_m(z.vertices_ne_m, z.buffer_m)
+        grown = geometry.buffered_ne_m(z.vertices_ne_m, z.buffer_m)
         if grown is not None:
             polygon(air, f"{z.name} (buffer)", "zone-buffer", grown)
     tg = sub(doc, "Folder")
@@ -158,10 +151,10 @@ def kml_document(mission: Mission, vehicles: Sequence[VehicleExport] = (),
         if v is not None:
             for k, traj in enumerate(v.planned):
                 line(fo, f"{vid} planned {k}", f"planned-{vid}",
-                     _light(traj.sample(planned_spacing_m), tol), flown=True,
+                     geometry.thinned(traj.sample(planned_spacing_m), tol), flown=True,
                      description=f"{traj.length_m:.0f} m at {traj.speed_mps:g} m/s")
             if v.track_ne_m is not None:
-                line(fo, f"{vid} track", f"vehicle-{vid}", _light(v.track_ne_m, tol),
+                line(fo, f"{vid} track", f"vehicle-{vid}", geometry.thinned(v.track_ne_m, tol),
                      flown=True)
             for k, o in enumerate(v.orbits):
                 line(fo, f"{vid} orbit {k}" + (f" ({o.target_id})" if o.target_id else ""),
