@@ -29,9 +29,10 @@ from aerospline.mission.planner import mission_airspace, plan_mission
 from aerospline.mission.spec import Location, Target, Vehicle
 
 
-def report(res, label: str) -> None:
+def report(res, label: str, cpu_s: float) -> None:
     row = res.row()
-    print(f"\n{label}: wall {res.wall_time_s:.1f} s for {row['mission_time_s']:.0f} s of mission, "
+    print(f"\n{label}: wall {res.wall_time_s:.1f} s (CPU {cpu_s:.1f} s of this process) for "
+          f"{row['mission_time_s']:.0f} s of mission, "
           f"{row['targets_confirmed']}/{row['targets_present']} present targets confirmed, "
           f"{row['targets_abandoned']} abandoned, {res.metrics['phases']} phases")
     for t in res.targets:
@@ -87,8 +88,9 @@ def main() -> int:
     t0 = time.perf_counter()
     plan_mission(m)  # compile and load the kernels once, as a long-running process would
     print(f"warm-up plan (kernel compile/load): {time.perf_counter() - t0:.1f} s")
+    c0 = time.process_time()
     res = run_mission(m, seed=args.seed, encoder=encode_piece)
-    report(res, "default mission")
+    report(res, "default mission", time.process_time() - c0)
     if args.skip_four:
         return 0
     m4 = four_vehicle_mission(args.seed)
@@ -102,19 +104,22 @@ def main() -> int:
         budgets[v.id] = 1800.0
     print("\n4 vehicles, 20 locations: plan_mission from mid-mission poses")
     for excl in (set(), set(range(0, 20, 2))):
-        times = []
+        times, cpus = [], []
         for rep in range(3):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             mp = plan_mission(m4, start_poses=poses, budgets_s=budgets, seed=rep,
                               exclude_locations=excl)
             times.append(time.perf_counter() - t0)
+            cpus.append(time.process_time() - c0)
         st = mp.stats
         print(f"  {20 - len(excl):2d} locations open: {min(times):.3f} / {np.median(times):.3f} / "
-              f"{max(times):.3f} s (min/median/max of 3); route {st.get('route_s', 0):.3f} s, "
+              f"{max(times):.3f} s wall (min/median/max of 3), CPU median "
+              f"{np.median(cpus):.3f} s; route {st.get('route_s', 0):.3f} s, "
               f"fit+check {st.get('fit_and_check_s', 0):.3f} s; unassigned "
               f"{len(mp.unassigned_ids)}")
+    c0 = time.process_time()
     res4 = run_mission(m4, seed=args.seed, config=ManagerConfig(), encoder=encode_piece)
-    report(res4, "4 vehicles, 20 locations, manager run")
+    report(res4, "4 vehicles, 20 locations, manager run", time.process_time() - c0)
     return 0
 
 

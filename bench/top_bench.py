@@ -19,6 +19,7 @@ import argparse
 import csv
 import json
 import math
+import resource
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -105,7 +106,11 @@ def main(argv: list[str] | None = None) -> int:
     # compile (or load the numba cache) once before timing anything
     _solve((a.dir / "instances" / "p2.2.a.txt", 0.5, 0, 10, None, a.moves, a.workers))
 
-    t_all = time.perf_counter()
+    def cpu_s() -> float:  # this process (every search thread) and its finished children
+        kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return time.process_time() + kids.ru_utime + kids.ru_stime
+
+    t_all, c_all = time.perf_counter(), cpu_s()
     if a.jobs > 1:
         with ProcessPoolExecutor(a.jobs) as ex:
             results = list(ex.map(_solve, tasks))
@@ -114,6 +119,7 @@ def main(argv: list[str] | None = None) -> int:
         for t in tasks:
             results.append(_solve(t))
     wall = time.perf_counter() - t_all
+    cpu = cpu_s() - c_all
 
     ref_name = "bks" if not a.all else "chao"
     print(f"{'instance':10s} {'bks':>6s} {'chao':>6s} {'greedy':>7s} {'ils':>7s} "
@@ -152,6 +158,7 @@ def main(argv: list[str] | None = None) -> int:
         "max_seconds": max(secs),
         "mean_seconds": sum(secs) / len(secs),
         "wall_seconds": wall,
+        "cpu_seconds": cpu,
         "time_limit_s": a.time_limit,
         "seed": a.seed,
         "jobs": a.jobs,
@@ -163,7 +170,8 @@ def main(argv: list[str] | None = None) -> int:
               f"greedy {summary['greedy_mean_gap_pct']:.3f}%   BKS matched {matched}/{len(gaps)}")
     print(f"below chao: {below_chao}  above chao: {above_chao}  infeasible: {infeasible}  "
           f"seconds: mean {summary['mean_seconds']:.2f} max {summary['max_seconds']:.2f}  "
-          f"(wall {wall:.0f} s, {a.jobs} job(s), workers {a.workers or 'default'})")
+          f"(wall {wall:.0f} s, CPU {cpu:.0f} s, {a.jobs} job(s), workers "
+          f"{a.workers or 'default'})")
     if a.json:
         print(json.dumps(summary))
     return 0

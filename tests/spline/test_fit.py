@@ -238,6 +238,38 @@ def test_deviation_rms_is_vertex_distance(example_path):
     assert fitmod.deviation(piece, example_path)[1] > 10.0
 
 
+def _segment_distances_brute(q, poly):
+    """Distance from each point of q to each segment of poly (all pairs), (m, nseg)."""
+    a, v = poly[:-1], np.diff(poly, axis=0)
+    w = q[:, None, :] - a[None, :, :]
+    vv = np.einsum("ij,ij->i", v, v)
+    h = np.clip(np.einsum("mij,ij->mi", w, v) / np.where(vv > 0, vv, 1.0), 0.0, 1.0)
+    return np.linalg.norm(w - h[..., None] * v[None], axis=2)
+
+
+@pytest.mark.parametrize("n_vertices", [2, 16, 17, 18, 40, 333])
+def test_nearest_searches_are_exact(n_vertices):
+    """The branch-and-bound searches over windows of samples and of segments find the nearest
+    item exactly: polyline distances equal the all-pairs minimum, and the sampled start of the
+    curve projection is never beaten by any sample (more than 16 items: several windows,
+    points far from the window leaders)."""
+    rng = np.random.default_rng(n_vertices)
+    poly = np.ascontiguousarray(np.cumsum(rng.normal(0.0, 40.0, (n_vertices, 2)), axis=0))
+    q = np.ascontiguousarray(poly[rng.integers(0, n_vertices, 200)]
+                             + rng.normal(0.0, 60.0, (200, 2)))
+    got = np.empty(len(q))
+    fk.distance_to_polyline(q, poly, got)
+    np.testing.assert_allclose(got, _segment_distances_brute(q, poly).min(axis=1), rtol=1e-12,
+                               atol=1e-9)
+    piece = fit_piece(planner_path())
+    tau = np.linspace(piece.tau_min, piece.tau_max, 16 * n_vertices + 1)
+    pos = np.ascontiguousarray(piece.position(tau))
+    sampled = np.sqrt(((q[:, None, :] - pos[None]) ** 2).sum(axis=2)).min(axis=1)
+    exact = np.empty(len(q))
+    fk.project_points(*piece._pp, tau, pos, q, exact)
+    assert np.all(exact <= sampled)
+
+
 def test_deviation_bad_input(example_path):
     """deviation names its bad arguments."""
     piece = fit_piece(example_path)
