@@ -8,7 +8,7 @@ Chao's 1996 reference. ``--all``: all 387 instances against chao_reference.csv (
 Usage::
 
     .venv/bin/python bench/top_bench.py [--all] [--time-limit 5] [--seed 0] [--jobs 1]
-        [--iterations N] [--stall N] [--moves BITS] [--workers N] [--dir ../shared/benchmarks/top]
+        [--iterations N] [--stall N] [--moves BITS] [--workers N] [--dir TOP_DIR]
         [--only p4.2.a,p4.2.b]
         [--json]
 """
@@ -19,6 +19,7 @@ import argparse
 import csv
 import json
 import math
+import os
 import resource
 import sys
 import time
@@ -26,7 +27,9 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-DEFAULT_DIR = REPO.parent / "shared" / "benchmarks" / "top"
+#: The Chao-Golden-Wasil instance folder (``Set_*`` files, bks.csv, chao_reference.csv; public
+#: data, not in this repository): ``--dir``, else ``$AEROSPLINE_TOP_DIR``.
+DEFAULT_DIR = os.environ.get("AEROSPLINE_TOP_DIR")
 #: Benchmark mode: the time limit or the stall count ends the search, not an iteration budget.
 BENCH_ITERATIONS = 10**9
 BENCH_STALL = 20_000
@@ -75,7 +78,8 @@ def _read_csv(path: Path, column: str) -> dict[str, float]:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--dir", type=Path, default=DEFAULT_DIR, help="benchmark folder")
+    p.add_argument("--dir", type=Path, default=DEFAULT_DIR,
+                   help="instance folder (default: $AEROSPLINE_TOP_DIR)")
     p.add_argument("--all", action="store_true", help="all 387 instances vs chao_reference")
     p.add_argument("--only", default=None, help="comma-separated instance names")
     p.add_argument("--time-limit", type=float, default=5.0, help="per instance, s")
@@ -94,6 +98,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--jobs", type=int, default=1, help="parallel processes")
     p.add_argument("--json", action="store_true", help="JSON summary on the last line")
     a = p.parse_args(argv)
+    if a.dir is None:
+        p.error("--dir: the folder of the Chao-Golden-Wasil instances is required "
+                "(or set AEROSPLINE_TOP_DIR)")
+    a.dir = Path(a.dir)
 
     bks = _read_csv(a.dir / "bks.csv", "bks")
     chao = _read_csv(a.dir / "chao_reference.csv", "chao_score")

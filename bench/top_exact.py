@@ -22,6 +22,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from fractions import Fraction
@@ -30,7 +31,9 @@ from pathlib import Path
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
-DEFAULT_DIR = REPO.parent / "shared" / "benchmarks" / "top"
+#: The Chao-Golden-Wasil instance folder (``Set_*`` files, bks.csv, chao_reference.csv; public
+#: data, not in this repository): ``--dir``, else ``$AEROSPLINE_TOP_DIR``.
+DEFAULT_DIR = os.environ.get("AEROSPLINE_TOP_DIR")
 
 
 def feasible_sets(d: np.ndarray, start: int, end: int, wps: np.ndarray, tmax: float,
@@ -171,11 +174,16 @@ def _tmax_arg(text: str) -> float:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("names", nargs="+", help="instance names, e.g. p1.3.h")
-    p.add_argument("--dir", type=Path, default=DEFAULT_DIR)
+    p.add_argument("--dir", type=Path, default=DEFAULT_DIR,
+                   help="instance folder (default: $AEROSPLINE_TOP_DIR)")
     p.add_argument("--tmax", type=_tmax_arg, default=None, help="override tmax (e.g. 40/3)")
     p.add_argument("--slack", type=float, default=1e-9, help="added to tmax (upper bound)")
     p.add_argument("--max-states", type=int, default=20_000_000, help="DP label limit")
     a = p.parse_args(argv)
+    if a.dir is None:
+        p.error("--dir: the folder of the Chao-Golden-Wasil instances is required "
+                "(or set AEROSPLINE_TOP_DIR)")
+    a.dir = Path(a.dir)
     sys.path.insert(0, str(REPO / "src"))
     from aerospline.io.top_instance import load_top_instance
 
