@@ -1,4 +1,4 @@
-"""Campaign benchmark (issue 7): Dask throughput, scaling, overhead; a 100-run campaign.
+"""Campaign benchmark: Dask throughput, scaling, overhead; a 100-run campaign.
 
 Prints figures, asserts nothing. Targets of the issue on this 2-core machine:
 

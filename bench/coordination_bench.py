@@ -1,4 +1,4 @@
-"""Benchmark of coordinated execution (issue 4 targets): default mission, wind, gusts, losses.
+"""Benchmark of coordinated execution: default mission, wind, gusts, losses.
 
 Two Rascal-class vehicles fly the default mission's plan for target T1 (cut into the
 equal-duration segment table) in 8 m/s wind from the north-east with 1.5 m/s gusts and 30 %

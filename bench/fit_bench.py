@@ -1,4 +1,4 @@
-"""Fit benchmark (issue 2, App. C): one 400-point fit against scipy in one process, and fit_path.
+"""Fit benchmark (App. C): one 400-point fit against scipy in one process, and fit_path.
 
 Prints medians (µs) of aerospline's fit_piece (and its unchecked fast path) against scipy's
 design_matrix + lstsq (pinned ends) and make_lsq_spline (free ends), the numba first-call time

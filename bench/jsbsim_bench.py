@@ -1,4 +1,4 @@
-"""Benchmark of the JSBSim flight check (issue 6): J3Cub, both followers, five winds.
+"""Benchmark of the JSBSim flight check: J3Cub, both followers, five winds.
 
 Prints, for the embedded default mission with its two vehicles re-equipped as ``j3cub`` and
 planned by ``plan_mission`` (the same plan ``aerospline plan`` writes; ``--synthetic`` flies the
@@ -76,7 +76,7 @@ def planned_mission():
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description="JSBSim flight-check benchmark (issue 6)")
+    ap = argparse.ArgumentParser(description="JSBSim flight-check benchmark")
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--synthetic", action="store_true",
                     help="fly the hand-made two-vehicle layout instead of the planner's output")

@@ -1,4 +1,4 @@
-"""Benchmark of the mission manager (issue 5 targets): default run wall time, re-planning latency.
+"""Benchmark of the mission manager: default run wall time, re-planning latency.
 
 1. The default mission end to end (``run_mission``, no figures): wall time (target <= 60 s for
    ``aerospline run``, which adds figures and files), targets found, link bytes against dense.

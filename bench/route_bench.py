@@ -1,4 +1,4 @@
-"""Benchmark of the low-level planner on nfz-10km (issue 3): length, time, validity vs OMPL.
+"""Benchmark of the low-level planner on nfz-10km: length, time, validity vs OMPL.
 
 Prints the route length, the median wall time of several runs (the numba kernels and the
 primitive cache are warmed up by a first, untimed run), the search statistics, an independent

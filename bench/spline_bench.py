@@ -1,4 +1,4 @@
-"""Trajectory-core benchmark (issue 2): aerospline against the fastest scipy route, one process.
+"""Trajectory-core benchmark: aerospline against the fastest scipy route, one process.
 
 Prints medians (µs) per step and the ratio scipy time / aerospline time, then the accuracy
 figures. ``--json`` prints the table as one JSON object on the last line.

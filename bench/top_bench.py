@@ -1,4 +1,4 @@
-"""Team orienteering benchmark (issue 3): greedy and ILS on the Chao-Golden-Wasil instances.
+"""Team orienteering benchmark: greedy and ILS on the Chao-Golden-Wasil instances.
 
 Default: the 27 instances with a best-known score (bks.csv) -- table of instance, BKS, greedy
 score, ILS score, gap %, seconds; summary of mean gap, best-knowns matched and instances below

@@ -1,4 +1,4 @@
-"""Exact team orienteering optimum of small Chao-Golden-Wasil instances (issue 3 evidence).
+"""Exact team orienteering optimum of small Chao-Golden-Wasil instances.
 
 Independent of the ILS. Two steps:
 

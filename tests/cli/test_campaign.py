@@ -1,4 +1,4 @@
-"""'aerospline campaign' (issue 7): Dask execution, runs.parquet store, resume, killed workers."""
+"""'aerospline campaign': Dask execution, runs.parquet store, resume, killed workers."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""``aerospline fly``: plan folders and files, JSON figures, outputs, bad input (issue 6)."""
+"""``aerospline fly``: plan folders and files, JSON figures, outputs, bad input."""
 
 from __future__ import annotations
 

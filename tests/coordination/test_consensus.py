@@ -1,4 +1,4 @@
-"""Tests of the PI consensus law on coordination states (algorithms.md Sec. 2.2-2.6)."""
+"""Tests of the PI consensus law on coordination states (docs/background.md Sec. 2.2-2.4)."""
 
 import numpy as np
 import pytest

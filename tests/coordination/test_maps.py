@@ -1,4 +1,4 @@
-"""Tests of the coordination maps (algorithms.md Sec. 2.1, Keller's segmentation)."""
+"""Tests of the coordination maps (docs/background.md Sec. 2.1, the paper's segmentation)."""
 
 import numpy as np
 import pytest

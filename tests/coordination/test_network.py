@@ -1,4 +1,4 @@
-"""Tests of the network model (algorithms.md Sec. 2.4-2.5)."""
+"""Tests of the network model (docs/background.md Sec. 2.3-2.4)."""
 
 import numpy as np
 import pytest

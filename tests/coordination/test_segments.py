@@ -1,4 +1,4 @@
-"""Tests of the equal-duration segment table (issue 4; Sec. 2, 6.3, Fig. 1, footnote b)."""
+"""Tests of the equal-duration segment table (Sec. 2, 6.3, Fig. 1, footnote b)."""
 
 import math
 

@@ -1,4 +1,4 @@
-"""Campaign sampling (issue 7): --vary parsing, per-seed draws, true locations, vehicle loss."""
+"""Campaign sampling: --vary parsing, per-seed draws, true locations, vehicle loss."""
 
 from __future__ import annotations
 

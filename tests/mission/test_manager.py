@@ -1,4 +1,4 @@
-"""Tests of the mission manager (issue 5; vehicle loss of issue 7) on a small local mission."""
+"""Tests of the mission manager (vehicle loss included) on a small local mission."""
 
 from __future__ import annotations
 

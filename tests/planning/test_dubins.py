@@ -1,4 +1,4 @@
-"""Tests of the Dubins kernels (algorithms.md Sec. 5)."""
+"""Tests of the Dubins kernels (docs/background.md Sec. 5)."""
 
 import numpy as np
 import pytest

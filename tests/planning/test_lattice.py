@@ -94,7 +94,7 @@ def test_no_path_is_infeasible_with_a_reason():
 
 
 def test_nfz_10km_meets_the_length_target():
-    """nfz-10km: length <= 12150 m, >= the Dubins bound, valid every metre (issue 3 anchor)."""
+    """nfz-10km: length <= 12150 m, >= the Dubins bound, valid every metre."""
     sc = load_scenario(NFZ)
     r = solve_route(sc.airspace, sc.start, sc.goal, speed_mps=sc.speed_mps,
                     turning_radius_m=sc.turning_radius_m)

@@ -1,4 +1,4 @@
-"""Contract tests every motion-primitive set passes (algorithms.md Sec. 3.6)."""
+"""Contract tests every motion-primitive set passes (docs/background.md Sec. 3)."""
 
 import math
 from dataclasses import replace

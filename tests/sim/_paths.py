@@ -40,7 +40,7 @@ def circle(radius_m: float, laps: int, speed_mps: float, *, right: bool = True) 
 
 
 def hairpin(speed_mps: float, *, leg_m: float = 600.0, radius_m: float = 200.0) -> Trajectory:
-    """algorithms.md Sec. 1.5: a straight north, a 180 deg left arc, a straight back south."""
+    """A straight north, a 180 deg left arc, a straight back south (a follower test path)."""
     return Trajectory.of([
         line_piece((0.0, 0.0), 0.0, leg_m),
         arc_piece((leg_m, -radius_m), radius_m, np.pi / 2, -np.pi / 2),

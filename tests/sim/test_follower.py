@@ -1,4 +1,4 @@
-"""Tests of the path followers and the roll loop (algorithms.md Sec. 1.4-1.7)."""
+"""Tests of the path followers and the roll loop (docs/background.md Sec. 1.4-1.6)."""
 
 import math
 

@@ -1,4 +1,4 @@
-"""JSBSim flight check (issue 6): wrapper, wind handling, guidance kernels, a short flight."""
+"""JSBSim flight check: wrapper, wind handling, guidance kernels, a short flight."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Tests of the multi-vehicle coordinated simulation (issue 4; algorithms.md Sec. 1.7, 2.6)."""
+"""Tests of the multi-vehicle coordinated simulation (docs/background.md Sec. 1-2)."""
 
 import math
 
@@ -118,7 +118,7 @@ def test_two_vehicles_converge_with_expected_damping(team, rascal):
 
 
 def test_wind_gusts_and_packet_loss_meet_targets(team, rascal):
-    """6 m/s from NE, 1.5 m/s gusts, 30% loss, 3 s apart: issue 4 targets after capture."""
+    """6 m/s from NE, 1.5 m/s gusts, 30% loss, 3 s apart: the coordination targets after capture."""
     net = LossyNetwork(2, drop_probability=0.3, rng=11)
     res = simulate_team(team, rascal, network=net, wind=ne_wind(),
                         config=SimConfig(seed=11), initial_length_m=[0.0, 3.0 * V1])
