@@ -22,7 +22,12 @@ import pytest
 pytest.importorskip("pymavlink")
 
 from aerospline.app.fleet.supervisor import check_ports_free, ports  # noqa: E402
-from aerospline.io.mavlink import Link, piece_message, signing_timestamp_now  # noqa: E402
+from aerospline.io.mavlink import (  # noqa: E402
+    Link,
+    piece_message,
+    signing_timestamp_now,
+    target_report_message,
+)
 from aerospline.io.mavlink import generated as mavlink  # noqa: E402
 from aerospline.spline import SplinePiece, clamped_uniform_knots  # noqa: E402
 from tests.app._fleet import KEY, Program, free_base, write_key  # noqa: E402
@@ -71,9 +76,15 @@ def _fleet(tmp_path: Path, name: str, *extra: str) -> tuple[Program, int, Path]:
 def _attack(base: int, t_wall: float, counts: dict) -> None:
     """Without the key, inject into uav1's companion: unsigned and wrongly signed pieces of a
     newer phase (which would replace its plan), and 'captured' ground packets replayed (the
-    ground's stream, an old timestamp); bounded: 3 of each, then it stops."""
+    ground's stream, an old timestamp); into the ground's port of uav1's companion: unsigned and
+    wrongly signed target reports of T1 (a detection at mission time 5 s, far from T1, report
+    id 4242); bounded: 3 of each, then it stops."""
     time.sleep(max(0.0, t_wall - time.time()))
     target = ("127.0.0.1", ports(base, 0)["companion_ground"])
+    ground = ("127.0.0.1", ports(base, 0)["ground_companion"])
+    report = target_report_message(vehicle=0, target=0, location=0, kind="detected",
+                                   mission_time_s=5.0, pos_ne_m=(-1000.0, -1000.0),
+                                   report_id=4242)
     knots = clamped_uniform_knots(4, 12)
     cp = [[1000.0 + 50 * k, 1000.0] for k in range(12)]
     msg = piece_message(SplinePiece(4, knots, __import__("numpy").array(cp)), vehicle=0,
@@ -84,17 +95,37 @@ def _attack(base: int, t_wall: float, counts: dict) -> None:
                  component_id=190, link_id=10)
     replay = Link("attacker-replay", peers=[target], key=KEY, system_id=255, component_id=190,
                   link_id=10)
+    plain_r = Link("forger-plain", peers=[ground], key=None, system_id=1, component_id=191)
+    wrong_r = Link("forger-wrong", peers=[ground], key=bytes(32), system_id=1,
+                   component_id=191, link_id=3)
     try:
         for _ in range(3):
+            plain_r.send(report)
+            wrong_r.send(report)
             plain.send(msg)
             wrong.send(msg)
             replay.mav.signing.timestamp = signing_timestamp_now() - 100 * 1_000_000  # 100 s old
             replay.send_bytes(bytes(msg.pack(replay.mav)))
             time.sleep(0.05)
         counts["sent"] = 9
+        counts["reports_sent"] = 6
     finally:
-        for ln in (plain, wrong, replay):
+        for ln in (plain, wrong, replay, plain_r, wrong_r):
             ln.close()
+
+
+def _sensed_on_board(out: Path) -> dict:
+    """The detection and confirmation events of the run: each must come from a companion's
+    report (origin, report id) heard after its time; {(kind, target): event data}."""
+    events = [json.loads(x) for x in (out / "events.jsonl").read_text().splitlines()]
+    found = {}
+    for e in events:
+        if e["kind"] in ("detected", "confirmed"):
+            d = e["data"]
+            assert d.get("origin") == "onboard" and isinstance(d.get("report_id"), int), e
+            assert d["received_s"] >= e["time_s"] - 1e-6, e
+            found[(e["kind"], d["target"])] = dict(d, time_s=e["time_s"], vehicle=e["vehicle"])
+    return found
 
 
 def _summary(prog: Program) -> dict:
@@ -149,6 +180,21 @@ def test_fleet_flies_the_mission_as_run_does_and_rejects_an_attacker(tmp_path, r
     assert rej["unsigned"] >= 3 and rej["bad_signature"] >= 3 and rej["replay"] >= 3, rej
     onboard = json.loads((out / "processes" / "uav1_onboard.json").read_text())
     assert onboard["phase"] < 200 and onboard["pieces_stale"] == 0
+    # T1 detected and confirmed on the companions' reports, the forged report never acted on
+    sensed = _sensed_on_board(out)
+    assert {k for k, _ in sensed} >= {"detected", "confirmed"} and ("detected", "T1") in sensed
+    det = sensed[("detected", "T1")]
+    assert det["report_id"] != 4242 and det["time_s"] > 5.0 and det["range_m"] <= 150.0
+    assert counts.get("reports_sent") == 6
+    rej = link["ground<->uav1:companion"]["rejected"]
+    assert rej["unsigned"] >= 3 and rej["bad_signature"] >= 3, rej
+    g = s["ground"]["counts"]
+    assert g["reports_heard"] >= 2 and g["reports_invalid"] == 0
+    heard = sum(v["reports"]["AS_TARGET_REPORT"]["received"] for k, v in link.items()
+                if k.startswith("ground<->"))
+    assert heard >= g["reports_heard"]
+    assert sum(json.loads((out / "processes" / f"{v}_onboard.json").read_text())["reports"]
+               for v in ("uav1", "uav2")) >= g["reports_heard"]
     _assert_no_orphans(base)
 
 
@@ -170,6 +216,9 @@ def test_fleet_survives_loss_and_a_killed_companion(tmp_path, reference):
     link = json.loads((out / "link.json").read_text())
     assert link["ground<->uav2:companion"]["dropped"]["loss"] > 0
     assert f["ground"]["pieces_resent"] > 0
+    # the reports got through the loss: T1 detected and confirmed on them
+    sensed = _sensed_on_board(out)
+    assert ("detected", "T1") in sensed and ("confirmed", "T1") in sensed
     _assert_no_orphans(base)
 
 

@@ -8,7 +8,8 @@ network rate, and commands bank (SET_ATTITUDE_TARGET) and airspeed (MAV_CMD_DO_C
 autopilot P + 10 i, this companion's ground link P + 10 i + 1 and team link P + 10 i + 2.
 
 Writes ``<vehicle>_onboard.json`` to ``-o DIR`` (ticks, late ticks and worst lateness, pieces,
-commands, link counters). Runs until ``--duration`` mission seconds or SIGTERM / Ctrl-C.
+commands, link counters, target reports) and ``<vehicle>_reports.json`` (the sensor's state,
+kept for a restart). Runs until ``--duration`` mission seconds or SIGTERM / Ctrl-C.
 """
 
 from __future__ import annotations
@@ -53,7 +54,8 @@ def register(subparsers) -> None:
                              loss_help="artificial packet loss on every link, in [0, 1]",
                              outage_sep="-",
                              outage_help="outage window of every link, mission s (repeatable)")
-    _options.add_seed(p, help="seed of the loss draws")
+    _options.add_seed(p, help="seed of the loss draws and, as the mission seed, of the detection "
+                              "draws (the same as the ground's --seed)")
     _options.add_results(p, json_help="print the summary as one JSON object")
     p.set_defaults(func=run)
 
@@ -61,6 +63,7 @@ def register(subparsers) -> None:
 def build_setup(args):
     from aerospline.app.fleet.clock import MissionClock
     from aerospline.app.fleet.onboard import OnboardSetup
+    from aerospline.app.fleet.sensing import SensorSetup
     from aerospline.io.mavlink import mission_key, parse_udp_address
 
     mission, ids, i = mission_vehicle(args)
@@ -88,7 +91,8 @@ def build_setup(args):
         clock=MissionClock(float(epoch), float(scale)), key=mission_key(args.key_file, out),
         autopilot=ap, ground_listen=listen, ground=ground, coord_listen=team,
         coord_peers=peers, out_dir=out, tick_hz=float(tick), duration_s=duration,
-        loss=float(loss), outages=tuple(args.outage), seed=int(seed))
+        loss=float(loss), outages=tuple(args.outage), seed=int(seed),
+        sensor=SensorSetup.of_mission(mission, i, int(seed)))
 
 
 def run(args) -> int:

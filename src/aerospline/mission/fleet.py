@@ -6,7 +6,8 @@ equal-duration segment table (the coordinated pieces of Sec. 6.3, as the link ca
 pieces per segment with the segment start times) — and it advances a :class:`Fleet` to a
 mission time, receiving a :class:`FleetUpdate` with what the aircraft reported since the last
 call: telemetry rows, coordination states, progress along the pieces, segment arrivals, path
-ends and losses. Sensing and every decision stay on the mission side.
+ends and losses. Every decision stays on the mission side; sensing too, unless the fleet senses
+on board (below).
 
 :class:`SimulatedFleet` is the in-process implementation (the paper's nonlinear simulation
 step): on each dispatch it flies the whole phase ahead with
@@ -28,6 +29,18 @@ Contract of a Fleet
     ``complete`` True once the phase has no further rows (its horizon, a loss, or every
     vehicle at its path end). The first call after a dispatch includes the row at ``start_s``.
 
+A fleet that senses on board
+----------------------------
+A fleet whose aircraft run the sensor model themselves has ``senses_on_board = True``
+(:func:`senses_on_board`). Its updates carry ``reports``: the :class:`SensorReport` s (a
+detection at a sensor look, a confirmation at the end of a confirmation orbit) heard since the
+last call, each once (the fleet de-duplicates a report sent twice). The mission logic then acts
+on those reports instead of drawing its own looks and instead of confirming when the progress
+passes the orbit's confirmation mark. So that the aircraft know where a confirmation orbit ends,
+:attr:`Orders.confirms` lists, per vehicle column, the target and the arc length (on
+``table.trajectories()[i]``) at which its confirmation mark sits. A fleet without the attribute
+(the :class:`SimulatedFleet`) leaves sensing to the mission logic.
+
 A fleet in real time
 --------------------
 A fleet whose aircraft fly on the clock (they cannot fly ahead of it, as the simulated one
@@ -44,6 +57,7 @@ reported rows at the switch.
 
 from __future__ import annotations
 
+import enum
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -53,8 +67,8 @@ import numpy as np
 
 from aerospline.mission.spec import Fault, Mission
 
-__all__ = ["Fleet", "FleetUpdate", "Orders", "RealTimeFleet", "SimulatedFleet", "real_time",
-           "simulator_wind"]
+__all__ = ["Fleet", "FleetUpdate", "Orders", "RealTimeFleet", "ReportKind", "SensorReport",
+           "SimulatedFleet", "real_time", "senses_on_board", "simulator_wind"]
 
 #: Telemetry fields of a :class:`FleetUpdate`, each shape (m, n) or (m, n, 2).
 ROW_FIELDS = ("pos_ne_m", "heading_rad", "bank_rad", "roll_rate_radps", "speed_mps",
@@ -75,12 +89,55 @@ class Orders:
         Equal-duration segments of the team (pieces, boundaries, coordination maps).
     until_s : float
         Mission time limit: nothing is flown past it, s.
+    confirms : tuple of (int, int, float)
+        (vehicle column, target index, arc length m on ``table.trajectories()[column]``) of
+        every confirmation mark in the orders (for a fleet that senses on board).
     """
 
     start_s: float
     vehicle_ids: tuple[str, ...]
     table: object
     until_s: float
+    confirms: tuple[tuple[int, int, float], ...] = ()
+
+
+class ReportKind(enum.Enum):
+    """What an aircraft reports of a target."""
+
+    DETECTED = "detected"  # a sensor look saw it
+    CONFIRMED = "confirmed"  # the confirmation orbit about it is complete
+
+
+@dataclass(frozen=True)
+class SensorReport:
+    """One report of an aircraft that senses on board, as the fleet heard it.
+
+    Parameters
+    ----------
+    kind : ReportKind
+    vehicle_id : str
+    target_index : int
+        Index of the target in the mission.
+    location_index : int
+        The target's probable location nearest the aircraft at the report.
+    time_s : float
+        Mission time of the look or the confirmation, s.
+    pos_ne_m : (float, float)
+        The aircraft's position then, m (local frame).
+    report_id : int
+        The aircraft's number of the report (unique per aircraft and mission).
+    received_s : float
+        Mission time the fleet heard it, s.
+    """
+
+    kind: ReportKind
+    vehicle_id: str
+    target_index: int
+    location_index: int
+    time_s: float
+    pos_ne_m: tuple[float, float]
+    report_id: int
+    received_s: float
 
 
 @dataclass(frozen=True, eq=False)
@@ -97,7 +154,8 @@ class FleetUpdate:
     virtual target crossed each segment end (NaN: not yet), ``saturation_s`` (n,) time at
     the bank or roll-rate limit. ``lost`` lists (vehicle id, mission time) of vehicles that
     dropped out. ``record`` is the fleet's own record of the phase when it keeps one (the
-    simulator's result, for figures), else None.
+    simulator's result, for figures), else None. ``reports`` are the :class:`SensorReport` s
+    heard since the last call (a fleet that senses on board; module docs).
     """
 
     start_s: float
@@ -110,6 +168,7 @@ class FleetUpdate:
     complete: bool
     lost: tuple[tuple[str, float], ...] = ()
     record: object | None = None
+    reports: tuple[SensorReport, ...] = ()
 
     def __getattr__(self, name):  # rows by name: update.pos_ne_m
         rows = self.__dict__.get("rows")
@@ -140,6 +199,11 @@ class RealTimeFleet(Fleet, Protocol):
 def real_time(fleet) -> RealTimeFleet | None:
     """``fleet`` when it flies in real time (it has ``announce``), else None."""
     return fleet if callable(getattr(fleet, "announce", None)) else None
+
+
+def senses_on_board(fleet) -> bool:
+    """Whether ``fleet``'s aircraft run the sensor model and report (module docs)."""
+    return bool(getattr(fleet, "senses_on_board", False))
 
 
 def simulator_wind(mission: Mission):
@@ -291,4 +355,5 @@ def phase_rows(updates: Sequence[FleetUpdate]) -> FleetUpdate:
     return FleetUpdate(last.start_s, np.concatenate([u.phase_time_s for u in updates]), rows,
                        last.finish_time_s, last.finish_pos_ne_m, last.segment_arrival_s,
                        last.saturation_s, last.complete,
-                       tuple(x for u in updates for x in u.lost), last.record)
+                       tuple(x for u in updates for x in u.lost), last.record,
+                       tuple(r for u in updates for r in u.reports))

@@ -25,9 +25,11 @@ from aerospline.mission.events import Event, EventKind
 from aerospline.mission.fleet import (
     Fleet,
     Orders,
+    ReportKind,
     SimulatedFleet,
     phase_rows,
     real_time,
+    senses_on_board,
     simulator_wind,
 )
 from aerospline.mission.plan import ConfirmMark, SubGoalVisit
@@ -193,6 +195,7 @@ class PassKind(enum.Enum):
     PATH_END = "path_end"
     FAULT = "fault"
     LOOK = "look"
+    REPORT = "report"  # a detection or confirmation reported by an aircraft that senses
 
 
 class ReplanStart(enum.Enum):
@@ -327,6 +330,10 @@ class _Flow:
         self.abandoned_s: dict[int, float] = {}  # when each abandoned target was given up
         self.rt_plan_s = 0.0  # last planning time, wall s (a real-time fleet)
         self.rt_post_s = 0.2  # last time from a plan to its orders sent, wall s (same)
+        # a fleet that senses on board: its reports replace the looks and confirmation marks
+        self.onboard = senses_on_board(self.fleet)
+        self.inbox: list = []  # reports heard, in arrival order
+        self.reports_done: set = set()  # (vehicle id, report id) acted on (or passed over)
 
     # -- bookkeeping -------------------------------------------------------------------------
     def log(self, t, vehicle, kind, **data) -> None:
@@ -505,7 +512,9 @@ class _Flow:
                               measure=False, timing=timing)
         tt = table.trajectories()
         scale = np.array([a.length_m / b.length_m for a, b in zip(tt, trajs, strict=True)])
-        orders = Orders(self.t, tuple(v.spec.id for v in fl), table, self.t_max)
+        confirms = tuple((i, g.target, g.s_m * float(scale[i])) for i, v in enumerate(fl)
+                         for g in self.goals(v) if g.kind is PassKind.CONFIRM)
+        orders = Orders(self.t, tuple(v.spec.id for v in fl), table, self.t_max, confirms)
         return orders, fl, table, tt, trajs, sgp, scale
 
     def fly_phase(self) -> None:
@@ -520,7 +529,7 @@ class _Flow:
             orders, fl, table, tt, trajs, sgp, scale = self.next_orders()
         t0 = self.t
         self.fleet.dispatch(orders)
-        rows = _PhaseRows(self.fleet, t0, cfg.dt_s)
+        rows = _PhaseRows(self.fleet, t0, cfg.dt_s, self.inbox)
         scan = _Scan(self, fl, scale, t0)
         rt = real_time(self.fleet)
         if rt is not None:
@@ -1081,8 +1090,9 @@ ADVANCE_STEP_S = 25.0
 class _PhaseRows:
     """The rows a fleet reported since the current phase's dispatch (phase times)."""
 
-    def __init__(self, fleet, t0_s: float, dt_s: float) -> None:
+    def __init__(self, fleet, t0_s: float, dt_s: float, inbox: list | None = None) -> None:
         self.fleet, self.t0, self.dt = fleet, t0_s, dt_s
+        self.inbox = inbox  # the flow's reports heard (a fleet that senses on board)
         self.updates: list = []
         self.view = None
         self.complete = False
@@ -1093,6 +1103,8 @@ class _PhaseRows:
         if self.complete:
             return
         upd = self.fleet.advance(self.t0 + until_local_s)
+        if self.inbox is not None:
+            self.inbox.extend(upd.reports)
         self.updates.append(upd)
         self.view = phase_rows(self.updates)
         self.complete = bool(upd.complete)
@@ -1167,9 +1179,12 @@ class _Scan:
         T = res.phase_time_s
         out = []
         ids = [v.spec.id for v in self.fl]
+        onboard = self.f.onboard
         for i in range(len(self.fl)):
             ell = res.length_m[:, i]
             for g in self.goals[i]:
+                if onboard and g.kind is PassKind.CONFIRM:
+                    continue  # the aircraft reports its confirmation
                 hit = np.nonzero(ell >= g.s_m * self.scale[i] - 0.5)[0]
                 if hit.size:
                     out.append((float(T[hit[0]]), 1, g.kind, i, g))
@@ -1179,11 +1194,33 @@ class _Scan:
         for vid, lost_at_s in res.lost:
             out.append((min(lost_at_s - self.t0, float(T[-1])), 0, PassKind.FAULT, ids.index(vid),
                         Fault(vid, lost_at_s)))
+        if onboard:
+            return out  # the aircraft report their detections (reports())
         for i in range(len(self.fl)):
             for j in self.present:
                 d, ks = self.looks(res, i, j)
                 for k in ks:
                     out.append((float(T[k]), 2, PassKind.LOOK, i, (j, float(d[k]), int(k))))
+        return out
+
+    def reports(self, t_hi: float, skip: set) -> list:
+        """Events of the reports heard and not yet acted on, up to phase time ``t_hi``: at
+        their own time (at the phase start for one that came after its phase was left), so a
+        report heard after the rows of its time is still acted on."""
+        ids = [v.spec.id for v in self.fl]
+        out = []
+        for rep in self.f.inbox:
+            key = (rep.vehicle_id, rep.report_id)
+            if key in self.f.reports_done or key in skip:
+                continue
+            tl = max(rep.time_s - self.t0, 0.0)
+            if tl > t_hi + 1e-12:
+                continue  # the rows have not reached it yet
+            if rep.vehicle_id not in ids:
+                self.f.reports_done.add(key)  # a vehicle not flown now
+                continue
+            order = 1 if rep.kind is ReportKind.CONFIRMED else 2
+            out.append((tl, order, PassKind.REPORT, ids.index(rep.vehicle_id), rep))
         return out
 
     def looks(self, res, i: int, j: int) -> tuple[np.ndarray, np.ndarray]:
@@ -1206,6 +1243,10 @@ class _Scan:
             return self.trig
         t_hi = float(res.phase_time_s[-1])
         new = self.backlog + [e for e in self.queue(res) if self.done_s < e[0] <= t_hi + 1e-12]
+        if self.f.onboard:
+            held = {(e[4].vehicle_id, e[4].report_id) for e in self.backlog
+                    if e[2] is PassKind.REPORT}
+            new += self.reports(t_hi, held)
         self.backlog = []
         new.sort(key=lambda e: (e[0], e[1], e[3]))
         self.done_s = t_hi
@@ -1231,6 +1272,8 @@ class _Scan:
     def act(self, res, tl, _order, kind, i, pay) -> None:
         f, m = self.f, self.f.m
         v = self.fl[i]
+        if kind is PassKind.REPORT:
+            f.reports_done.add((pay.vehicle_id, pay.report_id))  # acted on once, or not at all
         if v.status in (VehicleStatus.LOST, VehicleStatus.DONE):
             return
         t_abs = self.t0 + tl
@@ -1251,50 +1294,83 @@ class _Scan:
                   center_east_m=float(o["center"][1]), orbit_s=o["duration_s"],
                   entry_s=t_abs - o["switch_s"])
         elif kind is PassKind.CONFIRM and f.status[pay.target] is not TargetStatus.CONFIRMED:
-            # A confirmation between an earlier trigger and its switch still counts (the orbit
-            # was flown); only the re-tasking it would start waits for that switch.
-            o = f.orbits[v.orbit]
-            o["end_s"] = t_abs
-            j = pay.target
-            f.status[j] = TargetStatus.CONFIRMED
-            f.confirmed[j] = t_abs
-            f.log(t_abs, v.spec.id, EventKind.CONFIRMED, target=m.targets[j].id,
-                  orbit_s=t_abs - o.get("start_s", t_abs))
-            f.log(t_abs, v.spec.id, EventKind.FREED, reason=FinishReason.ORBIT_COMPLETE.value)
-            if trig is None:
-                self.set_trigger(TriggerKind.CONFIRMED, i, tl)
-            elif self.window:
-                f.pending.append((TriggerKind.CONFIRMED, v.spec.id, {}))
+            self.confirm(i, pay.target, t_abs, tl)
         elif kind is PassKind.FAULT and trig is None:
             self.set_trigger(TriggerKind.FAULT, i, tl, fault=pay)
         elif kind is PassKind.LOOK and (trig is None or self.window):
             j, rng_m, k = pay
-            if self.window and f.status[j] is TargetStatus.ABANDONED and \
-                    f.abandoned_s.get(j, -math.inf) > t_abs + 1e-9:
-                f.revive(j)  # given up at the switch of an early re-plan, seen before it
-            if f.status[j] is not None:
+            if not self.look_counts(j, t_abs):
                 return
             if f.rng.random() < v.spec.sensor.detection_probability:
-                tgt = m.targets[j]
-                f.status[j] = TargetStatus.DETECTED
-                f.detected[j] = (t_abs, v.spec.id)
-                pos = res.pos_ne_m[k, i]
-                f.detections.append(Detection(tgt.id, v.spec.id, t_abs, pos.copy(),
-                                              tgt.true_location_ne_m.copy(), rng_m))
-                f.log(t_abs, v.spec.id, EventKind.DETECTED, target=tgt.id,
-                      target_north_m=float(tgt.true_location_ne_m[0]),
-                      target_east_m=float(tgt.true_location_ne_m[1]), range_m=rng_m,
-                      look=f.cfg.look_interval_s or "pass")
-                if self.window:
-                    f.pending.append((TriggerKind.DETECTED, v.spec.id, {"target": j}))
-                else:
-                    self.set_trigger(TriggerKind.DETECTED, i, tl, target=j)
+                self.detect(i, j, t_abs, tl, res.pos_ne_m[k, i], rng_m)
+        elif kind is PassKind.REPORT:
+            j = pay.target_index
+            if not 0 <= j < len(m.targets):
+                return
+            origin = dict(origin="onboard", report_id=pay.report_id,
+                          received_s=round(pay.received_s, 3))
+            if pay.kind is ReportKind.CONFIRMED:
+                # the orbit this vehicle flies is about the reported target
+                if v.status is VehicleStatus.ORBIT and v.orbit is not None and \
+                        f.orbits[v.orbit]["target"] == m.targets[j].id and \
+                        f.status[j] is not TargetStatus.CONFIRMED:
+                    self.confirm(i, j, t_abs, tl, **origin)
+            elif (trig is None or self.window) and self.look_counts(j, t_abs) and \
+                    m.targets[j].true_location_ne_m is not None:
+                pos = np.asarray(pay.pos_ne_m, dtype=float)
+                rng_m = float(np.linalg.norm(pos - m.targets[j].true_location_ne_m))
+                self.detect(i, j, t_abs, tl, pos, rng_m, **origin)
         elif kind is PassKind.PATH_END:
             if trig is not None and tl >= trig["t_sw"] - 1e-9:
                 return
             if v.status is VehicleStatus.FLY and (trig is None or tl < trig["t_e"]):
                 v.state = np.array([0.0, 0.0, res.heading_rad[-1, i], *res.finish_pos_ne_m[i]])
                 f.finish(v, t_abs, _end_reason(v))
+
+    def look_counts(self, j: int, t_abs: float) -> bool:
+        """Whether a look at target ``j`` at ``t_abs`` can detect it (it is unresolved; one
+        given up at the switch of an early re-plan and seen before that switch is revived)."""
+        f = self.f
+        if self.window and f.status[j] is TargetStatus.ABANDONED and \
+                f.abandoned_s.get(j, -math.inf) > t_abs + 1e-9:
+            f.revive(j)  # given up at the switch of an early re-plan, seen before it
+        return f.status[j] is None
+
+    def detect(self, i: int, j: int, t_abs: float, tl: float, pos, rng_m: float,
+               **origin) -> None:
+        """Vehicle ``i`` detected target ``j`` at ``t_abs`` from ``pos``: the trigger of an
+        orbit (``origin``: who sensed it, in the event; nothing for the mission's own looks)."""
+        f, v = self.f, self.fl[i]
+        tgt = f.m.targets[j]
+        f.status[j] = TargetStatus.DETECTED
+        f.detected[j] = (t_abs, v.spec.id)
+        f.detections.append(Detection(tgt.id, v.spec.id, t_abs, np.array(pos, dtype=float),
+                                      tgt.true_location_ne_m.copy(), rng_m))
+        f.log(t_abs, v.spec.id, EventKind.DETECTED, target=tgt.id,
+              target_north_m=float(tgt.true_location_ne_m[0]),
+              target_east_m=float(tgt.true_location_ne_m[1]), range_m=rng_m,
+              look=f.cfg.look_interval_s or "pass", **origin)
+        if self.window:
+            f.pending.append((TriggerKind.DETECTED, v.spec.id, {"target": j}))
+        else:
+            self.set_trigger(TriggerKind.DETECTED, i, tl, target=j)
+
+    def confirm(self, i: int, j: int, t_abs: float, tl: float, **origin) -> None:
+        """Vehicle ``i``'s orbit confirmed target ``j`` at ``t_abs``. A confirmation between an
+        earlier trigger and its switch still counts (the orbit was flown); only the re-tasking
+        it would start waits for that switch."""
+        f, v = self.f, self.fl[i]
+        o = f.orbits[v.orbit]
+        o["end_s"] = t_abs
+        f.status[j] = TargetStatus.CONFIRMED
+        f.confirmed[j] = t_abs
+        f.log(t_abs, v.spec.id, EventKind.CONFIRMED, target=f.m.targets[j].id,
+              orbit_s=t_abs - o.get("start_s", t_abs), **origin)
+        f.log(t_abs, v.spec.id, EventKind.FREED, reason=FinishReason.ORBIT_COMPLETE.value)
+        if self.trig is None:
+            self.set_trigger(TriggerKind.CONFIRMED, i, tl)
+        elif self.window:
+            f.pending.append((TriggerKind.CONFIRMED, v.spec.id, {}))
 
     def set_trigger(self, kind: TriggerKind, i: int, tl: float, **extra) -> None:
         self.trig = self._snap(self.f.trigger(kind, i, tl, **extra))

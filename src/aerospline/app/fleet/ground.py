@@ -31,9 +31,17 @@ code). The two calls of the seam become messages:
 
 A vehicle's path ends when its progress reaches the end of its pieces (1 m); it is lost when its
 autopilot has been silent for ``lost_after_s`` mission seconds (never heard: 60 s more). A
-companion killed and restarted does not silence the autopilot, so it is not a loss. Sensing
-stays on the ground: the manager's footprint looks run on the reported positions, as in
-``aerospline run``; the companions send no target reports.
+companion killed and restarted does not silence the autopilot, so it is not a loss.
+
+Sensing is on board (``senses_on_board``): each companion runs the sensor model on its own
+aircraft and sends ``AS_TARGET_REPORT`` (a detection, or the confirmation at the end of the
+piece that carries a ``confirm_target``: the end of its confirmation orbit, from
+:attr:`~aerospline.mission.fleet.Orders.confirms`). A report whose fields check out is answered
+with ``AS_REPORT_ACK`` every time it comes and handed to the mission logic once
+(:attr:`~aerospline.mission.fleet.FleetUpdate.reports`, de-duplicated by vehicle and report
+id); one naming another vehicle than its link's, an unknown target or kind is counted and
+dropped, unanswered. Unsigned and wrongly signed packets never get that far (the link rejects
+them).
 
 A real fleet cannot fly ahead of the clock, so a LinkFleet is a
 :class:`~aerospline.mission.fleet.RealTimeFleet`: the manager re-plans from the predicted point
@@ -62,9 +70,9 @@ from aerospline.coordination.maps import (
     coordination_state,
     nominal_length_at,
 )
-from aerospline.io.mavlink import Link, piece_message
+from aerospline.io.mavlink import Link, piece_message, report_kind
 from aerospline.io.mavlink import generated as mavlink
-from aerospline.mission.fleet import ROW_FIELDS, FleetUpdate, Orders
+from aerospline.mission.fleet import ROW_FIELDS, FleetUpdate, Orders, ReportKind, SensorReport
 from aerospline.sim.follower import path_errors
 from aerospline.sim.path import PathTable
 
@@ -162,12 +170,34 @@ class LinkFleet:
         self._wire: dict[str, list] = {vid: [] for vid in self.ids}  # (piece, bytes) sent
         self._next_hb = 0.0
         self.counts = {"pieces_sent": 0, "pieces_resent": 0, "pieces_acked": 0,
-                       "requests_answered": 0, "states_heard": 0, "positions_heard": 0}
+                       "requests_answered": 0, "states_heard": 0, "positions_heard": 0,
+                       "reports_heard": 0, "reports_duplicate": 0, "reports_invalid": 0,
+                       "report_acks_sent": 0}
+        self.reports: list[SensorReport] = []  # every report, in the order first heard
+        self._report_keys: set[tuple[str, int]] = set()
+        self._reports_new: list[SensorReport] = []  # heard since the last advance
         self.dispatches: list[dict] = []  # phase, start and the mission time it was sent
         self.requests: list[dict] = []  # restarted companions' requests (mission and wall s)
         self.closed = False
 
+    #: The companions run the sensor model and report (module docs).
+    senses_on_board = True
+
     # -- dispatch ---------------------------------------------------------------------------
+    def _confirm_pieces(self, i: int, orders: Orders) -> dict[int, int]:
+        """Piece number -> target index of the pieces of vehicle i that end at a confirmation
+        mark of ``orders`` (the piece end nearest the mark, within 1 m)."""
+        marks = [(j, s) for col, j, s in orders.confirms if col == i]
+        if not marks:
+            return {}
+        ends = np.cumsum([pc.length_m for pc, _t, _v in self._pieces(i, orders)])
+        out = {}
+        for j, s_m in marks:
+            k = int(np.argmin(np.abs(ends - s_m)))
+            if abs(float(ends[k]) - s_m) <= 1.0:
+                out[k] = j
+        return out
+
     def _pieces(self, i: int, orders: Orders | None = None):
         """(piece, start time, speed) of vehicle i's part of the orders' table."""
         o = orders if orders is not None else self.orders
@@ -232,20 +262,22 @@ class LinkFleet:
             self._wire[vid].append((phase, []))
             # from time 0: the new phase replaces every piece held (its pieces are numbered
             # from 0 and start at the switch, so no piece of the old phase may stay in the chain)
-            self._send_pieces(vid, i, pieces, 0, 0.0, request_id=0, record=True, phase=phase)
+            self._send_pieces(vid, i, pieces, 0, 0.0, request_id=0, record=True, phase=phase,
+                              orders=orders)
 
     def _send_pieces(self, vid, i, pieces, first, from_s, *, request_id, record=False,
-                     phase=None) -> None:
+                     phase=None, orders=None) -> None:
         ln = self.to_companion[vid]
         vi = self.ids.index(vid)
         phase = self.phase if phase is None else phase
+        confirm = self._confirm_pieces(i, orders or self.orders)
         ln.send(mavlink.MAVLink_as_retask_message(float(from_s), first, vi, phase,
                                                   len(pieces) - first, request_id))
         for k in range(first, len(pieces)):
             pc, start, speed = pieces[k]
             msg = piece_message(pc, vehicle=vi, phase=phase, segment_index=k,
                                 start_time_s=float(start), speed_mps=speed,
-                                last=k == len(pieces) - 1)
+                                last=k == len(pieces) - 1, confirm_target=confirm.get(k))
             buf = ln.pack(msg)
             ln.send_bytes(buf)
             self.counts["pieces_sent"] += 1
@@ -424,8 +456,10 @@ class LinkFleet:
         done = all(np.isfinite(self.finish_t[i]) for i in alive)
         t_last = o.start_s + (self.k_next - 1) * self.dt
         complete = done or t_last >= o.until_s - 1e-9 or not alive
+        reports, self._reports_new = tuple(self._reports_new), []
         return FleetUpdate(o.start_s, T, rows, self.finish_t.copy(), self.finish_p.copy(),
-                           self.arrival.copy(), self.sat_s.copy(), complete, lost, None)
+                           self.arrival.copy(), self.sat_s.copy(), complete, lost, None,
+                           reports)
 
     def _available(self) -> float:
         """Mission time up to which every flying vehicle's telemetry has come."""
@@ -489,6 +523,8 @@ class LinkFleet:
         if kind == "AS_PIECE_ACK" and self._pending.pop((vid, msg.phase, msg.segment_index),
                                                         None) is not None:
             self.counts["pieces_acked"] += 1
+        elif kind == "AS_TARGET_REPORT":
+            self._report(vid, ln, msg)
         elif kind == "AS_PIECES_REQUEST" and self.orders is not None and \
                 vid in self.orders.vehicle_ids:
             i = self.orders.vehicle_ids.index(vid)
@@ -502,11 +538,39 @@ class LinkFleet:
                 orders, phase = self._ahead
                 j = orders.vehicle_ids.index(vid)
                 self._send_pieces(vid, j, self._pieces(j, orders), 0, 0.0, request_id=0,
-                                  phase=phase)
+                                  phase=phase, orders=orders)
             self.counts["requests_answered"] += 1
             self.requests.append({"vehicle": vid, "from_s": round(float(msg.from_time), 3),
                                   "answered_mission_s": round(self.clock.now(), 3),
                                   "first_piece": first, "wall_unix_s": time.time()})
+
+    def _report(self, vid: str, ln: Link, msg) -> None:
+        """A companion's AS_TARGET_REPORT: checked, acknowledged, handed on once."""
+        targets = self.mission.targets
+        try:
+            kind = ReportKind(report_kind(msg))
+        except Exception:  # noqa: BLE001 - an unknown kind code
+            kind = None
+        vi = self.ids.index(vid)
+        t = float(msg.mission_time)
+        if kind is None or msg.vehicle != vi or not 0 <= msg.target < len(targets) or \
+                not 0 <= msg.location < len(targets[msg.target].locations) or \
+                not (math.isfinite(t) and t >= 0):
+            self.counts["reports_invalid"] += 1
+            return
+        ln.send(mavlink.MAVLink_as_report_ack_message(vi, msg.report_id))
+        self.counts["report_acks_sent"] += 1
+        key = (vid, int(msg.report_id))
+        if key in self._report_keys:  # sent again (our ack lost): acknowledged, not repeated
+            self.counts["reports_duplicate"] += 1
+            return
+        self._report_keys.add(key)
+        rep = SensorReport(kind, vid, int(msg.target), int(msg.location), t,
+                           (msg.north / 100.0, msg.east / 100.0), int(msg.report_id),
+                           self.clock.now())
+        self.reports.append(rep)
+        self._reports_new.append(rep)
+        self.counts["reports_heard"] += 1
 
     def _telemetry(self, vid: str, msg, kind: str) -> None:
         tl = self.tel[vid]
@@ -574,5 +638,11 @@ def write_ground_outputs(result, fleet: LinkFleet, out_dir, *, more_links=None) 
     summary["ground"] = {"counts": dict(fleet.counts), "dispatches": fleet.dispatches,
                          "requests": [{k: v for k, v in r.items() if k != "wall_unix_s"}
                                       for r in fleet.requests],
-                         "lost": {k: round(v, 2) for k, v in fleet.lost.items()}}
+                         "lost": {k: round(v, 2) for k, v in fleet.lost.items()},
+                         "reports": [{"vehicle": r.vehicle_id, "report_id": r.report_id,
+                                      "kind": r.kind.value,
+                                      "target": fleet.mission.targets[r.target_index].id,
+                                      "time_s": round(r.time_s, 3),
+                                      "received_s": round(r.received_s, 3)}
+                                     for r in fleet.reports]}
     return summary

@@ -22,6 +22,11 @@ asks the ground for its pieces from the current time on (AS_PIECES_REQUEST, repe
 mission second until an AS_RETASK answers it), and takes its virtual target's position from the
 telemetry (the path point nearest the aircraft around the nominal progress), so a restarted
 companion rejoins where its aircraft is.
+
+It also carries the aircraft's sensor (:mod:`aerospline.app.fleet.sensing`): the looks of
+``aerospline run`` on its own autopilot's positions and the mission file's truth, a detection or
+the confirmation at the end of a confirmation orbit (the piece marked ``confirm_target``) sent
+to the ground as AS_TARGET_REPORT until its AS_REPORT_ACK comes.
 """
 
 from __future__ import annotations
@@ -37,6 +42,7 @@ import numpy as np
 
 from aerospline.app.fleet.autopilot import quaternion_from_euler
 from aerospline.app.fleet.clock import MissionClock
+from aerospline.app.fleet.sensing import OnboardSensor, SensorSetup
 from aerospline.coordination.consensus import ConsensusGains, consensus_step
 from aerospline.coordination.maps import (
     coordination_maps,
@@ -91,6 +97,7 @@ class OnboardSetup:
     network_loss: float = 0.0  # the mission's network loss, on the team link (on top of loss)
     vt_gains: VirtualTargetGains = field(default_factory=VirtualTargetGains)
     consensus_gains: ConsensusGains = field(default_factory=ConsensusGains)
+    sensor: SensorSetup | None = None  # None: no sensor on board (no target reports)
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.tick_hz) and 1 <= self.tick_hz <= 100):
@@ -111,6 +118,7 @@ class FlightPlan:
         self.first_segment = 0
         self.first_expected = 0  # the first piece of the last re-task
         self.complete = False
+        self.confirms: list[tuple[float, int]] = []  # (arc length m, target) on the path
 
     def add(self, wp: WirePiece) -> bool:
         """Store a piece; False (stale) when it belongs to an older phase."""
@@ -157,6 +165,9 @@ class FlightPlan:
                 break
             k += 1
         self.complete = chain[-1].last  # False: a piece is missing (lost, still to come)
+        ends = np.cumsum([p.piece.length_m for p in chain])
+        self.confirms = [(float(e), p.confirm_target) for e, p in zip(ends, chain, strict=True)
+                         if p.confirm_target is not None]
         traj = Trajectory.of([p.piece for p in chain], chain[0].speed_mps)
         lengths = [p.piece.length_m for p in chain]
         starts = [p.start_time_s for p in chain]
@@ -239,6 +250,9 @@ class OnboardProgram:
                        "speed_commands": 0,
                        "states_sent": 0, "states_heard": 0}
         s.out_dir.mkdir(parents=True, exist_ok=True)
+        self.sensor = None if s.sensor is None else OnboardSensor(
+            s.sensor, s.out_dir / f"{s.vehicle_id}_reports.json",
+            (round(s.clock.epoch_unix_s, 6), s.seed, s.vehicle_id), send=self._send_report)
         _warm_up()
 
     # -- messages in ------------------------------------------------------------------------
@@ -250,6 +264,8 @@ class OnboardProgram:
                 self.telemetry[kind] = msg
                 if kind == "LOCAL_POSITION_NED":
                     self.telemetry_time_s = t  # when it came, by this computer's clock
+                    if self.sensor is not None:
+                        self.sensor.position(msg.time_boot_ms / 1000.0, msg.x, msg.y)
         elif link is self.ground_link:
             if kind == "AS_TRAJECTORY_PIECE" and msg.vehicle == s.vehicle_index:
                 try:
@@ -273,6 +289,9 @@ class OnboardProgram:
                     self.finished = False
                 if msg.request_id == self._request_id:
                     self._answered = True
+            elif kind == "AS_REPORT_ACK" and msg.vehicle == s.vehicle_index and \
+                    self.sensor is not None:
+                self.sensor.ack(msg.report_id)
         elif link is self.coord_link:
             if kind == "AS_COORDINATION_STATE" and msg.vehicle != s.vehicle_index and \
                     0 <= msg.vehicle < s.n_vehicles and math.isfinite(msg.xi):
@@ -330,9 +349,27 @@ class OnboardProgram:
         d = np.hypot(*(samples[near] - pos).T)
         return float(s[near][int(np.argmin(d))])
 
+    def _send_report(self, msg) -> None:
+        self.ground_link.send(msg)
+
+    def _sense(self) -> None:
+        """The sensor's looks over the positions heard, and the reports' resends."""
+        if self.sensor is not None:
+            self.sensor.sense()
+            self.sensor.service()
+
+    def _check_confirm(self, t: float, pos: np.ndarray) -> None:
+        """Report the confirmation of an orbit whose end the virtual target has passed."""
+        if self.sensor is None:
+            return
+        for s_end, j in self.plan.confirms:
+            if self.ell_m >= s_end - 0.5:
+                self.sensor.confirm(j, self.plan.phase, t, pos)
+
     def tick(self, t: float, dt: float, coordinate: bool) -> None:
         s, plan = self.setup, self.plan
         self._promote(t)
+        self._sense()
         st = self._state()
         if st is None or t - self.telemetry_time_s > _TELEMETRY_STALE_S or self.finished:
             return
@@ -360,6 +397,7 @@ class OnboardProgram:
         if coordinate:
             self._coordinate(t, float(x_f[0]), float(psi_e[0]), course)
         self.ell_m = min(max(self.ell_m + float(l_dot[0]) * dt, 0.0), plan.length_m)
+        self._check_confirm(t, pos)
         if self.ell_m >= plan.length_m - 1e-6 and plan.complete:
             self.finished = True  # stop commanding: the autopilot loiters at the end
 
@@ -476,6 +514,8 @@ class OnboardProgram:
                 "xi_s": None if not math.isfinite(self.xi_s) else round(self.xi_s, 3),
                 "along_track_m": None if self.ell_m is None else round(self.ell_m, 2),
                 "speed_command_mps": round(self.speed_cmd_mps, 3), **self.counts,
+                **({} if self.sensor is None else dict(self.sensor.counts,
+                                                       reports_pending=self.sensor.pending)),
                 "links": {ln.counters.name: ln.counters.as_dict() for ln in self.links}}
 
     def close(self) -> None:

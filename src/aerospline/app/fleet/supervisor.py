@@ -323,7 +323,9 @@ def run_fleet(setup: FleetSetup, *, progress=None) -> dict:
         "lost": {k: round(v, 2) for k, v in fleet.lost.items()},
         "companions": {vid: None if o is None else
                        {k: o[k] for k in ("ticks", "late_ticks", "late_max_s", "tick_hz",
-                                          "pieces_accepted", "retasks", "states_heard")}
+                                          "pieces_accepted", "retasks", "states_heard",
+                                          "reports", "report_sends", "reports_acked",
+                                          "reports_given_up") if k in o}
                        for vid, o in onboard.items()},
         "rejected": {name: c.get("rejected", {}) for name, c in link_all.items()},
     }

@@ -65,6 +65,8 @@
       <field type="uint16_t" name="phase">Mission phase (re-plan count) the piece belongs to.</field>
       <field type="uint8_t" name="leg_kind" enum="AS_LEG_KIND">What the trajectory is flown for.</field>
       <field type="uint8_t" name="flags" enum="AS_PIECE_FLAGS" display="bitmask">Piece flags.</field>
+      <extensions/>
+      <field type="uint16_t" name="confirm_target">1 + index of the target whose confirmation orbit ends at the end of this piece (0: none); the companion reports the confirmation when it passes there.</field>
     </message>
     <message id="53702" name="AS_PIECE_ACK">
       <description>Receipt of one trajectory piece, companion to ground.</description>

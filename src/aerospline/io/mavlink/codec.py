@@ -44,6 +44,7 @@ class WirePiece:
     leg_kind: str
     last: bool
     piece: SplinePiece
+    confirm_target: int | None = None  # the target whose confirmation ends at the piece's end
 
 
 def _kind_name(kind) -> str:
@@ -51,12 +52,16 @@ def _kind_name(kind) -> str:
 
 
 def piece_message(piece: SplinePiece, *, vehicle: int, phase: int, segment_index: int,
-                  start_time_s: float, speed_mps: float, leg_kind="search", last: bool = False):
+                  start_time_s: float, speed_mps: float, leg_kind="search", last: bool = False,
+                  confirm_target: int | None = None):
     """The AS_TRAJECTORY_PIECE message of one 12-point quartic piece.
 
     ``leg_kind`` is ``"search"``, ``"orbit"``, ``"home"`` or an enum with those values; the other
     arguments are those of :func:`aerospline.io.messages.encode_piece` (which checks them) plus
-    the phase (0..65535). Send it with :meth:`aerospline.io.mavlink.Link.send`.
+    the phase (0..65535) and ``confirm_target``, the index of the target whose confirmation
+    orbit ends at the end of this piece (None: none; sent as 1 + index in the extension field,
+    so a piece without one has the bytes it always had). Send it with
+    :meth:`aerospline.io.mavlink.Link.send`.
     """
     name = _kind_name(leg_kind)
     if name not in LEG_KINDS:
@@ -64,12 +69,18 @@ def piece_message(piece: SplinePiece, *, vehicle: int, phase: int, segment_index
     if isinstance(phase, bool) or not isinstance(phase, (int, np.integer)) or \
             not 0 <= phase <= 0xFFFF:
         raise InputError(f"phase: must be an integer in [0, 65535], got {phase!r}")
+    if confirm_target is not None and not (
+            isinstance(confirm_target, (int, np.integer)) and not isinstance(confirm_target, bool)
+            and 0 <= confirm_target < 0xFFFF):
+        raise InputError(f"confirm_target: must be None or an integer in [0, 65534], got "
+                         f"{confirm_target!r}")
     buf = messages.encode_piece(piece, vehicle_id=vehicle, segment_index=segment_index,
                                 start_time_s=start_time_s, speed_mps=speed_mps)
     cps = list(_CP.unpack_from(buf, _CP_OFFSET))
     return mavlink.MAVLink_as_trajectory_piece_message(
         float(start_time_s), float(speed_mps), int(segment_index), cps, int(vehicle), int(phase),
-        LEG_KINDS[name], mavlink.AS_PIECE_FLAGS_LAST if last else 0)
+        LEG_KINDS[name], mavlink.AS_PIECE_FLAGS_LAST if last else 0,
+        0 if confirm_target is None else int(confirm_target) + 1)
 
 
 def piece_from_message(msg) -> WirePiece:
@@ -89,9 +100,11 @@ def piece_from_message(msg) -> WirePiece:
     piece = SplinePiece(messages.DEGREE,
                         clamped_uniform_knots(messages.DEGREE, messages.N_CONTROL),
                         cm / 100.0)
+    ct = int(getattr(msg, "confirm_target", 0) or 0)
     return WirePiece(int(msg.vehicle), int(msg.phase), int(msg.segment_index),
                      float(msg.start_time), float(msg.speed), _LEG_NAMES[msg.leg_kind],
-                     bool(msg.flags & mavlink.AS_PIECE_FLAGS_LAST), piece)
+                     bool(msg.flags & mavlink.AS_PIECE_FLAGS_LAST), piece,
+                     ct - 1 if ct else None)
 
 
 def coordination_message(*, vehicle: int, phase: int, mission_time_s: float, xi_s: float,

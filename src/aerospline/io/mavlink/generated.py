@@ -6626,22 +6626,22 @@ class MAVLink_as_trajectory_piece_message(MAVLink_message):
 
     id = MAVLINK_MSG_ID_AS_TRAJECTORY_PIECE
     msgname = "AS_TRAJECTORY_PIECE"
-    fieldnames = ["start_time", "speed", "segment_index", "control_points", "vehicle", "phase", "leg_kind", "flags"]
-    ordered_fieldnames = ["start_time", "speed", "segment_index", "control_points", "vehicle", "phase", "leg_kind", "flags"]
-    fieldtypes = ["double", "float", "uint32_t", "int32_t", "uint16_t", "uint16_t", "uint8_t", "uint8_t"]
+    fieldnames = ["start_time", "speed", "segment_index", "control_points", "vehicle", "phase", "leg_kind", "flags", "confirm_target"]
+    ordered_fieldnames = ["start_time", "speed", "segment_index", "control_points", "vehicle", "phase", "leg_kind", "flags", "confirm_target"]
+    fieldtypes = ["double", "float", "uint32_t", "int32_t", "uint16_t", "uint16_t", "uint8_t", "uint8_t", "uint16_t"]
     fielddisplays_by_name: Dict[str, str] = {"flags": "bitmask"}
     fieldenums_by_name: Dict[str, str] = {"leg_kind": "AS_LEG_KIND", "flags": "AS_PIECE_FLAGS"}
     fieldunits_by_name: Dict[str, str] = {"start_time": "s", "speed": "m/s", "control_points": "cm"}
-    native_format = bytearray(b"<dfIiHHBB")
-    orders = [0, 1, 2, 3, 4, 5, 6, 7]
-    lengths = [1, 1, 1, 24, 1, 1, 1, 1]
-    array_lengths = [0, 0, 0, 24, 0, 0, 0, 0]
+    native_format = bytearray(b"<dfIiHHBBH")
+    orders = [0, 1, 2, 3, 4, 5, 6, 7, 8]
+    lengths = [1, 1, 1, 24, 1, 1, 1, 1, 1]
+    array_lengths = [0, 0, 0, 24, 0, 0, 0, 0, 0]
     crc_extra = 94
-    unpacker = struct.Struct("<dfI24iHHBB")
+    unpacker = struct.Struct("<dfI24iHHBBH")
     instance_field = None
     instance_offset = -1
 
-    def __init__(self, start_time: float, speed: float, segment_index: int, control_points: Sequence[int], vehicle: int, phase: int, leg_kind: int, flags: int):
+    def __init__(self, start_time: float, speed: float, segment_index: int, control_points: Sequence[int], vehicle: int, phase: int, leg_kind: int, flags: int, confirm_target: int = 0):
         MAVLink_message.__init__(self, MAVLink_as_trajectory_piece_message.id, MAVLink_as_trajectory_piece_message.msgname)
         self._fieldnames = MAVLink_as_trajectory_piece_message.fieldnames
         self._instance_field = MAVLink_as_trajectory_piece_message.instance_field
@@ -6654,9 +6654,10 @@ class MAVLink_as_trajectory_piece_message(MAVLink_message):
         self.phase = phase
         self.leg_kind = leg_kind
         self.flags = flags
+        self.confirm_target = confirm_target
 
     def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
-        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.start_time, self.speed, self.segment_index, self.control_points[0], self.control_points[1], self.control_points[2], self.control_points[3], self.control_points[4], self.control_points[5], self.control_points[6], self.control_points[7], self.control_points[8], self.control_points[9], self.control_points[10], self.control_points[11], self.control_points[12], self.control_points[13], self.control_points[14], self.control_points[15], self.control_points[16], self.control_points[17], self.control_points[18], self.control_points[19], self.control_points[20], self.control_points[21], self.control_points[22], self.control_points[23], self.vehicle, self.phase, self.leg_kind, self.flags), force_mavlink1=force_mavlink1)
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.start_time, self.speed, self.segment_index, self.control_points[0], self.control_points[1], self.control_points[2], self.control_points[3], self.control_points[4], self.control_points[5], self.control_points[6], self.control_points[7], self.control_points[8], self.control_points[9], self.control_points[10], self.control_points[11], self.control_points[12], self.control_points[13], self.control_points[14], self.control_points[15], self.control_points[16], self.control_points[17], self.control_points[18], self.control_points[19], self.control_points[20], self.control_points[21], self.control_points[22], self.control_points[23], self.vehicle, self.phase, self.leg_kind, self.flags, self.confirm_target), force_mavlink1=force_mavlink1)
 
 
 # Define name on the class for backwards compatibility (it is now msgname).
@@ -17629,7 +17630,7 @@ class MAVLink(object):
         """
         self.send(self.as_mission_clock_encode(epoch_unix_us, time_scale), force_mavlink1=force_mavlink1)
 
-    def as_trajectory_piece_encode(self, start_time: float, speed: float, segment_index: int, control_points: Sequence[int], vehicle: int, phase: int, leg_kind: int, flags: int) -> MAVLink_as_trajectory_piece_message:
+    def as_trajectory_piece_encode(self, start_time: float, speed: float, segment_index: int, control_points: Sequence[int], vehicle: int, phase: int, leg_kind: int, flags: int, confirm_target: int = 0) -> MAVLink_as_trajectory_piece_message:
         """
         One clamped uniform quartic B-spline piece of 12 control points (the
         compact form of a trajectory segment), ground to companion.
@@ -17642,11 +17643,12 @@ class MAVLink(object):
         phase                     : Mission phase (re-plan count) the piece belongs to. (type:uint16_t)
         leg_kind                  : What the trajectory is flown for. (type:uint8_t, values:AS_LEG_KIND)
         flags                     : Piece flags. (type:uint8_t, values:AS_PIECE_FLAGS)
+        confirm_target            : 1 + index of the target whose confirmation orbit ends at the end of this piece (0: none); the companion reports the confirmation when it passes there. (type:uint16_t)
 
         """
-        return MAVLink_as_trajectory_piece_message(start_time, speed, segment_index, control_points, vehicle, phase, leg_kind, flags)
+        return MAVLink_as_trajectory_piece_message(start_time, speed, segment_index, control_points, vehicle, phase, leg_kind, flags, confirm_target)
 
-    def as_trajectory_piece_send(self, start_time: float, speed: float, segment_index: int, control_points: Sequence[int], vehicle: int, phase: int, leg_kind: int, flags: int, force_mavlink1: bool = False) -> None:
+    def as_trajectory_piece_send(self, start_time: float, speed: float, segment_index: int, control_points: Sequence[int], vehicle: int, phase: int, leg_kind: int, flags: int, confirm_target: int = 0, force_mavlink1: bool = False) -> None:
         """
         One clamped uniform quartic B-spline piece of 12 control points (the
         compact form of a trajectory segment), ground to companion.
@@ -17659,9 +17661,10 @@ class MAVLink(object):
         phase                     : Mission phase (re-plan count) the piece belongs to. (type:uint16_t)
         leg_kind                  : What the trajectory is flown for. (type:uint8_t, values:AS_LEG_KIND)
         flags                     : Piece flags. (type:uint8_t, values:AS_PIECE_FLAGS)
+        confirm_target            : 1 + index of the target whose confirmation orbit ends at the end of this piece (0: none); the companion reports the confirmation when it passes there. (type:uint16_t)
 
         """
-        self.send(self.as_trajectory_piece_encode(start_time, speed, segment_index, control_points, vehicle, phase, leg_kind, flags), force_mavlink1=force_mavlink1)
+        self.send(self.as_trajectory_piece_encode(start_time, speed, segment_index, control_points, vehicle, phase, leg_kind, flags, confirm_target), force_mavlink1=force_mavlink1)
 
     def as_piece_ack_encode(self, segment_index: int, vehicle: int, phase: int, result: int) -> MAVLink_as_piece_ack_message:
         """

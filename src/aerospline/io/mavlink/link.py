@@ -50,6 +50,8 @@ KEY_BYTES = 32
 KEY_FILE_NAME = "mission.key"
 #: Reasons a received packet is rejected, in the order they are checked.
 REJECT_REASONS = ("malformed", "unsigned", "bad_signature", "replay", "outage")
+#: Messages whose traffic a link counts apart (the target reports of docs/flying-system.md).
+REPORT_MESSAGES = ("AS_TARGET_REPORT", "AS_REPORT_ACK")
 _SIGNING_EPOCH_UNIX_S = 1420070400.0  # 2015-01-01 00:00:00 UTC
 _NEW_STREAM_WINDOW = 6_000_000  # one minute in 10-microsecond units
 _STX_V1, _STX_V2 = 0xFE, 0xFD
@@ -137,13 +139,17 @@ class LinkCounters:
     received_bytes: int = 0
     lost: int = 0
     rejected: dict[str, int] = field(default_factory=lambda: dict.fromkeys(REJECT_REASONS, 0))
+    #: Target reports and their acks sent (not dropped) and accepted, by message name.
+    reports: dict[str, dict[str, int]] = field(default_factory=lambda: {
+        name: {"sent": 0, "received": 0} for name in REPORT_MESSAGES})
 
     def as_dict(self) -> dict:
         """Plain-JSON record (the value of one link in ``link.json``)."""
         return {"sent": {"packets": self.sent_packets, "bytes": self.sent_bytes},
                 "dropped": {"loss": self.dropped_loss, "outage": self.dropped_outage},
                 "received": {"packets": self.received_packets, "bytes": self.received_bytes},
-                "lost": self.lost, "rejected": dict(self.rejected)}
+                "lost": self.lost, "rejected": dict(self.rejected),
+                "reports": {k: dict(v) for k, v in self.reports.items()}}
 
 
 def write_link_json(path: str | os.PathLike, links: Iterable[Link | LinkCounters]) -> None:
@@ -296,7 +302,11 @@ class Link:
         A packet dropped by the artificial loss or an outage is counted and not sent; a peer
         that refuses (nothing listens there yet) is ignored, as UDP does.
         """
-        return self.send_bytes(self.pack(msg))
+        n = self.send_bytes(self.pack(msg))
+        name = msg.get_type()
+        if n and name in REPORT_MESSAGES:
+            self.counters.reports[name]["sent"] += 1
+        return n
 
     def send_bytes(self, buf: bytes) -> int:
         """Send already packed bytes (e.g. a capture) to every peer, through loss and outages."""
@@ -366,6 +376,8 @@ class Link:
             c.received_packets += 1
             c.received_bytes += len(pkt)
             msg.source_address = addr
+            if msg.get_type() in REPORT_MESSAGES:
+                c.reports[msg.get_type()]["received"] += 1
             if self.learn_peers and addr is not None and addr not in self.peers:
                 self.peers.append(addr)
             out.append(msg)
