@@ -193,3 +193,103 @@ def test_ground_acks_every_copy_keeps_a_report_once_and_drops_bad_ones():
         assert fleet.counts["report_acks_sent"] == 3
     finally:
         fleet.close()
+
+
+class _ReportingFleet:
+    """The simulated fleet with the companions' sensors on board: each phase's rows are flown
+    by the simulator, and a sensor per vehicle (the companion's, fed with the rows' positions)
+    reports; the reports of the rows of one call come with the next call (late: after the rows
+    of their time, as over a link), each twice (a re-send after a lost ack). Rows returned
+    past the next dispatch's start are void, so they are sensed only up to it."""
+
+    senses_on_board = True
+
+    def __init__(self, mission, seed: int, folder: Path) -> None:
+        from aerospline.mission.fleet import SimulatedFleet
+
+        self.mission = mission
+        self.sim = SimulatedFleet(mission, seed)
+        self.out: list = []
+        self.sensors = {v.id: OnboardSensor(SensorSetup.of_mission(mission, i, seed),
+                                            folder / f"{v.id}.json", (0.0, seed, v.id),
+                                            send=lambda m, vid=v.id: self.out.append((vid, m)))
+                        for i, v in enumerate(mission.vehicles)}
+        self.orders, self.phase, self.unsensed, self.heard = None, -1, [], []
+
+    def _sense(self, until_s: float) -> None:
+        """Sense the rows held back, up to mission time ``until_s``."""
+        for upd in self.unsensed:
+            o = self.orders_of[id(upd)]
+            t = o.start_s + upd.phase_time_s
+            keep = t <= until_s + 1e-9
+            for i, vid in enumerate(o.vehicle_ids):
+                sensor = self.sensors[vid]
+                act = upd.active[:, i] & keep
+                for k in np.nonzero(act)[0]:
+                    sensor.position(t[k], *upd.pos_ne_m[k, i])
+                sensor.sense()
+                for col, j, s_m in o.confirms:
+                    hit = np.nonzero(act & (upd.length_m[:, col] >= s_m - 0.5))[0]
+                    if col == i and hit.size:
+                        sensor.confirm(j, self.phase_of[id(upd)], t[hit[0]],
+                                       upd.pos_ne_m[hit[0], i])
+        self.unsensed = []
+
+    def dispatch(self, orders) -> None:
+        self._sense(orders.start_s)
+        self.sim.dispatch(orders)
+        self.orders = orders
+        self.phase += 1
+
+    def advance(self, until_s: float):
+        from dataclasses import replace
+
+        from aerospline.mission.fleet import ReportKind, SensorReport
+
+        self._sense(math_inf)
+        upd = self.sim.advance(until_s)
+        self.orders_of = getattr(self, "orders_of", {})
+        self.phase_of = getattr(self, "phase_of", {})
+        self.orders_of[id(upd)], self.phase_of[id(upd)] = self.orders, self.phase
+        reports = []
+        for vid, m in self.out:
+            rep = SensorReport(ReportKind(report_kind(m)), vid, m.target, m.location,
+                               m.mission_time, (m.north / 100, m.east / 100), m.report_id,
+                               until_s)
+            reports += [rep, rep]  # the second copy: de-duplicated by the mission logic
+            self.heard.append(rep)
+        self.out = []
+        self.unsensed.append(upd)
+        return replace(upd, reports=tuple(reports))
+
+
+math_inf = float("inf")
+
+
+def test_the_mission_logic_detects_and_confirms_on_the_reports(tmp_path):
+    """small_search (T1 seen on its first pass with probability 1): with the sensors on board
+    the mission confirms T1 and gives up T2 as ``aerospline run`` does, every detection and
+    confirmation from a report (its origin in the event), each report acted on once."""
+    from aerospline.io.mission_file import load_mission
+    from aerospline.mission.manager import run_mission
+
+    mission = load_mission(MISSION)
+    ref = run_mission(mission, seed=0)
+    fleet = _ReportingFleet(mission, 0, tmp_path)
+    res = run_mission(mission, seed=0, fleet=fleet)
+    assert {t.target: t.status for t in res.targets} == {t.target: t.status for t in ref.targets}
+    kinds = [e for e in res.events if e.kind.value in ("detected", "confirmed")]
+    assert [(e.kind.value, e.data["target"]) for e in kinds] == \
+        [("detected", "T1"), ("confirmed", "T1")]
+    for e in kinds:
+        assert e.data["origin"] == "onboard" and e.data["received_s"] >= e.time_s
+        rep = next(r for r in fleet.heard if r.report_id == e.data["report_id"]
+                   and r.vehicle_id == e.vehicle)
+        assert e.time_s == pytest.approx(rep.time_s, abs=0.051)  # acted on at its own time
+    assert len({(r.vehicle_id, r.report_id) for r in fleet.heard}) == len(fleet.heard)
+    det, conf = kinds
+    (orbit,) = res.orbits
+    assert orbit.vehicle == conf.vehicle == det.vehicle and orbit.end_s == conf.time_s
+    assert conf.time_s - orbit.start_s >= mission.targets[0].confirm_orbit_s - 1.0
+    ref_det = next(e for e in ref.events if e.kind.value == "detected")
+    assert "origin" not in ref_det.data  # aerospline run senses on the mission side

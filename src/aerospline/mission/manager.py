@@ -1315,7 +1315,7 @@ class _Scan:
                         f.orbits[v.orbit]["target"] == m.targets[j].id and \
                         f.status[j] is not TargetStatus.CONFIRMED:
                     self.confirm(i, j, t_abs, tl, **origin)
-            elif (trig is None or self.window) and self.look_counts(j, t_abs) and \
+            elif (trig is None or self.window) and self.look_counts(j, t_abs, reported=True) and \
                     m.targets[j].true_location_ne_m is not None:
                 pos = np.asarray(pay.pos_ne_m, dtype=float)
                 rng_m = float(np.linalg.norm(pos - m.targets[j].true_location_ne_m))
@@ -1327,11 +1327,13 @@ class _Scan:
                 v.state = np.array([0.0, 0.0, res.heading_rad[-1, i], *res.finish_pos_ne_m[i]])
                 f.finish(v, t_abs, _end_reason(v))
 
-    def look_counts(self, j: int, t_abs: float) -> bool:
+    def look_counts(self, j: int, t_abs: float, *, reported: bool = False) -> bool:
         """Whether a look at target ``j`` at ``t_abs`` can detect it (it is unresolved; one
-        given up at the switch of an early re-plan and seen before that switch is revived)."""
+        given up at the switch of an early re-plan and seen before that switch is revived, and
+        so is one given up after a reported look's time: the report came after the rows that
+        covered the target's last location)."""
         f = self.f
-        if self.window and f.status[j] is TargetStatus.ABANDONED and \
+        if (self.window or reported) and f.status[j] is TargetStatus.ABANDONED and \
                 f.abandoned_s.get(j, -math.inf) > t_abs + 1e-9:
             f.revive(j)  # given up at the switch of an early re-plan, seen before it
         return f.status[j] is None
