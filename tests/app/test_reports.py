@@ -204,10 +204,10 @@ class _ReportingFleet:
 
     senses_on_board = True
 
-    def __init__(self, mission, seed: int, folder: Path) -> None:
+    def __init__(self, mission, seed: int, folder: Path, *, drop_confirms: int = 0) -> None:
         from aerospline.mission.fleet import SimulatedFleet
 
-        self.mission = mission
+        self.mission, self.drop_confirms = mission, drop_confirms
         self.sim = SimulatedFleet(mission, seed)
         self.out: list = []
         self.sensors = {v.id: OnboardSensor(SensorSetup.of_mission(mission, i, seed),
@@ -253,6 +253,9 @@ class _ReportingFleet:
         self.orders_of[id(upd)], self.phase_of[id(upd)] = self.orders, self.phase
         reports = []
         for vid, m in self.out:
+            if report_kind(m) == "confirmed" and self.drop_confirms > 0:
+                self.drop_confirms -= 1  # never heard (the orbit was not flown)
+                continue
             rep = SensorReport(ReportKind(report_kind(m)), vid, m.target, m.location,
                                m.mission_time, (m.north / 100, m.east / 100), m.report_id,
                                until_s)
@@ -293,3 +296,23 @@ def test_the_mission_logic_detects_and_confirms_on_the_reports(tmp_path):
     assert conf.time_s - orbit.start_s >= mission.targets[0].confirm_orbit_s - 1.0
     ref_det = next(e for e in ref.events if e.kind.value == "detected")
     assert "origin" not in ref_det.data  # aerospline run senses on the mission side
+
+
+def test_an_orbit_without_a_confirmation_is_flown_again(tmp_path):
+    """The first confirmation never comes (a companion restarted after its orbit's nominal end
+    does not fly the orbit, so it reports none): at the end of the orbit's hold the vehicle
+    orbits again, and the second orbit's confirmation counts."""
+    from aerospline.io.mission_file import load_mission
+    from aerospline.mission.manager import run_mission
+
+    mission = load_mission(MISSION)
+    fleet = _ReportingFleet(mission, 0, tmp_path, drop_confirms=1)
+    res = run_mission(mission, seed=0, fleet=fleet)
+    status = {t.target: t.status.value for t in res.targets}
+    assert status["T1"] == "confirmed"
+    first, second = res.orbits
+    assert first.target == second.target == "T1" and first.vehicle == second.vehicle
+    assert first.end_s != first.end_s  # NaN: not confirmed
+    conf = next(e for e in res.events if e.kind.value == "confirmed")
+    assert conf.data["origin"] == "onboard" and conf.time_s == second.end_s
+    assert conf.time_s - second.start_s >= mission.targets[0].confirm_orbit_s - 1.0

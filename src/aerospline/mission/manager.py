@@ -1323,6 +1323,14 @@ class _Scan:
         elif kind is PassKind.PATH_END:
             if trig is not None and tl >= trig["t_sw"] - 1e-9:
                 return
+            if f.onboard and trig is None and v.status is VehicleStatus.ORBIT:
+                # the end of the orbit's hold and no confirmation reported (the aircraft did
+                # not fly the orbit: a companion restarted after its nominal end): orbit again
+                j = m.target_ids.index(f.orbits[v.orbit]["target"])
+                if f.status[j] is TargetStatus.DETECTED:
+                    f.orbits[v.orbit]["end_s"] = math.nan
+                    self.set_trigger(TriggerKind.DETECTED, i, tl, target=j)
+                return
             if v.status is VehicleStatus.FLY and (trig is None or tl < trig["t_e"]):
                 v.state = np.array([0.0, 0.0, res.heading_rad[-1, i], *res.finish_pos_ne_m[i]])
                 f.finish(v, t_abs, _end_reason(v))
