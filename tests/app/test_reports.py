@@ -316,3 +316,28 @@ def test_an_orbit_without_a_confirmation_is_flown_again(tmp_path):
     conf = next(e for e in res.events if e.kind.value == "confirmed")
     assert conf.data["origin"] == "onboard" and conf.time_s == second.end_s
     assert conf.time_s - second.start_s >= mission.targets[0].confirm_orbit_s - 1.0
+
+
+def test_the_confirmation_piece_carries_its_target_on_the_wire():
+    from aerospline.errors import InputError
+    from aerospline.io.mavlink import Link, piece_from_message, piece_message
+    from aerospline.io.mavlink import generated as mavlink
+    from aerospline.spline import SplinePiece, clamped_uniform_knots
+
+    pc = SplinePiece(4, clamped_uniform_knots(4, 12), np.c_[np.linspace(0, 110, 12),
+                                                              np.zeros(12)])
+    ln = Link("t", key=None, system_id=255, component_id=190)
+    try:
+        sizes = {}
+        for ct in (None, 0, 3):
+            buf = ln.pack(piece_message(pc, vehicle=0, phase=1, segment_index=2,
+                                        start_time_s=5.0, speed_mps=20.0, confirm_target=ct))
+            (msg,) = mavlink.MAVLink(None).parse_buffer(buf)
+            assert piece_from_message(msg).confirm_target == ct
+            sizes[ct] = len(buf)
+        assert sizes[None] < sizes[0] == sizes[3]  # no target: the bytes pieces always had
+    finally:
+        ln.close()
+    with pytest.raises(InputError, match="^confirm_target: must be"):
+        piece_message(pc, vehicle=0, phase=1, segment_index=2, start_time_s=5.0,
+                      speed_mps=20.0, confirm_target=-1)

@@ -50,18 +50,21 @@ def test_crc_matches_the_catalogue_check_value():
     assert crc16_mcrf4xx(b"123456789") == 0x6F91
 
 
-def message_definition(name: str) -> tuple[int, list[tuple[str, str, int]]]:
-    """(msgid, fields in wire order as (type, name, array length)) from the dialect XML.
+def message_definition(name: str) -> tuple[int, list, list]:
+    """(msgid, base fields in wire order, extension fields in wire order), each field as
+    (type, name, array length), from the dialect XML.
 
-    Wire order: fields sorted by the size of their base type, largest first, stable (the
-    MAVLink serialisation rule); extension fields would follow unsorted (this message has none).
+    Wire order: base fields sorted by the size of their base type, largest first, stable (the
+    MAVLink serialisation rule); the extension fields follow, unsorted, and do not enter
+    CRC_EXTRA.
     """
     root = ET.parse(XML_PATH).getroot()
     (msg,) = [m for m in root.iter("message") if m.get("name") == name]
-    fields = []
+    fields, ext, in_ext = [], [], False
     for f in msg:
         if f.tag == "extensions":
-            raise AssertionError("extension fields are not expected here")
+            in_ext = True
+            continue
         if f.tag != "field":
             continue
         t = f.get("type")
@@ -69,9 +72,9 @@ def message_definition(name: str) -> tuple[int, list[tuple[str, str, int]]]:
         if "[" in t:
             t, n = t[:-1].split("[")
             n = int(n)
-        fields.append((t, f.get("name"), n))
+        (ext if in_ext else fields).append((t, f.get("name"), n))
     fields.sort(key=lambda f: -_TYPES[f[0]][1])  # sorted() is stable
-    return int(msg.get("id")), fields
+    return int(msg.get("id")), fields, ext
 
 
 def crc_extra(name: str, fields) -> int:
@@ -87,10 +90,10 @@ def crc_extra(name: str, fields) -> int:
 
 def expected_frame(values: dict, *, seq: int, timestamp: int) -> bytes:
     """The signed MAVLink 2 frame of AS_TRAJECTORY_PIECE with ``values``, in closed form."""
-    msgid, fields = message_definition("AS_TRAJECTORY_PIECE")
-    fmt = "<" + "".join(f"{length or ''}{_TYPES[t][0]}" for t, _, length in fields)
+    msgid, fields, ext = message_definition("AS_TRAJECTORY_PIECE")
+    fmt = "<" + "".join(f"{length or ''}{_TYPES[t][0]}" for t, _, length in fields + ext)
     args = []
-    for _, n, length in fields:
+    for _, n, length in fields + ext:
         args.extend(values[n] if length else [values[n]])
     payload = struct.pack(fmt, *args)
     payload = payload.rstrip(b"\0") or b"\0"  # MAVLink 2 drops trailing zero bytes
@@ -106,7 +109,8 @@ def expected_frame(values: dict, *, seq: int, timestamp: int) -> bytes:
 
 def test_crc_extra_of_the_dialect():
     """The CRC_EXTRA computed from the XML is the one the generated module carries."""
-    _, fields = message_definition("AS_TRAJECTORY_PIECE")
+    _, fields, ext = message_definition("AS_TRAJECTORY_PIECE")
+    assert [n for _, n, _ in ext] == ["confirm_target"]
     assert crc_extra("AS_TRAJECTORY_PIECE", fields) == \
         mavlink.MAVLink_as_trajectory_piece_message.crc_extra
 
@@ -126,6 +130,9 @@ CASES = {
     # a search piece, phase 0: leg kind and flags are zero and dropped from the payload
     "search": dict(vehicle=1, phase=0, segment_index=0, start_time_s=0.5, speed_mps=17.5,
                    leg_kind="search", last=False),
+    # the piece that ends a confirmation orbit of target 2: the extension field on the wire
+    "confirm": dict(vehicle=0, phase=4, segment_index=9, start_time_s=300.0, speed_mps=20.0,
+                    leg_kind="orbit", last=False, confirm_target=2),
 }
 _LEG = {"search": 0, "orbit": 1, "home": 2}
 
@@ -147,7 +154,8 @@ def test_encoder_writes_the_closed_form_frame(link, case):
     kw = CASES[case]
     values = dict(start_time=kw["start_time_s"], speed=kw["speed_mps"],
                   segment_index=kw["segment_index"], control_points=cm, vehicle=kw["vehicle"],
-                  phase=kw["phase"], leg_kind=_LEG[kw["leg_kind"]], flags=int(kw["last"]))
+                  phase=kw["phase"], leg_kind=_LEG[kw["leg_kind"]], flags=int(kw["last"]),
+                  confirm_target=kw.get("confirm_target", -1) + 1)
     for k in range(2):
         frame = link.pack(piece_message(piece, **kw))
         assert frame == expected_frame(values, seq=k, timestamp=TIMESTAMP + k)
@@ -163,7 +171,8 @@ def test_pymavlink_parser_decodes_the_frame(case):
     kw = CASES[case]
     values = dict(start_time=kw["start_time_s"], speed=kw["speed_mps"],
                   segment_index=kw["segment_index"], control_points=cm, vehicle=kw["vehicle"],
-                  phase=kw["phase"], leg_kind=_LEG[kw["leg_kind"]], flags=int(kw["last"]))
+                  phase=kw["phase"], leg_kind=_LEG[kw["leg_kind"]], flags=int(kw["last"]),
+                  confirm_target=kw.get("confirm_target", -1) + 1)
     frame = expected_frame(values, seq=5, timestamp=TIMESTAMP)
 
     def parser():
