@@ -1,12 +1,14 @@
 """``aerospline fleet``: the ground station, companions and autopilots as separate processes.
 
 One short mission (tests/data/missions/small_search.yaml, 2 aircraft, about 370 mission s) at
-K = 10: once clean with an attacker on the companions' ports, once with 30 % loss on every link
-and a companion killed with SIGKILL; then Ctrl-C and SIGKILL of the supervisor itself, and bad
-input. (At K = 20 the 2-core CI machine cannot keep the re-plans ahead of their switches: the
-look-ahead grows with the measured planning and dispatch time, and runs there miss targets;
-docs/flying-system.md.) Every run is checked for orphans: no process left with the run's ports
-on its command line, and every port of the layout free again.
+K = 10: once clean with an attacker on the companions' ports (and forged target reports on the
+ground's), once with 30 % loss on every link and a companion killed with SIGKILL, both times
+with T1's detection and confirmation coming from the companions' reports; then Ctrl-C and
+SIGKILL of the supervisor itself, and bad input. (At K = 20 the 2-core CI machine cannot keep
+the re-plans ahead of their switches: the look-ahead grows with the measured planning and
+dispatch time, and runs there miss targets; docs/flying-system.md.) Every run is checked for
+orphans: no process left with the run's ports on its command line, and every port of the layout
+free again.
 """
 
 from __future__ import annotations
