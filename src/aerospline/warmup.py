@@ -35,6 +35,7 @@ from __future__ import annotations
 import hashlib
 import importlib
 import importlib.util
+import json
 import os
 import shutil
 import subprocess
@@ -45,9 +46,9 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["AHEAD_COMMANDS", "GROUPS", "COMMAND_GROUPS", "KernelGroup", "SPLINE_PROGRAM",
-           "cold_groups", "compile_ahead", "dispatcher_signatures", "ensure_cache_location",
-           "is_cold", "mark", "stamp_dir", "warm"]
+__all__ = ["AHEAD_COMMANDS", "GROUPS", "COMMAND_GROUPS", "KernelGroup", "PROCESS_GROUPS",
+           "SPLINE_PROGRAM", "cold_groups", "compile_ahead", "dispatcher_signatures",
+           "ensure_cache_location", "is_cold", "mark", "stamp_dir", "warm", "warm_processes"]
 
 
 @dataclass(frozen=True)
@@ -64,17 +65,27 @@ class KernelGroup:
     warm_up: str | None = None
 
 
+#: What this process runs while a second one compiles the team group (:func:`compile_ahead`).
+SPLINE_PROGRAM = "aerospline.spline.warm_up:mission_kernels"
+
 #: The kernel groups.
 GROUPS = {g.name: g for g in (
     KernelGroup("spline", ("aerospline.spline._fit_kernels", "aerospline.spline._kernels"),
                 "aerospline.spline.fit:warm_up_kernels"),
-    KernelGroup("feasibility", ("aerospline.spline.feasibility",)),
-    KernelGroup("route", ("aerospline.planning.lattice", "aerospline.planning.dubins")),
+    KernelGroup("feasibility", ("aerospline.spline.feasibility",), SPLINE_PROGRAM),
+    KernelGroup("route", ("aerospline.planning.lattice", "aerospline.planning.dubins"),
+                "aerospline.planning.lattice:warm_up_kernels"),
     KernelGroup("team", tuple(f"aerospline.planning.orienteering.{m}"
                               for m in ("problem", "greedy", "moves", "ils", "pool")),
                 "aerospline.planning.orienteering.solve:warm_up_kernels"),
-    KernelGroup("flight", ("aerospline.sim._kernels", "aerospline.coordination._kernels")),
+    KernelGroup("flight", ("aerospline.sim._kernels", "aerospline.coordination._kernels"),
+                "aerospline.sim.warm_up:warm_up_kernels"),
 )}
+
+#: How :func:`warm_processes` shares the groups out: one process per tuple, the groups of a tuple
+#: one after the other (``feasibility`` and ``flight`` call spline kernels, which the tuple's
+#: ``spline`` has compiled by then; two processes would compile them twice), the largest first.
+PROCESS_GROUPS = (("team",), ("spline", "feasibility", "flight"), ("route",))
 
 #: Kernel groups each command calls (``schema`` has none).
 COMMAND_GROUPS = {
@@ -92,9 +103,6 @@ COMMAND_GROUPS = {
 #: Commands that compile ahead: they use both groups in this process. (``campaign`` does not:
 #: its missions run in Dask workers, which would compile beside the second process.)
 AHEAD_COMMANDS = ("plan", "run")
-
-#: What this process runs while a second one compiles the team group (:func:`compile_ahead`).
-SPLINE_PROGRAM = "aerospline.spline.warm_up:mission_kernels"
 
 _warm: dict[str, float] = {}
 _running: set[str] = set()  # a warm-up may call what asks for its own group: no recursion
@@ -218,6 +226,77 @@ def compile_ahead(command: str, *, cpus: int | None = None) -> list[str]:
     except Exception:  # noqa: BLE001 - only a head start: the command compiles what it needs
         pass
     return ["team"]
+
+
+def _warm_here(names) -> None:
+    """Warm groups ``names`` in this process, one after the other; prints one JSON line per
+    group (``{"group", "seconds", "cpu_s", "was_cold"}``) on stdout (:func:`warm_processes`);
+    ``was_cold``: the group had no stamp (:func:`is_cold`), so its kernels were probably
+    compiled rather than loaded."""
+    for name in names:
+        was_cold = is_cold(name)
+        t0, c0 = time.perf_counter(), time.process_time()
+        warm(name)
+        print(json.dumps({"group": name, "seconds": round(time.perf_counter() - t0, 3),
+                          "cpu_s": round(time.process_time() - c0, 3), "was_cold": was_cold}),
+              flush=True)
+
+
+def warm_processes(names=None, *, jobs: int | None = None, report=None) -> dict[str, dict]:
+    """Warm kernel groups ``names`` (default: all) ahead of use, in parallel processes.
+
+    The groups are shared out as :data:`PROCESS_GROUPS` says, and at most ``jobs`` processes
+    (default: this process's CPUs) run at once; each writes numba's disk cache and the groups'
+    stamps, so later processes load the kernels instead of compiling them. ``report(row)`` is
+    called as each group finishes. Returns ``{group: {"seconds", "cpu_s", "was_cold"}}``;
+    raises RuntimeError naming the groups of a process that failed.
+    """
+    wanted = list(GROUPS) if names is None else list(dict.fromkeys(names))
+    for name in wanted:
+        if name not in GROUPS:
+            raise ValueError(f"group: must be one of {', '.join(GROUPS)}, got {name!r}")
+    batches = [[g for g in batch if g in wanted] for batch in PROCESS_GROUPS]
+    batches = [b for b in batches if b]
+    jobs = max(1, jobs if jobs is not None else _cpus())
+    rows: dict[str, dict] = {}
+    failed: list[str] = []
+    running: list[tuple[list[str], subprocess.Popen, object]] = []
+
+    def collect(batch, proc, err) -> None:
+        for line in proc.stdout.read().splitlines():
+            row = json.loads(line)
+            name = row.pop("group")
+            rows[name] = row
+            if report is not None:
+                report({"group": name, **row})
+        err.seek(0)
+        if proc.wait() != 0:
+            tail = err.read().decode(errors="replace").strip().splitlines()[-1:]
+            failed.append(f"{' '.join(g for g in batch if g not in rows)} "
+                          f"({tail[0] if tail else f'exit {proc.returncode}'})")
+        err.close()
+
+    def wait_for_one() -> None:
+        while True:
+            for i, (_, proc, _) in enumerate(running):
+                if proc.poll() is not None:
+                    collect(*running.pop(i))
+                    return
+            time.sleep(0.05)
+
+    code = "import sys; from aerospline import warmup; warmup._warm_here(sys.argv[1:])"
+    for batch in batches:
+        while len(running) >= jobs:
+            wait_for_one()
+        err = tempfile.TemporaryFile()  # a file, not a pipe: a chatty child cannot block
+        running.append((batch, subprocess.Popen(
+            [sys.executable, "-c", code, *batch], stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE, stderr=err, text=True), err))
+    while running:
+        wait_for_one()
+    if failed:
+        raise RuntimeError(f"kernel groups {'; '.join(failed)}: warm-up process failed")
+    return {g: rows[g] for g in wanted}
 
 
 def _writable(path: Path) -> bool:

@@ -34,8 +34,7 @@ def test_every_group_names_real_modules_and_warm_ups():
             mod = importlib.import_module(name)
             kernels = [v for v in vars(mod).values() if isinstance(v, Dispatcher)]
             assert kernels and all(k._cache._cache_file is not None for k in kernels), name
-        if group.warm_up:
-            assert callable(warmup._call(group.warm_up))
+        assert callable(warmup._call(group.warm_up))  # every group: aerospline warmup
     for command, groups in warmup.COMMAND_GROUPS.items():
         assert command in COMMANDS and set(groups) <= set(warmup.GROUPS)
 
@@ -63,8 +62,10 @@ def test_warm_runs_once_per_process_and_stamps(stamps, monkeypatch):
     assert calls == [1]
     monkeypatch.setattr(warmup, "_warm", {})  # a new process: the stamp says compiled
     assert not warmup.is_cold("team")
+    monkeypatch.setitem(warmup.GROUPS, "route", warmup.KernelGroup(
+        "route", warmup.GROUPS["route"].modules))
     with pytest.raises(ValueError, match="route"):
-        warmup.warm("route")  # compiled on use only
+        warmup.warm("route")  # a group compiled on use only
 
 
 _CALLS: list = []

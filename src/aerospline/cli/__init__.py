@@ -21,7 +21,7 @@ from aerospline.errors import AerosplineError, InfeasibleError
 
 #: Subcommand modules, in the order ``--help`` lists them.
 COMMANDS = ("run", "plan", "fit", "check", "simulate", "fly", "route", "top", "schema",
-            "campaign", "view", "autopilot", "onboard", "ground", "fleet")
+            "campaign", "view", "autopilot", "onboard", "ground", "fleet", "warmup")
 
 
 def build_parser(argv: list[str] | None = None) -> OneLineParser:

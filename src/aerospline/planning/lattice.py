@@ -660,3 +660,17 @@ def solve_route(airspace: AirspaceLike, start, goal, *, speed_mps: float, turnin
                            sample_dt_s=min(0.5, LatticeSpec.sample_dt_s * scale))
     prims = primitive_set(airframe_for_radius(speed_mps, rho), spec)
     return plan_route(airspace, start, goal, prims, turning_radius_m=rho, **kwargs)
+
+
+def warm_up_kernels() -> None:
+    """Plan one short route around a square zone (the ``route`` group of
+    :mod:`aerospline.warmup`), so numba compiles or loads the lattice A*, raster and Dubins
+    kernels now."""
+    from aerospline.planning.airspace import Airspace, NoFlyZone  # noqa: PLC0415 - on use
+
+    zone = NoFlyZone("warm-up", np.array([[2500.0, 2500.0], [3500.0, 2500.0], [3500.0, 3500.0],
+                                          [2500.0, 3500.0]]))
+    airspace = Airspace((0.0, 6000.0, 0.0, 6000.0), [zone], 50.0)
+    # a wide turn: its primitive set is generated in about a second when not cached
+    solve_route(airspace, (500.0, 3000.0, 0.0), (5500.0, 3000.0, 0.0), speed_mps=20.0,
+                turning_radius_m=300.0)
