@@ -10,3 +10,4 @@ __version__ = "0.1.0"
 from aerospline import warmup as _warmup  # noqa: E402 - after the version, before any kernel
 
 _warmup.ensure_cache_location()  # a writable numba cache, also for read-only installs
+_warmup.skip_blas_probe()  # numba's registry without SciPy's linear algebra (no kernel uses it)

@@ -48,7 +48,8 @@ from pathlib import Path
 
 __all__ = ["AHEAD_COMMANDS", "GROUPS", "COMMAND_GROUPS", "KernelGroup", "PROCESS_GROUPS",
            "SPLINE_PROGRAM", "cold_groups", "compile_ahead", "dispatcher_signatures",
-           "ensure_cache_location", "is_cold", "mark", "stamp_dir", "warm", "warm_processes"]
+           "ensure_cache_location", "is_cold", "mark", "skip_blas_probe", "stamp_dir", "warm",
+           "warm_processes"]
 
 
 @dataclass(frozen=True)
@@ -373,6 +374,59 @@ def ensure_cache_location() -> Path | None:
     if config is not None:  # numba imported already: its config read the old value
         config.CACHE_DIR = str(target)
     return target
+
+
+class _SkipBlasProbe:
+    """An import hook for one module, ``numba.np.arraymath``: it runs with numba's BLAS probe
+    answering "no BLAS" (:func:`skip_blas_probe`)."""
+
+    def find_spec(self, name, path=None, target=None):
+        if name != "numba.np.arraymath":
+            return None
+        sys.meta_path.remove(self)  # once: the real finders do the finding
+        spec = importlib.util.find_spec(name)
+        if spec is None or spec.loader is None:
+            return spec
+        real_exec = spec.loader.exec_module
+
+        def exec_module(module):
+            import numba.np.linalg as linalg  # noqa: PLC0415 - numba is being imported
+
+            probe = linalg.ensure_blas
+
+            def no_blas():
+                raise ImportError("the BLAS probe is skipped (aerospline.warmup)")
+
+            linalg.ensure_blas = no_blas
+            try:
+                real_exec(module)
+            finally:
+                linalg.ensure_blas = probe
+                if getattr(module, "ensure_blas", None) is no_blas:
+                    module.ensure_blas = probe
+
+        spec.loader.exec_module = exec_module
+        return spec
+
+
+def skip_blas_probe() -> bool:
+    """Spare numba's registry its import of SciPy's linear algebra; returns True if the hook
+    is in place (numba's array functions not loaded yet).
+
+    numba's registry of typing and lowering rules, loaded at the first kernel a process calls
+    or loads from the cache, probes for a BLAS by importing ``scipy.linalg`` (0.2 s of CPU,
+    for a ``route`` of about 1 s), and uses the answer only to choose how ``np.cov`` and
+    ``np.corrcoef`` form inner products in a kernel. No aerospline kernel calls them or any
+    BLAS function, so the probe is skipped: the module that runs it is imported with the
+    probe answering "no BLAS". ``np.dot`` and ``np.linalg`` stay available to other kernels
+    (numba checks for SciPy again when it types them). ``AEROSPLINE_BLAS_PROBE=1`` keeps
+    numba's probe.
+    """
+    if (os.environ.get("AEROSPLINE_BLAS_PROBE") == "1" or "numba.np.arraymath" in sys.modules
+            or any(isinstance(f, _SkipBlasProbe) for f in sys.meta_path)):
+        return False
+    sys.meta_path.insert(0, _SkipBlasProbe())
+    return True
 
 
 def dispatcher_signatures() -> list[dict]:
