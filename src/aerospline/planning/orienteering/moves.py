@@ -44,7 +44,7 @@ def _exact_cost(cost, R, L, k):
     return path_cost(cost, R[k, : L[k]])
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True)
 def _detour(cost, a, u, b):
     """Cost added by visiting u between a and b (saved by leaving it out)."""
     return cost[a, u] + cost[u, b] - cost[a, b]
@@ -61,28 +61,33 @@ def _scratch(cap):
 @njit(cache=True, nogil=True)
 def _copy_state(R, L, rc, wh, R2, L2, rc2, wh2):
     """Copy the state (R, L, rc, wh) into (R2, L2, rc2, wh2)."""
-    R2[:, :] = R
-    L2[:] = L
-    rc2[:] = rc
-    wh2[:] = wh
+    for k in range(R.shape[0]):
+        for i in range(R.shape[1]):
+            R2[k, i] = R[k, i]
+        L2[k] = L[k]
+        rc2[k] = rc[k]
+    for u in range(wh.size):
+        wh2[u] = wh[u]
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True)
 def _save(R, L, k, saved):
     """Copy route k into ``saved``; returns its length."""
     n = L[k]
-    saved[:n] = R[k, :n]
+    for i in range(n):
+        saved[i] = R[k, i]
     return n
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True)
 def _restore(R, L, k, saved, n):
     """Put back route k from ``saved`` (``n`` nodes, as :func:`_save` gave)."""
-    R[k, :n] = saved[:n]
+    for i in range(n):
+        R[k, i] = saved[i]
     L[k] = n
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True)
 def _splice(R, k, w, src, lo, hi):
     """Write src[lo:hi] into route k from position w on; returns the position after it."""
     for q in range(lo, hi):
@@ -91,7 +96,7 @@ def _splice(R, k, w, src, lo, hi):
     return w
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True)
 def _reverse(R, k, lo, hi):
     """Reverse R[k, lo..hi] (both included) in place."""
     while lo < hi:
@@ -419,7 +424,7 @@ def _two_opt_star(cost, budgets, R, L, rc, wh, f1, f2, s1, s2):
     return improved
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True)
 def _through(cost, R, f, k, i, a, p, q):
     """Cost of p -> R[k, i .. i+a-1] -> q (p -> q when a = 0), the chain's own arcs from the
     prefix sums ``f`` of route k."""
@@ -520,7 +525,7 @@ def _insert_instead(cost, p, nx, u, j, edges):
     return add, pos
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True)
 def _swap_cost(cost, R, rc, k, j, u, edges):
     """Route k with its visit j replaced by u at u's cheapest place (:func:`_insert_instead`):
     (cost of the route without visit j, cost u adds, u's index after the removal)."""
@@ -686,8 +691,9 @@ def _local_opt(cost, scores, budgets, wps, allowed_all, R, L, rc, wh, fw, bw, s1
                 ):
                     again = True
                 else:
-                    inter_len[:] = L
-                    inter_cost[:] = rc
+                    for k in range(L.size):
+                        inter_len[k] = L[k]
+                        inter_cost[k] = rc[k]
         if _insert_greedy(cost, scores, budgets, wps, allowed_all, R, L, rc, wh, 0.0, 1.0, dummy):
             continue
         if moves & 4 and _eject_insert(cost, scores, budgets, wps, R, L, rc, wh, s1, s2):
@@ -706,7 +712,7 @@ def _remove_node(R, L, wh, u):
     wh[u] = -1
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True)
 def _take(R, L, wh, removed, k, pos):
     """Remove the visit at ``pos`` of route k and mark it in ``removed``."""
     u = R[k, pos]
@@ -752,10 +758,12 @@ def _exchange_tails(R, L, wh, k1, k2, i, j):
         return False
     e1 = R[k1, L[k1] - 1]
     e2 = R[k2, L[k2] - 1]
-    R[k1, i:i + t2.size] = t2
+    for t in range(t2.size):
+        R[k1, i + t] = t2[t]
     R[k1, n1 - 1] = e1
     L[k1] = n1
-    R[k2, j:j + t1.size] = t1
+    for t in range(t1.size):
+        R[k2, j + t] = t1[t]
     R[k2, n2 - 1] = e2
     L[k2] = n2
     for u in t2:

@@ -32,7 +32,8 @@ def _pool_add(pool, pool_cost, hashes, keys, vclass, R, L, rc, k):
         if hashes[H + j] == h:
             if rc[k] < pool_cost[j] - _IMPROVE_EPS:
                 pool[j, 1] = L[k]
-                pool[j, 2 : 2 + L[k]] = R[k, : L[k]]
+                for i in range(L[k]):
+                    pool[j, 2 + i] = R[k, i]
                 pool_cost[j] = rc[k]
             return
         slot = (slot + 1) & mask
@@ -44,7 +45,8 @@ def _pool_add(pool, pool_cost, hashes, keys, vclass, R, L, rc, k):
     hashes[H + j] = h
     pool[j, 0] = c
     pool[j, 1] = L[k]
-    pool[j, 2 : 2 + L[k]] = R[k, : L[k]]
+    for i in range(L[k]):
+        pool[j, 2 + i] = R[k, i]
     pool_cost[j] = rc[k]
 
 
@@ -99,7 +101,8 @@ def _pack_routes(bits, col_score, col_cls, cls_count, lower, max_checks):
         if acc[d + 1] > best + 1e-9:
             best = acc[d + 1]
             best_cols[:] = -1
-            best_cols[: d + 1] = chosen[: d + 1]
+            for t in range(d + 1):
+                best_cols[t] = chosen[t]
         if d + 1 < depth_max:
             k = 0
             for q in range(p + 1, n_cand[d]):
