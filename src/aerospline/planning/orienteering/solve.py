@@ -230,8 +230,10 @@ def warm_up_kernels() -> None:
     starts), so that numba's compile or cache load of every kernel falls outside the limit."""
     pts = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
     cost = np.hypot(*(pts[:, None, :] - pts[None, :, :]).transpose(2, 0, 1))
+    # no time limit to speak of: a first compile takes longer than any default limit, and a
+    # search stopped by its clock before the ILS loop would leave the loop's kernels uncompiled
     solve_team_orienteering(cost, np.ones(4), [0, 0], [3, 3], [3.0, 3.0], max_iterations=20,
-                            workers=1)
+                            time_limit_s=3600.0, workers=1)
 
 
 def _stopping_criterion(stop, time_limit_s, max_iterations, stall_iterations):
