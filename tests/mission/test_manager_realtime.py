@@ -118,3 +118,19 @@ def test_a_plan_too_late_for_its_switch_is_redone_from_further_ahead(small, monk
     assert not any(e.data["late"] for e in retasked)
     # the redone plan's look-ahead follows the 1.5 s measured
     assert max(e.data["look_ahead_s"] for e in retasked) >= 1.25 * 1.5 * K
+
+
+def test_the_first_replan_look_ahead_follows_the_first_plan_time(small, monkeypatch):
+    # the first plan took 2 s (kernels loaded before it), the first re-plan 1.8 s: its
+    # look-ahead, estimated before any re-plan was timed, must cover it (no plan redone)
+    warmed = []
+    monkeypatch.setattr(manager, "warm_planner", lambda: warmed.append(len(warmed)) or 0.0)
+    res, fleet, calls = _fly(small, monkeypatch, lambda i: 2.0 if i == 0 else 1.8)
+    assert warmed == [0]  # the kernels are loaded before the first plan is timed
+    replans = [r for r in res.replans if r.trigger is not EventKind.PLANNED]
+    assert replans and len(calls) == 1 + len(replans)  # none redone
+    retasked = [e for e in res.events if e.kind == EventKind.RETASKED]
+    assert not any(e.data["late"] for e in retasked)
+    assert retasked[0].data["look_ahead_s"] >= 1.25 * 2.0 * K + DELIVERY_S - 1e-6
+    for sent_s, start_s in fleet.announced:
+        assert start_s - sent_s >= DELIVERY_S - 1e-9

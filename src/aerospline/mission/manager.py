@@ -253,6 +253,14 @@ class _Veh:
     seg_counter: int = 0
 
 
+def warm_planner() -> float:
+    """Compile or load the planner's numba kernels with their warm-ups (the spline fit and the
+    team search, :mod:`aerospline.warmup`), once per process; returns the seconds spent."""
+    from aerospline import warmup
+
+    return sum(warmup.warm(g) for g in ("spline", "team"))
+
+
 def _search_stopped(mp) -> bool:
     """Whether the team search of plan ``mp`` stopped at its time limit (its best so far)."""
     return bool(mp.stats.get("search_stopped_at_limit", False))
@@ -462,9 +470,14 @@ class _Flow:
         first = self.unresolved()[0] if self.unresolved() else None
         starts = {v.spec.id: mission_start_pose(v.spec, self.m) for v in self.vs}
         budgets = {v.spec.id: v.spec.time_budget_s for v in self.vs}
+        if real_time(self.fleet) is not None:
+            # load the planner's kernels first, so that the first plan's time is planning
+            # alone: it is the first re-plan's expected time (a re-plan is no larger a problem
+            # than the first plan: its vehicles, the locations left), on this machine as loaded
+            warm_planner()
         mp, secs, first = self.plan(first, starts, budgets, first=True)
         self.mark_unassigned(mp, first, 0.0)
-        self.rt_plan_s = min(secs, 1.0)  # the first plan also loads the kernels
+        self.rt_plan_s = secs
         for v in self.vs:
             ids = self.assign(v, mp, first, None)
             if v.path is not None:
