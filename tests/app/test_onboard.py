@@ -150,8 +150,10 @@ def test_companion_flies_the_pieces_and_coordinates(tmp_path):
     t_tr = np.array([float(r["time_s"]) for r in track])
     p_tr = np.array([(float(r["north_m"]), float(r["east_m"])) for r in track])
     end = starts[-1] + pieces[-1].length_m / speed
-    # coordination: the leader's commanded xi rate u = 1 - a E is 1 while it hears nobody and
-    # rises above 1 + 0.2 x 8 while uav2 reports 8 s ahead; its states reach the team link
+    # coordination: the leader's commanded xi rate u = 1 - a E - c (r - 1) is 1 while it hears
+    # nobody (r = 1) and
+    # rises above 1 + 0.2 x 8 while uav2 reports 8 s ahead (a = 0.8 /s); its states reach the
+    # team link
     assert len(states) > 50
     u_alone = [s.xi_rate for s in states if s.mission_time < T0 + 19.0]
     u_ahead = [s.xi_rate for s in states if T0 + 22.0 < s.mission_time < T0 + 44.0]

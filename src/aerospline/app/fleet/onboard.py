@@ -43,13 +43,14 @@ import numpy as np
 from aerospline.app.fleet.autopilot import quaternion_from_euler
 from aerospline.app.fleet.clock import MissionClock
 from aerospline.app.fleet.sensing import OnboardSensor, SensorSetup
-from aerospline.coordination.consensus import ConsensusGains, consensus_step
+from aerospline.coordination.consensus import TEAM_GAINS, ConsensusGains, consensus_step
 from aerospline.coordination.maps import (
     coordination_maps,
     coordination_state,
     desired_speed_at,
     nominal_length_at,
 )
+from aerospline.coordination.segments import TURN_BANK_FRACTION
 from aerospline.errors import InputError
 from aerospline.io.mavlink import Link, WirePiece, coordination_message, piece_from_message
 from aerospline.io.mavlink import generated as mavlink
@@ -61,6 +62,7 @@ from aerospline.sim.follower import (
     virtual_target_law,
 )
 from aerospline.sim.path import PathTable
+from aerospline.sim.simulate import TurnSpeedCap
 from aerospline.spline import Trajectory
 
 #: Component id of the companion (MAV_COMP_ID_ONBOARD_COMPUTER).
@@ -96,7 +98,13 @@ class OnboardSetup:
     seed: int = 0
     network_loss: float = 0.0  # the mission's network loss, on the team link (on top of loss)
     vt_gains: VirtualTargetGains = field(default_factory=VirtualTargetGains)
-    consensus_gains: ConsensusGains = field(default_factory=ConsensusGains)
+    #: the gains of ``aerospline run``'s team simulator (rate damping included)
+    consensus_gains: ConsensusGains = TEAM_GAINS
+    #: the simulator's turn speed cap: bank fraction f (None: no cap), the speed loop's lag (s)
+    #: and acceleration limit (m/s^2) it allows for (sim.simulate.SimConfig)
+    turn_bank_fraction: float | None = TURN_BANK_FRACTION
+    turn_look_ahead_s: float = 3.0
+    max_accel_mps2: float = 1.5
     sensor: SensorSetup | None = None  # None: no sensor on board (no target reports)
 
     def __post_init__(self) -> None:
@@ -236,6 +244,8 @@ class OnboardProgram:
         self.neighbours: dict[int, tuple[float, float]] = {}  # vehicle -> (xi, mission time)
         self.telemetry: dict[str, object] = {}
         self.telemetry_time_s = -math.inf
+        self._xi_prev = None  # (path key, mission time, xi) at the last coordination tick
+        self._cap = None  # (path table, its TurnSpeedCap)
         self.late_max_s = 0.0
         self.late_ticks = 0
         self.ticks = 0
@@ -413,6 +423,13 @@ class OnboardProgram:
         i, n = s.vehicle_index, s.n_vehicles
         xi_local = float(coordination_state(plan.maps, np.array([self.ell_m]))[0])
         self.xi_s = plan.t0_s + xi_local
+        # own xi rate since the last coordination tick on this path (1 on a new path): the
+        # team gains damp it, as the simulator's consensus does
+        prev = self._xi_prev
+        rate = 1.0
+        if prev is not None and prev[0] == self._ell_key and t > prev[1] + 1e-9:
+            rate = (self.xi_s - prev[2]) / (t - prev[1])
+        self._xi_prev = (self._ell_key, t, self.xi_s)
         v_d = float(desired_speed_at(plan.maps, np.array([xi_local]))[0])
         xi = np.full(n, self.xi_s)
         est = np.full((n, n), np.nan)
@@ -426,7 +443,9 @@ class OnboardProgram:
                               np.full(n, psi_e), np.full(n, course), 1.0 / s.network_rate_hz,
                               s.consensus_gains, min_speed_mps=af.min_speed_mps,
                               max_speed_mps=af.max_speed_mps, k_l_per_s=s.vt_gains.k_l_per_s,
-                              wind_ne_mps=np.asarray(s.wind_mean_ne_mps, dtype=float))
+                              wind_ne_mps=np.asarray(s.wind_mean_ne_mps, dtype=float),
+                              ground_speed_max_mps=np.full(n, self._ground_speed_cap()),
+                              rate=np.full(n, rate))
         self.chi = float(step.chi[i])
         self.u = float(step.u[i])
         self.speed_cmd_mps = float(step.speed_command_mps[i])
@@ -438,6 +457,22 @@ class OnboardProgram:
                                                   mission_time_s=t, xi_s=self.xi_s,
                                                   xi_rate=float(step.u[i])))
         self.counts["states_sent"] += 1
+
+    def _ground_speed_cap(self) -> float:
+        """The largest ground speed for the turns ahead of the virtual target, m/s (the team
+        simulator's cap, :class:`aerospline.sim.simulate.TurnSpeedCap`, on this path): catching
+        up never asks for a speed the next turn cannot be flown at within the bank limit."""
+        s, plan = self.setup, self.plan
+        if s.turn_bank_fraction is None:
+            return math.inf
+        if self._cap is None or self._cap[0] is not plan.table:
+            af = s.airframe
+            self._cap = (plan.table, TurnSpeedCap(
+                plan.table, [af.max_bank_rad], [af.max_speed_mps],
+                fraction=s.turn_bank_fraction, look_ahead_s=s.turn_look_ahead_s,
+                max_accel_mps2=s.max_accel_mps2,
+                wind_speed_mps=float(np.hypot(*s.wind_mean_ne_mps))))
+        return float(self._cap[1](np.array([self.ell_m]))[0])
 
     def _heartbeat(self) -> None:
         """HEARTBEAT (onboard controller) to the autopilot and the ground, 1 Hz wall clock:
