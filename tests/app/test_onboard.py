@@ -150,14 +150,21 @@ def test_companion_flies_the_pieces_and_coordinates(tmp_path):
     t_tr = np.array([float(r["time_s"]) for r in track])
     p_tr = np.array([(float(r["north_m"]), float(r["east_m"])) for r in track])
     end = starts[-1] + pieces[-1].length_m / speed
-    # coordination: the leader's commanded xi rate u = 1 - a E - c (r - 1) is 1 while it hears
-    # nobody (r = 1) and
-    # rises above 1 + 0.2 x 8 while uav2 reports 8 s ahead (a = 0.8 /s); its states reach the
+    # coordination: the leader's commanded xi rate u = 1 - a E - c (r - 1), r its own xi rate
+    # since its last state (the team gains of run, a = 0.8 /s, c = 1.5): without a neighbour
+    # E = 0, and while uav2 reports 8 s ahead u rises above 1 + 0.2 x 8; its states reach the
     # team link
+    from aerospline.coordination.consensus import TEAM_GAINS
+
     assert len(states) > 50
-    u_alone = [s.xi_rate for s in states if s.mission_time < T0 + 19.0]
+    pairs = [(a, b) for a, b in zip(states[:-1], states[1:], strict=True)
+             if abs(b.mission_time - a.mission_time - 0.2) < 1e-6]
+    alone = [(a, b) for a, b in pairs if b.mission_time < T0 + 19.0]
+    assert len(alone) > 20
+    for a, b in alone:
+        r = (b.xi - a.xi) / (b.mission_time - a.mission_time)
+        assert b.xi_rate == pytest.approx(1.0 - TEAM_GAINS.rate_damping * (r - 1.0), abs=2e-3)
     u_ahead = [s.xi_rate for s in states if T0 + 22.0 < s.mission_time < T0 + 44.0]
-    assert u_alone and all(u == pytest.approx(1.0) for u in u_alone)
     assert u_ahead and min(u_ahead) > 1.0 + 0.2 * 8.0 - 0.05
     assert all(s.vehicle == 0 and s.phase == 1 for s in states)
     xi = np.array([s.xi for s in states])
