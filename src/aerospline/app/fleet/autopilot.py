@@ -50,6 +50,7 @@ from typing import Protocol
 import numpy as np
 
 from aerospline.app.fleet.clock import MissionClock
+from aerospline.app.fleet.profiling import profiled
 from aerospline.errors import InputError
 from aerospline.io.geodesy import ne_to_geodetic
 from aerospline.io.mavlink import Link, write_link_json
@@ -537,6 +538,10 @@ class AutopilotProgram:
 
     def run(self) -> dict:
         """Fly until the duration (mission s) is reached or :meth:`stop` is called."""
+        with profiled(self.setup.out_dir, f"{self.setup.vehicle_id}_autopilot"):
+            return self._run()
+
+    def _run(self) -> dict:
         s, a = self.setup, self.aircraft
         clock = s.clock
         a.step_index = max(0, math.floor(clock.now() / a.dt_s))

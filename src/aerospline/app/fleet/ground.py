@@ -169,6 +169,8 @@ class LinkFleet:
         self._pending: dict[tuple[str, int, int], list] = {}  # (vid, phase, k) -> [msg,..]
         self._wire: dict[str, list] = {vid: [] for vid in self.ids}  # (piece, bytes) sent
         self._next_hb = 0.0
+        self._first_hb_s: float | None = None  # mission time of the first heartbeats sent
+        self._answered: dict[str, tuple[int, float]] = {}  # vid -> (request id, monotonic s)
         self.counts = {"pieces_sent": 0, "pieces_resent": 0, "pieces_acked": 0,
                        "requests_answered": 0, "states_heard": 0, "positions_heard": 0,
                        "reports_heard": 0, "reports_duplicate": 0, "reports_invalid": 0,
@@ -470,7 +472,10 @@ class LinkFleet:
             tl = self.tel[vid]
             if vid in self.lost:
                 continue
-            silent = now - tl.heard_s if tl.pos_t else now - _NEVER_HEARD_S
+            # never heard: counted from the first heartbeats (an autopilot talks to the ground
+            # once it hears them), not from mission time 0, which a slow first plan may pass
+            asked = max(0.0, self._first_hb_s if self._first_hb_s is not None else now)
+            silent = now - tl.heard_s if tl.pos_t else now - asked - _NEVER_HEARD_S
             if silent > self.lost_after_s:
                 self.lost[vid] = max(tl.last_s(), 0.0)
                 continue
@@ -487,6 +492,8 @@ class LinkFleet:
         now = time.monotonic()
         if now >= self._next_hb:
             self._next_hb = now + 1.0
+            if self._first_hb_s is None:
+                self._first_hb_s = self.clock.now()
             hb = mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_GCS,
                                                    mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
                                                    mavlink.MAV_STATE_ACTIVE, 3)
@@ -526,7 +533,7 @@ class LinkFleet:
         elif kind == "AS_TARGET_REPORT":
             self._report(vid, ln, msg)
         elif kind == "AS_PIECES_REQUEST" and self.orders is not None and \
-                vid in self.orders.vehicle_ids:
+                vid in self.orders.vehicle_ids and self._fresh_request(vid, msg.request_id):
             i = self.orders.vehicle_ids.index(vid)
             pieces = self._pieces(i)
             ends = [pieces[k + 1][1] if k + 1 < len(pieces) else math.inf
@@ -571,6 +578,18 @@ class LinkFleet:
         self.reports.append(rep)
         self._reports_new.append(rep)
         self.counts["reports_heard"] += 1
+
+    def _fresh_request(self, vid: str, request_id: int) -> bool:
+        """A pieces request to answer: a new request id of the vehicle, or one answered more
+        than a resend period ago (the answer's re-task may have been lost; its pieces are
+        resent until acknowledged). Requests that waited while the ground was busy (planning)
+        are answered once, not once each."""
+        now = time.monotonic()
+        last = self._answered.get(vid)
+        if last is not None and last[0] == request_id and now - last[1] < _RESEND_WALL_S:
+            return False
+        self._answered[vid] = (request_id, now)
+        return True
 
     def _telemetry(self, vid: str, msg, kind: str) -> None:
         tl = self.tel[vid]

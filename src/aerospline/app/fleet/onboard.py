@@ -42,6 +42,7 @@ import numpy as np
 
 from aerospline.app.fleet.autopilot import quaternion_from_euler
 from aerospline.app.fleet.clock import MissionClock
+from aerospline.app.fleet.profiling import profiled
 from aerospline.app.fleet.sensing import OnboardSensor, SensorSetup
 from aerospline.coordination.consensus import TEAM_GAINS, ConsensusGains, consensus_step
 from aerospline.coordination.maps import (
@@ -69,6 +70,7 @@ from aerospline.spline import Trajectory
 COMPONENT_ID = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER
 _STALE_S = 2.0
 _TELEMETRY_STALE_S = 1.0
+_REQUEST_WALL_S = 1.0  # least wall time between two pieces requests
 
 
 @dataclass(frozen=True)
@@ -495,13 +497,20 @@ class OnboardProgram:
             self._request_id = 1 + int(time.time() * 1000) % 0xFFFE  # differs after a restart
         self.ground_link.send(mavlink.MAVLink_as_pieces_request_message(
             max(t, 0.0), self.setup.vehicle_index, self._request_id))
-        self._next_request_s = t + 1.0
+        # again after a mission second, and at least a wall second: at a large time scale a
+        # ground busy planning would otherwise find dozens of requests waiting, each answered
+        # with every piece
+        self._next_request_s = t + max(1.0, self.setup.clock.time_scale * _REQUEST_WALL_S)
 
     # -- loop -------------------------------------------------------------------------------
     def stop(self, *_args) -> None:
         self._stop = True
 
     def run(self) -> dict:
+        with profiled(self.setup.out_dir, f"{self.setup.vehicle_id}_onboard"):
+            return self._run()
+
+    def _run(self) -> dict:
         s = self.setup
         clock = s.clock
         dt = 1.0 / s.tick_hz

@@ -1,0 +1,86 @@
+"""The ground and the companion at a large time scale, in process: what a ground busy
+planning for wall seconds (hundreds of mission seconds at K = 20) must not turn into."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import pytest
+
+pytest.importorskip("pymavlink")
+
+from aerospline.app.fleet.clock import MissionClock  # noqa: E402
+from aerospline.app.fleet.ground import LinkFleet, default_vehicle_links  # noqa: E402
+from aerospline.app.fleet.onboard import OnboardProgram, OnboardSetup  # noqa: E402
+from aerospline.io.mission_file import default_mission  # noqa: E402
+from tests.app._fleet import KEY, free_base  # noqa: E402
+
+K = 20.0
+
+
+class StoppedClock:
+    """Mission time set by the test."""
+
+    time_scale = K
+
+    def __init__(self, t: float) -> None:
+        self.t = t
+
+    def now(self) -> float:
+        return self.t
+
+
+def _ground(clock):
+    mission = default_mission()
+    ids = [v.id for v in mission.vehicles]
+    links = dict(zip(ids, default_vehicle_links(len(ids), free_base(len(ids))), strict=True))
+    fleet = LinkFleet(mission, clock=clock, key=KEY, vehicles=links)
+    fleet.orders = SimpleNamespace(vehicle_ids=ids)  # only the ids are needed here
+    return fleet
+
+
+def test_a_slow_first_plan_does_not_lose_the_aircraft_never_asked():
+    # the first plan ended at mission time 200 (10 wall s at K = 20): the autopilots have not
+    # heard the ground's heartbeats yet, so they have sent it nothing; that is no loss
+    clock = StoppedClock(200.0)
+    fleet = _ground(clock)
+    try:
+        fleet.service(0.0)  # the first heartbeats go out now
+        assert fleet._available() <= 200.0 and fleet.lost == {}  # noqa: SLF001
+        clock.t = 200.0 + 59.0 + 10.0  # silent since they were asked: not yet lost
+        fleet._available()  # noqa: SLF001
+        assert fleet.lost == {}
+        clock.t = 200.0 + 60.0 + 10.5  # silent 60 s past the first heartbeats + 10 s: lost
+        fleet._available()  # noqa: SLF001
+        assert set(fleet.lost) == {"uav1", "uav2"}
+    finally:
+        fleet.close()
+
+
+def test_requests_that_waited_are_answered_once():
+    fleet = _ground(StoppedClock(0.0))
+    try:
+        # thirty requests of one companion waited while the ground planned: one answer
+        answers = [fleet._fresh_request("uav1", 77) for _ in range(30)]  # noqa: SLF001
+        assert answers.count(True) == 1 and answers[0]
+        assert fleet._fresh_request("uav1", 78)  # a restarted companion: a new request id
+        assert fleet._fresh_request("uav2", 77)  # another vehicle
+    finally:
+        fleet.close()
+
+
+def test_companion_asks_for_its_pieces_once_a_wall_second_at_a_large_time_scale(tmp_path):
+    af = default_mission().vehicles[0].airframe
+    setup = OnboardSetup(
+        vehicle_id="uav1", vehicle_index=0, n_vehicles=2, system_id=1, airframe=af,
+        wind_mean_ne_mps=(0.0, 0.0), network_rate_hz=5.0, clock=MissionClock(0.0, K),
+        key=KEY, autopilot=("127.0.0.1", 9), ground_listen=("127.0.0.1", 0),
+        ground=("127.0.0.1", 9), coord_listen=("127.0.0.1", 0), coord_peers=(),
+        out_dir=tmp_path)
+    prog = OnboardProgram(setup)
+    try:
+        for k in range(2 * int(K)):  # 40 ticks of one mission second: 2 wall s
+            prog._request_pieces(float(k))  # noqa: SLF001
+        assert prog.ground_link.counters.sent_packets == 2
+    finally:
+        prog.close()
