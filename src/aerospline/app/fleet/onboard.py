@@ -44,11 +44,15 @@ from aerospline.app.fleet.autopilot import quaternion_from_euler
 from aerospline.app.fleet.clock import MissionClock
 from aerospline.app.fleet.profiling import profiled
 from aerospline.app.fleet.sensing import OnboardSensor, SensorSetup
-from aerospline.coordination.consensus import TEAM_GAINS, ConsensusGains, consensus_step
+from aerospline.coordination import _kernels as _ck
+from aerospline.coordination.consensus import (
+    TEAM_GAINS,
+    ConsensusGains,
+    disagreement,
+    rate_command,
+)
 from aerospline.coordination.maps import (
     coordination_maps,
-    coordination_state,
-    desired_speed_at,
     nominal_length_at,
 )
 from aerospline.coordination.segments import TURN_BANK_FRACTION
@@ -56,12 +60,8 @@ from aerospline.errors import InputError
 from aerospline.io.mavlink import Link, WirePiece, coordination_message, piece_from_message
 from aerospline.io.mavlink import generated as mavlink
 from aerospline.model.airframe import Airframe
-from aerospline.sim.follower import (
-    VirtualTargetGains,
-    bank_command,
-    path_errors,
-    virtual_target_law,
-)
+from aerospline.sim import _kernels as laws
+from aerospline.sim.follower import VirtualTargetGains, vt_gains_args
 from aerospline.sim.path import PathTable
 from aerospline.sim.simulate import TurnSpeedCap
 from aerospline.spline import Trajectory
@@ -188,6 +188,7 @@ class FlightPlan:
                              f"got {starts}")
         self.table = PathTable.from_trajectories([traj])
         self.maps = coordination_maps([lengths], durs)
+        self.map_args = _ck.as_map_args(self.maps)
         self.t0_s = starts[0]
         self.first_segment = first
         return True
@@ -247,6 +248,7 @@ class OnboardProgram:
         self.telemetry: dict[str, object] = {}
         self.telemetry_time_s = -math.inf
         self._xi_prev = None  # (path key, mission time, xi) at the last coordination tick
+        self._vt_args = vt_gains_args(s.vt_gains)
         self._cap = None  # (path table, its TurnSpeedCap)
         self.late_max_s = 0.0
         self.late_ticks = 0
@@ -344,9 +346,7 @@ class OnboardProgram:
         att = self.telemetry.get("ATTITUDE")
         if pos is None or att is None:
             return None
-        p = np.array([pos.x, pos.y])
-        v = np.array([pos.vx, pos.vy])
-        return p, v, float(att.yaw)
+        return (pos.x, pos.y), (pos.vx, pos.vy), float(att.yaw)
 
     def _acquire(self, pos: np.ndarray, t: float) -> float:
         """Arc length of the path point nearest ``pos`` within 500 m of the nominal progress."""
@@ -397,18 +397,25 @@ class OnboardProgram:
         if self.ell_m is None or key != getattr(self, "_ell_key", None):
             same = getattr(self, "_ell_key", (None,))[:3] == key[:3]
             if self.ell_m is None or not same:
-                self.ell_m = self._acquire(pos, t)
+                self.ell_m = self._acquire(np.asarray(pos, dtype=float), t)
             self._ell_key = key
-        vg = float(np.hypot(*vel))
+        vg = math.hypot(vel[0], vel[1])
         course = math.atan2(vel[1], vel[0]) if vg > 1.0 else heading
-        ref, psi_t, kappa = plan.table.evaluate(np.array([self.ell_m]))
-        x_f, y_f, psi_e = path_errors(pos[None, :], np.array([course]), ref, psi_t)
-        l_dot, r_c = virtual_target_law(x_f, y_f, psi_e, kappa, vg, s.vt_gains)
-        phi_c = float(bank_command(r_c, vg, course, heading, s.airframe.max_bank_rad)[0])
+        # the simulator's guidance (sim._kernels.guide, virtual target), scalar kernels
+        tab = plan.table
+        r_n, r_e, psi_t, kappa = laws.path_eval(0, self.ell_m, tab.spacing_m, tab.length_m,
+                                                 tab.offset, tab.count, tab.pos_ne_m,
+                                                 tab.psi_rad, tab.kappa_per_m)
+        c, sn = math.cos(psi_t), math.sin(psi_t)
+        d_n, d_e = pos[0] - r_n, pos[1] - r_e
+        x_f, y_f = c * d_n + sn * d_e, -sn * d_n + c * d_e
+        psi_e = laws.wrap(course - psi_t)
+        l_dot, r_c = laws.vt_law(x_f, y_f, psi_e, kappa, vg, *self._vt_args)
+        phi_c = laws.bank_from_course_rate(r_c, vg, course, heading, s.airframe.max_bank_rad)
         self._send_bank(t, phi_c)
         if coordinate:
-            self._coordinate(t, float(x_f[0]), float(psi_e[0]), course)
-        self.ell_m = min(max(self.ell_m + float(l_dot[0]) * dt, 0.0), plan.length_m)
+            self._coordinate(t, x_f, psi_e, course)
+        self.ell_m = min(max(self.ell_m + l_dot * dt, 0.0), plan.length_m)
         self._check_confirm(t, pos)
         if self.ell_m >= plan.length_m - 1e-6 and plan.complete:
             self.finished = True  # stop commanding: the autopilot loiters at the end
@@ -423,7 +430,11 @@ class OnboardProgram:
     def _coordinate(self, t: float, x_f: float, psi_e: float, course: float) -> None:
         s, plan = self.setup, self.plan
         i, n = s.vehicle_index, s.n_vehicles
-        xi_local = float(coordination_state(plan.maps, np.array([self.ell_m]))[0])
+        # the simulator's compiled consensus tick (coordination._kernels), row i of the team's
+        cum, start, speed, n_seg = plan.map_args
+        out = np.empty(1)
+        _ck.coordination_state(cum, start, speed, n_seg, np.array([self.ell_m]), out)
+        xi_local = float(out[0])
         self.xi_s = plan.t0_s + xi_local
         # own xi rate since the last coordination tick on this path (1 on a new path): the
         # team gains damp it, as the simulator's consensus does
@@ -432,32 +443,36 @@ class OnboardProgram:
         if prev is not None and prev[0] == self._ell_key and t > prev[1] + 1e-9:
             rate = (self.xi_s - prev[2]) / (t - prev[1])
         self._xi_prev = (self._ell_key, t, self.xi_s)
-        v_d = float(desired_speed_at(plan.maps, np.array([xi_local]))[0])
+        _ck.desired_speed(start, speed, n_seg, np.array([xi_local]), out)
+        v_d = float(out[0])
         xi = np.full(n, self.xi_s)
         est = np.full((n, n), np.nan)
         for j, (xj, tj) in self.neighbours.items():
             if t - tj <= _STALE_S:
                 est[i, j] = xj + (t - tj)
-        chi = np.full(n, self.chi)
         leader = np.arange(n) == s.leader_index
-        af = s.airframe
-        step = consensus_step(xi, est, chi, leader, np.full(n, v_d), np.full(n, x_f),
-                              np.full(n, psi_e), np.full(n, course), 1.0 / s.network_rate_hz,
-                              s.consensus_gains, min_speed_mps=af.min_speed_mps,
-                              max_speed_mps=af.max_speed_mps, k_l_per_s=s.vt_gains.k_l_per_s,
-                              wind_ne_mps=np.asarray(s.wind_mean_ne_mps, dtype=float),
-                              ground_speed_max_mps=np.full(n, self._ground_speed_cap()),
-                              rate=np.full(n, rate))
-        self.chi = float(step.chi[i])
-        self.u = float(step.u[i])
-        self.speed_cmd_mps = float(step.speed_command_mps[i])
+        af, g = s.airframe, s.consensus_gains
+        v_c, chi, heard = np.empty(n), np.empty(n), np.empty(n, np.int64)
+        _ck.consensus_tick(xi, est, np.full(n, self.chi), leader, np.full(n, v_d),
+                           np.full(n, x_f), np.full(n, psi_e), np.full(n, course),
+                           1.0 / s.network_rate_hz, g.a_per_s, g.b_per_s2,
+                           g.acquisition_angle_rad, np.full(n, af.min_speed_mps),
+                           np.full(n, af.max_speed_mps), s.vt_gains.k_l_per_s,
+                           float(s.wind_mean_ne_mps[0]), float(s.wind_mean_ne_mps[1]),
+                           np.full(n, self._ground_speed_cap()), np.full(n, rate),
+                           g.rate_damping, v_c, chi, heard)
+        e, _count = disagreement(xi[i:i + 1], est[i:i + 1])
+        self.u = float(rate_command(np.array([self.chi]), e, leader[i:i + 1], g,
+                                    np.array([rate]))[0])
+        self.chi = float(chi[i])
+        self.speed_cmd_mps = float(v_c[i])
         self.ap_link.send(mavlink.MAVLink_command_long_message(
             s.system_id, mavlink.MAV_COMP_ID_AUTOPILOT1, mavlink.MAV_CMD_DO_CHANGE_SPEED, 0,
             0, self.speed_cmd_mps, -1, 0, 0, 0, 0))
         self.counts["speed_commands"] += 1
         self.coord_link.send(coordination_message(vehicle=i, phase=max(plan.phase, 0),
                                                   mission_time_s=t, xi_s=self.xi_s,
-                                                  xi_rate=float(step.u[i])))
+                                                  xi_rate=self.u))
         self.counts["states_sent"] += 1
 
     def _ground_speed_cap(self) -> float:
