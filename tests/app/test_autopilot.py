@@ -178,3 +178,22 @@ def test_bad_input_is_one_line_and_exit_2(argv, first, capsys, tmp_path):
     assert main(["autopilot", *argv, "-o", str(tmp_path), "--duration", "0.1"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and first in err[0]
+
+
+def test_planar_model_steps_eqs_1_5_with_the_roll_loop():
+    # the model's scalar kernels are the array laws: roll_loop then rk4_step, step by step
+    from aerospline.model.dynamics import rk4_step
+    from aerospline.sim.follower import RollLoopGains, roll_loop
+    from aerospline.sim.simulate import WindModel
+
+    af = airframe_preset("rascal")
+    x0 = [0.0, 0.0, 0.3, 100.0, -50.0]
+    model = PlanarModel(af, x0, af.speed_mps, wind=WindModel(mean_ne_mps=(2.0, -3.0)))
+    x = np.array(x0, dtype=float)
+    for k in range(200):
+        phi_c = 0.4 * math.sin(0.05 * k)
+        da = float(roll_loop(phi_c, x[1], x[0], af, RollLoopGains()))
+        x = rk4_step(x, da, model.dt_s, af, speed_mps=af.speed_mps, wind_ne_mps=(2.0, -3.0))
+        st = model.step(phi_c, af.speed_mps)
+    assert np.allclose([st.p_radps, st.phi_rad, st.psi_rad, *st.pos_ne_m], x, rtol=0,
+                       atol=1e-9)

@@ -116,3 +116,22 @@ def test_round_trip_geodetic_local_geodetic(dlat, dlon, alt):
     lat2, lon2 = ne_to_geodetic(ne, ORIGIN, altitude_m=alt)
     assert float(lat2) == pytest.approx(lat, abs=1e-10)
     assert float(lon2) == pytest.approx(lon, abs=1e-10)
+
+
+def test_point_to_geodetic_agrees_with_the_array_conversion():
+    # the autopilot's per-report conversion: the same points to well below a millimetre
+    # (1e-9 deg is 0.1 mm), from the origin out to 20 km, at two planning altitudes
+    from aerospline.io.geodesy import PointToGeodetic
+
+    o = origin_from_deg(35.76, -120.80, 50.0)
+    rng = np.random.default_rng(3)
+    pts = np.vstack([[0.0, 0.0], rng.uniform(-20000.0, 20000.0, (200, 2))])
+    for alt in (0.0, 120.0):
+        lat, lon = ne_to_geodetic(pts, o, altitude_m=alt)
+        one = PointToGeodetic(o, altitude_m=alt)
+        got = np.array([one(n, e) for n, e in pts])
+        assert np.max(np.abs(got[:, 0] - lat)) < 1e-9
+        assert np.max(np.abs(got[:, 1] - lon)) < 1e-9
+        # and back: the local frame again to a millimetre
+        back = geodetic_to_ne(got[:, 0], got[:, 1], o, altitude_m=alt)
+        assert np.max(np.abs(back - pts)) < 1e-3

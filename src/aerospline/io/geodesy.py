@@ -19,7 +19,8 @@ import pymap3d
 from aerospline.errors import InputError
 from aerospline.mission.spec import GeoOrigin
 
-__all__ = ["geodetic_to_ne", "ne_to_geodetic", "origin_from_deg", "origin_to_deg"]
+__all__ = ["PointToGeodetic", "geodetic_to_ne", "ne_to_geodetic", "origin_from_deg",
+           "origin_to_deg"]
 
 
 def origin_from_deg(lat_deg: float, lon_deg: float, height_m: float = 0.0) -> GeoOrigin:
@@ -121,3 +122,72 @@ def ne_to_geodetic(pos_ne_m, origin: GeoOrigin, *, altitude_m: float = 0.0,
         d = d + (np.asarray(h) - h0)
     lat, lon, _ = pymap3d.ned2geodetic(n, e, d, lat0, lon0, h0, deg=True)
     return np.asarray(lat, dtype=float), np.asarray(lon, dtype=float)
+
+
+# WGS-84
+_A_M = 6378137.0
+_F = 1.0 / 298.257223563
+_E2 = _F * (2.0 - _F)
+
+
+class PointToGeodetic:
+    """:func:`ne_to_geodetic` for one point at a time, in plain floats: for a loop that reports
+    positions many times a second (the autopilot's GLOBAL_POSITION_INT), where pymap3d's array
+    code costs milliseconds per call.
+
+    The same solution: the local point is taken in the NED frame at the raised origin, the
+    down component solved for by the same fixed-point steps so the point lies at the planning
+    height; NED -> ECEF is the rotation of the tangent frame, ECEF -> geodetic Bowring's
+    iteration (run until the latitude changes by less than 1e-13 rad, about 1 um). Agrees with
+    :func:`ne_to_geodetic` to well below a millimetre (tests).
+
+    >>> o = origin_from_deg(35.76, -120.80)
+    >>> lat, lon = PointToGeodetic(o)(0.0, 0.0)
+    >>> round(lat, 9), round(lon, 9)
+    (35.76, -120.8)
+    """
+
+    def __init__(self, origin: GeoOrigin, *, altitude_m: float = 0.0,
+                 iterations: int = 3) -> None:
+        lat0, lon0 = origin.lat_rad, origin.lon_rad
+        self.h0_m = origin.height_m + float(altitude_m)
+        self.iterations = max(1, int(iterations))
+        sl, cl, so, co = math.sin(lat0), math.cos(lat0), math.sin(lon0), math.cos(lon0)
+        n0 = _A_M / math.sqrt(1.0 - _E2 * sl * sl)
+        self._x0 = ((n0 + self.h0_m) * cl * co, (n0 + self.h0_m) * cl * so,
+                    (n0 * (1.0 - _E2) + self.h0_m) * sl)
+        self._rot = (sl, cl, so, co)
+
+    def _geodetic(self, n: float, e: float, d: float) -> tuple[float, float, float]:
+        sl, cl, so, co = self._rot
+        x = self._x0[0] - sl * co * n - so * e - cl * co * d
+        y = self._x0[1] - sl * so * n + co * e - cl * so * d
+        z = self._x0[2] + cl * n - sl * d
+        lon = math.atan2(y, x)
+        p = math.hypot(x, y)
+        lat = math.atan2(z, p * (1.0 - _E2))
+        h = 0.0
+        for _ in range(10):
+            s = math.sin(lat)
+            nn = _A_M / math.sqrt(1.0 - _E2 * s * s)
+            h = p / math.cos(lat) - nn
+            new = math.atan2(z, p * (1.0 - _E2 * nn / (nn + h)))
+            done = abs(new - lat) < 1e-13
+            lat = new
+            if done:
+                break
+        s = math.sin(lat)
+        h = p / math.cos(lat) - _A_M / math.sqrt(1.0 - _E2 * s * s)
+        return lat, lon, h
+
+    def __call__(self, north_m: float, east_m: float) -> tuple[float, float]:
+        """``(lat_deg, lon_deg)`` of the local point (``north_m``, ``east_m``)."""
+        n, e = float(north_m), float(east_m)
+        if not (math.isfinite(n) and math.isfinite(e)):
+            raise InputError(f"pos_ne_m: must be finite, got {[n, e]}")
+        d = 0.0
+        for _ in range(self.iterations):
+            _lat, _lon, h = self._geodetic(n, e, d)
+            d += h - self.h0_m
+        lat, lon, _h = self._geodetic(n, e, d)
+        return math.degrees(lat), math.degrees(lon)

@@ -6,8 +6,10 @@ The guided-mode logic (:class:`GuidedAircraft`) flies an aircraft model through 
 Gauss-Markov gusts:
 
 - :class:`PlanarModel` (``--aircraft model``, default): the planar model of Eqs. 1-5
-  (:func:`aerospline.model.dynamics.rk4_step`) with the second-order roll loop of
-  :func:`aerospline.sim.follower.roll_loop` (bank command -> aileron, Eq. 1) and a
+  (RK4, the scalar twin of :func:`aerospline.model.dynamics.rk4_step` that the team simulator
+  steps, ``sim._kernels.rk4``) with the second-order roll loop of
+  :func:`aerospline.sim.follower.roll_loop` (bank command -> aileron, Eq. 1; its kernel
+  ``sim._kernels.roll_aileron``) and a
   first-order, rate-limited airspeed loop (the speed loop of the team simulator), at the
   mission's constant altitude;
 - :class:`aerospline.sim.jsbsim_backend.JSBSimFlight` (``--aircraft jsbsim``): JSBSim's 6-DOF
@@ -52,19 +54,18 @@ import numpy as np
 from aerospline.app.fleet.clock import MissionClock
 from aerospline.app.fleet.profiling import profiled
 from aerospline.errors import InputError
-from aerospline.io.geodesy import ne_to_geodetic
+from aerospline.io.geodesy import PointToGeodetic
 from aerospline.io.mavlink import Link, write_link_json
 from aerospline.io.mavlink import generated as mavlink
 from aerospline.mission.spec import GeoOrigin
 from aerospline.model.airframe import Airframe
-from aerospline.model.dynamics import rk4_step
+from aerospline.sim import _kernels as laws
 from aerospline.sim.autopilot import AircraftState
 from aerospline.sim.follower import (
     RollLoopGains,
     VirtualTargetGains,
     bank_command,
     path_errors,
-    roll_loop,
     virtual_target_law,
 )
 from aerospline.sim.simulate import WindModel
@@ -153,6 +154,14 @@ class PlanarModel:
         self._decay = math.exp(-self.dt_s / self.wind.gust_time_constant_s)
         self._kick = self.wind.gust_std_mps * math.sqrt(1.0 - self._decay**2)
         self._t = 0.0
+        # the simulator's scalar kernels (sim._kernels: roll_aileron, rk4) on a (1, 5) state
+        g, af = self.roll_gains, airframe
+        self._roll_args = (g.omega_radps, g.zeta, af.roll_damping_per_s, af.roll_control_per_s,
+                           af.max_aileron_radps, af.max_bank_rad,
+                           *laws.envelope_rates(af.roll_time_constant_s,
+                                                af.max_roll_rate_radps, g.omega_radps))
+        self._x2 = self.x.reshape(1, 5)
+        self.x = self._x2[0]
         self.state = self._state()
 
     @property
@@ -172,10 +181,11 @@ class PlanarModel:
 
     def step(self, bank_cmd_rad: float, airspeed_cmd_mps: float) -> AircraftState:
         dt, af = self.dt_s, self.airframe
-        aileron = float(roll_loop(bank_cmd_rad, self.x[1], self.x[0], af, self.roll_gains))
+        aileron = laws.roll_aileron(float(bank_cmd_rad), float(self.x[1]), float(self.x[0]),
+                                    *self._roll_args)
         w = self.wind_now_ne_mps
-        self.x = rk4_step(self.x, aileron, dt, af, speed_mps=self.airspeed_mps,
-                          wind_ne_mps=(float(w[0]), float(w[1])))
+        laws.rk4(self._x2, 0, aileron, self.airspeed_mps, af.roll_damping_per_s,
+                 af.roll_control_per_s, float(w[0]), float(w[1]), dt)
         dv = (airspeed_cmd_mps - self.airspeed_mps) / self.speed_time_constant_s
         dv = min(max(dv, -self.max_accel_mps2), self.max_accel_mps2)
         self.airspeed_mps += dv * dt
@@ -411,6 +421,7 @@ class AutopilotProgram:
             "vfr_hud": _Schedule(1.0 / s.rates.vfr_hud_hz),
         }
         self._next_heartbeat_wall = 0.0
+        self._geo = None  # (altitude, its PointToGeodetic): JSBSim's altitude varies
         self._stop = False
         self.late_max_s = 0.0
         s.out_dir.mkdir(parents=True, exist_ok=True)
@@ -441,7 +452,9 @@ class AutopilotProgram:
         a, s = self.aircraft, self.setup
         st = a.pose
         alt = float(st.altitude_m)
-        lat, lon = ne_to_geodetic(st.pos_ne_m, s.origin, altitude_m=alt)
+        if self._geo is None or self._geo[0] != alt:
+            self._geo = (alt, PointToGeodetic(s.origin, altitude_m=alt))
+        lat, lon = self._geo[1](st.pos_ne_m[0], st.pos_ne_m[1])
         vel = a.ground_velocity_ne_mps
         hdg = int(round(math.degrees(st.psi_rad) * 100.0)) % 36000
         amsl_mm = int(round((s.origin.height_m + alt) * 1000.0))
