@@ -84,3 +84,33 @@ def test_companion_asks_for_its_pieces_once_a_wall_second_at_a_large_time_scale(
         assert prog.ground_link.counters.sent_packets == 2
     finally:
         prog.close()
+
+
+def test_telemetry_that_comes_while_the_ground_plans_waits_for_it():
+    # 3000 telemetry packets (about 9 wall s of one aircraft at K = 10) come while the ground
+    # is busy: all of them are read afterwards, none dropped by a full socket buffer
+    from aerospline.app.fleet.ground import RECEIVE_BUFFER_BYTES
+    from aerospline.io.mavlink import Link
+    from aerospline.io.mavlink import generated as mavlink
+
+    with open("/proc/sys/net/core/rmem_max") as f:
+        if int(f.read()) < RECEIVE_BUFFER_BYTES // 2:
+            pytest.skip("net.core.rmem_max below the ground's receive buffer")
+    fleet = _ground(StoppedClock(0.0))
+    ap = Link("uav1-autopilot", key=KEY, system_id=1, component_id=1,
+              peers=[fleet.to_autopilot["uav1"].local_address])
+    try:
+        n = 3000
+        for k in range(n):
+            ap.send(mavlink.MAVLink_local_position_ned_message(k * 100, float(k), 0.0, -120.0,
+                                                               23.0, 0.0, 0.0))
+        got = 0
+        while True:
+            msgs = fleet.to_autopilot["uav1"].poll(0.05, max_datagrams=1000)
+            if not msgs:
+                break
+            got += len(msgs)
+        assert got == n and fleet.to_autopilot["uav1"].counters.lost == 0
+    finally:
+        ap.close()
+        fleet.close()

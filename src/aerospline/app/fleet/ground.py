@@ -81,6 +81,8 @@ GROUND_SYSTEM_ID = 255
 _RESEND_WALL_S = 0.2
 _MAX_SENDS = 45
 _END_TOLERANCE_M = 1.0
+#: Receive buffer each ground link asks for (the system caps it at net.core.rmem_max).
+RECEIVE_BUFFER_BYTES = 8 << 20
 _NEVER_HEARD_S = 60.0  # a vehicle never heard is lost this long after mission time 0
 
 
@@ -142,9 +144,14 @@ class LinkFleet:
         self.mission, self.clock, self.dt = mission, clock, float(dt_s)
         self.ids = [v.id for v in mission.vehicles]
         self.lost_after_s, self.max_block_s, self.idle = lost_after_s, max_block_s, idle
+        # large receive buffers: while the manager plans (seconds of wall time, hundreds of
+        # mission seconds at K = 20) the telemetry and coordination states wait in them; with
+        # the system's default (about 200 kB, some 300 packets) they were dropped and the
+        # rows interpolated across the gap (false cross-track and arrival times)
         common = dict(key=key, system_id=GROUND_SYSTEM_ID,
                       component_id=mavlink.MAV_COMP_ID_MISSIONPLANNER, loss=loss,
-                      outages=tuple(outages), clock=clock.now)
+                      outages=tuple(outages), clock=clock.now,
+                      receive_buffer_bytes=RECEIVE_BUFFER_BYTES)
         self.to_companion: dict[str, Link] = {}
         self.to_autopilot: dict[str, Link] = {}
         for i, vid in enumerate(self.ids):

@@ -212,6 +212,10 @@ class Link:
     learn_peers : bool
         Also send to the source address of every accepted packet (a server end, as an autopilot
         answers the companion that talks to it).
+    receive_buffer_bytes : int, optional
+        Socket receive buffer to ask for (SO_RCVBUF; the system caps it at
+        ``net.core.rmem_max``): packets that come while the owner is busy wait there instead
+        of being dropped. Default: the system's.
     """
 
     def __init__(self, name: str, *, local: tuple[str, int] = ("127.0.0.1", 0),
@@ -219,7 +223,7 @@ class Link:
                  system_id: int, component_id: int, link_id: int = 0, loss: float = 0.0,
                  outages: Sequence[tuple[float, float]] = (),
                  clock: Callable[[], float] | None = None, seed: int | None = None,
-                 learn_peers: bool = False) -> None:
+                 learn_peers: bool = False, receive_buffer_bytes: int | None = None) -> None:
         if key is not None and (not isinstance(key, bytes) or len(key) != KEY_BYTES):
             raise InputError(f"key: must be {KEY_BYTES} bytes, got "
                              f"{len(key) if isinstance(key, bytes) else type(key).__name__}")
@@ -243,6 +247,8 @@ class Link:
         self.peers: list[tuple[str, int]] = [(h, int(p)) for h, p in peers]
         self._rng = random.Random(seed)
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        if receive_buffer_bytes is not None:
+            self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, int(receive_buffer_bytes))
         try:
             self._sock.bind(local)
         except OSError as exc:
