@@ -162,6 +162,10 @@ class PlanarModel:
                                                 af.max_roll_rate_radps, g.omega_radps))
         self._x2 = self.x.reshape(1, 5)
         self.x = self._x2[0]
+        # load (or compile) both kernels now, not at the first step of the loop
+        laws.roll_aileron(0.0, 0.0, 0.0, *self._roll_args)
+        laws.rk4(self._x2.copy(), 0, 0.0, float(airspeed_mps), af.roll_damping_per_s,
+                 af.roll_control_per_s, 0.0, 0.0, self.dt_s)
         self.state = self._state()
 
     @property

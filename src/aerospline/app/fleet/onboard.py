@@ -219,6 +219,27 @@ def _warm_up() -> None:
                        SplinePiece(4, clamped_uniform_knots(4, 12), cp)))
     plan.build()
     plan.table.evaluate(np.array([10.0]))
+    # and the tick's kernels (the simulator's), with the argument types of the tick: loaded
+    # later, at the first tick, they held it for seconds on a loaded machine and the
+    # autopilots loitered after their guided timeout
+    tab = plan.table
+    laws.path_eval(0, 10.0, tab.spacing_m, tab.length_m, tab.offset, tab.count, tab.pos_ne_m,
+                   tab.psi_rad, tab.kappa_per_m)
+    laws.wrap(0.1)
+    laws.vt_law(0.0, 1.0, 0.1, 0.0, 20.0, *vt_gains_args(VirtualTargetGains()))
+    laws.bank_from_course_rate(0.01, 20.0, 0.0, 0.0, 0.5)
+    cum, start, speed, n_seg = plan.map_args
+    out = np.empty(1)
+    _ck.coordination_state(cum, start, speed, n_seg, np.array([10.0]), out)
+    _ck.desired_speed(start, speed, n_seg, np.array([1.0]), out)
+    n = 2
+    est = np.full((n, n), np.nan)
+    g = TEAM_GAINS
+    _ck.consensus_tick(np.zeros(n), est, np.ones(n), np.arange(n) == 0, np.full(n, 20.0),
+                       np.zeros(n), np.zeros(n), np.zeros(n), 0.2, g.a_per_s, g.b_per_s2,
+                       g.acquisition_angle_rad, np.full(n, 15.0), np.full(n, 25.0), 0.1, 0.0,
+                       0.0, np.full(n, np.inf), np.ones(n), g.rate_damping, np.empty(n),
+                       np.empty(n), np.empty(n, np.int64))
 
 
 class OnboardProgram:

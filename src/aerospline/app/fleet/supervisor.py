@@ -282,6 +282,13 @@ def run_fleet(setup: FleetSetup, *, progress=None) -> dict:
 
     fleet = None
     try:
+        # the planner's imports and kernels before the clock runs: the first plan must be
+        # ready by mission time 0 (--startup after the start), and on a loaded machine the
+        # loading alone took most of that window (the first orders went out 40 mission s late)
+        import aerospline.mission.planner  # noqa: F401
+        from aerospline.mission.manager import warm_planner
+
+        warm_planner()
         _own_handlers()
         clock = sup.start()
         vehicles = dict(zip(ids, default_vehicle_links(len(ids), s.base_port, HOST),
