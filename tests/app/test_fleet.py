@@ -175,6 +175,12 @@ def test_fleet_flies_the_mission_as_run_does_and_rejects_an_attacker(tmp_path, r
     assert sent and all(m.get_type() == "AS_TRAJECTORY_PIECE" for m in sent)
     assert wire[0] == 0xFD and wire[2] & mavlink.MAVLINK_IFLAG_SIGNED
     assert s["link_bytes"] < s["dense_bytes"] / 10
+    # the first orders left before mission time 0 (the planner was loaded before the clock ran)
+    assert s["fleet"]["dispatches"][0]["lead_s"] >= 0.0
+    # no telemetry lost at the ground while it planned (its receive buffers hold it)
+    links = json.loads((out / "link.json").read_text())
+    assert links["ground<-uav1:autopilot"]["lost"] == 0
+    assert links["ground<-uav2:autopilot"]["lost"] == 0
     # the attacker: every packet rejected by reason, never acted on
     assert counts.get("sent") == 9
     link = json.loads((out / "link.json").read_text())
