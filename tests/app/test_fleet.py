@@ -75,14 +75,27 @@ def _fleet(tmp_path: Path, name: str, *extra: str) -> tuple[Program, int, Path]:
     return prog, base, out
 
 
-def _attack(base: int, t_wall: float, counts: dict) -> None:
-    """Without the key, inject into uav1's companion: unsigned and wrongly signed pieces of a
-    newer phase (which would replace its plan), and 'captured' ground packets replayed (the
-    ground's stream, an old timestamp); into the ground's port of uav1's companion: unsigned and
-    wrongly signed target reports of T1 (a detection at mission time 5 s, far from T1, report
-    id 4242); bounded: 3 of each, then it stops."""
-    time.sleep(max(0.0, t_wall - time.time()))
+def _bound(port: int) -> bool:
+    """Something holds UDP ``port`` (read from /proc/net/udp: a test bind could take the port
+    from the program about to bind it)."""
+    with open("/proc/net/udp") as f:
+        next(f)
+        return any(int(line.split()[1].split(":")[1], 16) == port for line in f)
+
+
+def _attack(base: int, delay_s: float, counts: dict) -> None:
+    """Without the key, ``delay_s`` after uav1's companion is up (its ground port bound; the
+    supervisor loads the planner before it starts the children), inject into uav1's companion:
+    unsigned and wrongly signed pieces of a newer phase (which would replace its plan), and
+    'captured' ground packets replayed (the ground's stream, an old timestamp); into the
+    ground's port of uav1's companion: unsigned and wrongly signed target reports of T1 (a
+    detection at mission time 5 s, far from T1, report id 4242); bounded: 3 of each, then it
+    stops."""
     target = ("127.0.0.1", ports(base, 0)["companion_ground"])
+    wall_end = time.monotonic() + 180.0
+    while not _bound(target[1]) and time.monotonic() < wall_end:
+        time.sleep(0.1)
+    time.sleep(delay_s)
     ground = ("127.0.0.1", ports(base, 0)["ground_companion"])
     report = target_report_message(vehicle=0, target=0, location=0, kind="detected",
                                    mission_time_s=5.0, pos_ne_m=(-1000.0, -1000.0),
@@ -147,8 +160,8 @@ def reference():
 def test_fleet_flies_the_mission_as_run_does_and_rejects_an_attacker(tmp_path, reference):
     prog, base, out = _fleet(tmp_path, "clean")
     counts = {}
-    attacker = threading.Thread(target=_attack, args=(base, time.time() + STARTUP_S + 2.5,
-                                                      counts), daemon=True)
+    attacker = threading.Thread(target=_attack, args=(base, STARTUP_S + 2.5, counts),
+                                daemon=True)
     attacker.start()
     code = prog.wait(240)
     attacker.join(10)
