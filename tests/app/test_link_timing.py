@@ -114,3 +114,47 @@ def test_telemetry_that_comes_while_the_ground_plans_waits_for_it():
     finally:
         ap.close()
         fleet.close()
+
+
+def test_the_last_piece_lasts_what_the_team_map_gives_it():
+    # the companion times its last piece by length / speed (no later start time follows it):
+    # the speed sent must be the map's over that piece, not the trajectory's nominal speed
+    # (9 s too long on a small_search leg before)
+    from pathlib import Path
+
+    import numpy as np
+
+    from aerospline.coordination.maps import coordination_state
+    from aerospline.io.mission_file import load_mission
+    from aerospline.mission.fleet import SimulatedFleet
+    from aerospline.mission.manager import run_mission
+
+    mission = load_mission(Path(__file__).resolve().parents[1] / "data" / "missions"
+                           / "small_search.yaml")
+    sent = []
+
+    class Recording(SimulatedFleet):
+        def dispatch(self, orders):
+            sent.append(orders)
+            super().dispatch(orders)
+
+    run_mission(mission, seed=0, fleet=Recording(mission))
+    ids = [v.id for v in mission.vehicles]
+    links = dict(zip(ids, default_vehicle_links(len(ids), free_base(len(ids))), strict=True))
+    fleet = LinkFleet(mission, clock=StoppedClock(0.0), key=KEY, vehicles=links)
+    try:
+        worst = 0.0
+        for o in sent:
+            maps = o.table.coordination_maps()
+            for i in range(len(o.vehicle_ids)):
+                pieces = fleet._pieces(i, o)  # noqa: SLF001
+                ell = np.zeros(len(o.vehicle_ids))
+                ell[i] = sum(p.length_m for p, _s, _v in pieces)
+                end_s = o.start_s + float(coordination_state(maps, ell)[i])
+                pc, start, speed = pieces[-1]
+                assert pc.length_m / speed == pytest.approx(end_s - start, abs=1e-6)
+                nominal = float(o.table.trajectories()[i].speed_mps)
+                worst = max(worst, abs(pc.length_m / nominal - (end_s - start)))
+        assert worst > 1.0  # the nominal speed would have been seconds off
+    finally:
+        fleet.close()

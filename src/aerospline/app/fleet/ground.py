@@ -176,6 +176,7 @@ class LinkFleet:
         self._pending: dict[tuple[str, int, int], list] = {}  # (vid, phase, k) -> [msg,..]
         self._wire: dict[str, list] = {vid: [] for vid in self.ids}  # (piece, bytes) sent
         self._next_hb = 0.0
+        self._pieces_cache: dict[int, tuple[Orders, list]] = {}  # i -> (orders, its pieces)
         self._first_hb_s: float | None = None  # mission time of the first heartbeats sent
         self._answered: dict[str, tuple[int, float]] = {}  # vid -> (request id, monotonic s)
         self.counts = {"pieces_sent": 0, "pieces_resent": 0, "pieces_acked": 0,
@@ -208,8 +209,31 @@ class LinkFleet:
         return out
 
     def _pieces(self, i: int, orders: Orders | None = None):
-        """(piece, start time, speed) of vehicle i's part of the orders' table."""
+        """(piece, start time, speed) of vehicle i's part of the orders' table.
+
+        The companion takes a piece's duration from the next piece's start time, and the last
+        piece's from its length over its speed: so the last piece carries the speed the team's
+        coordination map gives it (its length over the map's time from its start to the path's
+        end), not the trajectory's nominal speed. With the nominal speed a vehicle whose path
+        ended before its team mate's flew its last segment on its own clock (7.5 s late at the
+        end of a home leg on small_search, where ``run`` arrives within 0.05 s).
+        """
         o = orders if orders is not None else self.orders
+        hit = self._pieces_cache.get(i)
+        if hit is not None and hit[0] is o:
+            return hit[1]
+        out = self._table_pieces(i, o)
+        maps = o.table.coordination_maps()
+        ell = np.zeros(maps.cumulative_length_m.shape[0])
+        ell[i] = float(maps.cumulative_length_m[i, int(maps.n_segments[i])])
+        end_s = o.start_s + float(coordination_state(maps, ell)[i])
+        pc, start, speed = out[-1]
+        if end_s > start + 1e-6:
+            out[-1] = (pc, start, pc.length_m / (end_s - start))
+        self._pieces_cache[i] = (o, out)
+        return out
+
+    def _table_pieces(self, i: int, o: Orders):
         table = o.table
         bounds = table.boundaries_s
         speed = float(table.trajectories()[i].speed_mps)
