@@ -170,6 +170,9 @@ def test_fleet_flies_the_mission_as_run_does_and_rejects_an_attacker(tmp_path, r
     ref = {t.target: t.status.value for t in reference.targets}
     assert {t["target"]: t["status"] for t in s["targets"]} == ref
     assert s["cross_track_rms_m"] is not None and s["arrival_spread_max_s"] is not None
+    # coordinated as run: the arrival spread within two of the ground's 0.1 s rows of run's
+    # (7.7 s before the companion flew run's law and the last piece its map's speed)
+    assert s["arrival_spread_max_s"] <= reference.metrics["arrival_spread_max_s"] + 0.2 + 1e-9
     print(f"\nfleet: cross-track rms {s['cross_track_rms_m']:.2f} m (run "
           f"{reference.metrics['cross_track_rms_m']:.2f}), arrival spread "
           f"{s['arrival_spread_max_s']:.2f} s (run {reference.metrics['arrival_spread_max_s']:.2f})"
