@@ -69,7 +69,7 @@ def test_requests_that_waited_are_answered_once():
         fleet.close()
 
 
-def test_companion_asks_for_its_pieces_once_a_wall_second_at_a_large_time_scale(tmp_path):
+def test_companion_asks_for_its_pieces_every_resend_period_at_a_large_time_scale(tmp_path):
     af = default_mission().vehicles[0].airframe
     setup = OnboardSetup(
         vehicle_id="uav1", vehicle_index=0, n_vehicles=2, system_id=1, airframe=af,
@@ -79,9 +79,9 @@ def test_companion_asks_for_its_pieces_once_a_wall_second_at_a_large_time_scale(
         out_dir=tmp_path)
     prog = OnboardProgram(setup)
     try:
-        for k in range(2 * int(K)):  # 40 ticks of one mission second: 2 wall s
+        for k in range(2 * int(K)):  # 40 requests due, one a mission second: 2 wall s
             prog._request_pieces(float(k))  # noqa: SLF001
-        assert prog.ground_link.counters.sent_packets == 2
+        assert prog.ground_link.counters.sent_packets == 10  # every 0.2 wall s (4 mission s)
     finally:
         prog.close()
 

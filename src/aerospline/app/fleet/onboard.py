@@ -70,7 +70,7 @@ from aerospline.spline import Trajectory
 COMPONENT_ID = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER
 _STALE_S = 2.0
 _TELEMETRY_STALE_S = 1.0
-_REQUEST_WALL_S = 1.0  # least wall time between two pieces requests
+_REQUEST_WALL_S = 0.2  # least wall time between two pieces requests (the ground's resend period)
 
 
 @dataclass(frozen=True)
@@ -533,9 +533,10 @@ class OnboardProgram:
             self._request_id = 1 + int(time.time() * 1000) % 0xFFFE  # differs after a restart
         self.ground_link.send(mavlink.MAVLink_as_pieces_request_message(
             max(t, 0.0), self.setup.vehicle_index, self._request_id))
-        # again after a mission second, and at least a wall second: at a large time scale a
-        # ground busy planning would otherwise find dozens of requests waiting, each answered
-        # with every piece
+        # again after a mission second, and at least the ground's resend period (0.2 wall s):
+        # at a large time scale a ground busy planning found dozens of requests waiting (the
+        # ground also answers a request id once a resend period); a wall second apart, a lost
+        # answer at 30 % loss kept a companion without its pieces for 50 mission s at K = 10
         self._next_request_s = t + max(1.0, self.setup.clock.time_scale * _REQUEST_WALL_S)
 
     # -- loop -------------------------------------------------------------------------------
