@@ -10,7 +10,11 @@ import pytest
 pytest.importorskip("pymavlink")
 
 from aerospline.app.fleet.clock import MissionClock  # noqa: E402
-from aerospline.app.fleet.ground import LinkFleet, default_vehicle_links  # noqa: E402
+from aerospline.app.fleet.ground import (  # noqa: E402
+    MIN_SILENCE_WALL_S,
+    LinkFleet,
+    default_vehicle_links,
+)
 from aerospline.app.fleet.onboard import OnboardProgram, OnboardSetup  # noqa: E402
 from aerospline.io.mission_file import default_mission  # noqa: E402
 from tests.app._fleet import KEY, free_base  # noqa: E402
@@ -47,12 +51,43 @@ def test_a_slow_first_plan_does_not_lose_the_aircraft_never_asked():
     try:
         fleet.service(0.0)  # the first heartbeats go out now
         assert fleet._available() <= 200.0 and fleet.lost == {}  # noqa: SLF001
-        clock.t = 200.0 + 59.0 + 10.0  # silent since they were asked: not yet lost
+        # silent since they were asked: not yet lost (60 s, then the larger of lost_after_s
+        # and MIN_SILENCE_WALL_S wall seconds: 40 mission s at K = 20)
+        floor_s = max(fleet.lost_after_s, MIN_SILENCE_WALL_S * K)
+        assert floor_s == 40.0
+        clock.t = 200.0 + 60.0 + floor_s - 1.0
         fleet._available()  # noqa: SLF001
         assert fleet.lost == {}
-        clock.t = 200.0 + 60.0 + 10.5  # silent 60 s past the first heartbeats + 10 s: lost
+        clock.t = 200.0 + 60.0 + floor_s + 0.5  # silent 60 s past the first heartbeats + 40 s
         fleet._available()  # noqa: SLF001
         assert set(fleet.lost) == {"uav1", "uav2"}
+    finally:
+        fleet.close()
+
+
+def test_a_pause_of_the_ground_is_not_the_autopilots_silence():
+    # both autopilots last heard at mission time 100; the ground then plans for 10 wall s
+    # (200 mission s at K = 20) without reading its links: not a loss; silence after the pause
+    # still counts, from where it stood before the pause
+    clock = StoppedClock(100.0)
+    fleet = _ground(clock)
+    try:
+        for tl in fleet.tel.values():
+            tl.pos_t.append(99.0)
+            tl.heard_s = 100.0
+        fleet.service(0.0)
+        clock.t = 300.0  # the plan ends
+        fleet.service(0.0)
+        assert fleet._available() <= 300.0 and fleet.lost == {}  # noqa: SLF001
+        for step in range(1, 40):  # a plain service loop (no pause) for 39 s more: silent 39 s
+            clock.t = 300.0 + step
+            fleet.service(0.0)
+        fleet._available()  # noqa: SLF001
+        assert fleet.lost == {}
+        clock.t = 300.0 + 41.0
+        fleet.service(0.0)
+        fleet._available()  # noqa: SLF001
+        assert fleet.lost == {"uav1": 99.0, "uav2": 99.0}
     finally:
         fleet.close()
 

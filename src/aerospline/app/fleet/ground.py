@@ -30,8 +30,10 @@ code). The two calls of the seam become messages:
     asks again), so events are acted on soon after they happen.
 
 A vehicle's path ends when its progress reaches the end of its pieces (1 m); it is lost when its
-autopilot has been silent for ``lost_after_s`` mission seconds (never heard: 60 s more). A
-companion killed and restarted does not silence the autopilot, so it is not a loss.
+autopilot has been silent for ``lost_after_s`` mission seconds, and at least
+``MIN_SILENCE_WALL_S`` wall seconds (never heard: 60 s more), while the ground listened: a pause
+of the ground's own (a plan) does not count. A companion killed and restarted does not silence
+the autopilot, so it is not a loss.
 
 Sensing is on board (``senses_on_board``): each companion runs the sensor model on its own
 aircraft and sends ``AS_TARGET_REPORT`` (a detection, or the confirmation at the end of the
@@ -84,6 +86,13 @@ _END_TOLERANCE_M = 1.0
 #: Receive buffer each ground link asks for (the system caps it at net.core.rmem_max).
 RECEIVE_BUFFER_BYTES = 8 << 20
 _NEVER_HEARD_S = 60.0  # a vehicle never heard is lost this long after mission time 0
+#: Least silence, wall s, that makes a vehicle lost: a link timeout is a matter of wall time
+#: (at K = 20 the 10 mission s of ``lost_after_s`` are half a wall second, which a loaded
+#: machine's scheduler alone can take from an autopilot process).
+MIN_SILENCE_WALL_S = 2.0
+#: A pause between two services of the links longer than this, wall s, is the ground's own
+#: (a plan, a stalled process): the autopilots' silence in it is not counted.
+_PAUSE_WALL_S = 0.25
 
 
 @dataclass
@@ -130,7 +139,8 @@ class LinkFleet:
     loss, outages, seed
         Artificial loss and outage windows of the ground's links.
     lost_after_s : float
-        A vehicle whose autopilot is silent this long (mission s) is lost.
+        A vehicle whose autopilot is silent this long (mission s, and at least
+        ``MIN_SILENCE_WALL_S`` wall seconds) while the ground listens is lost.
     max_block_s : float
         Longest wall time one ``advance`` waits before returning the rows so far.
     idle : callable () -> None, optional
@@ -178,6 +188,7 @@ class LinkFleet:
         self._next_hb = 0.0
         self._pieces_cache: dict[int, tuple[Orders, list]] = {}  # i -> (orders, its pieces)
         self._first_hb_s: float | None = None  # mission time of the first heartbeats sent
+        self._serviced_s: float | None = None  # mission time of the last service of the links
         self._answered: dict[str, tuple[int, float]] = {}  # vid -> (request id, monotonic s)
         self.counts = {"pieces_sent": 0, "pieces_resent": 0, "pieces_acked": 0,
                        "requests_answered": 0, "states_heard": 0, "positions_heard": 0,
@@ -507,7 +518,7 @@ class LinkFleet:
             # once it hears them), not from mission time 0, which a slow first plan may pass
             asked = max(0.0, self._first_hb_s if self._first_hb_s is not None else now)
             silent = now - tl.heard_s if tl.pos_t else now - asked - _NEVER_HEARD_S
-            if silent > self.lost_after_s:
+            if silent > max(self.lost_after_s, MIN_SILENCE_WALL_S * self.clock.time_scale):
                 self.lost[vid] = max(tl.last_s(), 0.0)
                 continue
             t = min(t, tl.last_s())
@@ -515,7 +526,20 @@ class LinkFleet:
 
     # -- messages ---------------------------------------------------------------------------
     def service(self, timeout_s: float) -> None:
-        """Wait up to ``timeout_s`` for packets and handle them; heartbeats, resends."""
+        """Wait up to ``timeout_s`` for packets and handle them; heartbeats, resends.
+
+        After a pause of the ground's own (more than ``_PAUSE_WALL_S`` since the last
+        service: a plan), every vehicle's silence is counted from before the pause as if the
+        pause had not been: what the autopilots sent meanwhile waits in the receive buffers."""
+        t_m = self.clock.now()
+        if self._serviced_s is not None:
+            pause = t_m - self._serviced_s
+            if pause > _PAUSE_WALL_S * self.clock.time_scale:
+                for tl in self.tel.values():
+                    tl.heard_s += pause
+                if self._first_hb_s is not None:
+                    self._first_hb_s += pause
+        self._serviced_s = t_m
         ready, _, _ = select.select(self.links, [], [], max(timeout_s, 0.0))
         for ln in ready:
             for msg in ln.poll(0.0, max_datagrams=500):
