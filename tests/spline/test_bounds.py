@@ -6,11 +6,20 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from aerospline.model import airframe_preset
 from aerospline.model.airframe import Airframe
 from aerospline.spline import flyable
-from aerospline.spline.bounds import bound_limits, certify, span_bounds
+from aerospline.spline.bounds import (
+    bound_limits,
+    certify,
+    certify_in_wind,
+    check_in_wind,
+    span_bounds,
+    wind_span_bounds,
+)
 from aerospline.spline.feasibility import _abs_quantities, _Model, check_feasibility
 from aerospline.spline.fit import fit_path
 from aerospline.spline.fit_limits import fit_leg_within_limits
@@ -162,3 +171,124 @@ def test_the_certificate_of_planner_like_fits_matches_the_check(seed):
     assert 0 <= rep.max_roll_rate_radps - exact.max_roll_rate_radps < 0.05 * af.max_roll_rate_radps
     assert 0 <= rep.max_aileron_radps - exact.max_aileron_radps < 0.05 * af.max_aileron_radps
     assert 0 <= rep.max_bank_rad - exact.max_bank_rad < 0.05 * af.max_bank_rad
+
+
+# -- in wind -----------------------------------------------------------------------------------
+
+@settings(deadline=None, max_examples=40)
+@given(seed=st.integers(0, 10_000), wind_frac=st.floats(0.0, 0.5), wind_dir=st.floats(0, 6.3),
+       gust_frac=st.floats(0.0, 0.2), gust_at=st.tuples(st.floats(0, 1), st.floats(0, 6.3)),
+       jitter_m=st.floats(0.0, 3.0))
+def test_the_wind_bounds_hold_for_every_wind_in_the_gust_disc(seed, wind_frac, wind_dir,
+                                                              gust_frac, gust_at, jitter_m):
+    """Random pieces, winds and gust margins: |tan phi|, |p|, |delta_a| and |kappa| of the exact
+    wind-triangle formulas on a 600-per-span grid, in a wind anywhere in the gust disc, never
+    exceed the bounds (one pass, no refinement: the loosest bounds)."""
+    af = airframe_preset("rascal")
+    piece = _random_piece(np.random.default_rng(seed), jitter_m)
+    wind = wind_frac * af.speed_mps * np.array([math.cos(wind_dir), math.sin(wind_dir)])
+    gust = gust_frac * af.speed_mps
+    flown = wind + gust * gust_at[0] * np.array([math.cos(gust_at[1]), math.sin(gust_at[1])])
+    b = wind_span_bounds(piece, af, wind, gust, refine=False)
+    bounds = np.stack([b.tan_bank, b.roll_rate_radps, b.aileron_radps, b.curvature_per_m], 1)
+    m = _Model(af.speed_mps, af.roll_damping_per_s, af.roll_control_per_s, flown)
+    for s, (_, lo, hi) in enumerate(b.breaks):
+        tau = np.linspace(lo, hi, 601)
+        tau[-1] = np.nextafter(hi, lo)
+        true = _abs_quantities(piece, tau, m)[:, :4].max(axis=0)  # tan, p, delta_a, kappa
+        assert np.all(true <= bounds[s] * (1 + 1e-12)), (s, true, bounds[s])
+
+
+def test_the_wind_bounds_at_zero_wind_are_the_still_air_bounds():
+    af = airframe_preset("rascal")
+    piece = _random_piece(np.random.default_rng(5))
+    still = span_bounds(piece, af)
+    calm = wind_span_bounds(piece, af, (0.0, 0.0))
+    v = af.speed_mps
+    np.testing.assert_allclose(calm.tan_bank, v * v * still.curvature_per_m / 9.80665,
+                               rtol=1e-12)
+    np.testing.assert_allclose(calm.roll_rate_radps, still.roll_rate_radps, rtol=1e-12)
+    np.testing.assert_allclose(calm.aileron_radps, still.aileron_radps, rtol=1e-10)
+
+
+def test_a_wind_certificate_is_a_wind_check():
+    """Whenever the wind certificate proves a random piece feasible in a wind with gusts, the
+    exact check in that wind agrees and its maxima are below the certificate's; a piece the
+    check rejects never gets one."""
+    af = airframe_preset("rascal")
+    rng = np.random.default_rng(12)
+    proved = refused = 0
+    for _ in range(40):
+        traj = Trajectory((_random_piece(rng, 1.0),), af.speed_mps)
+        a = rng.uniform(0, 2 * math.pi)
+        wind, gust = rng.uniform(0, 8) * np.array([math.cos(a), math.sin(a)]), rng.uniform(0, 3)
+        cert = certify_in_wind(traj, af, wind, gust)
+        rep = check_feasibility(traj, af, wind_ne_mps=wind, gust_mps=gust)
+        if cert is not None:
+            proved += 1
+            assert rep.feasible and cert.certified and cert.feasible and cert.n_samples == 0
+            assert cert.max_aileron_radps >= rep.max_aileron_radps * (1 - 1e-12)
+            assert cert.max_roll_rate_radps >= rep.max_roll_rate_radps * (1 - 1e-12)
+            assert cert.max_bank_rad >= rep.max_bank_rad * (1 - 1e-12)
+            assert cert.min_ground_speed_mps <= rep.min_ground_speed_mps
+            assert cert.max_ground_speed_mps >= rep.max_ground_speed_mps
+            assert cert.gust_mps == gust and cert.wind_ne_mps == tuple(wind)
+        if not rep.feasible:
+            refused += 1
+            assert cert is None
+    assert proved >= 4 and refused >= 8  # both sides exercised
+
+
+def test_no_wind_certificate_at_or_above_the_airspeed():
+    af = airframe_preset("rascal")
+    traj = Trajectory((_random_piece(np.random.default_rng(1), 0.0),), af.speed_mps)
+    assert certify_in_wind(traj, af, (af.speed_mps - 1.0, 0.0), 1.0) is None
+
+
+def test_the_wind_certificate_of_planner_like_fits_is_tight():
+    """A smooth fit certified in still air is certified in 6 m/s wind with 1.5 m/s gusts, and
+    the certificate exceeds the exact check's maxima by less than 10 % of each limit."""
+    af = airframe_preset("rascal")
+    rng = np.random.default_rng(0)
+    s = np.arange(0.0, 1500.0, 4.0)
+    kappa = 0.004 * np.sin(s / rng.uniform(150, 300))
+    heading = np.cumsum(kappa) * 4.0
+    q = np.c_[np.cumsum(4.0 * np.cos(heading)), np.cumsum(4.0 * np.sin(heading))]
+    flyable.clear_fit_cache()
+    fit, _ = flyable.fit_feasible(q, af)
+    wind = 6.0 * np.array([math.cos(0.8), math.sin(0.8)])
+    cert = certify_in_wind(fit.trajectory, af, wind, 1.5)
+    exact = check_feasibility(fit.trajectory, af, wind_ne_mps=wind, gust_mps=1.5)
+    assert cert is not None and exact.feasible
+    for attr, lim in (("max_bank_rad", af.max_bank_rad),
+                      ("max_roll_rate_radps", af.max_roll_rate_radps),
+                      ("max_aileron_radps", af.max_aileron_radps)):
+        gap = getattr(cert, attr) - getattr(exact, attr)
+        assert 0 <= gap < 0.10 * lim, (attr, getattr(cert, attr), getattr(exact, attr))
+
+
+@pytest.mark.parametrize("amplitude", [0.004, 0.008, 0.012, 0.02])
+def test_check_in_wind_gives_the_exact_checks_verdict(amplitude):
+    """Fits of paths with two gentle to over-tight turns, in 7 m/s wind with 2 m/s gusts: the
+    piece-wise check (bounds, exact check on the rest) has the exact check's verdict, the same
+    violation kinds, and maxima at or above the exact ones; pieces it proves are counted."""
+    af = airframe_preset("rascal")
+    s = np.arange(0.0, 2000.0, 4.0)
+    kappa = amplitude * (np.exp(-((s - 500) / 60) ** 2) - np.exp(-((s - 1400) / 80) ** 2))
+    heading = np.cumsum(kappa) * 4.0
+    q = np.c_[np.cumsum(4.0 * np.cos(heading)), np.cumsum(4.0 * np.sin(heading))]
+    traj = fit_path(q, 2.0, speed_mps=af.speed_mps, pieces=10).trajectory
+    wind = 7.0 * np.array([math.cos(2.0), math.sin(2.0)])
+    got = check_in_wind(traj, af, wind, 2.0)
+    exact = check_feasibility(traj, af, wind_ne_mps=wind, gust_mps=2.0)
+    assert got.feasible == exact.feasible
+    assert {v.kind for v in got.violations} == {v.kind for v in exact.violations}
+    assert got.max_bank_rad >= exact.max_bank_rad * (1 - 1e-12)
+    assert got.max_roll_rate_radps >= exact.max_roll_rate_radps * (1 - 1e-12)
+    assert got.max_aileron_radps >= exact.max_aileron_radps * (1 - 1e-12)
+    assert 0 < got.n_certified_pieces <= len(traj.pieces)  # straight stretches are proven
+    assert got.certified == (got.n_certified_pieces == len(traj.pieces))
+    if not exact.feasible:  # the violations are the exact check's, to rounding
+        for a, b in zip(got.violations, exact.violations, strict=True):
+            assert a.kind is b.kind and abs(a.start_m - b.start_m) < 1e-6
+            assert abs(a.end_m - b.end_m) < 1e-6 and abs(a.peak - b.peak) < 1e-9

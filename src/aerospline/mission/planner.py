@@ -26,6 +26,7 @@ from aerospline.mission.plan import PlanDiagnostics, SubGoalVisit, VehiclePlan
 from aerospline.mission.spec import Mission, Vehicle
 from aerospline.planning.airspace import Airspace
 from aerospline.planning.team import SubGoal, TeamPlan, TeamVehicle, plan_team
+from aerospline.spline.bounds import check_in_wind
 from aerospline.spline.feasibility import check_feasibility
 from aerospline.spline.flyable import FIT_TOLERANCE_M, fit_feasible
 from aerospline.spline.trajectory import Mark
@@ -223,15 +224,17 @@ def _derated(af, tan_bank: float, factor: float):
 
 def _fit_in_wind(pts, airframe, breaks, tolerance_m: float, mission, *, break_names, name):
     """fit_feasible within the still-air limits, then checked in the mission's wind with its
-    gust margin (docs/wind.md). Where that check fails, the leg is refitted (at most
+    gust margin (docs/wind.md) by :func:`~aerospline.spline.bounds.check_in_wind`: the exact
+    check's verdict, with the pieces the wind bounds prove certified and only the others
+    sampled (docs/feasible-fit.md, "In wind"). Where that check fails, the leg is refitted (at most
     :data:`WIND_REFITS` times) within still-air limits derated by what the wind adds: the
     still-air bank limit becomes tan(phi_still) * tan(phi_max) / tan(phi_wind) (0.97 of it),
     phi_still and phi_wind being the fit's peaks in still air and in wind, and the roll rate
     likewise. Returns (fit, report in wind); the report says infeasible when no refit passes
     (the fit with the least bank in wind is returned)."""
     def in_wind(traj):
-        return check_feasibility(traj, airframe, wind_ne_mps=mission.wind.vector_ne_mps,
-                                 gust_mps=mission.wind.gust_mps)
+        wind, gust = mission.wind.vector_ne_mps, mission.wind.gust_mps
+        return check_in_wind(traj, airframe, wind, gust)
 
     fit, still = fit_feasible(pts, airframe, breaks, tolerance_m, require=True,
                               break_names=break_names, name=name)

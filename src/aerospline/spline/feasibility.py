@@ -406,6 +406,9 @@ class FeasibilityReport:
     #: True when the report is a certificate (:func:`aerospline.spline.bounds.certify`): the
     #: maxima are then proven upper bounds over every span, not sampled peaks.
     certified: bool = False
+    #: Pieces proven by bounds (:func:`aerospline.spline.bounds.check_in_wind`): their maxima
+    #: are proven upper bounds, the other pieces' are sampled peaks. 0 for the exact check.
+    n_certified_pieces: int = 0
 
 
 # -- sampling and refinement ------------------------------------------------------------------
