@@ -5,7 +5,8 @@ Builds seeded random missions on the nfz-10km airspace (five buffered zones), pl
 feasibility) and prints the wall and process CPU time of each stage; target: the whole plan in
 <= 2 s. ``--large 8x100`` (or ``16x200``) plans :func:`large_mission_doc` missions on a 20 km
 area instead (targets 3 s and 8 s, medians of 5 seeds), prints the team score beside that of a
-search ten times longer (``--compare``), and how often the fit took each attempt.
+search ten times longer (``--compare``), how often the fit took each attempt, and whether
+every trajectory passes the exact check in still air and in the mission's wind (exit 1 if not).
 
     .venv/bin/python bench/plan_bench.py [--seeds 5] [--json]
     .venv/bin/python bench/plan_bench.py --large 8x100 [--compare] [--write-mission m.json]
@@ -127,7 +128,16 @@ def _large(args) -> int:
                # the independent check, outside the timed plan (the plan's own report is
                # the certificate of the bounds)
                "feasible": all(check_feasibility(v.trajectory, v.airframe).feasible
-                               for v in p.vehicles)}
+                               for v in p.vehicles),
+               # and the exact check in the mission's wind and gust margin (the plan's own
+               # report in wind proves most pieces by bounds, docs/feasible-fit.md)
+               "feasible_in_wind": all(
+                   check_feasibility(v.trajectory, v.airframe,
+                                     wind_ne_mps=m.wind.vector_ne_mps,
+                                     gust_mps=m.wind.gust_mps).feasible for v in p.vehicles),
+               "pieces": sum(len(v.trajectory.pieces) for v in p.vehicles),
+               "pieces_proven_in_wind": sum(v.diagnostics.feasibility.n_certified_pieces
+                                            for v in p.vehicles)}
         if args.compare:
             try:
                 long = plan_mission(m, seed=seed, time_limit_s=10 * p.stats["search_limit_s"])
@@ -142,12 +152,15 @@ def _large(args) -> int:
               f"{row['score']:.0f}/{n_l}" + (f" (10x search: {row['score_10x']:.0f})"
                                              if args.compare else "")
               + f"; legs {row['legs']}; independent check: "
-              f"{'all feasible' if row['feasible'] else 'INFEASIBLE'}")
+              f"{'all feasible' if row['feasible'] else 'INFEASIBLE'}, in wind "
+              f"{'all feasible' if row['feasible_in_wind'] else 'INFEASIBLE'}; pieces proven "
+              f"in wind by the bounds {row['pieces_proven_in_wind']}/{row['pieces']}")
     med = statistics.median(r["wall_s"] for r in rows)
     med_cpu = statistics.median(r["cpu_s"] for r in rows)
     ok = [r for r in rows if "error" not in r]
     print(f"plans: {len(ok)} of {len(rows)}; every trajectory feasible by the independent "
-          f"check: {all(r['feasible'] for r in ok)}; score median "
+          f"check: {all(r['feasible'] for r in ok)}, in wind "
+          f"{all(r['feasible_in_wind'] for r in ok)}; score median "
           f"{statistics.median(r['score'] for r in ok):.0f}"
           + (f", 10x search {statistics.median(r['score_10x'] for r in ok):.0f}"
              if args.compare and ok else ""))
@@ -157,7 +170,9 @@ def _large(args) -> int:
     print(f"fit attempts taken by the legs: {flyable.fit_stats()}")
     if args.json:
         print(json.dumps({"median_s": med, "median_cpu_s": med_cpu, "rows": rows}))
-    return 0
+    # exit 1 when a seed has no plan or a trajectory fails the independent check
+    return 0 if len(ok) == len(rows) and all(r["feasible"] and r["feasible_in_wind"]
+                                             for r in ok) else 1
 
 
 def main(argv=None) -> int:
