@@ -29,7 +29,9 @@ def test_trajectories_are_feasible_and_within_budget(plan):
 
 def test_feasibility_is_reported_in_the_missions_wind(plan):
     """diagnostics.feasibility is the check in the mission's wind with its gust margin (6 m/s
-    + 1.5 m/s), and the plan passes it; the still-air bank of the same route is lower."""
+    + 1.5 m/s), and the plan passes it; the still-air bank of the same route is lower. Pieces
+    the wind bounds prove report their bounds: the maxima are at or above the exact check's,
+    equal to them when no piece was proven."""
     import math
 
     from aerospline.spline.feasibility import check_feasibility
@@ -42,7 +44,13 @@ def test_feasibility_is_reported_in_the_missions_wind(plan):
         assert rep.feasible
         ref = check_feasibility(vp.trajectory, vp.airframe, wind_ne_mps=w.vector_ne_mps,
                                 gust_mps=w.gust_mps)
-        assert rep.max_bank_rad == pytest.approx(ref.max_bank_rad, rel=1e-12)
+        assert ref.feasible
+        if rep.n_certified_pieces == 0:
+            assert rep.max_bank_rad == pytest.approx(ref.max_bank_rad, rel=1e-12)
+        assert rep.max_bank_rad >= ref.max_bank_rad * (1 - 1e-12)
+        assert rep.max_aileron_radps >= ref.max_aileron_radps * (1 - 1e-12)
+        assert rep.max_bank_rad <= vp.airframe.max_bank_rad
+        assert rep.certified == (rep.n_certified_pieces == len(vp.trajectory.pieces))
         calm = check_feasibility(vp.trajectory, vp.airframe)
         assert calm.max_bank_rad < rep.max_bank_rad - math.radians(3.0)
 

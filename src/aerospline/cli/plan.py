@@ -107,7 +107,9 @@ def run(args) -> int:
               f"(team search limit {mp.stats['search_limit_s']:.2f} s) -> {out}/")
         for vp in plan.vehicles.values():
             rep = vp.diagnostics.feasibility
-            le = "<= " if getattr(rep, "certified", False) else ""  # proven bounds, not peaks
+            # proven bounds on some or all pieces: the maxima are upper bounds, not peaks
+            le = "<= " if (getattr(rep, "certified", False)
+                           or getattr(rep, "n_certified_pieces", 0) > 0) else ""
             print(f"  {vp.vehicle_id}: {', '.join(vp.sub_goal_ids) or '(no sub-goal)'}; "
                   f"{vp.length_m / 1000:.2f} km, {vp.duration_s:.0f} s of "
                   f"{vp.time_budget_s:.0f} s; {len(vp.trajectory.pieces)} pieces "

@@ -73,7 +73,9 @@ class PlanDiagnostics:
 
     fit_max_deviation_m: float | None = None
     #: spline.feasibility.FeasibilityReport of the trajectory in the mission's wind with its
-    #: gust margin (the planner fits for that wind; docs/wind.md)
+    #: gust margin (the planner fits for that wind; docs/wind.md): the exact check's verdict;
+    #: ``n_certified_pieces`` pieces proven by bounds, the others sampled (``certified`` when
+    #: all are proven; docs/feasible-fit.md, "In wind")
     feasibility: object | None = None
     turn_radius_m: float | None = None
 
