@@ -217,7 +217,8 @@ WIND_REFITS = 3
 
 def _derated(af, tan_bank: float, factor: float):
     """``af`` with its bank limit at atan(tan_bank) and its roll-rate limit scaled by
-    ``factor`` (at most its own limits)."""
+    ``factor`` (at most its own limits); the aileron authority, -L_p p_max / L_delta_a,
+    scales with the roll-rate limit."""
     return replace(af, max_bank_rad=min(af.max_bank_rad, math.atan(tan_bank)),
                    max_roll_rate_radps=min(1.0, factor) * af.max_roll_rate_radps)
 
@@ -226,11 +227,13 @@ def _fit_in_wind(pts, airframe, breaks, tolerance_m: float, mission, *, break_na
     """fit_feasible within the still-air limits, then checked in the mission's wind with its
     gust margin (docs/wind.md) by :func:`~aerospline.spline.bounds.check_in_wind`: the exact
     check's verdict, with the pieces the wind bounds prove certified and only the others
-    sampled (docs/feasible-fit.md, "In wind"). Where that check fails, the leg is refitted (at most
-    :data:`WIND_REFITS` times) within still-air limits derated by what the wind adds: the
+    sampled (docs/feasible-fit.md, "In wind"). Where that check fails, the leg is refitted (at
+    most :data:`WIND_REFITS` times) within still-air limits derated by what the wind adds: the
     still-air bank limit becomes tan(phi_still) * tan(phi_max) / tan(phi_wind) (0.97 of it),
-    phi_still and phi_wind being the fit's peaks in still air and in wind, and the roll rate
-    likewise. Returns (fit, report in wind); the report says infeasible when no refit passes
+    phi_still and phi_wind being the fit's peaks in still air and in wind, and the roll-rate
+    limit (which sets the aileron authority) is scaled by 0.97 of the smaller of limit / peak
+    in wind of roll rate and aileron where a peak exceeds its limit. Returns (fit, report in
+    wind); the report says infeasible when no refit passes
     (the fit with the least bank in wind is returned)."""
     def in_wind(traj):
         wind, gust = mission.wind.vector_ne_mps, mission.wind.gust_mps
@@ -246,6 +249,8 @@ def _fit_in_wind(pts, airframe, breaks, tolerance_m: float, mission, *, break_na
         still = check_feasibility(fit.trajectory, airframe)
         tan_ratio = math.tan(airframe.max_bank_rad) / math.tan(max(rep.max_bank_rad, 1e-6))
         rate_ratio = airframe.max_roll_rate_radps / max(rep.max_roll_rate_radps, 1e-9)
+        ail_ratio = airframe.max_aileron_radps / max(rep.max_aileron_radps, 1e-9)
+        rate_ratio = min(rate_ratio, ail_ratio)  # p_max scales the aileron authority too
         limit = _derated(limit, 0.97 * math.tan(still.max_bank_rad) * min(1.0, tan_ratio),
                          0.97 * min(1.0, rate_ratio) if rate_ratio < 1.0 else 1.0)
         cand, cand_still = fit_feasible(pts, limit, breaks, tolerance_m,
