@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,6 +15,22 @@ settings.register_profile(
 )
 settings.register_profile("dev", deadline=None, max_examples=40)
 settings.load_profile("ci" if os.environ.get("CI") else "dev")
+
+_APP = Path(__file__).resolve().parent / "app"
+
+
+def pytest_collection_modifyitems(config, items):
+    """Mark every test of ``tests/app`` ``realtime``.
+
+    Those tests start the programs of the flying system (autopilot, onboard, ground, fleet,
+    a MAVSDK ground station) on loopback ports, and the programs pace on wall time: beside other
+    tests on a 2-core machine they fall behind their clock. ``tools/test.sh`` runs
+    ``-m "not realtime"`` in parallel first, then ``-m realtime`` alone. A new test file there
+    is covered without a marker of its own.
+    """
+    for item in items:
+        if _APP in Path(str(item.path)).parents:
+            item.add_marker(pytest.mark.realtime)
 
 
 def planner_like_path(n_points: int = 400, *, seed: int = 0, length_m: float = 8000.0,
