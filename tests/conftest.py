@@ -73,3 +73,54 @@ def default_run_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("default-run") / "run"
     assert main(["run", "-o", str(out), "--no-plot"]) == 0
     return out
+
+
+MISSIONS = Path(__file__).resolve().parent / "data" / "missions"
+
+
+@pytest.fixture(scope="session")
+def flown_at_seed_0():
+    """``fly(name)``: ``run_mission`` of the mission ``name`` at seed 0 with a fixed planner
+    look-ahead (``ManagerConfig(adaptive_latency=False)``, separation resolved), flown once per
+    session when first asked for. ``name`` is ``"default"`` (the embedded default mission) or a
+    file name under ``tests/data/missions``.
+
+    tests/mission/test_default_mission.py and test_manager_separation.py check these same
+    flights (path following there, separation here); the tests only read the results.
+    """
+    from aerospline.io.mission_file import default_mission, load_mission
+    from aerospline.mission.manager import ManagerConfig, run_mission
+
+    flown = {}
+
+    def fly(name: str):
+        if name not in flown:
+            mission = default_mission() if name == "default" else load_mission(MISSIONS / name)
+            flown[name] = run_mission(mission, seed=0,
+                                      config=ManagerConfig(adaptive_latency=False))
+        return flown[name]
+
+    return fly
+
+
+#: Test modules that share a session fixture's work: under ``pytest -n --dist loadscope`` each
+#: group goes to one worker as one unit, so the work is done once (a module is a unit anyway).
+_SHARED_SCOPES = {
+    "tests/mission/test_default_mission.py": "flown_at_seed_0",
+    "tests/mission/test_manager_separation.py": "flown_at_seed_0",
+}
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_xdist_make_scheduler(config, log):
+    """``--dist loadscope`` with the modules of ``_SHARED_SCOPES`` grouped per fixture."""
+    if config.getvalue("dist") != "loadscope":
+        return None
+    from xdist.scheduler import LoadScopeScheduling
+
+    class _SharedScopeScheduling(LoadScopeScheduling):
+        def _split_scope(self, nodeid: str) -> str:
+            scope = super()._split_scope(nodeid)
+            return _SHARED_SCOPES.get(scope.split("::", 1)[0], scope)
+
+    return _SharedScopeScheduling(config, log)

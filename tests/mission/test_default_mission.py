@@ -8,15 +8,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from aerospline.io.mission_file import default_mission, load_mission
+from aerospline.io.mission_file import default_mission
 from aerospline.mission.events import EventKind
 from aerospline.mission.manager import ManagerConfig, TargetStatus, run_mission
 
 
 @pytest.fixture(scope="module")
-def result():
-    """The default mission at seed 0 with a fixed planner look-ahead (reproducible)."""
-    return run_mission(default_mission(), seed=0, config=ManagerConfig(adaptive_latency=False))
+def result(flown_at_seed_0):
+    """The default mission at seed 0 with a fixed planner look-ahead (reproducible; flown once
+    per session, tests/conftest.py)."""
+    return flown_at_seed_0("default")
 
 
 def test_every_present_target_is_confirmed(result):
@@ -86,9 +87,9 @@ def test_default_mission_is_flown_within_the_cross_track_targets_in_its_wind(res
 
 
 @pytest.mark.parametrize("path", MISSIONS, ids=lambda p: p.name)
-def test_test_missions_are_flown_within_the_cross_track_targets(path):
+def test_test_missions_are_flown_within_the_cross_track_targets(path, flown_at_seed_0):
     """Every mission under tests/data/missions: the same targets."""
-    res = run_mission(load_mission(path), seed=0, config=ManagerConfig(adaptive_latency=False))
+    res = flown_at_seed_0(path.name)
     _assert_path_following(res)
     assert math.isfinite(res.metrics["cross_track_max_m"])
 

@@ -42,8 +42,9 @@ def _kinds(result, kind):
 
 
 @pytest.fixture(scope="module")
-def flown():
-    return {name: _fly(name) for name in ("default", *NAMES)}
+def flown(flown_at_seed_0):
+    """Each mission flown as ``_fly(name)`` does (flown once per session, tests/conftest.py)."""
+    return {name: flown_at_seed_0(name) for name in ("default", *NAMES)}
 
 
 @pytest.mark.parametrize("name", ["default", *NAMES])
