@@ -42,7 +42,7 @@ def build_mission(seed: int, n_vehicles: int = 4, n_locations: int = 20) -> Miss
         v = np.asarray(ob["vertices"] if isinstance(ob, dict) else ob, dtype=float)
         zones.append(NoFlyZone(ob.get("name", f"zone{k}") if isinstance(ob, dict) else f"z{k}",
                                v, float(doc["buffer_m"])))
-    blocked = shapely.union_all([Polygon(z.polygon_ne_m).buffer(z.buffer_m + 60) for z in zones])
+    blocked = shapely.union_all([Polygon(z.vertices_ne_m).buffer(z.buffer_m + 60) for z in zones])
     rng = np.random.default_rng(seed)
     locs = []
     while len(locs) < n_locations:
