@@ -164,6 +164,7 @@ def plan_mission(mission: Mission, *, target_index: int = 0, exclude_locations=N
     t_plan = time.perf_counter() - t0
     plans = []
     idle = []
+    widened = 0
     for tv, route in zip(team, tp.routes, strict=True):
         v = mission.vehicle(tv.id)
         if not route.sub_goals and (v.goal_ne_m is None or route.length_m < 1.0):
@@ -172,7 +173,30 @@ def plan_mission(mission: Mission, *, target_index: int = 0, exclude_locations=N
         pts, breaks = decimate(route.points_ne_m, route.sub_goal_point_index)
         names = [goals[j].id for j in route.sub_goals]
         fit, rep = _fit_in_wind(pts, v.airframe, breaks, fit_tolerance_m, mission,
-                                break_names=names, name=tv.id)
+                                break_names=names, name=tv.id, refits=0)
+        radius_m = tv.radius_m
+        if not rep.feasible and route.sub_goals:
+            # the fit overshoots a turn flown downwind: fly the same sub-goals again with
+            # wider turns and keep that plan if it passes in wind; else refit within derated
+            # still-air limits (slower, and it cannot take back an overshoot of a nominal arc)
+            wide = _widened_route(airspace, tv, route, goals, seed)
+            if wide is not None:
+                route2, radius2_m = wide
+                pts2, breaks2 = decimate(route2.points_ne_m, route2.sub_goal_point_index)
+                fit2, rep2 = _fit_in_wind(pts2, v.airframe, breaks2, fit_tolerance_m, mission,
+                                          break_names=[goals[j].id for j in route2.sub_goals],
+                                          name=tv.id, refits=0)
+                if not rep2.feasible:  # the wider turns, refitted within derated limits
+                    fit2, rep2 = _fit_in_wind(pts2, v.airframe, breaks2, fit_tolerance_m,
+                                              mission, name=tv.id, break_names=[
+                                                  goals[j].id for j in route2.sub_goals])
+                if rep2.feasible:
+                    route, pts, breaks, fit, rep, radius_m = (route2, pts2, breaks2, fit2,
+                                                              rep2, radius2_m)
+                    widened += 1
+        if not rep.feasible:
+            fit, rep = _fit_in_wind(pts, v.airframe, breaks, fit_tolerance_m, mission,
+                                    break_names=names, name=tv.id)
         traj = fit.trajectory
         pieces = _pieces_ending_at(fit.break_indices, breaks)
         ends = traj.piece_start_m[1:]
@@ -181,14 +205,36 @@ def plan_mission(mission: Mission, *, target_index: int = 0, exclude_locations=N
                  for j, k in zip(route.sub_goals, pieces, strict=True)]
         plans.append(VehiclePlan(
             v.id, v.airframe, traj.with_marks(marks), float(tv.budget_s), v.goal_ne_m,
-            route.points_ne_m, PlanDiagnostics(fit.max_deviation_m, rep, tv.radius_m)))
+            route.points_ne_m, PlanDiagnostics(fit.max_deviation_m, rep, radius_m)))
     if require_work and goals and not any(r.sub_goals for r in tp.routes):
         raise InfeasibleError(_no_work_reason(mission, team, goals, target_id))
     unassigned = tuple(loc_index[j] for j in tp.unassigned)
     total = time.perf_counter() - t0
-    stats = dict(tp.stats, route_s=t_plan, fit_and_check_s=total - t_plan)
+    stats = dict(tp.stats, route_s=t_plan, fit_and_check_s=total - t_plan,
+                 widened_for_wind=widened)
     return MissionPlan(mission, target_id, tuple(plans), unassigned, total, tp, stats,
                        tuple(idle))
+
+
+#: Planning radius factor of the fall-back that widens a vehicle's turns when its fit fails in
+#: the mission's wind (the fit overshoots the curvature of a turn flown downwind).
+WIDEN_FACTOR = 1.15
+
+
+def _widened_route(airspace, tv: TeamVehicle, route, goals, seed: int):
+    """``route``'s sub-goals flown again by ``tv`` alone at WIDEN_FACTOR x its planning radius
+    (the order the team planner gives them); (route, radius_m), None when it cannot keep all
+    of them within the budget or fly them at all."""
+    sub = [goals[j] for j in route.sub_goals]
+    wide = replace(tv, turn_radius_m=tv.radius_m * WIDEN_FACTOR)
+    try:
+        got = plan_team(airspace, [wide], sub, seed=seed).routes[0]
+    except InfeasibleError:
+        return None
+    if len(got.sub_goals) != len(sub):
+        return None
+    return replace(got, sub_goals=tuple(route.sub_goals[k] for k in got.sub_goals)), \
+        wide.radius_m
 
 
 def _no_work_reason(mission: Mission, team, goals, target_id: str) -> str:
@@ -223,12 +269,14 @@ def _derated(af, tan_bank: float, factor: float):
                    max_roll_rate_radps=min(1.0, factor) * af.max_roll_rate_radps)
 
 
-def _fit_in_wind(pts, airframe, breaks, tolerance_m: float, mission, *, break_names, name):
+def _fit_in_wind(pts, airframe, breaks, tolerance_m: float, mission, *, break_names, name,
+                 refits: int = WIND_REFITS):
     """fit_feasible within the still-air limits, then checked in the mission's wind with its
     gust margin (docs/wind.md) by :func:`~aerospline.spline.bounds.check_in_wind`: the exact
     check's verdict, with the pieces the wind bounds prove certified and only the others
     sampled (docs/feasible-fit.md, "In wind"). Where that check fails, the leg is refitted (at
-    most :data:`WIND_REFITS` times) within still-air limits derated by what the wind adds: the
+    most ``refits`` times, default :data:`WIND_REFITS`) within still-air limits derated by what
+    the wind adds: the
     still-air bank limit becomes tan(phi_still) * tan(phi_max) / tan(phi_wind) (0.97 of it),
     phi_still and phi_wind being the fit's peaks in still air and in wind, and the roll-rate
     limit (which sets the aileron authority) is scaled by 0.97 of the smaller of limit / peak
@@ -243,7 +291,7 @@ def _fit_in_wind(pts, airframe, breaks, tolerance_m: float, mission, *, break_na
                               break_names=break_names, name=name)
     rep = in_wind(fit.trajectory)
     limit = airframe
-    for _ in range(WIND_REFITS):
+    for _ in range(refits):
         if rep.feasible:
             break
         still = check_feasibility(fit.trajectory, airframe)
