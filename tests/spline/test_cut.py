@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from aerospline.errors import InputError
@@ -46,6 +46,7 @@ def test_whole_pieces_are_kept_as_they_are():
 
 @settings(max_examples=25, deadline=None)
 @given(st.floats(0.02, 0.97), st.floats(0.01, 0.99))
+@example(0.78125, 0.9375)  # 775 m inside the last piece: one 12-point piece missed by 0.34 m
 def test_part_follows_the_original_and_keeps_its_marks(fa, fw):
     """The part lies on the original within 0.3 m (the 12-point cut of km-long pieces), is as
     long as asked, and every mark inside it stays on the end of a piece at the same place."""

@@ -3,7 +3,9 @@
 :func:`trajectory_between` is what :meth:`Trajectory.between` runs: the pieces that lie
 wholly inside ``[s_a, s_b]`` are kept as they are; a piece that holds one boundary is cut by
 :func:`~aerospline.spline.subdivision.subdivide`; a piece that holds both is replaced by ONE
-extraction from the original (:func:`extract_part`), never by two chained cuts: the second cut
+extraction from the original (:func:`extract_part`; two or more, each from the original, when
+one 12-point piece would miss it by more than :data:`EXTRACT_TOLERANCE_M`), never by two
+chained cuts: the second cut
 would cut an approximation, and its end would miss the point where the next part, cut from the
 original, starts. A boundary within :data:`SNAP_M` of a junction snaps to the junction, so no
 sliver piece is made.
@@ -30,6 +32,10 @@ __all__ = ["EXTRACT_SAMPLES", "SNAP_M", "extract_part", "frame_at", "part_pieces
 SNAP_M = 0.05
 #: Interior samples of one extraction, equally spaced in arc length.
 EXTRACT_SAMPLES = 48
+#: Largest distance, m, of an extracted part from the original: a longer part whose one
+#: 12-point piece misses it by more (measured at 64 points against the original sampled every
+#: 0.25 m) is extracted as two pieces, each once from the original.
+EXTRACT_TOLERANCE_M = 0.25
 
 
 def frame_at(traj: Trajectory, s_m: float, *, end: bool) -> tuple[np.ndarray, np.ndarray, float]:
@@ -69,6 +75,34 @@ def extract_part(traj: Trajectory, s_a: float, s_b: float, template: SplinePiece
     return SplinePiece._trusted(template.degree, template.knots, np.ascontiguousarray(ctrl))
 
 
+def _deviation_m(traj: Trajectory, s_a: float, s_b: float, piece: SplinePiece) -> float:
+    """Largest distance, m, of ``piece`` (64 points) from ``traj`` between s_a and s_b."""
+    got = piece.position_at_length(np.linspace(0.0, piece.length_m, 64))
+    ref = traj.position_at_length(np.arange(s_a, s_b + 0.25, 0.25))
+    d = np.full(got.shape[0], np.inf)
+    for k in range(0, ref.shape[0], 512):  # bounded memory for km-long parts
+        r = ref[k:k + 512]
+        d = np.minimum(d, np.min(np.hypot(got[:, None, 0] - r[None, :, 0],
+                                          got[:, None, 1] - r[None, :, 1]), axis=1))
+    return float(np.max(d))
+
+
+def _extract_within(traj: Trajectory, s_a: float, s_b: float, template: SplinePiece,
+                    depth: int = 0):
+    """:func:`extract_part`, or a list of pieces, each extracted from the original, when one
+    piece misses the original by more than :data:`EXTRACT_TOLERANCE_M` (halved, at most
+    three times)."""
+    one = extract_part(traj, s_a, s_b, template)
+    if depth >= 3 or _deviation_m(traj, s_a, s_b, one) <= EXTRACT_TOLERANCE_M:
+        return one if depth == 0 else [one]
+    mid = 0.5 * (s_a + s_b)
+    parts = []
+    for lo, hi in ((s_a, mid), (mid, s_b)):
+        got = _extract_within(traj, lo, hi, template, depth + 1)
+        parts.extend(got if isinstance(got, list) else [got])
+    return parts
+
+
 def part_pieces(traj: Trajectory, s_a: float, s_b: float, *, cut=None, extract=None
                 ) -> tuple[list[SplinePiece], float, float, dict[int, int]]:
     """The pieces of ``traj`` between arc lengths s_a and s_b, m, cut once from the original.
@@ -83,7 +117,7 @@ def part_pieces(traj: Trajectory, s_a: float, s_b: float, *, cut=None, extract=N
     cut = cut if cut is not None else subdivide
     if extract is None:
         def extract(s0, s1, piece):
-            return extract_part(traj, s0, s1, piece)
+            return _extract_within(traj, s0, s1, piece)
     starts = traj.piece_start_m
     out: list[SplinePiece] = []
     index: dict[int, int] = {}
@@ -99,6 +133,9 @@ def part_pieces(traj: Trajectory, s_a: float, s_b: float, *, cut=None, extract=N
         start, end = (p0 + a if cut_start else p0), (p0 + b if cut_end else p1)
         if cut_start and cut_end:
             cur = extract(start, end, piece)
+            if isinstance(cur, list):  # extracted as several pieces (EXTRACT_TOLERANCE_M)
+                out.extend(cur[:-1])
+                cur = cur[-1]
         elif cut_start:
             cur = cut(piece, a)[1]
         elif cut_end:
