@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import statistics
 import sys
 import time
@@ -28,35 +27,18 @@ from shapely.geometry import Polygon
 
 from aerospline.errors import InfeasibleError
 from aerospline.mission.planner import plan_mission
-from aerospline.mission.spec import Location, Mission, NoFlyZone, Target, Vehicle, Wind
-from aerospline.model import airframe_preset
+from aerospline.mission.spec import Mission
 from aerospline.spline.feasibility import check_feasibility
 
 SCENARIO = Path(__file__).resolve().parents[1] / "tests" / "data" / "scenarios" / "nfz-10km.json"
 
 
 def build_mission(seed: int, n_vehicles: int = 4, n_locations: int = 20) -> Mission:
-    doc = json.loads(SCENARIO.read_text())
-    zones = []
-    for k, ob in enumerate(doc["obstacles"]):
-        v = np.asarray(ob["vertices"] if isinstance(ob, dict) else ob, dtype=float)
-        zones.append(NoFlyZone(ob.get("name", f"zone{k}") if isinstance(ob, dict) else f"z{k}",
-                               v, float(doc["buffer_m"])))
-    blocked = shapely.union_all([Polygon(z.vertices_ne_m).buffer(z.buffer_m + 60) for z in zones])
-    rng = np.random.default_rng(seed)
-    locs = []
-    while len(locs) < n_locations:
-        p = rng.uniform(600, 9400, 2)
-        if not blocked.contains(shapely.Point(p)):
-            locs.append(Location.point(p))
-    rascal = airframe_preset("rascal")
-    vehicles = [Vehicle(f"uav{i + 1}", rascal, np.array([800.0 + 250 * i, 800.0]),
-                        math.radians(45), 2400.0, np.array([800.0 + 250 * i, 800.0]))
-                for i in range(n_vehicles)]
-    area = np.array([[0, 0], [0, 10000], [10000, 10000], [10000, 0]], dtype=float)
-    return Mission(f"bench-{seed}", area, tuple(vehicles), (Target("T", tuple(locs)),),
-                   tuple(zones), Wind(6.0, math.radians(45), 1.5))
+    """The seeded nfz-10km mission in wind of the planner tests (tests/mission/_windy.py)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from tests.mission._windy import windy_nfz_mission
 
+    return windy_nfz_mission(seed, n_vehicles, n_locations)
 
 def large_mission_doc(seed: int, n_vehicles: int = 8, n_locations: int = 100,
                       side_m: float = 20000.0) -> dict:

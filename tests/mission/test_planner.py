@@ -6,6 +6,7 @@ import pytest
 from aerospline.io.mission_file import default_mission
 from aerospline.mission.planner import mission_airspace, plan_mission, planning_radius_m
 from aerospline.spline.feasibility import check_feasibility
+from tests.mission._windy import windy_nfz_mission
 
 
 @pytest.fixture(scope="module")
@@ -133,46 +134,12 @@ def test_plans_are_flyable_in_the_missions_wind(name):
         assert vp.diagnostics.fit_max_deviation_m <= 12.0
 
 
-def _windy_nfz_mission(seed: int):
-    """Four Rascals, 20 random locations among the five buffered zones of nfz-10km, 6 m/s wind
-    from the south-west with a 1.5 m/s gust margin (the mission of bench/plan_bench.py)."""
-    import json
-    import math
-    from pathlib import Path
-
-    import shapely
-    from shapely.geometry import Polygon
-
-    from aerospline.mission.spec import Location, Mission, NoFlyZone, Target, Vehicle, Wind
-    from aerospline.model import airframe_preset
-
-    doc = json.loads((Path(__file__).resolve().parents[1] / "data" / "scenarios"
-                      / "nfz-10km.json").read_text())
-    zones = [NoFlyZone(o["name"], np.asarray(o["vertices"], dtype=float),
-                       float(doc["buffer_m"])) for o in doc["obstacles"]]
-    blocked = shapely.union_all([Polygon(z.vertices_ne_m).buffer(z.buffer_m + 60)
-                                 for z in zones])
-    rng = np.random.default_rng(seed)
-    locs = []
-    while len(locs) < 20:
-        p = rng.uniform(600, 9400, 2)
-        if not blocked.contains(shapely.Point(p)):
-            locs.append(Location.point(p))
-    rascal = airframe_preset("rascal")
-    vehicles = [Vehicle(f"uav{i + 1}", rascal, np.array([800.0 + 250 * i, 800.0]),
-                        math.radians(45), 2400.0, np.array([800.0 + 250 * i, 800.0]))
-                for i in range(4)]
-    area = np.array([[0, 0], [0, 10000], [10000, 10000], [10000, 0]], dtype=float)
-    return Mission(f"windy-{seed}", area, tuple(vehicles), (Target("T", tuple(locs)),),
-                   tuple(zones), Wind(6.0, math.radians(45), 1.5))
-
-
 def test_a_plan_that_fails_in_wind_is_flown_again_with_wider_turns():
     """Seed 0: one vehicle's fit overshoots a downwind turn (30.3 deg at 30 deg in wind and gust
     with the planning radius); its sub-goals flown again at a wider radius pass, so every
     trajectory passes the exact check in the mission's wind and gust margin, with every
     location still covered."""
-    m = _windy_nfz_mission(0)
+    m = windy_nfz_mission(0)
     p = plan_mission(m, seed=0)
     assert p.stats["widened_for_wind"] >= 1
     assert sum(len(v.sub_goal_ids) for v in p.vehicles) == 20
