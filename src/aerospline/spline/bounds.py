@@ -314,6 +314,17 @@ def bound_limits(airframe: Airframe, speed_mps: float) -> np.ndarray:
         * (1.0 - CERTIFY_RTOL)
 
 
+def _span_table(pieces) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The spans of all pieces: their polynomial coefficients, parameter widths and
+    (piece index, span start, span end) rows, in order."""
+    pps = [p._pp for p in pieces]
+    coeffs = np.concatenate([c for c, _ in pps])
+    h = np.concatenate([np.diff(b) for _, b in pps])
+    spans = np.concatenate([np.stack([np.full(b.size - 1, k), b[:-1], b[1:]], axis=1)
+                            for k, (_, b) in enumerate(pps)])
+    return coeffs, h, spans
+
+
 def span_bounds(pieces, airframe: Airframe, speed_mps: float | None = None, *,
                 n_sub: int = N_SUB_FIRST, refine: bool = True) -> SpanBounds:
     """Upper bounds of |kappa|, |p| and |delta_a| on every knot span of ``pieces`` (Eqs. 11-13, 1).
@@ -344,11 +355,7 @@ def span_bounds(pieces, airframe: Airframe, speed_mps: float | None = None, *,
         pieces = (pieces,)
     v = float(airframe.speed_mps if speed_mps is None else speed_mps)
     lp, lda = airframe.roll_damping_per_s, airframe.roll_control_per_s
-    pps = [p._pp for p in pieces]
-    coeffs = np.concatenate([c for c, _ in pps])
-    h = np.concatenate([np.diff(b) for _, b in pps])
-    spans = np.concatenate([np.stack([np.full(b.size - 1, k), b[:-1], b[1:]], axis=1)
-                            for k, (_, b) in enumerate(pps)])
+    coeffs, h, spans = _span_table(pieces)
     n_spans = coeffs.shape[0]
     out = [b.reshape(n_spans, n_sub).max(axis=1)
            for b in _bounds_of(_subintervals(coeffs, h, n_sub), v, lp, lda)]
@@ -462,11 +469,7 @@ def wind_span_bounds(pieces, airframe: Airframe, wind_ne_mps, gust_mps: float = 
     gust = float(gust_mps)
     w = float(np.hypot(*w_vec)) + gust
     lp, lda = airframe.roll_damping_per_s, airframe.roll_control_per_s
-    pps = [p._pp for p in pieces]
-    coeffs = np.concatenate([c for c, _ in pps])
-    h = np.concatenate([np.diff(b) for _, b in pps])
-    spans = np.concatenate([np.stack([np.full(b.size - 1, k), b[:-1], b[1:]], axis=1)
-                            for k, (_, b) in enumerate(pps)])
+    coeffs, h, spans = _span_table(pieces)
     n_spans = coeffs.shape[0]
     out = [b.reshape(n_spans, n_sub).max(axis=1)
            for b in _wind_bounds_of(_subintervals(coeffs, h, n_sub), v, w_vec, gust, lp, lda)]
